@@ -1,0 +1,39 @@
+# ip3d: `make simulate` runs the main job, `make test` the whole test suite.
+# Everything runs inside .venv, created from the pinned requirements on first use.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: all simulate test fmus bench clean distclean venv
+
+all: simulate
+
+$(STAMP): requirements.txt pyproject.toml
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found (need Python >= 3.10)"; exit 1; }
+	@command -v $${CC:-cc} >/dev/null || { echo "error: no C compiler (apt-get install gcc)"; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $@
+
+venv: $(STAMP)
+
+fmus: $(STAMP)
+	$(BIN)/ip3d build
+
+simulate: $(STAMP)
+	$(BIN)/ip3d simulate
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python -m benchmarks
+
+clean:
+	rm -rf build results .pytest_cache
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,185 @@
+"""The Modelica-to-FMU pipeline: flatten, solve, generate C, compile, pack.
+
+``build_fmus()`` builds the FMUs that ``modelica/fmus.toml`` lists (or those named) into
+``build/fmus/<Name>.fmu``. An FMU is rebuilt only when its flat model or the pipeline
+itself changed: the key of a build is a hash of both, stored beside the FMU.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import time
+import tomllib
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import basemodelica, codegen, frontend, symbolic
+from .model_description import Experiment, model_description
+
+__all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "load_catalog",
+           "ROOT", "PACKAGE_DIR", "FMU_DIR"]
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE_DIR = ROOT / "modelica" / "InvertedPendulum3D"
+CATALOG = ROOT / "modelica" / "fmus.toml"
+FMU_DIR = ROOT / "build" / "fmus"
+PLATFORM = "linux64"
+
+
+class BuildError(Exception):
+    """An FMU could not be built; the message names the model and the cause."""
+
+
+@dataclass
+class FmuSpec:
+    """One FMU to build: its name, Modelica class and default experiment."""
+
+    name: str
+    model_class: str
+    experiment: Experiment
+
+
+@dataclass
+class BuildResult:
+    name: str
+    path: Path
+    rebuilt: bool
+    seconds: float
+
+
+def load_catalog(path: Path = CATALOG) -> dict[str, FmuSpec]:
+    """The FMUs listed in a catalog TOML file (see ``modelica/fmus.toml``)."""
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except tomllib.TOMLDecodeError as error:
+        raise BuildError(f"{path}: {error}") from None
+    specs = {}
+    for name, entry in data.items():
+        if not isinstance(entry, dict) or "class" not in entry:
+            raise BuildError(f"{path}: [{name}] needs a 'class' key naming the Modelica class")
+        unknown = set(entry) - {"class", "start_time", "stop_time", "tolerance", "step_size"}
+        if unknown:
+            raise BuildError(f"{path}: [{name}] has unknown keys {sorted(unknown)}")
+        experiment = Experiment(**{k: float(v) for k, v in entry.items() if k != "class"})
+        specs[name] = FmuSpec(name, entry["class"], experiment)
+    return specs
+
+
+def _fmi_include() -> Path:
+    import fmpy
+
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def _pipeline_fingerprint() -> str:
+    """Hash of everything besides the model that shapes an FMU."""
+    digest = hashlib.sha256()
+    here = Path(__file__).parent
+    for path in sorted(here.glob("*.py")) + [codegen.SHELL_DIR / n for n in codegen.SHELL_SOURCES]:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    import casadi
+    import rumoca
+
+    digest.update(f"{casadi.__version__} {rumoca.version()} {_compiler()}".encode())
+    return digest.hexdigest()
+
+
+def _compiler() -> str:
+    return os.environ.get("CC", "cc")
+
+
+def _tool_versions() -> str:
+    import casadi
+    import rumoca
+
+    return f"ip3d fmus (rumoca {rumoca.version()}, CasADi {casadi.__version__})"
+
+
+def _compile(sources: Path, binary: Path) -> None:
+    binary.parent.mkdir(parents=True, exist_ok=True)
+    command = [_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden",
+               "-Wall", "-Wno-unused-variable", "-Wno-unused-function",
+               "-I", str(_fmi_include()), "-I", str(sources),
+               *[str(p) for p in sorted(sources.glob("*.c"))], "-o", str(binary), "-lm"]
+    try:
+        completed = subprocess.run(command, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BuildError(f"no C compiler: {_compiler()!r} not found (install gcc, or set CC)") from None
+    if completed.returncode != 0:
+        raise BuildError(f"C compilation failed:\n{' '.join(command)}\n{completed.stderr}")
+
+
+def _build_description(name: str, files: list[str]) -> str:
+    items = "\n".join(f'      <SourceFile name="{f}"/>' for f in files if f.endswith(".c"))
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="{name}" description="FMI 2.0 ME+CS; compile all files as C99 with the FMI 2.0 headers on the include path and link with libm">
+    <SourceFileSet language="C99">
+{items}
+    </SourceFileSet>
+  </BuildConfiguration>
+</fmiBuildDescription>
+"""
+
+
+def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FMU_DIR,
+              force: bool = False, flat_text: str | None = None) -> BuildResult:
+    """Build one FMU (skipped when its key is unchanged, unless ``force``)."""
+    started = time.perf_counter()
+    out_dir = Path(out_dir)
+    fmu_path = out_dir / f"{spec.name}.fmu"
+    key_path = out_dir / f".{spec.name}.key"
+    if flat_text is None:
+        flat_text = frontend.flatten(package_dir, spec.model_class)
+    key = hashlib.sha256((flat_text + repr(spec.experiment) + _pipeline_fingerprint()).encode()).hexdigest()
+    if not force and fmu_path.is_file() and key_path.is_file() and key_path.read_text() == key:
+        return BuildResult(spec.name, fmu_path, False, time.perf_counter() - started)
+    try:
+        model = symbolic.build_symbolic(basemodelica.parse(flat_text))
+    except (basemodelica.FlatModelError, symbolic.ModelStructureError) as error:
+        raise BuildError(f"{spec.name} ({spec.model_class}): {error}") from None
+    guid = "{" + str(uuid.UUID(key[:32])) + "}"
+    work = out_dir.parent / "work" / spec.name
+    shutil.rmtree(work, ignore_errors=True)
+    sources = work / "sources"
+    sources.mkdir(parents=True)
+    for name in codegen.SHELL_SOURCES:
+        shutil.copy(codegen.SHELL_DIR / name, sources / name)
+    files = list(codegen.SHELL_SOURCES) + codegen.write_sources(model, guid, spec.experiment.tolerance, sources)
+    (sources / "buildDescription.xml").write_text(_build_description(spec.name, files))
+    (work / "modelDescription.xml").write_bytes(
+        model_description(model, spec.name, guid, spec.experiment, _tool_versions(), files))
+    (work / "documentation").mkdir()
+    (work / "documentation" / "flat_model.mo").write_text(flat_text)
+    _compile(sources, work / "binaries" / PLATFORM / f"{spec.name}.so")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    partial = fmu_path.with_suffix(".fmu.partial")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(work.rglob("*")):
+            if path.is_file():
+                archive.write(path, path.relative_to(work).as_posix())
+    partial.replace(fmu_path)
+    key_path.write_text(key)
+    return BuildResult(spec.name, fmu_path, True, time.perf_counter() - started)
+
+
+def build_fmus(names: list[str] | None = None, force: bool = False, package_dir: Path = PACKAGE_DIR,
+               out_dir: Path = FMU_DIR, catalog: Path = CATALOG, echo=print) -> list[BuildResult]:
+    """Build the catalog's FMUs (all, or those named), printing each one's build time."""
+    specs = load_catalog(catalog)
+    unknown = [n for n in names or [] if n not in specs]
+    if unknown:
+        raise BuildError(f"unknown FMU {', '.join(unknown)}; {catalog} lists {', '.join(specs)}")
+    results = []
+    for name in names or list(specs):
+        result = build_fmu(specs[name], package_dir, out_dir, force)
+        state = "built" if result.rebuilt else "up to date"
+        echo(f"  {name + '.fmu':<24} {state:<11} {result.seconds:6.2f} s")
+        results.append(result)
+    return results

@@ -1,0 +1,169 @@
+"""Modelica front end: the rumoca compiler flattens a model to Base Modelica text.
+
+The flat text is the seam between the front end and the rest of the pipeline
+(:mod:`fmus.basemodelica` parses it), so another front end that writes Base Modelica (for
+example OpenModelica's export) can replace this module.
+
+Errors of the compiler reach the user as :class:`ModelicaError` naming the file and line.
+rumoca gives a location for syntax errors but not for unresolved names or an unbalanced
+model; for those this module finds the offending identifier, or the model's own
+declaration, in the package sources.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["ModelicaError", "SourceLocation", "flatten", "package_files", "class_file"]
+
+
+@dataclass(frozen=True)
+class SourceLocation:
+    """A place in a Modelica source file (1-based line and column)."""
+
+    file: Path
+    line: int
+    column: int = 1
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+
+class ModelicaError(Exception):
+    """A model could not be compiled; ``locations`` say where, ``message`` says what."""
+
+    def __init__(self, message: str, locations: list[SourceLocation] | None = None):
+        self.message = message
+        self.locations = list(locations or [])
+        where = "\n".join(f"  at {loc}" for loc in self.locations)
+        super().__init__(message + ("\n" + where if where else ""))
+
+
+def package_files(package_dir: Path) -> list[Path]:
+    """All ``.mo`` files of a package directory tree, sorted."""
+    return sorted(Path(package_dir).rglob("*.mo"))
+
+
+def class_file(package_dir: Path, model: str) -> Path | None:
+    """The file that defines the class ``model`` (a dotted name starting at the package)."""
+    parts = model.split(".")[1:]
+    path = Path(package_dir)
+    for index, part in enumerate(parts):
+        if (path / part).is_dir():
+            path = path / part
+            if index == len(parts) - 1:
+                return path / "package.mo"
+        elif (path / f"{part}.mo").is_file():
+            return path / f"{part}.mo"
+        else:
+            return None
+    return path / "package.mo"
+
+
+_SPAN = re.compile(r"╭─\[(?P<file>[^\]]+?):(?P<line>\d+):(?P<col>\d+)\]")
+_CODE_LINE = re.compile(r"^\s*[A-Z]+\d+\s*$")
+
+
+def _syntax_errors(package_dir: Path) -> list[tuple[str, SourceLocation]]:
+    import rumoca
+
+    found = []
+    for path in package_files(package_dir):
+        for diag in rumoca.validate(str(path)):
+            if diag.level != "error":
+                continue
+            match = _SPAN.search(diag.message)
+            if match:
+                loc = SourceLocation(Path(match["file"]), int(match["line"]), int(match["col"]))
+            else:
+                loc = SourceLocation(Path(diag.file or path), diag.line or 1, diag.column or 1)
+            found.append((_headline(diag.message), loc))
+    return found
+
+
+def _headline(message: str) -> str:
+    """The human sentence of a rumoca diagnostic (drops the code and the drawn excerpt)."""
+    for line in message.splitlines():
+        text = line.strip().lstrip("×").strip()
+        if text and not _CODE_LINE.match(text):
+            return text
+    return message.strip()
+
+
+def _find_identifier(package_dir: Path, name: str) -> list[SourceLocation]:
+    """Where ``name`` occurs as a whole identifier outside comments and strings."""
+    pattern = re.compile(r"(?<![\w.])" + re.escape(name) + r"(?![\w])")
+    hits = []
+    for path in package_files(package_dir):
+        for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            code = re.sub(r'"[^"]*"', '""', line.split("//", 1)[0])
+            match = pattern.search(code)
+            if match:
+                hits.append(SourceLocation(path, number, match.start() + 1))
+    return hits
+
+
+def _class_declaration(package_dir: Path, model: str) -> list[SourceLocation]:
+    path = class_file(package_dir, model)
+    if path is None or not path.is_file():
+        return []
+    short = model.rsplit(".", 1)[-1]
+    keyword = re.compile(r"\b(model|block|class|package|connector|record)\s+" + re.escape(short) + r"\b")
+    for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+        if keyword.search(line):
+            return [SourceLocation(path, number, 1)]
+    return [SourceLocation(path, 1, 1)]
+
+
+def flatten(package_dir: Path | str, model: str) -> str:
+    """Compile ``model`` (e.g. ``"InvertedPendulum3D.Plant.Rig"``) to Base Modelica text.
+
+    Parameters
+    ----------
+    package_dir : path
+        Directory of the top-level package (holding its ``package.mo``).
+    model : str
+        Full dotted name of the class to flatten.
+
+    Raises
+    ------
+    ModelicaError
+        On any compiler error, with the file and line of its cause.
+    """
+    import rumoca
+
+    package_dir = Path(package_dir).resolve()
+    top = package_dir / "package.mo"
+    if not top.is_file():
+        raise ModelicaError(f"no package.mo in {package_dir}")
+    syntax = _syntax_errors(package_dir)
+    if syntax:
+        message = "Modelica syntax error: " + "; ".join(dict.fromkeys(m for m, _ in syntax))
+        raise ModelicaError(message, [loc for _, loc in syntax])
+    if class_file(package_dir, model) is None:
+        raise ModelicaError(f"unknown class {model!r}: no such file in {package_dir}")
+    try:
+        compiled = rumoca.Session().load(str(top), model=model)
+    except rumoca.CompileError as error:
+        raise _explain(str(error), package_dir, model) from None
+    return compiled.render("base-modelica")
+
+
+def _explain(text: str, package_dir: Path, model: str) -> ModelicaError:
+    first = text.splitlines()[0] if text else "compile error"
+    unresolved = re.search(r"unresolved (type|component|function) reference: '([^']+)'", text)
+    if unresolved:
+        kind, name = unresolved.groups()
+        what = {"type": "unknown class", "component": "unknown name", "function": "unknown function"}[kind]
+        locations = _find_identifier(package_dir, name) or _class_declaration(package_dir, model)
+        return ModelicaError(f"{what} {name!r} in {model}", locations)
+    unbalanced = re.search(r"unbalanced model: (\d+) equations, (\d+) unknowns", text)
+    if unbalanced:
+        equations, unknowns = map(int, unbalanced.groups())
+        return ModelicaError(
+            f"unbalanced model {model}: {equations} equations for {unknowns} unknowns",
+            _class_declaration(package_dir, model),
+        )
+    locations = [SourceLocation(Path(f), 1) for f in re.findall(r"^- (/\S+\.mo) ", text, re.M)]
+    return ModelicaError(f"{model}: {first}", locations or _class_declaration(package_dir, model))

@@ -1,0 +1,190 @@
+"""The FMI 2.0 ``modelDescription.xml`` of a :class:`~fmus.symbolic.SymbolicModel`.
+
+Value references follow the shell's layout (``fmus/shell/ip3d_model.h``): parameters,
+calculated parameters, states, derivatives, inputs, algebraics, then the shell's solver
+parameter. The ModelStructure dependencies come from the sparsity of the symbolic
+equations, so they are exact, not conservative guesses.
+"""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .symbolic import SymbolicModel
+from .units import base_units
+
+__all__ = ["Experiment", "model_description", "SHELL_VARIABLES"]
+
+# The shell's own variables (fmus/shell/fmi2_shell.c), after the model's reals.
+SHELL_VARIABLES = [
+    {"name": "solver.fixed_step", "unit": "s", "start": 0.0,
+     "description": "Co-Simulation only: step of the fixed-step Runge-Kutta 4 integrator; "
+                    "0 selects the error-controlled Dormand-Prince 5(4) integrator"},
+]
+
+
+@dataclass
+class Experiment:
+    """The DefaultExperiment of an FMU."""
+
+    start_time: float = 0.0
+    stop_time: float = 5.0
+    tolerance: float = 1e-6
+    step_size: float = 1e-3
+
+
+def _fmt(value: float) -> str:
+    return repr(float(value))
+
+
+def _dependencies(expressions: ca.SX, knowns: list[tuple[ca.SX, int]]) -> list[list[int]]:
+    """For each expression, the (1-based) indices of the knowns it depends on."""
+    if expressions.numel() == 0:
+        return []
+    if not knowns:
+        return [[] for _ in range(expressions.numel())]
+    symbols = ca.vertcat(*[s for s, _ in knowns])
+    sparsity = ca.jacobian(expressions, symbols).sparsity()
+    rows, cols = sparsity.get_triplet()
+    result = [set() for _ in range(expressions.numel())]
+    for r, c in zip(rows, cols):
+        result[r].add(knowns[c][1])
+    return [sorted(s) for s in result]
+
+
+def model_description(model: SymbolicModel, model_identifier: str, guid: str, experiment: Experiment,
+                      generation_tool: str, source_files: list[str], description: str = "") -> bytes:
+    """The XML text (UTF-8 bytes) of the model description."""
+    scalars = model.scalars
+    index = {v.name: i + 1 for i, v in enumerate(scalars)}
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": model.name.replace("_", "."), "guid": guid,
+        "description": description or model.description, "generationTool": generation_tool,
+        "variableNamingConvention": "structured", "numberOfEventIndicators": "0",
+    })
+    common = {"modelIdentifier": model_identifier, "canGetAndSetFMUstate": "true",
+              "canSerializeFMUstate": "true", "providesDirectionalDerivative": "true",
+              "canNotUseMemoryManagementFunctions": "false",
+              "canBeInstantiatedOnlyOncePerProcess": "false", "needsExecutionTool": "false"}
+    me = ET.SubElement(root, "ModelExchange", {**common, "completedIntegratorStepNotNeeded": "true"})
+    cs = ET.SubElement(root, "CoSimulation", {**common, "canHandleVariableCommunicationStepSize": "true",
+                                             "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
+                                             "canRunAsynchronuously": "false"})
+    for element in (me, cs):
+        files = ET.SubElement(element, "SourceFiles")
+        for name in source_files:
+            if name.endswith(".c"):
+                ET.SubElement(files, "File", {"name": name})
+
+    units = sorted({v.unit for v in scalars if v.unit} | {s["unit"] for s in SHELL_VARIABLES})
+    unit_defs = ET.SubElement(root, "UnitDefinitions")
+    for unit in units:
+        factor, exponents = base_units(unit)
+        attributes = {k: str(v) for k, v in exponents.items()}
+        if factor != 1.0:
+            attributes["factor"] = _fmt(factor)
+        ET.SubElement(ET.SubElement(unit_defs, "Unit", {"name": unit}), "BaseUnit", attributes)
+
+    categories = ET.SubElement(root, "LogCategories")
+    for name, text in (("logEvents", "Life-cycle events of the instance"),
+                       ("logStatusWarning", "Warnings"), ("logStatusError", "Errors"),
+                       ("logAll", "Everything")):
+        ET.SubElement(categories, "Category", {"name": name, "description": text})
+
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": _fmt(experiment.start_time), "stopTime": _fmt(experiment.stop_time),
+        "tolerance": _fmt(experiment.tolerance), "stepSize": _fmt(experiment.step_size)})
+
+    variables = ET.SubElement(root, "ModelVariables")
+    for vr, v in enumerate(scalars):
+        attributes = {"name": v.name, "valueReference": str(vr)}
+        if v.description:
+            attributes["description"] = v.description
+        real = {}
+        if v.category == "parameter":
+            attributes.update(causality="parameter", variability="fixed", initial="exact")
+            real["start"] = _fmt(v.start)
+        elif v.category == "calculated_parameter":
+            attributes.update(causality="calculatedParameter", variability="fixed", initial="calculated")
+        elif v.category == "state":
+            attributes.update(causality="output" if v.is_output else "local", variability="continuous")
+            if v.start is not None:
+                attributes["initial"] = "exact"
+                real["start"] = _fmt(v.start)
+            else:
+                attributes["initial"] = "calculated"
+        elif v.category == "derivative":
+            attributes.update(causality="local", variability="continuous", initial="calculated")
+            real["derivative"] = str(index[v.state_of])
+        elif v.category == "input":
+            attributes.update(causality="input", variability="continuous")
+            real["start"] = _fmt(v.start if v.start is not None else 0.0)
+        else:
+            attributes.update(causality="output" if v.is_output else "local", variability="continuous",
+                              initial="calculated")
+        if v.quantity:
+            real["quantity"] = v.quantity
+        if v.unit:
+            real["unit"] = v.unit
+        if v.minimum is not None:
+            real["min"] = _fmt(v.minimum)
+        if v.maximum is not None:
+            real["max"] = _fmt(v.maximum)
+        element = ET.SubElement(variables, "ScalarVariable", attributes)
+        ET.SubElement(element, "Real", {k: real[k] for k in ("quantity", "unit", "min", "max", "start", "derivative") if k in real})
+    for offset, shell in enumerate(SHELL_VARIABLES):
+        element = ET.SubElement(variables, "ScalarVariable", {
+            "name": shell["name"], "valueReference": str(len(scalars) + offset),
+            "description": shell["description"], "causality": "parameter", "variability": "fixed",
+            "initial": "exact"})
+        ET.SubElement(element, "Real", {"unit": shell["unit"], "min": "0.0", "start": _fmt(shell["start"])})
+
+    structure = ET.SubElement(root, "ModelStructure")
+    states = model.of("state")
+    knowns_run = [(model.states[k], index[v.name]) for k, v in enumerate(states)] + \
+                 [(model.inputs[k], index[v.name]) for k, v in enumerate(model.of("input"))]
+    algebraics = model.of("algebraic")
+    output_rows = [k for k, v in enumerate(algebraics) if v.is_output]
+    algebraic_deps = _dependencies(model.algebraics, knowns_run)
+    derivative_deps = _dependencies(model.derivatives, knowns_run)
+
+    outputs = []  # (index, dependencies)
+    for k, v in enumerate(states):
+        if v.is_output:
+            outputs.append((index[v.name], [index[v.name]]))
+    for k in output_rows:
+        outputs.append((index[algebraics[k].name], algebraic_deps[k]))
+    outputs.sort()
+    if outputs:
+        element = ET.SubElement(structure, "Outputs")
+        for i, deps in outputs:
+            ET.SubElement(element, "Unknown", {"index": str(i), "dependencies": " ".join(map(str, deps))})
+    if states:
+        element = ET.SubElement(structure, "Derivatives")
+        for k, v in enumerate(model.of("derivative")):
+            ET.SubElement(element, "Unknown", {"index": str(index[v.name]),
+                                               "dependencies": " ".join(map(str, derivative_deps[k]))})
+
+    # Initialization: knowns are the parameters, the inputs and the states with exact starts.
+    knowns_init = [(model.parameters[k], index[v.name]) for k, v in enumerate(model.of("parameter"))] + \
+                  [(model.state_start[k], index[v.name]) for k, v in enumerate(states) if v.start is not None] + \
+                  [(model.inputs[k], index[v.name]) for k, v in enumerate(model.of("input"))]
+    at_start = lambda expr: ca.substitute(expr, model.states, model.initial_states)
+    initial = []
+    initial += list(zip([index[v.name] for v in model.of("calculated_parameter")],
+                        _dependencies(model.calculated_parameters, knowns_init)))
+    state_deps = _dependencies(model.initial_states, knowns_init)
+    initial += [(index[v.name], state_deps[k]) for k, v in enumerate(states) if v.start is None]
+    initial += list(zip([index[v.name] for v in model.of("derivative")],
+                        _dependencies(at_start(model.derivatives), knowns_init)))
+    alg_init = _dependencies(at_start(model.algebraics), knowns_init)
+    initial += [(index[algebraics[k].name], alg_init[k]) for k in output_rows]
+    initial.sort()
+    if initial:
+        element = ET.SubElement(structure, "InitialUnknowns")
+        for i, deps in initial:
+            ET.SubElement(element, "Unknown", {"index": str(i), "dependencies": " ".join(map(str, deps))})
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")

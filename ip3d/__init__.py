@@ -1,0 +1,1 @@
+"""ip3d: the command line that ties the packages together (``ip3d --help``)."""
