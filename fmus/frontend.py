@@ -78,8 +78,26 @@ def _syntax_errors(package_dir: Path) -> list[tuple[str, SourceLocation]]:
                 loc = SourceLocation(Path(match["file"]), int(match["line"]), int(match["col"]))
             else:
                 loc = SourceLocation(Path(diag.file or path), diag.line or 1, diag.column or 1)
-            found.append((_headline(diag.message), loc))
+            message = _headline(diag.message)
+            previous = _previous_code_line(loc.file, loc.line)
+            if previous and not previous[1].rstrip().endswith((";", "(", ",")):
+                message += f" (line {previous[0]} does not end with ';')"
+                found.append((message, SourceLocation(loc.file, previous[0], len(previous[1].rstrip()) + 1)))
+            found.append((message, loc))
     return found
+
+
+def _previous_code_line(path: Path, line: int):
+    """The last line before ``line`` that holds code (not blank, not only a comment)."""
+    try:
+        lines = Path(path).read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    for number in range(line - 1, 0, -1):
+        code = lines[number - 1].split("//", 1)[0].strip()
+        if code:
+            return number, lines[number - 1].split("//", 1)[0]
+    return None
 
 
 def _headline(message: str) -> str:
@@ -152,9 +170,11 @@ def flatten(package_dir: Path | str, model: str) -> str:
 
 def _explain(text: str, package_dir: Path, model: str) -> ModelicaError:
     first = text.splitlines()[0] if text else "compile error"
-    unresolved = re.search(r"unresolved (type|component|function) reference: '([^']+)'", text)
+    unresolved = re.findall(r"unresolved (type|function|component) reference: '([^']+)'", text)
     if unresolved:
-        kind, name = unresolved.groups()
+        # An unknown class makes every use of its instance unresolved too: report the class.
+        priority = {"type": 0, "function": 1, "component": 2}
+        kind, name = min(unresolved, key=lambda found: priority[found[0]])
         what = {"type": "unknown class", "component": "unknown name", "function": "unknown function"}[kind]
         locations = _find_identifier(package_dir, name) or _class_declaration(package_dir, model)
         return ModelicaError(f"{what} {name!r} in {model}", locations)

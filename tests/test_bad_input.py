@@ -1,0 +1,95 @@
+"""Broken Modelica, broken catalogs and unsupported structures give clear errors."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from fmus.build import BuildError, build_fmu, load_catalog
+from fmus.frontend import ModelicaError, flatten
+from tests.conftest import ROOT, edit
+
+RIG = "InvertedPendulum3D.Plant.Rig"
+
+
+def line_of(path, text):
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        if text in line:
+            return number
+    raise AssertionError(f"{text!r} not in {path}")
+
+
+def test_syntax_error_names_file_and_line(package_copy):
+    path = package_copy / "Plant" / "Pendulum3D.mo"
+    edit(path, "der(theta) = theta_dot;", "der(theta) = theta_dot")
+    with pytest.raises(ModelicaError) as caught:
+        flatten(package_copy, RIG)
+    error = caught.value
+    assert "syntax error" in error.message
+    # first the line missing its ';', then where the compiler tripped (the next statement)
+    assert [loc.file for loc in error.locations] == [path, path]
+    assert error.locations[0].line == line_of(path, "der(theta) = theta_dot")
+    assert error.locations[1].line == line_of(path, "cos(theta)*cos(psi)*x_ddot")
+    assert f"line {line_of(path, 'der(theta) = theta_dot')} does not end with ';'" in error.message
+
+
+def test_unbalanced_model_names_file_and_line(package_copy):
+    path = package_copy / "Plant" / "Cart.mo"
+    edit(path, "  der(y) = y_dot;\n", "")
+    with pytest.raises(ModelicaError) as caught:
+        flatten(package_copy, "InvertedPendulum3D.Plant.Cart")
+    error = caught.value
+    assert "unbalanced" in error.message and "equations" in error.message
+    assert error.locations[0].file == path
+    assert error.locations[0].line == line_of(path, "model Cart")
+
+
+def test_unknown_class_names_file_and_line(package_copy):
+    path = package_copy / "Plant" / "Rig.mo"
+    edit(path, "  Cart cart(", "  Kart cart(")
+    with pytest.raises(ModelicaError) as caught:
+        flatten(package_copy, RIG)
+    error = caught.value
+    assert "unknown class 'Kart'" in error.message
+    assert [(loc.file, loc.line) for loc in error.locations] == [(path, line_of(path, "Kart cart("))]
+
+
+def test_unknown_name_names_file_and_line(package_copy):
+    path = package_copy / "Plant" / "Cart.mo"
+    edit(path, "der(x) = x_dot;", "der(x) = x_velocity;")
+    with pytest.raises(ModelicaError) as caught:
+        flatten(package_copy, "InvertedPendulum3D.Plant.Cart")
+    assert "unknown name 'x_velocity'" in caught.value.message
+    assert (caught.value.locations[0].file, caught.value.locations[0].line) == (path, line_of(path, "x_velocity"))
+
+
+def test_ip3d_build_exits_nonzero_with_the_location(package_copy, tmp_path):
+    path = package_copy / "Plant" / "Rig.mo"
+    edit(path, "  Cart cart(", "  Kart cart(")
+    completed = subprocess.run([sys.executable, "-m", "ip3d.cli", "build", "Rig", "--package", str(package_copy),
+                                "--out", str(tmp_path / "out")], capture_output=True, text=True, cwd=ROOT)
+    assert completed.returncode != 0
+    assert f"{path}:{line_of(path, 'Kart cart(')}" in completed.stderr
+    assert not (tmp_path / "out" / "Rig.fmu").exists()
+
+
+def test_nonlinear_algebraic_loop_is_a_clear_error(package_copy, tmp_path):
+    edit(package_copy / "Plant" / "Cart.mo", "Vx_applied = min(max(Vx, -V_max), V_max);",
+         "Vx_applied + 0.1*sin(Vx_applied) = min(max(Vx, -V_max), V_max);")
+    with pytest.raises(BuildError, match=r"nonlinear algebraic loop in the unknowns Vx_applied"):
+        build_fmu(load_catalog()["Cart"], package_dir=package_copy, out_dir=tmp_path)
+
+
+def test_unknown_fmu_name_and_bad_catalog(tmp_path):
+    from fmus.build import build_fmus
+
+    with pytest.raises(BuildError, match="unknown FMU Nope"):
+        build_fmus(["Nope"])
+    catalog = tmp_path / "fmus.toml"
+    catalog.write_text('[Rig]\nclas = "InvertedPendulum3D.Plant.Rig"\n')
+    with pytest.raises(BuildError, match=r"\[Rig\] needs a 'class' key"):
+        load_catalog(catalog)
+    catalog.write_text('[Rig\n')
+    with pytest.raises(BuildError, match="fmus.toml"):
+        load_catalog(catalog)

@@ -1,0 +1,82 @@
+"""Rig linearized at the upright equilibrium through the FMU's directional derivatives."""
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+STATE_ORDER = ["psi", "psi_dot", "x", "x_dot", "theta", "theta_dot", "y", "y_dot"]
+
+
+def paper_matrices(l=0.5, g=9.81, a_x=14.0056, b_x=0.3375, a_y=25.0, b_y=0.5975):
+    """A and B of paper section 4, assembled by hand from sections 2 and 3."""
+    A = np.zeros((8, 8))
+    B = np.zeros((8, 2))
+    for (a, b, col), offset in (((a_x, b_x, 0), 0), ((a_y, b_y, 1), 4)):
+        # angle' = rate; rate' = (g/l) angle - cart_acc / l; pos' = vel; vel' = -a vel + b V
+        A[offset, offset + 1] = 1
+        A[offset + 1, offset] = g / l
+        A[offset + 1, offset + 3] = a / l
+        B[offset + 1, col] = -b / l
+        A[offset + 2, offset + 3] = 1
+        A[offset + 3, offset + 3] = -a
+        B[offset + 3, col] = b
+    return A, B
+
+
+def linearize(path, tmp_path, start_values=None):
+    """A, B in the paper's state order from fmi2GetDirectionalDerivative at t = 0."""
+    md = read_model_description(str(path))
+    variables = {v.name: v for v in md.modelVariables}
+    index_of = {i + 1: v for i, v in enumerate(md.modelVariables)}
+    # Each of the eight outputs depends on exactly one state: its ModelStructure says which.
+    state_of = {}
+    for unknown in md.outputs:
+        if unknown.variable.name in STATE_ORDER:
+            (state,) = unknown.dependencies
+            state_of[unknown.variable.name] = state
+    derivative_of = {d.variable.derivative.name: d.variable for d in md.derivatives}
+    states = [state_of[n] for n in STATE_ORDER]
+    unknowns = [derivative_of[s.name].valueReference for s in states]
+    knowns = [s.valueReference for s in states]
+    inputs = [variables["Vx"].valueReference, variables["Vy"].valueReference]
+    unzipdir = extract(str(path), str(tmp_path / "unzipped"))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="linearize")
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        for name, value in (start_values or {}).items():
+            fmu.setReal([variables[name].valueReference], [value])
+        fmu.exitInitializationMode()
+        A = np.column_stack([fmu.getDirectionalDerivative(unknowns, [k], [1.0]) for k in knowns])
+        B = np.column_stack([fmu.getDirectionalDerivative(unknowns, [u], [1.0]) for u in inputs])
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+    shutil.rmtree(unzipdir, ignore_errors=True)
+    return A, B
+
+
+@pytest.mark.parametrize("name", ["Rig", "LinearRig"])
+def test_linearization_equals_paper_section_4(fmu_paths, tmp_path, name):
+    A, B = linearize(fmu_paths[name], tmp_path)
+    A_ref, B_ref = paper_matrices()
+    np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(B, B_ref, rtol=0, atol=1e-9)
+
+
+def test_linearization_follows_parameters(fmu_paths, tmp_path):
+    """The Jacobian is symbolic in the parameters, not frozen at their defaults."""
+    values = {"l": 0.8, "a_x": 10.0, "b_y": 0.4}
+    A, B = linearize(fmu_paths["Rig"], tmp_path)
+    A2, B2 = linearize(fmu_paths["Rig"], tmp_path, values)  # set in Initialization Mode
+    A_ref, B_ref = paper_matrices(l=0.8, a_x=10.0, b_y=0.4)
+    np.testing.assert_allclose(A2, A_ref, atol=1e-9)
+    np.testing.assert_allclose(B2, B_ref, atol=1e-9)
+    assert np.abs(A2 - A).max() > 1
+

@@ -1,0 +1,45 @@
+"""The FMU's equations come from the .mo files: edit them, rebuild, and the FMU changes."""
+from __future__ import annotations
+
+import numpy as np
+from fmpy import read_model_description, simulate_fmu
+
+from fmus.build import build_fmu, load_catalog
+from tests.conftest import edit
+
+
+def steady_cart_speed(path, volts=2.0):
+    result = simulate_fmu(str(path), stop_time=1.5, output_interval=0.01, start_values={"Vx": volts},
+                          output=["x_dot"])
+    return result["x_dot"][-1]
+
+
+def test_edited_parameter_default_and_equation_reach_the_fmu(fmu_paths, package_copy, tmp_path):
+    spec = load_catalog()["Rig"]
+    # one parameter default (in Rig) and one equation (in Cart): the x drive gives twice the force
+    edit(package_copy / "Plant" / "Rig.mo", 'a_x = 14.0056 "Velocity pole of the x axis"',
+         'a_x = 20.0 "Velocity pole of the x axis"')
+    edit(package_copy / "Plant" / "Cart.mo", "x_ddot = -a_x*x_dot + b_x*Vx_applied;",
+         "x_ddot = -a_x*x_dot + 2*b_x*Vx_applied;")
+    rebuilt = build_fmu(spec, package_dir=package_copy, out_dir=tmp_path / "fmus")
+    assert rebuilt.rebuilt
+
+    defaults = {v.name: v.start for v in read_model_description(str(rebuilt.path)).modelVariables}
+    assert float(defaults["a_x"]) == 20.0
+
+    original = steady_cart_speed(fmu_paths["Rig"])
+    edited = steady_cart_speed(rebuilt.path)
+    np.testing.assert_allclose(original, 0.3375 * 2.0 / 14.0056, rtol=1e-4)
+    np.testing.assert_allclose(edited, 2 * 0.3375 * 2.0 / 20.0, rtol=1e-4)
+
+
+def test_unchanged_model_is_not_rebuilt_and_a_changed_one_is(package_copy, tmp_path):
+    spec = load_catalog()["Cart"]
+    out = tmp_path / "fmus"
+    assert build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+    assert not build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+    # a comment does not change the flat model: still up to date
+    edit(package_copy / "Plant" / "Cart.mo", "equation\n", "equation\n  // a comment\n")
+    assert not build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+    edit(package_copy / "Plant" / "Cart.mo", "V_max(min = 0) = 12", "V_max(min = 0) = 10")
+    assert build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
