@@ -1,19 +1,21 @@
 /* Times FMI 2.0 calls of an FMU binary from C, without any wrapper in between.
  *
  * Usage:
- *   dostep_bench LIB GUID cs STEPS H REPEATS [VR=VALUE ...]
- *       N calls of fmi2DoStep with communication step H (Co-Simulation)
- *   dostep_bench LIB GUID me EVALS REPEATS [VR=VALUE ...]
- *       N pairs fmi2SetContinuousStates + fmi2GetDerivatives (Model Exchange)
+ *   dostep_bench LIB GUID cs STEPS H REPEATS [VR=VALUE ...] [@VR ...]
+ *       STEPS calls of fmi2DoStep with communication step H (Co-Simulation)
+ *   dostep_bench LIB GUID me EVALS REPEATS NX [VR=VALUE ...]
+ *       EVALS pairs fmi2SetContinuousStates + fmi2GetDerivatives (Model Exchange) on
+ *       the NX states reached by initialization
  *
- * VR=VALUE pairs are fmi2SetReal calls made before initialization (parameters, and
- * solver.fixed_step). Each repeat works on a fresh instance, so every repeat does the
- * same work; only the timed loop is inside the clock.
+ * VR=VALUE arguments are fmi2SetReal calls made before initialization (parameters, and
+ * solver.fixed_step); the tolerance is left undefined, so the FMU's default applies.
+ * @VR arguments name reals read with fmi2GetReal after the timed loop. Each repeat works
+ * on a fresh instance, so every repeat does the same work; only the loop is timed.
  *
- * Output on stdout, one "key value..." line each:
- *   ns_per_call R1 R2 ...   nanoseconds per call (per DoStep or per evaluation), each repeat
- *   n_states N
- *   final_states X1 X2 ...  states after the loop of the last repeat (%.17g)
+ * Output on stdout, one line each:
+ *   ns_per_call R1 R2 ...    nanoseconds per call (DoStep, or Set+Get pair), per repeat
+ *   value VR X               (cs) each @VR after the last repeat, %.17g
+ *   derivatives D1 D2 ...    (me) the derivatives of the last evaluation, %.17g
  * Exit status 0 on success, 1 on a usage or FMI error (message on stderr). */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -36,6 +38,7 @@ typedef struct {
     fmi2EnterInitializationModeTYPE *enter_init;
     fmi2ExitInitializationModeTYPE *exit_init;
     fmi2SetRealTYPE *set_real;
+    fmi2GetRealTYPE *get_real;
     fmi2DoStepTYPE *do_step;
     fmi2NewDiscreteStatesTYPE *new_discrete_states;
     fmi2EnterContinuousTimeModeTYPE *enter_continuous;
@@ -48,6 +51,8 @@ typedef struct {
     int n;
     fmi2ValueReference vr[MAX_SETS];
     fmi2Real value[MAX_SETS];
+    int n_read;
+    fmi2ValueReference read[MAX_SETS];
 } real_sets;
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
@@ -93,6 +98,7 @@ static int load_api(void *lib, fmi2_api *api) {
     api->enter_init = (fmi2EnterInitializationModeTYPE *)symbol(lib, "fmi2EnterInitializationMode", &missing);
     api->exit_init = (fmi2ExitInitializationModeTYPE *)symbol(lib, "fmi2ExitInitializationMode", &missing);
     api->set_real = (fmi2SetRealTYPE *)symbol(lib, "fmi2SetReal", &missing);
+    api->get_real = (fmi2GetRealTYPE *)symbol(lib, "fmi2GetReal", &missing);
     api->do_step = (fmi2DoStepTYPE *)symbol(lib, "fmi2DoStep", &missing);
     api->new_discrete_states = (fmi2NewDiscreteStatesTYPE *)symbol(lib, "fmi2NewDiscreteStates", &missing);
     api->enter_continuous = (fmi2EnterContinuousTimeModeTYPE *)symbol(lib, "fmi2EnterContinuousTimeMode", &missing);
@@ -105,9 +111,14 @@ static int load_api(void *lib, fmi2_api *api) {
 static int parse_sets(int argc, char **argv, real_sets *sets) {
     int i;
     sets->n = 0;
+    sets->n_read = 0;
     for (i = 0; i < argc; i++) {
         char *eq = strchr(argv[i], '=');
-        if (eq == NULL || sets->n >= MAX_SETS) return die("bad VR=VALUE argument: %s", argv[i]);
+        if (argv[i][0] == '@' && sets->n_read < MAX_SETS) {
+            sets->read[sets->n_read++] = (fmi2ValueReference)strtoul(argv[i] + 1, NULL, 10);
+            continue;
+        }
+        if (eq == NULL || sets->n >= MAX_SETS) return die("bad VR=VALUE or @VR argument: %s", argv[i]);
         sets->vr[sets->n] = (fmi2ValueReference)strtoul(argv[i], NULL, 10);
         sets->value[sets->n] = strtod(eq + 1, NULL);
         sets->n++;
@@ -169,36 +180,52 @@ static double time_derivatives(const fmi2_api *api, fmi2Component c, long n, con
     return (now_ns() - started) / (double)n;
 }
 
+/* Prints what the last repeat left, for a check against the Python run. */
+static int print_check(const fmi2_api *api, fmi2Component c, int is_cs, const real_sets *sets,
+                       const double *x, size_t nx) {
+    double values[MAX_SETS > MAX_STATES ? MAX_SETS : MAX_STATES];
+    size_t i;
+    if (is_cs) {
+        if (sets->n_read > 0 && api->get_real(c, sets->read, (size_t)sets->n_read, values) > fmi2Warning) return 1;
+        for (i = 0; i < (size_t)sets->n_read; i++) printf("value %u %.17g\n", (unsigned)sets->read[i], values[i]);
+    } else {
+        if (api->set_states(c, x, nx) > fmi2Warning || api->get_derivatives(c, values, nx) > fmi2Warning) return 1;
+        printf("derivatives");
+        for (i = 0; i < nx; i++) printf(" %.17g", values[i]);
+        printf("\n");
+    }
+    return 0;
+}
+
 int main(int argc, char **argv) {
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     fmi2_api api;
     real_sets sets;
     double ns[MAX_REPEATS], x[MAX_STATES], h = 0.0;
-    const char *lib_path, *guid, *mode;
+    const char *lib_path, *guid;
     long n;
     int repeats, first_set, r, is_cs;
     size_t nx = 0;
     void *lib;
 
-    if (argc < 6) return die("usage: %s LIB GUID cs STEPS H REPEATS [VR=VALUE ...]\n"
-                             "       %s LIB GUID me EVALS REPEATS [VR=VALUE ...]", argv[0], argv[0]);
+    if (argc < 6) return die("usage: %s LIB GUID cs STEPS H REPEATS [VR=VALUE ...] [@VR ...]\n"
+                             "       %s LIB GUID me EVALS REPEATS NX [VR=VALUE ...]", argv[0], argv[0]);
     lib_path = argv[1];
     guid = argv[2];
-    mode = argv[3];
-    is_cs = strcmp(mode, "cs") == 0;
-    if (!is_cs && strcmp(mode, "me") != 0) return die("mode must be cs or me, got %s", mode);
+    is_cs = strcmp(argv[3], "cs") == 0;
+    if (!is_cs && strcmp(argv[3], "me") != 0) return die("mode must be cs or me, got %s", argv[3]);
+    if (argc < 7) return die("%s needs three numbers after the mode", argv[3]);
     n = strtol(argv[4], NULL, 10);
     if (is_cs) {
-        if (argc < 7) return die("cs needs STEPS H REPEATS");
         h = strtod(argv[5], NULL);
         repeats = atoi(argv[6]);
-        first_set = 7;
     } else {
         repeats = atoi(argv[5]);
-        first_set = 6;
+        nx = (size_t)strtoul(argv[6], NULL, 10);
     }
-    if (n < 1 || repeats < 1 || repeats > MAX_REPEATS || (is_cs && !(h > 0)))
-        return die("need STEPS >= 1, 1 <= REPEATS <= %d and H > 0", MAX_REPEATS);
+    first_set = 7;
+    if (n < 1 || repeats < 1 || repeats > MAX_REPEATS || (is_cs && !(h > 0)) || (!is_cs && (nx < 1 || nx > MAX_STATES)))
+        return die("need N >= 1, 1 <= REPEATS <= %d, H > 0 (cs) and 1 <= NX <= %d (me)", MAX_REPEATS, MAX_STATES);
     if (parse_sets(argc - first_set, argv + first_set, &sets)) return 1;
 
     lib = dlopen(lib_path, RTLD_NOW | RTLD_LOCAL);
@@ -208,29 +235,10 @@ int main(int argc, char **argv) {
     for (r = 0; r < repeats; r++) {
         fmi2Component c = start(&api, is_cs ? fmi2CoSimulation : fmi2ModelExchange, guid, &callbacks, &sets);
         if (c == NULL) return die("could not instantiate and initialize %s", lib_path);
-        /* Model Exchange: the states read after initialization, then set again and again. */
-        if (!is_cs) {
-            fmi2Status status = fmi2Error;
-            for (nx = 1; nx <= MAX_STATES && status > fmi2Warning; nx++)
-                status = api.get_states(c, x, nx); /* the shell rejects a wrong nx */
-            nx--;
-            if (status > fmi2Warning) return die("could not read the continuous states");
-        }
+        if (!is_cs && api.get_states(c, x, nx) > fmi2Warning) return die("could not read %zu continuous states", nx);
         ns[r] = is_cs ? time_do_steps(&api, c, n, h) : time_derivatives(&api, c, n, x, nx);
         if (ns[r] < 0) return die("an FMI call failed in repeat %d", r + 1);
-        if (r == repeats - 1) {
-            /* The states after the loop, to check against the Python run. */
-            if (is_cs) {
-                fmi2Component probe = c;
-                (void)probe;
-            }
-        }
-        if (r == repeats - 1 && !is_cs) {
-            size_t i;
-            printf("n_states %zu\nfinal_states", nx);
-            for (i = 0; i < nx; i++) printf(" %.17g", x[i]);
-            printf("\n");
-        }
+        if (r == repeats - 1 && print_check(&api, c, is_cs, &sets, x, nx)) return die("could not read the check values");
         api.free_instance(c);
     }
     printf("ns_per_call");
