@@ -14,6 +14,14 @@ def add_commands(commands) -> None:
     simulate.add_argument("--out", type=Path, default=ROOT / "results", help="results directory")
     simulate.set_defaults(run=run_simulate)
 
+    design = commands.add_parser("design", help="design LQR, observer and MRAC from the Rig model",
+                                 description="Linearize the Rig FMU at the upright equilibrium and compute "
+                                             "the LQR gain, the observer gain and the MRAC design per plane.")
+    design.add_argument("--json", action="store_true", help="print the whole design as one JSON object")
+    design.add_argument("--config", type=Path, default=None,
+                        help="TOML file of design weights (see cosim/design_defaults.toml)")
+    design.set_defaults(run=run_design)
+
 
 def run_simulate(args) -> int:
     from fmus import build
@@ -29,4 +37,39 @@ def run_simulate(args) -> int:
 
     print("Simulating:")
     open_loop.run(results["Rig"].path, args.out)
+    return 0
+
+
+def run_design(args) -> int:
+    import json
+
+    import numpy as np
+
+    from fmus import build
+    from fmus.frontend import ModelicaError
+
+    from .design import DesignError, design_from_fmu, load_weights
+
+    try:
+        weights = load_weights(args.config)
+        (rig,) = build.build_fmus(["Rig"], echo=lambda line: print(line, file=sys.stderr))
+        result = design_from_fmu(rig.path, weights)
+    except (ModelicaError, build.BuildError, DesignError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result.to_json(), indent=1))
+        return 0
+    np.set_printoptions(precision=4, suppress=True, linewidth=120)
+    print("LQR gain K (rows Vx, Vy; columns psi, psi_dot, x, x_dot, theta, theta_dot, y, y_dot):")
+    print(result.K)
+    print("Observer gain L^T (rows psi, x, theta, y):")
+    print(result.L.T)
+    for name, poles in result.poles.items():
+        print(f"{name} poles [1/s]:", np.sort_complex(poles))
+    for plane, margins in result.margins.items():
+        print(f"plane {plane}: phase margin {margins['phase_margin_deg']:.1f} deg, "
+              f"gain reduction margin {margins['gain_margin']:.3f}")
+    for plane, m in result.mrac.items():
+        print(f"MRAC {plane}: K0 = {m.K0[0]}, matching gain K* = {m.K_match[0]}")
     return 0

@@ -1,14 +1,10 @@
 """Rig linearized at the upright equilibrium through the FMU's directional derivatives."""
 from __future__ import annotations
 
-import shutil
-
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 
-STATE_ORDER = ["psi", "psi_dot", "x", "x_dot", "theta", "theta_dot", "y", "y_dot"]
+from cosim.linearize import linearize_fmu
 
 
 def paper_matrices(l=0.5, g=9.81, a_x=14.0056, b_x=0.3375, a_y=25.0, b_y=0.5975):
@@ -27,39 +23,8 @@ def paper_matrices(l=0.5, g=9.81, a_x=14.0056, b_x=0.3375, a_y=25.0, b_y=0.5975)
     return A, B
 
 
-def linearize(path, tmp_path, start_values=None):
-    """A, B in the paper's state order from fmi2GetDirectionalDerivative at t = 0."""
-    md = read_model_description(str(path))
-    variables = {v.name: v for v in md.modelVariables}
-    index_of = {i + 1: v for i, v in enumerate(md.modelVariables)}
-    # Each of the eight outputs depends on exactly one state: its ModelStructure says which.
-    state_of = {}
-    for unknown in md.outputs:
-        if unknown.variable.name in STATE_ORDER:
-            (state,) = unknown.dependencies
-            state_of[unknown.variable.name] = state
-    derivative_of = {d.variable.derivative.name: d.variable for d in md.derivatives}
-    states = [state_of[n] for n in STATE_ORDER]
-    unknowns = [derivative_of[s.name].valueReference for s in states]
-    knowns = [s.valueReference for s in states]
-    inputs = [variables["Vx"].valueReference, variables["Vy"].valueReference]
-    unzipdir = extract(str(path), str(tmp_path / "unzipped"))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="linearize")
-    fmu.instantiate()
-    try:
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        for name, value in (start_values or {}).items():
-            fmu.setReal([variables[name].valueReference], [value])
-        fmu.exitInitializationMode()
-        A = np.column_stack([fmu.getDirectionalDerivative(unknowns, [k], [1.0]) for k in knowns])
-        B = np.column_stack([fmu.getDirectionalDerivative(unknowns, [u], [1.0]) for u in inputs])
-        fmu.terminate()
-    finally:
-        fmu.freeInstance()
-    shutil.rmtree(unzipdir, ignore_errors=True)
-    return A, B
+def linearize(path, tmp_path, parameters=None):
+    return linearize_fmu(path, parameters=parameters)
 
 
 @pytest.mark.parametrize("name", ["Rig", "LinearRig"])
