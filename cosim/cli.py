@@ -20,6 +20,8 @@ def add_commands(commands) -> None:
     design.add_argument("--json", action="store_true", help="print the whole design as one JSON object")
     design.add_argument("--config", type=Path, default=None,
                         help="TOML file of design weights (see cosim/design_defaults.toml)")
+    design.add_argument("--report", nargs="?", type=Path, const=ROOT / "docs" / "reproduction.md", default=None,
+                        metavar="FILE", help="write the reproduction report (default docs/reproduction.md)")
     design.set_defaults(run=run_design)
 
 
@@ -57,6 +59,10 @@ def run_design(args) -> int:
     except (ModelicaError, build.BuildError, DesignError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    if args.report:
+        from .report import write_report
+
+        print(f"wrote {write_report(result, args.report, rig.path)}", file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_json(), indent=1))
         return 0

@@ -1,0 +1,15 @@
+"""Benchmarks of the ip3d FMUs: build time and the cost of FMI calls.
+
+``python -m benchmarks`` (``make bench``) prints, in one run of well under a minute:
+
+1. the forced build time of every FMU of ``modelica/fmus.toml`` (into a temporary
+   directory: ``build/fmus`` is left alone);
+2. the cost of one ``fmi2DoStep`` of the Rig at a 1 ms communication step, called from
+   Python through FMPy and from C (``benchmarks/c/dostep_bench.c``, compiled at run time),
+   with the adaptive integrator and with fixed-step RK4;
+3. the cost of one Model Exchange derivative evaluation
+   (``fmi2SetContinuousStates`` + ``fmi2GetDerivatives``), from Python and from C;
+4. the real-time factor of the Rig at 1 ms steps.
+
+The figures are measurements only; nothing here passes or fails on timing.
+"""
