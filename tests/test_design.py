@@ -152,3 +152,18 @@ def test_cli_prints_the_json_design_and_reads_a_config(fmu_paths, tmp_path):
     config.write_text("[lqr]\nS = 1\n")
     bad = run("--config", str(config))
     assert bad.returncode != 0 and "unknown key lqr.S" in bad.stderr
+
+
+def test_reproduction_report_is_written_with_every_check_agreeing(result, fmu_paths, tmp_path):
+    from cosim.report import write_report
+
+    path = write_report(result, tmp_path / "reproduction.md", fmu_paths["Rig"])
+    text = path.read_text()
+    for section in ("Section 4", "Section 5", "Section 6", "Discrepancies"):
+        assert section in text
+    assert text.count("agrees") == 8  # A,B; separation; per plane: ITAE, T, C_p
+    assert "DISAGREES" not in text
+    # a wrong design must show up as a disagreement, so the report can fail
+    broken = design(result.A, result.B)
+    broken.mrac["x"].T = broken.mrac["x"].T * 1.01 + 1e-3
+    assert "DISAGREES" in write_report(broken, tmp_path / "broken.md", fmu_paths["Rig"]).read_text()
