@@ -426,7 +426,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         if (vr[i] >= (fmi2ValueReference)n_reals()) return fail(c, "fmi2GetReal: unknown value reference %u", vr[i]);
         if (kind_of(vr[i]) != K_PARAMETER && kind_of(vr[i]) != K_SHELL) need_update = 1;
     }
-    if (need_update && c->state != S_ERROR && c->state != S_TERMINATED && update(c) != fmi2OK) return fmi2Error;
+    if (need_update && update(c) != fmi2OK) return fmi2Error;
     for (i = 0; i < nvr; i++) value[i] = c->real[vr[i]];
     return fmi2OK;
 }
@@ -607,7 +607,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
         memcmp(serializedState + sizeof header, M->guid, header[1]) != 0)
         return fail(c, "fmi2DeSerializeFMUstate: the data is not a state of this FMU (%s)", M->guid);
     memcpy(&head, serializedState + sizeof header + header[1], sizeof head);
-    if (!(head.state & S_ANY) || !isfinite(head.time))
+    if (head.state <= 0 || (head.state & ~S_ANY) || (head.state & (head.state - 1)) || !isfinite(head.time))
         return fail(c, "fmi2DeSerializeFMUstate: corrupt state data");
     s = (saved_state *)allocate(c, 1, sizeof(saved_state) + snapshot_size());
     if (s == NULL) return fail(c, "fmi2DeSerializeFMUstate: out of memory");
@@ -632,7 +632,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueRefer
         return fmi2Error;
     for (i = 0; i < nUnknown; i++) {
         kind k = vUnknown_ref[i] < (fmi2ValueReference)n_reals() ? kind_of(vUnknown_ref[i]) : K_SHELL;
-        if (k != K_DERIVATIVE && k != K_ALGEBRAIC)
+        if (k != K_DERIVATIVE && k != K_ALGEBRAIC && k != K_STATE)
             return fail(c, "fmi2GetDirectionalDerivative: unknown %u is not a derivative, output or local variable", vUnknown_ref[i]);
     }
     for (j = 0; j < nKnown; j++) {
@@ -646,6 +646,12 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueRefer
         int row = kind_of(vUnknown_ref[i]) == K_DERIVATIVE ? (int)vUnknown_ref[i] - off_dx()
                                                             : M->n_states + (int)vUnknown_ref[i] - off_z();
         double sum = 0.0;
+        if (kind_of(vUnknown_ref[i]) == K_STATE) { /* a state output: d x / d x = I, d x / d u = 0 */
+            for (j = 0; j < nKnown; j++)
+                if (vKnown_ref[j] == vUnknown_ref[i]) sum += dvKnown[j];
+            dvUnknown[i] = sum;
+            continue;
+        }
         for (j = 0; j < nKnown; j++) {
             int col = kind_of(vKnown_ref[j]) == K_STATE ? (int)vKnown_ref[j] - off_x()
                                                          : M->n_states + (int)vKnown_ref[j] - off_u();
