@@ -46,19 +46,27 @@ def package_files(package_dir: Path) -> list[Path]:
 
 
 def class_file(package_dir: Path, model: str) -> Path | None:
-    """The file that defines the class ``model`` (a dotted name starting at the package)."""
-    parts = model.split(".")[1:]
+    """The file that defines the class ``model`` (a dotted name starting at the package).
+
+    A class is found as a directory with a ``package.mo``, as a file ``Name.mo``, or
+    declared inside the enclosing file; None when it is in none of them.
+    """
     path = Path(package_dir)
-    for index, part in enumerate(parts):
+    current = path / "package.mo"
+    for part in model.split(".")[1:]:
         if (path / part).is_dir():
             path = path / part
-            if index == len(parts) - 1:
-                return path / "package.mo"
+            current = path / "package.mo"
         elif (path / f"{part}.mo").is_file():
-            return path / f"{part}.mo"
+            return path / f"{part}.mo"  # classes nested deeper live in this file
         else:
-            return None
-    return path / "package.mo"
+            return current if _declares(current, part) else None
+    return current
+
+
+def _declares(path: Path, name: str) -> bool:
+    keyword = re.compile(r"\b(model|block|class|package|connector|record|type|function)\s+" + re.escape(name) + r"\b")
+    return path.is_file() and any(keyword.search(line.split("//", 1)[0]) for line in path.read_text(errors="replace").splitlines())
 
 
 _SPAN = re.compile(r"╭─\[(?P<file>[^\]]+?):(?P<line>\d+):(?P<col>\d+)\]")
