@@ -232,6 +232,17 @@ def _flat_elements(matrix, shape):
     return out
 
 
+def _broadcast(value, variable: Variable, count: int) -> list:
+    """The scalar expressions of ``value`` for each element of ``variable`` (row-major)."""
+    if value.is_scalar():
+        return [value] * count
+    if value.numel() != count:
+        raise ModelStructureError(f"line {variable.line}: {variable.name} of shape {variable.shape} "
+                                  f"gets a value of shape {value.shape}")
+    rows, cols = (variable.shape + (1,))[:2]
+    return _flat_elements(ca.reshape(value, rows, cols), variable.shape)
+
+
 def _is_interface(variable: Variable) -> bool:
     # rumoca keeps input/output prefixes of sub-components; only top-level ones are the
     # model's interface. Its names are dotted for sub-components.
@@ -324,8 +335,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
                     group_symbols["parameter"].append(symbol)
             else:
                 value = evaluator(expr)
-                value = _flat_elements(ca.reshape(value, *symbols[variable.name].shape) if value.numel() == len(elements) and not value.is_scalar() else value, variable.shape) if not value.is_scalar() else [value] * len(elements)
-                for index, symbol, expression in zip(elements, scalars, value):
+                values = _broadcast(value, variable, len(elements))
+                for index, symbol, expression in zip(elements, scalars, values):
                     groups["calculated_parameter"].append(describe(variable, index, "calculated_parameter"))
                     group_symbols["calculated_parameter"].append(symbol)
                     bindings[symbol.name()] = expression
@@ -336,8 +347,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             start_expr = variable.modifiers.get("start")
             literals = _literal_array(start_expr, variable.shape) if start_expr is not None else [0.0] * len(elements)
             if literals is None:
-                value = evaluator(start_expr)
-                expressions = [value] * len(elements) if value.is_scalar() else _flat_elements(value, variable.shape)
+                expressions = _broadcast(evaluator(start_expr), variable, len(elements))
             for k, (index, symbol) in enumerate(zip(elements, scalars)):
                 literal = literals[k] if literals is not None else None
                 groups["state"].append(describe(variable, index, "state", literal,
@@ -386,10 +396,10 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         initial.append(state_start[k] if literal is not None else expression)
     initial_states = ca.vertcat(*initial) if initial else ca.SX(0, 1)
     initial_states = ca.substitute(initial_states, vec["calculated_parameter"], calculated)
-    for label, expression, allowed in (("start value of a state", initial_states, [vec["parameter"], state_start]),):
-        free = [s.name() for s in ca.symvar(expression) if not any(ca.depends_on(a, s) for a in allowed if a.numel())]
-        if free:
-            raise ModelStructureError(f"{label} depends on non-parameters: {', '.join(sorted(free))}")
+    allowed = {s.name() for s in ca.symvar(ca.vertcat(vec["parameter"], state_start))}
+    free = sorted(s.name() for s in ca.symvar(initial_states) if s.name() not in allowed)
+    if free:
+        raise ModelStructureError(f"start values of states depend on non-parameters: {', '.join(free)}")
 
     return SymbolicModel(
         name=flat.name, description=flat.description, time=time, states=vec["state"],
