@@ -155,7 +155,7 @@ def format_table(results: dict, args) -> str:
     lines += [
         f"2. One fmi2DoStep of Rig, communication step {STEP * 1e3:g} ms "
         f"({args.steps} steps = {duration:g} s simulated, best of {args.repeats})",
-        f"  scenario: released from psi_0 = 2 deg, theta_0 = 1 deg, Vx = Vy = 0 (falls and swings)",
+        "  scenario: released from psi_0 = 2 deg, theta_0 = 1 deg, Vx = Vy = 0 (falls and swings)",
         f"  {'integrator':<34} {'Python [us]':>12} {'C [ns]':>10} {'Python/C':>11}",
         _row(f"adaptive DP5(4), tolerance {results['tolerance']:g}", adaptive["python_s"] * 1e6, adaptive["c_ns"]),
         _row(f"RK4, solver.fixed_step = {FIXED_STEP['solver.fixed_step']:g}", fixed["python_s"] * 1e6, fixed["c_ns"]),

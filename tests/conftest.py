@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus.build import FMU_DIR, PACKAGE_DIR, build_fmus
+from fmus.build import PACKAGE_DIR, build_fmus
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -8,8 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.design import DesignError, design, design_from_fmu, itae_model, load_weights
-from cosim.linearize import linearize_fmu
+from cosim.design import DesignError, design, design_from_fmu, load_weights
 from tests.conftest import ROOT
 from tests.test_linearization import paper_matrices
 
