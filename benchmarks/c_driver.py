@@ -1,10 +1,11 @@
 """The C driver ``c/dostep_bench.c``: compiled at run time, called as a subprocess."""
 from __future__ import annotations
 
-import os
 import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from fmus.build import c_compiler as compiler, fmi_include
 
 from .fmu_calls import Unpacked, value_references
 
@@ -23,9 +24,6 @@ class DriverRun:
     derivatives: list[float] = field(default_factory=list)
 
 
-def compiler() -> str:
-    """The C compiler: ``$CC``, else ``cc`` (as the FMU build uses)."""
-    return os.environ.get("CC", "cc")
 
 
 def compiler_version() -> str:
@@ -35,13 +33,6 @@ def compiler_version() -> str:
     except OSError:
         return "?"
     return out.splitlines()[0] if out else "?"
-
-
-def fmi_include() -> Path:
-    """FMPy's directory of the FMI 2.0 headers."""
-    import fmpy
-
-    return Path(fmpy.__file__).parent / "c-code"
 
 
 def compile_driver(out_dir: Path) -> Path:

@@ -6,6 +6,7 @@ itself changed: the key of a build is a hash of both, stored beside the FMU.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -21,6 +22,7 @@ from . import basemodelica, codegen, frontend, symbolic
 from .model_description import Experiment, model_description
 
 __all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "load_catalog",
+           "fmi_include", "c_compiler",
            "ROOT", "PACKAGE_DIR", "FMU_DIR"]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -69,12 +71,14 @@ def load_catalog(path: Path = CATALOG) -> dict[str, FmuSpec]:
     return specs
 
 
-def _fmi_include() -> Path:
+def fmi_include() -> Path:
+    """FMPy's directory of the FMI headers (the FMU sources compile against them)."""
     import fmpy
 
     return Path(fmpy.__file__).parent / "c-code"
 
 
+@functools.lru_cache(maxsize=None)
 def _pipeline_fingerprint() -> str:
     """Hash of everything besides the model that shapes an FMU."""
     digest = hashlib.sha256()
@@ -85,11 +89,12 @@ def _pipeline_fingerprint() -> str:
     import casadi
     import rumoca
 
-    digest.update(f"{casadi.__version__} {rumoca.version()} {_compiler()}".encode())
+    digest.update(f"{casadi.__version__} {rumoca.version()} {c_compiler()}".encode())
     return digest.hexdigest()
 
 
-def _compiler() -> str:
+def c_compiler() -> str:
+    """The C compiler: ``$CC``, else ``cc``."""
     return os.environ.get("CC", "cc")
 
 
@@ -102,14 +107,14 @@ def _tool_versions() -> str:
 
 def _compile(sources: Path, binary: Path) -> None:
     binary.parent.mkdir(parents=True, exist_ok=True)
-    command = [_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden",
+    command = [c_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden",
                "-Wall", "-Wno-unused-variable", "-Wno-unused-function",
-               "-I", str(_fmi_include()), "-I", str(sources),
+               "-I", str(fmi_include()), "-I", str(sources),
                *[str(p) for p in sorted(sources.glob("*.c"))], "-o", str(binary), "-lm"]
     try:
         completed = subprocess.run(command, capture_output=True, text=True)
     except FileNotFoundError:
-        raise BuildError(f"no C compiler: {_compiler()!r} not found (install gcc, or set CC)") from None
+        raise BuildError(f"no C compiler: {c_compiler()!r} not found (install gcc, or set CC)") from None
     if completed.returncode != 0:
         raise BuildError(f"C compilation failed:\n{' '.join(command)}\n{completed.stderr}")
 

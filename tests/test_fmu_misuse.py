@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from fmus.build import c_compiler, fmi_include
+
 HARNESS = Path(__file__).parent / "c" / "fmu_misuse.c"
 
 # Checks the harness must report: a harness that silently skipped a section fails here.
@@ -72,12 +74,10 @@ def rig(tmp_path_factory):
 @pytest.fixture(scope="module")
 def harness(tmp_path_factory):
     """The compiled harness."""
-    import fmpy
-
-    compiler = shutil.which("cc")
+    compiler = shutil.which(c_compiler())
     if compiler is None:
-        pytest.skip("no C compiler (cc)")
-    include = Path(fmpy.__file__).parent / "c-code"
+        pytest.skip(f"no C compiler ({c_compiler()})")
+    include = fmi_include()
     exe = tmp_path_factory.mktemp("harness") / "fmu_misuse"
     command = [compiler, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-I", str(include),
                str(HARNESS), "-o", str(exe), "-ldl", "-lm"]
