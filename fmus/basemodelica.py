@@ -93,7 +93,7 @@ _TOKEN = re.compile(
 _KEYWORDS = {"model", "end", "equation", "parameter", "constant", "input", "output", "if",
              "then", "else", "elseif", "and", "or", "not", "true", "false", "initial",
              "algorithm", "discrete", "der", "time", "each", "final", "package", "function",
-             "type", "record", "block", "when", "for", "loop", "in"}
+             "type", "record", "block", "class", "when", "for", "loop", "in"}
 
 
 def _tokenize(text: str):
@@ -150,7 +150,8 @@ class _Parser:
     def model(self) -> FlatModel:
         while self.tok[0] == "kw" and self.tok[1] in ("package",):
             raise FlatModelError("packages in flat text are not supported", self.line())
-        self.expect("model")
+        if not (self.accept("model") or self.accept("block") or self.accept("class")):
+            raise FlatModelError(f"expected 'model', found {self.tok[1] or 'end of text'!r}", self.line())
         name = self.name()
         description = self.description()
         variables: dict[str, Variable] = {}

@@ -43,6 +43,7 @@ class FmuSpec:
     name: str
     model_class: str
     experiment: Experiment
+    generate: str | None = None  # "module:function" writing generated sources first
 
 
 @dataclass
@@ -63,11 +64,11 @@ def load_catalog(path: Path = CATALOG) -> dict[str, FmuSpec]:
     for name, entry in data.items():
         if not isinstance(entry, dict) or "class" not in entry:
             raise BuildError(f"{path}: [{name}] needs a 'class' key naming the Modelica class")
-        unknown = set(entry) - {"class", "start_time", "stop_time", "tolerance", "step_size"}
+        unknown = set(entry) - {"class", "generate", "start_time", "stop_time", "tolerance", "step_size"}
         if unknown:
             raise BuildError(f"{path}: [{name}] has unknown keys {sorted(unknown)}")
-        experiment = Experiment(**{k: float(v) for k, v in entry.items() if k != "class"})
-        specs[name] = FmuSpec(name, entry["class"], experiment)
+        experiment = Experiment(**{k: float(v) for k, v in entry.items() if k not in ("class", "generate")})
+        specs[name] = FmuSpec(name, entry["class"], experiment, entry.get("generate"))
     return specs
 
 
@@ -180,10 +181,26 @@ def build_fmus(names: list[str] | None = None, force: bool = False, package_dir:
     unknown = [n for n in names or [] if n not in specs]
     if unknown:
         raise BuildError(f"unknown FMU {', '.join(unknown)}; {catalog} lists {', '.join(specs)}")
-    results = []
+    results, generated = [], set()
     for name in names or list(specs):
+        generator = specs[name].generate
+        if generator and generator not in generated:
+            _run_generator(generator, package_dir, out_dir, echo)
+            generated.add(generator)
         result = build_fmu(specs[name], package_dir, out_dir, force)
         state = "built" if result.rebuilt else "up to date"
         echo(f"  {name + '.fmu':<24} {state:<11} {result.seconds:6.2f} s")
         results.append(result)
     return results
+
+
+def _run_generator(reference: str, package_dir: Path, out_dir: Path, echo) -> None:
+    """Call ``module:function(package_dir, out_dir, echo=...)`` named in the catalog."""
+    import importlib
+
+    module_name, _, function_name = reference.partition(":")
+    try:
+        function = getattr(importlib.import_module(module_name), function_name)
+    except (ImportError, AttributeError) as error:
+        raise BuildError(f"generator {reference!r} of the catalog cannot be loaded: {error}") from None
+    function(Path(package_dir), Path(out_dir), echo=echo)

@@ -259,26 +259,14 @@ def _number(expr, what):
     return None
 
 
-def _literal_array(expr, shape):
-    """Values of a literal (possibly nested array) expression, row-major, or None."""
-    value = _number(expr, "")
-    if value is not None:
-        return [value] * max(1, int(np.prod(shape)) if shape else 1)
-    if expr is not None and expr[0] in ("array", "matrix"):
-        rows = expr[1]
-        flat = []
-        for item in rows:
-            items = item if expr[0] == "matrix" else [item]
-            for element in items:
-                inner = _literal_array(element, ())
-                if inner is None:
-                    if element[0] == "array":
-                        inner = _literal_array(element, (len(element[1]),))
-                    if inner is None:
-                        return None
-                flat.extend(inner)
-        return flat
-    return None
+def _constant_values(evaluator, expr, variable: Variable, count: int):
+    """The numbers of an expression free of variables (e.g. ``3/180*3.14159``), or None."""
+    if expr is None:
+        return [0.0] * count
+    value = evaluator(expr)
+    if ca.symvar(value):
+        return None
+    return [float(v) for v in _broadcast(ca.evalf(value), variable, count)]
 
 
 def build_symbolic(flat: FlatModel) -> SymbolicModel:
@@ -326,9 +314,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             raise ModelStructureError(f"line {variable.line}: constants are not supported ({variable.name}); use a parameter")
         if variable.variability == "parameter":
             expr = variable.binding if variable.binding is not None else variable.modifiers.get("start")
-            literals = _literal_array(expr, variable.shape) if expr is not None else [0.0] * len(elements)
-            if literals is not None and len(literals) != len(elements):
-                raise ModelStructureError(f"line {variable.line}: {variable.name} has {len(literals)} values for shape {variable.shape}")
+            literals = _constant_values(evaluator, expr, variable, len(elements))
             if literals is not None:
                 for index, symbol, value in zip(elements, scalars, literals):
                     groups["parameter"].append(describe(variable, index, "parameter", value))
@@ -345,7 +331,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             raise ModelStructureError(f"line {variable.line}: binding equation of non-parameter {variable.name} is not supported")
         if variable.name in state_names:
             start_expr = variable.modifiers.get("start")
-            literals = _literal_array(start_expr, variable.shape) if start_expr is not None else [0.0] * len(elements)
+            literals = _constant_values(evaluator, start_expr, variable, len(elements))
             if literals is None:
                 expressions = _broadcast(evaluator(start_expr), variable, len(elements))
             for k, (index, symbol) in enumerate(zip(elements, scalars)):
@@ -363,7 +349,9 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
                 group_symbols["derivative"].append(symbol)
             continue
         if _is_interface(variable) and variable.causality == "input":
-            literals = _literal_array(variable.modifiers.get("start"), variable.shape) or [0.0] * len(elements)
+            literals = _constant_values(evaluator, variable.modifiers.get("start"), variable, len(elements))
+            if literals is None:
+                raise ModelStructureError(f"line {variable.line}: the start value of input {variable.name} must be a constant")
             for index, symbol, value in zip(elements, scalars, literals):
                 groups["input"].append(describe(variable, index, "input", value))
                 group_symbols["input"].append(symbol)
