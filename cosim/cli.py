@@ -9,8 +9,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def add_commands(commands) -> None:
     simulate = commands.add_parser("simulate", help="run the default simulations, write results/ and plots",
-                                   description="Build the FMUs if needed, then simulate. For now: the "
-                                               "open-loop fall of the rod from a small tilt.")
+                                   description="Build the FMUs if needed, then simulate the open-loop fall "
+                                               "of the rod and the LQR and MRAC closed loops; results and "
+                                               "plots go to results/.")
     simulate.add_argument("--out", type=Path, default=ROOT / "results", help="results directory")
     simulate.set_defaults(run=run_simulate)
 
@@ -29,16 +30,18 @@ def run_simulate(args) -> int:
     from fmus import build
     from fmus.frontend import ModelicaError
 
+    from . import closed_loop, open_loop
+
     print("Building FMUs:")
     try:
-        results = {r.name: r for r in build.build_fmus(["Rig"])}
+        fmus = {r.name: r.path for r in build.build_fmus(["Rig", *closed_loop.CONTROLLERS.values()])}
     except (ModelicaError, build.BuildError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
-    from . import open_loop
-
-    print("Simulating:")
-    open_loop.run(results["Rig"].path, args.out)
+    print("Open loop:")
+    open_loop.run(fmus["Rig"], args.out)
+    print("Closed loops (monolithic FMUs, ideal measurements):")
+    closed_loop.run(fmus, args.out)
     return 0
 
 

@@ -48,6 +48,17 @@ def _poles(poles):
                      for p in sorted(poles, key=lambda z: (z.real, z.imag)))
 
 
+def _speed_note(controller, observer) -> str:
+    slow_c, slow_o = controller.real.max(), observer.real.max()
+    note = (f"- speed: mean real part {observer.real.mean():.4g} 1/s (observer) against "
+            f"{controller.real.mean():.4g} 1/s (controller); slowest {slow_o:.4g} against {slow_c:.4g}.")
+    if slow_o > slow_c:
+        note += (" With the paper's observer weights the observer is faster on average but its slowest "
+                 "poles are slower than the controller's slowest: the rule of thumb (observer everywhere "
+                 "faster) does not hold for them; we report it and keep the paper's weights.")
+    return note
+
+
 def _check(ok: bool) -> str:
     return "agrees" if ok else "**DISAGREES**"
 
@@ -83,6 +94,7 @@ def write_report(result: Design, path: Path, fmu: Path) -> Path:
            f"- controller poles eig(A - BK): {_poles(result.poles['controller'])}",
            f"- observer poles eig(A - LC): {_poles(result.poles['observer'])}",
            f"- combined loop (16 states): {_poles(result.poles['combined'])}",
+           _speed_note(result.poles["controller"], result.poles["observer"]),
            "- check (separation principle): the combined poles are the union of the two sets, "
            + _check(np.allclose(np.sort_complex(result.poles["combined"]),
                                 np.sort_complex(np.concatenate([result.poles["controller"], result.poles["observer"]])),
