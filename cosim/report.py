@@ -48,6 +48,19 @@ def _poles(poles):
                      for p in sorted(poles, key=lambda z: (z.real, z.imag)))
 
 
+def _python_control_check(result: Design) -> str:
+    """K and L recomputed with python-control's lqr (an independent Riccati solver path)."""
+    import control
+
+    w = result.weights
+    K, _, _ = control.lqr(result.A, result.B, np.diag(w["lqr"]["Q"]), np.diag(w["lqr"]["R"]))
+    Lt, _, _ = control.lqr(result.A.T, result.C.T, np.diag(w["observer"]["Q"]), np.diag(w["observer"]["R"]))
+    dk = np.abs(K - result.K).max() / np.abs(result.K).max()
+    dl = np.abs(Lt.T - result.L).max() / np.abs(result.L).max()
+    return (f"- check: python-control's lqr gives the same K (relative difference {dk:.1e}) and L "
+            f"({dl:.1e}), {_check(dk < 1e-8 and dl < 1e-8)}.")
+
+
 def _speed_note(controller, observer) -> str:
     slow_c, slow_o = controller.real.max(), observer.real.max()
     note = (f"- speed: mean real part {observer.real.mean():.4g} 1/s (observer) against "
@@ -95,6 +108,7 @@ def write_report(result: Design, path: Path, fmu: Path) -> Path:
            f"- observer poles eig(A - LC): {_poles(result.poles['observer'])}",
            f"- combined loop (16 states): {_poles(result.poles['combined'])}",
            _speed_note(result.poles["controller"], result.poles["observer"]),
+           _python_control_check(result),
            "- check (separation principle): the combined poles are the union of the two sets, "
            + _check(np.allclose(np.sort_complex(result.poles["combined"]),
                                 np.sort_complex(np.concatenate([result.poles["controller"], result.poles["observer"]])),
