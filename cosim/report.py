@@ -48,17 +48,26 @@ def _poles(poles):
                      for p in sorted(poles, key=lambda z: (z.real, z.imag)))
 
 
-def _python_control_check(result: Design) -> str:
-    """K and L recomputed with python-control's lqr (an independent Riccati solver path)."""
-    import control
+def _hamiltonian_gain(A, B, Q, R):
+    """LQR gain from the stable invariant subspace of the Hamiltonian matrix (an algorithm
+    independent of the Schur-based Riccati solver the design uses)."""
+    n = A.shape[0]
+    Rinv = np.linalg.inv(R)
+    H = np.block([[A, -B @ Rinv @ B.T], [-Q, -A.T]])
+    values, vectors = np.linalg.eig(H)
+    stable = vectors[:, values.real < 0]
+    X = np.real(stable[n:] @ np.linalg.inv(stable[:n]))
+    return Rinv @ B.T @ X
 
+
+def _independent_gain_check(result: Design) -> str:
     w = result.weights
-    K, _, _ = control.lqr(result.A, result.B, np.diag(w["lqr"]["Q"]), np.diag(w["lqr"]["R"]))
-    Lt, _, _ = control.lqr(result.A.T, result.C.T, np.diag(w["observer"]["Q"]), np.diag(w["observer"]["R"]))
+    K = _hamiltonian_gain(result.A, result.B, np.diag(w["lqr"]["Q"]), np.diag(w["lqr"]["R"]))
+    Lt = _hamiltonian_gain(result.A.T, result.C.T, np.diag(w["observer"]["Q"]), np.diag(w["observer"]["R"]))
     dk = np.abs(K - result.K).max() / np.abs(result.K).max()
     dl = np.abs(Lt.T - result.L).max() / np.abs(result.L).max()
-    return (f"- check: python-control's lqr gives the same K (relative difference {dk:.1e}) and L "
-            f"({dl:.1e}), {_check(dk < 1e-8 and dl < 1e-8)}.")
+    return (f"- check: K and L recomputed from the stable eigenvectors of the Hamiltonian matrix "
+            f"(relative differences {dk:.1e} and {dl:.1e}), {_check(dk < 1e-6 and dl < 1e-6)}.")
 
 
 def _speed_note(controller, observer) -> str:
@@ -108,7 +117,7 @@ def write_report(result: Design, path: Path, fmu: Path) -> Path:
            f"- observer poles eig(A - LC): {_poles(result.poles['observer'])}",
            f"- combined loop (16 states): {_poles(result.poles['combined'])}",
            _speed_note(result.poles["controller"], result.poles["observer"]),
-           _python_control_check(result),
+           _independent_gain_check(result),
            "- check (separation principle): the combined poles are the union of the two sets, "
            + _check(np.allclose(np.sort_complex(result.poles["combined"]),
                                 np.sort_complex(np.concatenate([result.poles["controller"], result.poles["observer"]])),

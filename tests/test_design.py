@@ -163,7 +163,7 @@ def test_reproduction_report_is_written_with_every_check_agreeing(result, fmu_pa
     text = path.read_text()
     for section in ("Section 4", "Section 5", "Section 6", "Discrepancies"):
         assert section in text
-    assert text.count("agrees") == 9  # A,B; python-control; separation; per plane: ITAE, T, C_p
+    assert text.count("agrees") == 9  # A,B; Hamiltonian K, L; separation; per plane: ITAE, T, C_p
     assert "DISAGREES" not in text
     # a wrong design must show up as a disagreement, so the report can fail
     broken = design(result.A, result.B)
