@@ -1,0 +1,290 @@
+"""The blocks the co-simulation master steps: FMUs and Python blocks, one port interface.
+
+Every block has named ``inputs`` and ``outputs`` (with ``units``), a ``feedthrough`` map
+(output -> the inputs it depends on at the same instant, which orders a macro step), and
+three calls::
+
+    block.start(t0)                      # after parameters: initialize
+    outputs = block.evaluate(t, inputs)  # set inputs (dict), return outputs (dict) at t
+    block.step(t, h)                     # advance from t to t + h with the inputs held
+
+A failing FMU call raises :class:`BlockError` naming the block, the call and the time.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["BlockError", "FmuBlock", "SampledSensor", "SetpointSchedule", "PulseDisturbance"]
+
+
+class BlockError(RuntimeError):
+    """A block failed: ``block``, ``call`` and simulated ``time`` say where."""
+
+    def __init__(self, block: str, call: str, time: float, detail: str):
+        self.block, self.call, self.time, self.detail = block, call, time, detail
+        super().__init__(f"{block}: {call} failed at t = {time:.6g} s: {detail}")
+
+
+class FmuBlock:
+    """An FMU instantiated for Co-Simulation with FMPy.
+
+    Parameters
+    ----------
+    name : str
+        Instance name in the system.
+    path : path
+        The ``.fmu`` file.
+    parameters : dict, optional
+        Start values set before initialization (parameters, exact state starts, inputs).
+    tolerance : float, optional
+        Integrator tolerance passed to ``fmi2SetupExperiment``.
+    """
+
+    def __init__(self, name: str, path: Path, parameters: dict | None = None, tolerance: float | None = None):
+        from fmpy import read_model_description
+
+        self.name, self.path = name, Path(path)
+        self.parameters = dict(parameters or {})
+        self.tolerance = tolerance
+        md = read_model_description(str(path))
+        self.model_description = md
+        self.variables = {v.name: v for v in md.modelVariables}
+        unknown = [p for p in self.parameters if p not in self.variables]
+        if unknown:
+            raise ValueError(f"{name} ({self.path.name}): no variable {', '.join(map(repr, unknown))}")
+        self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+        self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        self.units = {v.name: v.unit or "" for v in md.modelVariables}
+        self.feedthrough = {}
+        for unknown_ in md.outputs:
+            deps = unknown_.dependencies
+            if deps is None:  # not declared: assume it depends on every input
+                self.feedthrough[unknown_.variable.name] = set(self.inputs)
+            else:
+                self.feedthrough[unknown_.variable.name] = {d.name for d in deps if d.causality == "input"}
+        self._fmu = None
+        self._messages: deque[str] = deque(maxlen=20)
+        self._workdir = None
+        self._input_names: list[str] = []
+        self._input_refs: list[int] = []
+        self._output_refs = [self.variables[n].valueReference for n in self.outputs]
+
+    # ---- life cycle ----
+    def start(self, t0: float) -> None:
+        from fmpy import calloc, extract, free
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, \
+            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        md = self.model_description
+        if md.coSimulation is None:
+            raise BlockError(self.name, "load", t0, f"{self.path.name} has no Co-Simulation interface")
+        self._workdir = tempfile.mkdtemp(prefix=f"ip3d-{self.name}-")
+        unzipdir = extract(str(self.path), self._workdir)
+
+        def logger(component, instance, status, category, message):
+            self._messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            from ctypes import byref
+
+            addLoggerProxy(byref(callbacks))  # formats the FMU's printf-style messages
+        except Exception:  # pragma: no cover - FMPy without the proxy: raw messages
+            pass
+        self._callbacks = callbacks  # keep alive as long as the FMU
+        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=self.name)
+        self._call("fmi2Instantiate", t0, self._fmu.instantiate, callbacks=callbacks)
+        self._call("fmi2SetupExperiment", t0, self._fmu.setupExperiment, tolerance=self.tolerance, startTime=t0)
+        if self.parameters:
+            refs = [self.variables[n].valueReference for n in self.parameters]
+            self._call("fmi2SetReal (parameters)", t0, self._fmu.setReal, refs, [float(v) for v in self.parameters.values()])
+        self._call("fmi2EnterInitializationMode", t0, self._fmu.enterInitializationMode)
+        self._call("fmi2ExitInitializationMode", t0, self._fmu.exitInitializationMode)
+
+    def stop(self) -> None:
+        if self._fmu is not None:
+            try:
+                self._fmu.terminate()
+            except Exception:
+                pass  # an FMU in error state may refuse; freeing is what matters
+            self._fmu.freeInstance()
+            self._fmu = None
+        if self._workdir:
+            shutil.rmtree(self._workdir, ignore_errors=True)
+            self._workdir = None
+
+    # ---- stepping ----
+    def _call(self, call: str, t: float, function, *args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        except Exception as error:
+            detail = "; ".join(self._messages) or str(error)
+            raise BlockError(self.name, call, t, detail) from None
+
+    def evaluate(self, t: float, inputs: dict) -> dict:
+        if inputs:
+            if list(inputs) != self._input_names:  # the master passes the same keys every step
+                self._input_names = list(inputs)
+                self._input_refs = [self.variables[n].valueReference for n in inputs]
+            self._call("fmi2SetReal", t, self._fmu.setReal, self._input_refs, list(inputs.values()))
+        values = self._call("fmi2GetReal", t, self._fmu.getReal, self._output_refs)
+        return dict(zip(self.outputs, values))
+
+    def step(self, t: float, h: float) -> None:
+        self._call("fmi2DoStep", t, self._fmu.doStep, t, h)
+
+
+class SampledSensor:
+    """Sample-and-hold measurement with latency, noise and quantization (a camera, encoders).
+
+    Each input ``u`` gives an output ``u_measured``... named by ``signals`` (input ->
+    output). The inputs are sampled at ``t0 + k * period``; a sample becomes the output
+    ``latency`` seconds later and is held until the next one. Before the first sample is
+    released the output is the first sample (the rig's start-up reading).
+
+    Parameters
+    ----------
+    name : str
+    signals : dict
+        Input name -> output name.
+    period : float
+        Sampling period [s] (1/123 for the camera).
+    latency : float
+        Delay from sampling to output [s], >= 0.
+    noise : dict, optional
+        Input name -> standard deviation of white Gaussian noise (same unit as the signal).
+    quantum : dict, optional
+        Input name -> quantization step (0: none).
+    seed : int
+        Seed of the noise generator (runs are reproducible).
+    units : dict, optional
+        Input name -> unit.
+    """
+
+    def __init__(self, name: str, signals: dict, period: float, latency: float = 0.0, noise: dict | None = None,
+                 quantum: dict | None = None, seed: int = 0, units: dict | None = None):
+        if not period > 0:
+            raise ValueError(f"{name}: period must be > 0, got {period}")
+        if latency < 0:
+            raise ValueError(f"{name}: latency must be >= 0, got {latency}")
+        self.name, self.signals = name, dict(signals)
+        self.period, self.latency = float(period), float(latency)
+        self.noise = {k: float(v) for k, v in (noise or {}).items()}
+        self.quantum = {k: float(v) for k, v in (quantum or {}).items()}
+        for key in list(self.noise) + list(self.quantum):
+            if key not in self.signals:
+                raise ValueError(f"{name}: noise or quantization for unknown signal {key!r}")
+        self.inputs = list(self.signals)
+        self.outputs = list(self.signals.values())
+        units = units or {}
+        self.units = {**{k: units.get(k, "") for k in self.inputs},
+                      **{v: units.get(k, "") for k, v in self.signals.items()}}
+        # with latency the output at t depends on past inputs only
+        self.feedthrough = {out: ({inp} if self.latency == 0 else set()) for inp, out in self.signals.items()}
+        self.seed = seed
+
+    def start(self, t0: float) -> None:
+        self._rng = np.random.default_rng(self.seed)
+        self._next_sample = t0
+        self._queue: deque[tuple[float, dict]] = deque()
+        self._held: dict | None = None
+        self._tick = 1e-9 * self.period
+
+    def _measure(self, inputs: dict) -> dict:
+        out = {}
+        for inp, name in self.signals.items():
+            value = inputs[inp]
+            if self.noise.get(inp):
+                value += self._rng.normal(0.0, self.noise[inp])
+            q = self.quantum.get(inp)
+            if q:
+                value = q * math.floor(value / q + 0.5)
+            out[name] = value
+        return out
+
+    def evaluate(self, t: float, inputs: dict) -> dict:
+        missing = [i for i in self.inputs if i not in inputs]
+        if missing:
+            raise BlockError(self.name, "evaluate", t, f"unconnected inputs {missing}")
+        while t >= self._next_sample - self._tick:
+            self._queue.append((self._next_sample + self.latency, self._measure(inputs)))
+            self._next_sample += self.period
+            if self._held is None:
+                self._held = self._queue[0][1]
+        while self._queue and self._queue[0][0] <= t + self._tick:
+            self._held = self._queue.popleft()[1]
+        return dict(self._held)
+
+    def step(self, t: float, h: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
+
+
+class SetpointSchedule:
+    """Piecewise-constant setpoints: ``steps`` is a list of (time, {output: value})."""
+
+    def __init__(self, name: str, initial: dict, steps: list | None = None, units: dict | None = None):
+        self.name = name
+        self.initial = dict(initial)
+        self.steps = sorted(steps or [], key=lambda s: s[0])
+        for time, values in self.steps:
+            unknown = set(values) - set(self.initial)
+            if unknown:
+                raise ValueError(f"{name}: step at t = {time} sets unknown outputs {sorted(unknown)}")
+        self.inputs, self.outputs = [], list(self.initial)
+        self.units = units or {}
+        self.feedthrough = {o: set() for o in self.outputs}
+
+    def start(self, t0: float) -> None:
+        pass
+
+    def evaluate(self, t: float, inputs: dict) -> dict:
+        values = dict(self.initial)
+        for time, change in self.steps:
+            if t >= time - 1e-12:
+                values.update(change)
+        return values
+
+    def step(self, t: float, h: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
+
+
+class PulseDisturbance:
+    """Adds ``amplitude`` to the signal passing through it during [start, start + duration)."""
+
+    def __init__(self, name: str, amplitude: float, start: float, duration: float, unit: str = ""):
+        if duration <= 0:
+            raise ValueError(f"{name}: duration must be > 0, got {duration}")
+        self.name, self.amplitude, self.start_time, self.duration = name, float(amplitude), float(start), float(duration)
+        self.inputs, self.outputs = ["u"], ["y"]
+        self.units = {"u": unit, "y": unit}
+        self.feedthrough = {"y": {"u"}}
+
+    def start(self, t0: float) -> None:
+        pass
+
+    def evaluate(self, t: float, inputs: dict) -> dict:
+        active = self.start_time - 1e-12 <= t < self.start_time + self.duration - 1e-12
+        return {"y": inputs["u"] + (self.amplitude if active else 0.0)}
+
+    def step(self, t: float, h: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass

@@ -1,0 +1,247 @@
+"""The co-simulation master: blocks, connections, a fixed communication step.
+
+Each macro step at t_k: the blocks are evaluated in an order derived from the connections
+and each block's direct feedthrough (a block whose outputs depend at once on an input
+comes after the block feeding that input), so every input sees the value of its source
+at t_k; the values are recorded; then every block steps from t_k to t_k + h with its
+inputs held. A cycle of direct feedthrough is an algebraic loop: :class:`AlgebraicLoopError`
+names its ports. A failing block stops the run with :class:`SimulationError`, which keeps
+the results up to the failure.
+"""
+from __future__ import annotations
+
+import sys
+import time as wallclock
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .blocks import BlockError
+
+__all__ = ["Connection", "System", "Result", "AlgebraicLoopError", "SimulationError", "evaluation_order", "simulate"]
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``source.output -> target.input`` (block names and port names)."""
+
+    source: str
+    output: str
+    target: str
+    input: str
+
+    def __str__(self) -> str:
+        return f"{self.source}.{self.output} -> {self.target}.{self.input}"
+
+
+@dataclass
+class System:
+    """Blocks by name and the connections between their ports."""
+
+    blocks: dict
+    connections: list[Connection] = field(default_factory=list)
+
+    def check(self) -> None:
+        """Every connection names existing ports; every input has at most one source."""
+        seen = {}
+        for c in self.connections:
+            for block, port, kind in ((c.source, c.output, "outputs"), (c.target, c.input, "inputs")):
+                if block not in self.blocks:
+                    raise ValueError(f"connection {c}: no block {block!r}")
+                if port not in getattr(self.blocks[block], kind):
+                    raise ValueError(f"connection {c}: {block} has no {kind[:-1]} {port!r} "
+                                     f"(it has {', '.join(getattr(self.blocks[block], kind))})")
+            key = (c.target, c.input)
+            if key in seen:
+                raise ValueError(f"input {c.target}.{c.input} has two sources: {seen[key]} and {c}")
+            seen[key] = c
+
+
+class AlgebraicLoopError(ValueError):
+    """Direct feedthrough around a cycle of connections; ``ports`` lists the loop."""
+
+    def __init__(self, ports: list[str]):
+        self.ports = ports
+        super().__init__("algebraic loop through " + " -> ".join(ports + ports[:1]))
+
+
+class SimulationError(RuntimeError):
+    """A block failed during the run; ``result`` holds everything up to the failure."""
+
+    def __init__(self, error: BlockError, result: "Result"):
+        self.error, self.result = error, result
+        super().__init__(str(error))
+
+
+@dataclass
+class Result:
+    """Time and every port of every block, sampled at the communication points."""
+
+    time: np.ndarray
+    columns: dict[str, np.ndarray]
+    units: dict[str, str]
+    complete: bool = True
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.time if name == "time" else self.columns[name]
+
+
+def evaluation_order(system: System) -> list[str]:
+    """Block names in an order in which each block's feedthrough inputs are known."""
+    system.check()
+    # port graph: output -> connected input; input -> outputs depending on it at once
+    edges: dict[str, list[str]] = {}
+    for c in system.connections:
+        edges.setdefault(f"{c.source}.{c.output}", []).append(f"{c.target}.{c.input}")
+    for name, block in system.blocks.items():
+        for output, inputs in block.feedthrough.items():
+            for inp in inputs:
+                edges.setdefault(f"{name}.{inp}", []).append(f"{name}.{output}")
+    _raise_on_cycle(edges)
+    needs = {name: set() for name in system.blocks}
+    for c in system.connections:
+        if any(c.input in inputs for inputs in system.blocks[c.target].feedthrough.values()):
+            needs[c.target].add(c.source)
+    order, done, active = [], set(), []
+
+    def visit(name):
+        if name in done:
+            return
+        if name in active:
+            # no port-level loop but a block-level one: the block would need splitting
+            raise AlgebraicLoopError(active[active.index(name):])
+        active.append(name)
+        for dependency in sorted(needs[name]):
+            visit(dependency)
+        active.pop()
+        done.add(name)
+        order.append(name)
+
+    for name in system.blocks:
+        visit(name)
+    return order
+
+
+def _raise_on_cycle(edges):
+    state, stack = {}, []
+
+    def visit(node):
+        state[node] = "active"
+        stack.append(node)
+        for nxt in edges.get(node, []):
+            if state.get(nxt) == "active":
+                raise AlgebraicLoopError(stack[stack.index(nxt):])
+            if nxt not in state:
+                visit(nxt)
+        stack.pop()
+        state[node] = "done"
+
+    for node in list(edges):
+        if node not in state:
+            visit(node)
+
+
+class _Progress:
+    """A one-line progress bar on stderr, shown only for runs longer than a second."""
+
+    def __init__(self, label: str, total: float, enabled: bool):
+        self.label, self.total, self.enabled = label, total, enabled
+        self.started = wallclock.perf_counter()
+        self.last = self.started
+        self.shown = False
+
+    def update(self, t: float) -> None:
+        if not self.enabled:
+            return
+        now = wallclock.perf_counter()
+        if now - self.last < 0.2 or now - self.started < 1.0:
+            return
+        self.last, self.shown = now, True
+        fraction = min(1.0, t / self.total) if self.total else 1.0
+        bar = "#" * int(30 * fraction)
+        sys.stderr.write(f"\r  {self.label:<12} [{bar:<30}] {100 * fraction:5.1f}%  t = {t:6.3f} s")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.shown:
+            elapsed = wallclock.perf_counter() - self.started
+            sys.stderr.write(f"\r  {self.label:<12} [{'#' * 30}] 100.0%  {elapsed:.1f} s wall{' ' * 8}\n")
+            sys.stderr.flush()
+
+
+def simulate(system: System, duration: float, step: float = 1e-3, start_time: float = 0.0,
+             progress: bool | str = False) -> Result:
+    """Run ``system`` for ``duration`` seconds at the communication step ``step``.
+
+    Parameters
+    ----------
+    system : System
+    duration, step : float
+        Simulated time and communication step [s]; ``duration`` is rounded to whole steps.
+    start_time : float
+    progress : bool or str
+        Show a progress bar (labelled with the string) for runs longer than a second.
+
+    Returns
+    -------
+    Result
+        Every port of every block at each communication point, with units.
+
+    Raises
+    ------
+    AlgebraicLoopError
+        Before the run, for a loop of direct feedthrough.
+    SimulationError
+        When a block fails; its ``result`` holds the run up to the failure.
+    """
+    if not step > 0 or not duration > 0:
+        raise ValueError(f"duration and step must be > 0 (got {duration}, {step})")
+    order = evaluation_order(system)
+    steps = int(round(duration / step))
+    # The plan: for each block in order, where its inputs come from (indices into values).
+    names, units = [], {}
+    index = {}
+    for name in order:
+        block = system.blocks[name]
+        for port in block.outputs:
+            index[(name, port)] = len(names)
+            names.append(f"{name}.{port}")
+            units[names[-1]] = block.units.get(port, "")
+    sources = {(c.target, c.input): index[(c.source, c.output)] for c in system.connections}
+    plan = []
+    for name in order:
+        block = system.blocks[name]
+        connected = [(inp, sources[(name, inp)]) for inp in block.inputs if (name, inp) in sources]
+        outputs = [index[(name, port)] for port in block.outputs]
+        plan.append((block, connected, outputs))
+    rows = np.full((steps + 1, len(names)), np.nan)
+    times = start_time + step * np.arange(steps + 1)
+    values = [0.0] * len(names)
+    started = []
+    bar = _Progress(progress if isinstance(progress, str) else "simulating", duration, bool(progress))
+    k = 0
+    try:
+        for name in order:
+            system.blocks[name].start(start_time)
+            started.append(name)
+        for k in range(steps + 1):
+            t = times[k]
+            for block, connected, outputs in plan:
+                result = block.evaluate(t, {inp: values[i] for inp, i in connected})
+                for port, i in zip(block.outputs, outputs):
+                    values[i] = result[port]
+            rows[k] = values
+            if k == steps:
+                break
+            for block, _, _ in plan:
+                block.step(t, step)
+            bar.update(t + step)
+    except BlockError as error:
+        last = k if np.all(np.isfinite(rows[k])) else k - 1
+        partial = Result(times[:last + 1], {n: rows[:last + 1, j] for j, n in enumerate(names)}, units, complete=False)
+        raise SimulationError(error, partial) from None
+    finally:
+        bar.close()
+        for name in started:
+            system.blocks[name].stop()
+    return Result(times, {n: rows[:, j] for j, n in enumerate(names)}, units)
