@@ -10,8 +10,11 @@ ROOT = Path(__file__).resolve().parent.parent
 def add_commands(commands) -> None:
     simulate = commands.add_parser("simulate", help="run the default simulations, write results/ and plots",
                                    description="Build the FMUs if needed, then simulate the open-loop fall "
-                                               "of the rod and the LQR and MRAC closed loops; results and "
-                                               "plots go to results/.")
+                                               "of the rod and the scenarios (default: LQR and MRAC from 3 deg "
+                                               "and 5 cm, then a 5 cm setpoint step); results and plots go "
+                                               "to results/.")
+    simulate.add_argument("scenarios", nargs="*", type=Path, metavar="SCENARIO",
+                          help="scenario TOML files (default: cosim/scenarios/*.toml)")
     simulate.add_argument("--out", type=Path, default=ROOT / "results", help="results directory")
     simulate.set_defaults(run=run_simulate)
 
@@ -30,18 +33,27 @@ def run_simulate(args) -> int:
     from fmus import build
     from fmus.frontend import ModelicaError
 
-    from . import closed_loop, open_loop
+    from . import open_loop
+    from .master import AlgebraicLoopError
+    from .scenario import ScenarioError
+    from .simulate import default_scenarios, run_all
+    from .ssp import SspError, build_systems
 
     print("Building FMUs:")
     try:
-        fmus = {r.name: r.path for r in build.build_fmus(["Rig", *closed_loop.CONTROLLERS.values()])}
-    except (ModelicaError, build.BuildError) as error:
+        fmus = {r.name: r.path for r in build.build_fmus()}
+        build_systems(build.FMU_DIR, build.FMU_DIR.parent / "systems")
+    except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     print("Open loop:")
     open_loop.run(fmus["Rig"], args.out)
-    print("Closed loops (monolithic FMUs, ideal measurements):")
-    closed_loop.run(fmus, args.out)
+    print("Scenarios (co-simulation of the Rig and controller FMUs):")
+    try:
+        run_all(args.scenarios or default_scenarios(), args.out)
+    except (ScenarioError, AlgebraicLoopError, RuntimeError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     return 0
 
 

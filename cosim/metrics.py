@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["settling_time", "response_summary"]
+__all__ = ["settling_time", "scenario_summary"]
 
 
 def settling_time(time, signal, target=0.0, band=0.02):
@@ -32,18 +32,35 @@ def settling_time(time, signal, target=0.0, band=0.02):
     return float(time[last + 1]) if last + 1 < len(time) else float("nan")
 
 
-def response_summary(result) -> dict:
-    """Peak tilt, 2 % settling times, peak |V| and final cart offset of a closed-loop run.
+def scenario_summary(result, setpoint_steps=()) -> dict:
+    """Figures of a co-simulated scenario (``result``: a :class:`cosim.master.Result`).
 
-    ``result`` maps ``time``, ``psi``, ``theta`` [rad], ``x``, ``y`` [m] (deviations from the
-    setpoint) and ``Vx``, ``Vy`` [V] to arrays.
+    The start transient is measured up to the first setpoint step; after it, the 2 %
+    settling time and the overshoot of the stepped cart axis, relative to the step size.
     """
-    t = result["time"]
-    tilt = np.hypot(result["psi"], result["theta"])
-    return {
-        "peak_tilt_deg": float(np.degrees(np.abs(np.concatenate([result["psi"], result["theta"]])).max())),
-        "settling_time_tilt_s": settling_time(t, tilt),
-        "settling_time_cart_s": max(settling_time(t, result["x"]), settling_time(t, result["y"])),
-        "peak_voltage_V": float(np.abs(np.concatenate([result["Vx"], result["Vy"]])).max()),
-        "final_cart_offset_mm": float(1e3 * np.hypot(result["x"][-1], result["y"][-1])),
+    t = result.time
+    x_ref = result.columns.get("setpoints.x_ref", np.zeros_like(t))
+    y_ref = result.columns.get("setpoints.y_ref", np.zeros_like(t))
+    dx, dy = result["rig.x"] - x_ref, result["rig.y"] - y_ref
+    psi, theta = result["rig.psi"], result["rig.theta"]
+    t_step = min((s[0] for s in setpoint_steps), default=t[-1] + 1)
+    before = t < t_step
+    summary = {
+        "peak_tilt_deg": float(np.degrees(np.abs(np.concatenate([psi, theta])).max())),
+        "settling_time_tilt_s": settling_time(t[before], np.hypot(psi, theta)[before]),
+        "settling_time_cart_s": max(settling_time(t[before], dx[before]), settling_time(t[before], dy[before])),
+        "peak_voltage_V": float(np.abs(np.concatenate([result["controller.Vx"], result["controller.Vy"]])).max()),
+        "final_cart_offset_mm": float(1e3 * np.hypot(dx[-1], dy[-1])),
     }
+    if setpoint_steps:
+        time_of_step, change = setpoint_steps[0]
+        axis = "x" if "x_ref" in change else "y"
+        after = t >= time_of_step
+        position = result[f"rig.{axis}"][after]
+        reference = (x_ref if axis == "x" else y_ref)[after]
+        size = reference[-1] - position[0]
+        if abs(size) > 0:
+            summary["step_settling_time_s"] = settling_time(t[after], position - reference[-1]) - time_of_step
+            summary["step_overshoot_pct"] = float(100 * max(0.0, (position - reference[-1]).max() / size
+                                                   if size > 0 else (reference[-1] - position).max() / -size))
+    return summary

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from cosim.metrics import response_summary, settling_time
+from cosim.metrics import scenario_summary, settling_time
 
 
 def test_settling_time_of_a_first_order_decay():
@@ -20,11 +20,19 @@ def test_settling_time_is_nan_when_not_settled_and_start_when_always_inside():
     assert settling_time(t, np.zeros_like(t)) == 0.0
 
 
-def test_response_summary_figures():
-    t = np.linspace(0, 2, 2001)
-    r = {"time": t, "psi": 0.1 * np.exp(-t), "theta": -0.05 * np.exp(-t), "x": 0.02 * np.exp(-2 * t),
-         "y": 0 * t, "Vx": 3 * np.cos(t), "Vy": -4 * np.exp(-t)}
-    s = response_summary(r)
+def test_scenario_summary_of_a_synthetic_step():
+    from cosim.master import Result
+
+    t = np.linspace(0, 4, 4001)
+    step = (t >= 2).astype(float) * 0.05
+    after = np.clip(t - 2, 0, None)
+    x = 0.05 * np.exp(-3 * t) * (t < 2) + step * (1 - np.exp(-4 * after) * (1 - 0.0))
+    columns = {"rig.psi": 0.1 * np.exp(-t), "rig.theta": -0.05 * np.exp(-t), "rig.x": x, "rig.y": 0 * t,
+               "controller.Vx": 3 * np.cos(t), "controller.Vy": -4 * np.exp(-t), "setpoints.x_ref": step,
+               "setpoints.y_ref": 0 * t}
+    s = scenario_summary(Result(t, columns, {}), [(2.0, {"x_ref": 0.05})])
     assert math.isclose(s["peak_tilt_deg"], math.degrees(0.1))
     assert s["peak_voltage_V"] == 4.0
-    assert math.isclose(s["final_cart_offset_mm"], 20 * math.exp(-4), rel_tol=1e-9)
+    assert math.isclose(s["step_settling_time_s"], math.log(50) / 4, abs_tol=2e-3)
+    assert s["step_overshoot_pct"] == 0.0
+    assert math.isclose(s["final_cart_offset_mm"], 50 * math.exp(-8), rel_tol=1e-6)
