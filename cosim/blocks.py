@@ -2,11 +2,15 @@
 
 Every block has named ``inputs`` and ``outputs`` (with ``units``), a ``feedthrough`` map
 (output -> the inputs it depends on at the same instant, which orders a macro step), and
-three calls::
+these calls::
 
-    block.start(t0)                      # after parameters: initialize
-    outputs = block.evaluate(t, inputs)  # set inputs (dict), return outputs (dict) at t
-    block.step(t, h)                     # advance from t to t + h with the inputs held
+    block.start(t0)                  # after parameters: initialize
+    block.set_inputs(t, inputs)      # inputs (dict) at t
+    outputs = block.get_outputs(t)   # outputs (dict) at t
+    block.step(t, h)                 # advance from t to t + h with the inputs held
+    block.stop()
+
+``evaluate(t, inputs)`` does ``set_inputs`` then ``get_outputs``.
 
 A failing FMU call raises :class:`BlockError` naming the block, the call and the time.
 """
@@ -132,14 +136,20 @@ class FmuBlock:
             detail = "; ".join(self._messages) or str(error)
             raise BlockError(self.name, call, t, detail) from None
 
+    def set_inputs(self, t: float, inputs: dict) -> None:
+        if not inputs:
+            return
+        if list(inputs) != self._input_names:  # the master passes the same keys every step
+            self._input_names = list(inputs)
+            self._input_refs = [self.variables[n].valueReference for n in inputs]
+        self._call("fmi2SetReal", t, self._fmu.setReal, self._input_refs, list(inputs.values()))
+
+    def get_outputs(self, t: float) -> dict:
+        return dict(zip(self.outputs, self._call("fmi2GetReal", t, self._fmu.getReal, self._output_refs)))
+
     def evaluate(self, t: float, inputs: dict) -> dict:
-        if inputs:
-            if list(inputs) != self._input_names:  # the master passes the same keys every step
-                self._input_names = list(inputs)
-                self._input_refs = [self.variables[n].valueReference for n in inputs]
-            self._call("fmi2SetReal", t, self._fmu.setReal, self._input_refs, list(inputs.values()))
-        values = self._call("fmi2GetReal", t, self._fmu.getReal, self._output_refs)
-        return dict(zip(self.outputs, values))
+        self.set_inputs(t, inputs)
+        return self.get_outputs(t)
 
     def step(self, t: float, h: float) -> None:
         self._call("fmi2DoStep", t, self._fmu.doStep, t, h)
@@ -148,8 +158,7 @@ class FmuBlock:
 class SampledSensor:
     """Sample-and-hold measurement with latency, noise and quantization (a camera, encoders).
 
-    Each input ``u`` gives an output ``u_measured``... named by ``signals`` (input ->
-    output). The inputs are sampled at ``t0 + k * period``; a sample becomes the output
+    Each input gives the output that ``signals`` names (input -> output). The inputs are sampled at ``t0 + k * period``; a sample becomes the output
     ``latency`` seconds later and is held until the next one. Before the first sample is
     released the output is the first sample (the rig's start-up reading).
 
@@ -199,6 +208,7 @@ class SampledSensor:
         self._next_sample = t0
         self._queue: deque[tuple[float, dict]] = deque()
         self._held: dict | None = None
+        self._inputs: dict = {}
         self._tick = 1e-9 * self.period
 
     def _measure(self, inputs: dict) -> dict:
@@ -213,21 +223,35 @@ class SampledSensor:
             out[name] = value
         return out
 
-    def evaluate(self, t: float, inputs: dict) -> dict:
+    def set_inputs(self, t: float, inputs: dict) -> None:
         missing = [i for i in self.inputs if i not in inputs]
         if missing:
-            raise BlockError(self.name, "evaluate", t, f"unconnected inputs {missing}")
+            raise BlockError(self.name, "set_inputs", t, f"unconnected inputs {missing}")
+        self._inputs = dict(inputs)
+
+    def _sample_if_due(self, t: float) -> None:
         while t >= self._next_sample - self._tick:
-            self._queue.append((self._next_sample + self.latency, self._measure(inputs)))
+            self._queue.append((self._next_sample + self.latency, self._measure(self._inputs)))
             self._next_sample += self.period
             if self._held is None:
                 self._held = self._queue[0][1]
+
+    def get_outputs(self, t: float) -> dict:
+        if self.latency == 0 or self._held is None:
+            # direct feedthrough (or the first reading): the sample at t is the output at t
+            if not self._inputs:
+                raise BlockError(self.name, "get_outputs", t, "no sample yet: the inputs were never set")
+            self._sample_if_due(t)
         while self._queue and self._queue[0][0] <= t + self._tick:
             self._held = self._queue.popleft()[1]
         return dict(self._held)
 
+    def evaluate(self, t: float, inputs: dict) -> dict:
+        self.set_inputs(t, inputs)
+        return self.get_outputs(t)
+
     def step(self, t: float, h: float) -> None:
-        pass
+        self._sample_if_due(t)  # with latency the sample at t is taken once the inputs are final
 
     def stop(self) -> None:
         pass
@@ -251,7 +275,13 @@ class SetpointSchedule:
     def start(self, t0: float) -> None:
         pass
 
+    def set_inputs(self, t: float, inputs: dict) -> None:
+        pass
+
     def evaluate(self, t: float, inputs: dict) -> dict:
+        return self.get_outputs(t)
+
+    def get_outputs(self, t: float) -> dict:
         values = dict(self.initial)
         for time, change in self.steps:
             if t >= time - 1e-12:
@@ -277,11 +307,18 @@ class PulseDisturbance:
         self.feedthrough = {"y": {"u"}}
 
     def start(self, t0: float) -> None:
-        pass
+        self._u = 0.0
+
+    def set_inputs(self, t: float, inputs: dict) -> None:
+        self._u = inputs["u"]
+
+    def get_outputs(self, t: float) -> dict:
+        active = self.start_time - 1e-12 <= t < self.start_time + self.duration - 1e-12
+        return {"y": self._u + (self.amplitude if active else 0.0)}
 
     def evaluate(self, t: float, inputs: dict) -> dict:
-        active = self.start_time - 1e-12 <= t < self.start_time + self.duration - 1e-12
-        return {"y": inputs["u"] + (self.amplitude if active else 0.0)}
+        self.set_inputs(t, inputs)
+        return self.get_outputs(t)
 
     def step(self, t: float, h: float) -> None:
         pass

@@ -1,10 +1,12 @@
 """The co-simulation master: blocks, connections, a fixed communication step.
 
-Each macro step at t_k: the blocks are evaluated in an order derived from the connections
-and each block's direct feedthrough (a block whose outputs depend at once on an input
-comes after the block feeding that input), so every input sees the value of its source
-at t_k; the values are recorded; then every block steps from t_k to t_k + h with its
-inputs held. A cycle of direct feedthrough is an algebraic loop: :class:`AlgebraicLoopError`
+Each macro step at t_k: the blocks set their inputs and give their outputs in an order
+derived from the connections and each block's direct feedthrough (a block whose outputs
+depend at once on an input comes after the block feeding that input; otherwise sources
+come first where the connection graph allows), so every output is the value at t_k;
+inputs whose source came later in the order (the feedback edges) are set again with the
+values at t_k; the values are recorded; then every block steps from t_k to t_k + h with its
+inputs held (zero-order hold). A cycle of direct feedthrough is an algebraic loop: :class:`AlgebraicLoopError`
 names its ports. A failing block stops the run with :class:`SimulationError`, which keeps
 the results up to the failure.
 """
@@ -98,27 +100,20 @@ def evaluation_order(system: System) -> list[str]:
             for inp in inputs:
                 edges.setdefault(f"{name}.{inp}", []).append(f"{name}.{output}")
     _raise_on_cycle(edges)
-    needs = {name: set() for name in system.blocks}
+    hard = {name: set() for name in system.blocks}  # sources a block must follow (feedthrough)
+    soft = {name: set() for name in system.blocks}  # sources it should follow if it can
     for c in system.connections:
         if any(c.input in inputs for inputs in system.blocks[c.target].feedthrough.values()):
-            needs[c.target].add(c.source)
-    order, done, active = [], set(), []
-
-    def visit(name):
-        if name in done:
-            return
-        if name in active:
-            # no port-level loop but a block-level one: the block would need splitting
-            raise AlgebraicLoopError(active[active.index(name):])
-        active.append(name)
-        for dependency in sorted(needs[name]):
-            visit(dependency)
-        active.pop()
-        done.add(name)
-        order.append(name)
-
-    for name in system.blocks:
-        visit(name)
+            hard[c.target].add(c.source)
+        soft[c.target].add(c.source)
+    order, placed = [], set()
+    while len(order) < len(system.blocks):
+        ready = [n for n in system.blocks if n not in placed and hard[n] <= placed]
+        if not ready:  # cannot happen after the port-level check, unless a block-level cycle
+            raise AlgebraicLoopError(sorted(set(system.blocks) - placed))
+        choice = min(ready, key=lambda n: len(soft[n] - placed - {n}))
+        order.append(choice)
+        placed.add(choice)
     return order
 
 
@@ -208,12 +203,16 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
             names.append(f"{name}.{port}")
             units[names[-1]] = block.units.get(port, "")
     sources = {(c.target, c.input): index[(c.source, c.output)] for c in system.connections}
-    plan = []
+    position = {name: k for k, name in enumerate(order)}
+    source_block = {(c.target, c.input): c.source for c in system.connections}
+    plan, late = [], []
     for name in order:
         block = system.blocks[name]
         connected = [(inp, sources[(name, inp)]) for inp in block.inputs if (name, inp) in sources]
         outputs = [index[(name, port)] for port in block.outputs]
         plan.append((block, connected, outputs))
+        if any(position[source_block[(name, inp)]] >= position[name] for inp, _ in connected):
+            late.append((block, connected))
     rows = np.full((steps + 1, len(names)), np.nan)
     times = start_time + step * np.arange(steps + 1)
     values = [0.0] * len(names)
@@ -227,12 +226,15 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
         for k in range(steps + 1):
             t = times[k]
             for block, connected, outputs in plan:
-                result = block.evaluate(t, {inp: values[i] for inp, i in connected})
+                block.set_inputs(t, {inp: values[i] for inp, i in connected})
+                result = block.get_outputs(t)
                 for port, i in zip(block.outputs, outputs):
                     values[i] = result[port]
             rows[k] = values
             if k == steps:
                 break
+            for block, connected in late:  # feedback inputs: now with their values at t
+                block.set_inputs(t, {inp: values[i] for inp, i in connected})
             for block, _, _ in plan:
                 block.step(t, step)
             bar.update(t + step)
