@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all simulate test fmus bench clean distclean venv
+.PHONY: all simulate test fmus bench update-references clean distclean venv
 
 all: simulate
 
@@ -31,6 +31,10 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
+
+# Regenerate the golden trajectories in tests/references (on purpose: prints how the summary figures moved).
+update-references: $(STAMP)
+	$(BIN)/python -m cosim.references --update
 
 clean:
 	rm -rf build results .pytest_cache
