@@ -17,6 +17,15 @@ def fmu_paths() -> dict[str, Path]:
     return {r.name: r.path for r in build_fmus(echo=lambda *_: None)}
 
 
+@pytest.fixture(scope="session")
+def systems(fmu_paths) -> dict[str, Path]:
+    """The SSP system files (build/systems/*.ssp), packed from the built FMUs."""
+    from cosim.ssp import build_systems
+    from fmus.build import FMU_DIR
+
+    return build_systems(FMU_DIR, FMU_DIR.parent / "systems", echo=lambda *_: None)
+
+
 @pytest.fixture()
 def package_copy(tmp_path) -> Path:
     """A private copy of the Modelica package that a test may edit."""

@@ -1,7 +1,6 @@
 """Controller blocks and FMUs: design values as defaults, closed loops that balance the rod."""
 from __future__ import annotations
 
-import shutil
 
 import numpy as np
 import pytest

@@ -10,16 +10,11 @@ import pytest
 from cosim.blocks import FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
 from cosim.master import AlgebraicLoopError, Connection, SimulationError, System, evaluation_order, simulate
 from cosim.scenario import ScenarioError, build_system, load_scenario, run_scenario
-from cosim.ssp import SspError, build_systems, read_ssp
+from cosim.ssp import SspError, read_ssp
 from fmus.build import FMU_DIR
 
 DEG = math.pi / 180
 SCENARIOS = FMU_DIR.parent.parent / "cosim" / "scenarios"
-
-
-@pytest.fixture(scope="session")
-def systems(fmu_paths):
-    return build_systems(FMU_DIR, FMU_DIR.parent / "systems", echo=lambda *_: None)
 
 
 def test_feedthrough_chain_is_evaluated_in_order_without_delay():

@@ -10,7 +10,6 @@ from cosim import references
 from cosim.master import simulate
 from cosim.references import Reference, Tube, compare, read_reference, tube
 from cosim.scenario import SCENARIO_DIR, build_system, load_scenario
-from cosim.ssp import build_systems
 from fmus.build import FMU_DIR
 
 SCENARIOS = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
@@ -18,12 +17,6 @@ CONTROLLER_FMU = {"lqr": "LQRController", "mrac": "MRACController"}
 # the gain changed by 5 %: LQR psi -> Vx; MRAC x plane's initial adaptive gain on its first state
 GAIN = {"lqr": "K[1,1]", "mrac": "mrac_x.K0[1]"}
 RK4 = {"solver.fixed_step": 1e-4}
-
-
-@pytest.fixture(scope="session")
-def systems(fmu_paths):
-    """The SSP system files (build/systems/*.ssp), packed from the built FMUs."""
-    return build_systems(FMU_DIR, FMU_DIR.parent / "systems", echo=lambda *_: None)
 
 
 def run(name, tolerance=None, parameters=None):
