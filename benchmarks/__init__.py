@@ -9,7 +9,10 @@
    with the adaptive integrator and with fixed-step RK4;
 3. the cost of one Model Exchange derivative evaluation
    (``fmi2SetContinuousStates`` + ``fmi2GetDerivatives``), from Python and from C;
-4. the real-time factor of the Rig at 1 ms steps.
+4. the real-time factor of the Rig at 1 ms steps;
+5. the co-simulation master (``cosim.master``): the real-time factor of the default
+   scenarios, its own cost per macro step against a plain loop of the same FMPy calls, and
+   its speed against FMPy's SSP master (``fmpy.ssp.simulate_ssp``) on ``LQRLoop.ssp``.
 
 The figures are measurements only; nothing here passes or fails on timing.
 """

@@ -1,7 +1,7 @@
-"""``python -m benchmarks``: build times and FMI call costs of the ip3d FMUs, as one table.
+"""``python -m benchmarks``: build times, FMI call costs and co-simulation speed, as one table.
 
 Progress goes to stderr, the table to stdout. Options: ``--steps``, ``--evals``,
-``--repeats`` and ``--no-build`` (skip the forced builds and time ``build/fmus/Rig.fmu``).
+``--repeats`` and ``--no-build`` (skip the forced builds and time ``build/fmus``).
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import c_driver, fmu_build, fmu_calls
+from . import c_driver, cosim_master, fmu_build, fmu_calls
 
 STEP = 1e-3
 """Communication step [s]."""
@@ -38,7 +38,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="derivative evaluations per repeat (default 20000)")
     parser.add_argument("--repeats", type=int, default=3, help="repeats, best one reported (default 3)")
     parser.add_argument("--no-build", action="store_true",
-                        help="skip the forced builds; time build/fmus/Rig.fmu")
+                        help="skip the forced builds; time the FMUs in build/fmus")
     args = parser.parse_args(argv)
     if min(args.steps, args.evals, args.repeats) < 1:
         parser.error("--steps, --evals and --repeats must be >= 1")
@@ -103,7 +103,8 @@ def measure(args, work: Path) -> dict:
     dict
         ``builds`` (s by FMU, or None), ``fmu``, ``tolerance``, ``n_states``, ``n_outputs``,
         ``adaptive`` and ``fixed`` (see ``measure_steps``), ``derivatives`` (``python_s``,
-        ``c_ns``, ``check``).
+        ``c_ns``, ``check``), ``cosim`` (``scenarios``, ``overhead``, ``fmpy``: see
+        ``cosim_master``).
     """
     from fmpy import read_model_description
     from fmus.build import FMU_DIR
@@ -117,6 +118,7 @@ def measure(args, work: Path) -> dict:
         progress("1. forced FMU builds into a temporary directory")
         results["builds"] = fmu_build.time_builds(work / "fmus", echo=progress)
         rig_fmu = work / "fmus" / "Rig.fmu"
+    fmu_dir = rig_fmu.parent
     results["fmu"] = rig_fmu
     results["tolerance"] = float(read_model_description(str(rig_fmu)).defaultExperiment.tolerance)
     rig = fmu_calls.unpack(rig_fmu, work / "Rig")
@@ -132,6 +134,18 @@ def measure(args, work: Path) -> dict:
     c_run = c_driver.run_derivatives(exe, rig, args.evals, args.repeats, SCENARIO)
     results["derivatives"] = {"python_s": min(python), "c_ns": min(c_run.ns_per_call),
                               "check": agreement(dx, c_run.derivatives)}
+    progress(f"5. co-simulation: packing the systems with the FMUs of {fmu_dir}")
+    systems = cosim_master.pack_systems(fmu_dir, work / "systems", echo=progress)
+    progress(f"   default scenarios ({', '.join(cosim_master.SCENARIOS)}) x {args.repeats}")
+    cosim = {"scenarios": cosim_master.time_scenarios(systems, args.repeats)}
+    progress(f"   master against the bare FMPy calls x {args.repeats}")
+    cosim["overhead"] = cosim_master.time_overhead(systems, args.repeats)
+    overhead = cosim["overhead"]
+    overhead["check"] = agreement(overhead["master_final"], overhead["bare_final"])
+    overhead["minimal_check"] = agreement(overhead["master_final"], overhead["minimal_final"])
+    progress(f"   our master against fmpy.ssp.simulate_ssp x {args.repeats}")
+    cosim["fmpy"] = cosim_master.time_against_fmpy(systems, args.repeats)
+    results["cosim"] = cosim
     return results
 
 
@@ -173,11 +187,14 @@ def format_table(results: dict, args) -> str:
            ("C: fmi2DoStep only", "c_ns", 1e-9)]
     for label, key, scale in rtf:
         lines.append(f"  {label:<56} {STEP / (adaptive[key] * scale):9.0f} {STEP / (fixed[key] * scale):9.0f}")
+    lines += [""] + cosim_master.format_part(results["cosim"], args.repeats)
     lines += ["",
-              "Checks (Python and C must do the same work):",
+              "Checks (Python and C, master and bare loop must do the same work):",
               f"  states after the adaptive run: {adaptive['check']}",
               f"  states after the RK4 run:      {fixed['check']}",
               f"  derivatives:                   {deriv['check']}",
+              f"  rig outputs, master vs bare:   {results['cosim']['overhead']['check']}",
+              f"  rig outputs, vs minimal bare:  {results['cosim']['overhead']['minimal_check']}",
               f"  FMU timed: {results['fmu']}"]
     return "\n".join(lines)
 
