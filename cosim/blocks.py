@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BlockError", "FmuBlock", "SampledSensor", "SetpointSchedule", "PulseDisturbance"]
+__all__ = ["BlockError", "Block", "FmuBlock", "SampledSensor", "SetpointSchedule", "PulseDisturbance"]
 
 
 class BlockError(RuntimeError):
@@ -35,7 +35,43 @@ class BlockError(RuntimeError):
         super().__init__(f"{block}: {call} failed at t = {time:.6g} s: {detail}")
 
 
-class FmuBlock:
+class Block:
+    """Defaults of the block interface; ``bind_inputs``/``bind_outputs`` give the master
+    positional accessors (an FMU overrides them with preallocated FMI buffers)."""
+
+    inputs: list = []
+    outputs: list = []
+
+    def start(self, t0: float) -> None:
+        pass
+
+    def step(self, t: float, h: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
+
+    def evaluate(self, t: float, inputs: dict) -> dict:
+        self.set_inputs(t, inputs)
+        return self.get_outputs(t)
+
+    def bind_inputs(self, names: list):
+        """A function ``set(t, values)`` setting the inputs ``names`` from a sequence."""
+        def set_values(t, values):
+            self.set_inputs(t, dict(zip(names, values)))
+        return set_values
+
+    def bind_outputs(self):
+        """A function ``get(t)`` returning all outputs as a sequence in ``outputs`` order."""
+        outputs = self.outputs
+
+        def get_values(t):
+            result = self.get_outputs(t)
+            return [result[name] for name in outputs]
+        return get_values
+
+
+class FmuBlock(Block):
     """An FMU instantiated for Co-Simulation with FMPy.
 
     Parameters
@@ -91,20 +127,18 @@ class FmuBlock:
         self._workdir = tempfile.mkdtemp(prefix=f"ip3d-{self.name}-")
         unzipdir = extract(str(self.path), self._workdir)
 
-        def logger(component, instance, status, category, message):
-            self._messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
+        messages = self._messages
+
+        def logger(environment, instance, status, category, message):
+            # the shell passes the text as the format, its '%' doubled (fmi2_shell.c)
+            text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+            messages.append(text.replace("%%", "%"))
 
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self._logger = fmi2CallbackLoggerTYPE(logger)  # referenced here: ctypes does not keep it
+        callbacks.logger = self._logger
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-            from ctypes import byref
-
-            addLoggerProxy(byref(callbacks))  # formats the FMU's printf-style messages
-        except Exception:  # pragma: no cover - FMPy without the proxy: raw messages
-            pass
         self._callbacks = callbacks  # keep alive as long as the FMU
         self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                               instanceName=self.name)
@@ -147,15 +181,44 @@ class FmuBlock:
     def get_outputs(self, t: float) -> dict:
         return dict(zip(self.outputs, self._call("fmi2GetReal", t, self._fmu.getReal, self._output_refs)))
 
-    def evaluate(self, t: float, inputs: dict) -> dict:
-        self.set_inputs(t, inputs)
-        return self.get_outputs(t)
+    def bind_inputs(self, names: list):
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        n = len(names)
+        refs = (fmi2ValueReference * n)(*[self.variables[name].valueReference for name in names])
+        buffer = (fmi2Real * n)()
+
+        def set_values(t, values):
+            buffer[:] = values
+            try:
+                self._fmu.fmi2SetReal(self._fmu.component, refs, n, buffer)
+            except Exception as error:
+                raise BlockError(self.name, "fmi2SetReal", t, "; ".join(self._messages) or str(error)) from None
+        return set_values
+
+    def bind_outputs(self):
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        n = len(self._output_refs)
+        refs = (fmi2ValueReference * n)(*self._output_refs)
+        buffer = (fmi2Real * n)()
+
+        def get_values(t):
+            try:
+                self._fmu.fmi2GetReal(self._fmu.component, refs, n, buffer)
+            except Exception as error:
+                raise BlockError(self.name, "fmi2GetReal", t, "; ".join(self._messages) or str(error)) from None
+            return buffer
+        return get_values
 
     def step(self, t: float, h: float) -> None:
-        self._call("fmi2DoStep", t, self._fmu.doStep, t, h)
+        try:
+            self._fmu.fmi2DoStep(self._fmu.component, t, h, 1)
+        except Exception as error:
+            raise BlockError(self.name, "fmi2DoStep", t, "; ".join(self._messages) or str(error)) from None
 
 
-class SampledSensor:
+class SampledSensor(Block):
     """Sample-and-hold measurement with latency, noise and quantization (a camera, encoders).
 
     Each input gives the output that ``signals`` names (input -> output). The inputs are sampled at ``t0 + k * period``; a sample becomes the output
@@ -199,8 +262,9 @@ class SampledSensor:
         units = units or {}
         self.units = {**{k: units.get(k, "") for k in self.inputs},
                       **{v: units.get(k, "") for k, v in self.signals.items()}}
-        # with latency the output at t depends on past inputs only
-        self.feedthrough = {out: ({inp} if self.latency == 0 else set()) for inp, out in self.signals.items()}
+        # declared direct feedthrough even with latency: the first reading at t0 is the input
+        # at t0, and a sample at t must see its input at t (so the sensor follows its source)
+        self.feedthrough = {out: {inp} for inp, out in self.signals.items()}
         self.seed = seed
 
     def start(self, t0: float) -> None:
@@ -237,27 +301,16 @@ class SampledSensor:
                 self._held = self._queue[0][1]
 
     def get_outputs(self, t: float) -> dict:
-        if self.latency == 0 or self._held is None:
-            # direct feedthrough (or the first reading): the sample at t is the output at t
-            if not self._inputs:
-                raise BlockError(self.name, "get_outputs", t, "no sample yet: the inputs were never set")
-            self._sample_if_due(t)
+        if not self._inputs:
+            raise BlockError(self.name, "get_outputs", t, "no sample yet: the inputs were never set")
+        self._sample_if_due(t)
         while self._queue and self._queue[0][0] <= t + self._tick:
             self._held = self._queue.popleft()[1]
         return dict(self._held)
 
-    def evaluate(self, t: float, inputs: dict) -> dict:
-        self.set_inputs(t, inputs)
-        return self.get_outputs(t)
-
-    def step(self, t: float, h: float) -> None:
-        self._sample_if_due(t)  # with latency the sample at t is taken once the inputs are final
-
-    def stop(self) -> None:
-        pass
 
 
-class SetpointSchedule:
+class SetpointSchedule(Block):
     """Piecewise-constant setpoints: ``steps`` is a list of (time, {output: value})."""
 
     def __init__(self, name: str, initial: dict, steps: list | None = None, units: dict | None = None):
@@ -272,14 +325,8 @@ class SetpointSchedule:
         self.units = units or {}
         self.feedthrough = {o: set() for o in self.outputs}
 
-    def start(self, t0: float) -> None:
-        pass
-
     def set_inputs(self, t: float, inputs: dict) -> None:
         pass
-
-    def evaluate(self, t: float, inputs: dict) -> dict:
-        return self.get_outputs(t)
 
     def get_outputs(self, t: float) -> dict:
         values = dict(self.initial)
@@ -288,14 +335,8 @@ class SetpointSchedule:
                 values.update(change)
         return values
 
-    def step(self, t: float, h: float) -> None:
-        pass
 
-    def stop(self) -> None:
-        pass
-
-
-class PulseDisturbance:
+class PulseDisturbance(Block):
     """Adds ``amplitude`` to the signal passing through it during [start, start + duration)."""
 
     def __init__(self, name: str, amplitude: float, start: float, duration: float, unit: str = ""):
@@ -315,13 +356,3 @@ class PulseDisturbance:
     def get_outputs(self, t: float) -> dict:
         active = self.start_time - 1e-12 <= t < self.start_time + self.duration - 1e-12
         return {"y": self._u + (self.amplitude if active else 0.0)}
-
-    def evaluate(self, t: float, inputs: dict) -> dict:
-        self.set_inputs(t, inputs)
-        return self.get_outputs(t)
-
-    def step(self, t: float, h: float) -> None:
-        pass
-
-    def stop(self) -> None:
-        pass

@@ -193,9 +193,7 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
         raise ValueError(f"duration and step must be > 0 (got {duration}, {step})")
     order = evaluation_order(system)
     steps = int(round(duration / step))
-    # The plan: for each block in order, where its inputs come from (indices into values).
-    names, units = [], {}
-    index = {}
+    names, units, index = [], {}, {}
     for name in order:
         block = system.blocks[name]
         for port in block.outputs:
@@ -203,44 +201,50 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
             names.append(f"{name}.{port}")
             units[names[-1]] = block.units.get(port, "")
     sources = {(c.target, c.input): index[(c.source, c.output)] for c in system.connections}
-    position = {name: k for k, name in enumerate(order)}
-    source_block = {(c.target, c.input): c.source for c in system.connections}
-    plan, late = [], []
+    # Per block: its outputs' slice of the value row, and its connected inputs split into
+    # those some output depends on at once (set before reading the outputs) and the others
+    # (set once every output at t_k is known).
+    plan, held = [], []
     for name in order:
         block = system.blocks[name]
-        connected = [(inp, sources[(name, inp)]) for inp in block.inputs if (name, inp) in sources]
-        outputs = [index[(name, port)] for port in block.outputs]
-        plan.append((block, connected, outputs))
-        if any(position[source_block[(name, inp)]] >= position[name] for inp, _ in connected):
-            late.append((block, connected))
+        direct = set().union(*block.feedthrough.values()) if block.feedthrough else set()
+        connected = [inp for inp in block.inputs if (name, inp) in sources]
+        first = index[(name, block.outputs[0])] if block.outputs else 0
+        now = [inp for inp in connected if inp in direct]
+        later = [inp for inp in connected if inp not in direct]
+        plan.append((block.bind_inputs(now) if now else None, [sources[(name, i)] for i in now],
+                     block.bind_outputs() if block.outputs else None, first, first + len(block.outputs)))
+        if later:
+            held.append((block.bind_inputs(later), [sources[(name, i)] for i in later]))
+    blocks = [system.blocks[name] for name in order]
     rows = np.full((steps + 1, len(names)), np.nan)
     times = start_time + step * np.arange(steps + 1)
     values = [0.0] * len(names)
     started = []
     bar = _Progress(progress if isinstance(progress, str) else "simulating", duration, bool(progress))
-    k = 0
+    recorded = 0
     try:
         for name in order:
             system.blocks[name].start(start_time)
             started.append(name)
         for k in range(steps + 1):
             t = times[k]
-            for block, connected, outputs in plan:
-                block.set_inputs(t, {inp: values[i] for inp, i in connected})
-                result = block.get_outputs(t)
-                for port, i in zip(block.outputs, outputs):
-                    values[i] = result[port]
+            for set_now, now, get, first, end in plan:
+                if set_now is not None:
+                    set_now(t, [values[i] for i in now])
+                if get is not None:
+                    values[first:end] = get(t)
             rows[k] = values
+            recorded = k + 1
             if k == steps:
                 break
-            for block, connected in late:  # feedback inputs: now with their values at t
-                block.set_inputs(t, {inp: values[i] for inp, i in connected})
-            for block, _, _ in plan:
+            for set_later, later in held:
+                set_later(t, [values[i] for i in later])
+            for block in blocks:
                 block.step(t, step)
             bar.update(t + step)
     except BlockError as error:
-        last = k if np.all(np.isfinite(rows[k])) else k - 1
-        partial = Result(times[:last + 1], {n: rows[:last + 1, j] for j, n in enumerate(names)}, units, complete=False)
+        partial = Result(times[:recorded], {n: rows[:recorded, j] for j, n in enumerate(names)}, units, complete=False)
         raise SimulationError(error, partial) from None
     finally:
         bar.close()

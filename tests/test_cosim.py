@@ -83,7 +83,9 @@ def test_a_failing_fmu_stops_the_run_and_keeps_the_results(systems):
     assert "not finite" in error.detail
     partial = caught.value.result
     assert not partial.complete
-    assert partial.time[-1] == pytest.approx(0.499) and np.all(np.isfinite(partial["rig.psi"]))
+    # every row recorded before the failure is kept, the one at 0.5 with the NaN pulse in it
+    assert partial.time[-1] == pytest.approx(0.5) and np.all(np.isfinite(partial["rig.psi"]))
+    assert np.isnan(partial["disturbance_1.y"][-1]) and np.isfinite(partial["disturbance_1.y"][-2])
 
 
 @pytest.mark.parametrize("name", ["lqr", "mrac"])

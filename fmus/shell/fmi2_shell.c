@@ -96,7 +96,19 @@ static void log_message(instance *c, fmi2Status status, const char *category, co
     va_start(args, fmt);
     vsnprintf(buffer, sizeof buffer, fmt, args);
     va_end(args);
-    c->callbacks.logger(c->callbacks.componentEnvironment, c->instance_name, status, category, "%s", buffer);
+    {
+        /* The message is passed as the (printf-style) format with every '%' doubled and no
+         * arguments: a logger that formats prints it right, one that does not still gets
+         * the whole text (FMPy's Python loggers without its proxy). */
+        char escaped[2 * sizeof buffer];
+        size_t i, j = 0;
+        for (i = 0; buffer[i] != '\0' && j + 2 < sizeof escaped; i++) {
+            if (buffer[i] == '%') escaped[j++] = '%';
+            escaped[j++] = buffer[i];
+        }
+        escaped[j] = '\0';
+        c->callbacks.logger(c->callbacks.componentEnvironment, c->instance_name, status, category, escaped);
+    }
 }
 
 static fmi2Status fail(instance *c, const char *fmt, ...) {
