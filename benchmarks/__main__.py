@@ -142,7 +142,7 @@ def measure(args, work: Path) -> dict:
     cosim["overhead"] = cosim_master.time_overhead(systems, args.repeats)
     overhead = cosim["overhead"]
     overhead["check"] = agreement(overhead["master_final"], overhead["bare_final"])
-    overhead["minimal_check"] = agreement(overhead["master_final"], overhead["minimal_final"])
+    overhead["raw_check"] = agreement(overhead["master_final"], overhead["raw_final"])
     progress(f"   our master against fmpy.ssp.simulate_ssp x {args.repeats}")
     cosim["fmpy"] = cosim_master.time_against_fmpy(systems, args.repeats)
     results["cosim"] = cosim
@@ -194,7 +194,7 @@ def format_table(results: dict, args) -> str:
               f"  states after the RK4 run:      {fixed['check']}",
               f"  derivatives:                   {deriv['check']}",
               f"  rig outputs, master vs bare:   {results['cosim']['overhead']['check']}",
-              f"  rig outputs, vs minimal bare:  {results['cosim']['overhead']['minimal_check']}",
+              f"  rig outputs, vs raw bare loop: {results['cosim']['overhead']['raw_check']}",
               f"  FMU timed: {results['fmu']}"]
     return "\n".join(lines)
 

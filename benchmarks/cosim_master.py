@@ -76,27 +76,30 @@ def time_scenarios(systems_dir: Path, repeats: int) -> list[dict]:
     return rows
 
 
-def bare_loop(system, steps: int, step: float, minimal: bool = False) -> list[float]:
-    """Start the FMU blocks, make the master's FMPy calls for ``steps`` macro steps, stop them.
+def bare_loop(system, steps: int, step: float, raw: bool = False) -> list[float]:
+    """Start the FMU blocks, make the master's FMI calls for ``steps`` macro steps, stop them.
 
-    Per macro step at t_k, as ``simulate`` does in its order (``BARE_ORDER``) through
-    ``FmuBlock.set_inputs``, ``get_outputs`` and ``step``: rig setReal(Vx, Vy) with the
-    controller's outputs of t_(k-1) (0 at first) and getReal(all outputs); controller
-    setReal(its 6 inputs) and getReal(all outputs); rig setReal(Vx, Vy) again with the values
-    of t_k (a feedback input); rig doStep, controller doStep. The setpoints are computed before
-    the loop; at the end time the outputs are read and nothing steps.
+    Per macro step at t_k, in the master's order (``BARE_ORDER``): rig getReal(all outputs)
+    (no direct feedthrough); controller setReal(x_ref, y_ref) (its voltages depend on the
+    setpoints at once) and getReal(all outputs); then controller setReal(the 4
+    measurements) and rig setReal(Vx, Vy) with the values of t_k; rig doStep, controller
+    doStep. The setpoints are computed before the loop; at
+    the end time the outputs are read and nothing steps.
 
     Parameters
     ----------
-    minimal : bool
-        Leave out the first rig setReal of each step (the rig has no direct feedthrough, and
-        the values are replaced before its doStep): the calls the loop needs.
+    raw : bool
+        Call the FMI functions with value-reference and value arrays built once (as the
+        master does) instead of FMPy's ``getReal``/``setReal``/``doStep``, which build
+        them on every call: the floor of what any Python master pays.
 
     Returns
     -------
     list of float
         The rig's outputs at the end time.
     """
+    from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
     rig, controller, setpoints = (system.blocks[name] for name in ("rig", "controller", "setpoints"))
     source = {(c.target, c.input): (c.source, c.output) for c in system.connections}
 
@@ -106,7 +109,7 @@ def bare_loop(system, steps: int, step: float, minimal: bool = False) -> list[fl
     from_rig = [p for p in controller.inputs if source[("controller", p)][0] == "rig"]
     from_setpoints = [p for p in controller.inputs if source[("controller", p)][0] == "setpoints"]
     rig_in, rig_out = refs(rig, rig.inputs), refs(rig, rig.outputs)
-    ctl_in, ctl_out = refs(controller, from_rig + from_setpoints), refs(controller, controller.outputs)
+    ctl_in, ctl_ref, ctl_out = refs(controller, from_rig), refs(controller, from_setpoints), refs(controller, controller.outputs)
     pick_rig = [rig.outputs.index(source[("controller", p)][1]) for p in from_rig]
     pick_controller = [controller.outputs.index(source[("rig", p)][1]) for p in rig.inputs]
     times = [k * step for k in range(steps + 1)]
@@ -116,23 +119,56 @@ def bare_loop(system, steps: int, step: float, minimal: bool = False) -> list[fl
     controller.start(0.0)
     try:
         r, c = rig._fmu, controller._fmu  # the instances FmuBlock.start set up
-        r_set, r_get, r_step = r.setReal, r.getReal, r.doStep
-        c_set, c_get, c_step = c.setReal, c.getReal, c.doStep
-        v = [0.0] * len(rig_in)
+        if raw:
+            def array(kind, values):
+                return (kind * len(values))(*values)
+
+            r_in, r_out, c_in, c_ref, c_out = (array(fmi2ValueReference, v)
+                                               for v in (rig_in, rig_out, ctl_in, ctl_ref, ctl_out))
+            r_inb, r_outb = array(fmi2Real, [0.0] * len(rig_in)), array(fmi2Real, [0.0] * len(rig_out))
+            c_inb, c_outb = array(fmi2Real, [0.0] * len(ctl_in)), array(fmi2Real, [0.0] * len(ctl_out))
+            c_refb = array(fmi2Real, [0.0] * len(ctl_ref))
+
+            def r_get(_):
+                r.fmi2GetReal(r.component, r_out, len(r_out), r_outb)
+                return r_outb
+
+            def c_get(_):
+                c.fmi2GetReal(c.component, c_out, len(c_out), c_outb)
+                return c_outb
+
+            def r_set(_, values):
+                r_inb[:] = values
+                r.fmi2SetReal(r.component, r_in, len(r_in), r_inb)
+
+            def c_set(refs_, values):
+                if refs_ is ctl_ref:
+                    c_refb[:] = values
+                    c.fmi2SetReal(c.component, c_ref, len(c_ref), c_refb)
+                else:
+                    c_inb[:] = values
+                    c.fmi2SetReal(c.component, c_in, len(c_in), c_inb)
+
+            def r_step(t, h):
+                r.fmi2DoStep(r.component, t, h, 1)
+
+            def c_step(t, h):
+                c.fmi2DoStep(c.component, t, h, 1)
+        else:
+            r_set, r_get, r_step = r.setReal, r.getReal, r.doStep
+            c_set, c_get, c_step = c.setReal, c.getReal, c.doStep
         for k in range(steps + 1):
-            if not minimal:
-                r_set(rig_in, v)
             y = r_get(rig_out)
-            c_set(ctl_in, [y[i] for i in pick_rig] + references[k])
+            c_set(ctl_ref, references[k])
             u = c_get(ctl_out)
-            v = [u[i] for i in pick_controller]
             if k == steps:
                 break
-            r_set(rig_in, v)
+            c_set(ctl_in, [y[i] for i in pick_rig])
+            r_set(rig_in, [u[i] for i in pick_controller])
             t = times[k]
             r_step(t, step)
             c_step(t, step)
-        return y
+        return list(y)
     finally:
         rig.stop()
         controller.stop()
@@ -147,9 +183,9 @@ def time_overhead(systems_dir: Path, repeats: int) -> dict:
     Returns
     -------
     dict
-        ``label``, ``steps``, ``master_s``, ``bare_s``, ``minimal_s`` (``bare_loop`` with
-        ``minimal``), ``start_s`` (best seconds), ``master_final``, ``bare_final`` and
-        ``minimal_final`` (the rig's outputs at the end time).
+        ``label``, ``steps``, ``master_s``, ``bare_s``, ``raw_s`` (``bare_loop`` with
+        ``raw``), ``start_s`` (best seconds), ``master_final``, ``bare_final`` and
+        ``raw_final`` (the rig's outputs at the end time).
     """
     from cosim.master import evaluation_order, simulate
     from cosim.scenario import build_system
@@ -160,19 +196,19 @@ def time_overhead(systems_dir: Path, repeats: int) -> dict:
     try:
         if evaluation_order(system) != BARE_ORDER:
             raise RuntimeError(f"the master's order is {evaluation_order(system)}, bare_loop assumes {BARE_ORDER}")
-        master, bare, minimal, start = [], [], [], []
+        master, bare, raw, start = [], [], [], []
         for _ in range(repeats):
             result, final = {}, {}
             master.append(_timed(lambda: result.update(run=simulate(system, scenario.duration, scenario.step))))
             bare.append(_timed(lambda: final.update(rig=bare_loop(system, steps, scenario.step))))
-            minimal.append(_timed(lambda: final.update(minimal=bare_loop(system, steps, scenario.step, minimal=True))))
+            raw.append(_timed(lambda: final.update(raw=bare_loop(system, steps, scenario.step, raw=True))))
             start.append(_timed(lambda: [(b.start(0.0), b.stop()) for b in (system.blocks["rig"], system.blocks["controller"])]))
         master_final = [float(result["run"][f"rig.{p}"][-1]) for p in system.blocks["rig"].outputs]
     finally:
         ssp.cleanup()
     return {"label": scenario.label, "steps": steps, "master_s": min(master), "bare_s": min(bare),
-            "minimal_s": min(minimal), "start_s": min(start), "master_final": master_final,
-            "bare_final": final["rig"], "minimal_final": final["minimal"]}
+            "raw_s": min(raw), "start_s": min(start), "master_final": master_final,
+            "bare_final": final["rig"], "raw_final": final["raw"]}
 
 
 def _ours_on_ssp(path: Path, duration: float, step: float):
@@ -241,19 +277,20 @@ def format_part(results: dict, repeats: int) -> list[str]:
                      f"{row['build_s'] * 1e3:11.1f} {row['simulate_s']:8.3f} {row['simulate_s'] / row['steps'] * 1e6:8.1f} "
                      f"{row['duration'] / row['simulate_s']:9.1f}x")
     o = results["overhead"]
-    master, bare, minimal = (o[key] / o["steps"] * 1e6 for key in ("master_s", "bare_s", "minimal_s"))
+    master, bare, raw = (o[key] / o["steps"] * 1e6 for key in ("master_s", "bare_s", "raw_s"))
     lines += ["  (run: simulate, including FMU extraction and instantiation; real-time: simulated s per wall s)",
               "",
               f"  b. The master's own cost per macro step: {o['label']} with sensor.kind = \"direct\" "
               f"(rig, setpoints, controller), {o['steps']} steps",
-              "     both: rig setReal(Vx, Vy) + getReal(11); controller setReal(6) + getReal(10);",
-              "     rig setReal(Vx, Vy) again (feedback, values at t_k); rig and controller doStep",
+              "     all: rig getReal(11), controller setReal(x_ref, y_ref) + getReal(10); controller setReal(4),",
+              "     rig setReal(Vx, Vy);",
+              "     rig and controller doStep",
               f"  {'':<48} {'us/step':>8}",
               f"  {'master: simulate(system, ...)':<48} {master:8.2f}",
-              f"  {'bare: the same FMPy calls in a plain loop':<48} {bare:8.2f}",
-              f"  {'overhead of the master':<48} {master - bare:8.2f}",
-              f"  {'ratio master/bare':<48} {master / bare:7.2f}x",
-              f"  {'bare, without the first rig setReal (not needed)':<48} {minimal:8.2f}",
+              f"  {'bare FMI calls, buffers built once (the floor)':<48} {raw:8.2f}",
+              f"  {'overhead of the master over the floor':<48} {master - raw:8.2f}",
+              f"  {'ratio master/floor':<48} {master / raw:7.2f}x",
+              f"  {'bare loop of FMPy getReal/setReal/doStep':<48} {bare:8.2f}",
               f"  (both include FMU start + stop, {o['start_s'] * 1e3:.1f} ms = "
               f"{o['start_s'] / o['steps'] * 1e6:.2f} us/step)",
               ""]
