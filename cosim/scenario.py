@@ -30,8 +30,14 @@ class ScenarioError(ValueError):
 
 @dataclass
 class Sensor:
-    """Measurement blocks: the camera (angles) and the encoders (cart positions)."""
+    """Measurement blocks: the camera (angles) and the encoders (cart positions).
 
+    ``kind``: ``"ideal"`` samples the plant's angles at the camera rate (with optional
+    noise and quantization), ``"vision"`` renders frames and measures them with the vision
+    pipeline (:mod:`cosim.vision`), ``"direct"`` inserts no sensor blocks.
+    """
+
+    kind: str = "ideal"
     camera_rate_hz: float = 123.0
     camera_latency_s: float = 0.0
     angle_noise_deg: float = 0.0
@@ -40,6 +46,14 @@ class Sensor:
     position_noise_m: float = 0.0
     seed: int = 0
     enabled: bool = True
+    # vision camera [assumptions]
+    camera_height_m: float = 1.2
+    camera_yaw_deg: float = 0.0
+    camera_tilt_deg: float = 0.0
+    focal_px: float = 700.0
+    pixel_noise: float = 2.0
+    exposure_s: float = 0.0
+    parallax_correction: bool = True
 
 
 @dataclass
@@ -131,15 +145,26 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
                                       _number(entry, "duration", at, positive=True)))
     sensor = data.get("sensor", {})
     at = f"{where} [sensor]"
-    _only(sensor, set(Sensor.__dataclass_fields__) - {"enabled"} | {"kind"}, at)
+    _only(sensor, set(Sensor.__dataclass_fields__) - {"enabled"}, at)
     kind = sensor.get("kind", "ideal")
-    if kind not in ("ideal", "direct"):
-        raise ScenarioError(f"{at}: field 'kind' must be \"ideal\" (sampled camera and encoders) or \"direct\" "
-                            f"(the plant's values, no sensor blocks), got {kind!r}")
+    if kind not in ("ideal", "vision", "direct"):
+        raise ScenarioError(f"{at}: field 'kind' must be \"ideal\" (sampled camera and encoders), \"vision\" "
+                            f"(rendered frames through the vision pipeline) or \"direct\" (the plant's values, "
+                            f"no sensor blocks), got {kind!r}")
+    if not isinstance(sensor.get("parallax_correction", True), bool):
+        raise ScenarioError(f"{at}: field 'parallax_correction' must be true or false")
     defaults = Sensor()
+    rate = _number(sensor, "camera_rate_hz", at, defaults.camera_rate_hz, positive=True)
     scenario.sensor = Sensor(
-        camera_rate_hz=_number(sensor, "camera_rate_hz", at, defaults.camera_rate_hz, positive=True),
-        camera_latency_s=_number(sensor, "camera_latency_s", at, defaults.camera_latency_s, minimum=0.0),
+        kind=kind, camera_rate_hz=rate,
+        camera_latency_s=_number(sensor, "camera_latency_s", at, 1.0 / rate if kind == "vision" else 0.0, minimum=0.0),
+        camera_height_m=_number(sensor, "camera_height_m", at, defaults.camera_height_m, positive=True),
+        camera_yaw_deg=_number(sensor, "camera_yaw_deg", at, defaults.camera_yaw_deg),
+        camera_tilt_deg=_number(sensor, "camera_tilt_deg", at, defaults.camera_tilt_deg),
+        focal_px=_number(sensor, "focal_px", at, defaults.focal_px, positive=True),
+        pixel_noise=_number(sensor, "pixel_noise", at, defaults.pixel_noise, minimum=0.0),
+        exposure_s=_number(sensor, "exposure_s", at, defaults.exposure_s, minimum=0.0),
+        parallax_correction=sensor.get("parallax_correction", True),
         angle_noise_deg=_number(sensor, "angle_noise_deg", at, defaults.angle_noise_deg, minimum=0.0),
         angle_quantum_deg=_number(sensor, "angle_quantum_deg", at, defaults.angle_quantum_deg, minimum=0.0),
         encoder_quantum_m=_number(sensor, "encoder_quantum_m", at, defaults.encoder_quantum_m, minimum=0.0),
@@ -188,19 +213,28 @@ def build_system(scenario: Scenario) -> tuple[System, object]:
                         Connection(block.name, block_output, target, target_input)]
 
     sensor = scenario.sensor
-    if sensor.enabled:
-        camera = SampledSensor("camera", CAMERA_SIGNALS, 1.0 / sensor.camera_rate_hz, sensor.camera_latency_s,
-                               noise={k: sensor.angle_noise_deg * DEG for k in CAMERA_SIGNALS},
-                               quantum={k: sensor.angle_quantum_deg * DEG for k in CAMERA_SIGNALS},
-                               seed=sensor.seed, units=rig_units)
+    if sensor.enabled and sensor.kind != "direct":
         encoders = SampledSensor("encoders", ENCODER_SIGNALS, scenario.step, 0.0,
                                  noise={k: sensor.position_noise_m for k in ENCODER_SIGNALS},
                                  quantum={k: sensor.encoder_quantum_m for k in ENCODER_SIGNALS},
                                  seed=sensor.seed + 1, units=rig_units)
-        for block, signals in ((camera, CAMERA_SIGNALS), (encoders, ENCODER_SIGNALS)):
-            blocks[block.name] = block
-            for rig_output, measured in signals.items():
-                insert(block, ("rig", rig_output), rig_output, measured, "controller", measured)
+        blocks[encoders.name] = encoders
+        for rig_output, measured in ENCODER_SIGNALS.items():
+            insert(encoders, ("rig", rig_output), rig_output, measured, "controller", measured)
+        if sensor.kind == "vision":
+            camera = _vision_block(scenario, blocks["rig"])
+            blocks[camera.name] = camera
+            connections = [c for c in connections if not (c.target == "controller" and c.input in CAMERA_SIGNALS.values())]
+            connections += [Connection("rig", port, camera.name, port) for port in camera.inputs]
+            connections += [Connection(camera.name, measured, "controller", measured) for measured in CAMERA_SIGNALS.values()]
+        else:
+            camera = SampledSensor("camera", CAMERA_SIGNALS, 1.0 / sensor.camera_rate_hz, sensor.camera_latency_s,
+                                   noise={k: sensor.angle_noise_deg * DEG for k in CAMERA_SIGNALS},
+                                   quantum={k: sensor.angle_quantum_deg * DEG for k in CAMERA_SIGNALS},
+                                   seed=sensor.seed, units=rig_units)
+            blocks[camera.name] = camera
+            for rig_output, measured in CAMERA_SIGNALS.items():
+                insert(camera, ("rig", rig_output), rig_output, measured, "controller", measured)
     controller_inputs = blocks["controller"].inputs
     references = {k: 0.0 for k in ("x_ref", "y_ref") if k in controller_inputs}
     if scenario.setpoints and not references:
@@ -223,6 +257,32 @@ def build_system(scenario: Scenario) -> tuple[System, object]:
         ssp.cleanup()
         raise ScenarioError(f"{scenario.path}: {error}") from None
     return system, ssp
+
+
+_CALIBRATIONS: dict = {}
+
+
+def _vision_block(scenario: Scenario, rig: FmuBlock):
+    """The vision sensor of a scenario, calibrated like a rig: from a rendered sheet."""
+    from .vision.camera import Camera, rotation
+    from .vision.sensor import VisionSensor
+
+    sensor = scenario.sensor
+    camera = Camera(focal_px=sensor.focal_px, position=[0.0, 0.0, sensor.camera_height_m],
+                    R=rotation(sensor.camera_yaw_deg, sensor.camera_tilt_deg, 0.0), frame_rate=sensor.camera_rate_hz,
+                    noise_std=sensor.pixel_noise, exposure_s=sensor.exposure_s)
+    key = (sensor.focal_px, sensor.camera_height_m, sensor.camera_yaw_deg, sensor.camera_tilt_deg, sensor.pixel_noise)
+    if key not in _CALIBRATIONS:  # the calibration of a camera set-up, once per process
+        import numpy as np
+
+        from .vision.calibration import calibrate
+        from .vision.render import render_calibration_sheet
+
+        _CALIBRATIONS[key] = calibrate(render_calibration_sheet(camera, rng=np.random.default_rng(7)))
+    rod_length = float(rig.variables["l"].start) if "l" in rig.variables else 0.5
+    rod_length = float(scenario.parameters.get("rig", {}).get("l", rod_length))
+    return VisionSensor("camera", camera, _CALIBRATIONS[key], rod_length=rod_length, latency=sensor.camera_latency_s,
+                        parallax_correction=sensor.parallax_correction, seed=sensor.seed)
 
 
 def run_scenario(scenario: Scenario | Path, progress: bool = False) -> Result:

@@ -62,6 +62,31 @@ def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1):
     return _downsample(hit.astype(float), rows, cols), _downsample(hit * up, rows, cols), _downsample(hit * up ** 40, rows, cols)
 
 
+_NOISE_BANKS: dict = {}
+
+
+def _background(camera: Camera, level: float, rng) -> np.ndarray:
+    """A uint8 frame of the background level with the camera's noise.
+
+    Drawing 480 000 normal numbers per frame would dominate a simulation, so the noise
+    comes from a bank of 16 independent noise frames, one picked at random and rolled by
+    a random offset each frame: white and Gaussian within a frame, uncorrelated between
+    successive frames for a detector that looks at a few hundred pixels.
+    """
+    shape = (camera.height, camera.width)
+    if rng is None or not camera.noise_std:
+        return np.full(shape, np.uint8(np.clip(round(level), 0, 255)))
+    key = (shape, float(camera.noise_std), float(level))
+    bank = _NOISE_BANKS.get(key)
+    if bank is None:
+        generator = np.random.default_rng(12345)
+        bank = np.clip(np.rint(level + camera.noise_std * generator.standard_normal((16, *shape))), 0, 255).astype(np.uint8)
+        _NOISE_BANKS.clear()  # one camera at a time: bound the memory
+        _NOISE_BANKS[key] = bank
+    frame = bank[rng.integers(16)]
+    return np.roll(frame, (int(rng.integers(shape[0])), int(rng.integers(shape[1]))), axis=(0, 1))
+
+
 def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = None, cart=None, rng=None,
                         occluder=None) -> np.ndarray:
     """A frame of the sphere (uint8, height x width).
@@ -81,30 +106,33 @@ def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = No
         A dark rectangle [px] drawn over the sphere (a partly occluded sphere).
     """
     scene = scene or Scene()
-    image = np.full((camera.height, camera.width), scene.background, dtype=np.float32)
+    image = _background(camera, scene.background, rng)
     centres = np.atleast_2d(np.asarray(sphere_centres, dtype=float))
     if cart is not None:
         _draw_cart_and_rod(image, camera, centres[0], np.asarray(cart, dtype=float), scene)
-    layer = np.zeros_like(image)
-    covered = np.zeros_like(image)
-    for centre in centres:
-        box = _sphere_box(camera, centre, scene.sphere_radius)
-        if box is None:
-            continue
-        u0, u1, v0, v1 = box
-        coverage, lit, glint = _sphere_coverage(camera, centre, scene.sphere_radius, u0, u1, v0, v1)
-        shade = scene.sphere * (0.85 + 0.15 * np.where(coverage > 0, lit / np.maximum(coverage, 1e-9), 0))
-        layer[v0:v1, u0:u1] += (shade * coverage + scene.glare * glint) / len(centres)
-        covered[v0:v1, u0:u1] += coverage / len(centres)
-    image = image * (1 - covered) + layer
+    boxes = [b for b in (_sphere_box(camera, c, scene.sphere_radius) for c in centres) if b is not None]
+    if boxes:
+        u0, v0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
+        u1, v1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
+        window = image[v0:v1, u0:u1].astype(np.float32)
+        layer = np.zeros_like(window)
+        covered = np.zeros_like(window)
+        for centre in centres:
+            coverage, lit, glint = _sphere_coverage(camera, centre, scene.sphere_radius, u0, u1, v0, v1)
+            shade = scene.sphere * (0.85 + 0.15 * np.where(coverage > 0, lit / np.maximum(coverage, 1e-9), 0))
+            layer += (shade * coverage + scene.glare * glint) / len(centres)
+            covered += coverage / len(centres)
+        window = window * (1 - covered) + layer
+        if rng is not None and camera.noise_std:  # the sphere's own pixels get fresh noise
+            window += covered * camera.noise_std * rng.standard_normal(window.shape, dtype=np.float32)
+        image[v0:v1, u0:u1] = np.clip(np.rint(window), 0, 255).astype(np.uint8)
     if scene.light_gradient:
-        image *= 1 + scene.light_gradient * (np.arange(camera.width)[None, :] / camera.width - 0.5)
+        gain = 1 + scene.light_gradient * (np.arange(camera.width)[None, :] / camera.width - 0.5)
+        image = np.clip(np.rint(image * gain), 0, 255).astype(np.uint8)
     if occluder is not None:
         u0, v0, u1, v1 = occluder
-        image[v0:v1, u0:u1] = scene.background
-    if rng is not None and camera.noise_std:
-        image += rng.standard_normal(image.shape, dtype=np.float32) * camera.noise_std
-    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+        image[v0:v1, u0:u1] = np.uint8(scene.background)
+    return image
 
 
 def _sphere_box(camera, centre, radius, margin=2):

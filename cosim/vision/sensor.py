@@ -1,0 +1,132 @@
+"""The vision sensor as a co-simulation block: render, detect, map, angles.
+
+At every camera frame (123 frames/s, sampled at the first communication point at or after
+the frame time) the block renders the sphere where the plant says it is, detects it,
+maps the image point to the calibration plane with the calibration and computes psi and
+theta with the cart position. The measurement is released one frame later by default
+(latency [assumption]) and held until the next one. When the sphere is not found, or the
+angles are undefined, the last good value is held and ``vision_ok`` is 0 for that frame.
+
+Inputs: the sphere centre ``X_B``, ``Y_B`` [m] and height above the joint ``Z_B`` [m], the
+cart position ``x``, ``y`` [m] (the plant's outputs), and the true ``psi``, ``theta``
+[rad], used only to report the measurement error (``psi_true``, ``theta_true`` are the
+true angles of the released frame).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from ..blocks import Block
+from .angles import tilt_angles
+from .camera import Camera
+from .detect import SphereDetector
+from .render import Scene, render_sphere_frame
+
+__all__ = ["VisionSensor"]
+
+
+class VisionSensor(Block):
+    """Camera, detector and calibration in one block.
+
+    Parameters
+    ----------
+    name : str
+    camera : Camera
+    calibration : object with ``to_world(u, v) -> (X, Y)``
+        The inverted pinhole model (:class:`cosim.vision.calibration.Calibration`).
+    rod_length : float
+        l [m].
+    latency : float or None
+        Delay from exposure to output [s] (default one frame).
+    scene : Scene, optional
+    parallax_correction : bool
+        Use the camera's position to remove the parallax of the lowered sphere.
+    seed : int
+        Seed of the sensor noise.
+    """
+
+    def __init__(self, name: str, camera: Camera, calibration, rod_length: float = 0.5, latency: float | None = None,
+                 scene: Scene | None = None, parallax_correction: bool = True, seed: int = 0, draw_rod: bool = True):
+        self.name, self.camera, self.calibration = name, camera, calibration
+        self.l = float(rod_length)
+        self.period = 1.0 / camera.frame_rate
+        self.latency = self.period if latency is None else float(latency)
+        if self.latency < 0:
+            raise ValueError(f"{name}: latency must be >= 0, got {self.latency}")
+        self.scene = scene or Scene(rod_length=rod_length)
+        self.parallax = parallax_correction
+        self.seed, self.draw_rod = seed, draw_rod
+        self.inputs = ["X_B", "Y_B", "Z_B", "x", "y", "psi", "theta"]
+        self.outputs = ["psi_m", "theta_m", "vision_ok", "psi_true", "theta_true", "u_px", "v_px"]
+        self.units = {"X_B": "m", "Y_B": "m", "Z_B": "m", "x": "m", "y": "m", "psi": "rad", "theta": "rad",
+                      "psi_m": "rad", "theta_m": "rad", "vision_ok": "1", "psi_true": "rad", "theta_true": "rad",
+                      "u_px": "px", "v_px": "px"}
+        # a frame at t sees the plant at t; the first one is the start-up reading
+        self.feedthrough = {out: set(self.inputs) for out in self.outputs}
+        radius_px = camera.focal_px * self.scene.sphere_radius / camera.position[2]
+        self._radius_px = radius_px
+
+    def start(self, t0: float) -> None:
+        self._rng = np.random.default_rng(self.seed)
+        self._detector = SphereDetector(expected_radius_px=self._radius_px)
+        self._next_frame = t0
+        self._queue: deque = deque()
+        self._held = None
+        self._inputs = {}
+        self._previous = None
+        self._tick = 1e-9
+        self.frames = self.lost_frames = 0
+
+    def set_inputs(self, t: float, inputs: dict) -> None:
+        self._inputs = dict(inputs)
+
+    def _frame(self, t):
+        i = self._inputs
+        centre = np.array([i["X_B"], i["Y_B"], i["Z_B"] - self.l])
+        centres = centre
+        if self.camera.exposure_s > 0 and self._previous is not None:
+            # motion blur: positions over the exposure, interpolated back from the last step
+            t_prev, c_prev = self._previous
+            span = max(t - t_prev, 1e-12)
+            fractions = np.linspace(1 - min(self.camera.exposure_s / span, 1.0), 1.0, 5)
+            centres = c_prev + fractions[:, None] * (centre - c_prev)
+        image = render_sphere_frame(self.camera, centres, self.scene, cart=(i["x"], i["y"]) if self.draw_rod else None,
+                                    rng=self._rng)
+        found = self._detector.detect(image)
+        self.frames += 1
+        measured = None
+        if found.found:
+            X, Y = self.calibration.to_world(found.u, found.v)
+            tilt = tilt_angles(float(X), float(Y), i["x"], i["y"], self.l,
+                               self.camera.position if self.parallax else None)
+            if tilt.ok:
+                measured = (tilt.psi, tilt.theta, found.u, found.v)
+        if measured is None:
+            self.lost_frames += 1
+        return measured, (i["psi"], i["theta"])
+
+    def get_outputs(self, t: float) -> dict:
+        if not self._inputs:
+            raise RuntimeError(f"{self.name}: outputs asked before any input was set")
+        while t >= self._next_frame - self._tick:
+            measured, truth = self._frame(t)
+            self._queue.append((self._next_frame + self.latency, measured, truth))
+            self._next_frame += self.period
+        while self._queue and (self._held is None or self._queue[0][0] <= t + self._tick):
+            release, measured, truth = self._queue.popleft()
+            if measured is not None:
+                self._held = {"psi_m": measured[0], "theta_m": measured[1], "vision_ok": 1.0,
+                              "psi_true": truth[0], "theta_true": truth[1], "u_px": measured[2], "v_px": measured[3]}
+            elif self._held is None:  # nothing good yet: report the failure, values NaN
+                self._held = {"psi_m": math.nan, "theta_m": math.nan, "vision_ok": 0.0, "psi_true": truth[0],
+                              "theta_true": truth[1], "u_px": math.nan, "v_px": math.nan}
+            else:  # hold the last good value, flagged
+                self._held = {**self._held, "vision_ok": 0.0}
+        return dict(self._held)
+
+    def step(self, t: float, h: float) -> None:
+        i = self._inputs
+        self._previous = (t, np.array([i["X_B"], i["Y_B"], i["Z_B"] - self.l]))
