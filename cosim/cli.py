@@ -28,6 +28,30 @@ def add_commands(commands) -> None:
                         metavar="FILE", help="write the reproduction report (default docs/reproduction.md)")
     design.set_defaults(run=run_design)
 
+    calibrate = commands.add_parser(
+        "calibrate", help="calibrate the camera from an image of the 49-circle sheet",
+        description="Find the 49 circle centres in a PNG or PGM image of the calibration sheet (7 x 7 white "
+                    "circles 2.5 cm apart on black, laid in the sphere's plane, its centre circle at the "
+                    "world origin), order them into the grid and fit the 8 parameters of the inverted "
+                    "pinhole model X = (N_XU U + N_XV V + N_X)/(D_U U + D_V V + 1), Y likewise (world "
+                    "metres; image pixels, U right, V down, origin at the top-left pixel's centre). "
+                    "Prints the RMS and largest residual in mm and writes the calibration as JSON. The "
+                    "sheet has no orientation mark: lay its rows along the table's x axis so that the x "
+                    "axis appears within 45 degrees of the image rows; world x is then the image's right, "
+                    "world y its top. No rig? 'ip3d calibrate --render-example sheet.png' renders an "
+                    "example image (slightly turned and tilted camera, sensor noise), then "
+                    "'ip3d calibrate sheet.png --overlay overlay.png'.")
+    calibrate.add_argument("image", nargs="?", type=Path, metavar="IMAGE", help="PNG or PGM image of the sheet")
+    calibrate.add_argument("--out", type=Path, default=Path("calibration.json"), metavar="FILE",
+                           help="calibration JSON to write (default calibration.json)")
+    calibrate.add_argument("--overlay", type=Path, default=None, metavar="FILE",
+                           help="also write a PNG of the detected centres with their grid indices (row, column)")
+    calibrate.add_argument("--pitch", type=float, default=0.025, metavar="METRES",
+                           help="spacing of the circles [m] (default 0.025)")
+    calibrate.add_argument("--render-example", type=Path, default=None, metavar="FILE",
+                           help="write a rendered example image of the sheet to FILE (PNG) and exit")
+    calibrate.set_defaults(run=run_calibrate)
+
 
 def run_simulate(args) -> int:
     from fmus import build
@@ -93,4 +117,38 @@ def run_design(args) -> int:
               f"gain reduction margin {margins['gain_margin']:.3f}")
     for plane, m in result.mrac.items():
         print(f"MRAC {plane}: K0 = {m.K0[0]}, matching gain K* = {m.K_match[0]}")
+    return 0
+
+
+def run_calibrate(args) -> int:
+    from .vision.calibration import CalibrationError, calibrate, render_example, write_overlay
+    from .vision.images import ImageError, read_grey
+
+    if args.render_example is not None:
+        if args.image is not None:
+            print("error: give either IMAGE or --render-example FILE, not both", file=sys.stderr)
+            return 2
+        try:
+            render_example(args.render_example)
+        except ImageError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+        print(f"wrote {args.render_example} (a rendered image of the calibration sheet); "
+              f"try: ip3d calibrate {args.render_example} --overlay overlay.png")
+        return 0
+    if args.image is None:
+        print("error: give the IMAGE of the calibration sheet (or --render-example FILE to make one)", file=sys.stderr)
+        return 2
+    try:
+        image = read_grey(args.image)
+        calibration = calibrate(image, pitch=args.pitch, name=str(args.image))
+        calibration.save(args.out)
+        if args.overlay is not None:
+            write_overlay(args.overlay, image, calibration)
+    except (CalibrationError, ImageError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    print(f"49 circles found in {args.image}: residual RMS {calibration.rms_mm:.3f} mm, "
+          f"largest {calibration.max_mm:.3f} mm")
+    print(f"wrote {args.out}" + (f" and {args.overlay}" if args.overlay is not None else ""))
     return 0

@@ -52,6 +52,13 @@ def scenario_summary(result, setpoint_steps=()) -> dict:
         "peak_voltage_V": float(np.abs(np.concatenate([result["controller.Vx"], result["controller.Vy"]])).max()),
         "final_cart_offset_mm": float(1e3 * np.hypot(dx[-1], dy[-1])),
     }
+    if "camera.psi_true" in result.columns:  # the vision sensor: measured against true angles
+        ok = result["camera.vision_ok"] > 0.5
+        errors = np.concatenate([(result["camera.psi_m"] - result["camera.psi_true"])[ok],
+                                 (result["camera.theta_m"] - result["camera.theta_true"])[ok]])
+        summary["vision_angle_error_rms_deg"] = float(np.degrees(np.sqrt(np.mean(errors ** 2)))) if len(errors) else float("nan")
+        summary["vision_angle_error_max_deg"] = float(np.degrees(np.abs(errors).max())) if len(errors) else float("nan")
+        summary["vision_lost_fraction"] = float(1.0 - ok.mean())
     if setpoint_steps:
         time_of_step, change = setpoint_steps[0]
         axis = "x" if "x_ref" in change else "y"

@@ -18,7 +18,10 @@ TABLE = [("peak tilt [deg]", "peak_tilt_deg", "{:.2f}"),
          ("step: 2% settling [s]", "step_settling_time_s", "{:.2f}"),
          ("step: overshoot [%]", "step_overshoot_pct", "{:.1f}"),
          ("peak |V| [V]", "peak_voltage_V", "{:.2f}"),
-         ("final cart offset [mm]", "final_cart_offset_mm", "{:.3f}")]
+         ("final cart offset [mm]", "final_cart_offset_mm", "{:.3f}"),
+         ("vision: angle error rms [deg]", "vision_angle_error_rms_deg", "{:.4f}"),
+         ("vision: angle error max [deg]", "vision_angle_error_max_deg", "{:.4f}"),
+         ("vision: frames lost", "vision_lost_fraction", "{:.1%}")]
 
 
 def default_scenarios() -> list[Path]:
@@ -58,10 +61,12 @@ def run_all(paths: list[Path], out_dir: Path, echo=print) -> dict:
         plot_runs(runs, out_dir / "comparison.png",
                   " and ".join(runs) + ": start 3 deg / 5 cm, then a 5 cm x setpoint step (co-simulated FMUs)")
         labels = list(runs)
-        echo(f"  {'':<24}" + "".join(f"{label:>10}" for label in labels))
+        echo(f"  {'':<30}" + "".join(f"{label:>10}" for label in labels))
         for title, key, fmt in TABLE:
             cells = [summary[label].get(key) for label in labels]
-            echo(f"  {title:<24}" + "".join(f"{fmt.format(c) if c is not None else '-':>10}" for c in cells))
+            if all(c is None for c in cells):
+                continue
+            echo(f"  {title:<30}" + "".join(f"{fmt.format(c) if c is not None else '-':>10}" for c in cells))
         echo(f"  wrote {out_dir / 'comparison.png'}, summary.json and a CSV per scenario")
     if failed:
         raise RuntimeError(f"scenario(s) failed: {', '.join(failed)}")

@@ -5,9 +5,9 @@
 
 The calibration maps an image point to the calibration plane (the upright sphere's
 height, z = 0). A tilted rod lowers the sphere by ``l (1 - cos theta cos psi)``, so the
-plane point lies further from the camera's nadir than the sphere (parallax): at 15
-degrees with a camera 1.2 m above, about 0.4 degrees of error, growing as the cube of
-the tilt. Given the camera centre's position (measured on the rig, known in simulation),
+ray through the sphere meets the plane nearer to the camera's nadir than the sphere is
+(parallax): at 15 degrees with a camera 1.2 m above, about 0.4 degrees of error,
+growing as the cube of the tilt. Given the camera centre's position (measured on the rig, known in simulation),
 :func:`tilt_angles` removes it by iterating the geometry; without it, it is the paper's
 formula as printed.
 """
@@ -65,9 +65,9 @@ def tilt_angles(X_B: float, Y_B: float, X_M: float, Y_M: float, l: float = 0.5, 
         for _ in range(iterations):
             psi, theta = angles
             drop = l * (1 - math.cos(theta) * math.cos(psi))  # sphere below the plane [m]
-            scale = (h + drop) / h  # the ray meets the plane further out than the sphere
-            x = cx + (X_B - cx) / scale
-            y = cy + (Y_B - cy) / scale
+            scale = (h + drop) / h  # the sphere lies this much further out along the ray
+            x = cx + (X_B - cx) * scale
+            y = cy + (Y_B - cy) * scale
             angles, status = _angles(x - X_M, y - Y_M, l)
             if angles is None:
                 return Tilt(math.nan, math.nan, False, status)

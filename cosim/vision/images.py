@@ -1,0 +1,79 @@
+"""Reading and writing camera images: 8-bit greyscale PNG and PGM (binary or plain PNM).
+
+Colour images are converted to grey (ITU-R 601 luma, Pillow's ``convert("L")``); 16-bit
+images are scaled to 8 bits. Anything else is refused with an :class:`ImageError` naming the
+file.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ImageError", "read_grey", "write_png", "FORMATS"]
+
+# Pillow's format names of the files accepted: PNG, and the PNM family (PGM, PPM, PBM).
+FORMATS = {"PNG": "PNG", "PPM": "PGM"}
+
+
+class ImageError(Exception):
+    """An image file that is missing, unreadable or not a PNG or PGM image."""
+
+
+def read_grey(path) -> np.ndarray:
+    """The image in ``path`` as a uint8 array (height, width) of grey levels."""
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    if not path.exists():
+        raise ImageError(f"{path}: no such file")
+    if path.is_dir():
+        raise ImageError(f"{path}: is a directory, not a PNG or PGM image")
+    kind = "PNG or PGM"
+    try:
+        with Image.open(path) as image:
+            kind = image.format
+            if kind not in FORMATS:
+                raise ImageError(f"{path}: a {kind} image, not a PNG or PGM image")
+            image.load()
+            return _to_grey(image)
+    except UnidentifiedImageError:
+        head = path.read_bytes()[:16]
+        found = "an empty file" if not head else f"starts with {head!r}"
+        raise ImageError(f"{path}: not a PNG or PGM image ({found})") from None
+    except (OSError, SyntaxError, ValueError) as error:  # truncated or corrupt files
+        raise ImageError(f"{path}: unreadable {kind} image ({error})") from None
+
+
+def _to_grey(image) -> np.ndarray:
+    mode = image.mode
+    if mode in ("I;16", "I;16B", "I;16L", "I"):
+        # 16-bit PNG, or PGM with a maxval above 255 (which Pillow scales to 0..65535)
+        values = np.asarray(image, dtype=np.float64)
+        return np.clip(np.rint(values * (255.0 / 65535.0)), 0, 255).astype(np.uint8)
+    if mode == "F":
+        return np.clip(np.rint(np.asarray(image, dtype=np.float64)), 0, 255).astype(np.uint8)
+    if mode in ("RGBA", "LA", "PA") or (mode == "P" and "transparency" in image.info):
+        image = image.convert("RGBA").convert("RGB")  # drop the alpha channel
+    if mode != "L":
+        image = image.convert("L")
+    return np.array(image, dtype=np.uint8)
+
+
+def write_png(path, array) -> Path:
+    """Write a uint8 array (height, width) grey or (height, width, 3) RGB as a PNG file."""
+    from PIL import Image
+
+    path = Path(path)
+    array = np.asarray(array)
+    if array.ndim not in (2, 3) or (array.ndim == 3 and array.shape[2] not in (3, 4)) or array.size == 0:
+        raise ImageError(f"{path}: cannot write an array of shape {array.shape} as an image")
+    if array.dtype != np.uint8:
+        if not np.issubdtype(array.dtype, np.number) or np.nanmin(array) < 0 or np.nanmax(array) > 255:
+            raise ImageError(f"{path}: image values must be grey levels 0..255 (got {array.dtype})")
+        array = np.rint(array).astype(np.uint8)
+    try:
+        Image.fromarray(array).save(path, format="PNG")
+    except OSError as error:
+        raise ImageError(f"{path}: cannot write the image ({error})") from None
+    return path
