@@ -11,6 +11,14 @@ For each scenario ``cosim/scenarios/NAME.toml`` the reference is a pair of files
     The scenario's name, label, duration and step, the tube parameters the reference is
     checked with and the summary figures (:func:`summary`) of the run it was made from.
 
+The references are taken with the camera as the ideal sampled sensor (123 frames/s, the
+scenario's latency, no rendering): the step responses of the controllers are what is
+regressed. Through the rendered vision pipeline, an integrator change of 1e-8 moves the
+sphere by nanometres, which flips the rounding of a few grey levels and so moves the
+measurement by a measurement-noise-sized amount, a few times the tube; the vision
+pipeline has its own tests (tests/test_vision.py). :func:`load_reference_scenario` makes
+that substitution.
+
 A run matches its reference when every signal lies inside the classic time-and-value tube
 around it (:func:`tube`, :func:`compare`): at the time ``t`` the tube spans the minimum to
 the maximum of the reference over ``[t - time_tol, t + time_tol]``, widened by
@@ -315,10 +323,21 @@ def _movement_table(old: dict | None, new: dict) -> list[str]:
     return lines
 
 
+def load_reference_scenario(path: Path):
+    """The scenario at ``path`` as references are taken: a vision camera becomes the ideal
+    sampled camera with the same rate and latency (see the module docstring)."""
+    from .scenario import load_scenario
+
+    scenario = load_scenario(path)
+    if scenario.sensor.kind == "vision":
+        scenario.sensor.kind = "ideal"
+    return scenario
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m cosim.references [--update] [--scenario NAME]``; returns the exit status."""
     from .master import SimulationError
-    from .scenario import ScenarioError, load_scenario, run_scenario
+    from .scenario import ScenarioError, run_scenario
 
     parser = argparse.ArgumentParser(prog="python -m cosim.references",
                                      description="Check the default scenarios against their golden trajectories "
@@ -338,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
     failed = False
     for name in names:
         try:
-            scenario = load_scenario(available[name])
+            scenario = load_reference_scenario(available[name])
             result = run_scenario(scenario)
         except (ScenarioError, SimulationError) as error:
             print(f"{name}: error: {error}", file=sys.stderr)

@@ -169,7 +169,7 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
         angle_quantum_deg=_number(sensor, "angle_quantum_deg", at, defaults.angle_quantum_deg, minimum=0.0),
         encoder_quantum_m=_number(sensor, "encoder_quantum_m", at, defaults.encoder_quantum_m, minimum=0.0),
         position_noise_m=_number(sensor, "position_noise_m", at, defaults.position_noise_m, minimum=0.0),
-        seed=int(_number(sensor, "seed", at, 0.0)), enabled=kind == "ideal")
+        seed=int(_number(sensor, "seed", at, 0.0)), enabled=kind != "direct")
     parameters = data.get("parameters", {})
     for component, values in parameters.items():
         if not isinstance(values, dict):

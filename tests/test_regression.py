@@ -8,8 +8,8 @@ from fmpy import read_model_description
 
 from cosim import references
 from cosim.master import simulate
-from cosim.references import Reference, Tube, compare, read_reference, tube
-from cosim.scenario import SCENARIO_DIR, build_system, load_scenario
+from cosim.references import Reference, Tube, compare, load_reference_scenario, read_reference, tube
+from cosim.scenario import SCENARIO_DIR, build_system
 from fmus.build import FMU_DIR
 
 SCENARIOS = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
@@ -21,7 +21,7 @@ RK4 = {"solver.fixed_step": 1e-4}
 
 def run(name, tolerance=None, parameters=None):
     """Run scenario ``name`` with the FMUs' integrator tolerance and extra parameters changed."""
-    scenario = load_scenario(SCENARIO_DIR / f"{name}.toml")
+    scenario = load_reference_scenario(SCENARIO_DIR / f"{name}.toml")
     for component, values in (parameters or {}).items():
         scenario.parameters[component] = {**scenario.parameters.get(component, {}), **values}
     system, ssp = build_system(scenario)

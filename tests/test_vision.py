@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cosim.vision.angles import tilt_angles
-from cosim.vision.camera import Camera, rotation
+from cosim.vision.camera import Camera
 from cosim.vision.detect import SphereDetector, detect_sphere
 from cosim.vision.render import Scene, render_calibration_sheet, render_sphere_frame
 

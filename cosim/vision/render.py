@@ -65,26 +65,26 @@ def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1):
 _NOISE_BANKS: dict = {}
 
 
-def _background(camera: Camera, level: float, rng) -> np.ndarray:
-    """A uint8 frame of the background level with the camera's noise.
+def _noise_field(camera: Camera, rng) -> np.ndarray | None:
+    """Unit Gaussian noise over the frame (float32), or None without noise.
 
-    Drawing 480 000 normal numbers per frame would dominate a simulation, so the noise
-    comes from a bank of 16 independent noise frames, one picked at random and rolled by
-    a random offset each frame: white and Gaussian within a frame, uncorrelated between
-    successive frames for a detector that looks at a few hundred pixels.
+    Drawing 480 000 normal numbers per frame would dominate a simulation, so the field is
+    one of a bank of 16 independent fields, picked at random and rolled by a random offset
+    each frame: white and Gaussian within a frame, uncorrelated between successive frames
+    for a detector that looks at a few hundred pixels. The same field serves the
+    background and the sphere, so a sphere moved a little sees the same noise (results
+    change continuously with the plant's motion).
     """
-    shape = (camera.height, camera.width)
     if rng is None or not camera.noise_std:
-        return np.full(shape, np.uint8(np.clip(round(level), 0, 255)))
-    key = (shape, float(camera.noise_std), float(level))
-    bank = _NOISE_BANKS.get(key)
+        return None
+    shape = (camera.height, camera.width)
+    bank = _NOISE_BANKS.get(shape)
     if bank is None:
-        generator = np.random.default_rng(12345)
-        bank = np.clip(np.rint(level + camera.noise_std * generator.standard_normal((16, *shape))), 0, 255).astype(np.uint8)
-        _NOISE_BANKS.clear()  # one camera at a time: bound the memory
-        _NOISE_BANKS[key] = bank
-    frame = bank[rng.integers(16)]
-    return np.roll(frame, (int(rng.integers(shape[0])), int(rng.integers(shape[1]))), axis=(0, 1))
+        bank = np.random.default_rng(12345).standard_normal((16, *shape), dtype=np.float32)
+        _NOISE_BANKS.clear()  # one frame size at a time: bound the memory
+        _NOISE_BANKS[shape] = bank
+    field = bank[rng.integers(16)]
+    return np.roll(field, (int(rng.integers(shape[0])), int(rng.integers(shape[1]))), axis=(0, 1))
 
 
 def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = None, cart=None, rng=None,
@@ -106,7 +106,11 @@ def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = No
         A dark rectangle [px] drawn over the sphere (a partly occluded sphere).
     """
     scene = scene or Scene()
-    image = _background(camera, scene.background, rng)
+    noise = _noise_field(camera, rng)
+    if noise is None:
+        image = np.full((camera.height, camera.width), np.uint8(np.clip(round(scene.background), 0, 255)))
+    else:
+        image = np.clip(np.rint(scene.background + camera.noise_std * noise), 0, 255).astype(np.uint8)
     centres = np.atleast_2d(np.asarray(sphere_centres, dtype=float))
     if cart is not None:
         _draw_cart_and_rod(image, camera, centres[0], np.asarray(cart, dtype=float), scene)
@@ -123,8 +127,8 @@ def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = No
             layer += (shade * coverage + scene.glare * glint) / len(centres)
             covered += coverage / len(centres)
         window = window * (1 - covered) + layer
-        if rng is not None and camera.noise_std:  # the sphere's own pixels get fresh noise
-            window += covered * camera.noise_std * rng.standard_normal(window.shape, dtype=np.float32)
+        if noise is not None:  # the sphere's pixels: the same noise field as the background
+            window += covered * camera.noise_std * noise[v0:v1, u0:u1]
         image[v0:v1, u0:u1] = np.clip(np.rint(window), 0, 255).astype(np.uint8)
     if scene.light_gradient:
         gain = 1 + scene.light_gradient * (np.arange(camera.width)[None, :] / camera.width - 0.5)

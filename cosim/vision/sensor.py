@@ -70,7 +70,6 @@ class VisionSensor(Block):
         self._radius_px = radius_px
 
     def start(self, t0: float) -> None:
-        self._rng = np.random.default_rng(self.seed)
         self._detector = SphereDetector(expected_radius_px=self._radius_px)
         self._next_frame = t0
         self._queue: deque = deque()
@@ -93,8 +92,10 @@ class VisionSensor(Block):
             span = max(t - t_prev, 1e-12)
             fractions = np.linspace(1 - min(self.camera.exposure_s / span, 1.0), 1.0, 5)
             centres = c_prev + fractions[:, None] * (centre - c_prev)
+        # the noise of frame k depends on (seed, k) only, not on what earlier frames drew
+        rng = np.random.default_rng([self.seed, self.frames])
         image = render_sphere_frame(self.camera, centres, self.scene, cart=(i["x"], i["y"]) if self.draw_rod else None,
-                                    rng=self._rng)
+                                    rng=rng)
         found = self._detector.detect(image)
         self.frames += 1
         measured = None
