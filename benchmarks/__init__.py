@@ -1,6 +1,6 @@
 """Benchmarks of the ip3d FMUs: build time and the cost of FMI calls.
 
-``python -m benchmarks`` (``make bench``) prints, in one run of well under a minute:
+``python -m benchmarks`` (``make bench``) prints, in one run of about a minute:
 
 1. the forced build time of every FMU of ``modelica/fmus.toml`` (into a temporary
    directory: ``build/fmus`` is left alone);
@@ -12,7 +12,10 @@
 4. the real-time factor of the Rig at 1 ms steps;
 5. the co-simulation master (``cosim.master``): the real-time factor of the default
    scenarios, its own cost per macro step against a plain loop of the same FMPy calls, and
-   its speed against FMPy's SSP master (``fmpy.ssp.simulate_ssp``) on ``LQRLoop.ssp``.
+   its speed against FMPy's SSP master (``fmpy.ssp.simulate_ssp``) on ``LQRLoop.ssp``;
+6. the vision pipeline (``cosim.vision``): sphere detection at 800x600 in tracking and
+   full-search mode against the camera's 123 frames/s, rendering a frame, calibration, and
+   the LQR scenario with the vision sensor against the ideal sampled one.
 
 The figures are measurements only; nothing here passes or fails on timing.
 """

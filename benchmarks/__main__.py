@@ -1,4 +1,4 @@
-"""``python -m benchmarks``: build times, FMI call costs and co-simulation speed, as one table.
+"""``python -m benchmarks``: build times, FMI call costs, co-simulation and vision speed, as one table.
 
 Progress goes to stderr, the table to stdout. Options: ``--steps``, ``--evals``,
 ``--repeats`` and ``--no-build`` (skip the forced builds and time ``build/fmus``).
@@ -12,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import c_driver, cosim_master, fmu_build, fmu_calls
+from . import c_driver, cosim_master, fmu_build, fmu_calls, vision
 
 STEP = 1e-3
 """Communication step [s]."""
@@ -104,7 +104,8 @@ def measure(args, work: Path) -> dict:
         ``builds`` (s by FMU, or None), ``fmu``, ``tolerance``, ``n_states``, ``n_outputs``,
         ``adaptive`` and ``fixed`` (see ``measure_steps``), ``derivatives`` (``python_s``,
         ``c_ns``, ``check``), ``cosim`` (``scenarios``, ``overhead``, ``fmpy``: see
-        ``cosim_master``).
+        ``cosim_master``), ``vision`` (``detection``, ``rendering``, ``calibration``,
+        ``loop``: see ``vision``).
     """
     from fmpy import read_model_description
     from fmus.build import FMU_DIR
@@ -146,6 +147,13 @@ def measure(args, work: Path) -> dict:
     progress(f"   our master against fmpy.ssp.simulate_ssp x {args.repeats}")
     cosim["fmpy"] = cosim_master.time_against_fmpy(systems, args.repeats)
     results["cosim"] = cosim
+    progress(f"6. vision: sphere detection at {len(vision.POSITIONS)} positions, tracking and full search x {args.repeats}")
+    results["vision"] = {"detection": vision.time_detection(args.repeats)}
+    progress(f"   rendering frames and calibrating x {args.repeats}")
+    results["vision"]["rendering"] = vision.time_rendering(args.repeats)
+    results["vision"]["calibration"] = vision.time_calibration(args.repeats)
+    progress(f"   {vision.SCENARIO} scenario with sensor.kind = vision, then ideal x {args.repeats}")
+    results["vision"]["loop"] = vision.time_sensor_in_loop(systems, args.repeats)
     return results
 
 
@@ -188,6 +196,7 @@ def format_table(results: dict, args) -> str:
     for label, key, scale in rtf:
         lines.append(f"  {label:<56} {STEP / (adaptive[key] * scale):9.0f} {STEP / (fixed[key] * scale):9.0f}")
     lines += [""] + cosim_master.format_part(results["cosim"], args.repeats)
+    lines += [""] + vision.format_part(results["vision"], args.repeats)
     lines += ["",
               "Checks (Python and C, master and bare loop must do the same work):",
               f"  states after the adaptive run: {adaptive['check']}",
