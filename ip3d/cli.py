@@ -5,7 +5,7 @@ import argparse
 import sys
 
 # (module, function adding its subcommands) in data-flow order.
-_REGISTRARS = ("fmus.cli", "cosim.cli")
+_REGISTRARS = ("fmus.cli", "cosim.cli", "hardware_io.virtual_rig", "hardware_io.bridge")
 
 
 def main(argv: list[str] | None = None) -> int:

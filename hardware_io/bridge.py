@@ -1,0 +1,499 @@
+"""``ip3d bridge``: the controller FMU in a fixed-rate real-time loop against the rig.
+
+Every cycle (default 1 kHz): read the rig's telemetry (encoder counts -> cart position),
+take the camera frames that arrived (sphere detection, calibration, tilt angles), check
+the safety limits, feed the measurements to exactly the FMU the co-simulation uses, step
+it, clamp its voltages at V_max and send them; every cycle is logged. See docs/bridge.md
+for the behaviour on faults, and docs/protocol.md for the wire protocol.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import protocol as P
+from .log import CycleLog
+from .transport import LinkError, open_link
+
+__all__ = ["BridgeConfig", "Bridge", "BridgeStop", "add_commands"]
+
+LOG_COLUMNS = {
+    "time": "s", "cycle": "", "period": "s", "deadline_miss": "", "psi_m": "rad", "theta_m": "rad", "x_m": "m",
+    "y_m": "m", "vision_ok": "", "frame_age": "s", "psi_hat": "rad", "theta_hat": "rad", "x_hat": "m", "y_hat": "m",
+    "Vx_cmd": "V", "Vy_cmd": "V", "Vx_applied": "V", "Vy_applied": "V", "status": "", "faults": "",
+    "sensor_to_command": "s",
+}
+
+
+class BridgeStop(Exception):
+    """The loop stops: ``reason`` says why (a limit, a fault, the end of the run)."""
+
+    def __init__(self, reason: str, ok: bool = False):
+        self.reason, self.ok = reason, ok
+        super().__init__(reason)
+
+
+@dataclass
+class BridgeConfig:
+    """Settings of a bridge run; the limits are [assumptions] documented in docs/bridge.md."""
+
+    fmu: Path | None
+    rig: str
+    camera: str | None
+    calibration: Path | None = None
+    duration: float | None = None
+    log: Path | None = None
+    rate: float = 1000.0
+    v_max: float = 24.0
+    tilt_limit_deg: float = 20.0
+    travel_limit_m: float = 0.25
+    start_tilt_deg: float = 5.0
+    start_travel_m: float = 0.08
+    camera_timeout_s: float = 0.06
+    telemetry_timeout_s: float = 0.1
+    watchdog_ms: int = 50
+    rod_length: float = 0.5
+    camera_position: tuple | None = None
+    voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
+
+
+class _Camera:
+    """Frames as they arrive: the virtual rig's UDP stream or a directory of images."""
+
+    def __init__(self, source: str, rate: float = 123.0):
+        self.source = source
+        self.kind = "udp" if source.startswith("udp://") else "dir"
+        if self.kind == "udp":
+            import socket
+
+            from .transport import parse_url
+
+            url = parse_url(source)
+            self.peer = (url.host, url.port)
+            self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.socket.bind(("127.0.0.1", 0))
+            self.socket.setblocking(False)
+            self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # a few 480 kB frames
+            self.assembler = P.CameraFrameAssembler()
+            self.last_subscribe = -1e9
+        else:
+            path = Path(source)
+            if not path.is_dir():
+                if source.startswith("/dev/video") or Path(source).suffix.lower() in (".mp4", ".avi", ".mkv"):
+                    raise LinkError(f"{source}: V4L2 devices and videos need OpenCV (pip install opencv-python-headless),"
+                                    " which this installation does not have; use a directory of PNG/PGM frames or udp://")
+                raise LinkError(f"{source}: not a directory of frames, nor udp://HOST:PORT")
+            self.files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".pgm"))
+            if not self.files:
+                raise LinkError(f"{source}: no PNG or PGM frames in the directory")
+            self.period = 1.0 / rate
+            self.next_index = 0
+            self.started = None
+
+    def poll(self, now: float):
+        """Frames received since the last call, as (number, image) pairs."""
+        frames = []
+        if self.kind == "udp":
+            if now - self.last_subscribe > 0.5:
+                try:
+                    self.socket.sendto(b"SUBSCRIBE", self.peer)
+                except OSError:
+                    pass
+                self.last_subscribe = now
+            while True:
+                try:
+                    data = self.socket.recv(65536)
+                except (BlockingIOError, ConnectionRefusedError):
+                    break
+                frame = self.assembler.feed(data)
+                if frame is not None:
+                    frames.append((frame.frame_number, frame.image))
+        else:
+            from cosim.vision.images import read_grey
+
+            if self.started is None:
+                self.started = now
+            due = int((now - self.started) / self.period)
+            while self.next_index <= due and self.next_index < len(self.files):
+                frames.append((self.next_index, read_grey(self.files[self.next_index])))
+                self.next_index += 1
+        return frames
+
+
+class Bridge:
+    """One run of the bridge (see the module docstring)."""
+
+    def __init__(self, config: BridgeConfig, echo=print):
+        self.config = config
+        self.echo = echo
+        self.stop_requested = None
+        self.seq = 0
+        self.decoder = P.FrameDecoder()
+        self.tracker = P.SequenceTracker()
+        self.reply = None
+        self.telemetry = None
+        self.telemetry_time = -1e9
+        self.measurement = None  # (psi, theta, arrival time)
+        self.periods: list[float] = []
+        self.latencies: list[float] = []
+        self.misses = 0
+
+    # ---- link ----
+    def send(self, message) -> None:
+        self.link.send(P.encode(message, self.seq))
+        self.seq = (self.seq + 1) & 0xFFFF
+
+    def receive(self, timeout: float, now: float) -> None:
+        data = self.link.receive(timeout)
+        for frame in self.decoder.feed(data):
+            self.tracker.update(frame.seq)
+            message = frame.message
+            if isinstance(message, P.HelloReply):
+                self.reply = message
+            elif isinstance(message, P.Telemetry):
+                self.telemetry = message
+                self.telemetry_time = now
+            elif isinstance(message, P.Nack):
+                self.echo(f"bridge: the rig refused a command: {message}")
+
+    def handshake(self, clock) -> None:
+        for attempt in range(10):
+            self.send(P.Hello(nonce=attempt + 1))
+            deadline = clock() + 0.3
+            while clock() < deadline and self.reply is None:
+                self.receive(0.02, clock())
+            if self.reply is not None:
+                if self.reply.version != P.PROTOCOL_VERSION:
+                    raise BridgeStop(f"the rig speaks protocol version {self.reply.version}, this bridge "
+                                     f"{P.PROTOCOL_VERSION}")
+                self.echo(f"bridge: connected to '{self.reply.firmware_id}' (protocol {self.reply.version}, "
+                          f"{self.reply.counts_per_m_x:g} counts/m, max {self.reply.max_voltage:g} V)")
+                return
+        raise BridgeStop(f"no answer from the rig at {self.config.rig} (10 HELLO sent)")
+
+    def position(self):
+        t = self.telemetry
+        return t.counts_x / self.reply.counts_per_m_x, t.counts_y / self.reply.counts_per_m_y
+
+    # ---- measurement ----
+    def take_frames(self, now: float) -> None:
+        from cosim.vision.angles import tilt_angles
+
+        for number, image in self.camera.poll(now):
+            found = self.detector.detect(image)
+            if not found.found or self.telemetry is None:
+                continue
+            X, Y = self.calibration.to_world(found.u, found.v)
+            x, y = self.position()
+            tilt = tilt_angles(float(X), float(Y), x, y, self.config.rod_length, self.config.camera_position)
+            if tilt.ok:
+                self.measurement = (tilt.psi, tilt.theta, now)
+
+    # ---- the run ----
+    def run(self) -> int:
+        cfg = self.config
+        clock = time.perf_counter
+        start = clock()
+        self.link = open_link(cfg.rig)
+        self.camera = _Camera(cfg.camera) if cfg.camera else None
+        if self.camera is not None:
+            from cosim.vision.calibration import Calibration
+            from cosim.vision.detect import SphereDetector
+
+            if cfg.calibration is None or not Path(cfg.calibration).is_file():
+                raise BridgeStop(f"calibration file {cfg.calibration} not found (run ip3d calibrate IMAGE first)")
+            self.calibration = Calibration.from_json(cfg.calibration)
+            self.detector = SphereDetector()
+        log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
+        controller = None
+        enabled = False
+        reason, ok = "", False
+        previous_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+        def on_signal(number, _frame):
+            self.stop_requested = signal.Signals(number).name
+
+        for s in previous_handlers:
+            signal.signal(s, on_signal)
+        try:
+            self.handshake(clock)
+            # wait for telemetry and (closed loop) a first good camera measurement
+            deadline = clock() + 3.0
+            while clock() < deadline and (self.telemetry is None or (self.camera is not None and self.measurement is None)):
+                self.receive(0.002, clock() - start)
+                if self.camera is not None:
+                    self.take_frames(clock() - start)
+                if self.stop_requested:
+                    raise BridgeStop(f"stopped by {self.stop_requested} before the start", ok=True)
+            if self.telemetry is None:
+                raise BridgeStop("no telemetry from the rig within 3 s")
+            x, y = self.position()
+            if self.camera is not None:
+                if self.measurement is None:
+                    raise BridgeStop("no camera frame with the sphere within 3 s (check --camera and the lighting)")
+                psi, theta, _ = self.measurement
+                if max(abs(psi), abs(theta)) > math.radians(cfg.start_tilt_deg) or max(abs(x), abs(y)) > cfg.start_travel_m:
+                    raise BridgeStop(f"not starting: the rod is at psi = {math.degrees(psi):.1f}, theta = "
+                                     f"{math.degrees(theta):.1f} deg and the cart at ({x * 100:.1f}, {y * 100:.1f}) cm; "
+                                     f"start within {cfg.start_tilt_deg:g} deg and {cfg.start_travel_m * 100:g} cm")
+                controller = self._controller(psi, x, theta, y)
+            self.send(P.Enable(watchdog_ms=cfg.watchdog_ms))
+            enabled = True
+            dt = 1.0 / cfg.rate
+            t0 = clock()  # the loop's start; every time below is measured from ``start``
+            t_loop = t0 - start
+            next_deadline = t0 + dt
+            last = t0
+            cycle = 0
+            controller_time = 0.0
+            self.echo(f"bridge: running at {cfg.rate:g} Hz" + (f" for {cfg.duration:g} s" if cfg.duration else ""))
+            while True:
+                now = clock()
+                t = now - start
+                if cfg.duration is not None and t - t_loop >= cfg.duration:
+                    raise BridgeStop(f"end of the run ({cfg.duration:g} s)", ok=True)
+                if self.stop_requested:
+                    raise BridgeStop(f"stopped by {self.stop_requested}", ok=True)
+                self.receive(0.0, t)
+                if self.camera is not None:
+                    self.take_frames(t)
+                self._check(t)
+                x, y = self.position()
+                if controller is not None:
+                    psi, theta, seen = self.measurement
+                    # the controller steps over the real time to the next cycle's deadline, so that
+                    # its clock follows the plant's even when a cycle runs late
+                    step = max(next_deadline - t0 - controller_time, 0.1 * dt)
+                    vx, vy, estimates = controller(controller_time, step, psi, x, theta, y)
+                    controller_time += step
+                    latency = t - seen
+                else:
+                    psi = theta = seen = math.nan
+                    vx, vy = self._program(t)
+                    estimates, latency = (math.nan,) * 4, math.nan
+                vx, vy = (max(-cfg.v_max, min(cfg.v_max, v)) for v in (vx, vy))
+                self.send(P.SetVoltages(vx, vy))
+                period = now - last
+                last = now
+                if cycle:
+                    self.periods.append(period)
+                    self.latencies.append(latency)
+                miss = int(period > 1.5 * dt) if cycle else 0
+                self.misses += miss
+                if log is not None:
+                    tel = self.telemetry
+                    log.write([t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
+                               t - seen if controller is not None else math.nan, *estimates, vx, vy,
+                               tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency])
+                cycle += 1
+                next_deadline += dt
+                delay = next_deadline - clock()
+                if delay > 0:
+                    time.sleep(delay)
+                elif delay < -0.05:
+                    next_deadline = clock()
+        except BridgeStop as stop:
+            reason, ok = stop.reason, stop.ok
+        except LinkError as error:
+            reason = f"link to the rig failed: {error}"
+        except Exception as error:  # the controller FMU or anything else: stop safely, say what
+            reason = f"{type(error).__name__}: {error}"
+        finally:
+            if enabled:
+                self._safe_stop()
+            if log is not None:
+                log.close()
+            if getattr(self, "_block", None) is not None:
+                self._block.stop()
+            for s, handler in previous_handlers.items():
+                signal.signal(s, handler)
+            self.link.close()
+        self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled")
+        self._print_timing()
+        return 0 if ok else 1
+
+    def _safe_stop(self) -> None:
+        for _ in range(3):  # repeated: a packet may be lost; the rig's watchdog is the backstop
+            try:
+                self.send(P.SetVoltages(0.0, 0.0))
+                self.send(P.Disable())
+            except LinkError:
+                break
+
+    def _check(self, t: float) -> None:
+        cfg = self.config
+        if t - self.telemetry_time > cfg.telemetry_timeout_s and t > cfg.telemetry_timeout_s:
+            raise BridgeStop(f"no telemetry for {(t - self.telemetry_time) * 1e3:.0f} ms at t = {t:.3f} s "
+                             "(rig disconnected?); the rig's watchdog stops the motors")
+        tel = self.telemetry
+        if tel.status & P.STATUS_WATCHDOG:
+            raise BridgeStop(f"the rig's watchdog tripped at t = {t:.3f} s (commands late or lost)")
+        if tel.faults:
+            raise BridgeStop(f"rig fault at t = {t:.3f} s: {', '.join(P.describe_faults(tel.faults))}")
+        x, y = self.position()
+        if max(abs(x), abs(y)) > cfg.travel_limit_m:
+            raise BridgeStop(f"travel limit: cart at ({x * 100:.1f}, {y * 100:.1f}) cm, limit "
+                             f"{cfg.travel_limit_m * 100:g} cm, at t = {t:.3f} s")
+        if self.camera is not None:
+            psi, theta, seen = self.measurement
+            if t - seen > cfg.camera_timeout_s:
+                raise BridgeStop(f"no usable camera frame for {(t - seen) * 1e3:.0f} ms at t = {t:.3f} s "
+                                 f"(limit {cfg.camera_timeout_s * 1e3:.0f} ms)")
+            if max(abs(psi), abs(theta)) > math.radians(cfg.tilt_limit_deg):
+                raise BridgeStop(f"tilt limit: psi = {math.degrees(psi):.1f}, theta = {math.degrees(theta):.1f} deg "
+                                 f"(limit {cfg.tilt_limit_deg:g}) at t = {t:.3f} s")
+
+    def _controller(self, psi, x, theta, y):
+        """The controller FMU, started at the first measurement; returns step(t, dt, ...)."""
+        from cosim.blocks import FmuBlock
+
+        path = Path(self.config.fmu)
+        block = FmuBlock("controller", path)
+        start = {"observer.X_hat[1]": psi, "observer.X_hat[3]": x, "observer.X_hat[5]": theta, "observer.X_hat[7]": y}
+        block.parameters.update({k: v for k, v in start.items() if k in block.variables})
+        if "V_max" in block.variables:
+            block.parameters["V_max"] = self.config.v_max
+        block.start(0.0)
+        self._block = block
+        set_inputs = block.bind_inputs(["psi_m", "x_m", "theta_m", "y_m", "x_ref", "y_ref"])
+        get = block.bind_outputs()
+        index = {n: block.outputs.index(n) for n in ("Vx", "Vy", "psi_hat", "theta_hat", "x_hat", "y_hat")}
+
+        def step(t, dt, psi, x, theta, y):
+            set_inputs(t, [psi, x, theta, y, 0.0, 0.0])
+            out = get(t)
+            values = (out[index["Vx"]], out[index["Vy"]],
+                      (out[index["psi_hat"]], out[index["theta_hat"]], out[index["x_hat"]], out[index["y_hat"]]))
+            block.step(t, dt)
+            return values
+
+        return step
+
+    def _program(self, t):
+        vx = vy = 0.0
+        for time_, x_, y_ in self.config.voltage_steps:
+            if t >= time_:
+                vx, vy = x_, y_
+        return vx, vy
+
+    def timing(self) -> dict:
+        periods = np.array(self.periods) if self.periods else np.array([math.nan])
+        latency = np.array([v for v in self.latencies if not math.isnan(v)]) if self.latencies else np.array([])
+        stats = {"cycles": len(self.periods), "period_p50_ms": float(np.percentile(periods, 50) * 1e3),
+                 "period_p99_ms": float(np.percentile(periods, 99) * 1e3), "period_max_ms": float(periods.max() * 1e3),
+                 "deadline_misses": self.misses}
+        if len(latency):
+            stats.update(latency_p50_ms=float(np.percentile(latency, 50) * 1e3),
+                         latency_p99_ms=float(np.percentile(latency, 99) * 1e3))
+        return stats
+
+    def _print_timing(self) -> None:
+        if not self.periods:
+            return
+        s = self.timing()
+        line = (f"bridge: {s['cycles']} cycles; period p50 {s['period_p50_ms']:.3f} ms, p99 {s['period_p99_ms']:.3f} ms, "
+                f"max {s['period_max_ms']:.3f} ms; {s['deadline_misses']} deadline misses")
+        if "latency_p50_ms" in s:
+            line += f"; sensor-to-command p50 {s['latency_p50_ms']:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms"
+        self.echo(line)
+
+
+def _steps(text: str) -> list:
+    """``T:VX:VY,T:VX:VY,...`` -> [(t, vx, vy)]."""
+    steps = []
+    for item in text.split(","):
+        try:
+            t, vx, vy = (float(v) for v in item.split(":"))
+        except ValueError:
+            raise SystemExit(f"error: --voltage-steps item {item!r} is not TIME:VX:VY") from None
+        steps.append((t, vx, vy))
+    return sorted(steps)
+
+
+def add_commands(commands) -> None:
+    bridge = commands.add_parser("bridge", help="run a controller FMU against the rig in real time",
+                                 description=__doc__.split("\n\n")[1])
+    bridge.add_argument("--fmu", type=Path, default=None, help="controller FMU (e.g. build/fmus/LQRController.fmu)")
+    bridge.add_argument("--rig", required=True, help="serial:///dev/ttyUSB0?baud=115200 or udp://HOST:PORT")
+    bridge.add_argument("--camera", default=None, help="udp://HOST:PORT (virtual rig) or a directory of frames")
+    bridge.add_argument("--calibration", type=Path, default=Path("calibration.json"))
+    bridge.add_argument("--duration", type=float, default=None, help="[s] (default: until Ctrl-C)")
+    bridge.add_argument("--log", type=Path, default=None, help="CSV log of every cycle")
+    bridge.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    bridge.add_argument("--v-max", type=float, default=24.0, help="voltage clamp [V]")
+    bridge.add_argument("--tilt-limit-deg", type=float, default=20.0)
+    bridge.add_argument("--travel-limit-m", type=float, default=0.25)
+    bridge.add_argument("--camera-timeout-s", type=float, default=0.06)
+    bridge.add_argument("--watchdog-ms", type=int, default=50)
+    bridge.add_argument("--camera-position", default=None, metavar="X,Y,H",
+                        help="camera centre [m] (height above the sphere plane) for the parallax correction")
+    bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
+                        help="open loop: apply these voltage steps instead of a controller (identification)")
+    bridge.set_defaults(run=run_bridge)
+
+    plot = commands.add_parser("plot-log", help="plot a bridge log")
+    plot.add_argument("log", type=Path)
+    plot.add_argument("--out", type=Path, default=None, help="PNG to write (default: LOG with .png)")
+    plot.set_defaults(run=run_plot_log)
+
+    identify = commands.add_parser("identify", help="fit the cart model (a, b per axis) from a log of voltage steps")
+    identify.add_argument("log", type=Path)
+    identify.set_defaults(run=run_identify)
+
+
+def run_bridge(args) -> int:
+    if args.voltage_steps is None and (args.fmu is None or args.camera is None):
+        print("error: give --fmu and --camera (closed loop), or --voltage-steps (open loop)", file=sys.stderr)
+        return 2
+    position = None
+    if args.camera_position:
+        try:
+            position = tuple(float(v) for v in args.camera_position.split(","))
+            assert len(position) == 3
+        except (ValueError, AssertionError):
+            print("error: --camera-position is X,Y,H in metres", file=sys.stderr)
+            return 2
+    config = BridgeConfig(fmu=args.fmu, rig=args.rig, camera=args.camera if args.voltage_steps is None else None,
+                          calibration=args.calibration, duration=args.duration, log=args.log, rate=args.rate,
+                          v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
+                          camera_timeout_s=args.camera_timeout_s, watchdog_ms=args.watchdog_ms, camera_position=position,
+                          voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [])
+    try:
+        return Bridge(config, echo=lambda line: print(line, flush=True)).run()
+    except (LinkError, BridgeStop) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+
+
+def run_plot_log(args) -> int:
+    from .log import LogError, read_log
+    from .plot import plot_log
+
+    try:
+        out = plot_log(read_log(args.log), args.out or args.log.with_suffix(".png"), str(args.log))
+    except LogError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    print(f"wrote {out}")
+    return 0
+
+
+def run_identify(args) -> int:
+    from .identify import identify_log
+    from .log import LogError, read_log
+
+    try:
+        fits = identify_log(read_log(args.log))
+    except (LogError, ValueError) as error:
+        print(f"error: {args.log}: {error}", file=sys.stderr)
+        return 1
+    for axis, fit in fits.items():
+        print(f"{axis}: {axis}'' = -{fit.a:.4f} {axis}' + {fit.b:.4f} V{axis}   (a_{axis} = {fit.a:.4f} 1/s, "
+              f"b_{axis} = {fit.b:.4f} m/(s2.V); position residual {fit.rms_m * 1e3:.3f} mm RMS over {fit.samples} samples)")
+    return 0

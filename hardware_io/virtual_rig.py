@@ -1,0 +1,344 @@
+"""``ip3d rig``: a virtual rig that emulates the hardware for development and tests.
+
+It runs the plant FMU (``Rig.fmu``, or ``Cart.fmu`` for an identification run with the rod
+removed) in real time at 1 kHz (the rod is held at its start position until the first
+ENABLE, as a hand holds it until the controller takes over), speaks the wire protocol of ``docs/protocol.md`` over UDP
+on localhost and over a pseudo-terminal (a serial line), streams rendered 800x600 camera
+frames at 123 frames/s over UDP to whoever subscribed, and enforces the watchdog: when no
+command arrives for the configured time, the drives go to 0 V and are disabled.
+
+Faults can be injected for tests: corrupted or dropped outgoing packets, a camera pause,
+a disconnect (the rig stops answering for a while).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import protocol as P
+
+__all__ = ["RigConfig", "VirtualRig", "add_commands"]
+
+
+@dataclass
+class RigConfig:
+    """Settings of the virtual rig (defaults: the project's nominal rig) [assumptions]."""
+
+    plant: Path | None = None  # the plant FMU (default build/fmus/Rig.fmu)
+    parameters: dict = field(default_factory=dict)  # plant FMU parameters (psi_0, a_x, ...)
+    udp_port: int = 9100
+    camera_port: int = 9101
+    serial: bool = True
+    counts_per_m: float = 20000.0  # encoder resolution [counts/m] (50 um per count)
+    max_voltage: float = 24.0
+    step: float = 1e-3
+    duration: float | None = None  # [s] of real time, None: until stopped
+    camera: bool = True
+    seed: int = 0
+    drop_rate: float = 0.0  # fraction of outgoing protocol packets dropped
+    corrupt_rate: float = 0.0  # fraction of outgoing protocol packets with a flipped byte
+    camera_pause: tuple[float, float] | None = None  # (start, duration) [s] without frames
+    silence: tuple[float, float] | None = None  # (start, duration) [s]: the rig neither reads nor answers
+    ready_file: Path | None = None  # JSON with the ports and the pty path, written when serving
+
+
+class VirtualRig:
+    """The emulated hardware: plant, drives, encoders, watchdog, camera, protocol endpoint."""
+
+    def __init__(self, config: RigConfig):
+        from cosim.blocks import FmuBlock
+        from fmus.build import FMU_DIR
+
+        self.config = config
+        plant = Path(config.plant or FMU_DIR / "Rig.fmu")
+        self.plant = FmuBlock("plant", plant, {"V_max": config.max_voltage, **config.parameters})
+        self.has_rod = "psi" in self.plant.outputs
+        self.enabled = False
+        self.watchdog_ms = P.DEFAULT_WATCHDOG_MS
+        self.status = P.STATUS_VIRTUAL
+        self.faults = 0
+        self.voltages = (0.0, 0.0)
+        self.last_command = 0.0
+        self.last_seq = 0
+        self.offset_counts = (0, 0)
+        self.seq_out = 0
+        self.decoder = P.FrameDecoder()
+        self.tracker = P.SequenceTracker()
+        self.rng = random.Random(config.seed)
+        self.peers: dict[str, object] = {}  # "udp" -> address, "serial" -> True
+        self.camera_peer = None
+        # the rod stands at its start position, held as by a hand, until the first ENABLE
+        self.released = False
+
+    # ---- protocol handling ----
+    def _send(self, message, transport: str) -> None:
+        data = P.encode(message, self.seq_out)
+        self.seq_out = (self.seq_out + 1) & 0xFFFF
+        if self.rng.random() < self.config.drop_rate:
+            return
+        if self.rng.random() < self.config.corrupt_rate and len(data) > 2:
+            index = self.rng.randrange(len(data) - 1)
+            data = data[:index] + bytes([data[index] ^ 0x5A or 1]) + data[index + 1:]
+        if transport == "udp" and self.peers.get("udp"):
+            self.udp.sendto(data, self.peers["udp"])
+        elif transport == "serial" and self.pty_master is not None:
+            try:
+                os.write(self.pty_master, data)
+            except OSError:
+                pass  # nobody has the line open
+
+    def handle(self, frame, transport: str, now: float) -> None:
+        message = frame.message
+        if isinstance(message, P.Hello):
+            self.peers.setdefault(transport, True)
+            reply = P.HelloReply(version=P.PROTOCOL_VERSION, nonce=message.nonce, counts_per_m_x=self.config.counts_per_m,
+                                 counts_per_m_y=self.config.counts_per_m, max_voltage=self.config.max_voltage,
+                                 telemetry_period_us=int(self.config.step * 1e6), firmware_id="ip3d virtual rig")
+            self._send(reply, transport)
+            return
+        self.last_command = now
+        self.last_seq = frame.seq
+        if isinstance(message, P.Enable):
+            self.enabled = True
+            self.watchdog_ms = message.watchdog_ms
+            self.status = (self.status | P.STATUS_ENABLED) & ~P.STATUS_WATCHDOG
+        elif isinstance(message, P.Disable):
+            self.enabled = False
+            self.voltages = (0.0, 0.0)
+            self.status &= ~P.STATUS_ENABLED
+        elif isinstance(message, P.SetVoltages):
+            if self.enabled:
+                limit = self.config.max_voltage
+                vx, vy = (max(-limit, min(limit, v)) for v in (message.vx, message.vy))
+                self.voltages = (vx, vy)
+        elif isinstance(message, P.ZeroEncoders):
+            x, y = self._positions()
+            self.offset_counts = (round(x * self.config.counts_per_m), round(y * self.config.counts_per_m))
+            self.status |= P.STATUS_ZEROED
+
+    def _positions(self):
+        out = self.plant.get_outputs(self.plant_time)
+        return out["x"], out["y"]
+
+    def telemetry(self) -> P.Telemetry:
+        x, y = self._positions()
+        c = self.config.counts_per_m
+        return P.Telemetry(time_us=int(self.time * 1e6), counts_x=round(x * c) - self.offset_counts[0],
+                           counts_y=round(y * c) - self.offset_counts[1], voltage_x=self.voltages[0],
+                           voltage_y=self.voltages[1], last_seq=self.last_seq, status=self.status, faults=self.faults,
+                           rx_crc_errors=self.decoder.crc_errors, rx_malformed=self.decoder.malformed)
+
+    # ---- the real-time loop ----
+    def serve(self) -> int:
+        cfg = self.config
+        self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.udp.bind(("127.0.0.1", cfg.udp_port))
+        self.udp.setblocking(False)
+        self.cam = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.cam.bind(("127.0.0.1", cfg.camera_port))
+        self.cam.setblocking(False)
+        # a frame is 480 kB in 8 datagrams: room for a few frames in the kernel's buffer
+        self.cam.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+        self.pty_master, pty_path = None, None
+        if cfg.serial:
+            self.pty_master, slave = os.openpty()
+            pty_path = os.ttyname(slave)
+            os.set_blocking(self.pty_master, False)
+            self._slave = slave  # kept open so the line exists before a client opens it
+        self.time = 0.0  # the rig's clock (telemetry timestamps)
+        self.plant_time = 0.0  # the plant's, which starts when the rod is released
+        self.plant.start(0.0)
+        camera = renderer = None
+        if cfg.camera and self.has_rod:
+            from cosim.vision.camera import Camera
+
+            camera = Camera()
+            renderer = _CameraStream(camera, self.plant, cfg.seed)
+        ready = {"udp": f"udp://127.0.0.1:{cfg.udp_port}", "camera": f"udp://127.0.0.1:{cfg.camera_port}",
+                 "serial": f"serial://{pty_path}?baud=115200" if pty_path else None, "pid": os.getpid()}
+        print(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if pty_path else "")
+              + (f", camera on {ready['camera']}" if camera else ""), flush=True)
+        if cfg.ready_file:
+            Path(cfg.ready_file).write_text(json.dumps(ready))
+        stop = {"now": False}
+
+        def request_stop(*_):
+            stop["now"] = True
+
+        signal.signal(signal.SIGTERM, request_stop)
+        signal.signal(signal.SIGINT, request_stop)
+        start = time.perf_counter()
+        next_tick = start
+        try:
+            while not stop["now"]:
+                now = time.perf_counter() - start
+                if cfg.duration is not None and now >= cfg.duration:
+                    break
+                silent = cfg.silence is not None and cfg.silence[0] <= now < cfg.silence[0] + cfg.silence[1]
+                if not silent:
+                    self._receive(now)
+                # watchdog: commands stopped -> drives off
+                if self.enabled and (now - self.last_command) * 1e3 > self.watchdog_ms:
+                    self.enabled = False
+                    self.voltages = (0.0, 0.0)
+                    self.status = (self.status & ~P.STATUS_ENABLED) | P.STATUS_WATCHDOG
+                    print(f"virtual rig: watchdog tripped at t = {now:.3f} s (no command for {self.watchdog_ms} ms)", flush=True)
+                if self.enabled:
+                    self.released = True
+                applied = self.voltages if self.enabled else (0.0, 0.0)
+                # the plant follows real time: it steps over the time since the last cycle (a
+                # late cycle, e.g. one that rendered a frame, is a longer step, not lost time)
+                elapsed = min(max(now - self.time, 0.0), 0.02)
+                if (self.released or not self.has_rod) and elapsed > 0:
+                    self.plant.set_inputs(self.plant_time, {"Vx": applied[0], "Vy": applied[1]})
+                    self.plant.step(self.plant_time, elapsed)
+                    self.plant_time += elapsed
+                self.time += elapsed
+                if self.has_rod:
+                    out = self.plant.get_outputs(self.plant_time)
+                    if abs(out["theta"]) > 1.4:  # the rod lies on the table: stop before the model's singularity
+                        print(f"virtual rig: the rod fell (theta = {math.degrees(out['theta']):.0f} deg) at t = "
+                              f"{self.time:.3f} s; holding the plant", flush=True)
+                        self._hold_fallen(stop, start, silent)
+                        break
+                if not silent:
+                    for transport in list(self.peers):
+                        self._send(self.telemetry(), transport)
+                    paused = cfg.camera_pause is not None and cfg.camera_pause[0] <= now < sum(cfg.camera_pause)
+                    if renderer is not None and self.camera_peer is not None and not paused:
+                        renderer.maybe_send(self.time, self.cam, self.camera_peer)
+                next_tick += cfg.step
+                delay = next_tick - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                elif delay < -0.05:  # far behind (the machine was busy): do not try to catch up in a burst
+                    next_tick = time.perf_counter()
+        finally:
+            self.plant.stop()
+        return 0
+
+    def _hold_fallen(self, stop, start, silent):
+        """After a fall, keep answering (telemetry with the last state) until stopped."""
+        while not stop["now"]:
+            now = time.perf_counter() - start
+            if self.config.duration is not None and now >= self.config.duration:
+                return
+            self._receive(now)
+            self.enabled = False
+            time.sleep(self.config.step)
+
+    def _receive(self, now: float) -> None:
+        while True:
+            try:
+                data, address = self.udp.recvfrom(65536)
+            except (BlockingIOError, ConnectionRefusedError):
+                break
+            self.peers["udp"] = address
+            for frame in self.decoder.feed(data):
+                self.handle(frame, "udp", now)
+        if self.pty_master is not None:
+            try:
+                data = os.read(self.pty_master, 65536)
+            except (BlockingIOError, OSError):
+                data = b""
+            if data:
+                self.peers["serial"] = True
+                for frame in self.decoder.feed(data):
+                    self.handle(frame, "serial", now)
+        try:
+            while True:
+                _, address = self.cam.recvfrom(64)  # a subscription datagram: stream to its sender
+                self.camera_peer = address
+        except (BlockingIOError, ConnectionRefusedError):
+            pass
+
+
+class _CameraStream:
+    """Renders the sphere where the plant is, at the camera's frame rate, and sends it."""
+
+    def __init__(self, camera, plant, seed):
+        from cosim.vision.render import Scene
+
+        self.camera, self.plant, self.seed = camera, plant, seed
+        self.scene = Scene()
+        self.period = 1.0 / camera.frame_rate
+        self.next = 0.0
+        self.number = 0
+
+    def maybe_send(self, t, sock, peer) -> None:
+        from cosim.vision.render import render_sphere_frame
+
+        if t + 1e-9 < self.next:
+            return
+        self.next += self.period
+        out = self.plant.get_outputs(t)
+        centre = np.array([out["X_B"], out["Y_B"], out["Z_B"] - self.scene.rod_length])
+        image = render_sphere_frame(self.camera, centre, self.scene, cart=(out["x"], out["y"]),
+                                    rng=np.random.default_rng([self.seed, self.number]))
+        for datagram in P.split_camera_frame(self.number, int(t * 1e6), image):
+            try:
+                sock.sendto(datagram, peer)
+            except OSError:
+                break
+        self.number += 1
+
+
+def _pair(text: str, what: str) -> tuple[float, float]:
+    try:
+        start, duration = (float(v) for v in text.split(","))
+    except ValueError:
+        raise SystemExit(f"error: {what} must be START,DURATION in seconds, got {text!r}") from None
+    return start, duration
+
+
+def add_commands(commands) -> None:
+    rig = commands.add_parser("rig", help="run the virtual rig (plant FMU in real time, protocol over UDP and a pty)",
+                              description=__doc__.split("\n\n")[0] + " Prints where it listens.")
+    rig.add_argument("--plant", type=Path, default=None, help="plant FMU (default build/fmus/Rig.fmu; Cart.fmu: rod removed)")
+    rig.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="plant parameter, e.g. psi_0=0.02")
+    rig.add_argument("--udp-port", type=int, default=9100)
+    rig.add_argument("--camera-port", type=int, default=9101)
+    rig.add_argument("--no-serial", action="store_true", help="do not open a pseudo-terminal")
+    rig.add_argument("--no-camera", action="store_true")
+    rig.add_argument("--duration", type=float, default=None, help="stop after this many seconds of real time")
+    rig.add_argument("--max-voltage", type=float, default=24.0)
+    rig.add_argument("--counts-per-m", type=float, default=20000.0, help="encoder resolution")
+    rig.add_argument("--drop-rate", type=float, default=0.0, help="fault injection: drop outgoing packets")
+    rig.add_argument("--corrupt-rate", type=float, default=0.0, help="fault injection: corrupt outgoing packets")
+    rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no frames")
+    rig.add_argument("--silence", default=None, metavar="START,DURATION", help="fault injection: a disconnect")
+    rig.add_argument("--ready-file", type=Path, default=None, help="write the endpoints as JSON when ready")
+    rig.add_argument("--seed", type=int, default=0)
+    rig.set_defaults(run=run_rig)
+
+
+def run_rig(args) -> int:
+    parameters = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        try:
+            parameters[name] = float(value)
+        except ValueError:
+            print(f"error: --set {item!r}: expected NAME=NUMBER", file=sys.stderr)
+            return 2
+    config = RigConfig(plant=args.plant, parameters=parameters, udp_port=args.udp_port, camera_port=args.camera_port,
+                       serial=not args.no_serial, counts_per_m=args.counts_per_m, max_voltage=args.max_voltage,
+                       duration=args.duration, camera=not args.no_camera, seed=args.seed, drop_rate=args.drop_rate,
+                       corrupt_rate=args.corrupt_rate,
+                       camera_pause=_pair(args.camera_pause, "--camera-pause") if args.camera_pause else None,
+                       silence=_pair(args.silence, "--silence") if args.silence else None, ready_file=args.ready_file)
+    try:
+        return VirtualRig(config).serve()
+    except (OSError, ValueError) as error:
+        print(f"error: virtual rig: {error}", file=sys.stderr)
+        return 1
