@@ -27,7 +27,7 @@ LOG_COLUMNS = {
     "time": "s", "cycle": "", "period": "s", "deadline_miss": "", "psi_m": "rad", "theta_m": "rad", "x_m": "m",
     "y_m": "m", "vision_ok": "", "frame_age": "s", "psi_hat": "rad", "theta_hat": "rad", "x_hat": "m", "y_hat": "m",
     "Vx_cmd": "V", "Vy_cmd": "V", "Vx_applied": "V", "Vy_applied": "V", "status": "", "faults": "",
-    "sensor_to_command": "s",
+    "sensor_to_command": "s", "rig_time": "s",
 }
 
 
@@ -61,6 +61,7 @@ class BridgeConfig:
     rod_length: float = 0.5
     camera_position: tuple | None = None
     voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
+    parameters: dict = field(default_factory=dict)  # controller FMU parameters
 
 
 class _Camera:
@@ -290,7 +291,7 @@ class Bridge:
                     tel = self.telemetry
                     log.write([t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
                                t - seen if controller is not None else math.nan, *estimates, vx, vy,
-                               tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency])
+                               tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6])
                 cycle += 1
                 next_deadline += dt
                 delay = next_deadline - clock()
@@ -315,6 +316,9 @@ class Bridge:
                 signal.signal(s, handler)
             self.link.close()
         self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled")
+        d, q = self.decoder, self.tracker
+        self.echo(f"bridge: link: {d.frames} frames, {d.crc_errors} CRC errors, {d.malformed} malformed, "
+                  f"{q.lost} lost by sequence")
         self._print_timing()
         return 0 if ok else 1
 
@@ -354,7 +358,7 @@ class Bridge:
         from cosim.blocks import FmuBlock
 
         path = Path(self.config.fmu)
-        block = FmuBlock("controller", path)
+        block = FmuBlock("controller", path, self.config.parameters)
         start = {"observer.X_hat[1]": psi, "observer.X_hat[3]": x, "observer.X_hat[5]": theta, "observer.X_hat[7]": y}
         block.parameters.update({k: v for k, v in start.items() if k in block.variables})
         if "V_max" in block.variables:
@@ -433,6 +437,8 @@ def add_commands(commands) -> None:
     bridge.add_argument("--watchdog-ms", type=int, default=50)
     bridge.add_argument("--camera-position", default=None, metavar="X,Y,H",
                         help="camera centre [m] (height above the sphere plane) for the parallax correction")
+    bridge.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="controller FMU parameter, e.g. --set V_max=12")
     bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps instead of a controller (identification)")
     bridge.set_defaults(run=run_bridge)
@@ -459,7 +465,15 @@ def run_bridge(args) -> int:
         except (ValueError, AssertionError):
             print("error: --camera-position is X,Y,H in metres", file=sys.stderr)
             return 2
-    config = BridgeConfig(fmu=args.fmu, rig=args.rig, camera=args.camera if args.voltage_steps is None else None,
+    parameters = {}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        try:
+            parameters[name] = float(value)
+        except ValueError:
+            print(f"error: --set {item!r}: expected NAME=NUMBER", file=sys.stderr)
+            return 2
+    config = BridgeConfig(fmu=args.fmu, parameters=parameters, rig=args.rig, camera=args.camera if args.voltage_steps is None else None,
                           calibration=args.calibration, duration=args.duration, log=args.log, rate=args.rate,
                           v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
                           camera_timeout_s=args.camera_timeout_s, watchdog_ms=args.watchdog_ms, camera_position=position,

@@ -60,7 +60,19 @@ def fit_axis(t, position, voltage) -> AxisFit:
 
 
 def identify_log(log: dict) -> dict:
-    """Fits of both axes from a bridge log (columns time, x_m, y_m, Vx_applied, Vy_applied)."""
+    """Fits of both axes from a bridge log (columns time, x_m, y_m, Vx_applied, Vy_applied).
+
+    With the rig's own timestamps (``rig_time``, from the telemetry) the samples are the
+    rig's: one per telemetry packet (the bridge may log a packet twice or miss one), and
+    the voltage a packet reports is the one applied over the interval that ended with it.
+    """
+    if "rig_time" in log and np.isfinite(log["rig_time"]).any():
+        t = log["rig_time"]
+        keep = np.concatenate([[True], np.diff(t) > 0])
+        log = {k: v[keep] for k, v in log.items() if k != "units"}
+        log["time"] = log["rig_time"]
+        for voltage in ("Vx_applied", "Vy_applied"):  # V[k] is applied over (k, k+1]: shift back
+            log[voltage] = np.append(log[voltage][1:], log[voltage][-1])
     fits = {}
     for axis, voltage in (("x", "Vx_applied"), ("y", "Vy_applied")):
         if f"{axis}_m" not in log or voltage not in log:

@@ -1,0 +1,211 @@
+"""The hardware bridge against the virtual rig, as separate processes in real time."""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hardware_io.identify import identify_log
+from hardware_io.log import read_log
+from tests.conftest import ROOT
+
+IP3D = [sys.executable, "-m", "ip3d.cli"]
+START = ["--set", "psi_0=0.02", "--set", "theta_0=-0.01"]
+
+
+@pytest.fixture(scope="module")
+def calibration(tmp_path_factory, fmu_paths):
+    """The calibration of the virtual rig's camera, made as a rig owner makes it."""
+    folder = tmp_path_factory.mktemp("calibration")
+    sheet = folder / "sheet.png"
+    from cosim.vision.calibration import calibrate
+    from cosim.vision.camera import Camera
+    from cosim.vision.images import write_png
+    from cosim.vision.render import render_calibration_sheet
+
+    write_png(sheet, render_calibration_sheet(Camera(), rng=np.random.default_rng(11)))
+    calibrate(sheet).save(folder / "calibration.json")
+    return folder / "calibration.json"
+
+
+_PORTS = iter(range(9300, 9400, 2))
+
+
+class Rig:
+    """``ip3d rig`` in a subprocess; stopped (SIGTERM) on exit."""
+
+    def __init__(self, tmp_path, *extra):
+        self.port = next(_PORTS)
+        self.ready = tmp_path / f"ready-{self.port}.json"
+        self.output = tmp_path / f"rig-{self.port}.log"
+        command = [*IP3D, "rig", "--udp-port", str(self.port), "--camera-port", str(self.port + 1),
+                   "--ready-file", str(self.ready), "--duration", "60", *extra]
+        self.process = subprocess.Popen(command, cwd=ROOT, stdout=self.output.open("w"), stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 30
+        while not self.ready.exists():
+            assert self.process.poll() is None, self.output.read_text()
+            assert time.monotonic() < deadline, "the virtual rig did not start"
+            time.sleep(0.05)
+        self.endpoints = json.loads(self.ready.read_text())
+
+    def stop(self) -> str:
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            self.process.wait(10)
+        return self.output.read_text()
+
+
+def bridge(rig, tmp_path, *extra, link="udp", fmu="LQRController", duration="10", calibration=None, timeout=60):
+    log = tmp_path / f"bridge-{rig.port}-{time.monotonic_ns()}.csv"
+    command = [*IP3D, "bridge", "--rig", rig.endpoints[link], "--duration", duration, "--log", str(log), *extra]
+    if fmu:
+        command += ["--fmu", str(ROOT / "build" / "fmus" / f"{fmu}.fmu"), "--camera", rig.endpoints["camera"],
+                    "--calibration", str(calibration)]
+    completed = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    return completed, log
+
+
+@pytest.mark.parametrize("fmu, link", [("LQRController", "udp"), ("MRACController", "serial")])
+def test_controller_fmu_keeps_the_rod_up_for_10_s_of_real_time(tmp_path, calibration, fmu, link):
+    rig = Rig(tmp_path, *START)
+    try:
+        completed, log = bridge(rig, tmp_path, fmu=fmu, link=link, calibration=calibration)
+    finally:
+        rig_output = rig.stop()
+    assert completed.returncode == 0, completed.stdout + completed.stderr + rig_output
+    assert "end of the run (10 s)" in completed.stdout
+    data = read_log(log)
+    assert data["time"][-1] - data["time"][0] > 9.9 and len(data["time"]) > 9000
+    assert np.nanmax(np.abs(data["psi_m"])) < math.radians(5) and np.nanmax(np.abs(data["theta_m"])) < math.radians(5)
+    assert np.nanmax(np.abs(data["x_m"])) < 0.05
+    assert "fell" not in rig_output and "watchdog" not in rig_output
+    assert "period p50" in completed.stdout  # timing printed at exit
+
+
+def test_identification_recovers_the_cart_parameters(tmp_path, fmu_paths):
+    # a rig whose cart differs from the paper's: the fit must find these, not the defaults
+    rig = Rig(tmp_path, "--plant", str(fmu_paths["Cart"]), "--set", "a_x=12.0", "--set", "b_x=0.40",
+              "--set", "a_y=22.0", "--set", "b_y=0.55", "--no-camera")
+    steps = "0.2:3:0,0.7:-2:4,1.2:4:-3,1.7:0:2,2.2:-3:0"
+    try:
+        completed, log = bridge(rig, tmp_path, "--voltage-steps", steps, fmu=None, duration="2.8")
+    finally:
+        rig.stop()
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    fits = identify_log(read_log(log))
+    assert fits["x"].a == pytest.approx(12.0, rel=0.01) and fits["x"].b == pytest.approx(0.40, rel=0.01)
+    assert fits["y"].a == pytest.approx(22.0, rel=0.01) and fits["y"].b == pytest.approx(0.55, rel=0.01)
+    cli = subprocess.run([*IP3D, "identify", str(log)], cwd=ROOT, capture_output=True, text=True)
+    assert cli.returncode == 0 and "a_x = 12.0" in cli.stdout
+
+
+def test_corrupted_and_dropped_packets_are_survived_and_counted(tmp_path, calibration):
+    rig = Rig(tmp_path, *START, "--corrupt-rate", "0.05", "--drop-rate", "0.05")
+    try:
+        completed, log = bridge(rig, tmp_path, duration="4", calibration=calibration)
+    finally:
+        rig.stop()
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    crc = int(completed.stdout.split(" CRC errors")[0].rsplit(", ", 1)[-1])
+    assert crc > 10  # the decoder saw them and threw them away
+    data = read_log(log)
+    assert np.nanmax(np.abs(data["psi_m"])) < math.radians(5)
+
+
+def test_camera_frames_missing_for_100_ms_stop_the_motors(tmp_path, calibration):
+    rig = Rig(tmp_path, *START, "--camera-pause", "5,0.1")
+    try:
+        completed, log = bridge(rig, tmp_path, calibration=calibration)
+    finally:
+        rig_output = rig.stop()
+    assert completed.returncode == 1
+    assert "no usable camera frame for" in completed.stdout and "motors at 0 V and disabled" in completed.stdout
+    data = read_log(log)  # complete and readable up to the stop
+    assert len(data["time"]) > 1000 and np.isfinite(data["Vx_cmd"]).all()
+    assert "watchdog" not in rig_output  # the bridge disabled the drives itself
+
+
+def test_rig_disconnect_stops_the_bridge_and_a_new_run_reconnects(tmp_path, calibration):
+    rig = Rig(tmp_path, *START, "--silence", "5,1.0")
+    try:
+        completed, log = bridge(rig, tmp_path, calibration=calibration)
+        # after the silence the rig answers again: a new bridge run connects (and refuses to
+        # start, the rod having fallen while nobody drove it)
+        time.sleep(1.5)
+        again, _ = bridge(rig, tmp_path, calibration=calibration, duration="2")
+    finally:
+        rig_output = rig.stop()
+    # a silent rig sends neither telemetry nor frames: whichever timeout comes first stops
+    assert completed.returncode == 1
+    assert "no telemetry for" in completed.stdout or "no usable camera frame" in completed.stdout, completed.stdout
+    assert "watchdog tripped" in rig_output  # the rig stopped the motors itself
+    assert len(read_log(log)["time"]) > 1000
+    assert "connected to 'ip3d virtual rig'" in again.stdout
+    assert again.returncode == 1 and ("not starting" in again.stdout + again.stderr
+                                      or "no camera frame" in again.stdout + again.stderr)
+
+
+def test_a_failing_controller_fmu_stops_the_motors(tmp_path, calibration):
+    rig = Rig(tmp_path, *START)
+    try:
+        completed, log = bridge(rig, tmp_path, "--set", "L[1,1]=1e308", calibration=calibration, duration="3")
+    finally:
+        rig_output = rig.stop()
+    assert completed.returncode == 1
+    assert "controller: fmi2DoStep failed" in completed.stdout and "motors at 0 V and disabled" in completed.stdout
+    assert "watchdog" not in rig_output
+    read_log(log)
+
+
+def test_sigterm_sends_zero_and_disable_before_exit(tmp_path, calibration):
+    rig = Rig(tmp_path, *START)
+    log = tmp_path / "sigterm.csv"
+    command = [*IP3D, "bridge", "--rig", rig.endpoints["udp"], "--fmu", str(ROOT / "build/fmus/LQRController.fmu"),
+               "--camera", rig.endpoints["camera"], "--calibration", str(calibration), "--log", str(log)]
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not (log.exists() and len(log.read_text().splitlines()) > 1500):
+            assert process.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        process.send_signal(signal.SIGTERM)
+        output, _ = process.communicate(timeout=10)
+        time.sleep(0.3)  # longer than the watchdog: it would have tripped if the drives were left on
+    finally:
+        rig_output = rig.stop()
+    assert process.returncode == 0 and "stopped by SIGTERM" in output
+    assert "watchdog" not in rig_output
+
+
+def test_start_condition_refuses_a_tilted_rod(tmp_path, calibration):
+    rig = Rig(tmp_path, "--set", "psi_0=0.2")  # 11 degrees
+    try:
+        completed, _ = bridge(rig, tmp_path, calibration=calibration, duration="2")
+    finally:
+        rig.stop()
+    assert completed.returncode == 1 and "not starting: the rod is at psi = 11" in completed.stdout
+
+
+def test_plot_log(tmp_path):
+    from hardware_io.log import CycleLog
+
+    from hardware_io.bridge import LOG_COLUMNS
+
+    log = CycleLog(tmp_path / "run.csv", LOG_COLUMNS)
+    for k in range(100):
+        log.write([k * 1e-3, k, 1e-3, 0, 0.01, 0.0, 0.0, 0.0, 1.0, 0.002, 0.01, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1, 0,
+                   0.002, k * 1e-3])
+    log.close()
+    with (tmp_path / "run.csv").open("a") as handle:
+        handle.write("0.1,100,0.001")  # a torn last line, as a crash leaves it
+    completed = subprocess.run([*IP3D, "plot-log", str(tmp_path / "run.csv")], cwd=ROOT, capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stderr
+    assert (tmp_path / "run.png").stat().st_size > 10000
+    assert len(read_log(tmp_path / "run.csv")["time"]) == 100
