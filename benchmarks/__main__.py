@@ -12,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import c_driver, cosim_master, fmu_build, fmu_calls, vision
+from . import bridge_timing, c_driver, cosim_master, fmu_build, fmu_calls, vision
 
 STEP = 1e-3
 """Communication step [s]."""
@@ -154,6 +154,8 @@ def measure(args, work: Path) -> dict:
     results["vision"]["calibration"] = vision.time_calibration(args.repeats)
     progress(f"   {vision.SCENARIO} scenario with sensor.kind = vision, then ideal x {args.repeats}")
     results["vision"]["loop"] = vision.time_sensor_in_loop(systems, args.repeats)
+    progress("7. bridge: ip3d rig and ip3d bridge (LQR) for 5 s of real time")
+    results["bridge"] = bridge_timing.run_bridge(5.0)
     return results
 
 
@@ -197,6 +199,7 @@ def format_table(results: dict, args) -> str:
         lines.append(f"  {label:<56} {STEP / (adaptive[key] * scale):9.0f} {STEP / (fixed[key] * scale):9.0f}")
     lines += [""] + cosim_master.format_part(results["cosim"], args.repeats)
     lines += [""] + vision.format_part(results["vision"], args.repeats)
+    lines += [""] + bridge_timing.format_part(results["bridge"], 5.0)
     lines += ["",
               "Checks (Python and C, master and bare loop must do the same work):",
               f"  states after the adaptive run: {adaptive['check']}",

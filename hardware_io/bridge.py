@@ -141,6 +141,7 @@ class Bridge:
         self.telemetry = None
         self.telemetry_time = -1e9
         self.measurement = None  # (psi, theta, arrival time)
+        self.fresh = False  # a measurement not yet used by a command
         self.periods: list[float] = []
         self.latencies: list[float] = []
         self.misses = 0
@@ -195,6 +196,7 @@ class Bridge:
             tilt = tilt_angles(float(X), float(Y), x, y, self.config.rod_length, self.config.camera_position)
             if tilt.ok:
                 self.measurement = (tilt.psi, tilt.theta, now)
+                self.fresh = True
 
     # ---- the run ----
     def run(self) -> int:
@@ -273,13 +275,17 @@ class Bridge:
                     step = max(next_deadline - t0 - controller_time, 0.1 * dt)
                     vx, vy, estimates = controller(controller_time, step, psi, x, theta, y)
                     controller_time += step
-                    latency = t - seen
                 else:
                     psi = theta = seen = math.nan
                     vx, vy = self._program(t)
                     estimates, latency = (math.nan,) * 4, math.nan
                 vx, vy = (max(-cfg.v_max, min(cfg.v_max, v)) for v in (vx, vy))
                 self.send(P.SetVoltages(vx, vy))
+                if controller is not None and self.fresh:  # frame received -> its command sent
+                    latency = clock() - start - seen
+                    self.fresh = False
+                elif controller is not None:
+                    latency = math.nan
                 period = now - last
                 last = now
                 if cycle:
