@@ -102,7 +102,9 @@ def test_identification_recovers_the_cart_parameters(tmp_path, fmu_paths):
     assert fits["x"].a == pytest.approx(12.0, rel=0.01) and fits["x"].b == pytest.approx(0.40, rel=0.01)
     assert fits["y"].a == pytest.approx(22.0, rel=0.01) and fits["y"].b == pytest.approx(0.55, rel=0.01)
     cli = subprocess.run([*IP3D, "identify", str(log)], cwd=ROOT, capture_output=True, text=True)
-    assert cli.returncode == 0 and "a_x = 12.0" in cli.stdout
+    assert cli.returncode == 0
+    printed = float(cli.stdout.split("a_x = ")[1].split()[0])
+    assert printed == pytest.approx(12.0, rel=0.01)
 
 
 def test_corrupted_and_dropped_packets_are_survived_and_counted(tmp_path, calibration):
