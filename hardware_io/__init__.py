@@ -1,1 +1,4 @@
-"""Hardware I/O bridge: the controller FMUs against the rig (not built yet)."""
+"""Hardware I/O: the wire protocol of the rig (:mod:`hardware_io.protocol`), the links
+(:mod:`hardware_io.transport`), the real-time bridge that runs a controller FMU against
+the rig (:mod:`hardware_io.bridge`), the virtual rig (:mod:`hardware_io.virtual_rig`),
+the cycle log and its plot, and the identification of the cart."""
