@@ -15,7 +15,7 @@ import pytest
 
 from hardware_io import protocol as P
 from hardware_io.protocol import (
-    CameraFrameAssembler, CobsError, Disable, Enable, Frame, FrameDecoder, FrameError, Hello, HelloReply, MsgType,
+    CameraFrameAssembler, CobsError, Disable, Enable, Frame, FrameDecoder, Hello, HelloReply, MsgType,
     Nack, NackReason, SeqEvent, SequenceTracker, SetVoltages, Telemetry, ZeroEncoders, cobs_decode, cobs_encode,
     crc16, decode_datagram, encode, pack_frame, parse_camera_fragment, parse_frame, split_camera_frame,
 )
