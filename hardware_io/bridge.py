@@ -65,12 +65,16 @@ class BridgeConfig:
 
 
 class _Camera:
-    """Frames as they arrive: the virtual rig's UDP stream or a directory of images."""
+    """Frames as they arrive: the virtual rig's UDP stream, a directory of images, a video
+    file or a V4L2 camera (the last two through OpenCV, read by a background thread)."""
+
+    VIDEO_SUFFIXES = (".avi", ".mp4", ".mkv", ".mov")
 
     def __init__(self, source: str, rate: float = 123.0):
         self.source = source
-        self.kind = "udp" if source.startswith("udp://") else "dir"
-        if self.kind == "udp":
+        path = Path(source)
+        if source.startswith("udp://"):
+            self.kind = "udp"
             import socket
 
             from .transport import parse_url
@@ -83,19 +87,62 @@ class _Camera:
             self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # a few 480 kB frames
             self.assembler = P.CameraFrameAssembler()
             self.last_subscribe = -1e9
-        else:
-            path = Path(source)
-            if not path.is_dir():
-                if source.startswith("/dev/video") or Path(source).suffix.lower() in (".mp4", ".avi", ".mkv"):
-                    raise LinkError(f"{source}: V4L2 devices and videos need OpenCV (pip install opencv-python-headless),"
-                                    " which this installation does not have; use a directory of PNG/PGM frames or udp://")
-                raise LinkError(f"{source}: not a directory of frames, nor udp://HOST:PORT")
+        elif path.is_dir():
+            self.kind = "dir"
             self.files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".pgm"))
             if not self.files:
                 raise LinkError(f"{source}: no PNG or PGM frames in the directory")
             self.period = 1.0 / rate
             self.next_index = 0
             self.started = None
+        elif source.startswith("/dev/video") or source.isdigit() or path.suffix.lower() in self.VIDEO_SUFFIXES:
+            self.kind = "opencv"
+            self._open_opencv(source, path, rate)
+        else:
+            raise LinkError(f"{source}: not udp://HOST:PORT, a directory of frames, a video file "
+                            f"({', '.join(self.VIDEO_SUFFIXES)}) or a V4L2 device (/dev/videoN)")
+
+    def _open_opencv(self, source, path, rate):
+        import collections
+        import threading
+
+        try:
+            import cv2
+        except ImportError:
+            raise LinkError(f"{source}: video files and V4L2 devices need OpenCV (opencv-python-headless)") from None
+        if path.suffix.lower() in self.VIDEO_SUFFIXES and not path.is_file():
+            raise LinkError(f"{source}: no such video file")
+        capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
+        if not capture.isOpened():
+            raise LinkError(f"{source}: OpenCV cannot open it (no such device, or no permission)")
+        live = not path.suffix.lower() in self.VIDEO_SUFFIXES
+        period = 0.0 if live else 1.0 / (capture.get(cv2.CAP_PROP_FPS) or rate)
+        self.queue = collections.deque(maxlen=4)  # the newest frames; older ones are dropped
+
+        def grab():
+            number, started = 0, time.perf_counter()
+            while not self._stop:
+                ok, frame = capture.read()
+                if not ok:
+                    break
+                if frame.ndim == 3:
+                    frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+                if period:  # a file plays at its own frame rate
+                    delay = started + number * period - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                self.queue.append((number, frame))
+                number += 1
+            capture.release()
+
+        self._stop = False
+        self.thread = threading.Thread(target=grab, name="camera", daemon=True)
+        self.thread.start()
+
+    def close(self) -> None:
+        if self.kind == "opencv":
+            self._stop = True
+            self.thread.join(1.0)
 
     def poll(self, now: float):
         """Frames received since the last call, as (number, image) pairs."""
@@ -115,6 +162,9 @@ class _Camera:
                 frame = self.assembler.feed(data)
                 if frame is not None:
                     frames.append((frame.frame_number, frame.image))
+        elif self.kind == "opencv":
+            while self.queue:
+                frames.append(self.queue.popleft())
         else:
             from cosim.vision.images import read_grey
 
@@ -203,6 +253,7 @@ class Bridge:
         cfg = self.config
         clock = time.perf_counter
         start = clock()
+        self.camera = None
         self.link = open_link(cfg.rig)
         self.camera = _Camera(cfg.camera) if cfg.camera else None
         if self.camera is not None:
@@ -318,6 +369,8 @@ class Bridge:
                 log.close()
             if getattr(self, "_block", None) is not None:
                 self._block.stop()
+            if self.camera is not None:
+                self.camera.close()
             for s, handler in previous_handlers.items():
                 signal.signal(s, handler)
             self.link.close()

@@ -210,3 +210,43 @@ def test_plot_log(tmp_path):
     assert completed.returncode == 0, completed.stderr
     assert (tmp_path / "run.png").stat().st_size > 10000
     assert len(read_log(tmp_path / "run.csv")["time"]) == 100
+
+
+def test_camera_sources_video_directory_and_errors(tmp_path):
+    import cv2
+
+    from cosim.vision.camera import Camera
+    from cosim.vision.detect import detect_sphere
+    from cosim.vision.images import write_png
+    from cosim.vision.render import render_sphere_frame
+    from hardware_io.bridge import _Camera
+    from hardware_io.transport import LinkError
+
+    camera = Camera()
+    centres = [[0.01 * k, -0.005 * k, 0.0] for k in range(8)]
+    frames = [render_sphere_frame(camera, c, rng=np.random.default_rng(k)) for k, c in enumerate(centres)]
+    video = tmp_path / "run.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 123, (800, 600))
+    for frame in frames:
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
+    writer.release()
+    (tmp_path / "frames").mkdir()
+    for k, frame in enumerate(frames):
+        write_png(tmp_path / "frames" / f"{k:04d}.png", frame)
+    for source in (str(video), str(tmp_path / "frames")):
+        stream = _Camera(source)
+        got, started = [], time.monotonic()
+        while len(got) < len(frames) and time.monotonic() - started < 5:
+            got += stream.poll(time.monotonic() - started)
+            time.sleep(0.005)
+        stream.close()
+        assert [n for n, _ in got] == list(range(len(frames))), source
+        for (number, image), centre in zip(got, centres):
+            found = detect_sphere(image)
+            assert found.found and abs(found.u - camera.project(centre)[0]) < 0.5  # JPEG in the video
+    with pytest.raises(LinkError, match="OpenCV cannot open it"):
+        _Camera("/dev/video97")
+    with pytest.raises(LinkError, match="no such video file"):
+        _Camera(str(tmp_path / "missing.mp4"))
+    with pytest.raises(LinkError, match="not udp://HOST:PORT, a directory"):
+        _Camera("ftp://camera")
