@@ -524,14 +524,13 @@ def run_bridge(args) -> int:
         except (ValueError, AssertionError):
             print("error: --camera-position is X,Y,H in metres", file=sys.stderr)
             return 2
-    parameters = {}
-    for item in args.set:
-        name, _, value = item.partition("=")
-        try:
-            parameters[name] = float(value)
-        except ValueError:
-            print(f"error: --set {item!r}: expected NAME=NUMBER", file=sys.stderr)
-            return 2
+    from .options import parse_settings
+
+    try:
+        parameters = parse_settings(args.set)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     config = BridgeConfig(fmu=args.fmu, parameters=parameters, rig=args.rig, camera=args.camera if args.voltage_steps is None else None,
                           calibration=args.calibration, duration=args.duration, log=args.log, rate=args.rate,
                           v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,

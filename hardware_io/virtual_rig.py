@@ -323,14 +323,13 @@ def add_commands(commands) -> None:
 
 
 def run_rig(args) -> int:
-    parameters = {}
-    for item in args.set:
-        name, _, value = item.partition("=")
-        try:
-            parameters[name] = float(value)
-        except ValueError:
-            print(f"error: --set {item!r}: expected NAME=NUMBER", file=sys.stderr)
-            return 2
+    from .options import parse_settings
+
+    try:
+        parameters = parse_settings(args.set)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     config = RigConfig(plant=args.plant, parameters=parameters, udp_port=args.udp_port, camera_port=args.camera_port,
                        serial=not args.no_serial, counts_per_m=args.counts_per_m, max_voltage=args.max_voltage,
                        duration=args.duration, camera=not args.no_camera, seed=args.seed, drop_rate=args.drop_rate,
