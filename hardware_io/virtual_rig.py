@@ -77,6 +77,8 @@ class VirtualRig:
         self.rng = random.Random(config.seed)
         self.peers: dict[str, object] = {}  # "udp" -> address, "serial" -> True
         self.camera_peer = None
+        self.session = False
+        self._last_nack: dict = {}
         # the rod stands at its start position, held as by a hand, until the first ENABLE
         self.released = False
 
@@ -97,31 +99,64 @@ class VirtualRig:
             except OSError:
                 pass  # nobody has the line open
 
+    def _nack(self, reason, frame, transport, now, detail=0) -> None:
+        # at most one NACK per reason every 10 ms (docs/protocol.md)
+        if now - self._last_nack.get(reason, -1.0) < 0.01:
+            return
+        self._last_nack[reason] = now
+        self._send(P.Nack(reason=int(reason), rejected_type=int(frame.message.TYPE), rejected_seq=frame.seq,
+                          detail=detail), transport)
+
     def handle(self, frame, transport: str, now: float) -> None:
         message = frame.message
-        if isinstance(message, P.Hello):
+        if isinstance(message, P.Disable):  # obeyed whenever its CRC is good
+            self.enabled = False
+            self.voltages = (0.0, 0.0)
+            self.status &= ~P.STATUS_ENABLED
+            return
+        if isinstance(message, P.Hello):  # a new session: 0 V, disabled, sequence reset
+            self.enabled = False
+            self.voltages = (0.0, 0.0)
+            self.status &= ~P.STATUS_ENABLED
+            self.session = True
+            self.tracker.reset()
+            self.seq_out = 0
+            self.decoder.crc_errors = self.decoder.malformed = 0
             self.peers.setdefault(transport, True)
             reply = P.HelloReply(version=P.PROTOCOL_VERSION, nonce=message.nonce, counts_per_m_x=self.config.counts_per_m,
                                  counts_per_m_y=self.config.counts_per_m, max_voltage=self.config.max_voltage,
                                  telemetry_period_us=int(self.config.step * 1e6), firmware_id="ip3d virtual rig")
             self._send(reply, transport)
             return
-        self.last_command = now
+        if not self.session:
+            self._nack(P.NackReason.NO_SESSION, frame, transport, now)
+            return
+        event = self.tracker.update(frame.seq)
+        if not event.accepted:
+            self._nack(P.NackReason.STALE_SEQUENCE, frame, transport, now, detail=self.last_seq)
+            return
         self.last_seq = frame.seq
         if isinstance(message, P.Enable):
             self.enabled = True
             self.watchdog_ms = message.watchdog_ms
             self.status = (self.status | P.STATUS_ENABLED) & ~P.STATUS_WATCHDOG
-        elif isinstance(message, P.Disable):
-            self.enabled = False
-            self.voltages = (0.0, 0.0)
-            self.status &= ~P.STATUS_ENABLED
+            self.last_command = now
         elif isinstance(message, P.SetVoltages):
-            if self.enabled:
-                limit = self.config.max_voltage
-                vx, vy = (max(-limit, min(limit, v)) for v in (message.vx, message.vy))
-                self.voltages = (vx, vy)
+            if not self.enabled:
+                self._nack(P.NackReason.NOT_ENABLED, frame, transport, now)
+                return
+            limit = self.config.max_voltage
+            vx, vy = (max(-limit, min(limit, v)) for v in (message.vx, message.vy))
+            self.voltages = (vx, vy)
+            if (vx, vy) != (message.vx, message.vy):
+                self.status |= P.STATUS_VOLTAGE_LIMITED
+            else:
+                self.status &= ~P.STATUS_VOLTAGE_LIMITED
+            self.last_command = now  # only accepted commands feed the watchdog
         elif isinstance(message, P.ZeroEncoders):
+            if self.enabled:
+                self._nack(P.NackReason.WRONG_STATE, frame, transport, now)
+                return
             x, y = self._positions()
             self.offset_counts = (round(x * self.config.counts_per_m), round(y * self.config.counts_per_m))
             self.status |= P.STATUS_ZEROED
@@ -136,7 +171,8 @@ class VirtualRig:
         return P.Telemetry(time_us=int(self.time * 1e6), counts_x=round(x * c) - self.offset_counts[0],
                            counts_y=round(y * c) - self.offset_counts[1], voltage_x=self.voltages[0],
                            voltage_y=self.voltages[1], last_seq=self.last_seq, status=self.status, faults=self.faults,
-                           rx_crc_errors=self.decoder.crc_errors, rx_malformed=self.decoder.malformed)
+                           rx_crc_errors=self.decoder.crc_errors, rx_malformed=self.decoder.malformed,
+                           rx_lost=self.tracker.lost, rx_stale=self.tracker.stale + self.tracker.duplicates)
 
     # ---- the real-time loop ----
     def serve(self) -> int:

@@ -250,3 +250,41 @@ def test_camera_sources_video_directory_and_errors(tmp_path):
         _Camera(str(tmp_path / "missing.mp4"))
     with pytest.raises(LinkError, match="not udp://HOST:PORT, a directory"):
         _Camera("ftp://camera")
+
+
+def test_virtual_rig_follows_the_rig_side_protocol_rules(tmp_path):
+    from hardware_io import protocol as P
+    from hardware_io.transport import open_link
+
+    rig = Rig(tmp_path, "--no-camera")
+    link = open_link(rig.endpoints["udp"])
+    decoder = P.FrameDecoder()
+
+    def exchange(message, seq, wait=0.05):
+        link.send(P.encode(message, seq))
+        deadline, frames = time.monotonic() + wait, []
+        while time.monotonic() < deadline:
+            frames += decoder.feed(link.receive(0.005))
+        return [f.message for f in frames]
+
+    def nacks(messages):
+        return [P.NackReason(m.reason) for m in messages if isinstance(m, P.Nack)]
+
+    try:
+        assert P.NackReason.NO_SESSION in nacks(exchange(P.SetVoltages(1.0, 0.0), 1))
+        replies = exchange(P.Hello(nonce=42), 2, wait=0.3)
+        hello = next(m for m in replies if isinstance(m, P.HelloReply))
+        assert hello.nonce == 42 and hello.version == P.PROTOCOL_VERSION
+        assert P.NackReason.NOT_ENABLED in nacks(exchange(P.SetVoltages(1.0, 0.0), 3))
+        exchange(P.Enable(watchdog_ms=300), 4)
+        assert P.NackReason.STALE_SEQUENCE in nacks(exchange(P.SetVoltages(1.0, 0.0), 4))  # a duplicate
+        telemetry = [m for m in exchange(P.SetVoltages(1.0, 0.0), 5, wait=0.01) if isinstance(m, P.Telemetry)]
+        assert telemetry and telemetry[-1].status & P.STATUS_ENABLED
+        time.sleep(0.4)  # no command for longer than the watchdog
+        late = [m for m in exchange(P.ZeroEncoders(), 6) if isinstance(m, P.Telemetry)]
+        assert late[-1].status & P.STATUS_WATCHDOG and not late[-1].status & P.STATUS_ENABLED
+        assert late[-1].voltage_x == 0.0
+        assert late[-1].rx_stale >= 1
+    finally:
+        link.close()
+        rig.stop()
