@@ -145,3 +145,11 @@ def test_vision_sensor_holds_and_flags_when_the_sphere_is_lost(camera, calibrati
         sensor.step(t, h)
     assert out["vision_ok"] == 0.0 and out["psi_m"] == good["psi_m"]  # held, flagged
     assert sensor.lost_frames >= 3
+
+
+def test_motion_blur_is_found_at_the_middle_of_the_exposure():
+    camera = Camera(noise_std=0.0, exposure_s=0.004)
+    path = [np.array([0.05 + 0.002 * k, -0.02, 0.0]) for k in range(5)]  # 8 mm in one exposure
+    found = detect_sphere(render_sphere_frame(camera, path))
+    middle = np.mean([camera.sphere_image_centre(c, 0.02) for c in path], axis=0)
+    assert found.found and np.hypot(found.u - middle[0], found.v - middle[1]) < 0.1
