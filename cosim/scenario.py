@@ -45,7 +45,6 @@ class Sensor:
     encoder_quantum_m: float = 0.0
     position_noise_m: float = 0.0
     seed: int = 0
-    enabled: bool = True
     # vision camera [assumptions]
     camera_height_m: float = 1.2
     camera_yaw_deg: float = 0.0
@@ -54,6 +53,18 @@ class Sensor:
     pixel_noise: float = 2.0
     exposure_s: float = 0.0
     parallax_correction: bool = True
+
+    @property
+    def enabled(self) -> bool:
+        """Whether sensor blocks are inserted (``kind`` is not ``"direct"``)."""
+        return self.kind != "direct"
+
+    @enabled.setter
+    def enabled(self, value: bool) -> None:
+        if not value:
+            self.kind = "direct"
+        elif self.kind == "direct":
+            self.kind = "ideal"
 
 
 @dataclass
@@ -145,7 +156,7 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
                                       _number(entry, "duration", at, positive=True)))
     sensor = data.get("sensor", {})
     at = f"{where} [sensor]"
-    _only(sensor, set(Sensor.__dataclass_fields__) - {"enabled"}, at)
+    _only(sensor, set(Sensor.__dataclass_fields__), at)
     kind = sensor.get("kind", "ideal")
     if kind not in ("ideal", "vision", "direct"):
         raise ScenarioError(f"{at}: field 'kind' must be \"ideal\" (sampled camera and encoders), \"vision\" "
@@ -169,7 +180,7 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
         angle_quantum_deg=_number(sensor, "angle_quantum_deg", at, defaults.angle_quantum_deg, minimum=0.0),
         encoder_quantum_m=_number(sensor, "encoder_quantum_m", at, defaults.encoder_quantum_m, minimum=0.0),
         position_noise_m=_number(sensor, "position_noise_m", at, defaults.position_noise_m, minimum=0.0),
-        seed=int(_number(sensor, "seed", at, 0.0)), enabled=kind != "direct")
+        seed=int(_number(sensor, "seed", at, 0.0)))
     parameters = data.get("parameters", {})
     for component, values in parameters.items():
         if not isinstance(values, dict):
@@ -213,7 +224,7 @@ def build_system(scenario: Scenario) -> tuple[System, object]:
                         Connection(block.name, block_output, target, target_input)]
 
     sensor = scenario.sensor
-    if sensor.enabled and sensor.kind != "direct":
+    if sensor.enabled:
         encoders = SampledSensor("encoders", ENCODER_SIGNALS, scenario.step, 0.0,
                                  noise={k: sensor.position_noise_m for k in ENCODER_SIGNALS},
                                  quantum={k: sensor.encoder_quantum_m for k in ENCODER_SIGNALS},
