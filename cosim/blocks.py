@@ -10,8 +10,6 @@ these calls::
     block.step(t, h)                 # advance from t to t + h with the inputs held
     block.stop()
 
-``evaluate(t, inputs)`` does ``set_inputs`` then ``get_outputs``.
-
 A failing FMU call raises :class:`BlockError` naming the block, the call and the time.
 """
 from __future__ import annotations
@@ -50,10 +48,6 @@ class Block:
 
     def stop(self) -> None:
         pass
-
-    def evaluate(self, t: float, inputs: dict) -> dict:
-        self.set_inputs(t, inputs)
-        return self.get_outputs(t)
 
     def bind_inputs(self, names: list):
         """A function ``set(t, values)`` setting the inputs ``names`` from a sequence."""

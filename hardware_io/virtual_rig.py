@@ -245,7 +245,7 @@ class VirtualRig:
                     if abs(out["theta"]) > 1.4:  # the rod lies on the table: stop before the model's singularity
                         print(f"virtual rig: the rod fell (theta = {math.degrees(out['theta']):.0f} deg) at t = "
                               f"{self.time:.3f} s; holding the plant", flush=True)
-                        self._hold_fallen(stop, start, silent)
+                        self._hold_fallen(stop, start)
                         break
                 if not silent:
                     for transport in list(self.peers):
@@ -263,7 +263,7 @@ class VirtualRig:
             self.plant.stop()
         return 0
 
-    def _hold_fallen(self, stop, start, silent):
+    def _hold_fallen(self, stop, start):
         """After a fall, keep answering (telemetry with the last state) until stopped."""
         while not stop["now"]:
             now = time.perf_counter() - start

@@ -86,12 +86,6 @@ class SphereDetector:
         return result
 
     # ---- searches ----
-    def _threshold(self, pixels):
-        if self.threshold is not None:
-            return self.threshold
-        median, peak = float(np.median(pixels)), float(pixels.max())
-        return median + 0.5 * (peak - median)
-
     def _full_search(self, image) -> Detection:
         s = self.scan_step
         coarse = image[s // 2::s, s // 2::s]
