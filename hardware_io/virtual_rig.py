@@ -47,8 +47,9 @@ class RigConfig:
     seed: int = 0
     drop_rate: float = 0.0  # fraction of outgoing protocol packets dropped
     corrupt_rate: float = 0.0  # fraction of outgoing protocol packets with a flipped byte
-    camera_pause: tuple[float, float] | None = None  # (start, duration) [s] without frames
-    silence: tuple[float, float] | None = None  # (start, duration) [s]: the rig neither reads nor answers
+    # fault windows (start, duration) [s], counted from the first ENABLE
+    camera_pause: tuple[float, float] | None = None  # no frames
+    silence: tuple[float, float] | None = None  # the rig neither reads nor answers (a disconnect)
     ready_file: Path | None = None  # JSON with the ports and the pty path, written when serving
 
 
@@ -81,6 +82,7 @@ class VirtualRig:
         self._last_nack: dict = {}
         # the rod stands at its start position, held as by a hand, until the first ENABLE
         self.released = False
+        self.released_at = None
 
     # ---- protocol handling ----
     def _send(self, message, transport: str) -> None:
@@ -220,7 +222,9 @@ class VirtualRig:
                 now = time.perf_counter() - start
                 if cfg.duration is not None and now >= cfg.duration:
                     break
-                silent = cfg.silence is not None and cfg.silence[0] <= now < cfg.silence[0] + cfg.silence[1]
+                # fault windows count from the first ENABLE (the start of control)
+                since = now - self.released_at if self.released_at is not None else -1.0
+                silent = cfg.silence is not None and cfg.silence[0] <= since < cfg.silence[0] + cfg.silence[1]
                 if not silent:
                     self._receive(now)
                 # watchdog: commands stopped -> drives off
@@ -229,8 +233,9 @@ class VirtualRig:
                     self.voltages = (0.0, 0.0)
                     self.status = (self.status & ~P.STATUS_ENABLED) | P.STATUS_WATCHDOG
                     print(f"virtual rig: watchdog tripped at t = {now:.3f} s (no command for {self.watchdog_ms} ms)", flush=True)
-                if self.enabled:
+                if self.enabled and not self.released:
                     self.released = True
+                    self.released_at = now
                 applied = self.voltages if self.enabled else (0.0, 0.0)
                 # the plant follows real time: it steps over the time since the last cycle (a
                 # late cycle, e.g. one that rendered a frame, is a longer step, not lost time)
@@ -250,7 +255,7 @@ class VirtualRig:
                 if not silent:
                     for transport in list(self.peers):
                         self._send(self.telemetry(), transport)
-                    paused = cfg.camera_pause is not None and cfg.camera_pause[0] <= now < sum(cfg.camera_pause)
+                    paused = cfg.camera_pause is not None and cfg.camera_pause[0] <= since < sum(cfg.camera_pause)
                     if renderer is not None and self.camera_peer is not None and not paused:
                         renderer.maybe_send(self.time, self.cam, self.camera_peer)
                 next_tick += cfg.step
@@ -351,8 +356,8 @@ def add_commands(commands) -> None:
     rig.add_argument("--counts-per-m", type=float, default=20000.0, help="encoder resolution")
     rig.add_argument("--drop-rate", type=float, default=0.0, help="fault injection: drop outgoing packets")
     rig.add_argument("--corrupt-rate", type=float, default=0.0, help="fault injection: corrupt outgoing packets")
-    rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no frames")
-    rig.add_argument("--silence", default=None, metavar="START,DURATION", help="fault injection: a disconnect")
+    rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no frames (seconds after the first ENABLE)")
+    rig.add_argument("--silence", default=None, metavar="START,DURATION", help="fault injection: a disconnect (seconds after the first ENABLE)")
     rig.add_argument("--ready-file", type=Path, default=None, help="write the endpoints as JSON when ready")
     rig.add_argument("--seed", type=int, default=0)
     rig.set_defaults(run=run_rig)

@@ -146,6 +146,8 @@ def test_rig_disconnect_stops_the_bridge_and_a_new_run_reconnects(tmp_path, cali
     # a silent rig sends neither telemetry nor frames: whichever timeout comes first stops
     assert completed.returncode == 1
     assert "no telemetry for" in completed.stdout or "no usable camera frame" in completed.stdout, completed.stdout
+    stop_time = float(completed.stdout.split(" at t = ")[1].split(" s")[0])
+    assert stop_time > 5.0  # not before the disconnect (5 s into the run)
     assert "watchdog tripped" in rig_output  # the rig stopped the motors itself
     assert len(read_log(log)["time"]) > 1000
     assert "connected to 'ip3d virtual rig'" in again.stdout
