@@ -27,7 +27,7 @@ LOG_COLUMNS = {
     "time": "s", "cycle": "", "period": "s", "deadline_miss": "", "psi_m": "rad", "theta_m": "rad", "x_m": "m",
     "y_m": "m", "vision_ok": "", "frame_age": "s", "psi_hat": "rad", "theta_hat": "rad", "x_hat": "m", "y_hat": "m",
     "Vx_cmd": "V", "Vy_cmd": "V", "Vx_applied": "V", "Vy_applied": "V", "status": "", "faults": "",
-    "sensor_to_command": "s", "rig_time": "s",
+    "sensor_to_command": "s", "rig_time": "s", "rig_seq": "",
 }
 
 
@@ -190,6 +190,7 @@ class Bridge:
         self.reply = None
         self.telemetry = None
         self.telemetry_time = -1e9
+        self.telemetry_seq = -1  # the frame sequence number of that telemetry (tells lost packets)
         self.measurement = None  # (psi, theta, arrival time)
         self.fresh = False  # a measurement not yet used by a command
         self.periods: list[float] = []
@@ -211,6 +212,7 @@ class Bridge:
             elif isinstance(message, P.Telemetry):
                 self.telemetry = message
                 self.telemetry_time = now
+                self.telemetry_seq = frame.seq
             elif isinstance(message, P.Nack):
                 self.echo(f"bridge: the rig refused a command: {message}")
 
@@ -328,7 +330,7 @@ class Bridge:
                     controller_time += step
                 else:
                     psi = theta = seen = math.nan
-                    vx, vy = self._program(t)
+                    vx, vy = self._program(t - t_loop)  # step times count from the start of the run
                     estimates, latency = (math.nan,) * 4, math.nan
                 vx, vy = (max(-cfg.v_max, min(cfg.v_max, v)) for v in (vx, vy))
                 self.send(P.SetVoltages(vx, vy))
@@ -348,7 +350,8 @@ class Bridge:
                     tel = self.telemetry
                     log.write([t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
                                t - seen if controller is not None else math.nan, *estimates, vx, vy,
-                               tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6])
+                               tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6,
+                               self.telemetry_seq])
                 cycle += 1
                 next_deadline += dt
                 delay = next_deadline - clock()
@@ -492,14 +495,18 @@ def add_commands(commands) -> None:
     bridge.add_argument("--v-max", type=float, default=24.0, help="voltage clamp [V]")
     bridge.add_argument("--tilt-limit-deg", type=float, default=20.0)
     bridge.add_argument("--travel-limit-m", type=float, default=0.25)
-    bridge.add_argument("--camera-timeout-s", type=float, default=0.06)
-    bridge.add_argument("--watchdog-ms", type=int, default=50)
+    bridge.add_argument("--camera-timeout-s", type=float, default=0.06,
+                        help="stop when no usable camera frame came for this long [s]")
+    bridge.add_argument("--telemetry-timeout-s", type=float, default=0.1,
+                        help="stop when no telemetry came for this long [s]")
+    bridge.add_argument("--watchdog-ms", type=int, default=50,
+                        help="the rig's watchdog: drives off when no command came for this long [ms]")
     bridge.add_argument("--camera-position", default=None, metavar="X,Y,H",
                         help="camera centre [m] (height above the sphere plane) for the parallax correction")
     bridge.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="controller FMU parameter, e.g. --set V_max=12")
     bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
-                        help="open loop: apply these voltage steps instead of a controller (identification)")
+                        help="open loop: apply these voltage steps (T [s] from the start of the run) instead of a controller (identification)")
     bridge.set_defaults(run=run_bridge)
 
     plot = commands.add_parser("plot-log", help="plot a bridge log")
@@ -531,10 +538,20 @@ def run_bridge(args) -> int:
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    for option, value in (("--rate", args.rate), ("--v-max", args.v_max), ("--camera-timeout-s", args.camera_timeout_s),
+                          ("--telemetry-timeout-s", args.telemetry_timeout_s), ("--tilt-limit-deg", args.tilt_limit_deg),
+                          ("--travel-limit-m", args.travel_limit_m)):
+        if not value > 0:
+            print(f"error: {option} must be positive, got {value:g}", file=sys.stderr)
+            return 2
+    if not 1 <= args.watchdog_ms <= 65535:
+        print(f"error: --watchdog-ms must be 1..65535 (a 16-bit field on the wire), got {args.watchdog_ms}", file=sys.stderr)
+        return 2
     config = BridgeConfig(fmu=args.fmu, parameters=parameters, rig=args.rig, camera=args.camera if args.voltage_steps is None else None,
                           calibration=args.calibration, duration=args.duration, log=args.log, rate=args.rate,
                           v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
-                          camera_timeout_s=args.camera_timeout_s, watchdog_ms=args.watchdog_ms, camera_position=position,
+                          camera_timeout_s=args.camera_timeout_s, telemetry_timeout_s=args.telemetry_timeout_s,
+                          watchdog_ms=args.watchdog_ms, camera_position=position,
                           voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [])
     try:
         return Bridge(config, echo=lambda line: print(line, flush=True)).run()
@@ -567,5 +584,6 @@ def run_identify(args) -> int:
         return 1
     for axis, fit in fits.items():
         print(f"{axis}: {axis}'' = -{fit.a:.4f} {axis}' + {fit.b:.4f} V{axis}   (a_{axis} = {fit.a:.4f} 1/s, "
-              f"b_{axis} = {fit.b:.4f} m/(s2.V); position residual {fit.rms_m * 1e3:.3f} mm RMS over {fit.samples} samples)")
+              f"b_{axis} = {fit.b:.4f} m/(s2.V); position residual {fit.rms_m * 1e3:.3f} mm RMS over {fit.samples} samples"
+              + (f", {fit.restarts} restarts after lost telemetry" if fit.restarts else "") + ")")
     return 0

@@ -45,6 +45,9 @@ class CycleLog:
 
     def write(self, values) -> None:
         """Append one row (a sequence in column order)."""
+        if len(values) != len(self.columns):  # a row that does not match would make the log unreadable
+            raise ValueError(f"{self.path}: a row of {len(values)} values for {len(self.columns)} columns "
+                             f"({', '.join(self.columns)})")
         self._writer.writerow([("" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.9g}")
                                if isinstance(v, float) else v for v in values])
         self.rows += 1

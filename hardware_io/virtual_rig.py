@@ -83,6 +83,7 @@ class VirtualRig:
         # the rod stands at its start position, held as by a hand, until the first ENABLE
         self.released = False
         self.released_at = None
+        self.stalls, self.longest_stall = 0, 0.0  # cycles this process did not run for > 20 ms
 
     # ---- protocol handling ----
     def _send(self, message, transport: str) -> None:
@@ -218,10 +219,21 @@ class VirtualRig:
         start = time.perf_counter()
         next_tick = start
         try:
+            last_wall = 0.0
             while not stop["now"]:
-                now = time.perf_counter() - start
-                if cfg.duration is not None and now >= cfg.duration:
+                wall = time.perf_counter() - start
+                if cfg.duration is not None and wall >= cfg.duration:
                     break
+                if wall - last_wall > 0.02:  # this process did not run: the machine is not real-time
+                    self.stalls += 1
+                    self.longest_stall = max(self.longest_stall, wall - last_wall)
+                last_wall = wall
+                # the rig's clock (plant, watchdog, fault windows, telemetry) follows real time but
+                # advances at most 20 ms per cycle: after a stall of this process it catches up
+                # over a few cycles, so that the stall does not count against the bridge's
+                # commands (a real rig's firmware does not stall with the PC)
+                elapsed = min(max(wall - self.time, 0.0), 0.02)
+                now = self.time + elapsed
                 # fault windows count from the first ENABLE (the start of control)
                 since = now - self.released_at if self.released_at is not None else -1.0
                 silent = cfg.silence is not None and cfg.silence[0] <= since < cfg.silence[0] + cfg.silence[1]
@@ -237,9 +249,8 @@ class VirtualRig:
                     self.released = True
                     self.released_at = now
                 applied = self.voltages if self.enabled else (0.0, 0.0)
-                # the plant follows real time: it steps over the time since the last cycle (a
-                # late cycle, e.g. one that rendered a frame, is a longer step, not lost time)
-                elapsed = min(max(now - self.time, 0.0), 0.02)
+                # the plant steps over the time since the last cycle (a late cycle, e.g. one that
+                # rendered a frame, is a longer step, not lost time)
                 if (self.released or not self.has_rod) and elapsed > 0:
                     self.plant.set_inputs(self.plant_time, {"Vx": applied[0], "Vy": applied[1]})
                     self.plant.step(self.plant_time, elapsed)
@@ -266,6 +277,9 @@ class VirtualRig:
                     next_tick = time.perf_counter()
         finally:
             self.plant.stop()
+            if self.stalls:
+                print(f"virtual rig: this process stalled {self.stalls} times for more than 20 ms (longest "
+                      f"{self.longest_stall * 1e3:.0f} ms): the machine is not real-time", flush=True)
         return 0
 
     def _hold_fallen(self, stop, start):

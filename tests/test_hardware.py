@@ -61,9 +61,19 @@ class Rig:
         return self.output.read_text()
 
 
+# The rig and the bridge share this machine, which is not real-time: its virtual CPUs stop
+# now and then for up to about 100 ms (measured with a bare 1 ms sleep loop: 2 stops of 30
+# to 95 ms in 40 s on an idle machine). A real rig's firmware and camera go on while the PC
+# stops, the virtual rig cannot; with the defaults (50 ms watchdog, 60 ms camera timeout)
+# such a stop would end a run. The tests give the safety timeouts a margin above it; the
+# timeouts' behaviour is tested with gaps longer than these.
+MARGINS = ["--watchdog-ms", "250", "--camera-timeout-s", "0.25", "--telemetry-timeout-s", "0.3"]
+
+
 def bridge(rig, tmp_path, *extra, link="udp", fmu="LQRController", duration="10", calibration=None, timeout=60):
     log = tmp_path / f"bridge-{rig.port}-{time.monotonic_ns()}.csv"
-    command = [*IP3D, "bridge", "--rig", rig.endpoints[link], "--duration", duration, "--log", str(log), *extra]
+    command = [*IP3D, "bridge", "--rig", rig.endpoints[link], "--duration", duration, "--log", str(log), *MARGINS,
+               *extra]
     if fmu:
         command += ["--fmu", str(ROOT / "build" / "fmus" / f"{fmu}.fmu"), "--camera", rig.endpoints["camera"],
                     "--calibration", str(calibration)]
@@ -120,14 +130,16 @@ def test_corrupted_and_dropped_packets_are_survived_and_counted(tmp_path, calibr
     assert np.nanmax(np.abs(data["psi_m"])) < math.radians(5)
 
 
-def test_camera_frames_missing_for_100_ms_stop_the_motors(tmp_path, calibration):
-    rig = Rig(tmp_path, *START, "--camera-pause", "5,0.1")
+def test_camera_frames_missing_longer_than_the_timeout_stop_the_motors(tmp_path, calibration):
+    rig = Rig(tmp_path, *START, "--camera-pause", "5,0.6")
     try:
         completed, log = bridge(rig, tmp_path, calibration=calibration)
     finally:
         rig_output = rig.stop()
     assert completed.returncode == 1
     assert "no usable camera frame for" in completed.stdout and "motors at 0 V and disabled" in completed.stdout
+    stop_time = float(completed.stdout.split(" at t = ")[1].split(" s")[0])
+    assert 5.25 <= stop_time < 5.6  # the 0.25 s timeout after the gap began, not before
     data = read_log(log)  # complete and readable up to the stop
     assert len(data["time"]) > 1000 and np.isfinite(data["Vx_cmd"]).all()
     assert "watchdog" not in rig_output  # the bridge disabled the drives itself
@@ -171,7 +183,7 @@ def test_sigterm_sends_zero_and_disable_before_exit(tmp_path, calibration):
     rig = Rig(tmp_path, *START)
     log = tmp_path / "sigterm.csv"
     command = [*IP3D, "bridge", "--rig", rig.endpoints["udp"], "--fmu", str(ROOT / "build/fmus/LQRController.fmu"),
-               "--camera", rig.endpoints["camera"], "--calibration", str(calibration), "--log", str(log)]
+               "--camera", rig.endpoints["camera"], "--calibration", str(calibration), "--log", str(log), *MARGINS]
     process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 30
@@ -180,7 +192,7 @@ def test_sigterm_sends_zero_and_disable_before_exit(tmp_path, calibration):
             time.sleep(0.1)
         process.send_signal(signal.SIGTERM)
         output, _ = process.communicate(timeout=10)
-        time.sleep(0.3)  # longer than the watchdog: it would have tripped if the drives were left on
+        time.sleep(0.6)  # longer than the watchdog: it would have tripped if the drives were left on
     finally:
         rig_output = rig.stop()
     assert process.returncode == 0 and "stopped by SIGTERM" in output
@@ -196,6 +208,18 @@ def test_start_condition_refuses_a_tilted_rod(tmp_path, calibration):
     assert completed.returncode == 1 and "not starting: the rod is at psi = 11" in completed.stdout
 
 
+@pytest.mark.parametrize("option, value, message", [
+    ("--watchdog-ms", "0", "--watchdog-ms must be 1..65535"),
+    ("--watchdog-ms", "70000", "--watchdog-ms must be 1..65535"),
+    ("--camera-timeout-s", "-1", "--camera-timeout-s must be positive"),
+    ("--rate", "0", "--rate must be positive"),
+])
+def test_bridge_options_out_of_range_are_refused_before_connecting(option, value, message):
+    completed = subprocess.run([*IP3D, "bridge", "--rig", "udp://127.0.0.1:9", "--voltage-steps", "0.1:1:0",
+                                option, value], cwd=ROOT, capture_output=True, text=True, timeout=30)
+    assert completed.returncode == 2 and message in completed.stderr
+
+
 def test_plot_log(tmp_path):
     from hardware_io.log import CycleLog
 
@@ -204,7 +228,9 @@ def test_plot_log(tmp_path):
     log = CycleLog(tmp_path / "run.csv", LOG_COLUMNS)
     for k in range(100):
         log.write([k * 1e-3, k, 1e-3, 0, 0.01, 0.0, 0.0, 0.0, 1.0, 0.002, 0.01, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1, 0,
-                   0.002, k * 1e-3])
+                   0.002, k * 1e-3, k])
+    with pytest.raises(ValueError, match="a row of 3 values for 23 columns"):
+        log.write([0.1, 100, 0.001])
     log.close()
     with (tmp_path / "run.csv").open("a") as handle:
         handle.write("0.1,100,0.001")  # a torn last line, as a crash leaves it
