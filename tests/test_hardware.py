@@ -130,18 +130,33 @@ def test_corrupted_and_dropped_packets_are_survived_and_counted(tmp_path, calibr
     assert np.nanmax(np.abs(data["psi_m"])) < math.radians(5)
 
 
-def test_camera_frames_missing_longer_than_the_timeout_stop_the_motors(tmp_path, calibration):
-    rig = Rig(tmp_path, *START, "--camera-pause", "5,0.6")
-    try:
-        completed, log = bridge(rig, tmp_path, calibration=calibration)
-    finally:
-        rig_output = rig.stop()
-    assert completed.returncode == 1
+def _longest_rig_stall_ms(rig_output: str) -> float:
+    if "stalled" not in rig_output:
+        return 0.0
+    return float(rig_output.split("(longest ")[1].split(" ms")[0])
+
+
+def test_camera_frames_missing_for_100_ms_stop_the_motors(tmp_path, calibration):
+    # the default camera timeout (60 ms) against a 100 ms gap 1 s into the run; a stall of
+    # the virtual rig's process before the gap looks like a gap too, so such a run (the rig
+    # reports its stalls) is repeated, at most three times
+    for attempt in range(3):
+        rig = Rig(tmp_path, *START, "--camera-pause", "1,0.1")
+        try:
+            completed, log = bridge(rig, tmp_path, "--camera-timeout-s", "0.06", calibration=calibration, duration="3")
+        finally:
+            rig_output = rig.stop()
+        assert completed.returncode == 1, completed.stdout
+        data = read_log(log)  # complete and readable up to the stop
+        # the bridge's times count from its start; the gap from the first ENABLE, just
+        # before the first logged cycle
+        stop_time = float(completed.stdout.split(" at t = ")[1].split(" s")[0]) - data["time"][0]
+        if stop_time < 1.0 and _longest_rig_stall_ms(rig_output) > 60:
+            continue  # the machine, not the camera: see MARGINS
+        break
     assert "no usable camera frame for" in completed.stdout and "motors at 0 V and disabled" in completed.stdout
-    stop_time = float(completed.stdout.split(" at t = ")[1].split(" s")[0])
-    assert 5.25 <= stop_time < 5.6  # the 0.25 s timeout after the gap began, not before
-    data = read_log(log)  # complete and readable up to the stop
-    assert len(data["time"]) > 1000 and np.isfinite(data["Vx_cmd"]).all()
+    assert 1.06 <= stop_time < 1.1 + 0.03, stop_time  # within the gap, once the 60 ms timeout passed
+    assert len(data["time"]) > 900 and np.isfinite(data["Vx_cmd"]).all()
     assert "watchdog" not in rig_output  # the bridge disabled the drives itself
 
 
