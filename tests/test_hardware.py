@@ -155,7 +155,9 @@ def test_camera_frames_missing_for_100_ms_stop_the_motors(tmp_path, calibration)
             continue  # the machine, not the camera: see MARGINS
         break
     assert "no usable camera frame for" in completed.stdout and "motors at 0 V and disabled" in completed.stdout
-    assert 1.06 <= stop_time < 1.1 + 0.03, stop_time  # within the gap, once the 60 ms timeout passed
+    # within the gap: 60 ms after the last frame before it (up to one frame period, 8 ms,
+    # before the gap began), and before the frames come back
+    assert 1.0 + 0.06 - 1 / 123 - 0.003 <= stop_time < 1.1 + 0.03, stop_time
     assert len(data["time"]) > 900 and np.isfinite(data["Vx_cmd"]).all()
     assert "watchdog" not in rig_output  # the bridge disabled the drives itself
 
