@@ -31,6 +31,20 @@ LOG_COLUMNS = {
 }
 
 
+def _reason_name(reason: int) -> str:
+    try:
+        return P.NackReason(reason).name
+    except ValueError:
+        return f"reason {reason}"
+
+
+def _type_name(message_type: int) -> str:
+    try:
+        return P.MsgType(message_type).name
+    except ValueError:
+        return f"type 0x{message_type:02x}"
+
+
 class BridgeStop(Exception):
     """The loop stops: ``reason`` says why (a limit, a fault, the end of the run)."""
 
@@ -196,6 +210,8 @@ class Bridge:
         self.periods: list[float] = []
         self.latencies: list[float] = []
         self.misses = 0
+        self.nacks: dict = {}  # (reason, rejected type) -> count
+        self.enable_refused = None
 
     # ---- link ----
     def send(self, message) -> None:
@@ -214,7 +230,34 @@ class Bridge:
                 self.telemetry_time = now
                 self.telemetry_seq = frame.seq
             elif isinstance(message, P.Nack):
-                self.echo(f"bridge: the rig refused a command: {message}")
+                self._refused(message)
+
+    def _refused(self, nack) -> None:
+        """A NACK: said once per (reason, command), counted; a refused ENABLE is kept."""
+        if nack.rejected_type == P.MsgType.ENABLE:
+            self.enable_refused = nack
+        key = (nack.reason, nack.rejected_type)
+        self.nacks[key] = self.nacks.get(key, 0) + 1
+        if self.nacks[key] == 1:
+            self.echo(f"bridge: the rig refused {_type_name(nack.rejected_type)}: {_reason_name(nack.reason)}"
+                      + (f" ({', '.join(P.describe_faults(nack.detail))})"
+                         if nack.reason == P.NackReason.FAULT_ACTIVE else ""))
+
+    def enable(self, clock) -> None:
+        """ENABLE, then wait for the telemetry to show the drives enabled (or a NACK)."""
+        self.enable_refused = None
+        self.send(P.Enable(watchdog_ms=self.config.watchdog_ms))
+        deadline = clock() + 0.5
+        while clock() < deadline:
+            self.receive(0.002, clock())
+            if self.enable_refused is not None:
+                nack = self.enable_refused
+                causes = (f" ({', '.join(P.describe_faults(nack.detail))} still present)"
+                          if nack.reason == P.NackReason.FAULT_ACTIVE else "")
+                raise BridgeStop(f"the rig refused ENABLE: {_reason_name(nack.reason)}{causes}")
+            if self.telemetry is not None and self.telemetry.status & P.STATUS_ENABLED:
+                return
+        raise BridgeStop("the rig did not enable its drives within 0.5 s of ENABLE")
 
     def handshake(self, clock) -> None:
         for attempt in range(10):
@@ -299,8 +342,8 @@ class Bridge:
                                      f"{math.degrees(theta):.1f} deg and the cart at ({x * 100:.1f}, {y * 100:.1f}) cm; "
                                      f"start within {cfg.start_tilt_deg:g} deg and {cfg.start_travel_m * 100:g} cm")
                 controller = self._controller(psi, x, theta, y)
-            self.send(P.Enable(watchdog_ms=cfg.watchdog_ms))
-            enabled = True
+            enabled = True  # from here on, every way out sends 0 V and DISABLE
+            self.enable(clock)
             dt = 1.0 / cfg.rate
             t0 = clock()  # the loop's start; every time below is measured from ``start``
             t_loop = t0 - start
@@ -380,7 +423,8 @@ class Bridge:
         self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled")
         d, q = self.decoder, self.tracker
         self.echo(f"bridge: link: {d.frames} frames, {d.crc_errors} CRC errors, {d.malformed} malformed, "
-                  f"{q.lost} lost by sequence")
+                  f"{q.lost} lost by sequence" + "".join(
+                      f", {n} NACK {_reason_name(r)} of {_type_name(m)}" for (r, m), n in self.nacks.items()))
         self._print_timing()
         return 0 if ok else 1
 
@@ -402,6 +446,9 @@ class Bridge:
             raise BridgeStop(f"the rig's watchdog tripped at t = {t:.3f} s (commands late or lost)")
         if tel.faults:
             raise BridgeStop(f"rig fault at t = {t:.3f} s: {', '.join(P.describe_faults(tel.faults))}")
+        if not tel.status & P.STATUS_ENABLED:
+            raise BridgeStop(f"the rig's drives are disabled at t = {t:.3f} s (status "
+                             f"{', '.join(P.describe_status(tel.status)) or 'none'}; a reset of the rig?)")
         x, y = self.position()
         if max(abs(x), abs(y)) > cfg.travel_limit_m:
             raise BridgeStop(f"travel limit: cart at ({x * 100:.1f}, {y * 100:.1f}) cm, limit "

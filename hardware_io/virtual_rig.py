@@ -50,7 +50,21 @@ class RigConfig:
     # fault windows (start, duration) [s], counted from the first ENABLE
     camera_pause: tuple[float, float] | None = None  # no frames
     silence: tuple[float, float] | None = None  # the rig neither reads nor answers (a disconnect)
+    # (name, start, duration): a persisting fault cause, one of INJECTABLE_FAULTS
+    faults: list = field(default_factory=list)
+    travel_limit_m: float = 0.3  # the limit switches close at +-this on both axes [m]
     ready_file: Path | None = None  # JSON with the ports and the pty path, written when serving
+
+
+# the fault causes --fault can inject: (live status bit, latched fault bit); all persist
+# while injected, so that ENABLE is refused meanwhile (docs/protocol.md section 8)
+INJECTABLE_FAULTS = {
+    "estop": (P.STATUS_ESTOP, P.FAULT_ESTOP),
+    "drive-x": (P.STATUS_DRIVE_FAULT, P.FAULT_DRIVE_X),
+    "drive-y": (P.STATUS_DRIVE_FAULT, P.FAULT_DRIVE_Y),
+    "supply": (0, P.FAULT_SUPPLY),
+}
+_LIVE = P.STATUS_LIMIT_X | P.STATUS_LIMIT_Y | P.STATUS_DRIVE_FAULT | P.STATUS_ESTOP
 
 
 class VirtualRig:
@@ -68,7 +82,11 @@ class VirtualRig:
         self.watchdog_ms = P.DEFAULT_WATCHDOG_MS
         self.status = P.STATUS_VIRTUAL
         self.faults = 0
-        self.voltages = (0.0, 0.0)
+        self.voltages = (0.0, 0.0)  # the newest accepted SET_VOLTAGES (after the max-voltage clip)
+        self.clipped = False  # that command was beyond the max voltage
+        self.applied = (0.0, 0.0)  # what the drives get this cycle (0 when disabled, limit switches)
+        self.switches = 0  # the limit switches pressed (STATUS_LIMIT_* bits)
+        self.persisting = 0  # fault causes present now (FAULT_* bits): ENABLE is refused
         self.last_command = 0.0
         self.last_seq = 0
         self.offset_counts = (0, 0)
@@ -140,6 +158,10 @@ class VirtualRig:
             return
         self.last_seq = frame.seq
         if isinstance(message, P.Enable):
+            if self.persisting:
+                self._nack(P.NackReason.FAULT_ACTIVE, frame, transport, now, detail=self.persisting)
+                return
+            self.faults = 0
             self.enabled = True
             self.watchdog_ms = message.watchdog_ms
             self.status = (self.status | P.STATUS_ENABLED) & ~P.STATUS_WATCHDOG
@@ -151,10 +173,7 @@ class VirtualRig:
             limit = self.config.max_voltage
             vx, vy = (max(-limit, min(limit, v)) for v in (message.vx, message.vy))
             self.voltages = (vx, vy)
-            if (vx, vy) != (message.vx, message.vy):
-                self.status |= P.STATUS_VOLTAGE_LIMITED
-            else:
-                self.status &= ~P.STATUS_VOLTAGE_LIMITED
+            self.clipped = (vx, vy) != (message.vx, message.vy)
             self.last_command = now  # only accepted commands feed the watchdog
         elif isinstance(message, P.ZeroEncoders):
             if self.enabled:
@@ -171,11 +190,58 @@ class VirtualRig:
     def telemetry(self) -> P.Telemetry:
         x, y = self._positions()
         c = self.config.counts_per_m
+        status = (self.status & ~P.STATUS_FAULT) | (P.STATUS_FAULT if self.faults else 0)
         return P.Telemetry(time_us=int(self.time * 1e6), counts_x=round(x * c) - self.offset_counts[0],
-                           counts_y=round(y * c) - self.offset_counts[1], voltage_x=self.voltages[0],
-                           voltage_y=self.voltages[1], last_seq=self.last_seq, status=self.status, faults=self.faults,
+                           counts_y=round(y * c) - self.offset_counts[1], voltage_x=self.applied[0],
+                           voltage_y=self.applied[1], last_seq=self.last_seq, status=status, faults=self.faults,
                            rx_crc_errors=self.decoder.crc_errors, rx_malformed=self.decoder.malformed,
                            rx_lost=self.tracker.lost, rx_stale=self.tracker.stale + self.tracker.duplicates)
+
+    # ---- the rig's inputs: limit switches, drive fault lines, e-stop, supply ----
+    def read_inputs(self, now: float, since: float) -> None:
+        """Step 2 of the rig's cycle (docs/protocol.md section 9): the switches and fault
+        lines now, faults latched, the drives disabled on a fault event while enabled."""
+        x, y = self._positions()
+        limit = self.config.travel_limit_m
+        switches = ((P.STATUS_LIMIT_X_NEG if x <= -limit else 0) | (P.STATUS_LIMIT_X_POS if x >= limit else 0)
+                    | (P.STATUS_LIMIT_Y_NEG if y <= -limit else 0) | (P.STATUS_LIMIT_Y_POS if y >= limit else 0))
+        closed = switches & ~self.switches  # limit switches trip on the edge
+        self.switches = switches
+        live, persisting = 0, 0
+        for name, start, duration in self.config.faults:
+            if start <= since < start + duration:
+                live |= INJECTABLE_FAULTS[name][0]
+                persisting |= INJECTABLE_FAULTS[name][1]
+        self.persisting = persisting
+        self.status = (self.status & ~_LIVE) | switches | live
+        events = persisting
+        if self.enabled and closed & P.STATUS_LIMIT_X:
+            events |= P.FAULT_LIMIT_X
+        if self.enabled and closed & P.STATUS_LIMIT_Y:
+            events |= P.FAULT_LIMIT_Y
+        new = events & ~self.faults
+        self.faults |= events
+        if new and self.enabled:
+            self.enabled = False
+            self.voltages = (0.0, 0.0)
+            self.status &= ~P.STATUS_ENABLED
+            print(f"virtual rig: fault {', '.join(P.describe_faults(new))} at t = {now:.3f} s: drives off",
+                  flush=True)
+
+    def drive_voltages(self) -> tuple[float, float]:
+        """Step 4: the voltages the drives get; towards a pressed limit switch, 0."""
+        self.status &= ~P.STATUS_VOLTAGE_LIMITED
+        if not self.enabled:
+            return 0.0, 0.0
+        vx, vy = self.voltages
+        sw = self.switches
+        if (vx < 0 and sw & P.STATUS_LIMIT_X_NEG) or (vx > 0 and sw & P.STATUS_LIMIT_X_POS):
+            vx = 0.0
+        if (vy < 0 and sw & P.STATUS_LIMIT_Y_NEG) or (vy > 0 and sw & P.STATUS_LIMIT_Y_POS):
+            vy = 0.0
+        if self.clipped or (vx, vy) != self.voltages:
+            self.status |= P.STATUS_VOLTAGE_LIMITED
+        return vx, vy
 
     # ---- the real-time loop ----
     def serve(self) -> int:
@@ -239,6 +305,7 @@ class VirtualRig:
                 silent = cfg.silence is not None and cfg.silence[0] <= since < cfg.silence[0] + cfg.silence[1]
                 if not silent:
                     self._receive(now)
+                self.read_inputs(now, since)
                 # watchdog: commands stopped -> drives off
                 if self.enabled and (now - self.last_command) * 1e3 > self.watchdog_ms:
                     self.enabled = False
@@ -248,7 +315,7 @@ class VirtualRig:
                 if self.enabled and not self.released:
                     self.released = True
                     self.released_at = now
-                applied = self.voltages if self.enabled else (0.0, 0.0)
+                applied = self.applied = self.drive_voltages()
                 # the plant steps over the time since the last cycle (a late cycle, e.g. one that
                 # rendered a frame, is a longer step, not lost time)
                 if (self.released or not self.has_rod) and elapsed > 0:
@@ -356,6 +423,13 @@ def _pair(text: str, what: str) -> tuple[float, float]:
     return start, duration
 
 
+def _fault(text: str) -> tuple[str, float, float]:
+    name, _, window = text.partition(",")
+    if name not in INJECTABLE_FAULTS:
+        raise SystemExit(f"error: --fault {text!r}: the fault is one of {', '.join(INJECTABLE_FAULTS)}")
+    return (name, *_pair(window, f"--fault {name}"))
+
+
 def add_commands(commands) -> None:
     rig = commands.add_parser("rig", help="run the virtual rig (plant FMU in real time, protocol over UDP and a pty)",
                               description=__doc__.split("\n\n")[0] + " Prints where it listens.")
@@ -372,6 +446,10 @@ def add_commands(commands) -> None:
     rig.add_argument("--corrupt-rate", type=float, default=0.0, help="fault injection: corrupt outgoing packets")
     rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no frames (seconds after the first ENABLE)")
     rig.add_argument("--silence", default=None, metavar="START,DURATION", help="fault injection: a disconnect (seconds after the first ENABLE)")
+    rig.add_argument("--fault", action="append", default=[], metavar="NAME,START,DURATION",
+                     help="fault injection: a persisting fault cause (" + ", ".join(INJECTABLE_FAULTS)
+                     + ") from START for DURATION seconds after the first ENABLE; repeatable")
+    rig.add_argument("--travel-limit-m", type=float, default=0.3, help="the limit switches close at +-this [m]")
     rig.add_argument("--ready-file", type=Path, default=None, help="write the endpoints as JSON when ready")
     rig.add_argument("--seed", type=int, default=0)
     rig.set_defaults(run=run_rig)
@@ -390,7 +468,8 @@ def run_rig(args) -> int:
                        duration=args.duration, camera=not args.no_camera, seed=args.seed, drop_rate=args.drop_rate,
                        corrupt_rate=args.corrupt_rate,
                        camera_pause=_pair(args.camera_pause, "--camera-pause") if args.camera_pause else None,
-                       silence=_pair(args.silence, "--silence") if args.silence else None, ready_file=args.ready_file)
+                       silence=_pair(args.silence, "--silence") if args.silence else None, ready_file=args.ready_file,
+                       faults=[_fault(text) for text in args.fault], travel_limit_m=args.travel_limit_m)
     try:
         return VirtualRig(config).serve()
     except (OSError, ValueError) as error:

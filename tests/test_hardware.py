@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 
+from hardware_io import protocol as P
 from hardware_io.identify import identify_log
 from hardware_io.log import read_log
 from tests.conftest import ROOT
@@ -223,6 +224,49 @@ def test_start_condition_refuses_a_tilted_rod(tmp_path, calibration):
     finally:
         rig.stop()
     assert completed.returncode == 1 and "not starting: the rod is at psi = 11" in completed.stdout
+
+
+def test_limit_switch_stops_the_run_and_the_cart_can_be_driven_off_it(tmp_path, fmu_paths):
+    # open loop at 12 V with the bridge's travel limit out of the way: the rig's switch at 0.3 m
+    rig = Rig(tmp_path, "--plant", str(fmu_paths["Cart"]), "--no-camera")
+    try:
+        hit, log = bridge(rig, tmp_path, "--voltage-steps", "0.1:12:0", "--travel-limit-m", "1.0", fmu=None,
+                          duration="4")
+        towards, towards_log = bridge(rig, tmp_path, "--voltage-steps", "0.1:6:0", "--travel-limit-m", "1.0",
+                                      fmu=None, duration="1")
+        away, away_log = bridge(rig, tmp_path, "--voltage-steps", "0.1:-6:0", "--travel-limit-m", "1.0", fmu=None,
+                                duration="1")
+    finally:
+        rig_output = rig.stop()
+    assert hit.returncode == 1 and "rig fault at t = " in hit.stdout and "LIMIT_X" in hit.stdout, hit.stdout
+    assert "fault LIMIT_X" in rig_output
+    data = read_log(log)
+    assert 0.29 < np.nanmax(data["x_m"]) < 0.35
+    # ENABLE is allowed on the switch; the voltage towards it is held at 0, away from it applied
+    assert towards.returncode == 0 and away.returncode == 0, towards.stdout + away.stdout
+    pushed = read_log(towards_log)
+    after_step = pushed["time"] - pushed["time"][0] > 0.12  # the 6 V command from 0.1 s on
+    assert np.all(pushed["Vx_applied"] == 0) and np.all(pushed["status"][after_step].astype(int) & P.STATUS_VOLTAGE_LIMITED)
+    settled = pushed["time"] - pushed["time"][0] > 0.5  # after the coast from the first run
+    assert np.ptp(pushed["x_m"][settled]) <= 1.5e-4  # 3 encoder counts: not driven further
+    backed = read_log(away_log)
+    assert backed["Vx_applied"][-1] == -6 and backed["x_m"][-1] < backed["x_m"][0] - 0.05
+
+
+@pytest.mark.parametrize("fault, name", [("estop", "ESTOP"), ("drive-y", "DRIVE_Y")])
+def test_a_rig_fault_stops_the_run_and_enable_is_refused_while_it_persists(tmp_path, fmu_paths, fault, name):
+    rig = Rig(tmp_path, "--plant", str(fmu_paths["Cart"]), "--no-camera", "--fault", f"{fault},1,30")
+    try:
+        first, log = bridge(rig, tmp_path, "--voltage-steps", "0.1:2:1", fmu=None, duration="3")
+        second, _ = bridge(rig, tmp_path, "--voltage-steps", "0.1:2:1", fmu=None, duration="3")
+    finally:
+        rig_output = rig.stop()
+    assert first.returncode == 1 and f"rig fault at t = " in first.stdout and name in first.stdout, first.stdout
+    assert "motors at 0 V and disabled" in first.stdout and f"fault {name}" in rig_output
+    data = read_log(log)
+    assert 0.9 < data["time"][-1] - data["time"][0] < 1.2  # stopped when the fault came, 1 s in
+    assert second.returncode == 1, second.stdout
+    assert f"the rig refused ENABLE: FAULT_ACTIVE ({name} still present)" in second.stdout
 
 
 @pytest.mark.parametrize("option, value, message", [
