@@ -155,7 +155,7 @@ def measure(args, work: Path) -> dict:
     progress(f"   {vision.SCENARIO} scenario with sensor.kind = vision, then ideal x {args.repeats}")
     results["vision"]["loop"] = vision.time_sensor_in_loop(systems, args.repeats)
     progress("7. bridge: ip3d rig and ip3d bridge (LQR) for 5 s of real time")
-    results["bridge"] = bridge_timing.run_bridge(5.0)
+    results["bridge"] = bridge_timing.run_both(5.0)
     return results
 
 

@@ -3,7 +3,9 @@
 Runs ``ip3d rig`` and ``ip3d bridge`` with the LQR controller for a few seconds and reads
 the timing the bridge prints at exit: loop period p50, p99 and max, deadline misses (a
 period over 1.5 times the nominal) and the sensor-to-command latency (camera frame
-received to the command computed from it).
+received to the command computed from it). Twice, side by side: with the camera frames
+measured in a process of their own (``--vision process``, the default) and in the loop
+(``--vision loop``).
 """
 from __future__ import annotations
 
@@ -16,12 +18,12 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["run_bridge", "format_part"]
+__all__ = ["run_bridge", "run_both", "format_part"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run_bridge(seconds: float = 5.0, fmu: str = "LQRController") -> dict:
+def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "process") -> dict:
     """One bridge run against a fresh virtual rig; the figures it printed."""
     import numpy as np
 
@@ -45,7 +47,8 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController") -> dict:
             endpoints = json.loads(ready.read_text())
             out = subprocess.run([sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
                                   endpoints["camera"], "--fmu", str(ROOT / "build" / "fmus" / f"{fmu}.fmu"),
-                                  "--calibration", str(folder / "calibration.json"), "--duration", str(seconds)],
+                                  "--calibration", str(folder / "calibration.json"), "--duration", str(seconds),
+                                  "--vision", vision],
                                  cwd=ROOT, capture_output=True, text=True, timeout=seconds + 60).stdout
         finally:
             rig.send_signal(signal.SIGTERM)
@@ -61,16 +64,25 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController") -> dict:
     return figures
 
 
-def format_part(figures: dict, seconds: float) -> list[str]:
-    f = figures
-    return [f"7. Bridge real-time loop: LQRController against the virtual rig, {seconds:g} s at 1 kHz, "
-            "separate processes, camera frames over UDP",
-            f"  {'':<36} {'ms':>8}",
-            f"  {'loop period p50':<36} {f['p50']:8.3f}",
-            f"  {'loop period p99':<36} {f['p99']:8.3f}",
-            f"  {'loop period max':<36} {f['max']:8.3f}",
-            f"  {'sensor-to-command latency p50':<36} {f['latency_p50']:8.3f}",
-            f"  {'sensor-to-command latency p99':<36} {f['latency_p99']:8.3f}",
-            f"  deadline misses (period > 1.5 ms): {f['misses']:.0f} of {f['cycles']:.0f} cycles "
-            f"({100 * f['misses'] / max(f['cycles'], 1):.1f} %); rod kept up: {'yes' if f['ok'] else 'NO'}",
-            ""]
+def run_both(seconds: float = 5.0) -> dict:
+    """The two placements of the vision work, one after the other."""
+    return {vision: run_bridge(seconds, vision=vision) for vision in ("process", "loop")}
+
+
+def format_part(runs: dict, seconds: float) -> list[str]:
+    p, q = runs["process"], runs["loop"]
+
+    def ratio(a, b):
+        return f"{b / a:6.2f}x" if a and a == a and b == b else "     -"
+
+    lines = [f"7. Bridge real-time loop: LQRController against the virtual rig, {seconds:g} s at 1 kHz, "
+             "separate processes, camera frames over UDP; vision in its own process vs in the loop",
+             f"  {'ms':<36} {'process':>8} {'loop':>8} {'loop/process':>13}"]
+    for label, key in (("loop period p50", "p50"), ("loop period p99", "p99"), ("loop period max", "max"),
+                       ("sensor-to-command latency p50", "latency_p50"),
+                       ("sensor-to-command latency p99", "latency_p99")):
+        lines.append(f"  {label:<36} {p[key]:8.3f} {q[key]:8.3f} {ratio(p[key], q[key]):>13}")
+    for name, f in (("process", p), ("loop", q)):
+        lines.append(f"  {name:<8} deadline misses (period > 1.5 ms): {f['misses']:.0f} of {f['cycles']:.0f} cycles "
+                     f"({100 * f['misses'] / max(f['cycles'], 1):.1f} %); rod kept up: {'yes' if f['ok'] else 'NO'}")
+    return lines + [""]

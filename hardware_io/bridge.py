@@ -18,8 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from . import protocol as P
+from .camera_source import CameraSource
 from .log import CycleLog
 from .transport import LinkError, open_link
+from .vision_process import VisionProcess
 
 __all__ = ["BridgeConfig", "Bridge", "BridgeStop", "add_commands"]
 
@@ -75,120 +77,8 @@ class BridgeConfig:
     rod_length: float = 0.5
     camera_position: tuple | None = None
     voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
+    vision: str = "process"  # "process": camera and detection beside the loop; "loop": in it
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
-
-
-class _Camera:
-    """Frames as they arrive: the virtual rig's UDP stream, a directory of images, a video
-    file or a V4L2 camera (the last two through OpenCV, read by a background thread)."""
-
-    VIDEO_SUFFIXES = (".avi", ".mp4", ".mkv", ".mov")
-
-    def __init__(self, source: str, rate: float = 123.0):
-        self.source = source
-        path = Path(source)
-        if source.startswith("udp://"):
-            self.kind = "udp"
-            import socket
-
-            from .transport import parse_url
-
-            url = parse_url(source)
-            self.peer = (url.host, url.port)
-            self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.socket.bind(("127.0.0.1", 0))
-            self.socket.setblocking(False)
-            self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # a few 480 kB frames
-            self.assembler = P.CameraFrameAssembler()
-            self.last_subscribe = -1e9
-        elif path.is_dir():
-            self.kind = "dir"
-            self.files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".pgm"))
-            if not self.files:
-                raise LinkError(f"{source}: no PNG or PGM frames in the directory")
-            self.period = 1.0 / rate
-            self.next_index = 0
-            self.started = None
-        elif source.startswith("/dev/video") or source.isdigit() or path.suffix.lower() in self.VIDEO_SUFFIXES:
-            self.kind = "opencv"
-            self._open_opencv(source, path, rate)
-        else:
-            raise LinkError(f"{source}: not udp://HOST:PORT, a directory of frames, a video file "
-                            f"({', '.join(self.VIDEO_SUFFIXES)}) or a V4L2 device (/dev/videoN)")
-
-    def _open_opencv(self, source, path, rate):
-        import collections
-        import threading
-
-        try:
-            import cv2
-        except ImportError:
-            raise LinkError(f"{source}: video files and V4L2 devices need OpenCV (opencv-python-headless)") from None
-        if path.suffix.lower() in self.VIDEO_SUFFIXES and not path.is_file():
-            raise LinkError(f"{source}: no such video file")
-        capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
-        if not capture.isOpened():
-            raise LinkError(f"{source}: OpenCV cannot open it (no such device, or no permission)")
-        live = not path.suffix.lower() in self.VIDEO_SUFFIXES
-        period = 0.0 if live else 1.0 / (capture.get(cv2.CAP_PROP_FPS) or rate)
-        self.queue = collections.deque(maxlen=4)  # the newest frames; older ones are dropped
-
-        def grab():
-            number, started = 0, time.perf_counter()
-            while not self._stop:
-                ok, frame = capture.read()
-                if not ok:
-                    break
-                if frame.ndim == 3:
-                    frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-                if period:  # a file plays at its own frame rate
-                    delay = started + number * period - time.perf_counter()
-                    if delay > 0:
-                        time.sleep(delay)
-                self.queue.append((number, frame))
-                number += 1
-            capture.release()
-
-        self._stop = False
-        self.thread = threading.Thread(target=grab, name="camera", daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        if self.kind == "opencv":
-            self._stop = True
-            self.thread.join(1.0)
-
-    def poll(self, now: float):
-        """Frames received since the last call, as (number, image) pairs."""
-        frames = []
-        if self.kind == "udp":
-            if now - self.last_subscribe > 0.5:
-                try:
-                    self.socket.sendto(b"SUBSCRIBE", self.peer)
-                except OSError:
-                    pass
-                self.last_subscribe = now
-            while True:
-                try:
-                    data = self.socket.recv(65536)
-                except (BlockingIOError, ConnectionRefusedError):
-                    break
-                frame = self.assembler.feed(data)
-                if frame is not None:
-                    frames.append((frame.frame_number, frame.image))
-        elif self.kind == "opencv":
-            while self.queue:
-                frames.append(self.queue.popleft())
-        else:
-            from cosim.vision.images import read_grey
-
-            if self.started is None:
-                self.started = now
-            due = int((now - self.started) / self.period)
-            while self.next_index <= due and self.next_index < len(self.files):
-                frames.append((self.next_index, read_grey(self.files[self.next_index])))
-                self.next_index += 1
-        return frames
 
 
 class Bridge:
@@ -210,6 +100,7 @@ class Bridge:
         self.periods: list[float] = []
         self.latencies: list[float] = []
         self.misses = 0
+        self.loop_start = 0.0  # [s] from the start of run(), when the control loop began
         self.nacks: dict = {}  # (reason, rejected type) -> count
         self.enable_refused = None
 
@@ -280,35 +171,56 @@ class Bridge:
 
     # ---- measurement ----
     def take_frames(self, now: float) -> None:
-        from cosim.vision.angles import tilt_angles
-
+        """The sphere sightings since the last cycle -> the tilt angles (``self.measurement``)."""
+        if isinstance(self.camera, VisionProcess):
+            try:
+                sightings = self.camera.poll()
+            except LinkError as error:
+                raise BridgeStop(f"camera: {error}") from None
+            for sighting in sightings:
+                if sighting.found:
+                    self._measure(sighting.X, sighting.Y, sighting.arrival - self.start)
+            return
         for number, image in self.camera.poll(now):
             found = self.detector.detect(image)
-            if not found.found or self.telemetry is None:
-                continue
-            X, Y = self.calibration.to_world(found.u, found.v)
-            x, y = self.position()
-            tilt = tilt_angles(float(X), float(Y), x, y, self.config.rod_length, self.config.camera_position)
-            if tilt.ok:
-                self.measurement = (tilt.psi, tilt.theta, now)
-                self.fresh = True
+            if found.found:
+                X, Y = self.calibration.to_world(found.u, found.v)
+                self._measure(float(X), float(Y), now)
+
+    def _measure(self, X: float, Y: float, seen: float) -> None:
+        from cosim.vision.angles import tilt_angles
+
+        if self.telemetry is None:
+            return
+        x, y = self.position()
+        tilt = tilt_angles(X, Y, x, y, self.config.rod_length, self.config.camera_position)
+        if tilt.ok:
+            self.measurement = (tilt.psi, tilt.theta, seen)
+            self.fresh = True
 
     # ---- the run ----
     def run(self) -> int:
         cfg = self.config
         clock = time.perf_counter
-        start = clock()
+        start = self.start = clock()
         self.camera = None
+        if cfg.camera and (cfg.calibration is None or not Path(cfg.calibration).is_file()):
+            raise BridgeStop(f"calibration file {cfg.calibration} not found (run ip3d calibrate IMAGE first)")
         self.link = open_link(cfg.rig)
-        self.camera = _Camera(cfg.camera) if cfg.camera else None
-        if self.camera is not None:
-            from cosim.vision.calibration import Calibration
-            from cosim.vision.detect import SphereDetector
+        try:
+            if cfg.camera and cfg.vision == "process":
+                self.echo("bridge: starting the vision process")
+                self.camera = VisionProcess(cfg.camera, cfg.calibration)
+            elif cfg.camera:
+                from cosim.vision.calibration import Calibration
+                from cosim.vision.detect import SphereDetector
 
-            if cfg.calibration is None or not Path(cfg.calibration).is_file():
-                raise BridgeStop(f"calibration file {cfg.calibration} not found (run ip3d calibrate IMAGE first)")
-            self.calibration = Calibration.from_json(cfg.calibration)
-            self.detector = SphereDetector()
+                self.calibration = Calibration.from_json(cfg.calibration)
+                self.detector = SphereDetector()
+                self.camera = CameraSource(cfg.camera)
+        except BaseException:
+            self.link.close()
+            raise
         log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
         controller = None
         enabled = False
@@ -346,7 +258,7 @@ class Bridge:
             self.enable(clock)
             dt = 1.0 / cfg.rate
             t0 = clock()  # the loop's start; every time below is measured from ``start``
-            t_loop = t0 - start
+            t_loop = self.loop_start = t0 - start
             next_deadline = t0 + dt
             last = t0
             cycle = 0
@@ -455,6 +367,9 @@ class Bridge:
                              f"{cfg.travel_limit_m * 100:g} cm, at t = {t:.3f} s")
         if self.camera is not None:
             psi, theta, seen = self.measurement
+            # counted from the loop's start at the earliest: loading the FMU and enabling the
+            # drives after the first frame is not a gap of the camera
+            seen = max(seen, self.loop_start)
             if t - seen > cfg.camera_timeout_s:
                 raise BridgeStop(f"no usable camera frame for {(t - seen) * 1e3:.0f} ms at t = {t:.3f} s "
                                  f"(limit {cfg.camera_timeout_s * 1e3:.0f} ms)")
@@ -552,6 +467,9 @@ def add_commands(commands) -> None:
                         help="camera centre [m] (height above the sphere plane) for the parallax correction")
     bridge.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="controller FMU parameter, e.g. --set V_max=12")
+    bridge.add_argument("--vision", choices=("process", "loop"), default="process",
+                        help="where the camera frames are received and measured: a process of their own "
+                             "(default) or the control loop itself (for comparison; late cycles)")
     bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run) instead of a controller (identification)")
     bridge.set_defaults(run=run_bridge)
@@ -599,7 +517,7 @@ def run_bridge(args) -> int:
                           v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
                           camera_timeout_s=args.camera_timeout_s, telemetry_timeout_s=args.telemetry_timeout_s,
                           watchdog_ms=args.watchdog_ms, camera_position=position,
-                          voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [])
+                          voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [], vision=args.vision)
     try:
         return Bridge(config, echo=lambda line: print(line, flush=True)).run()
     except (LinkError, BridgeStop) as error:

@@ -101,7 +101,7 @@ class VirtualRig:
         # the rod stands at its start position, held as by a hand, until the first ENABLE
         self.released = False
         self.released_at = None
-        self.stalls, self.longest_stall = 0, 0.0  # cycles this process did not run for > 20 ms
+        self.stalls, self.longest_stall, self.longest_stall_at = 0, 0.0, 0.0  # cycles this process did not run for > 20 ms
 
     # ---- protocol handling ----
     def _send(self, message, transport: str) -> None:
@@ -269,6 +269,7 @@ class VirtualRig:
 
             camera = Camera()
             renderer = _CameraStream(camera, self.plant, cfg.seed)
+            renderer.warm_up()
         ready = {"udp": f"udp://127.0.0.1:{cfg.udp_port}", "camera": f"udp://127.0.0.1:{cfg.camera_port}",
                  "serial": f"serial://{pty_path}?baud=115200" if pty_path else None, "pid": os.getpid()}
         print(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if pty_path else "")
@@ -292,7 +293,8 @@ class VirtualRig:
                     break
                 if wall - last_wall > 0.02:  # this process did not run: the machine is not real-time
                     self.stalls += 1
-                    self.longest_stall = max(self.longest_stall, wall - last_wall)
+                    if wall - last_wall > self.longest_stall:
+                        self.longest_stall, self.longest_stall_at = wall - last_wall, last_wall
                 last_wall = wall
                 # the rig's clock (plant, watchdog, fault windows, telemetry) follows real time but
                 # advances at most 20 ms per cycle: after a stall of this process it catches up
@@ -346,7 +348,8 @@ class VirtualRig:
             self.plant.stop()
             if self.stalls:
                 print(f"virtual rig: this process stalled {self.stalls} times for more than 20 ms (longest "
-                      f"{self.longest_stall * 1e3:.0f} ms): the machine is not real-time", flush=True)
+                      f"{self.longest_stall * 1e3:.0f} ms, {self.longest_stall_at:.3f} s after the start): the machine "
+                      "is not real-time", flush=True)
         return 0
 
     def _hold_fallen(self, stop, start):
@@ -397,16 +400,24 @@ class _CameraStream:
         self.next = 0.0
         self.number = 0
 
-    def maybe_send(self, t, sock, peer) -> None:
+    def render(self, t):
         from cosim.vision.render import render_sphere_frame
 
+        out = self.plant.get_outputs(t)
+        centre = np.array([out["X_B"], out["Y_B"], out["Z_B"] - self.scene.rod_length])
+        return render_sphere_frame(self.camera, centre, self.scene, cart=(out["x"], out["y"]),
+                                   rng=np.random.default_rng([self.seed, self.number]))
+
+    def warm_up(self) -> None:
+        """Render one frame before serving: the first one builds the renderer's noise bank
+        (150 ms), which in the loop would be a stall of the rig."""
+        self.render(0.0)
+
+    def maybe_send(self, t, sock, peer) -> None:
         if t + 1e-9 < self.next:
             return
         self.next += self.period
-        out = self.plant.get_outputs(t)
-        centre = np.array([out["X_B"], out["Y_B"], out["Z_B"] - self.scene.rod_length])
-        image = render_sphere_frame(self.camera, centre, self.scene, cart=(out["x"], out["y"]),
-                                    rng=np.random.default_rng([self.seed, self.number]))
+        image = self.render(t)
         for datagram in P.split_camera_frame(self.number, int(t * 1e6), image):
             try:
                 sock.sendto(datagram, peer)

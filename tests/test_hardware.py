@@ -82,11 +82,11 @@ def bridge(rig, tmp_path, *extra, link="udp", fmu="LQRController", duration="10"
     return completed, log
 
 
-@pytest.mark.parametrize("fmu, link", [("LQRController", "udp"), ("MRACController", "serial")])
-def test_controller_fmu_keeps_the_rod_up_for_10_s_of_real_time(tmp_path, calibration, fmu, link):
+@pytest.mark.parametrize("fmu, link, vision", [("LQRController", "udp", "process"), ("MRACController", "serial", "loop")])
+def test_controller_fmu_keeps_the_rod_up_for_10_s_of_real_time(tmp_path, calibration, fmu, link, vision):
     rig = Rig(tmp_path, *START)
     try:
-        completed, log = bridge(rig, tmp_path, fmu=fmu, link=link, calibration=calibration)
+        completed, log = bridge(rig, tmp_path, "--vision", vision, fmu=fmu, link=link, calibration=calibration)
     finally:
         rig_output = rig.stop()
     assert completed.returncode == 0, completed.stdout + completed.stderr + rig_output
@@ -177,12 +177,15 @@ def test_rig_disconnect_stops_the_bridge_and_a_new_run_reconnects(tmp_path, cali
     assert completed.returncode == 1
     assert "no telemetry for" in completed.stdout or "no usable camera frame" in completed.stdout, completed.stdout
     stop_time = float(completed.stdout.split(" at t = ")[1].split(" s")[0])
-    assert stop_time > 5.0  # not before the disconnect (5 s into the run)
+    assert stop_time > 5.0, completed.stdout + rig_output  # not before the disconnect (5 s into the run)
     assert "watchdog tripped" in rig_output  # the rig stopped the motors itself
     assert len(read_log(log)["time"]) > 1000
     assert "connected to 'ip3d virtual rig'" in again.stdout
-    assert again.returncode == 1 and ("not starting" in again.stdout + again.stderr
-                                      or "no camera frame" in again.stdout + again.stderr)
+    # the rod falls once nobody drives it: the new run refuses to start, or (when it comes
+    # while the rod is still within 5 degrees) starts and stops safely at the tilt limit
+    outcome = again.stdout + again.stderr
+    assert again.returncode == 1 and any(reason in outcome for reason in ("not starting", "no camera frame", "tilt limit")), outcome
+    assert "motors at 0 V and disabled" in outcome
 
 
 def test_a_failing_controller_fmu_stops_the_motors(tmp_path, calibration):
@@ -308,7 +311,7 @@ def test_camera_sources_video_directory_and_errors(tmp_path):
     from cosim.vision.detect import detect_sphere
     from cosim.vision.images import write_png
     from cosim.vision.render import render_sphere_frame
-    from hardware_io.bridge import _Camera
+    from hardware_io.camera_source import CameraSource
     from hardware_io.transport import LinkError
 
     camera = Camera()
@@ -323,7 +326,7 @@ def test_camera_sources_video_directory_and_errors(tmp_path):
     for k, frame in enumerate(frames):
         write_png(tmp_path / "frames" / f"{k:04d}.png", frame)
     for source in (str(video), str(tmp_path / "frames")):
-        stream = _Camera(source)
+        stream = CameraSource(source)
         got, started = [], time.monotonic()
         while len(got) < len(frames) and time.monotonic() - started < 5:
             got += stream.poll(time.monotonic() - started)
@@ -334,11 +337,42 @@ def test_camera_sources_video_directory_and_errors(tmp_path):
             found = detect_sphere(image)
             assert found.found and abs(found.u - camera.project(centre)[0]) < 0.5  # JPEG in the video
     with pytest.raises(LinkError, match="OpenCV cannot open it"):
-        _Camera("/dev/video97")
+        CameraSource("/dev/video97")
     with pytest.raises(LinkError, match="no such video file"):
-        _Camera(str(tmp_path / "missing.mp4"))
+        CameraSource(str(tmp_path / "missing.mp4"))
     with pytest.raises(LinkError, match="not udp://HOST:PORT, a directory"):
-        _Camera("ftp://camera")
+        CameraSource("ftp://camera")
+
+
+def test_vision_process_measures_frames_and_reports_a_bad_source(tmp_path, calibration):
+    from cosim.vision.camera import Camera
+    from cosim.vision.images import write_png
+    from cosim.vision.render import render_sphere_frame
+    from hardware_io.transport import LinkError
+    from hardware_io.vision_process import VisionProcess
+
+    camera = Camera()
+    centres = [[0.02 * k - 0.05, 0.01 * k, 0.0] for k in range(6)]
+    (tmp_path / "frames").mkdir()
+    for k, centre in enumerate(centres):
+        write_png(tmp_path / "frames" / f"{k:04d}.png", render_sphere_frame(camera, centre, rng=np.random.default_rng(k)))
+    vision = VisionProcess(str(tmp_path / "frames"), calibration)
+    try:
+        got, started = [], time.monotonic()
+        while len(got) < len(centres) and time.monotonic() - started < 10:
+            got += vision.poll()
+            time.sleep(0.005)
+    finally:
+        vision.close()
+    assert [s.frame_number for s in got] == list(range(len(centres)))
+    for sighting, centre in zip(got, centres):  # the sphere centre on the sheet plane, within 0.5 mm
+        assert sighting.found and abs(sighting.X - centre[0]) < 5e-4 and abs(sighting.Y - centre[1]) < 5e-4
+    assert all(a < b for a, b in zip([s.arrival for s in got], [s.arrival for s in got][1:]))
+    assert not vision.process.is_alive()
+    with pytest.raises(LinkError, match="OpenCV cannot open it"):
+        VisionProcess("/dev/video97", calibration)
+    with pytest.raises(LinkError, match="not udp://HOST:PORT, a directory"):
+        VisionProcess("ftp://camera", calibration)
 
 
 def test_virtual_rig_follows_the_rig_side_protocol_rules(tmp_path):

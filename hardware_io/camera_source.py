@@ -1,0 +1,128 @@
+"""Camera frames as they arrive, from the sources the bridge accepts.
+
+``udp://HOST:PORT``: the virtual rig's stream (docs/protocol.md section 14); a directory
+of PNG/PGM frames, played at the camera's rate; a video file or a V4L2 device through
+OpenCV, read by a background thread that keeps the newest frames.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from . import protocol as P
+from .transport import LinkError
+
+__all__ = ["CameraSource"]
+
+
+class CameraSource:
+    """Frames as they arrive: the virtual rig's UDP stream, a directory of images, a video
+    file or a V4L2 camera (the last two through OpenCV, read by a background thread)."""
+
+    VIDEO_SUFFIXES = (".avi", ".mp4", ".mkv", ".mov")
+
+    def __init__(self, source: str, rate: float = 123.0):
+        self.source = source
+        path = Path(source)
+        if source.startswith("udp://"):
+            self.kind = "udp"
+            import socket
+
+            from .transport import parse_url
+
+            url = parse_url(source)
+            self.peer = (url.host, url.port)
+            self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.socket.bind(("127.0.0.1", 0))
+            self.socket.setblocking(False)
+            self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # a few 480 kB frames
+            self.assembler = P.CameraFrameAssembler()
+            self.last_subscribe = -1e9
+        elif path.is_dir():
+            self.kind = "dir"
+            self.files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".pgm"))
+            if not self.files:
+                raise LinkError(f"{source}: no PNG or PGM frames in the directory")
+            self.period = 1.0 / rate
+            self.next_index = 0
+            self.started = None
+        elif source.startswith("/dev/video") or source.isdigit() or path.suffix.lower() in self.VIDEO_SUFFIXES:
+            self.kind = "opencv"
+            self._open_opencv(source, path, rate)
+        else:
+            raise LinkError(f"{source}: not udp://HOST:PORT, a directory of frames, a video file "
+                            f"({', '.join(self.VIDEO_SUFFIXES)}) or a V4L2 device (/dev/videoN)")
+
+    def _open_opencv(self, source, path, rate):
+        import collections
+        import threading
+
+        try:
+            import cv2
+        except ImportError:
+            raise LinkError(f"{source}: video files and V4L2 devices need OpenCV (opencv-python-headless)") from None
+        if path.suffix.lower() in self.VIDEO_SUFFIXES and not path.is_file():
+            raise LinkError(f"{source}: no such video file")
+        capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
+        if not capture.isOpened():
+            raise LinkError(f"{source}: OpenCV cannot open it (no such device, or no permission)")
+        live = not path.suffix.lower() in self.VIDEO_SUFFIXES
+        period = 0.0 if live else 1.0 / (capture.get(cv2.CAP_PROP_FPS) or rate)
+        self.queue = collections.deque(maxlen=4)  # the newest frames; older ones are dropped
+
+        def grab():
+            number, started = 0, time.perf_counter()
+            while not self._stop:
+                ok, frame = capture.read()
+                if not ok:
+                    break
+                if frame.ndim == 3:
+                    frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+                if period:  # a file plays at its own frame rate
+                    delay = started + number * period - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                self.queue.append((number, frame))
+                number += 1
+            capture.release()
+
+        self._stop = False
+        self.thread = threading.Thread(target=grab, name="camera", daemon=True)
+        self.thread.start()
+
+    def close(self) -> None:
+        if self.kind == "opencv":
+            self._stop = True
+            self.thread.join(1.0)
+
+    def poll(self, now: float):
+        """Frames received since the last call, as (number, image) pairs."""
+        frames = []
+        if self.kind == "udp":
+            if now - self.last_subscribe > 0.5:
+                try:
+                    self.socket.sendto(b"SUBSCRIBE", self.peer)
+                except OSError:
+                    pass
+                self.last_subscribe = now
+            while True:
+                try:
+                    data = self.socket.recv(65536)
+                except (BlockingIOError, ConnectionRefusedError):
+                    break
+                frame = self.assembler.feed(data)
+                if frame is not None:
+                    frames.append((frame.frame_number, frame.image))
+        elif self.kind == "opencv":
+            while self.queue:
+                frames.append(self.queue.popleft())
+        else:
+            from cosim.vision.images import read_grey
+
+            if self.started is None:
+                self.started = now
+            due = int((now - self.started) / self.period)
+            while self.next_index <= due and self.next_index < len(self.files):
+                frames.append((self.next_index, read_grey(self.files[self.next_index])))
+                self.next_index += 1
+        return frames

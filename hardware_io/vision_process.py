@@ -1,0 +1,150 @@
+"""The camera and the sphere detection in a process of their own, beside the control loop.
+
+Receiving a 480 kB frame and finding the sphere in it costs about a millisecond: done in
+the 1 kHz loop, it makes the cycles that take a frame late. A thread does not help (the
+GIL; measured in DEVELOPERS.md), a process does. The process reads the camera source
+(`CameraSource`), detects the sphere and maps it to the world with the calibration; the
+loop receives, per frame, the sphere's world position and the time the frame arrived,
+and computes the tilt angles with the cart position it has then.
+
+Times are ``time.perf_counter()`` values, which on Linux is the system-wide monotonic
+clock and so the same in both processes.
+"""
+from __future__ import annotations
+
+import math
+import multiprocessing
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .transport import LinkError
+
+__all__ = ["SphereSighting", "VisionProcess"]
+
+
+@dataclass(frozen=True)
+class SphereSighting:
+    """One camera frame's result: the sphere centre on the sheet plane [m], or not found."""
+
+    frame_number: int
+    arrival: float  # perf_counter() when the frame was complete [s]
+    found: bool
+    X: float = math.nan  # world coordinates [m]
+    Y: float = math.nan
+
+
+def _serve(source: str, calibration: str, connection, rate: float) -> None:
+    """The process: frames in, sightings out, until told to stop or the bridge is gone."""
+    import os
+    import select
+
+    # below the control loop: on a machine with few cores the loop must win the CPU
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
+    try:
+        from cosim.vision.calibration import Calibration
+        from cosim.vision.detect import SphereDetector
+
+        from .camera_source import CameraSource
+
+        camera = CameraSource(source, rate)
+        mapping = Calibration.from_json(calibration)
+        detector = SphereDetector()
+    except Exception as error:  # the bridge reports it, as if it had opened the source itself
+        connection.send(("error", f"{error}" if isinstance(error, LinkError) else f"{type(error).__name__}: {error}"))
+        return
+    connection.send(("ready",))
+    try:
+        while not connection.poll():
+            frames = camera.poll(time.perf_counter())
+            for number, image in frames:
+                arrival = time.perf_counter()
+                found = detector.detect(image)
+                if found.found:
+                    X, Y = mapping.to_world(found.u, found.v)
+                    connection.send(("frame", SphereSighting(number, arrival, True, float(X), float(Y))))
+                else:
+                    connection.send(("frame", SphereSighting(number, arrival, False)))
+            if not frames:  # wait for the next datagram (or a little, for the other sources)
+                if camera.kind == "udp":
+                    select.select([camera.socket], [], [], 0.005)
+                else:
+                    time.sleep(0.001)
+    except (BrokenPipeError, EOFError):
+        pass  # the bridge has gone
+    finally:
+        camera.close()
+
+
+class VisionProcess:
+    """Start the camera process for `source` and wait until it has opened the source.
+
+    Parameters
+    ----------
+    source : str
+        A camera source as `CameraSource` takes it.
+    calibration : path
+        The calibration JSON of ``ip3d calibrate``.
+    rate : float
+        The frame rate [frames/s] a directory of frames plays at.
+    timeout : float
+        [s] for the process to start and open the source.
+
+    Raises
+    ------
+    LinkError
+        The source cannot be opened (the message says why), or the process did not start.
+    """
+
+    def __init__(self, source: str, calibration: Path, rate: float = 123.0, timeout: float = 20.0):
+        context = multiprocessing.get_context("spawn")  # no fork of a process with FMUs and threads
+        self.connection, child = context.Pipe(duplex=True)
+        self.process = context.Process(target=_serve, args=(source, str(calibration), child, rate),
+                                       name="ip3d-vision", daemon=True)
+        self.process.start()
+        child.close()
+        if not self.connection.poll(timeout):
+            self.close()
+            raise LinkError(f"{source}: the vision process did not start within {timeout:g} s")
+        try:
+            message = self.connection.recv()
+        except EOFError:
+            self.close()
+            raise LinkError(f"{source}: the vision process ended at its start (exit code "
+                            f"{self.process.exitcode})") from None
+        if message[0] == "error":
+            self.close()
+            raise LinkError(message[1])
+
+    def poll(self) -> list[SphereSighting]:
+        """The sightings since the last call (without waiting).
+
+        Raises
+        ------
+        LinkError
+            The vision process has ended (it only ends when told to).
+        """
+        sightings = []
+        try:
+            while self.connection.poll():
+                kind, *payload = self.connection.recv()
+                if kind == "frame":
+                    sightings.append(payload[0])
+        except (EOFError, OSError):
+            raise LinkError(f"the vision process ended (exit code {self.process.exitcode})") from None
+        return sightings
+
+    def close(self) -> None:
+        """Stop the process (asked first, then terminated)."""
+        try:
+            self.connection.send("stop")
+        except (BrokenPipeError, OSError):
+            pass
+        self.process.join(2.0)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(1.0)
+        self.connection.close()
