@@ -4,8 +4,8 @@ Runs ``ip3d rig`` and ``ip3d bridge`` with the LQR controller for a few seconds 
 the timing the bridge prints at exit: loop period p50, p99 and max, deadline misses (a
 period over 1.5 times the nominal) and the sensor-to-command latency (camera frame
 received to the command computed from it). Twice, side by side: with the camera frames
-measured in a process of their own (``--vision process``, the default) and in the loop
-(``--vision loop``).
+measured in a process of their own (``--vision process``) and in the loop
+(``--vision loop``, the default).
 """
 from __future__ import annotations
 

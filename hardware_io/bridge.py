@@ -77,7 +77,7 @@ class BridgeConfig:
     rod_length: float = 0.5
     camera_position: tuple | None = None
     voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
-    vision: str = "process"  # "process": camera and detection beside the loop; "loop": in it
+    vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
 
 
@@ -467,9 +467,9 @@ def add_commands(commands) -> None:
                         help="camera centre [m] (height above the sphere plane) for the parallax correction")
     bridge.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="controller FMU parameter, e.g. --set V_max=12")
-    bridge.add_argument("--vision", choices=("process", "loop"), default="process",
-                        help="where the camera frames are received and measured: a process of their own "
-                             "(default) or the control loop itself (for comparison; late cycles)")
+    bridge.add_argument("--vision", choices=("loop", "process"), default="loop",
+                        help="where the camera frames are received and measured: in the control loop (default) "
+                             "or in a process of their own (fewer late cycles; see docs/bridge.md)")
     bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run) instead of a controller (identification)")
     bridge.set_defaults(run=run_bridge)

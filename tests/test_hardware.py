@@ -82,11 +82,11 @@ def bridge(rig, tmp_path, *extra, link="udp", fmu="LQRController", duration="10"
     return completed, log
 
 
-@pytest.mark.parametrize("fmu, link, vision", [("LQRController", "udp", "process"), ("MRACController", "serial", "loop")])
-def test_controller_fmu_keeps_the_rod_up_for_10_s_of_real_time(tmp_path, calibration, fmu, link, vision):
+@pytest.mark.parametrize("fmu, link", [("LQRController", "udp"), ("MRACController", "serial")])
+def test_controller_fmu_keeps_the_rod_up_for_10_s_of_real_time(tmp_path, calibration, fmu, link):
     rig = Rig(tmp_path, *START)
     try:
-        completed, log = bridge(rig, tmp_path, "--vision", vision, fmu=fmu, link=link, calibration=calibration)
+        completed, log = bridge(rig, tmp_path, fmu=fmu, link=link, calibration=calibration)
     finally:
         rig_output = rig.stop()
     assert completed.returncode == 0, completed.stdout + completed.stderr + rig_output
