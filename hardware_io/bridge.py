@@ -209,7 +209,7 @@ class Bridge:
         self.link = open_link(cfg.rig)
         try:
             if cfg.camera and cfg.vision == "process":
-                self.echo("bridge: starting the vision process")
+                self.echo("bridge: starting the vision process (idle class: it needs an otherwise idle machine)")
                 self.camera = VisionProcess(cfg.camera, cfg.calibration)
             elif cfg.camera:
                 from cosim.vision.calibration import Calibration
@@ -469,7 +469,8 @@ def add_commands(commands) -> None:
                         help="controller FMU parameter, e.g. --set V_max=12")
     bridge.add_argument("--vision", choices=("loop", "process"), default="loop",
                         help="where the camera frames are received and measured: in the control loop (default) "
-                             "or in a process of their own (fewer late cycles; see docs/bridge.md)")
+                             "or in a process of their own (fewer late cycles, but only on an otherwise idle "
+                             "machine; see docs/bridge.md)")
     bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run) instead of a controller (identification)")
     bridge.set_defaults(run=run_bridge)
