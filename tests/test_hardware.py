@@ -138,9 +138,9 @@ def _longest_rig_stall_ms(rig_output: str) -> float:
 
 
 def test_camera_frames_missing_for_100_ms_stop_the_motors(tmp_path, calibration):
-    # the default camera timeout (60 ms) against a 100 ms gap 1 s into the run; a stall of
-    # the virtual rig's process before the gap looks like a gap too, so such a run (the rig
-    # reports its stalls) is repeated, at most three times
+    # the default camera timeout (60 ms) against a 100 ms gap 1 s into the run. A stall of
+    # the virtual rig's process looks like a gap too, so a run that did not stop in the gap
+    # while the rig reports a stall longer than the timeout is repeated, at most three times
     for attempt in range(3):
         rig = Rig(tmp_path, *START, "--camera-pause", "1,0.1")
         try:
@@ -151,14 +151,16 @@ def test_camera_frames_missing_for_100_ms_stop_the_motors(tmp_path, calibration)
         data = read_log(log)  # complete and readable up to the stop
         # the bridge's times count from its start; the gap from the first ENABLE, just
         # before the first logged cycle
-        stop_time = float(completed.stdout.split(" at t = ")[1].split(" s")[0]) - data["time"][0]
-        if stop_time < 1.0 and _longest_rig_stall_ms(rig_output) > 60:
+        stop_time = (float(completed.stdout.split(" at t = ")[1].split(" s")[0]) - data["time"][0]
+                     if len(data["time"]) else math.nan)
+        # within the gap: 60 ms after the last frame before it (up to one frame period, 8 ms,
+        # before the gap began), and before the frames come back
+        in_gap = 1.0 + 0.06 - 1 / 123 - 0.003 <= stop_time < 1.1 + 0.03
+        if not in_gap and _longest_rig_stall_ms(rig_output) > 60:
             continue  # the machine, not the camera: see MARGINS
         break
     assert "no usable camera frame for" in completed.stdout and "motors at 0 V and disabled" in completed.stdout
-    # within the gap: 60 ms after the last frame before it (up to one frame period, 8 ms,
-    # before the gap began), and before the frames come back
-    assert 1.0 + 0.06 - 1 / 123 - 0.003 <= stop_time < 1.1 + 0.03, stop_time
+    assert in_gap, (stop_time, completed.stdout, rig_output)
     assert len(data["time"]) > 900 and np.isfinite(data["Vx_cmd"]).all()
     assert "watchdog" not in rig_output  # the bridge disabled the drives itself
 
