@@ -3,9 +3,10 @@
 Runs ``ip3d rig`` and ``ip3d bridge`` with the LQR controller for a few seconds and reads
 the timing the bridge prints at exit: loop period p50, p99 and max, deadline misses (a
 period over 1.5 times the nominal) and the sensor-to-command latency (camera frame
-received to the command computed from it). Twice, side by side: with the camera frames
-measured in a process of their own (``--vision process``) and in the loop
-(``--vision loop``, the default).
+received to the command computed from it). Three times, side by side: with the camera frames
+measured in the loop (``--vision loop``, the default), in a process of their own
+(``--vision process``), and in their own process with the loop in SCHED_FIFO
+(``--realtime-priority 50``).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ __all__ = ["run_bridge", "run_both", "format_part"]
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "process") -> dict:
+def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "process", priority: int = 0) -> dict:
     """One bridge run against a fresh virtual rig; the figures it printed."""
     import numpy as np
 
@@ -48,7 +49,7 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
             out = subprocess.run([sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
                                   endpoints["camera"], "--fmu", str(ROOT / "build" / "fmus" / f"{fmu}.fmu"),
                                   "--calibration", str(folder / "calibration.json"), "--duration", str(seconds),
-                                  "--vision", vision],
+                                  "--vision", vision, "--realtime-priority", str(priority)],
                                  cwd=ROOT, capture_output=True, text=True, timeout=seconds + 60).stdout
         finally:
             rig.send_signal(signal.SIGTERM)
@@ -61,28 +62,46 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
         match = re.search(pattern, out)
         figures[key] = float(match.group(1)) if match else float("nan")
     figures["ok"] = "end of the run" in out
+    figures["refused"] = "not permitted" in out
     return figures
 
 
+PLACEMENTS = (("loop", "loop", 0), ("process", "process", 0), ("process, FIFO 50", "process", 50))
+
+
 def run_both(seconds: float = 5.0) -> dict:
-    """The two placements of the vision work, one after the other."""
-    return {vision: run_bridge(seconds, vision=vision) for vision in ("process", "loop")}
+    """The vision work in the loop (default), in its own process, and in its own process
+    with the loop in SCHED_FIFO (needs root: shown as refused otherwise), one after the other."""
+    return {label: run_bridge(seconds, vision=vision, priority=priority) for label, vision, priority in PLACEMENTS}
 
 
 def format_part(runs: dict, seconds: float) -> list[str]:
-    p, q = runs["process"], runs["loop"]
+    labels = [label for label, _, _ in PLACEMENTS]
+    base = runs["loop"]
 
-    def ratio(a, b):
-        return f"{b / a:6.2f}x" if a and a == a and b == b else "     -"
+    def cell(f, key, ratio):
+        text = f"{f[key]:.3f} {ratio}".strip() if f[key] == f[key] else "-"
+        return f"{text:>18}"
 
     lines = [f"7. Bridge real-time loop: LQRController against the virtual rig, {seconds:g} s at 1 kHz, "
-             "separate processes, camera frames over UDP; vision in its own process vs in the loop",
-             f"  {'ms':<36} {'process':>8} {'loop':>8} {'loop/process':>13}"]
+             "separate processes, camera frames over UDP; where the vision work runs",
+             f"  {'ms':<32}" + "".join(f"{label:>18}" for label in labels),
+             ]
     for label, key in (("loop period p50", "p50"), ("loop period p99", "p99"), ("loop period max", "max"),
                        ("sensor-to-command latency p50", "latency_p50"),
                        ("sensor-to-command latency p99", "latency_p99")):
-        lines.append(f"  {label:<36} {p[key]:8.3f} {q[key]:8.3f} {ratio(p[key], q[key]):>13}")
-    for name, f in (("process", p), ("loop", q)):
-        lines.append(f"  {name:<8} deadline misses (period > 1.5 ms): {f['misses']:.0f} of {f['cycles']:.0f} cycles "
+        row = f"  {label:<32}"
+        for name in labels:
+            f = runs[name]
+            ratio = f"({f[key] / base[key]:.2f}x)" if name != "loop" and f[key] == f[key] and base[key] else ""
+            row += cell(f, key, ratio)
+        lines.append(row)
+    for name in labels:
+        f = runs[name]
+        if f["refused"]:
+            lines.append(f"  {name:<18} not permitted here (SCHED_FIFO needs root or CAP_SYS_NICE)")
+            continue
+        lines.append(f"  {name:<18} deadline misses (period > 1.5 ms): {f['misses']:.0f} of {f['cycles']:.0f} cycles "
                      f"({100 * f['misses'] / max(f['cycles'], 1):.1f} %); rod kept up: {'yes' if f['ok'] else 'NO'}")
+    lines.append("  (x): ratio to the default, loop")
     return lines + [""]

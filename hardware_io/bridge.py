@@ -9,6 +9,7 @@ for the behaviour on faults, and docs/protocol.md for the wire protocol.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 import time
@@ -77,6 +78,7 @@ class BridgeConfig:
     rod_length: float = 0.5
     camera_position: tuple | None = None
     voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
+    realtime_priority: int = 0  # SCHED_FIFO priority of the loop (1..99), 0: the normal class
     vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
 
@@ -206,11 +208,20 @@ class Bridge:
         self.camera = None
         if cfg.camera and (cfg.calibration is None or not Path(cfg.calibration).is_file()):
             raise BridgeStop(f"calibration file {cfg.calibration} not found (run ip3d calibrate IMAGE first)")
+        if cfg.realtime_priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
+            except PermissionError:
+                raise BridgeStop(f"--realtime-priority {cfg.realtime_priority}: not permitted (needs root or "
+                                 "CAP_SYS_NICE, or an rtprio limit: ulimit -r)") from None
+            self.echo(f"bridge: control loop in SCHED_FIFO at priority {cfg.realtime_priority}")
         self.link = open_link(cfg.rig)
         try:
             if cfg.camera and cfg.vision == "process":
-                self.echo("bridge: starting the vision process (idle class: it needs an otherwise idle machine)")
-                self.camera = VisionProcess(cfg.camera, cfg.calibration)
+                idle = not cfg.realtime_priority
+                self.echo("bridge: starting the vision process" + (
+                    " (idle class: it needs an otherwise idle machine)" if idle else " (normal class)"))
+                self.camera = VisionProcess(cfg.camera, cfg.calibration, idle=idle)
             elif cfg.camera:
                 from cosim.vision.calibration import Calibration
                 from cosim.vision.detect import SphereDetector
@@ -471,6 +482,9 @@ def add_commands(commands) -> None:
                         help="where the camera frames are received and measured: in the control loop (default) "
                              "or in a process of their own (fewer late cycles, but only on an otherwise idle "
                              "machine; see docs/bridge.md)")
+    bridge.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                        help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
+                             "CAP_SYS_NICE); 0: the normal class (default)")
     bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run) instead of a controller (identification)")
     bridge.set_defaults(run=run_bridge)
@@ -510,6 +524,9 @@ def run_bridge(args) -> int:
         if not value > 0:
             print(f"error: {option} must be positive, got {value:g}", file=sys.stderr)
             return 2
+    if not 0 <= args.realtime_priority <= 99:
+        print(f"error: --realtime-priority must be 0..99, got {args.realtime_priority}", file=sys.stderr)
+        return 2
     if not 1 <= args.watchdog_ms <= 65535:
         print(f"error: --watchdog-ms must be 1..65535 (a 16-bit field on the wire), got {args.watchdog_ms}", file=sys.stderr)
         return 2
@@ -518,7 +535,8 @@ def run_bridge(args) -> int:
                           v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
                           camera_timeout_s=args.camera_timeout_s, telemetry_timeout_s=args.telemetry_timeout_s,
                           watchdog_ms=args.watchdog_ms, camera_position=position,
-                          voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [], vision=args.vision)
+                          voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [], vision=args.vision,
+                          realtime_priority=args.realtime_priority)
     try:
         return Bridge(config, echo=lambda line: print(line, flush=True)).run()
     except (LinkError, BridgeStop) as error:

@@ -34,14 +34,16 @@ class SphereSighting:
     Y: float = math.nan
 
 
-def _serve(source: str, calibration: str, connection, rate: float) -> None:
+def _serve(source: str, calibration: str, connection, rate: float, idle: bool) -> None:
     """The process: frames in, sightings out, until told to stop or the bridge is gone."""
     import os
     import select
 
-    # below the control loop: on a machine with few cores the loop must win the CPU
+    # below the control loop: on a machine with few cores the loop must win the CPU. With
+    # the loop in a real-time class that holds anyway, and the normal class (not the
+    # inherited real-time one) keeps the vision from starving beside other processes
     try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        os.sched_setscheduler(0, os.SCHED_IDLE if idle else os.SCHED_OTHER, os.sched_param(0))
     except (AttributeError, OSError):
         pass
     try:
@@ -92,6 +94,9 @@ class VisionProcess:
         The frame rate [frames/s] a directory of frames plays at.
     timeout : float
         [s] for the process to start and open the source.
+    idle : bool
+        Run in the ``SCHED_IDLE`` class (for a control loop in the normal class); False:
+        the normal class (for a loop with a real-time priority).
 
     Raises
     ------
@@ -99,10 +104,11 @@ class VisionProcess:
         The source cannot be opened (the message says why), or the process did not start.
     """
 
-    def __init__(self, source: str, calibration: Path, rate: float = 123.0, timeout: float = 20.0):
+    def __init__(self, source: str, calibration: Path, rate: float = 123.0, timeout: float = 20.0,
+                 idle: bool = True):
         context = multiprocessing.get_context("spawn")  # no fork of a process with FMUs and threads
         self.connection, child = context.Pipe(duplex=True)
-        self.process = context.Process(target=_serve, args=(source, str(calibration), child, rate),
+        self.process = context.Process(target=_serve, args=(source, str(calibration), child, rate, idle),
                                        name="ip3d-vision", daemon=True)
         self.process.start()
         child.close()

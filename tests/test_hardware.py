@@ -279,11 +279,33 @@ def test_a_rig_fault_stops_the_run_and_enable_is_refused_while_it_persists(tmp_p
     ("--watchdog-ms", "70000", "--watchdog-ms must be 1..65535"),
     ("--camera-timeout-s", "-1", "--camera-timeout-s must be positive"),
     ("--rate", "0", "--rate must be positive"),
+    ("--realtime-priority", "100", "--realtime-priority must be 0..99"),
 ])
 def test_bridge_options_out_of_range_are_refused_before_connecting(option, value, message):
     completed = subprocess.run([*IP3D, "bridge", "--rig", "udp://127.0.0.1:9", "--voltage-steps", "0.1:1:0",
                                 option, value], cwd=ROOT, capture_output=True, text=True, timeout=30)
     assert completed.returncode == 2 and message in completed.stderr
+
+
+def test_realtime_priority_runs_the_loop_in_sched_fifo_or_says_why_not(tmp_path, fmu_paths):
+    import os
+
+    rig = Rig(tmp_path, "--plant", str(fmu_paths["Cart"]), "--no-camera")
+    try:
+        completed, _ = bridge(rig, tmp_path, "--voltage-steps", "0.1:1:0", "--realtime-priority", "10", fmu=None,
+                              duration="0.5")
+    finally:
+        rig.stop()
+    try:  # whether this machine lets us: the same call the bridge makes, undone at once
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        permitted = True
+    except PermissionError:
+        permitted = False
+    if permitted:
+        assert completed.returncode == 0 and "control loop in SCHED_FIFO at priority 10" in completed.stdout
+    else:
+        assert completed.returncode == 1 and "not permitted (needs root or CAP_SYS_NICE" in completed.stderr
 
 
 def test_plot_log(tmp_path):
