@@ -48,6 +48,13 @@ def _type_name(message_type: int) -> str:
         return f"type 0x{message_type:02x}"
 
 
+def _nack_text(nack, causes_suffix: str = "") -> str:
+    """'REASON' and, for FAULT_ACTIVE, the fault causes it names."""
+    causes = (f" ({', '.join(P.describe_faults(nack.detail))}{causes_suffix})"
+              if nack.reason == P.NackReason.FAULT_ACTIVE else "")
+    return f"{_reason_name(nack.reason)}{causes}"
+
+
 class BridgeStop(Exception):
     """The loop stops: ``reason`` says why (a limit, a fault, the end of the run)."""
 
@@ -104,6 +111,7 @@ class Bridge:
         self.misses = 0
         self.loop_start = 0.0  # [s] from the start of run(), when the control loop began
         self.nacks: dict = {}  # (reason, rejected type) -> count
+        self._previous_scheduling = None  # (policy, param) before --realtime-priority
         self.enable_refused = None
 
     # ---- link ----
@@ -132,9 +140,7 @@ class Bridge:
         key = (nack.reason, nack.rejected_type)
         self.nacks[key] = self.nacks.get(key, 0) + 1
         if self.nacks[key] == 1:
-            self.echo(f"bridge: the rig refused {_type_name(nack.rejected_type)}: {_reason_name(nack.reason)}"
-                      + (f" ({', '.join(P.describe_faults(nack.detail))})"
-                         if nack.reason == P.NackReason.FAULT_ACTIVE else ""))
+            self.echo(f"bridge: the rig refused {_type_name(nack.rejected_type)}: {_nack_text(nack)}")
 
     def enable(self, clock) -> None:
         """ENABLE, then wait for the telemetry to show the drives enabled (or a NACK)."""
@@ -144,10 +150,7 @@ class Bridge:
         while clock() < deadline:
             self.receive(0.002, clock())
             if self.enable_refused is not None:
-                nack = self.enable_refused
-                causes = (f" ({', '.join(P.describe_faults(nack.detail))} still present)"
-                          if nack.reason == P.NackReason.FAULT_ACTIVE else "")
-                raise BridgeStop(f"the rig refused ENABLE: {_reason_name(nack.reason)}{causes}")
+                raise BridgeStop(f"the rig refused ENABLE: {_nack_text(self.enable_refused, ' still present')}")
             if self.telemetry is not None and self.telemetry.status & P.STATUS_ENABLED:
                 return
         raise BridgeStop("the rig did not enable its drives within 0.5 s of ENABLE")
@@ -209,14 +212,17 @@ class Bridge:
         if cfg.camera and (cfg.calibration is None or not Path(cfg.calibration).is_file()):
             raise BridgeStop(f"calibration file {cfg.calibration} not found (run ip3d calibrate IMAGE first)")
         if cfg.realtime_priority:
+            previous = (os.sched_getscheduler(0), os.sched_getparam(0))
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
             except PermissionError:
                 raise BridgeStop(f"--realtime-priority {cfg.realtime_priority}: not permitted (needs root or "
                                  "CAP_SYS_NICE, or an rtprio limit: ulimit -r)") from None
+            self._previous_scheduling = previous
             self.echo(f"bridge: control loop in SCHED_FIFO at priority {cfg.realtime_priority}")
-        self.link = open_link(cfg.rig)
+        self.link = None
         try:
+            self.link = open_link(cfg.rig)
             if cfg.camera and cfg.vision == "process":
                 idle = not cfg.realtime_priority
                 self.echo("bridge: starting the vision process" + (
@@ -230,7 +236,9 @@ class Bridge:
                 self.detector = SphereDetector()
                 self.camera = CameraSource(cfg.camera)
         except BaseException:
-            self.link.close()
+            if self.link is not None:
+                self.link.close()
+            self._restore_scheduling()
             raise
         log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
         controller = None
@@ -342,6 +350,7 @@ class Bridge:
                 self.camera.close()
             for s, handler in previous_handlers.items():
                 signal.signal(s, handler)
+            self._restore_scheduling()
             self.link.close()
         self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled")
         d, q = self.decoder, self.tracker
@@ -350,6 +359,11 @@ class Bridge:
                       f", {n} NACK {_reason_name(r)} of {_type_name(m)}" for (r, m), n in self.nacks.items()))
         self._print_timing()
         return 0 if ok else 1
+
+    def _restore_scheduling(self) -> None:
+        if self._previous_scheduling is not None:  # the caller's own class back (run() as a library)
+            os.sched_setscheduler(0, *self._previous_scheduling)
+            self._previous_scheduling = None
 
     def _safe_stop(self) -> None:
         for _ in range(3):  # repeated: a packet may be lost; the rig's watchdog is the backstop
