@@ -89,6 +89,91 @@ class BridgeConfig:
     vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
 
+    def check(self) -> None:
+        """Refuse what the run cannot use, before anything is opened (OptionError names
+        the option): numbers out of range or not finite, a bad rig URL or camera source,
+        a controller FMU without the controller's interface, a bad calibration file."""
+        from .options import OptionError, fmu_interface, require_number
+        from .transport import parse_url
+
+        for name in ("rate", "v_max", "tilt_limit_deg", "travel_limit_m", "start_tilt_deg", "start_travel_m",
+                     "camera_timeout_s", "telemetry_timeout_s", "rod_length"):
+            require_number(name, getattr(self, name), 0, low_open=True)
+        require_number("watchdog_ms", self.watchdog_ms, 1, 65535, integer=True)  # a u16 on the wire; 0 is no watchdog
+        require_number("realtime_priority", self.realtime_priority, 0, 99, integer=True)
+        if self.duration is not None:
+            require_number("duration", self.duration, 0, low_open=True)
+        if self.vision not in ("loop", "process"):
+            raise OptionError(f"--vision must be loop or process, got {self.vision!r}")
+        if self.camera_position is not None:
+            if len(self.camera_position) != 3 or not all(math.isfinite(v) for v in self.camera_position):
+                raise OptionError(f"--camera-position is X,Y,H in metres (finite), got {self.camera_position!r}")
+        for name, value in self.parameters.items():
+            if not math.isfinite(value):
+                raise OptionError(f"--set {name}={value!r}: the value must be finite")
+        for t, vx, vy in self.voltage_steps:
+            if not (math.isfinite(t) and t >= 0 and math.isfinite(vx) and math.isfinite(vy)):
+                raise OptionError(f"--voltage-steps {t:g}:{vx:g}:{vy:g}: the time must be >= 0 and every value "
+                                  "finite")
+            if max(abs(vx), abs(vy)) > self.v_max:
+                raise OptionError(f"--voltage-steps {t:g}:{vx:g}:{vy:g}: beyond --v-max {self.v_max:g} V")
+        if self.voltage_steps and (self.fmu is not None or self.camera is not None):
+            raise OptionError("--voltage-steps (open loop) takes neither --fmu nor --camera")
+        if not self.voltage_steps and (self.fmu is None or self.camera is None):
+            raise OptionError("give --fmu and --camera (closed loop), or --voltage-steps (open loop)")
+        try:
+            parse_url(self.rig)
+        except LinkError as error:
+            raise OptionError(f"--rig {error}") from None
+        if self.camera is not None:
+            check_camera_source(self.camera)
+            fmu_interface(self.fmu, "--fmu", inputs=CONTROLLER_INPUTS, outputs=CONTROLLER_OUTPUTS,
+                          variables=tuple(self.parameters), what="controller FMU")
+            _load_calibration(self.calibration)
+
+
+# the controller FMU's interface the loop feeds and reads (the co-simulation's controllers)
+CONTROLLER_INPUTS = ("psi_m", "x_m", "theta_m", "y_m", "x_ref", "y_ref")
+CONTROLLER_OUTPUTS = ("Vx", "Vy", "psi_hat", "theta_hat", "x_hat", "y_hat")
+
+
+def _load_calibration(path):
+    """The camera calibration (OptionError naming the file and what is wrong)."""
+    from cosim.vision.calibration import Calibration, CalibrationError
+
+    from .options import OptionError
+
+    if path is None:
+        raise OptionError("--calibration: a calibration file is needed with --camera (run ip3d calibrate IMAGE)")
+    try:
+        return Calibration.from_json(path)
+    except (CalibrationError, ValueError, TypeError, KeyError) as error:
+        raise OptionError(f"--calibration {error}") from None
+
+
+def check_camera_source(source: str) -> None:
+    """Refuse a camera source that cannot be one (OptionError); devices are tried at open."""
+    from .options import OptionError
+
+    try:
+        CameraSource.check(source)
+    except LinkError as error:
+        raise OptionError(f"--camera {error}") from None
+
+
+def drive_voltage(name: str, value: float, limit: float, t: float) -> float:
+    """A voltage for the drives [V]: ``value`` clamped to +-``limit``.
+
+    Raises
+    ------
+    BridgeStop
+        ``value`` is NaN or infinite: nothing is sent, the motors stop (a clamp alone would
+        turn NaN into +limit: ``max(-v, min(v, nan))`` is ``v``).
+    """
+    if not math.isfinite(value):
+        raise BridgeStop(f"the command {name} = {value} at t = {t:.3f} s is not finite: not sent")
+    return min(limit, max(-limit, value))
+
 
 class Bridge:
     """One run of the bridge (see the module docstring)."""
@@ -98,8 +183,8 @@ class Bridge:
         self.echo = echo
         self.stop_requested = None
         self.seq = 0
-        self.decoder = P.FrameDecoder()
         self.tracker = P.SequenceTracker()
+        self.nonce = None  # of the HELLO sent last
         self.reply = None
         self.telemetry = None
         self.telemetry_time = -1e9
@@ -120,18 +205,41 @@ class Bridge:
         self.seq = (self.seq + 1) & 0xFFFF
 
     def receive(self, timeout: float, now: float) -> None:
-        data = self.link.receive(timeout)
-        for frame in self.decoder.feed(data):
-            self.tracker.update(frame.seq)
+        for frame in self.link.receive(timeout):
             message = frame.message
-            if isinstance(message, P.HelloReply):
-                self.reply = message
-            elif isinstance(message, P.Telemetry):
+            if self.reply is None:  # until the reply to our HELLO, everything else is stale
+                if isinstance(message, P.HelloReply) and message.nonce == self.nonce:
+                    self._connected(message, frame.seq)
+                elif isinstance(message, P.Nack) and message.rejected_type == P.MsgType.HELLO:
+                    self._refused(message)
+                    if message.reason == P.NackReason.VERSION_MISMATCH:  # final (docs/protocol.md 6.1)
+                        raise BridgeStop(f"the rig speaks protocol versions {message.detail & 0xFF}.."
+                                         f"{message.detail >> 8}, this bridge {P.PROTOCOL_VERSION}")
+                continue
+            if not self.tracker.update(frame.seq).accepted:  # older than what we have: dropped
+                continue
+            if isinstance(message, P.Telemetry):
                 self.telemetry = message
                 self.telemetry_time = now
                 self.telemetry_seq = frame.seq
             elif isinstance(message, P.Nack):
                 self._refused(message)
+
+    def _connected(self, reply, seq: int) -> None:
+        """The HELLO_REPLY: refuse limits the run cannot use, take its seq as the baseline."""
+        bad = [name for name in ("counts_per_m_x", "counts_per_m_y")
+               if not (math.isfinite(getattr(reply, name)) and getattr(reply, name) != 0)]
+        if not (math.isfinite(reply.max_voltage) and reply.max_voltage > 0):
+            bad.append("max_voltage")
+        if bad:
+            raise BridgeStop("the rig's HELLO_REPLY is unusable: " + ", ".join(
+                f"{name} = {getattr(reply, name)}" for name in bad))
+        if not reply.watchdog_min_ms <= self.config.watchdog_ms <= reply.watchdog_max_ms:
+            raise BridgeStop(f"--watchdog-ms {self.config.watchdog_ms} is outside the rig's range "
+                             f"{reply.watchdog_min_ms}..{reply.watchdog_max_ms} ms")
+        self.reply = reply
+        self.tracker.reset()
+        self.tracker.update(seq)
 
     def _refused(self, nack) -> None:
         """A NACK: said once per (reason, command), counted; a refused ENABLE is kept."""
@@ -157,7 +265,8 @@ class Bridge:
 
     def handshake(self, clock) -> None:
         for attempt in range(10):
-            self.send(P.Hello(nonce=attempt + 1))
+            self.nonce = attempt + 1
+            self.send(P.Hello(nonce=self.nonce))
             deadline = clock() + 0.3
             while clock() < deadline and self.reply is None:
                 self.receive(0.02, clock())
@@ -205,12 +314,25 @@ class Bridge:
 
     # ---- the run ----
     def run(self) -> int:
+        from .options import OptionError
+
         cfg = self.config
+        cfg.check()
         clock = time.perf_counter
         start = self.start = clock()
         self.camera = None
-        if cfg.camera and (cfg.calibration is None or not Path(cfg.calibration).is_file()):
-            raise BridgeStop(f"calibration file {cfg.calibration} not found (run ip3d calibrate IMAGE first)")
+        try:  # before the link: a log that cannot be written is refused before connecting
+            log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
+        except OSError as error:
+            raise OptionError(f"--log {cfg.log}: cannot write it ({error.strerror or error})") from None
+        try:
+            return self._run(log, clock, start)
+        finally:
+            if log is not None:
+                log.close()
+
+    def _run(self, log, clock, start) -> int:
+        cfg = self.config
         if cfg.realtime_priority:
             previous = (os.sched_getscheduler(0), os.sched_getparam(0))
             try:
@@ -229,10 +351,9 @@ class Bridge:
                     " (idle class: it needs an otherwise idle machine)" if idle else " (normal class)"))
                 self.camera = VisionProcess(cfg.camera, cfg.calibration, idle=idle)
             elif cfg.camera:
-                from cosim.vision.calibration import Calibration
                 from cosim.vision.detect import SphereDetector
 
-                self.calibration = Calibration.from_json(cfg.calibration)
+                self.calibration = _load_calibration(cfg.calibration)
                 self.detector = SphereDetector()
                 self.camera = CameraSource(cfg.camera)
         except BaseException:
@@ -240,7 +361,6 @@ class Bridge:
                 self.link.close()
             self._restore_scheduling()
             raise
-        log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
         controller = None
         enabled = False
         reason, ok = "", False
@@ -306,7 +426,7 @@ class Bridge:
                     psi = theta = seen = math.nan
                     vx, vy = self._program(t - t_loop)  # step times count from the start of the run
                     estimates, latency = (math.nan,) * 4, math.nan
-                vx, vy = (max(-cfg.v_max, min(cfg.v_max, v)) for v in (vx, vy))
+                vx, vy = (drive_voltage(name, v, cfg.v_max, t) for name, v in (("Vx", vx), ("Vy", vy)))
                 self.send(P.SetVoltages(vx, vy))
                 if controller is not None and self.fresh:  # frame received -> its command sent
                     latency = clock() - start - seen
@@ -342,8 +462,6 @@ class Bridge:
         finally:
             if enabled:
                 self._safe_stop()
-            if log is not None:
-                log.close()
             if getattr(self, "_block", None) is not None:
                 self._block.stop()
             if self.camera is not None:
@@ -353,9 +471,10 @@ class Bridge:
             self._restore_scheduling()
             self.link.close()
         self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled")
-        d, q = self.decoder, self.tracker
+        d, q = self.link.decoder, self.tracker
         self.echo(f"bridge: link: {d.frames} frames, {d.crc_errors} CRC errors, {d.malformed} malformed, "
-                  f"{q.lost} lost by sequence" + "".join(
+                  f"{q.lost} lost by sequence" + (f", {self.link.foreign} datagrams from other hosts ignored"
+                                                   if self.link.foreign else "") + "".join(
                       f", {n} NACK {_reason_name(r)} of {_type_name(m)}" for (r, m), n in self.nacks.items()))
         self._print_timing()
         return 0 if ok else 1
@@ -458,13 +577,15 @@ class Bridge:
 
 
 def _steps(text: str) -> list:
-    """``T:VX:VY,T:VX:VY,...`` -> [(t, vx, vy)]."""
+    """``T:VX:VY,T:VX:VY,...`` -> [(t, vx, vy)] (OptionError for an item that is not three numbers)."""
+    from .options import OptionError
+
     steps = []
     for item in text.split(","):
         try:
             t, vx, vy = (float(v) for v in item.split(":"))
         except ValueError:
-            raise SystemExit(f"error: --voltage-steps item {item!r} is not TIME:VX:VY") from None
+            raise OptionError(f"--voltage-steps item {item!r} is not TIME:VX:VY") from None
         steps.append((t, vx, vy))
     return sorted(steps)
 
@@ -514,45 +635,27 @@ def add_commands(commands) -> None:
 
 
 def run_bridge(args) -> int:
-    if args.voltage_steps is None and (args.fmu is None or args.camera is None):
-        print("error: give --fmu and --camera (closed loop), or --voltage-steps (open loop)", file=sys.stderr)
-        return 2
-    position = None
-    if args.camera_position:
-        try:
-            position = tuple(float(v) for v in args.camera_position.split(","))
-            assert len(position) == 3
-        except (ValueError, AssertionError):
-            print("error: --camera-position is X,Y,H in metres", file=sys.stderr)
-            return 2
-    from .options import parse_settings
+    from .options import OptionError, parse_settings
 
-    try:
-        parameters = parse_settings(args.set)
-    except ValueError as error:
+    try:  # every option is checked before connecting: exit 2
+        position = None
+        if args.camera_position:
+            try:
+                position = tuple(float(v) for v in args.camera_position.split(","))
+            except ValueError:
+                raise OptionError(f"--camera-position is X,Y,H in metres, got {args.camera_position!r}") from None
+        config = BridgeConfig(fmu=args.fmu, parameters=parse_settings(args.set), rig=args.rig, camera=args.camera,
+                              calibration=args.calibration, duration=args.duration, log=args.log, rate=args.rate,
+                              v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
+                              camera_timeout_s=args.camera_timeout_s, telemetry_timeout_s=args.telemetry_timeout_s,
+                              watchdog_ms=args.watchdog_ms, camera_position=position,
+                              voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [],
+                              vision=args.vision, realtime_priority=args.realtime_priority)
+        config.check()
+        return Bridge(config, echo=lambda line: print(line, flush=True)).run()
+    except OptionError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    for option, value in (("--rate", args.rate), ("--v-max", args.v_max), ("--camera-timeout-s", args.camera_timeout_s),
-                          ("--telemetry-timeout-s", args.telemetry_timeout_s), ("--tilt-limit-deg", args.tilt_limit_deg),
-                          ("--travel-limit-m", args.travel_limit_m)):
-        if not value > 0:
-            print(f"error: {option} must be positive, got {value:g}", file=sys.stderr)
-            return 2
-    if not 0 <= args.realtime_priority <= 99:
-        print(f"error: --realtime-priority must be 0..99, got {args.realtime_priority}", file=sys.stderr)
-        return 2
-    if not 1 <= args.watchdog_ms <= 65535:
-        print(f"error: --watchdog-ms must be 1..65535 (a 16-bit field on the wire), got {args.watchdog_ms}", file=sys.stderr)
-        return 2
-    config = BridgeConfig(fmu=args.fmu, parameters=parameters, rig=args.rig, camera=args.camera if args.voltage_steps is None else None,
-                          calibration=args.calibration, duration=args.duration, log=args.log, rate=args.rate,
-                          v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
-                          camera_timeout_s=args.camera_timeout_s, telemetry_timeout_s=args.telemetry_timeout_s,
-                          watchdog_ms=args.watchdog_ms, camera_position=position,
-                          voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [], vision=args.vision,
-                          realtime_priority=args.realtime_priority)
-    try:
-        return Bridge(config, echo=lambda line: print(line, flush=True)).run()
     except (LinkError, BridgeStop) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

@@ -23,35 +23,59 @@ class CameraSource:
 
     def __init__(self, source: str, rate: float = 123.0):
         self.source = source
+        self.kind = self.check(source)
         path = Path(source)
-        if source.startswith("udp://"):
-            self.kind = "udp"
+        if self.kind == "udp":
             import socket
 
-            from .transport import parse_url
+            from .transport import parse_url, resolve_udp
 
             url = parse_url(source)
-            self.peer = (url.host, url.port)
+            self.peer = resolve_udp(source, url.host, url.port)
+            self.foreign = 0  # datagrams from another host than the rig's camera: ignored
             self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.socket.bind(("127.0.0.1", 0))
+            self.socket.bind(("127.0.0.1" if self.peer[0].startswith("127.") else "0.0.0.0", 0))
             self.socket.setblocking(False)
             self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # a few 480 kB frames
             self.assembler = P.CameraFrameAssembler()
             self.last_subscribe = -1e9
-        elif path.is_dir():
-            self.kind = "dir"
-            self.files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".pgm"))
-            if not self.files:
-                raise LinkError(f"{source}: no PNG or PGM frames in the directory")
+        elif self.kind == "dir":
+            self.files = self._frame_files(path)
             self.period = 1.0 / rate
             self.next_index = 0
             self.started = None
-        elif source.startswith("/dev/video") or source.isdigit() or path.suffix.lower() in self.VIDEO_SUFFIXES:
-            self.kind = "opencv"
-            self._open_opencv(source, path, rate)
         else:
-            raise LinkError(f"{source}: not udp://HOST:PORT, a directory of frames, a video file "
-                            f"({', '.join(self.VIDEO_SUFFIXES)}) or a V4L2 device (/dev/videoN)")
+            self._open_opencv(source, path, rate)
+
+    @classmethod
+    def check(cls, source: str) -> str:
+        """The kind of source (``udp``, ``dir``, ``opencv``); LinkError if ``source`` cannot
+        be one (a bad URL, an empty directory, a missing video file). Devices are only
+        tried when opened."""
+        path = Path(source)
+        if source.startswith("udp://"):
+            from .transport import parse_url
+
+            parse_url(source)
+            return "udp"
+        if path.is_dir():
+            cls._frame_files(path)
+            return "dir"
+        if source.startswith("/dev/video") or source.isdigit():
+            return "opencv"
+        if path.suffix.lower() in cls.VIDEO_SUFFIXES:
+            if not path.is_file():
+                raise LinkError(f"{source}: no such video file")
+            return "opencv"
+        raise LinkError(f"{source}: not udp://HOST:PORT, a directory of frames, a video file "
+                        f"({', '.join(cls.VIDEO_SUFFIXES)}) or a V4L2 device (/dev/videoN)")
+
+    @staticmethod
+    def _frame_files(path: Path) -> list[Path]:
+        files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".png", ".pgm"))
+        if not files:
+            raise LinkError(f"{path}: no PNG or PGM frames in the directory")
+        return files
 
     def _open_opencv(self, source, path, rate):
         import collections
@@ -61,8 +85,6 @@ class CameraSource:
             import cv2
         except ImportError:
             raise LinkError(f"{source}: video files and V4L2 devices need OpenCV (opencv-python-headless)") from None
-        if path.suffix.lower() in self.VIDEO_SUFFIXES and not path.is_file():
-            raise LinkError(f"{source}: no such video file")
         capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
         if not capture.isOpened():
             raise LinkError(f"{source}: OpenCV cannot open it (no such device, or no permission)")
@@ -107,9 +129,12 @@ class CameraSource:
                 self.last_subscribe = now
             while True:
                 try:
-                    data = self.socket.recv(65536)
+                    data, sender = self.socket.recvfrom(65536)
                 except (BlockingIOError, ConnectionRefusedError):
                     break
+                if sender[:2] != self.peer:  # only the rig's camera stream makes frames
+                    self.foreign += 1
+                    continue
                 frame = self.assembler.feed(data)
                 if frame is not None:
                     frames.append((frame.frame_number, frame.image))

@@ -44,7 +44,7 @@ __all__ = [
     "MsgType", "NackReason",
     "Hello", "HelloReply", "Enable", "Disable", "SetVoltages", "ZeroEncoders", "Telemetry", "Nack",
     "Message", "Frame", "Header", "FrameError", "CobsError",
-    "crc16", "cobs_encode", "cobs_decode", "pack_frame", "parse_frame", "encode", "decode_datagram",
+    "crc16", "cobs_encode", "cobs_decode", "pack_frame", "parse_frame", "encode", "decode_datagram", "payload_size",
     "FrameDecoder", "SeqEvent", "SequenceTracker",
     "describe_status", "describe_faults",
     "CAMERA_MAGIC", "CAMERA_VERSION", "CAMERA_FORMAT_GREY8", "CAMERA_HEADER_SIZE", "CAMERA_MAX_PAYLOAD",
@@ -240,11 +240,12 @@ class FrameError(ValueError):
     (version byte is not :data:`PROTOCOL_VERSION` for a type outside :data:`FROZEN_TYPES`),
     ``"payload"`` (wrong payload size for the type) or ``"overflow"`` (no delimiter within
     :data:`MAX_ENCODED_FRAME` bytes). ``header`` is the :class:`Header` when the CRC was
-    good (so the receiver can NACK the sequence number), else None.
+    good (so the receiver can NACK the sequence number), else None; ``carried`` is then the
+    payload size the frame carried [bytes] (the size less header and CRC).
     """
 
-    def __init__(self, reason: str, detail: str, header: "Header | None" = None):
-        self.reason, self.detail, self.header = reason, detail, header
+    def __init__(self, reason: str, detail: str, header: "Header | None" = None, carried: int | None = None):
+        self.reason, self.detail, self.header, self.carried = reason, detail, header, carried
         super().__init__(f"{reason}: {detail}")
 
 
@@ -607,20 +608,25 @@ def parse_frame(raw: bytes) -> Frame:
     if crc != computed:
         raise FrameError("crc", f"CRC 0x{crc:04x}, computed 0x{computed:04x}")
     header = Header(*_HEADER.unpack_from(raw))
-    if header.length != n - HEADER_SIZE - CRC_SIZE:
-        raise FrameError("length", f"length field {header.length}, frame carries {n - HEADER_SIZE - CRC_SIZE}",
-                         header)
+    carried = n - HEADER_SIZE - CRC_SIZE
+    if header.length != carried:
+        raise FrameError("length", f"length field {header.length}, frame carries {carried}", header, carried)
     cls = _CLASSES.get(header.msg_type)
     if cls is None:
-        raise FrameError("type", f"unknown message type 0x{header.msg_type:02x}", header)
+        raise FrameError("type", f"unknown message type 0x{header.msg_type:02x}", header, carried)
     if header.version != PROTOCOL_VERSION and cls.TYPE not in FROZEN_TYPES:
         raise FrameError("version", f"{cls.TYPE.name} of protocol version {header.version}, "
-                         f"this side speaks {PROTOCOL_VERSION}", header)
+                         f"this side speaks {PROTOCOL_VERSION}", header, carried)
     try:
         message = cls._unpack(raw[HEADER_SIZE:-CRC_SIZE])
     except FrameError as error:
-        raise FrameError(error.reason, error.detail, header) from None
+        raise FrameError(error.reason, error.detail, header, carried) from None
     return Frame(header.seq, message, header.version)
+
+
+def payload_size(msg_type: int) -> int:
+    """The payload size [bytes] a message type must carry (for HELLO_REPLY, its fixed part)."""
+    return _CLASSES[msg_type]._FORMAT.size
 
 
 def _decode_encoded(encoded: bytes) -> Frame:
@@ -697,56 +703,65 @@ class FrameDecoder:
 
     def feed(self, data: bytes) -> list[Frame]:
         """Add received bytes; return the frames they complete, in order."""
+        return [r for r in self.results(data) if isinstance(r, Frame)]
+
+    def results(self, data: bytes) -> list["Frame | FrameError"]:
+        """Add received bytes; return every frame they complete *and* every frame dropped
+        (as its :class:`FrameError`), in the order they arrived. A rig needs the order:
+        a dropped frame whose CRC was good may still have to be NACKed or obeyed (DISABLE)."""
         data = bytes(data)
-        frames: list[Frame] = []
+        results: list[Frame | FrameError] = []
         start, n = 0, len(data)
         while start < n:
             end = data.find(0, start)
             if end < 0:
-                self._append(data, start, n)
+                self._append(data, start, n, results)
                 break
-            self._append(data, start, end)
+            self._append(data, start, end, results)
             if self._discarding:
                 self._discarding = False
             elif self._buffer:
-                frame = self._decode(bytes(self._buffer))
-                if frame is not None:
-                    frames.append(frame)
+                results.append(self._decode(bytes(self._buffer)))
             self._buffer.clear()
             start = end + 1
-        return frames
+        return results
 
     def feed_datagram(self, data: bytes) -> Frame | None:
         """Decode one UDP datagram as one frame (trailing 0x00 optional), counting errors."""
+        result = self.datagram_result(data)
+        return result if isinstance(result, Frame) else None
+
+    def datagram_result(self, data: bytes) -> "Frame | FrameError":
+        """Like :meth:`feed_datagram`, but a dropped datagram gives its :class:`FrameError`.
+
+        Each datagram is decoded on its own: nothing of it is kept for the next one."""
         encoded = _strip_delimiter(data)
         if not encoded:
-            self._reject(FrameError("short", "empty datagram"), 0)
-            return None
+            return self._reject(FrameError("short", "empty datagram"), 0)
         return self._decode(encoded)
 
-    def _append(self, data: bytes, start: int, end: int) -> None:
+    def _append(self, data: bytes, start: int, end: int, results: list) -> None:
         if start == end:
             return
         if self._discarding:
             self.dropped_bytes += end - start
         elif len(self._buffer) + end - start > MAX_ENCODED_FRAME:
-            self._reject(FrameError("overflow", f"no delimiter within {MAX_ENCODED_FRAME} bytes"),
-                         len(self._buffer) + end - start)
+            results.append(self._reject(FrameError("overflow", f"no delimiter within {MAX_ENCODED_FRAME} bytes"),
+                                        len(self._buffer) + end - start))
             self._buffer.clear()
             self._discarding = True
         else:
             self._buffer += data[start:end]
 
-    def _decode(self, encoded: bytes) -> Frame | None:
+    def _decode(self, encoded: bytes) -> "Frame | FrameError":
         try:
             frame = _decode_encoded(encoded)
         except FrameError as error:
-            self._reject(error, len(encoded))
-            return None
+            return self._reject(error, len(encoded))
         self.frames += 1
         return frame
 
-    def _reject(self, error: FrameError, size: int) -> None:
+    def _reject(self, error: FrameError, size: int) -> FrameError:
         if error.reason == "crc":
             self.crc_errors += 1
         elif error.reason == "version":
@@ -756,6 +771,7 @@ class FrameDecoder:
         self.dropped_bytes += size
         if self.on_reject is not None:
             self.on_reject(error)
+        return error
 
 
 # --------------------------------------------------------------------------------------

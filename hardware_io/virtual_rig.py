@@ -12,6 +12,8 @@ a disconnect (the rig stops answering for a while).
 """
 from __future__ import annotations
 
+import collections
+import dataclasses
 import json
 import math
 import os
@@ -55,6 +57,41 @@ class RigConfig:
     travel_limit_m: float = 0.3  # the limit switches close at +-this on both axes [m]
     ready_file: Path | None = None  # JSON with the ports and the pty path, written when serving
 
+    def check(self) -> None:
+        """Refuse values the rig cannot work with (OptionError names the option)."""
+        from .options import OptionError, require_number, require_port
+
+        for name in ("udp_port", "camera_port"):
+            require_port(name, getattr(self, name))
+        if self.udp_port and self.udp_port == self.camera_port:
+            raise OptionError(f"--udp-port and --camera-port must differ, both are {self.udp_port}")
+        # positive: a negative limit would make the clip drive the plant the wrong way
+        require_number("max_voltage", self.max_voltage, 0, MAX_VOLTAGE_LIMIT, low_open=True)
+        require_number("counts_per_m", self.counts_per_m, 0, MAX_COUNTS_PER_M, low_open=True)
+        require_number("step", self.step, 0, 0.02, low_open=True)
+        require_number("travel_limit_m", self.travel_limit_m, 0, 10, low_open=True)
+        if self.duration is not None:
+            require_number("duration", self.duration, 0, low_open=True)
+        for name in ("drop_rate", "corrupt_rate"):
+            require_number(name, getattr(self, name), 0, 1)
+        for name in ("camera_pause", "silence"):
+            window = getattr(self, name)
+            if window is not None:
+                require_number(name, window[0], 0)
+                require_number(name, window[1], 0, low_open=True)
+        for name, start, duration in self.faults:
+            if name not in INJECTABLE_FAULTS:
+                raise OptionError(f"--fault {name!r}: the fault is one of {', '.join(INJECTABLE_FAULTS)}")
+            require_number("fault", start, 0)
+            require_number("fault", duration, 0, low_open=True)
+        for name, value in self.parameters.items():
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise OptionError(f"--set {name}={value!r}: the value must be finite")
+
+
+MAX_VOLTAGE_LIMIT = 1000.0  # [V] the largest --max-voltage taken (a plausible drive) [assumption]
+MAX_COUNTS_PER_M = 1e7  # [counts/m] the finest encoder taken: +-214 m still fit the i32 counts
+
 
 # the fault causes --fault can inject: (live status bit, latched fault bit); all persist
 # while injected, so that ENABLE is refused meanwhile (docs/protocol.md section 8)
@@ -67,17 +104,40 @@ INJECTABLE_FAULTS = {
 _LIVE = P.STATUS_LIMIT_X | P.STATUS_LIMIT_Y | P.STATUS_DRIVE_FAULT | P.STATUS_ESTOP
 
 
+SERIAL_PEER = ("serial", None)  # the pseudo-terminal: one line, one peer
+# what became of each received frame (VirtualRig.outcomes): applied, or why it was dropped
+OUTCOMES = ("applied", "crc", "malformed", "stale", "foreign", "no_session", "bad_value", "not_enabled",
+            "wrong_state", "fault_active", "version_mismatch")
+
+
 class VirtualRig:
-    """The emulated hardware: plant, drives, encoders, watchdog, camera, protocol endpoint."""
+    """The emulated hardware: plant, drives, encoders, watchdog, camera, protocol endpoint.
+
+    ``open()`` binds the sockets and starts the plant, ``cycle(elapsed)`` runs one control
+    cycle (docs/protocol.md section 10), ``close()`` stops; ``serve()`` does all three in
+    real time. Every frame received is counted in ``outcomes`` by what became of it (one
+    of :data:`OUTCOMES`), every UDP datagram in ``datagrams``.
+
+    Raises
+    ------
+    OptionError
+        A config value out of range, or a plant FMU without the interface of a plant.
+    """
 
     def __init__(self, config: RigConfig):
         from cosim.blocks import FmuBlock
         from fmus.build import FMU_DIR
 
+        config.check()
         self.config = config
         plant = Path(config.plant or FMU_DIR / "Rig.fmu")
+        check_plant(plant, config.parameters)
         self.plant = FmuBlock("plant", plant, {"V_max": config.max_voltage, **config.parameters})
         self.has_rod = "psi" in self.plant.outputs
+        # the rig's limits as HELLO_REPLY reports them (its watchdog range: the protocol's defaults)
+        self.limits = P.HelloReply(version=P.PROTOCOL_VERSION, nonce=0, counts_per_m_x=config.counts_per_m,
+                                   counts_per_m_y=config.counts_per_m, max_voltage=config.max_voltage,
+                                   telemetry_period_us=round(config.step * 1e6), firmware_id="ip3d virtual rig")
         self.enabled = False
         self.watchdog_ms = P.DEFAULT_WATCHDOG_MS
         self.status = P.STATUS_VIRTUAL
@@ -91,20 +151,29 @@ class VirtualRig:
         self.last_seq = 0
         self.offset_counts = (0, 0)
         self.seq_out = 0
-        self.decoder = P.FrameDecoder()
-        self.tracker = P.SequenceTracker()
+        # a serial line is a byte stream; a UDP datagram is decoded on its own (no buffer)
+        self.serial_decoder = P.FrameDecoder()
+        self.udp_decoder = P.FrameDecoder()
+        # never resynchronised: the rig must not apply an older command after a newer one;
+        # a PC that restarted says HELLO
+        self.tracker = P.SequenceTracker(resync_after=None)
+        self.rx_crc_errors = self.rx_malformed = self.rx_stale = 0  # this session's (TELEMETRY)
+        self.outcomes = collections.Counter()
+        self.datagrams = 0  # UDP datagrams received
         self.rng = random.Random(config.seed)
-        self.peers: dict[str, object] = {}  # "udp" -> address, "serial" -> True
+        self.peer = None  # the session's peer, ("udp", address) or SERIAL_PEER; None: no session
         self.camera_peer = None
-        self.session = False
         self._last_nack: dict = {}
         # the rod stands at its start position, held as by a hand, until the first ENABLE
         self.released = False
         self.released_at = None
         self.stalls, self.longest_stall, self.longest_stall_at = 0, 0.0, 0.0  # cycles this process did not run for > 20 ms
+        self.udp = self.cam = self.pty_master = self.renderer = None
+        self.time = 0.0  # the rig's clock (telemetry timestamps)
+        self.plant_time = 0.0  # the plant's, which starts when the rod is released
 
-    # ---- protocol handling ----
-    def _send(self, message, transport: str) -> None:
+    # ---- protocol handling (docs/protocol.md section 9.2) ----
+    def _send(self, message, peer) -> None:
         data = P.encode(message, self.seq_out)
         self.seq_out = (self.seq_out + 1) & 0xFFFF
         if self.rng.random() < self.config.drop_rate:
@@ -112,76 +181,156 @@ class VirtualRig:
         if self.rng.random() < self.config.corrupt_rate and len(data) > 2:
             index = self.rng.randrange(len(data) - 1)
             data = data[:index] + bytes([data[index] ^ 0x5A or 1]) + data[index + 1:]
-        if transport == "udp" and self.peers.get("udp"):
-            self.udp.sendto(data, self.peers["udp"])
+        transport, address = peer
+        if transport == "udp" and self.udp is not None:
+            try:
+                self.udp.sendto(data, address)
+            except OSError:
+                pass  # e.g. the peer's host is unreachable: the rig goes on
         elif transport == "serial" and self.pty_master is not None:
             try:
                 os.write(self.pty_master, data)
             except OSError:
                 pass  # nobody has the line open
 
-    def _nack(self, reason, frame, transport, now, detail=0) -> None:
-        # at most one NACK per reason every 10 ms (docs/protocol.md)
+    def _nack(self, reason, msg_type, seq, peer, now, detail=0) -> None:
+        if msg_type == P.MsgType.DISABLE:  # a DISABLE is never NACKed
+            return
+        # at most one NACK per reason every 10 ms (docs/protocol.md section 7)
         if now - self._last_nack.get(reason, -1.0) < 0.01:
             return
         self._last_nack[reason] = now
-        self._send(P.Nack(reason=int(reason), rejected_type=int(frame.message.TYPE), rejected_seq=frame.seq,
-                          detail=detail), transport)
+        self._send(P.Nack(reason=int(reason), rejected_type=msg_type, rejected_seq=seq, detail=detail), peer)
 
-    def handle(self, frame, transport: str, now: float) -> None:
-        message = frame.message
-        if isinstance(message, P.Disable):  # obeyed whenever its CRC is good
-            self.enabled = False
-            self.voltages = (0.0, 0.0)
-            self.status &= ~P.STATUS_ENABLED
-            return
-        if isinstance(message, P.Hello):  # a new session: 0 V, disabled, sequence reset
-            self.enabled = False
-            self.voltages = (0.0, 0.0)
-            self.status &= ~P.STATUS_ENABLED
-            self.session = True
-            self.tracker.reset()
-            self.seq_out = 0
-            self.decoder.crc_errors = self.decoder.malformed = 0
-            self.peers.setdefault(transport, True)
-            reply = P.HelloReply(version=P.PROTOCOL_VERSION, nonce=message.nonce, counts_per_m_x=self.config.counts_per_m,
-                                 counts_per_m_y=self.config.counts_per_m, max_voltage=self.config.max_voltage,
-                                 telemetry_period_us=int(self.config.step * 1e6), firmware_id="ip3d virtual rig")
-            self._send(reply, transport)
-            return
-        if not self.session:
-            self._nack(P.NackReason.NO_SESSION, frame, transport, now)
-            return
-        event = self.tracker.update(frame.seq)
-        if not event.accepted:
-            self._nack(P.NackReason.STALE_SEQUENCE, frame, transport, now, detail=self.last_seq)
-            return
-        self.last_seq = frame.seq
+    def _drives_off(self) -> None:
+        self.enabled = False
+        self.voltages = (0.0, 0.0)
+        self.clipped = False
+        self.status &= ~P.STATUS_ENABLED
+
+    def receive_datagram(self, data: bytes, address, now: float) -> str:
+        """One UDP datagram: one frame on its own (docs/protocol.md section 3). Returns its outcome."""
+        self.datagrams += 1
+        return self._receive_result(self.udp_decoder.datagram_result(data), ("udp", address), now)
+
+    def receive_serial(self, data: bytes, now: float) -> list[str]:
+        """Bytes of the serial line (a stream of 0x00-terminated frames). Returns the outcomes."""
+        return [self._receive_result(result, SERIAL_PEER, now) for result in self.serial_decoder.results(data)]
+
+    def _receive_result(self, result, peer, now: float) -> str:
+        outcome = self._process(result, peer, now)
+        self.outcomes[outcome] += 1
+        return outcome
+
+    def _process(self, result, peer, now: float) -> str:
+        """Steps 1 to 13 of docs/protocol.md section 9.2 for one frame (or the error that
+        dropped it); returns the outcome (one of OUTCOMES)."""
+        error = result if isinstance(result, P.FrameError) else None
+        if error is not None and error.header is None:  # 1, 2: nothing of it can be trusted
+            if error.reason == "crc":
+                self.rx_crc_errors += 1
+                return "crc"
+            self.rx_malformed += 1
+            return "malformed"
+        if error is not None:
+            version, msg_type, seq = error.header.version, error.header.msg_type, error.header.seq
+            message = None
+        else:
+            version, msg_type, seq, message = result.version, int(result.message.TYPE), result.seq, result.message
+        if msg_type == P.MsgType.DISABLE:  # 3: obeyed whenever its CRC is good
+            self._drives_off()
+        if error is not None and error.reason == "length":  # 4
+            self.rx_malformed += 1
+            self._nack(P.NackReason.BAD_LENGTH, msg_type, seq, peer, now, detail=error.carried)
+            return "malformed"
+        if msg_type == P.MsgType.HELLO:  # 5
+            return self._hello(message, seq, peer, now)
+        if self.peer is None or peer != self.peer:  # 6: only the session's peer commands the rig
+            self._nack(P.NackReason.NO_SESSION, msg_type, seq, peer, now)
+            return "no_session" if self.peer is None else "foreign"
+        if version != P.PROTOCOL_VERSION:  # 7
+            self.rx_malformed += 1
+            self._nack(P.NackReason.VERSION_MISMATCH, msg_type, seq, peer, now,
+                       detail=P.PROTOCOL_VERSION | P.PROTOCOL_VERSION << 8)
+            return "malformed"
+        if not self.tracker.update(seq).accepted:  # 8: never an older command after a newer one
+            self.rx_stale += 1
+            self._nack(P.NackReason.STALE_SEQUENCE, msg_type, seq, peer, now, detail=self.tracker.last)
+            return "stale"
+        if (error is not None and error.reason == "type") or msg_type & 0x80:  # 9: unknown, or rig -> PC
+            self.rx_malformed += 1
+            self._nack(P.NackReason.UNKNOWN_TYPE, msg_type, seq, peer, now)
+            return "malformed"
+        if error is not None:  # 10: the payload size for the type
+            self.rx_malformed += 1
+            self._nack(P.NackReason.BAD_LENGTH, msg_type, seq, peer, now, detail=P.payload_size(msg_type))
+            return "malformed"
+        return self._apply(message, seq, peer, now)  # 11 .. 13
+
+    def _hello(self, message, seq, peer, now) -> str:
+        """Step 5: every HELLO ends the session (0 V, disabled), then opens one if it can."""
+        self._drives_off()
+        self.peer = None
+        if message is None:  # a HELLO of the wrong payload size
+            self.rx_malformed += 1
+            self._nack(P.NackReason.BAD_LENGTH, P.MsgType.HELLO, seq, peer, now, detail=P.payload_size(P.MsgType.HELLO))
+            return "malformed"
+        if message.min_version > message.max_version:
+            self._nack(P.NackReason.BAD_VALUE, P.MsgType.HELLO, seq, peer, now)
+            return "bad_value"
+        if not message.min_version <= P.PROTOCOL_VERSION <= message.max_version:
+            self._nack(P.NackReason.VERSION_MISMATCH, P.MsgType.HELLO, seq, peer, now,
+                       detail=P.PROTOCOL_VERSION | P.PROTOCOL_VERSION << 8)
+            return "version_mismatch"
+        self.peer = peer  # the session belongs to whoever said HELLO; telemetry goes there only
+        self.tracker.reset()
+        self.tracker.update(seq)  # the HELLO's number is the baseline
+        self.last_seq = seq
+        self.rx_crc_errors = self.rx_malformed = self.rx_stale = 0
+        self.seq_out = 0
+        self._send(dataclasses.replace(self.limits, nonce=message.nonce), peer)
+        return "applied"
+
+    def _apply(self, message, seq, peer, now) -> str:
+        """Steps 11 to 13: the values, the state, then the command takes effect."""
+        msg_type = int(message.TYPE)
         if isinstance(message, P.Enable):
-            if self.persisting:
-                self._nack(P.NackReason.FAULT_ACTIVE, frame, transport, now, detail=self.persisting)
-                return
-            self.faults = 0
-            self.enabled = True
+            if not self.limits.watchdog_min_ms <= message.watchdog_ms <= self.limits.watchdog_max_ms:
+                self._nack(P.NackReason.BAD_VALUE, msg_type, seq, peer, now)
+                return "bad_value"
+            if not self.enabled:
+                if self.persisting:
+                    self._nack(P.NackReason.FAULT_ACTIVE, msg_type, seq, peer, now, detail=self.persisting)
+                    return "fault_active"
+                self.faults = 0
+                self.voltages, self.clipped = (0.0, 0.0), False  # enabled at 0 V
+                self.enabled = True
+                self.status = (self.status | P.STATUS_ENABLED) & ~P.STATUS_WATCHDOG
             self.watchdog_ms = message.watchdog_ms
-            self.status = (self.status | P.STATUS_ENABLED) & ~P.STATUS_WATCHDOG
             self.last_command = now
         elif isinstance(message, P.SetVoltages):
+            for offset, value in ((0, message.vx), (4, message.vy)):
+                if not math.isfinite(value):  # a broken controller: 0 V, the watchdog is not fed
+                    self.voltages, self.clipped = (0.0, 0.0), False
+                    self._nack(P.NackReason.BAD_VALUE, msg_type, seq, peer, now, detail=offset)
+                    return "bad_value"
             if not self.enabled:
-                self._nack(P.NackReason.NOT_ENABLED, frame, transport, now)
-                return
+                self._nack(P.NackReason.NOT_ENABLED, msg_type, seq, peer, now)
+                return "not_enabled"
             limit = self.config.max_voltage
-            vx, vy = (max(-limit, min(limit, v)) for v in (message.vx, message.vy))
+            vx, vy = (min(limit, max(-limit, v)) for v in (message.vx, message.vy))  # finite: checked above
             self.voltages = (vx, vy)
             self.clipped = (vx, vy) != (message.vx, message.vy)
             self.last_command = now  # only accepted commands feed the watchdog
         elif isinstance(message, P.ZeroEncoders):
             if self.enabled:
-                self._nack(P.NackReason.WRONG_STATE, frame, transport, now)
-                return
+                self._nack(P.NackReason.WRONG_STATE, msg_type, seq, peer, now)
+                return "wrong_state"
             x, y = self._positions()
             self.offset_counts = (round(x * self.config.counts_per_m), round(y * self.config.counts_per_m))
             self.status |= P.STATUS_ZEROED
+        self.last_seq = seq  # 13 (a DISABLE has taken effect at step 3 already)
+        return "applied"
 
     def _positions(self):
         out = self.plant.get_outputs(self.plant_time)
@@ -191,15 +340,16 @@ class VirtualRig:
         x, y = self._positions()
         c = self.config.counts_per_m
         status = (self.status & ~P.STATUS_FAULT) | (P.STATUS_FAULT if self.faults else 0)
+        wrap = 0xFFFF  # the counters are u16 and wrap (docs/protocol.md section 7)
         return P.Telemetry(time_us=int(self.time * 1e6), counts_x=round(x * c) - self.offset_counts[0],
                            counts_y=round(y * c) - self.offset_counts[1], voltage_x=self.applied[0],
                            voltage_y=self.applied[1], last_seq=self.last_seq, status=status, faults=self.faults,
-                           rx_crc_errors=self.decoder.crc_errors, rx_malformed=self.decoder.malformed,
-                           rx_lost=self.tracker.lost, rx_stale=self.tracker.stale + self.tracker.duplicates)
+                           rx_crc_errors=self.rx_crc_errors & wrap, rx_malformed=self.rx_malformed & wrap,
+                           rx_lost=self.tracker.lost & wrap, rx_stale=self.rx_stale & wrap)
 
     # ---- the rig's inputs: limit switches, drive fault lines, e-stop, supply ----
     def read_inputs(self, now: float, since: float) -> None:
-        """Step 2 of the rig's cycle (docs/protocol.md section 9): the switches and fault
+        """Step 2 of the rig's cycle (docs/protocol.md section 10): the switches and fault
         lines now, faults latched, the drives disabled on a fault event while enabled."""
         x, y = self._positions()
         limit = self.config.travel_limit_m
@@ -222,9 +372,7 @@ class VirtualRig:
         new = events & ~self.faults
         self.faults |= events
         if new and self.enabled:
-            self.enabled = False
-            self.voltages = (0.0, 0.0)
-            self.status &= ~P.STATUS_ENABLED
+            self._drives_off()
             print(f"virtual rig: fault {', '.join(P.describe_faults(new))} at t = {now:.3f} s: drives off",
                   flush=True)
 
@@ -244,7 +392,9 @@ class VirtualRig:
         return vx, vy
 
     # ---- the real-time loop ----
-    def serve(self) -> int:
+    def open(self) -> dict:
+        """Bind the sockets (port 0: one the system picks), open the pty, start the plant,
+        warm the renderer. Returns the endpoints (URLs, and the pid)."""
         cfg = self.config
         self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.udp.bind(("127.0.0.1", cfg.udp_port))
@@ -254,26 +404,80 @@ class VirtualRig:
         self.cam.setblocking(False)
         # a frame is 480 kB in 8 datagrams: room for a few frames in the kernel's buffer
         self.cam.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
-        self.pty_master, pty_path = None, None
+        pty_path = None
         if cfg.serial:
             self.pty_master, slave = os.openpty()
             pty_path = os.ttyname(slave)
             os.set_blocking(self.pty_master, False)
             self._slave = slave  # kept open so the line exists before a client opens it
-        self.time = 0.0  # the rig's clock (telemetry timestamps)
-        self.plant_time = 0.0  # the plant's, which starts when the rod is released
         self.plant.start(0.0)
-        camera = renderer = None
         if cfg.camera and self.has_rod:
             from cosim.vision.camera import Camera
 
-            camera = Camera()
-            renderer = _CameraStream(camera, self.plant, cfg.seed)
-            renderer.warm_up()
-        ready = {"udp": f"udp://127.0.0.1:{cfg.udp_port}", "camera": f"udp://127.0.0.1:{cfg.camera_port}",
-                 "serial": f"serial://{pty_path}?baud=115200" if pty_path else None, "pid": os.getpid()}
-        print(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if pty_path else "")
-              + (f", camera on {ready['camera']}" if camera else ""), flush=True)
+            self.renderer = _CameraStream(Camera(), self.plant, cfg.seed)
+            self.renderer.warm_up()
+        udp_port, camera_port = self.udp.getsockname()[1], self.cam.getsockname()[1]
+        return {"udp": f"udp://127.0.0.1:{udp_port}", "camera": f"udp://127.0.0.1:{camera_port}",
+                "serial": f"serial://{pty_path}?baud=115200" if pty_path else None, "pid": os.getpid()}
+
+    def close(self) -> None:
+        """Stop the plant, close the sockets and the pty."""
+        self.plant.stop()
+        for sock in (self.udp, self.cam):
+            if sock is not None:
+                sock.close()
+        if self.pty_master is not None:
+            os.close(self.pty_master)
+            os.close(self._slave)
+        self.udp = self.cam = self.pty_master = None
+
+    def cycle(self, elapsed: float) -> bool:
+        """One control cycle over ``elapsed`` seconds of rig time (docs/protocol.md section
+        10): receive, inputs, watchdog, drives, plant, telemetry and camera. Returns False
+        when the rod has fallen (the plant is held from then on)."""
+        cfg = self.config
+        now = self.time + elapsed
+        # fault windows count from the first ENABLE (the start of control)
+        since = now - self.released_at if self.released_at is not None else -1.0
+        silent = cfg.silence is not None and cfg.silence[0] <= since < cfg.silence[0] + cfg.silence[1]
+        if not silent:
+            self.receive(now)
+        self.read_inputs(now, since)
+        # watchdog: commands stopped -> drives off
+        if self.enabled and (now - self.last_command) * 1e3 > self.watchdog_ms:
+            self._drives_off()
+            self.status |= P.STATUS_WATCHDOG
+            print(f"virtual rig: watchdog tripped at t = {now:.3f} s (no command for {self.watchdog_ms} ms)", flush=True)
+        if self.enabled and not self.released:
+            self.released = True
+            self.released_at = now
+        applied = self.applied = self.drive_voltages()
+        # the plant steps over the time since the last cycle (a late cycle, e.g. one that
+        # rendered a frame, is a longer step, not lost time)
+        if (self.released or not self.has_rod) and elapsed > 0:
+            self.plant.set_inputs(self.plant_time, {"Vx": applied[0], "Vy": applied[1]})
+            self.plant.step(self.plant_time, elapsed)
+            self.plant_time += elapsed
+        self.time = now
+        if self.has_rod:
+            out = self.plant.get_outputs(self.plant_time)
+            if abs(out["theta"]) > 1.4:  # the rod lies on the table: stop before the model's singularity
+                print(f"virtual rig: the rod fell (theta = {math.degrees(out['theta']):.0f} deg) at t = "
+                      f"{self.time:.3f} s; holding the plant", flush=True)
+                return False
+        if not silent:
+            if self.peer is not None:
+                self._send(self.telemetry(), self.peer)
+            paused = cfg.camera_pause is not None and cfg.camera_pause[0] <= since < sum(cfg.camera_pause)
+            if self.renderer is not None and self.camera_peer is not None and not paused:
+                self.renderer.maybe_send(self.time, self.cam, self.camera_peer)
+        return True
+
+    def serve(self) -> int:
+        cfg = self.config
+        ready = self.open()
+        print(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if ready["serial"] else "")
+              + (f", camera on {ready['camera']}" if self.renderer else ""), flush=True)
         if cfg.ready_file:
             Path(cfg.ready_file).write_text(json.dumps(ready))
         stop = {"now": False}
@@ -300,44 +504,9 @@ class VirtualRig:
                 # advances at most 20 ms per cycle: after a stall of this process it catches up
                 # over a few cycles, so that the stall does not count against the bridge's
                 # commands (a real rig's firmware does not stall with the PC)
-                elapsed = min(max(wall - self.time, 0.0), 0.02)
-                now = self.time + elapsed
-                # fault windows count from the first ENABLE (the start of control)
-                since = now - self.released_at if self.released_at is not None else -1.0
-                silent = cfg.silence is not None and cfg.silence[0] <= since < cfg.silence[0] + cfg.silence[1]
-                if not silent:
-                    self._receive(now)
-                self.read_inputs(now, since)
-                # watchdog: commands stopped -> drives off
-                if self.enabled and (now - self.last_command) * 1e3 > self.watchdog_ms:
-                    self.enabled = False
-                    self.voltages = (0.0, 0.0)
-                    self.status = (self.status & ~P.STATUS_ENABLED) | P.STATUS_WATCHDOG
-                    print(f"virtual rig: watchdog tripped at t = {now:.3f} s (no command for {self.watchdog_ms} ms)", flush=True)
-                if self.enabled and not self.released:
-                    self.released = True
-                    self.released_at = now
-                applied = self.applied = self.drive_voltages()
-                # the plant steps over the time since the last cycle (a late cycle, e.g. one that
-                # rendered a frame, is a longer step, not lost time)
-                if (self.released or not self.has_rod) and elapsed > 0:
-                    self.plant.set_inputs(self.plant_time, {"Vx": applied[0], "Vy": applied[1]})
-                    self.plant.step(self.plant_time, elapsed)
-                    self.plant_time += elapsed
-                self.time += elapsed
-                if self.has_rod:
-                    out = self.plant.get_outputs(self.plant_time)
-                    if abs(out["theta"]) > 1.4:  # the rod lies on the table: stop before the model's singularity
-                        print(f"virtual rig: the rod fell (theta = {math.degrees(out['theta']):.0f} deg) at t = "
-                              f"{self.time:.3f} s; holding the plant", flush=True)
-                        self._hold_fallen(stop, start)
-                        break
-                if not silent:
-                    for transport in list(self.peers):
-                        self._send(self.telemetry(), transport)
-                    paused = cfg.camera_pause is not None and cfg.camera_pause[0] <= since < sum(cfg.camera_pause)
-                    if renderer is not None and self.camera_peer is not None and not paused:
-                        renderer.maybe_send(self.time, self.cam, self.camera_peer)
+                if not self.cycle(min(max(wall - self.time, 0.0), 0.02)):
+                    self._hold_fallen(stop, start)
+                    break
                 next_tick += cfg.step
                 delay = next_tick - time.perf_counter()
                 if delay > 0:
@@ -345,47 +514,64 @@ class VirtualRig:
                 elif delay < -0.05:  # far behind (the machine was busy): do not try to catch up in a burst
                     next_tick = time.perf_counter()
         finally:
-            self.plant.stop()
+            self.close()
+            self._print_counts()
             if self.stalls:
                 print(f"virtual rig: this process stalled {self.stalls} times for more than 20 ms (longest "
                       f"{self.longest_stall * 1e3:.0f} ms, {self.longest_stall_at:.3f} s after the start): the machine "
                       "is not real-time", flush=True)
         return 0
 
+    def _print_counts(self) -> None:
+        dropped = {k: n for k, n in self.outcomes.items() if k != "applied" and n}
+        if dropped:
+            print(f"virtual rig: received {sum(self.outcomes.values())} frames, {self.outcomes['applied']} applied; "
+                  "dropped: " + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in sorted(dropped.items())), flush=True)
+
     def _hold_fallen(self, stop, start):
-        """After a fall, keep answering (telemetry with the last state) until stopped."""
+        """After a fall, keep receiving (a DISABLE, a new HELLO) until stopped; the drives stay off."""
         while not stop["now"]:
             now = time.perf_counter() - start
             if self.config.duration is not None and now >= self.config.duration:
                 return
-            self._receive(now)
-            self.enabled = False
+            self.receive(now)
+            self._drives_off()
             time.sleep(self.config.step)
 
-    def _receive(self, now: float) -> None:
+    def receive(self, now: float) -> None:
+        """Everything that arrived: each UDP datagram on its own, the serial line's bytes,
+        camera subscriptions."""
         while True:
             try:
                 data, address = self.udp.recvfrom(65536)
             except (BlockingIOError, ConnectionRefusedError):
                 break
-            self.peers["udp"] = address
-            for frame in self.decoder.feed(data):
-                self.handle(frame, "udp", now)
+            self.receive_datagram(data, address, now)
         if self.pty_master is not None:
             try:
                 data = os.read(self.pty_master, 65536)
             except (BlockingIOError, OSError):
                 data = b""
             if data:
-                self.peers["serial"] = True
-                for frame in self.decoder.feed(data):
-                    self.handle(frame, "serial", now)
+                self.receive_serial(data, now)
         try:
             while True:
                 _, address = self.cam.recvfrom(64)  # a subscription datagram: stream to its sender
                 self.camera_peer = address
         except (BlockingIOError, ConnectionRefusedError):
             pass
+
+
+def check_plant(path: Path, parameters: dict) -> None:
+    """Refuse a plant FMU without the interface the virtual rig drives (OptionError names
+    what is missing): inputs Vx, Vy, outputs x, y, a V_max parameter, the parameters set;
+    with a rod (output psi), also theta and the sphere's position for the camera."""
+    from .options import fmu_interface
+
+    description = fmu_interface(path, "--plant", inputs=("Vx", "Vy"), outputs=("x", "y"),
+                                variables=("V_max", *parameters), what="plant FMU")
+    if any(v.name == "psi" and v.causality == "output" for v in description.modelVariables):
+        fmu_interface(path, "--plant", outputs=("theta", "X_B", "Y_B", "Z_B"), what="plant FMU with a rod")
 
 
 class _CameraStream:
@@ -426,19 +612,13 @@ class _CameraStream:
         self.number += 1
 
 
-def _pair(text: str, what: str) -> tuple[float, float]:
-    try:
-        start, duration = (float(v) for v in text.split(","))
-    except ValueError:
-        raise SystemExit(f"error: {what} must be START,DURATION in seconds, got {text!r}") from None
-    return start, duration
-
-
 def _fault(text: str) -> tuple[str, float, float]:
+    from .options import OptionError, parse_window
+
     name, _, window = text.partition(",")
     if name not in INJECTABLE_FAULTS:
-        raise SystemExit(f"error: --fault {text!r}: the fault is one of {', '.join(INJECTABLE_FAULTS)}")
-    return (name, *_pair(window, f"--fault {name}"))
+        raise OptionError(f"--fault {text!r}: the fault is one of {', '.join(INJECTABLE_FAULTS)}")
+    return (name, *parse_window(window, f"--fault {name}"))
 
 
 def add_commands(commands) -> None:
@@ -446,12 +626,12 @@ def add_commands(commands) -> None:
                               description=__doc__.split("\n\n")[0] + " Prints where it listens.")
     rig.add_argument("--plant", type=Path, default=None, help="plant FMU (default build/fmus/Rig.fmu; Cart.fmu: rod removed)")
     rig.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="plant parameter, e.g. psi_0=0.02")
-    rig.add_argument("--udp-port", type=int, default=9100)
-    rig.add_argument("--camera-port", type=int, default=9101)
+    rig.add_argument("--udp-port", type=int, default=9100, help="protocol port (0: one the system picks, see --ready-file)")
+    rig.add_argument("--camera-port", type=int, default=9101, help="camera stream port (0: one the system picks)")
     rig.add_argument("--no-serial", action="store_true", help="do not open a pseudo-terminal")
     rig.add_argument("--no-camera", action="store_true")
     rig.add_argument("--duration", type=float, default=None, help="stop after this many seconds of real time")
-    rig.add_argument("--max-voltage", type=float, default=24.0)
+    rig.add_argument("--max-voltage", type=float, default=24.0, help="the drives' limit [V], positive")
     rig.add_argument("--counts-per-m", type=float, default=20000.0, help="encoder resolution")
     rig.add_argument("--drop-rate", type=float, default=0.0, help="fault injection: drop outgoing packets")
     rig.add_argument("--corrupt-rate", type=float, default=0.0, help="fault injection: corrupt outgoing packets")
@@ -467,22 +647,23 @@ def add_commands(commands) -> None:
 
 
 def run_rig(args) -> int:
-    from .options import parse_settings
+    from .options import OptionError, parse_settings, parse_window
 
-    try:
-        parameters = parse_settings(args.set)
-    except ValueError as error:
+    try:  # every option is checked before anything is opened: exit 2
+        config = RigConfig(plant=args.plant, parameters=parse_settings(args.set), udp_port=args.udp_port,
+                           camera_port=args.camera_port, serial=not args.no_serial, counts_per_m=args.counts_per_m,
+                           max_voltage=args.max_voltage, duration=args.duration, camera=not args.no_camera,
+                           seed=args.seed, drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate,
+                           camera_pause=parse_window(args.camera_pause, "--camera-pause") if args.camera_pause else None,
+                           silence=parse_window(args.silence, "--silence") if args.silence else None,
+                           ready_file=args.ready_file, faults=[_fault(text) for text in args.fault],
+                           travel_limit_m=args.travel_limit_m)
+        rig = VirtualRig(config)
+    except OptionError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    config = RigConfig(plant=args.plant, parameters=parameters, udp_port=args.udp_port, camera_port=args.camera_port,
-                       serial=not args.no_serial, counts_per_m=args.counts_per_m, max_voltage=args.max_voltage,
-                       duration=args.duration, camera=not args.no_camera, seed=args.seed, drop_rate=args.drop_rate,
-                       corrupt_rate=args.corrupt_rate,
-                       camera_pause=_pair(args.camera_pause, "--camera-pause") if args.camera_pause else None,
-                       silence=_pair(args.silence, "--silence") if args.silence else None, ready_file=args.ready_file,
-                       faults=[_fault(text) for text in args.fault], travel_limit_m=args.travel_limit_m)
     try:
-        return VirtualRig(config).serve()
+        return rig.serve()
     except (OSError, ValueError) as error:
         print(f"error: virtual rig: {error}", file=sys.stderr)
         return 1

@@ -405,13 +405,12 @@ def test_virtual_rig_follows_the_rig_side_protocol_rules(tmp_path):
 
     rig = Rig(tmp_path, "--no-camera")
     link = open_link(rig.endpoints["udp"])
-    decoder = P.FrameDecoder()
 
     def exchange(message, seq, wait=0.05):
         link.send(P.encode(message, seq))
         deadline, frames = time.monotonic() + wait, []
         while time.monotonic() < deadline:
-            frames += decoder.feed(link.receive(0.005))
+            frames += link.receive(0.005)
         return [f.message for f in frames]
 
     def nacks(messages):
