@@ -1150,6 +1150,8 @@ def _examples() -> list[tuple[str, Message, int, int]]:
          17, PROTOCOL_VERSION),
         ("NACK: SET_VOLTAGES seq 5 while disabled (rig -> PC)", Nack(NackReason.NOT_ENABLED, MsgType.SET_VOLTAGES, 5),
          18, PROTOCOL_VERSION),
+        ("NACK: SET_VOLTAGES seq 6 with vy = NaN, now 0 V (rig -> PC)",
+         Nack(NackReason.BAD_VALUE, MsgType.SET_VOLTAGES, 6, detail=4), 19, PROTOCOL_VERSION),
         ("DISABLE (PC -> rig), sequence number wrapping at 65535", Disable(), 65535, PROTOCOL_VERSION),
     ]
 
