@@ -24,17 +24,25 @@ SHELL_SOURCES = ("fmi2_shell.c", "ip3d_model.h")
 PREFIX = "ip3d_eq_"
 
 
+FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update")
+
+
 def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
-    """The four CasADi functions the shell calls, with dense outputs."""
+    """The CasADi functions the shell calls (``ip3d_model.h``), with dense outputs."""
     t, x, u, p = model.time, model.states, model.inputs, model.parameters
+    d, initial_flag = ca.SX(0, 1), ca.SX.sym("initial_flag")  # continuous models only
     unknowns = ca.vertcat(model.derivatives, model.algebraics)
     jacobian = ca.jacobian(unknowns, ca.vertcat(x, u))
+    args = [t, x, u, p, d]
     return {
         "initial": ca.Function(PREFIX + "initial", [p, model.state_start],
                                [ca.densify(model.calculated_parameters), ca.densify(model.initial_states)]),
-        "ode": ca.Function(PREFIX + "ode", [t, x, u, p], [ca.densify(model.derivatives)]),
-        "outputs": ca.Function(PREFIX + "outputs", [t, x, u, p], [ca.densify(model.algebraics)]),
-        "jacobian": ca.Function(PREFIX + "jacobian", [t, x, u, p], [ca.densify(jacobian)]),
+        "ode": ca.Function(PREFIX + "ode", args, [ca.densify(model.derivatives)]),
+        "outputs": ca.Function(PREFIX + "outputs", args, [ca.densify(model.algebraics)]),
+        "jacobian": ca.Function(PREFIX + "jacobian", args, [ca.densify(jacobian)]),
+        "indicators": ca.Function(PREFIX + "indicators", args, [ca.SX(0, 1)]),
+        "event_update": ca.Function(PREFIX + "event_update", args + [initial_flag],
+                                    [ca.SX(0, 1), ca.densify(x), ca.SX(ca.inf)]),
     }
 
 
@@ -59,15 +67,22 @@ def write_sources(model: SymbolicModel, guid: str, tolerance: float, directory: 
         "/* Equations of " + model.name + ", written by CasADi's code generator from the flat model. */\n"
         + generator.dump())
 
-    scalars = model.scalars
-    names = ",\n    ".join(_c_string(v.name) for v in scalars)
-    starts = ", ".join(_c_double(v.start) for v in scalars)
+    reals = model.scalars
+    names = ",\n    ".join(_c_string(v.name) for v in reals)
+    starts = ", ".join(_c_double(v.start) for v in reals)
+    minima = ", ".join(_c_double(v.minimum) for v in reals)
+    maxima = ", ".join(_c_double(v.maximum) for v in reals)
     exact = ", ".join("1" if v.start is not None else "0" for v in model.of("state")) or "0"
+    start_all = discrete_start = ""
     functions = "\n".join(
         f"int {PREFIX}{f}(const double **arg, double **res, ip3d_int *iw, double *w, int mem);\n"
         f"int {PREFIX}{f}_work(ip3d_int *sz_arg, ip3d_int *sz_res, ip3d_int *sz_iw, ip3d_int *sz_w);"
-        for f in ("initial", "ode", "outputs", "jacobian"))
+        for f in FUNCTIONS)
+    integers = booleans = "{IP3D_IN_P, 0, \"\", NAN, NAN}"
     counts = {c: len(model.of(c)) for c in ("parameter", "calculated_parameter", "state", "input", "algebraic")}
+    counts.update(parameter_all=counts["parameter"], input_all=counts["input"], algebraic_all=counts["algebraic"],
+                  discrete_real=0, discrete=0, event_indicator=0)
+    calls = "\n".join(f"    .{f} = {{{PREFIX}{f}, {PREFIX}{f}_work}}," for f in FUNCTIONS)
     text = f"""/* Model descriptor of {model.name} for the shared FMI 2.0 shell (written by fmus/codegen.py). */
 #include <math.h>
 #include "ip3d_model.h"
@@ -75,26 +90,59 @@ def write_sources(model: SymbolicModel, guid: str, tolerance: float, directory: 
 {functions}
 
 static const char *const names[] = {{
-    {names}
+    {names or '""'}
 }};
 
 static const double start[] = {{ {starts or "0"} }};
-
+static const double minimum[] = {{ {minima or "0"} }};
+static const double maximum[] = {{ {maxima or "0"} }};
 static const unsigned char state_start_exact[] = {{ {exact} }};
+static const double start_all[] = {{ {start_all or "0"} }};
+static const double discrete_start[] = {{ {discrete_start or "0"} }};
+static const ip3d_discrete_ref integers[] = {{
+    {integers}
+}};
+static const ip3d_discrete_ref booleans[] = {{
+    {booleans}
+}};
 
 const ip3d_model_t ip3d_model = {{
-    {_c_string(model.name)},
-    {_c_string(guid)},
-    {counts["parameter"]}, {counts["calculated_parameter"]}, {counts["state"]}, {counts["input"]}, {counts["algebraic"]},
-    start,
-    names,
-    state_start_exact,
-    {tolerance!r},
-    {{{PREFIX}initial, {PREFIX}initial_work}},
-    {{{PREFIX}ode, {PREFIX}ode_work}},
-    {{{PREFIX}outputs, {PREFIX}outputs_work}},
-    {{{PREFIX}jacobian, {PREFIX}jacobian_work}},
+    .model_name = {_c_string(model.name)},
+    .guid = {_c_string(guid)},
+    .n_parameters = {counts["parameter"]},
+    .n_calculated = {counts["calculated_parameter"]},
+    .n_states = {counts["state"]},
+    .n_inputs = {counts["input"]},
+    .n_algebraics = {counts["algebraic"]},
+    .start = start,
+    .names = names,
+    .minimum = minimum,
+    .maximum = maximum,
+    .state_start_exact = state_start_exact,
+    .default_tolerance = {tolerance!r},
+    .n_parameters_all = {counts["parameter_all"]},
+    .n_inputs_all = {counts["input_all"]},
+    .n_algebraics_all = {counts["algebraic_all"]},
+    .n_discrete_reals = {counts["discrete_real"]},
+    .n_discrete = {counts["discrete"]},
+    .n_event_indicators = {counts["event_indicator"]},
+    .start_all = start_all,
+    .discrete_start = discrete_start,
+    .n_integers = 0,
+    .integers = integers,
+    .n_booleans = 0,
+    .booleans = booleans,
+{calls}
 }};
 """
     (directory / "model.c").write_text(text)
     return ["model.c", "model_equations.c"]
+
+
+_AREA = {"parameter": "IP3D_IN_P", "input": "IP3D_IN_U", "algebraic": "IP3D_IN_ALG", "discrete": "IP3D_IN_D"}
+
+
+def _c_ref(variable) -> str:
+    """One ``ip3d_discrete_ref`` entry: where an Integer/Boolean variable lives."""
+    return (f"{{{_AREA[variable.area]}, {variable.index}, {_c_string(variable.name)}, "
+            f"{_c_double(variable.minimum)}, {_c_double(variable.maximum)}}}")

@@ -2,9 +2,25 @@
  * one model (model.c, written by fmus/codegen.py). The shell knows nothing of a model but
  * this descriptor.
  *
- * Value references of the model's reals are contiguous by category, in this order:
- *   parameters | calculated parameters | states | state derivatives | inputs | algebraics
- * and the shell appends its own solver parameters after them (see fmi2_shell.c). */
+ * Storage. Every model value is a double in one of seven vectors:
+ *   p    parameters: the n_parameters Real ones first, then the Integer/Boolean/enumeration
+ *        ones (n_parameters_all in total); settable before initialization
+ *   cpar calculated parameters (Real), computed by `initial`
+ *   x    continuous states, dx their derivatives
+ *   u    inputs: the n_inputs Real ones first, then Integer/Boolean (n_inputs_all)
+ *   alg  algebraic variables: the n_algebraics Real ones first, then Integer/Boolean ones
+ *        (n_algebraics_all), computed by `outputs`
+ *   d    discrete states, held between events: the n_discrete_reals user-visible discrete
+ *        Reals first, then the user-visible Integer/Boolean/enumeration ones, then internal
+ *        slots (held relation values, when-condition values, sample tick counters) up to
+ *        n_discrete; changed only by `event_update`
+ *
+ * Real value references are contiguous by category, in this order:
+ *   Real parameters | calculated parameters | states | state derivatives | Real inputs |
+ *   Real algebraics | discrete Reals (d[0 .. n_discrete_reals-1])
+ * and the shell appends its own solver parameters after them (see fmi2_shell.c).
+ * Integer and Boolean value references (enumerations are Integer in FMI 2.0) index the
+ * tables `integers` and `booleans`, which say where each lives. */
 #ifndef IP3D_MODEL_H
 #define IP3D_MODEL_H
 
@@ -16,26 +32,64 @@ typedef struct {
     int (*work)(ip3d_int *sz_arg, ip3d_int *sz_res, ip3d_int *sz_iw, ip3d_int *sz_w);
 } ip3d_function;
 
+/* Where a non-Real FMI variable lives. */
+typedef enum { IP3D_IN_P = 0, IP3D_IN_U = 1, IP3D_IN_ALG = 2, IP3D_IN_D = 3 } ip3d_area;
+
+typedef struct {
+    ip3d_area area;
+    int index;          /* into p, u, alg or d */
+    const char *name;
+    double minimum;     /* NaN: none */
+    double maximum;     /* NaN: none */
+} ip3d_discrete_ref;
+
 typedef struct {
     const char *model_name;
     const char *guid;
-    int n_parameters;   /* independent, settable before initialization */
+    int n_parameters;   /* Real, independent, settable before initialization */
     int n_calculated;   /* calculated parameters */
     int n_states;
-    int n_inputs;
-    int n_algebraics;   /* outputs and local variables */
-    const double *start;            /* start of every model real; NaN where calculated */
-    const char *const *names;       /* name of every model real */
+    int n_inputs;       /* Real inputs */
+    int n_algebraics;   /* Real outputs and local variables */
+    const double *start;            /* start of every model real (by value reference); NaN where calculated */
+    const char *const *names;       /* name of every model real (by value reference) */
+    const double *minimum;          /* per model real: its min attribute, NaN when none */
+    const double *maximum;          /* per model real: its max attribute, NaN when none */
     const unsigned char *state_start_exact; /* per state: 1 if its start value is settable */
     double default_tolerance;
+
+    /* Hybrid part (all zero / NULL for a purely continuous model). */
+    int n_parameters_all;   /* >= n_parameters */
+    int n_inputs_all;       /* >= n_inputs */
+    int n_algebraics_all;   /* >= n_algebraics */
+    int n_discrete_reals;   /* user-visible discrete Reals at the start of d */
+    int n_discrete;         /* size of d */
+    int n_event_indicators;
+    const double *start_all;        /* start of p[n_parameters..], u[n_inputs..] (in that order) */
+    const double *discrete_start;   /* d at the start of initialization (n_discrete values) */
+    int n_integers;
+    const ip3d_discrete_ref *integers; /* Integer value reference i -> integers[i] */
+    int n_booleans;
+    const ip3d_discrete_ref *booleans; /* Boolean value reference i -> booleans[i] */
+
     /* initial(p, x_start) -> (calculated parameters, x0) */
     ip3d_function initial;
-    /* ode(t, x, u, p) -> der(x) */
+    /* ode(t, x, u, p, d) -> der(x) */
     ip3d_function ode;
-    /* outputs(t, x, u, p) -> algebraics */
+    /* outputs(t, x, u, p, d) -> alg (all n_algebraics_all) */
     ip3d_function outputs;
-    /* jacobian(t, x, u, p) -> d[der(x); algebraics]/d[x; u], dense, column-major */
+    /* jacobian(t, x, u, p, d) -> d[der(x); alg[0..n_algebraics-1]]/d[x; u[0..n_inputs-1]],
+     * dense, column-major */
     ip3d_function jacobian;
+    /* indicators(t, x, u, p, d) -> z (n_event_indicators); a state event is a change of
+     * (z_i > 0) between two points of the integration */
+    ip3d_function indicators;
+    /* event_update(t, x, u, p, d, initial_flag) -> (d_new, x_new, t_next):
+     * one pass of the event iteration at time t; d is pre(d). initial_flag is 1.0 during
+     * the initialization event, else 0.0. x_new holds the reinit'd states (x where none),
+     * t_next the next time event after t (+inf when none). The iteration has converged
+     * when d_new == d element by element. */
+    ip3d_function event_update;
 } ip3d_model_t;
 
 extern const ip3d_model_t ip3d_model;
