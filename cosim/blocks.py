@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BlockError", "Block", "FmuBlock", "SampledSensor", "SetpointSchedule", "PulseDisturbance"]
+__all__ = ["BlockError", "RunStopped", "Block", "FmuBlock", "SampledSensor", "SetpointSchedule", "PulseDisturbance",
+           "FallMonitor"]
 
 
 class BlockError(RuntimeError):
@@ -31,6 +32,18 @@ class BlockError(RuntimeError):
     def __init__(self, block: str, call: str, time: float, detail: str):
         self.block, self.call, self.time, self.detail = block, call, time, detail
         super().__init__(f"{block}: {call} failed at t = {time:.6g} s: {detail}")
+
+
+class RunStopped(Exception):
+    """A block ended the run on purpose: the rod fell, the camera lost the sphere.
+
+    ``outcome`` is a short name of what happened (``"fell"``, ``"lost tracking"``),
+    ``reason`` a sentence with the values and the limit, ``time`` the simulated time [s].
+    """
+
+    def __init__(self, block: str, time: float, outcome: str, reason: str):
+        self.block, self.time, self.outcome, self.reason = block, time, outcome, reason
+        super().__init__(f"{block}: {reason}")
 
 
 class Block:
@@ -86,7 +99,10 @@ class FmuBlock(Block):
         self.name, self.path = name, Path(path)
         self.parameters = dict(parameters or {})
         self.tolerance = tolerance
-        md = read_model_description(str(path))
+        try:
+            md = read_model_description(str(path))
+        except Exception as error:  # FMPy raises what zipfile and lxml raise, or a bare Exception
+            raise ValueError(f"{name} ({self.path.name}): not a readable FMU ({type(error).__name__}: {error})") from None
         self.model_description = md
         self.variables = {v.name: v for v in md.modelVariables}
         unknown = [p for p in self.parameters if p not in self.variables]
@@ -109,17 +125,53 @@ class FmuBlock(Block):
         self._input_refs: list[int] = []
         self._output_refs = [self.variables[n].valueReference for n in self.outputs]
 
+    def start_value_problem(self, name: str, value) -> str | None:
+        """Why ``value`` cannot be the start value of variable ``name`` (None if it can).
+
+        Checks that the value is a finite number within the ``min`` and ``max`` the model
+        description declares (on the variable or its declared type).
+        """
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"{name} = {value!r} is not a number"
+        if not math.isfinite(value):
+            return f"{name} = {value} is not finite"
+        variable = self.variables[name]
+        declared = variable.declaredType
+        for bound, text in (("min", "below its minimum"), ("max", "above its maximum")):
+            limit = getattr(variable, bound, None)
+            if limit is None and declared is not None:
+                limit = getattr(declared, bound, None)
+            if limit is None:
+                continue
+            if (value < float(limit)) if bound == "min" else (value > float(limit)):
+                return f"{name} = {value:g} is {text} {float(limit):g} ({self.path.name}, modelDescription.xml)"
+        return None
+
     # ---- life cycle ----
     def start(self, t0: float) -> None:
+        md = self.model_description
+        if md.coSimulation is None:
+            raise BlockError(self.name, "load", t0, f"{self.path.name} has no Co-Simulation interface")
+        problems = [p for p in (self.start_value_problem(n, v) for n, v in self.parameters.items()) if p]
+        if problems:
+            raise BlockError(self.name, "fmi2SetReal (parameters)", t0, "; ".join(problems))
+        try:
+            self._start(t0)
+        except BaseException:  # a half-started FMU: free what exists, remove its folder
+            self.stop()
+            raise
+
+    def _start(self, t0: float) -> None:
         from fmpy import calloc, extract, free
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, \
             fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
         md = self.model_description
-        if md.coSimulation is None:
-            raise BlockError(self.name, "load", t0, f"{self.path.name} has no Co-Simulation interface")
         self._workdir = tempfile.mkdtemp(prefix=f"ip3d-{self.name}-")
-        unzipdir = extract(str(self.path), self._workdir)
+        try:
+            unzipdir = extract(str(self.path), self._workdir)
+        except Exception as error:
+            raise BlockError(self.name, "extract", t0, f"{self.path.name}: {error}") from None
 
         messages = self._messages
 
@@ -134,9 +186,14 @@ class FmuBlock(Block):
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks = callbacks  # keep alive as long as the FMU
-        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                              instanceName=self.name)
-        self._call("fmi2Instantiate", t0, self._fmu.instantiate, callbacks=callbacks)
+        fmu = self._call("load", t0, FMU2Slave, guid=md.guid, unzipDirectory=unzipdir,
+                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+        try:
+            fmu.instantiate(callbacks=callbacks)
+        except Exception as error:
+            fmu.freeLibrary()
+            raise BlockError(self.name, "fmi2Instantiate", t0, "; ".join(self._messages) or str(error)) from None
+        self._fmu = fmu
         self._call("fmi2SetupExperiment", t0, self._fmu.setupExperiment, tolerance=self.tolerance, startTime=t0)
         if self.parameters:
             refs = [self.variables[n].valueReference for n in self.parameters]
@@ -350,3 +407,36 @@ class PulseDisturbance(Block):
     def get_outputs(self, t: float) -> dict:
         active = self.start_time - 1e-12 <= t < self.start_time + self.duration - 1e-12
         return {"y": self._u + (self.amplitude if active else 0.0)}
+
+
+class FallMonitor(Block):
+    """Ends the run when the rod tilts beyond a limit: :class:`RunStopped` with outcome ``"fell"``.
+
+    Inputs ``psi`` and ``theta`` [rad] (the plant's true angles); no outputs. A value that
+    is not a number (NaN) counts as beyond the limit.
+
+    Parameters
+    ----------
+    name : str
+    limit_deg : float
+        Largest |psi| or |theta| of a rod still up [deg], > 0.
+    """
+
+    def __init__(self, name: str, limit_deg: float):
+        if not limit_deg > 0:
+            raise ValueError(f"{name}: limit must be > 0 deg, got {limit_deg}")
+        self.name, self.limit_deg = name, float(limit_deg)
+        self.inputs, self.outputs = ["psi", "theta"], []
+        self.units = {"psi": "rad", "theta": "rad"}
+        self.feedthrough = {}
+
+    def set_inputs(self, t: float, inputs: dict) -> None:
+        limit = math.radians(self.limit_deg)
+        beyond = {k: v for k, v in inputs.items() if not abs(v) <= limit}
+        if beyond:
+            angles = ", ".join(f"|{k}| = {math.degrees(abs(v)):.2f} deg" for k, v in beyond.items())
+            raise RunStopped(self.name, t, "fell", f"the rod fell at t = {t:.3f} s: {angles}, beyond the fall limit "
+                                                   f"of {self.limit_deg:g} deg")
+
+    def get_outputs(self, t: float) -> dict:
+        return {}

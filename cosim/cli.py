@@ -54,15 +54,26 @@ def add_commands(commands) -> None:
 
 
 def run_simulate(args) -> int:
+    """Check the scenarios and the output folder, build, run; 0 if every scenario ended
+    ``ok``, 1 if one did not (or a build failed), 2 for a refused input, 130 on Ctrl-C."""
     from fmus import build
     from fmus.frontend import ModelicaError
 
     from . import open_loop
-    from .master import AlgebraicLoopError
+    from .master import SimulationInterrupted
     from .scenario import ScenarioError
-    from .simulate import default_scenarios, run_all
+    from .simulate import ScenariosFailed, default_scenarios, load_scenarios, prepare, run_prepared
     from .ssp import SspError, build_systems
 
+    try:  # refused before any work: the files, then the output folder
+        scenarios = load_scenarios(args.scenarios or default_scenarios())
+    except ScenarioError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    problem = _output_folder_problem(args.out)
+    if problem:
+        print(f"error: --out {args.out}: {problem}", file=sys.stderr)
+        return 2
     print("Building FMUs:")
     try:
         fmus = {r.name: r.path for r in build.build_fmus()}
@@ -70,15 +81,48 @@ def run_simulate(args) -> int:
     except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
-    print("Open loop:")
-    open_loop.run(fmus["Rig"], args.out)
-    print("Scenarios (co-simulation of the Rig and controller FMUs):")
+    try:  # the scenarios against their systems: components, parameters, the size of the record
+        prepared = prepare(scenarios)
+    except ScenarioError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     try:
-        run_all(args.scenarios or default_scenarios(), args.out)
-    except (ScenarioError, AlgebraicLoopError, RuntimeError) as error:
+        print("Open loop:")
+        open_loop.run(fmus["Rig"], args.out)
+        print("Scenarios (co-simulation of the Rig and controller FMUs):")
+        run_prepared(scenarios, prepared, args.out)
+    except ScenariosFailed as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    except SimulationInterrupted as interrupt:
+        entry = interrupt.entry
+        kept = f"its results up to then are in {entry['csv']}" if entry["csv"] else "it had no results yet"
+        skipped = f"; not run: {', '.join(interrupt.not_run)}" if interrupt.not_run else ""
+        print(f"interrupted: {entry['scenario']} at t = {entry['simulated_s']:.3f} s; {kept}; "
+              f"summary in {args.out / 'summary.json'}{skipped}", file=sys.stderr)
+        return 130
+    except OSError as error:
+        print(f"error: cannot write {error.filename or args.out}: {error.strerror or error}", file=sys.stderr)
+        return 1
+    finally:
+        for _, ssp in prepared:  # also when the open loop fails or is interrupted
+            ssp.cleanup()
     return 0
+
+
+def _output_folder_problem(path: Path) -> str | None:
+    """Why results cannot be written into the folder ``path`` (created if missing), or None."""
+    import os
+
+    if path.exists() and not path.is_dir():
+        return "exists and is not a folder"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        return f"cannot be created ({error.strerror or error})"
+    if not os.access(path, os.W_OK | os.X_OK):
+        return "is not writable"
+    return None
 
 
 def run_design(args) -> int:

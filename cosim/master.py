@@ -12,15 +12,25 @@ the results up to the failure.
 """
 from __future__ import annotations
 
+import math
 import sys
 import time as wallclock
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .blocks import BlockError
+from .blocks import BlockError, RunStopped
 
-__all__ = ["Connection", "System", "Result", "AlgebraicLoopError", "SimulationError", "evaluation_order", "simulate"]
+__all__ = ["Connection", "System", "Result", "AlgebraicLoopError", "SimulationError", "SimulationInterrupted",
+           "RecordTooLarge", "MAX_RECORD_BYTES", "SINK_ROWS", "evaluation_order", "record_size", "check_record_size",
+           "simulate"]
+
+# The record of a run is kept in memory (the summary and the plots need whole signals):
+# 1 GiB holds about 40 minutes of simulated time at the 1 ms step with 50 signals; a
+# longer run is refused before it starts rather than failing (or swapping) after hours.
+MAX_RECORD_BYTES = 2 ** 30
+# Rows handed to the sink (the CSV on disk) at a time: a run killed outright loses at most these.
+SINK_ROWS = 1000
 
 
 @dataclass(frozen=True)
@@ -75,6 +85,18 @@ class SimulationError(RuntimeError):
         super().__init__(str(error))
 
 
+class SimulationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run; ``result`` holds everything up to the interruption."""
+
+    def __init__(self, result: "Result"):
+        self.result = result
+        super().__init__("interrupted")
+
+
+class RecordTooLarge(ValueError):
+    """The record of a run would not fit the memory limit (:data:`MAX_RECORD_BYTES`)."""
+
+
 @dataclass
 class Result:
     """Time and every port of every block, sampled at the communication points."""
@@ -83,6 +105,8 @@ class Result:
     columns: dict[str, np.ndarray]
     units: dict[str, str]
     complete: bool = True
+    outcome: str = "complete"  # or what ended it: "fell", "lost tracking" (RunStopped), "failed", "interrupted"
+    reason: str = ""  # the sentence saying why it ended early
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.time if name == "time" else self.columns[name]
@@ -144,28 +168,65 @@ class _Progress:
         self.started = wallclock.perf_counter()
         self.last = self.started
         self.shown = False
+        self.t = 0.0
+
+    def _fraction(self, t: float) -> float:
+        return min(1.0, t / self.total) if self.total else 1.0
 
     def update(self, t: float) -> None:
+        self.t = t
         if not self.enabled:
             return
         now = wallclock.perf_counter()
         if now - self.last < 0.2 or now - self.started < 1.0:
             return
         self.last, self.shown = now, True
-        fraction = min(1.0, t / self.total) if self.total else 1.0
-        bar = "#" * int(30 * fraction)
-        sys.stderr.write(f"\r  {self.label:<12} [{bar:<30}] {100 * fraction:5.1f}%  t = {t:6.3f} s")
+        fraction = self._fraction(t)
+        sys.stderr.write(f"\r  {self.label:<12} [{'#' * int(30 * fraction):<30}] {100 * fraction:5.1f}%  t = {t:6.3f} s")
         sys.stderr.flush()
 
-    def close(self) -> None:
+    def close(self, note: str = "") -> None:
+        """End the bar at the time reached (``note``: why the run ended early)."""
         if self.shown:
             elapsed = wallclock.perf_counter() - self.started
-            sys.stderr.write(f"\r  {self.label:<12} [{'#' * 30}] 100.0%  {elapsed:.1f} s wall{' ' * 8}\n")
+            fraction = self._fraction(self.t)
+            ending = f"  {note} at t = {self.t:.3f} s" if note else ""
+            sys.stderr.write(f"\r  {self.label:<12} [{'#' * int(30 * fraction):<30}] {100 * fraction:5.1f}%  "
+                             f"{elapsed:.1f} s wall{ending}{' ' * 8}\n")
             sys.stderr.flush()
 
 
+def record_size(system: System, duration: float, step: float) -> tuple[float, int, float]:
+    """Communication points, recorded signals and bytes of the in-memory record of a run.
+
+    The points are a float (a hostile duration over step can exceed any integer one would
+    allocate); compare ``bytes`` with :data:`MAX_RECORD_BYTES` before running.
+    """
+    points = math.floor(duration / step + 0.5) + 1.0 if math.isfinite(duration / step) else math.inf
+    columns = sum(len(block.outputs) for block in system.blocks.values())
+    return points, columns, points * columns * 8.0
+
+
+def check_record_size(system: System, duration: float, step: float) -> None:
+    """Raise :class:`RecordTooLarge` if the run's record would exceed :data:`MAX_RECORD_BYTES`."""
+    points, columns, size = record_size(system, duration, step)
+    if not size <= MAX_RECORD_BYTES:
+        raise RecordTooLarge(f"{duration:g} s at a step of {step:g} s is {points:.4g} communication points x "
+                             f"{columns} signals = {_bytes(size)} of results in memory, more than the limit of "
+                             f"{_bytes(MAX_RECORD_BYTES)}")
+
+
+def _bytes(size: float) -> str:
+    if not math.isfinite(size):
+        return "an unbounded amount"
+    for unit, scale in (("GiB", 2 ** 30), ("MiB", 2 ** 20), ("kiB", 2 ** 10)):
+        if size >= scale:
+            return f"{size / scale:.3g} {unit}"
+    return f"{size:.0f} B"
+
+
 def simulate(system: System, duration: float, step: float = 1e-3, start_time: float = 0.0,
-             progress: bool | str = False) -> Result:
+             progress: bool | str = False, sink=None) -> Result:
     """Run ``system`` for ``duration`` seconds at the communication step ``step``.
 
     Parameters
@@ -176,22 +237,34 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
     start_time : float
     progress : bool or str
         Show a progress bar (labelled with the string) for runs longer than a second.
+    sink : object, optional
+        Receives the rows while the run goes on (a :class:`cosim.results.CsvStream`):
+        ``open(names, units)`` before the first block starts (``time`` first, then every
+        port), ``write(rows)`` every :data:`SINK_ROWS` points and at the end, however the
+        run ends. The caller closes it.
 
     Returns
     -------
     Result
-        Every port of every block at each communication point, with units.
+        Every port of every block at each communication point, with units. A run that a
+        block ended on purpose (:class:`~cosim.blocks.RunStopped`, e.g. the rod fell) is
+        returned up to that point, ``complete`` False and its ``outcome`` and ``reason`` set.
 
     Raises
     ------
     AlgebraicLoopError
         Before the run, for a loop of direct feedthrough.
+    RecordTooLarge
+        Before the run, if its record would exceed :data:`MAX_RECORD_BYTES`.
     SimulationError
         When a block fails; its ``result`` holds the run up to the failure.
+    SimulationInterrupted
+        On Ctrl-C (a ``KeyboardInterrupt``); its ``result`` holds the run up to then.
     """
-    if not step > 0 or not duration > 0:
-        raise ValueError(f"duration and step must be > 0 (got {duration}, {step})")
+    if not (step > 0 and duration > 0 and math.isfinite(step) and math.isfinite(duration)):
+        raise ValueError(f"duration and step must be finite and > 0 (got {duration}, {step})")
     order = evaluation_order(system)
+    check_record_size(system, duration, step)
     steps = int(round(duration / step))
     names, units, index = [], {}, {}
     for name in order:
@@ -220,13 +293,26 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
     rows = np.full((steps + 1, len(names)), np.nan)
     times = start_time + step * np.arange(steps + 1)
     values = [0.0] * len(names)
-    started = []
     bar = _Progress(progress if isinstance(progress, str) else "simulating", duration, bool(progress))
-    recorded = 0
+    recorded = written = 0
+
+    def flush():
+        nonlocal written
+        if sink is not None and recorded > written:
+            sink.write(np.column_stack((times[written:recorded], rows[written:recorded])))
+        written = recorded
+
+    def partial(**outcome):
+        return Result(times[:recorded], {n: rows[:recorded, j] for j, n in enumerate(names)}, units,
+                      complete=False, **outcome)
+
+    if sink is not None:
+        sink.open(["time", *names], {"time": "s", **units})
+    started, note = [], ""
     try:
         for name in order:
+            started.append(name)  # stopped below even if its start fails half-way
             system.blocks[name].start(start_time)
-            started.append(name)
         for k in range(steps + 1):
             t = times[k]
             for set_now, now, get, first, end in plan:
@@ -236,18 +322,28 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
                     values[first:end] = get(t)
             rows[k] = values
             recorded = k + 1
+            for set_later, later in held:  # also at the end: a monitor sees the last values
+                set_later(t, [values[i] for i in later])
             if k == steps:
                 break
-            for set_later, later in held:
-                set_later(t, [values[i] for i in later])
             for block in blocks:
                 block.step(t, step)
             bar.update(t + step)
+            if recorded - written >= SINK_ROWS:
+                flush()
+    except RunStopped as stop:
+        note = stop.outcome
+        return partial(outcome=stop.outcome, reason=str(stop.reason))
     except BlockError as error:
-        partial = Result(times[:recorded], {n: rows[:recorded, j] for j, n in enumerate(names)}, units, complete=False)
-        raise SimulationError(error, partial) from None
+        note = "failed"
+        raise SimulationError(error, partial(outcome="failed", reason=str(error))) from None
+    except KeyboardInterrupt:
+        note = "interrupted"
+        raise SimulationInterrupted(partial(outcome="interrupted", reason="Ctrl-C")) from None
     finally:
-        bar.close()
+        flush()
+        bar.t = times[recorded - 1] if recorded else start_time
+        bar.close(note)
         for name in started:
             system.blocks[name].stop()
     return Result(times, {n: rows[:, j] for j, n in enumerate(names)}, units)

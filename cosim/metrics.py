@@ -21,9 +21,11 @@ def settling_time(time, signal, target=0.0, band=0.02):
     -------
     float
         Settling time [s] (``time[0]`` if the signal never leaves the band, NaN if it has not
-        settled by the end).
+        settled by the end or there are no samples).
     """
     time, deviation = np.asarray(time), np.abs(np.asarray(signal) - target)
+    if len(time) == 0:
+        return float("nan")
     limit = band * deviation.max()
     outside = np.nonzero(deviation > limit)[0]
     if len(outside) == 0:
@@ -37,8 +39,11 @@ def scenario_summary(result, setpoint_steps=()) -> dict:
 
     The start transient is measured up to the first setpoint step; after it, the 2 %
     settling time and the overshoot of the stepped cart axis, relative to the step size.
+    A run that ended early (it fell, it failed) gives the figures of the part it ran.
     """
     t = result.time
+    if len(t) == 0:  # a run that failed before its first communication point
+        return {}
     x_ref = result.columns.get("setpoints.x_ref", np.zeros_like(t))
     y_ref = result.columns.get("setpoints.y_ref", np.zeros_like(t))
     dx, dy = result["rig.x"] - x_ref, result["rig.y"] - y_ref
@@ -48,7 +53,8 @@ def scenario_summary(result, setpoint_steps=()) -> dict:
     summary = {
         "peak_tilt_deg": float(np.degrees(np.abs(np.concatenate([psi, theta])).max())),
         "settling_time_tilt_s": settling_time(t[before], np.hypot(psi, theta)[before]),
-        "settling_time_cart_s": max(settling_time(t[before], dx[before]), settling_time(t[before], dy[before])),
+        # NaN (not settled on one axis) wins: the builtin max would drop it depending on the order
+        "settling_time_cart_s": float(np.max([settling_time(t[before], dx[before]), settling_time(t[before], dy[before])])),
         "peak_voltage_V": float(np.abs(np.concatenate([result["controller.Vx"], result["controller.Vy"]])).max()),
         "final_cart_offset_mm": float(1e3 * np.hypot(dx[-1], dy[-1])),
     }
@@ -63,6 +69,8 @@ def scenario_summary(result, setpoint_steps=()) -> dict:
         time_of_step, change = setpoint_steps[0]
         axis = "x" if "x_ref" in change else "y"
         after = t >= time_of_step
+        if not after.any():  # the run ended before the step
+            return summary
         position = result[f"rig.{axis}"][after]
         reference = (x_ref if axis == "x" else y_ref)[after]
         size = reference[-1] - position[0]

@@ -12,11 +12,13 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .blocks import FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
-from .master import Connection, Result, System, simulate
+from .blocks import FallMonitor, FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
+from .master import Connection, RecordTooLarge, Result, System, check_record_size, simulate
 from .ssp import SspError, read_ssp
+from .vision.calibration import CalibrationError
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "build_system", "run_scenario", "SCENARIO_DIR"]
+__all__ = ["ScenarioError", "Scenario", "Sensor", "Limits", "load_scenario", "build_system", "run_scenario",
+           "SCENARIO_DIR"]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 DEG = math.pi / 180
@@ -81,9 +83,28 @@ class Scenario:
     disturbances: list = field(default_factory=list)  # (input, amplitude, start, duration)
     sensor: Sensor = field(default_factory=Sensor)
     parameters: dict = field(default_factory=dict)  # component -> {name: value}
+    limits: "Limits" = field(default_factory=lambda: Limits())
 
 
-def _number(table, key, where, default=None, minimum=None, positive=False):
+@dataclass
+class Limits:
+    """When a run stops or fails (``[limits]`` of a scenario).
+
+    The defaults are the bridge's (``ip3d bridge``): a simulated run that the rig would
+    have stopped is not a success.
+    """
+
+    fall_deg: float = 20.0  # |psi| or |theta| beyond: the run stops, "fell" [deg]
+    lost_tracking_s: float = 0.06  # vision: no good frame for longer: the run stops, "lost tracking" [s]
+    lost_fraction: float = 0.05  # vision: more of the run without a good frame: the run fails [1] [assumption]
+
+
+TOP_FIELDS = {"label", "system", "duration", "step", "initial", "setpoint", "disturbance", "sensor", "parameters",
+              "limits"}
+
+
+def _number(table, key, where, default=None, minimum=None, positive=False, maximum=None):
+    """A finite number ``table[key]`` (``default`` if absent; a missing field without one is an error)."""
     if key not in table:
         if default is None:
             raise ScenarioError(f"{where}: missing field '{key}'")
@@ -91,11 +112,44 @@ def _number(table, key, where, default=None, minimum=None, positive=False):
     value = table[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(f"{where}: field '{key}' must be a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ScenarioError(f"{where}: field '{key}' = {value} is too large") from None
+    if not math.isfinite(value):
+        raise ScenarioError(f"{where}: field '{key}' must be a finite number, got {value}")
     if positive and not value > 0:
-        raise ScenarioError(f"{where}: field '{key}' must be > 0, got {value}")
+        raise ScenarioError(f"{where}: field '{key}' must be > 0, got {value:g}")
     if minimum is not None and value < minimum:
+        raise ScenarioError(f"{where}: field '{key}' must be >= {minimum:g}, got {value:g}")
+    if maximum is not None and value > maximum:
+        raise ScenarioError(f"{where}: field '{key}' must be <= {maximum:g}, got {value:g}")
+    return value
+
+
+def _integer(table, key, where, default: int, minimum: int = 0) -> int:
+    """A whole number ``table[key]`` >= ``minimum`` (``default`` if absent)."""
+    value = table.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"{where}: field '{key}' must be a whole number, got {value!r}")
+    if value < minimum:
         raise ScenarioError(f"{where}: field '{key}' must be >= {minimum}, got {value}")
+    return value
+
+
+def _table(data, key, where, hint) -> dict:
+    """``data[key]`` as a TOML table ({} if absent)."""
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: field '{key}' must be a table ({hint}), got {value!r}")
+    return value
+
+
+def _tables(data, key, where, hint) -> list[dict]:
+    """``data[key]`` as an array of TOML tables ([] if absent)."""
+    value = data.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(entry, dict) for entry in value):
+        raise ScenarioError(f"{where}: field '{key}' must be an array of tables ({hint}), got {value!r}")
     return value
 
 
@@ -120,42 +174,66 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
     path = Path(path)
     where = str(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as error:
-        raise ScenarioError(f"{where}: {error.strerror}") from None
+        raise ScenarioError(f"{where}: {error.strerror or error}") from None
+    except UnicodeDecodeError as error:
+        raise ScenarioError(f"{where}: not UTF-8 text (byte at offset {error.start})") from None
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(f"{where}: {error}") from None
-    _only(data, {"label", "system", "duration", "step", "initial", "setpoint", "disturbance", "sensor", "parameters"}, where)
-    if not isinstance(data.get("system"), str):
+    _only(data, TOP_FIELDS, where)
+    if not isinstance(data.get("system"), str) or not data["system"].strip():
         raise ScenarioError(f"{where}: field 'system' must name a system (e.g. \"LQRLoop\") or an .ssp file")
-    scenario = Scenario(path=path, label=str(data.get("label", path.stem)),
+    label = data.get("label", path.stem)
+    if not isinstance(label, str) or not label.strip():
+        raise ScenarioError(f"{where}: field 'label' must be a non-empty string, got {label!r}")
+    scenario = Scenario(path=path, label=label,
                         system=resolve_system(data["system"], path.parent, systems_dir or ROOT / "build" / "systems"),
                         duration=_number(data, "duration", where, positive=True),
                         step=_number(data, "step", where, default=1e-3, positive=True))
     if scenario.step > scenario.duration:
-        raise ScenarioError(f"{where}: step {scenario.step} is longer than the duration {scenario.duration}")
-    initial = data.get("initial", {})
-    _only(initial, {"psi_deg", "theta_deg", "x", "y"}, f"{where} [initial]")
-    scenario.initial = {"psi": _number(initial, "psi_deg", f"{where} [initial]", 0.0) * DEG,
-                        "theta": _number(initial, "theta_deg", f"{where} [initial]", 0.0) * DEG,
-                        "x": _number(initial, "x", f"{where} [initial]", 0.0),
-                        "y": _number(initial, "y", f"{where} [initial]", 0.0)}
-    for k, entry in enumerate(data.get("setpoint", [])):
+        raise ScenarioError(f"{where}: step {scenario.step:g} is longer than the duration {scenario.duration:g}")
+    initial = _table(data, "initial", where, "[initial] psi_deg, theta_deg, x, y")
+    at = f"{where} [initial]"
+    _only(initial, {"psi_deg", "theta_deg", "x", "y"}, at)
+    scenario.initial = {"psi": _number(initial, "psi_deg", at, 0.0) * DEG,
+                        "theta": _number(initial, "theta_deg", at, 0.0) * DEG,
+                        "x": _number(initial, "x", at, 0.0), "y": _number(initial, "y", at, 0.0)}
+    for k, entry in enumerate(_tables(data, "setpoint", where, "[[setpoint]] time, x_ref, y_ref")):
         at = f"{where} [[setpoint]] #{k + 1}"
         _only(entry, {"time", "x_ref", "y_ref"}, at)
         values = {key: _number(entry, key, at) for key in ("x_ref", "y_ref") if key in entry}
         if not values:
             raise ScenarioError(f"{at}: give x_ref and/or y_ref [m]")
         scenario.setpoints.append((_number(entry, "time", at, minimum=0.0), values))
-    for k, entry in enumerate(data.get("disturbance", [])):
+    for k, entry in enumerate(_tables(data, "disturbance", where, "[[disturbance]] input, amplitude, start, duration")):
         at = f"{where} [[disturbance]] #{k + 1}"
         _only(entry, {"input", "amplitude", "start", "duration"}, at)
         if entry.get("input") not in ("Vx", "Vy"):
             raise ScenarioError(f"{at}: field 'input' must be \"Vx\" or \"Vy\" (a voltage pulse into the rig)")
         scenario.disturbances.append((entry["input"], _number(entry, "amplitude", at), _number(entry, "start", at, minimum=0.0),
                                       _number(entry, "duration", at, positive=True)))
-    sensor = data.get("sensor", {})
-    at = f"{where} [sensor]"
+    scenario.sensor = _sensor(_table(data, "sensor", where, "[sensor] kind = \"ideal\", \"vision\" or \"direct\", ..."),
+                              f"{where} [sensor]")
+    limits = _table(data, "limits", where, "[limits] fall_deg, lost_tracking_s, lost_fraction")
+    at = f"{where} [limits]"
+    _only(limits, set(Limits.__dataclass_fields__), at)
+    defaults = Limits()
+    scenario.limits = Limits(fall_deg=_number(limits, "fall_deg", at, defaults.fall_deg, positive=True, maximum=180.0),
+                             lost_tracking_s=_number(limits, "lost_tracking_s", at, defaults.lost_tracking_s, positive=True),
+                             lost_fraction=_number(limits, "lost_fraction", at, defaults.lost_fraction, minimum=0.0,
+                                                   maximum=1.0))
+    parameters = _table(data, "parameters", where, "[parameters.<component>] name = value")
+    for component, values in parameters.items():
+        at = f"{where} [parameters.{component}]"
+        if not isinstance(values, dict):
+            raise ScenarioError(f"{at}: must be a table of parameter = value, got {values!r}")
+        scenario.parameters[component] = {k: _number(values, k, at) for k in values}
+    return scenario
+
+
+def _sensor(sensor: dict, at: str) -> Sensor:
+    """The ``[sensor]`` table."""
     _only(sensor, set(Sensor.__dataclass_fields__), at)
     kind = sensor.get("kind", "ideal")
     if kind not in ("ideal", "vision", "direct"):
@@ -166,7 +244,7 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
         raise ScenarioError(f"{at}: field 'parallax_correction' must be true or false")
     defaults = Sensor()
     rate = _number(sensor, "camera_rate_hz", at, defaults.camera_rate_hz, positive=True)
-    scenario.sensor = Sensor(
+    return Sensor(
         kind=kind, camera_rate_hz=rate,
         camera_latency_s=_number(sensor, "camera_latency_s", at, 1.0 / rate if kind == "vision" else 0.0, minimum=0.0),
         camera_height_m=_number(sensor, "camera_height_m", at, defaults.camera_height_m, positive=True),
@@ -180,39 +258,48 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
         angle_quantum_deg=_number(sensor, "angle_quantum_deg", at, defaults.angle_quantum_deg, minimum=0.0),
         encoder_quantum_m=_number(sensor, "encoder_quantum_m", at, defaults.encoder_quantum_m, minimum=0.0),
         position_noise_m=_number(sensor, "position_noise_m", at, defaults.position_noise_m, minimum=0.0),
-        seed=int(_number(sensor, "seed", at, 0.0)))
-    parameters = data.get("parameters", {})
-    for component, values in parameters.items():
-        if not isinstance(values, dict):
-            raise ScenarioError(f"{where} [parameters.{component}]: must be a table of parameter = value")
-        scenario.parameters[component] = {k: _number(values, k, f"{where} [parameters.{component}]") for k in values}
-    return scenario
+        seed=_integer(sensor, "seed", at, defaults.seed))
 
 
 def build_system(scenario: Scenario) -> tuple[System, object]:
     """The master's system for a scenario: the ``.ssp``'s FMUs plus the Python blocks.
 
-    Returns the system and the opened :class:`~cosim.ssp.SspSystem` (call its ``cleanup``).
+    Checks everything a run needs before it starts: the system's components, the
+    scenario's parameters against the FMUs' model descriptions (a parameter, within its
+    min and max) and the memory of the run's record. Returns the system and the opened
+    :class:`~cosim.ssp.SspSystem` (call its ``cleanup``); on an error nothing is left behind.
     """
     try:
         ssp = read_ssp(scenario.system)
     except SspError as error:
         raise ScenarioError(f"{scenario.path}: field 'system': {error}") from None
-    if "rig" not in ssp.components or "controller" not in ssp.components:
+    try:
+        return _build_system(scenario, ssp), ssp
+    except BaseException:
         ssp.cleanup()
+        raise
+
+
+def _build_system(scenario: Scenario, ssp) -> System:
+    if "rig" not in ssp.components or "controller" not in ssp.components:
         raise ScenarioError(f"{scenario.path}: system {ssp.name} needs components 'rig' and 'controller'")
+    unknown = sorted(set(scenario.parameters) - set(ssp.components))
+    if unknown:
+        raise ScenarioError(f"{scenario.path} [parameters.{unknown[0]}]: system {ssp.name} has no component "
+                            f"{unknown[0]!r} (its components: {', '.join(sorted(ssp.components))})")
     init = scenario.initial
     starts = {"rig": {"psi_0": init["psi"], "theta_0": init["theta"], "x_0": init["x"], "y_0": init["y"]},
               "controller": {"observer.X_hat[1]": init["psi"], "observer.X_hat[3]": init["x"],
                              "observer.X_hat[5]": init["theta"], "observer.X_hat[7]": init["y"]}}
     blocks = {}
-    try:
-        for name, component in ssp.components.items():
-            parameters = {**component.parameters, **starts.get(name, {}), **scenario.parameters.get(name, {})}
-            blocks[name] = FmuBlock(name, ssp.fmu_path(name), parameters)
-    except ValueError as error:
-        ssp.cleanup()
-        raise ScenarioError(f"{scenario.path}: {error}") from None
+    for name, component in ssp.components.items():
+        try:
+            block = FmuBlock(name, ssp.fmu_path(name), {**component.parameters, **starts.get(name, {})})
+        except ValueError as error:
+            raise ScenarioError(f"{scenario.path}: field 'system': {scenario.system}: {error}") from None
+        _check_parameters(scenario, block)
+        block.parameters.update(scenario.parameters.get(name, {}))
+        blocks[name] = block
     connections = [Connection(*c) for c in ssp.connections]
     rig_units = blocks["rig"].units
 
@@ -233,7 +320,12 @@ def build_system(scenario: Scenario) -> tuple[System, object]:
         for rig_output, measured in ENCODER_SIGNALS.items():
             insert(encoders, ("rig", rig_output), rig_output, measured, "controller", measured)
         if sensor.kind == "vision":
-            camera = _vision_block(scenario, blocks["rig"])
+            try:
+                camera = _vision_block(scenario, blocks["rig"])
+            except CalibrationError as error:
+                raise ScenarioError(f"{scenario.path} [sensor]: the camera (focal_px, camera_height_m, camera_yaw_deg, "
+                                    f"camera_tilt_deg, pixel_noise) cannot be calibrated from its rendered sheet: "
+                                    f"{error}") from None
             blocks[camera.name] = camera
             connections = [c for c in connections if not (c.target == "controller" and c.input in CAMERA_SIGNALS.values())]
             connections += [Connection("rig", port, camera.name, port) for port in camera.inputs]
@@ -261,13 +353,38 @@ def build_system(scenario: Scenario) -> tuple[System, object]:
         block = PulseDisturbance(f"disturbance_{k + 1}", amplitude, start, duration, unit="V")
         blocks[block.name] = block
         insert(block, (source.source, source.output), "u", "y", "rig", voltage)
+    fall = FallMonitor("fall", scenario.limits.fall_deg)
+    missing = [p for p in fall.inputs if p not in blocks["rig"].outputs]
+    if missing:
+        raise ScenarioError(f"{scenario.path}: system {ssp.name}: the rig has no output {missing[0]!r} "
+                            "(the fall limit watches psi and theta)")
+    blocks[fall.name] = fall
+    connections += [Connection("rig", port, fall.name, port) for port in fall.inputs]
     system = System(blocks, connections)
     try:
         system.check()
+        check_record_size(system, scenario.duration, scenario.step)
+    except RecordTooLarge as error:
+        raise ScenarioError(f"{scenario.path}: fields 'duration' and 'step': {error} (shorten the duration or "
+                            "lengthen the step)") from None
     except ValueError as error:
-        ssp.cleanup()
         raise ScenarioError(f"{scenario.path}: {error}") from None
-    return system, ssp
+    return system
+
+
+def _check_parameters(scenario: Scenario, block: FmuBlock) -> None:
+    """The scenario's ``[parameters.<component>]`` of ``block``: parameters of its FMU, in range."""
+    at = f"{scenario.path} [parameters.{block.name}]"
+    for name, value in scenario.parameters.get(block.name, {}).items():
+        variable = block.variables.get(name)
+        if variable is None:
+            raise ScenarioError(f"{at}: field {name!r}: {block.name} ({block.path.name}): no variable {name!r}")
+        if variable.causality != "parameter" or variable.variability not in ("fixed", "tunable"):
+            raise ScenarioError(f"{at}: field {name!r}: {block.path.name} declares it {variable.causality} "
+                                f"({variable.variability}), not a parameter a scenario can set")
+        problem = block.start_value_problem(name, value)
+        if problem:
+            raise ScenarioError(f"{at}: field {name!r}: {problem}")
 
 
 _CALIBRATIONS: dict = {}
@@ -293,16 +410,24 @@ def _vision_block(scenario: Scenario, rig: FmuBlock):
     rod_length = float(rig.variables["l"].start) if "l" in rig.variables else 0.5
     rod_length = float(scenario.parameters.get("rig", {}).get("l", rod_length))
     return VisionSensor("camera", camera, _CALIBRATIONS[key], rod_length=rod_length, latency=sensor.camera_latency_s,
-                        parallax_correction=sensor.parallax_correction, seed=sensor.seed)
+                        parallax_correction=sensor.parallax_correction, seed=sensor.seed,
+                        lost_timeout=scenario.limits.lost_tracking_s)
 
 
-def run_scenario(scenario: Scenario | Path, progress: bool = False) -> Result:
-    """Build and simulate a scenario; raises :class:`~cosim.master.SimulationError` with the
-    partial result if a block fails."""
+def run_scenario(scenario: Scenario | Path, progress: bool = False, sink=None, prepared=None) -> Result:
+    """Build and simulate a scenario.
+
+    ``sink`` receives the rows as they are computed (see :func:`cosim.master.simulate`);
+    ``prepared`` is the ``(system, ssp)`` of :func:`build_system` if already built (it is
+    cleaned up here). A run that the fall limit or the lost-tracking timeout ended is
+    returned with its ``outcome``; raises :class:`~cosim.master.SimulationError` (a block
+    failed) or :class:`~cosim.master.SimulationInterrupted` (Ctrl-C) with the partial result.
+    """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    system, ssp = build_system(scenario)
+    system, ssp = prepared or build_system(scenario)
     try:
-        return simulate(system, scenario.duration, scenario.step, progress=scenario.label if progress else False)
+        return simulate(system, scenario.duration, scenario.step, progress=scenario.label if progress else False,
+                        sink=sink)
     finally:
         ssp.cleanup()

@@ -7,10 +7,13 @@ connectors, inline parameter sets, and connections.
 """
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
+import zlib
+from pathlib import PurePosixPath
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +23,8 @@ SYSTEMS_DIR = Path(__file__).with_name("systems")
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+
+MAX_MEMBER_BYTES = 2 ** 28  # an FMU of this project is about 100 kB; a larger member is not one of ours
 
 
 class SspError(ValueError):
@@ -59,8 +64,27 @@ def _attribute(element, name, where):
     return value
 
 
-def parse_ssd(text: str, where: str) -> tuple[str, dict, list, float | None]:
+def _text(data: bytes, where: str) -> str:
+    """SSD bytes as text: SSP requires UTF-8."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise SspError(f"{where}: not UTF-8 text (byte 0x{data[error.start]:02x} at offset {error.start}); "
+                       "SSP files are UTF-8") from None
+
+
+def _source_path(source: str, where: str) -> str:
+    """A component's ``source``: a relative path inside the archive (no ``..``, not absolute)."""
+    parts = PurePosixPath(source).parts
+    if not parts or source.startswith(("/", "\\")) or ":" in parts[0] or ".." in parts or "\\" in source:
+        raise SspError(f"{where}: source {source!r} is not a relative path inside the archive")
+    return source
+
+
+def parse_ssd(text: str | bytes, where: str) -> tuple[str, dict, list, float | None]:
     """Components, connections and stop time of SSD text (``where`` names it in errors)."""
+    if isinstance(text, bytes):
+        text = _text(text, where)
     try:
         root = ET.fromstring(text)
     except ET.ParseError as error:
@@ -74,27 +98,29 @@ def parse_ssd(text: str, where: str) -> tuple[str, dict, list, float | None]:
     components = {}
     for element in system.findall("ssd:Elements/ssd:Component", NS):
         cname = _attribute(element, "name", where)
-        source = _attribute(element, "source", f"{where}: component {cname}")
+        source = _source_path(_attribute(element, "source", f"{where}: component {cname}"), f"{where}: component {cname}")
         if cname in components:
             raise SspError(f"{where}: two components named {cname!r}")
         component = SspComponent(cname, source)
         for connector in element.findall("ssd:Connectors/ssd:Connector", NS):
             kind = _attribute(connector, "kind", f"{where}: component {cname}")
             port = _attribute(connector, "name", f"{where}: component {cname}")
+            if port in component.inputs or port in component.outputs:
+                raise SspError(f"{where}: component {cname}: two connectors named {port!r}")
             if kind == "input":
                 component.inputs.append(port)
             elif kind == "output":
                 component.outputs.append(port)
+            else:
+                raise SspError(f"{where}: component {cname}, connector {port}: kind {kind!r} is not supported "
+                               "(input or output)")
         for parameter in element.findall(".//ssv:Parameter", NS):
             pname = _attribute(parameter, "name", f"{where}: component {cname}")
             real = parameter.find("ssv:Real", NS)
             if real is None:
                 raise SspError(f"{where}: component {cname}, parameter {pname}: only ssv:Real values are supported")
-            try:
-                component.parameters[pname] = float(_attribute(real, "value", f"{where}: parameter {pname}"))
-            except ValueError:
-                raise SspError(f"{where}: component {cname}, parameter {pname}: value {real.get('value')!r} "
-                               "is not a number") from None
+            component.parameters[pname] = _real(_attribute(real, "value", f"{where}: parameter {pname}"),
+                                                f"{where}: component {cname}, parameter {pname}: value")
         if element.find("ssd:ParameterBindings/ssd:ParameterBinding[@source]", NS) is not None:
             raise SspError(f"{where}: component {cname}: parameter bindings from external files are not supported")
         components[cname] = component
@@ -112,13 +138,29 @@ def parse_ssd(text: str, where: str) -> tuple[str, dict, list, float | None]:
         connections.append(tuple(ends))
     experiment = root.find("ssd:DefaultExperiment", NS)
     stop = experiment.get("stopTime") if experiment is not None else None
-    return name, components, connections, float(stop) if stop else None
+    if stop is None:
+        return name, components, connections, None
+    stop_time = _real(stop, f"{where}: <ssd:DefaultExperiment> stopTime")
+    if not stop_time > 0:
+        raise SspError(f"{where}: <ssd:DefaultExperiment> stopTime {stop!r} must be > 0")
+    return name, components, connections, stop_time
+
+
+def _real(text: str, where: str) -> float:
+    """A finite number from an attribute's text."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise SspError(f"{where} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise SspError(f"{where} {text!r} is not finite")
+    return value
 
 
 def pack_ssp(ssd: Path, fmu_dir: Path, out: Path) -> Path:
     """Zip ``ssd`` (as SystemStructure.ssd) with the FMUs it names, taken from ``fmu_dir``."""
     ssd, fmu_dir, out = Path(ssd), Path(fmu_dir), Path(out)
-    _, components, _, _ = parse_ssd(ssd.read_text(), str(ssd))
+    _, components, _, _ = parse_ssd(ssd.read_bytes(), str(ssd))
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_suffix(".ssp.partial")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
@@ -148,16 +190,37 @@ def read_ssp(path: Path) -> SspSystem:
         raise SspError(f"{path}: no such file")
     try:
         archive = zipfile.ZipFile(path)
-    except zipfile.BadZipFile:
+    except (zipfile.BadZipFile, EOFError):
         raise SspError(f"{path}: not an SSP archive (not a zip file)") from None
+    except OSError as error:
+        raise SspError(f"{path}: {error.strerror}") from None
     with archive:
         if "SystemStructure.ssd" not in archive.namelist():
             raise SspError(f"{path}: no SystemStructure.ssd in the archive")
-        text = archive.read("SystemStructure.ssd").decode("utf-8")
+        text = _member(archive, "SystemStructure.ssd", path)
         name, components, connections, stop = parse_ssd(text, f"{path}:SystemStructure.ssd")
         for component in components.values():
             if component.source not in archive.namelist():
                 raise SspError(f"{path}: component {component.name}: {component.source} is not in the archive")
         unzipped = Path(tempfile.mkdtemp(prefix="ip3d-ssp-"))
-        archive.extractall(unzipped)
+        try:
+            for component in components.values():  # only what is used: a stray member cannot spoil a run
+                target = unzipped / component.source
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(_member(archive, component.source, path))
+        except BaseException:
+            shutil.rmtree(unzipped, ignore_errors=True)
+            raise
     return SspSystem(name, components, connections, stop, unzipped)
+
+
+def _member(archive: zipfile.ZipFile, member: str, path: Path) -> bytes:
+    """The bytes of an archive member; a damaged one is an :class:`SspError` naming it."""
+    size = archive.getinfo(member).file_size
+    if size > MAX_MEMBER_BYTES:
+        raise SspError(f"{path}: member {member} is {size / 2 ** 20:.0f} MiB unpacked, more than the limit of "
+                       f"{MAX_MEMBER_BYTES // 2 ** 20} MiB")
+    try:
+        return archive.read(member)
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, RuntimeError) as error:
+        raise SspError(f"{path}: member {member} cannot be read ({error})") from None

@@ -6,6 +6,9 @@ maps the image point to the calibration plane with the calibration and computes 
 theta with the cart position. The measurement is released one frame later by default
 (latency [assumption]) and held until the next one. When the sphere is not found, or the
 angles are undefined, the last good value is held and ``vision_ok`` is 0 for that frame.
+With ``lost_timeout`` set, the block ends the run (:class:`~cosim.blocks.RunStopped`,
+outcome ``"lost tracking"``) once the newest good measurement it has released was exposed
+longer ago than that, as the bridge stops the motors after its camera timeout.
 
 Inputs: the sphere centre ``X_B``, ``Y_B`` [m] and height above the joint ``Z_B`` [m], the
 cart position ``x``, ``y`` [m] (the plant's outputs), and the true ``psi``, ``theta``
@@ -19,7 +22,7 @@ from collections import deque
 
 import numpy as np
 
-from ..blocks import Block
+from ..blocks import Block, BlockError, RunStopped
 from .angles import tilt_angles
 from .camera import Camera
 from .detect import SphereDetector
@@ -46,10 +49,14 @@ class VisionSensor(Block):
         Use the camera's position to remove the parallax of the lowered sphere.
     seed : int
         Seed of the sensor noise.
+    lost_timeout : float or None
+        Longest age of the released measurement [s] (the time since the exposure of the
+        newest good frame); beyond it the run stops as ``"lost tracking"``. None: never.
     """
 
     def __init__(self, name: str, camera: Camera, calibration, rod_length: float = 0.5, latency: float | None = None,
-                 scene: Scene | None = None, parallax_correction: bool = True, seed: int = 0, draw_rod: bool = True):
+                 scene: Scene | None = None, parallax_correction: bool = True, seed: int = 0, draw_rod: bool = True,
+                 lost_timeout: float | None = None):
         self.name, self.camera, self.calibration = name, camera, calibration
         self.l = float(rod_length)
         self.period = 1.0 / camera.frame_rate
@@ -59,6 +66,9 @@ class VisionSensor(Block):
         self.scene = scene or Scene(rod_length=rod_length)
         self.parallax = parallax_correction
         self.seed, self.draw_rod = seed, draw_rod
+        if lost_timeout is not None and not lost_timeout > 0:
+            raise ValueError(f"{name}: lost_timeout must be > 0 s, got {lost_timeout}")
+        self.lost_timeout = lost_timeout
         self.inputs = ["X_B", "Y_B", "Z_B", "x", "y", "psi", "theta"]
         self.outputs = ["psi_m", "theta_m", "vision_ok", "psi_true", "theta_true", "u_px", "v_px"]
         self.units = {"X_B": "m", "Y_B": "m", "Z_B": "m", "x": "m", "y": "m", "psi": "rad", "theta": "rad",
@@ -78,6 +88,7 @@ class VisionSensor(Block):
         self._previous = None
         self._tick = 1e-9
         self.frames = self.lost_frames = 0
+        self._good_exposure = t0  # exposure time of the newest good frame released (the start-up reading)
 
     def set_inputs(self, t: float, inputs: dict) -> None:
         self._inputs = dict(inputs)
@@ -111,21 +122,31 @@ class VisionSensor(Block):
 
     def get_outputs(self, t: float) -> dict:
         if not self._inputs:
-            raise RuntimeError(f"{self.name}: outputs asked before any input was set")
+            raise BlockError(self.name, "get_outputs", t, "outputs asked before any input was set")
         while t >= self._next_frame - self._tick:
             measured, truth = self._frame(t)
-            self._queue.append((self._next_frame + self.latency, measured, truth))
+            self._queue.append((self._next_frame + self.latency, measured, truth, self._next_frame))
             self._next_frame += self.period
         while self._queue and (self._held is None or self._queue[0][0] <= t + self._tick):
-            release, measured, truth = self._queue.popleft()
+            release, measured, truth, exposure = self._queue.popleft()
             if measured is not None:
+                self._good_exposure = exposure
                 self._held = {"psi_m": measured[0], "theta_m": measured[1], "vision_ok": 1.0,
                               "psi_true": truth[0], "theta_true": truth[1], "u_px": measured[2], "v_px": measured[3]}
+            elif self._held is None and self.lost_timeout is not None:  # nothing to start the controller from
+                raise RunStopped(self.name, t, "lost tracking", f"lost tracking at t = {t:.3f} s: no sphere found "
+                                                                f"in the first frame (exposed at t = {exposure:.3f} s)")
             elif self._held is None:  # nothing good yet: report the failure, values NaN
                 self._held = {"psi_m": math.nan, "theta_m": math.nan, "vision_ok": 0.0, "psi_true": truth[0],
                               "theta_true": truth[1], "u_px": math.nan, "v_px": math.nan}
             else:  # hold the last good value, flagged
                 self._held = {**self._held, "vision_ok": 0.0}
+        age = t - self._good_exposure
+        if self.lost_timeout is not None and age > self.lost_timeout + self._tick:
+            raise RunStopped(self.name, t, "lost tracking",
+                             f"lost tracking at t = {t:.3f} s: no sphere found for {age * 1e3:.1f} ms (the newest good "
+                             f"frame was exposed at t = {self._good_exposure:.3f} s), longer than the timeout of "
+                             f"{self.lost_timeout * 1e3:.0f} ms")
         return dict(self._held)
 
     def step(self, t: float, h: float) -> None:
