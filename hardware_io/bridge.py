@@ -599,25 +599,25 @@ def add_commands(commands) -> None:
     bridge.add_argument("--calibration", type=Path, default=Path("calibration.json"))
     bridge.add_argument("--duration", type=float, default=None, help="[s] (default: until Ctrl-C)")
     bridge.add_argument("--log", type=Path, default=None, help="CSV log of every cycle")
-    bridge.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
-    bridge.add_argument("--v-max", type=float, default=24.0, help="voltage clamp [V]")
-    bridge.add_argument("--tilt-limit-deg", type=float, default=20.0)
-    bridge.add_argument("--travel-limit-m", type=float, default=0.25)
-    bridge.add_argument("--camera-timeout-s", type=float, default=0.06,
+    bridge.add_argument("--rate", type=float, default=BridgeConfig.rate, help="control rate [Hz]")
+    bridge.add_argument("--v-max", type=float, default=BridgeConfig.v_max, help="voltage clamp [V]")
+    bridge.add_argument("--tilt-limit-deg", type=float, default=BridgeConfig.tilt_limit_deg)
+    bridge.add_argument("--travel-limit-m", type=float, default=BridgeConfig.travel_limit_m)
+    bridge.add_argument("--camera-timeout-s", type=float, default=BridgeConfig.camera_timeout_s,
                         help="stop when no usable camera frame came for this long [s]")
-    bridge.add_argument("--telemetry-timeout-s", type=float, default=0.1,
+    bridge.add_argument("--telemetry-timeout-s", type=float, default=BridgeConfig.telemetry_timeout_s,
                         help="stop when no telemetry came for this long [s]")
-    bridge.add_argument("--watchdog-ms", type=int, default=50,
+    bridge.add_argument("--watchdog-ms", type=int, default=BridgeConfig.watchdog_ms,
                         help="the rig's watchdog: drives off when no command came for this long [ms]")
     bridge.add_argument("--camera-position", default=None, metavar="X,Y,H",
                         help="camera centre [m] (height above the sphere plane) for the parallax correction")
     bridge.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="controller FMU parameter, e.g. --set V_max=12")
-    bridge.add_argument("--vision", choices=("loop", "process"), default="loop",
+    bridge.add_argument("--vision", choices=("loop", "process"), default=BridgeConfig.vision,
                         help="where the camera frames are received and measured: in the control loop (default) "
                              "or in a process of their own (fewer late cycles, but only on an otherwise idle "
                              "machine; see docs/bridge.md)")
-    bridge.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+    bridge.add_argument("--realtime-priority", type=int, default=BridgeConfig.realtime_priority, metavar="N",
                         help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
                              "CAP_SYS_NICE); 0: the normal class (default)")
     bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",

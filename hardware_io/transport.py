@@ -22,6 +22,7 @@ class LinkError(ConnectionError):
     """A link could not be opened or failed (names the URL)."""
 
 
+DEFAULT_BAUD = 921600  # docs/protocol.md section 3: what 1 kHz telemetry needs
 MAX_BAUD = 2**31 - 1  # the largest rate the serial drivers take (pyserial overflows above)
 
 
@@ -31,7 +32,7 @@ class Url:
     host: str = ""
     port: int = 0
     path: str = ""
-    baud: int = 115200
+    baud: int = DEFAULT_BAUD
 
 
 def parse_url(url: str) -> Url:
@@ -60,7 +61,7 @@ def parse_url(url: str) -> Url:
         unknown = sorted(set(query) - {"baud"})
         if unknown:
             raise LinkError(f"{url}: unknown parameter {unknown[0]!r} (a serial rig URL takes only baud)")
-        values = query.get("baud", ["115200"])
+        values = query.get("baud", [str(DEFAULT_BAUD)])
         try:
             baud = int(values[0]) if len(values) == 1 else 0
         except ValueError:

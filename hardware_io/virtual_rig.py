@@ -474,6 +474,7 @@ class VirtualRig:
         return True
 
     def serve(self) -> int:
+        """Open, run in real time until SIGTERM/SIGINT or ``duration``, close. Returns 0."""
         cfg = self.config
         ready = self.open()
         print(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if ready["serial"] else "")
@@ -487,40 +488,46 @@ class VirtualRig:
 
         signal.signal(signal.SIGTERM, request_stop)
         signal.signal(signal.SIGINT, request_stop)
-        start = time.perf_counter()
-        next_tick = start
         try:
-            last_wall = 0.0
-            while not stop["now"]:
-                wall = time.perf_counter() - start
-                if cfg.duration is not None and wall >= cfg.duration:
-                    break
-                if wall - last_wall > 0.02:  # this process did not run: the machine is not real-time
-                    self.stalls += 1
-                    if wall - last_wall > self.longest_stall:
-                        self.longest_stall, self.longest_stall_at = wall - last_wall, last_wall
-                last_wall = wall
-                # the rig's clock (plant, watchdog, fault windows, telemetry) follows real time but
-                # advances at most 20 ms per cycle: after a stall of this process it catches up
-                # over a few cycles, so that the stall does not count against the bridge's
-                # commands (a real rig's firmware does not stall with the PC)
-                if not self.cycle(min(max(wall - self.time, 0.0), 0.02)):
-                    self._hold_fallen(stop, start)
-                    break
-                next_tick += cfg.step
-                delay = next_tick - time.perf_counter()
-                if delay > 0:
-                    time.sleep(delay)
-                elif delay < -0.05:  # far behind (the machine was busy): do not try to catch up in a burst
-                    next_tick = time.perf_counter()
+            self.run(lambda: stop["now"])
         finally:
             self.close()
             self._print_counts()
-            if self.stalls:
-                print(f"virtual rig: this process stalled {self.stalls} times for more than 20 ms (longest "
-                      f"{self.longest_stall * 1e3:.0f} ms, {self.longest_stall_at:.3f} s after the start): the machine "
-                      "is not real-time", flush=True)
         return 0
+
+    def run(self, stopped) -> None:
+        """The real-time loop of an opened rig, until ``stopped()`` is true or ``duration``
+        has passed (also in a thread: it installs no signal handlers)."""
+        cfg = self.config
+        start = time.perf_counter()
+        next_tick = start
+        last_wall = 0.0
+        while not stopped():
+            wall = time.perf_counter() - start
+            if cfg.duration is not None and wall >= cfg.duration:
+                break
+            if wall - last_wall > 0.02:  # this process did not run: the machine is not real-time
+                self.stalls += 1
+                if wall - last_wall > self.longest_stall:
+                    self.longest_stall, self.longest_stall_at = wall - last_wall, last_wall
+            last_wall = wall
+            # the rig's clock (plant, watchdog, fault windows, telemetry) follows real time but
+            # advances at most 20 ms per cycle: after a stall of this process it catches up
+            # over a few cycles, so that the stall does not count against the bridge's
+            # commands (a real rig's firmware does not stall with the PC)
+            if not self.cycle(min(max(wall - self.time, 0.0), 0.02)):
+                self._hold_fallen(stopped, start)
+                break
+            next_tick += cfg.step
+            delay = next_tick - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -0.05:  # far behind (the machine was busy): do not try to catch up in a burst
+                next_tick = time.perf_counter()
+        if self.stalls:
+            print(f"virtual rig: this process stalled {self.stalls} times for more than 20 ms (longest "
+                  f"{self.longest_stall * 1e3:.0f} ms, {self.longest_stall_at:.3f} s after the start): the machine "
+                  "is not real-time", flush=True)
 
     def _print_counts(self) -> None:
         dropped = {k: n for k, n in self.outcomes.items() if k != "applied" and n}
@@ -528,9 +535,9 @@ class VirtualRig:
             print(f"virtual rig: received {sum(self.outcomes.values())} frames, {self.outcomes['applied']} applied; "
                   "dropped: " + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in sorted(dropped.items())), flush=True)
 
-    def _hold_fallen(self, stop, start):
+    def _hold_fallen(self, stopped, start):
         """After a fall, keep receiving (a DISABLE, a new HELLO) until stopped; the drives stay off."""
-        while not stop["now"]:
+        while not stopped():
             now = time.perf_counter() - start
             if self.config.duration is not None and now >= self.config.duration:
                 return
@@ -626,13 +633,13 @@ def add_commands(commands) -> None:
                               description=__doc__.split("\n\n")[0] + " Prints where it listens.")
     rig.add_argument("--plant", type=Path, default=None, help="plant FMU (default build/fmus/Rig.fmu; Cart.fmu: rod removed)")
     rig.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="plant parameter, e.g. psi_0=0.02")
-    rig.add_argument("--udp-port", type=int, default=9100, help="protocol port (0: one the system picks, see --ready-file)")
-    rig.add_argument("--camera-port", type=int, default=9101, help="camera stream port (0: one the system picks)")
+    rig.add_argument("--udp-port", type=int, default=RigConfig.udp_port, help="protocol port (0: one the system picks, see --ready-file)")
+    rig.add_argument("--camera-port", type=int, default=RigConfig.camera_port, help="camera stream port (0: one the system picks)")
     rig.add_argument("--no-serial", action="store_true", help="do not open a pseudo-terminal")
     rig.add_argument("--no-camera", action="store_true")
     rig.add_argument("--duration", type=float, default=None, help="stop after this many seconds of real time")
-    rig.add_argument("--max-voltage", type=float, default=24.0, help="the drives' limit [V], positive")
-    rig.add_argument("--counts-per-m", type=float, default=20000.0, help="encoder resolution")
+    rig.add_argument("--max-voltage", type=float, default=RigConfig.max_voltage, help="the drives' limit [V], positive")
+    rig.add_argument("--counts-per-m", type=float, default=RigConfig.counts_per_m, help="encoder resolution")
     rig.add_argument("--drop-rate", type=float, default=0.0, help="fault injection: drop outgoing packets")
     rig.add_argument("--corrupt-rate", type=float, default=0.0, help="fault injection: corrupt outgoing packets")
     rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no frames (seconds after the first ENABLE)")
@@ -640,7 +647,7 @@ def add_commands(commands) -> None:
     rig.add_argument("--fault", action="append", default=[], metavar="NAME,START,DURATION",
                      help="fault injection: a persisting fault cause (" + ", ".join(INJECTABLE_FAULTS)
                      + ") from START for DURATION seconds after the first ENABLE; repeatable")
-    rig.add_argument("--travel-limit-m", type=float, default=0.3, help="the limit switches close at +-this [m]")
+    rig.add_argument("--travel-limit-m", type=float, default=RigConfig.travel_limit_m, help="the limit switches close at +-this [m]")
     rig.add_argument("--ready-file", type=Path, default=None, help="write the endpoints as JSON when ready")
     rig.add_argument("--seed", type=int, default=0)
     rig.set_defaults(run=run_rig)
