@@ -15,6 +15,7 @@ A failing FMU call raises :class:`BlockError` naming the block, the call and the
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import tempfile
 from collections import deque
@@ -186,8 +187,12 @@ class FmuBlock(Block):
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks = callbacks  # keep alive as long as the FMU
-        fmu = self._call("load", t0, FMU2Slave, guid=md.guid, unzipDirectory=unzipdir,
-                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+        cwd = os.getcwd()
+        try:
+            fmu = self._call("load", t0, FMU2Slave, guid=md.guid, unzipDirectory=unzipdir,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+        finally:  # FMPy changes into the library's folder and stays there when loading fails
+            os.chdir(cwd)
         try:
             fmu.instantiate(callbacks=callbacks)
         except Exception as error:

@@ -297,6 +297,10 @@ def _build_system(scenario: Scenario, ssp) -> System:
             block = FmuBlock(name, ssp.fmu_path(name), {**component.parameters, **starts.get(name, {})})
         except ValueError as error:
             raise ScenarioError(f"{scenario.path}: field 'system': {scenario.system}: {error}") from None
+        for key, value in component.parameters.items():  # the .ssp's own bindings, checked as ours are
+            problem = block.start_value_problem(key, value) if key in block.variables else None
+            if problem:
+                raise ScenarioError(f"{scenario.path}: field 'system': {scenario.system}: component {name}: {problem}")
         _check_parameters(scenario, block)
         block.parameters.update(scenario.parameters.get(name, {}))
         blocks[name] = block
