@@ -165,7 +165,8 @@ def run_design(args) -> int:
 
 
 def run_calibrate(args) -> int:
-    from .vision.calibration import CalibrationError, calibrate, render_example, write_overlay
+    from .files import OutputError, check_output, same_file
+    from .vision.calibration import CalibrationError, calibrate, check_pitch, render_example, write_overlay
     from .vision.images import ImageError, read_grey
 
     if args.render_example is not None:
@@ -173,8 +174,13 @@ def run_calibrate(args) -> int:
             print("error: give either IMAGE or --render-example FILE, not both", file=sys.stderr)
             return 2
         try:
+            check_output(args.render_example, "example image")
+        except OutputError as error:
+            print(f"error: --render-example {error}", file=sys.stderr)
+            return 2
+        try:
             render_example(args.render_example)
-        except ImageError as error:
+        except (ImageError, OutputError) as error:
             print(f"error: {error}", file=sys.stderr)
             return 1
         print(f"wrote {args.render_example} (a rendered image of the calibration sheet); "
@@ -183,15 +189,46 @@ def run_calibrate(args) -> int:
     if args.image is None:
         print("error: give the IMAGE of the calibration sheet (or --render-example FILE to make one)", file=sys.stderr)
         return 2
+    # refused before any work: bad options, outputs that could not be written, an unreadable image
+    outputs = [("--out", args.out, "calibration")] + ([("--overlay", args.overlay, "overlay")] if args.overlay else [])
+    try:
+        check_pitch(args.pitch)
+    except CalibrationError as error:
+        print(f"error: --pitch: {error}", file=sys.stderr)
+        return 2
+    for option, path, what in outputs:
+        if same_file(path, args.image):
+            print(f"error: {option} {path} is the IMAGE itself, which the {what} would overwrite", file=sys.stderr)
+            return 2
+        try:
+            check_output(path, what)
+        except OutputError as error:
+            print(f"error: {option} {error}", file=sys.stderr)
+            return 2
+    if args.overlay and same_file(args.out, args.overlay):
+        print(f"error: --out and --overlay are the same file ({args.out})", file=sys.stderr)
+        return 2
     try:
         image = read_grey(args.image)
+    except ImageError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    try:
         calibration = calibrate(image, pitch=args.pitch, name=str(args.image))
+    except CalibrationError as error:
+        print(f"error: {args.image}: {error}", file=sys.stderr)
+        return 1
+    try:
         calibration.save(args.out)
-        if args.overlay is not None:
-            write_overlay(args.overlay, image, calibration)
-    except (CalibrationError, ImageError) as error:
+    except OutputError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    if args.overlay is not None:
+        try:
+            write_overlay(args.overlay, image, calibration)
+        except OutputError as error:
+            print(f"error: {error} (the calibration was written to {args.out})", file=sys.stderr)
+            return 1
     print(f"49 circles found in {args.image}: residual RMS {calibration.rms_mm:.3f} mm, "
           f"largest {calibration.max_mm:.3f} mm")
     print(f"wrote {args.out}" + (f" and {args.overlay}" if args.overlay is not None else ""))

@@ -624,6 +624,9 @@ def add_commands(commands) -> None:
                         help="open loop: apply these voltage steps (T [s] from the start of the run) instead of a controller (identification)")
     bridge.set_defaults(run=run_bridge)
 
+    from .identify import run_identify
+    from .plot import run_plot_log
+
     plot = commands.add_parser("plot-log", help="plot a bridge log")
     plot.add_argument("log", type=Path)
     plot.add_argument("--out", type=Path, default=None, help="PNG to write (default: LOG with .png)")
@@ -659,32 +662,3 @@ def run_bridge(args) -> int:
     except (LinkError, BridgeStop) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
-
-
-def run_plot_log(args) -> int:
-    from .log import LogError, read_log
-    from .plot import plot_log
-
-    try:
-        out = plot_log(read_log(args.log), args.out or args.log.with_suffix(".png"), str(args.log))
-    except LogError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
-    print(f"wrote {out}")
-    return 0
-
-
-def run_identify(args) -> int:
-    from .identify import identify_log
-    from .log import LogError, read_log
-
-    try:
-        fits = identify_log(read_log(args.log))
-    except (LogError, ValueError) as error:
-        print(f"error: {args.log}: {error}", file=sys.stderr)
-        return 1
-    for axis, fit in fits.items():
-        print(f"{axis}: {axis}'' = -{fit.a:.4f} {axis}' + {fit.b:.4f} V{axis}   (a_{axis} = {fit.a:.4f} 1/s, "
-              f"b_{axis} = {fit.b:.4f} m/(s2.V); position residual {fit.rms_m * 1e3:.3f} mm RMS over {fit.samples} samples"
-              + (f", {fit.restarts} restarts after lost telemetry" if fit.restarts else "") + ")")
-    return 0

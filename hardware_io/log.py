@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CycleLog", "read_log", "LogError"]
+__all__ = ["CycleLog", "LogData", "LogError", "read_log", "require"]
 
 
 class LogError(ValueError):
@@ -65,40 +65,120 @@ class CycleLog:
             self._file.close()
 
 
-def read_log(path: Path) -> dict:
+class LogData(dict):
+    """The columns of a log (name -> float array; ``"units"`` maps names to units), with
+    the file's ``path`` and the file ``lines`` (int array) the rows came from."""
+
+    def __init__(self, columns: dict, units: dict, path: Path, lines: np.ndarray):
+        super().__init__(columns)
+        self["units"] = units
+        self.path = path
+        self.lines = lines
+
+
+def read_log(path: Path) -> LogData:
     """Columns of a cycle log as float arrays (``units`` maps names to units).
 
-    A last line torn by a crash is dropped; any other malformed line is an error naming
-    its line number.
+    A last line without its line end (torn by a crash) is dropped; anything else that is
+    not a log (not UTF-8 text, no header, a repeated column, a malformed line, a cell that
+    is not a number) is a :class:`LogError` naming the file and the line (and column).
+    Empty cells are NaN. A header-only log gives arrays of length 0 (`require` refuses it).
     """
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as error:
-        raise LogError(f"{path}: {error.strerror}") from None
-    if not lines:
+    text = _read_text(path)
+    lines = text.splitlines()
+    if not text.strip():
         raise LogError(f"{path}: empty file, not a bridge log")
-    header = next(csv.reader([lines[0]]))
+    if not text.endswith(("\n", "\r")):
+        lines = lines[:-1]  # the torn last line of a crash: its last value may be cut short
+    if not lines:
+        raise LogError(f"{path}: the header has no line end: no complete line, not a bridge log")
+    reader = csv.reader(lines)
+    try:
+        header = next(reader)
+        names, units = _header(path, header)
+        rows, numbers = [], []
+        number = reader.line_num + 1  # the line a row starts on
+        for row in reader:
+            if len(row) != len(names):
+                what = "is empty" if not row else f"has {len(row)} field{'s' * (len(row) != 1)}, the header {len(names)}"
+                if reader.line_num > number:
+                    what += f" (a quoted field runs from there to line {reader.line_num})"
+                raise LogError(f"{path}: line {number} {what}")
+            try:
+                rows.append([float(cell) if cell != "" else math.nan for cell in row])
+            except ValueError:
+                raise LogError(_not_a_number(path, number, names, row)) from None
+            numbers.append(number)
+            number = reader.line_num + 1
+    except csv.Error as error:
+        raise LogError(f"{path}: line {reader.line_num}: {error}, not a bridge log") from None
+    data = np.array(rows, dtype=float).reshape(-1, len(names))
+    return LogData({name: data[:, k] for k, name in enumerate(names)}, units, path, np.array(numbers, dtype=int))
+
+
+def _read_text(path: Path) -> str:
+    if path.is_dir():
+        raise LogError(f"{path}: is a directory, not a bridge log")
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise LogError(f"{path}: no such file") from None
+    except OSError as error:
+        raise LogError(f"{path}: cannot read the log ({error.strerror or error})") from None
+    try:
+        text = raw.decode("utf-8-sig")  # a byte order mark (a spreadsheet's export) is not part of the header
+    except UnicodeDecodeError as error:
+        line = raw[:error.start].count(b"\n") + 1
+        raise LogError(f"{path}: line {line} is not UTF-8 text (byte 0x{raw[error.start]:02x}), "
+                       "not a bridge log") from None
+    if "\0" in text:  # the csv module refuses NUL too, without saying where
+        line = text[:text.index("\0")].count("\n") + 1
+        raise LogError(f"{path}: line {line} holds a NUL byte (binary data), not a bridge log")
+    return text
+
+
+def _header(path: Path, header: list) -> tuple[list, dict]:
+    """Column names and units of the header's cells ``name [unit]``."""
     names, units = [], {}
-    for cell in header:
-        name, _, unit = cell.partition(" [")
+    for column, cell in enumerate(header, start=1):
+        name, _, unit = cell.strip().partition(" [")
+        if not name:
+            raise LogError(f"{path}: line 1, column {column} of the header has no name")
+        if name in units:
+            raise LogError(f"{path}: line 1: column {name!r} appears twice in the header")
+        if name == "units":  # the key of the units in the columns read
+            raise LogError(f"{path}: line 1, column {column}: 'units' is not a column of a bridge log")
         names.append(name)
         units[name] = unit.rstrip("]")
     if "time" not in names:
-        raise LogError(f"{path}: no 'time' column in the header, not a bridge log")
-    rows = []
-    for number, row in enumerate(csv.reader(lines[1:]), start=2):
-        if len(row) != len(names):
-            if number == len(lines):  # the torn last line of a crash
-                break
-            raise LogError(f"{path}: line {number} has {len(row)} fields, the header {len(names)}")
+        raise LogError(f"{path}: line 1: no 'time' column in the header, not a bridge log")
+    return names, units
+
+
+def _not_a_number(path: Path, line: int, names: list, row: list) -> str:
+    """The message for the first cell of ``row`` that is not a number (empty cells are NaN)."""
+    for name, cell in zip(names, row):
         try:
-            rows.append([float(v) if v != "" else math.nan for v in row])
+            float(cell or "nan")
         except ValueError:
-            if number == len(lines):
-                break
-            raise LogError(f"{path}: line {number} holds a value that is not a number") from None
-    data = np.array(rows, dtype=float).reshape(-1, len(names))
-    result = {name: data[:, k] for k, name in enumerate(names)}
-    result["units"] = units
-    return result
+            return f"{path}: line {line}, column {name!r}: {cell[:40]!r} is not a number"
+    raise AssertionError("called for a row of numbers")
+
+
+def require(log: LogData, columns, purpose: str) -> None:
+    """Refuse a log without the rows or ``columns`` (names, each in the unit the bridge
+    logs it in: ``LOG_COLUMNS``) that ``purpose`` needs, naming the file and the column."""
+    from .bridge import LOG_COLUMNS
+
+    units = log.get("units") or {name: LOG_COLUMNS.get(name) for name in log}  # a log made in Python
+    path = getattr(log, "path", "the log")
+    for name in columns:
+        if name not in units:
+            raise LogError(f"{path}: no column {name!r} in the header ({purpose} needs "
+                           f"{', '.join(columns)})")
+        if units[name] != LOG_COLUMNS[name]:
+            found, expected = (f"[{unit}]" if unit else "no unit" for unit in (units[name], LOG_COLUMNS[name]))
+            raise LogError(f"{path}: line 1: column {name!r} has {found}, expected {expected}")
+    if not len(log["time"]):
+        raise LogError(f"{path}: no cycles in the log (only its header): nothing for {purpose}")

@@ -1,46 +1,113 @@
 """``ip3d plot-log``: a bridge run on one page (angles, cart, voltages, loop timing)."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_log"]
+__all__ = ["plot_log", "run_plot_log", "COLUMNS"]
+
+# the columns plotted (each in the unit the bridge logs it in), and the optional groups:
+# plotted when the log has them, and then all of the group
+COLUMNS = ("time", "psi_m", "theta_m", "x_m", "y_m", "Vx_cmd", "Vy_cmd", "Vx_applied", "Vy_applied", "period",
+           "deadline_miss")
+OPTIONAL = (("psi_hat", "theta_hat"), ("sensor_to_command",))
+# largest magnitude drawn: matplotlib's margins and ticks overflow (an error) beyond about 1e307
+DRAWABLE = 1e300
 
 
 def plot_log(log: dict, path: Path, title: str = "") -> Path:
+    """Plot a log read by :func:`hardware_io.log.read_log` to the PNG ``path`` (whole or not
+    at all). A log without the columns plotted is refused (:class:`hardware_io.log.LogError`);
+    a trace without any value says so in its legend, and so do values too large to draw."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from cosim.files import atomic_write
+
+    from .log import require
+
+    optional = [name for group in OPTIONAL if any(name in log for name in group) for name in group]
+    require(log, [*COLUMNS, *optional], "plot-log")
     t = log["time"]
     fig, axes = plt.subplots(2, 2, figsize=(12, 8))
     (ax_angle, ax_cart), (ax_volt, ax_time) = axes
-    ax_angle.plot(t, np.degrees(log["psi_m"]), label="psi measured")
-    ax_angle.plot(t, np.degrees(log["theta_m"]), label="theta measured")
+    deg = 180 / np.pi
+    _trace(ax_angle, t, log["psi_m"], deg, "-", "psi measured")
+    _trace(ax_angle, t, log["theta_m"], deg, "-", "theta measured")
     if "psi_hat" in log:
-        ax_angle.plot(t, np.degrees(log["psi_hat"]), ":", label="psi estimate")
-        ax_angle.plot(t, np.degrees(log["theta_hat"]), ":", label="theta estimate")
-    ax_cart.plot(t, log["x_m"] * 100, label="x")
-    ax_cart.plot(t, log["y_m"] * 100, label="y")
-    ax_volt.plot(t, log["Vx_cmd"], label="Vx commanded")
-    ax_volt.plot(t, log["Vy_cmd"], label="Vy commanded")
-    ax_volt.plot(t, log["Vx_applied"], ":", label="Vx applied (rig)")
-    ax_volt.plot(t, log["Vy_applied"], ":", label="Vy applied (rig)")
-    ax_time.plot(t, log["period"] * 1e3, ".", ms=1, label="loop period")
-    if np.isfinite(log.get("sensor_to_command", np.array([np.nan]))).any():
-        ax_time.plot(t, log["sensor_to_command"] * 1e3, ".", ms=1, label="sensor to command")
+        _trace(ax_angle, t, log["psi_hat"], deg, ":", "psi estimate")
+        _trace(ax_angle, t, log["theta_hat"], deg, ":", "theta estimate")
+    _trace(ax_cart, t, log["x_m"], 100, "-", "x")
+    _trace(ax_cart, t, log["y_m"], 100, "-", "y")
+    _trace(ax_volt, t, log["Vx_cmd"], 1, "-", "Vx commanded")
+    _trace(ax_volt, t, log["Vy_cmd"], 1, "-", "Vy commanded")
+    _trace(ax_volt, t, log["Vx_applied"], 1, ":", "Vx applied (rig)")
+    _trace(ax_volt, t, log["Vy_applied"], 1, ":", "Vy applied (rig)")
+    _trace(ax_time, t, log["period"], 1e3, ".", "loop period")
+    if "sensor_to_command" in log and np.isfinite(log["sensor_to_command"]).any():
+        _trace(ax_time, t, log["sensor_to_command"], 1e3, ".", "sensor to command")
     ax_angle.set(xlabel="time [s]", ylabel="tilt [deg]", title="Rod angles")
     ax_cart.set(xlabel="time [s]", ylabel="position [cm]", title="Cart (encoders)")
     ax_volt.set(xlabel="time [s]", ylabel="voltage [V]", title="Drive voltages")
-    ax_time.set(xlabel="time [s]", ylabel="[ms]", title=f"Timing ({int(np.nansum(log['deadline_miss']))} deadline misses)")
+    misses = np.nansum(log["deadline_miss"]) if np.isfinite(log["deadline_miss"]).any() else np.nan
+    ax_time.set(xlabel="time [s]", ylabel="[ms]", title=f"Timing ({misses:.0f} deadline misses)")
     for ax in axes.flat:
         ax.grid(True)
         ax.legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    try:
+        with atomic_write(path, "plot") as partial:
+            fig.savefig(partial, format="png", dpi=100)
+    finally:
+        plt.close(fig)
     return path
+
+
+def _trace(ax, t, values, scale: float, style: str, label: str) -> None:
+    """Plot ``values * scale`` against ``t``; the label says when no value was logged and how
+    many values are too large to draw (they would overflow the scaling or the axes)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        scaled = values * scale
+    drawable = np.isfinite(scaled) & (np.abs(scaled) < DRAWABLE) & np.isfinite(t)
+    off_scale = np.count_nonzero(~np.isnan(values) & ~drawable)
+    if not np.isfinite(values).any():
+        label += " (no values)"
+    elif off_scale:
+        label += f" ({off_scale} values too large to draw)"
+    ax.plot(np.where(drawable, t, np.nan), np.where(drawable, scaled, np.nan), style,
+            **({"ms": 1} if style == "." else {}), label=label)
+
+
+def run_plot_log(args) -> int:
+    """The ``ip3d plot-log LOG [--out PNG]`` command: exit 2 for an unusable log or output,
+    1 when the plot cannot be written, 0 when it was."""
+    from cosim.files import OutputError, check_output, same_file
+
+    from .log import LogError, read_log
+
+    out = args.out or args.log.with_suffix(".png")
+    if same_file(out, args.log):
+        print(f"error: the plot {out} would overwrite the log itself; give --out", file=sys.stderr)
+        return 2
+    try:
+        check_output(out, "plot")
+        log = read_log(args.log)
+    except (OutputError, LogError) as error:
+        print(f"error: {'--out ' if args.out and isinstance(error, OutputError) else ''}{error}", file=sys.stderr)
+        return 2
+    try:
+        plot_log(log, out, str(args.log))
+    except LogError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except OutputError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    print(f"wrote {out}")
+    return 0

@@ -223,5 +223,5 @@ def test_cli_end_to_end(tmp_path):
     # a bad image: exit 1 and a one-line error
     write_png(tmp_path / "black.png", np.zeros((600, 800), dtype=np.uint8))
     bad = ip3d("black.png", "--out", "other.json", cwd=tmp_path)
-    assert bad.returncode == 1 and bad.stderr.startswith("error: blank image")
+    assert bad.returncode == 1 and bad.stderr.startswith("error: black.png: blank image")
     assert not (tmp_path / "other.json").exists()

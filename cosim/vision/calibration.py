@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Calibration", "CalibrationError", "GRID", "PARAMETERS", "calibrate", "find_circles",
-           "order_grid", "fit", "grid_world", "otsu_threshold", "render_example", "write_overlay"]
+           "order_grid", "fit", "grid_world", "check_pitch", "otsu_threshold", "render_example", "write_overlay"]
 
 GRID = 7  # circles per row and per column
 NEED = GRID * GRID
@@ -109,11 +109,13 @@ class Calibration:
         return data
 
     def save(self, path) -> Path:
+        """Write the JSON file (whole or not at all; :class:`cosim.files.OutputError` when it
+        cannot be written)."""
+        from ..files import atomic_write
+
         path = Path(path)
-        try:
-            path.write_text(json.dumps(self.to_json(), indent=1) + "\n")
-        except OSError as error:
-            raise CalibrationError(f"{path}: cannot write the calibration ({error.strerror or error})") from None
+        with atomic_write(path, "calibration") as partial:
+            partial.write_text(json.dumps(self.to_json(), indent=1) + "\n")
         return path
 
     @classmethod
@@ -448,12 +450,18 @@ def fit(image_points, world_points) -> Calibration:
     return calibration
 
 
+def check_pitch(pitch) -> float:
+    """The circles' spacing [m] if it is a positive finite length, else CalibrationError."""
+    if isinstance(pitch, bool) or not (isinstance(pitch, (int, float)) and math.isfinite(pitch) and pitch > 0):
+        raise CalibrationError(f"the circle pitch must be a positive length in metres, got {pitch!r}")
+    return float(pitch)
+
+
 def calibrate(image, pitch: float = 0.025, name: str | None = None) -> Calibration:
     """Calibrate from an image of the sheet: a uint8 array (height, width) or the path of a
     PNG or PGM file. ``pitch`` [m] is the circles' spacing; ``name`` goes in the result's
     ``image`` field (default: the path, if one was given)."""
-    if not (isinstance(pitch, (int, float)) and math.isfinite(pitch) and pitch > 0):
-        raise CalibrationError(f"the circle pitch must be a positive length in metres, got {pitch!r}")
+    check_pitch(pitch)
     if isinstance(image, (str, Path)):
         from .images import read_grey
 
@@ -473,11 +481,14 @@ def calibrate(image, pitch: float = 0.025, name: str | None = None) -> Calibrati
 
 def write_overlay(path, image, calibration: Calibration) -> Path:
     """A PNG of the sheet's part of the image with the detected centres, their grid indices
-    (row, column) and the world axes X and Y from the centre circle."""
+    (row, column) and the world axes X and Y from the centre circle (whole or not at all;
+    :class:`cosim.files.OutputError` when it cannot be written)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from ..files import atomic_write
 
     path = Path(path)
     image = np.asarray(image)
@@ -515,9 +526,8 @@ def write_overlay(path, image, calibration: Calibration) -> Path:
     title = f"{calibration.image or 'calibration'}: RMS {calibration.rms_mm:.3f} mm, largest {calibration.max_mm:.3f} mm"
     axes.set_title(title, fontsize=9)
     try:
-        figure.savefig(path, format="png", dpi=dpi)
-    except OSError as error:
-        raise CalibrationError(f"{path}: cannot write the overlay ({error.strerror or error})") from None
+        with atomic_write(path, "overlay") as partial:
+            figure.savefig(partial, format="png", dpi=dpi)
     finally:
         plt.close(figure)
     return path

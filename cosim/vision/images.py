@@ -1,8 +1,10 @@
 """Reading and writing camera images: 8-bit greyscale PNG and PGM (binary or plain PNM).
 
 Colour images are converted to grey (ITU-R 601 luma, Pillow's ``convert("L")``); 16-bit
-images are scaled to 8 bits. Anything else is refused with an :class:`ImageError` naming the
-file.
+images are scaled to 8 bits. An image of more than :data:`MAX_PIXELS` pixels is refused from
+its header, before it is decoded (a 14000 x 14000 PNG of a few hundred kB would take 196 MB
+to decode and several times that to calibrate). Anything else is refused with an
+:class:`ImageError` naming the file.
 """
 from __future__ import annotations
 
@@ -10,10 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ImageError", "read_grey", "write_png", "FORMATS"]
+__all__ = ["ImageError", "read_grey", "write_png", "FORMATS", "MAX_PIXELS"]
 
-# Pillow's format names of the files accepted: PNG, and the PNM family (PGM, PPM, PBM).
+# Pillow's format names of the files accepted (PNG, and the PNM family: PGM, PPM, PBM) and
+# the names said to the user
 FORMATS = {"PNG": "PNG", "PPM": "PGM"}
+
+# Largest image read [pixels]: an 8K sensor (7680 x 4320 = 33.2 megapixels) fits. Below
+# Pillow's own decompression-bomb limits (89 and 179 megapixels), which thus never apply.
+MAX_PIXELS = 40_000_000
 
 
 class ImageError(Exception):
@@ -29,12 +36,13 @@ def read_grey(path) -> np.ndarray:
         raise ImageError(f"{path}: no such file")
     if path.is_dir():
         raise ImageError(f"{path}: is a directory, not a PNG or PGM image")
+    _check_size(path)
     kind = "PNG or PGM"
     try:
         with Image.open(path) as image:
-            kind = image.format
-            if kind not in FORMATS:
-                raise ImageError(f"{path}: a {kind} image, not a PNG or PGM image")
+            if image.format not in FORMATS:
+                raise ImageError(f"{path}: a {image.format} image, not a PNG or PGM image")
+            kind = FORMATS[image.format]
             image.load()
             return _to_grey(image)
     except UnidentifiedImageError:
@@ -43,6 +51,23 @@ def read_grey(path) -> np.ndarray:
         raise ImageError(f"{path}: not a PNG or PGM image ({found})") from None
     except (OSError, SyntaxError, ValueError) as error:  # truncated or corrupt files
         raise ImageError(f"{path}: unreadable {kind} image ({error})") from None
+
+
+def _check_size(path: Path) -> None:
+    """Refuse an image of more than MAX_PIXELS pixels from its header (Pillow's PNG and PNM
+    readers parse only the header when the image is opened, and do not check its size)."""
+    from PIL import PngImagePlugin, PpmImagePlugin
+
+    for reader in (PngImagePlugin.PngImageFile, PpmImagePlugin.PpmImageFile):
+        try:
+            with reader(path) as header:
+                width, height = header.size
+        except (OSError, SyntaxError, ValueError, IndexError, TypeError):
+            continue  # not this format (or a broken header, which Image.open reports)
+        if width * height > MAX_PIXELS:
+            raise ImageError(f"{path}: {width} x {height} pixels ({width * height / 1e6:.1f} megapixels), more than "
+                             f"the {MAX_PIXELS / 1e6:g} megapixels an image may have")
+        return
 
 
 def _to_grey(image) -> np.ndarray:
@@ -61,8 +86,12 @@ def _to_grey(image) -> np.ndarray:
 
 
 def write_png(path, array) -> Path:
-    """Write a uint8 array (height, width) grey or (height, width, 3) RGB as a PNG file."""
+    """Write a uint8 array (height, width) grey or (height, width, 3) RGB as a PNG file
+    (whole or not at all: :func:`cosim.files.atomic_write`, which raises
+    :class:`cosim.files.OutputError` when the file cannot be written)."""
     from PIL import Image
+
+    from ..files import atomic_write
 
     path = Path(path)
     array = np.asarray(array)
@@ -72,8 +101,6 @@ def write_png(path, array) -> Path:
         if not np.issubdtype(array.dtype, np.number) or np.nanmin(array) < 0 or np.nanmax(array) > 255:
             raise ImageError(f"{path}: image values must be grey levels 0..255 (got {array.dtype})")
         array = np.rint(array).astype(np.uint8)
-    try:
-        Image.fromarray(array).save(path, format="PNG")
-    except OSError as error:
-        raise ImageError(f"{path}: cannot write the image ({error})") from None
+    with atomic_write(path, "image") as partial:
+        Image.fromarray(array).save(partial, format="PNG")
     return path

@@ -1,0 +1,338 @@
+"""Hostile input to ``ip3d calibrate``, ``ip3d plot-log`` and ``ip3d identify`` (issue 9):
+every bad file or option is a one-line error naming the file (and line/column), exit 2
+before any work, exit 1 for a run that failed, never a traceback, and no output is left
+half written or written over an input.
+
+The commands run in-process through ``ip3d.cli.main``; the logs are small synthetic ones
+written with the bridge's own log writer and columns.
+"""
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+import pytest
+
+from cosim.files import OutputError, atomic_write
+from cosim.vision.images import MAX_PIXELS, ImageError
+from hardware_io.bridge import LOG_COLUMNS
+from hardware_io.log import CycleLog
+from ip3d.cli import main
+
+A, B = 20.0, 0.5  # the synthetic cart [1/s], [m/(s2.V)]
+
+
+def run(capsys, *argv):
+    """Exit status, stdout and stderr of ``ip3d ARGV``; fails on a traceback."""
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    return status, out, err
+
+
+def single_error(err: str) -> str:
+    """The one error line of stderr (no warnings or other lines around it)."""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    return lines[0]
+
+
+# --- logs ---------------------------------------------------------------------------------
+
+def write_log(path, rows: int = 400, columns=LOG_COLUMNS, change=None, a=A):
+    """A bridge log of an x voltage step program on a cart with ``a`` (default A) and B, one
+    row per 1 ms cycle; ``change(k, row)`` may alter row k (a dict of the columns) before it
+    is written."""
+    log = CycleLog(path, columns)
+    x = v = voltage = 0.0
+    dt = 1e-3
+    e = np.exp(-a * dt)
+    g = (1 - e) / a
+    for k in range(rows):
+        if k:  # the cart moves under the voltage of the last interval, which the telemetry reports
+            voltage = 3.0 if 50 <= k < 200 else (-2.0 if k >= 200 else 0.0)
+            x += v * g + (B / a) * voltage * (dt - g)
+            v = e * v + (B / a) * (1 - e) * voltage
+        row = dict.fromkeys(LOG_COLUMNS, 0.0)
+        row.update(time=k * dt, cycle=k, period=dt, x_m=x, vision_ok=1.0, Vx_cmd=voltage, Vx_applied=voltage,
+                   status=1, rig_time=k * dt, rig_seq=k)
+        if change:
+            change(k, row)
+        log.write([row[name] for name in columns])
+    log.close()
+    return path
+
+
+def test_a_good_log_is_identified_and_plotted(tmp_path, capsys):
+    """The reference for the hostile cases below: the same synthetic log, unharmed."""
+    log = write_log(tmp_path / "run.csv")
+    status, out, err = run(capsys, "identify", log)
+    assert status == 0, err
+    assert float(out.split("a_x = ")[1].split()[0]) == pytest.approx(A, rel=1e-3)
+    status, out, err = run(capsys, "plot-log", log)
+    assert status == 0 and out.strip() == f"wrote {tmp_path / 'run.png'}", err
+    assert (tmp_path / "run.png").stat().st_size > 10000
+
+
+@pytest.mark.parametrize("command", ["identify", "plot-log"])
+def test_missing_file_is_named_once(tmp_path, capsys, command):
+    status, _, err = run(capsys, command, tmp_path / "nosuch.csv")
+    assert status == 2
+    assert single_error(err) == f"error: {tmp_path / 'nosuch.csv'}: no such file"
+
+
+def hostile_logs(tmp_path):
+    """(file, message after 'error: FILE: ') of logs that are not usable by either command."""
+    good = write_log(tmp_path / "good.csv").read_bytes()
+    lines = good.split(b"\r\n")
+    cases = {}
+
+    def make(name, content: bytes, message):
+        (tmp_path / name).write_bytes(content)
+        cases[name] = message
+
+    make("latin1.csv", good.replace(b"time [s]", b"t\xe9mps [s]"), "line 1 is not UTF-8 text (byte 0xe9), not a bridge log")
+    make("utf16.csv", good.decode().encode("utf-16"), "line 1 is not UTF-8 text (byte 0xff), not a bridge log")
+    make("binary.csv", b"\x89PNG\r\n\x1a\n" + bytes(range(256)), "line 1 is not UTF-8 text (byte 0x89), not a bridge log")
+    make("nul.csv", b"\r\n".join(lines[:3] + [b"\0\0\0\0"] + lines[4:]), "line 4 holds a NUL byte (binary data), not a bridge log")
+    make("empty.csv", b"", "empty file, not a bridge log")
+    make("blank.csv", b"\n \n", "empty file, not a bridge log")
+    make("header_only.csv", lines[0] + b"\r\n", "no cycles in the log (only its header): nothing for {command}")
+    make("torn_header.csv", lines[0][:20], "the header has no line end: no complete line, not a bridge log")
+    make("no_time.csv", good.replace(b"time [s]", b"clock [s]"), "line 1: no 'time' column in the header, not a bridge log")
+    make("no_x.csv", good.replace(b"x_m [m]", b"x_mm [mm]"), "no column 'x_m' in the header ({command} needs")
+    make("mm.csv", good.replace(b"x_m [m]", b"x_m [mm]"), "line 1: column 'x_m' has [mm], expected [m]")
+    make("no_unit.csv", good.replace(b"x_m [m]", b"x_m"), "line 1: column 'x_m' has no unit, expected [m]")
+    make("twice.csv", good.replace(b"y_m [m]", b"x_m [m]"), "line 1: column 'x_m' appears twice in the header")
+    cells = lines[6].split(b",")
+    make("text_cell.csv", b"\r\n".join(lines[:6] + [b",".join([cells[0], b"five", *cells[2:]])] + lines[7:]),
+         "line 7, column 'cycle': 'five' is not a number")
+    make("fields.csv", b"\r\n".join(lines[:8] + [lines[8] + b",7"] + lines[9:]),
+         f"line 9 has {len(LOG_COLUMNS) + 1} fields, the header {len(LOG_COLUMNS)}")
+    make("gap.csv", b"\r\n".join(lines[:9] + [b""] + lines[9:]), "line 10 is empty")
+    make("quote.csv", b"\r\n".join(lines[:9] + [b'"0.1,2'] + lines[9:]),
+         "line 10 has 1 field, the header 23 (a quoted field runs from there to line")
+    make("long_field.csv", b"\r\n".join(lines[:9] + [b"9" * 200000] + lines[9:]),
+         "line 10: field larger than field limit (131072), not a bridge log")
+    return cases
+
+
+@pytest.mark.parametrize("command", ["identify", "plot-log"])
+def test_unusable_logs_are_refused_with_file_and_line(tmp_path, capsys, command):
+    (tmp_path / "a_directory.csv").mkdir()
+    cases = hostile_logs(tmp_path)
+    cases["a_directory.csv"] = "is a directory, not a bridge log"
+    for name, message in cases.items():
+        status, out, err = run(capsys, command, tmp_path / name)
+        line = single_error(err)
+        assert status == 2, (name, err)
+        assert line.startswith(f"error: {tmp_path / name}: {message.format(command=command)}"), (name, line)
+        assert not out and not (tmp_path / name).with_suffix(".png").exists()
+
+
+def test_log_with_x_all_nan(tmp_path, capsys):
+    log = write_log(tmp_path / "no_x.csv", change=lambda k, row: row.update(x_m=np.nan))
+    status, _, err = run(capsys, "identify", log)
+    assert status == 2 and single_error(err) == f"error: {log}: axis x: no values in column 'x_m'"
+    # the plot is drawn and says which trace has no values
+    status, out, err = run(capsys, "plot-log", log)
+    assert status == 0 and not err and (tmp_path / "no_x.png").exists()
+
+
+def test_log_without_psi_is_refused_by_plot_log_not_by_identify(tmp_path, capsys):
+    columns = {name: unit for name, unit in LOG_COLUMNS.items() if name != "psi_m"}
+    log = write_log(tmp_path / "no_psi.csv", columns=columns)
+    status, _, err = run(capsys, "plot-log", log)
+    assert status == 2 and single_error(err).startswith(f"error: {log}: no column 'psi_m' in the header (plot-log needs")
+    status, out, _ = run(capsys, "identify", log)
+    assert status == 0 and "a_x = " in out
+
+
+def test_a_fit_with_a_residual_that_is_not_finite_is_an_error(tmp_path, capsys):
+    """x_m = 1e308 in every tenth row: the residual overflows; it used to print the initial
+    guess with 'residual inf mm' and exit 0."""
+    log = write_log(tmp_path / "huge.csv", change=lambda k, row: row.update(x_m=1e308) if k % 10 == 5 else None)
+    status, out, err = run(capsys, "identify", log)
+    assert status == 1 and not out
+    assert single_error(err) == (f"error: {log}: axis x: the fit did not converge: its residual is not finite "
+                                 f"(the largest x_m is 1e+308 m, at line 7)")
+    # plot-log draws the rest and says how many values it could not draw
+    status, _, err = run(capsys, "plot-log", log)
+    assert status == 0 and not err
+
+
+def test_a_fit_that_is_not_a_cart_is_an_error(tmp_path, capsys):
+    """A cart whose speed grows by itself (a = -5 1/s): the fit finds it, and says it is not
+    the rig's cart (a bound on a used to stop the fit short of it and print that)."""
+    log = write_log(tmp_path / "unstable.csv", a=-5.0)
+    status, out, err = run(capsys, "identify", log)
+    assert status == 1 and not out
+    line = single_error(err)
+    assert line.startswith(f"error: {log}: axis x: the fit gives a = -5 1/s (residual ")
+    assert line.endswith("mm RMS): a speed that does not decay by itself is not the rig's cart (v' = -a v + b V with a > 0)")
+
+
+def test_identify_refuses_samples_out_of_time_order(tmp_path, capsys):
+    log = write_log(tmp_path / "back.csv", change=lambda k, row: row.update(rig_time=0.1) if k == 300 else None)
+    status, _, err = run(capsys, "identify", log)
+    assert status == 2
+    assert single_error(err) == (f"error: {log}: line 302: rig_time 0.1 s is not after the 0.299 s of line 301: "
+                                 "the samples must be in time order")
+
+
+def test_identify_log_without_steps_or_samples(tmp_path, capsys):
+    flat = write_log(tmp_path / "flat.csv", change=lambda k, row: row.update(Vx_applied=0.0))
+    status, _, err = run(capsys, "identify", flat)
+    assert status == 2 and single_error(err) == (f"error: {flat}: no voltage steps in the log (Vx_applied and "
+                                                 "Vy_applied are 0 throughout)")
+    short = write_log(tmp_path / "short.csv", rows=60, change=lambda k, row: row.update(x_m=np.nan) if k % 2 else None)
+    status, _, err = run(capsys, "identify", short)
+    assert status == 2 and single_error(err) == (f"error: {short}: axis x: 30 samples with a finite time, x_m and "
+                                                 "Vx_applied, need at least 50")
+
+
+def test_torn_last_line_is_dropped_even_when_it_looks_complete(tmp_path, capsys):
+    """A crash can cut the last value short ('0.0123' -> '0.01'): a last line without its
+    line end is never read."""
+    log = write_log(tmp_path / "run.csv")
+    with log.open("a") as handle:
+        handle.write(",".join(["9"] * len(LOG_COLUMNS)))
+    from hardware_io.log import read_log
+
+    data = read_log(log)
+    assert len(data["time"]) == 400 and data["time"][-1] == pytest.approx(0.399)
+    assert data.lines[0] == 2 and data.lines[-1] == 401
+
+
+def test_plot_log_never_writes_over_its_input_or_into_nowhere(tmp_path, capsys):
+    log = write_log(tmp_path / "run.csv")
+    before = log.read_bytes()
+    status, _, err = run(capsys, "plot-log", log, "--out", log)
+    assert status == 2 and single_error(err) == f"error: the plot {log} would overwrite the log itself; give --out"
+    assert log.read_bytes() == before
+    (tmp_path / "file").write_text("")
+    status, _, err = run(capsys, "plot-log", log, "--out", tmp_path / "file" / "run.png")
+    assert status == 2
+    assert single_error(err) == f"error: --out {tmp_path / 'file' / 'run.png'}: cannot write the plot: {tmp_path / 'file'} is not a directory"
+    status, _, err = run(capsys, "plot-log", log, "--out", tmp_path)
+    assert status == 2 and single_error(err) == f"error: --out {tmp_path}: is a directory; give a file name for the plot"
+    assert not list(tmp_path.glob(".*partial"))
+
+
+# --- calibrate ----------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def sheet(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sheet") / "sheet.png"
+    assert main(["calibrate", "--render-example", str(path)]) == 0
+    return path
+
+
+def uniform_png(path, width, height):
+    """A valid greyscale PNG of a uniform image, compressed row by row (a 14000 x 14000 one
+    is about 200 kB and never exists in memory)."""
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    compressor = zlib.compressobj(9)
+    row = bytes(width + 1)  # filter byte 0, then the pixels
+    data = b"".join(compressor.compress(row) for _ in range(height)) + compressor.flush()
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
+                     + chunk(b"IDAT", data) + chunk(b"IEND", b""))
+    return path
+
+
+def test_an_image_too_large_is_refused_from_its_header(tmp_path, capsys):
+    image = uniform_png(tmp_path / "huge.png", 14000, 14000)
+    assert image.stat().st_size < 1_000_000
+    status, _, err = run(capsys, "calibrate", image, "--out", tmp_path / "calibration.json")
+    assert status == 2
+    assert single_error(err) == (f"error: {image}: 14000 x 14000 pixels (196.0 megapixels), more than the "
+                                 f"{MAX_PIXELS / 1e6:g} megapixels an image may have")
+    assert not (tmp_path / "calibration.json").exists()
+
+
+def test_an_image_at_the_limit_is_read(tmp_path):
+    from cosim.vision.images import read_grey
+
+    width = 8000
+    image = uniform_png(tmp_path / "big.png", width, MAX_PIXELS // width)
+    assert read_grey(image).shape == (MAX_PIXELS // width, width)
+    with pytest.raises(ImageError, match="more than the 40 megapixels"):
+        read_grey(uniform_png(tmp_path / "bigger.png", width, MAX_PIXELS // width + 1))
+
+
+def test_an_unwritable_overlay_is_refused_before_the_calibration_is_written(sheet, tmp_path, capsys):
+    calibration = tmp_path / "calibration.json"
+    calibration.write_text("the previous calibration\n")
+    (tmp_path / "file").write_text("")
+    for overlay, reason in ((tmp_path / "file" / "overlay.png", f"{tmp_path / 'file'} is not a directory"),
+                            (tmp_path / "nowhere" / "overlay.png", f"directory {tmp_path / 'nowhere'} does not exist")):
+        status, out, err = run(capsys, "calibrate", sheet, "--out", calibration, "--overlay", overlay)
+        assert status == 2 and not out
+        assert single_error(err) == f"error: --overlay {overlay}: cannot write the overlay: {reason}"
+        assert calibration.read_text() == "the previous calibration\n"
+    status, out, err = run(capsys, "calibrate", sheet, "--out", calibration, "--overlay", tmp_path / "overlay.png")
+    assert status == 0, err
+    assert calibration.read_text().startswith("{") and (tmp_path / "overlay.png").stat().st_size > 10000
+    assert not list(tmp_path.glob(".*partial"))
+
+
+def test_calibrate_outputs_that_would_overwrite_or_cannot_be(sheet, tmp_path, capsys):
+    before = sheet.read_bytes()
+    cases = [(["--out", sheet], f"error: --out {sheet} is the IMAGE itself, which the calibration would overwrite"),
+             (["--overlay", sheet, "--out", tmp_path / "c.json"],
+              f"error: --overlay {sheet} is the IMAGE itself, which the overlay would overwrite"),
+             (["--out", tmp_path / "x", "--overlay", tmp_path / "x"], f"error: --out and --overlay are the same file ({tmp_path / 'x'})"),
+             (["--out", tmp_path], f"error: --out {tmp_path}: is a directory; give a file name for the calibration"),
+             (["--pitch", "nan", "--out", tmp_path / "c.json"],
+              "error: --pitch: the circle pitch must be a positive length in metres, got nan"),
+             (["--pitch", "-0.025", "--out", tmp_path / "c.json"],
+              "error: --pitch: the circle pitch must be a positive length in metres, got -0.025")]
+    for options, message in cases:
+        status, out, err = run(capsys, "calibrate", sheet, *options)
+        assert status == 2 and not out and single_error(err) == message, options
+    assert sheet.read_bytes() == before
+    assert not (tmp_path / "c.json").exists() and not (tmp_path / "x").exists()
+    status, _, err = run(capsys, "calibrate", "--render-example", tmp_path / "none" / "sheet.png")
+    assert status == 2 and single_error(err) == (f"error: --render-example {tmp_path / 'none' / 'sheet.png'}: cannot write "
+                                                 f"the example image: directory {tmp_path / 'none'} does not exist")
+
+
+def test_calibrate_bad_image_files(tmp_path, capsys):
+    (tmp_path / "empty.png").write_bytes(b"")
+    (tmp_path / "notes.png").write_text("a calibration sheet\n")
+    (tmp_path / "folder.png").mkdir()
+    uniform_png(tmp_path / "whole.png", 64, 48)
+    (tmp_path / "cut.png").write_bytes((tmp_path / "whole.png").read_bytes()[:60])
+    (tmp_path / "header.pgm").write_bytes(b"P5\n800 600\n255\n")
+    cases = {"missing.png": "no such file",
+             "empty.png": "not a PNG or PGM image (an empty file)",
+             "notes.png": "not a PNG or PGM image (starts with b'a calibration sh')",
+             "folder.png": "is a directory, not a PNG or PGM image",
+             "cut.png": "unreadable PNG image (",
+             "header.pgm": "unreadable PGM image (image file is truncated"}
+    for name, message in cases.items():
+        status, out, err = run(capsys, "calibrate", tmp_path / name, "--out", tmp_path / "c.json")
+        assert status == 2 and not out, (name, err)
+        assert single_error(err).startswith(f"error: {tmp_path / name}: {message}"), (name, err)
+    # a readable image without the sheet: the calibration fails (exit 1), naming the image
+    status, _, err = run(capsys, "calibrate", tmp_path / "whole.png", "--out", tmp_path / "c.json")
+    assert status == 1 and single_error(err).startswith(f"error: {tmp_path / 'whole.png'}: blank image")
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_atomic_write_keeps_the_previous_file_when_writing_fails(tmp_path):
+    target = tmp_path / "calibration.json"
+    target.write_text("previous\n")
+    with pytest.raises(RuntimeError):
+        with atomic_write(target, "calibration") as partial:
+            partial.write_text("half")
+            raise RuntimeError("interrupted")
+    assert target.read_text() == "previous\n" and not list(tmp_path.glob(".*partial"))
+    with pytest.raises(OutputError, match=r"calibration\.json: cannot write the calibration \(No space left on device\)"):
+        with atomic_write(target, "calibration") as partial:
+            partial.write_text("half")
+            raise OSError(28, "No space left on device")
+    assert target.read_text() == "previous\n" and not list(tmp_path.glob(".*partial"))
