@@ -111,6 +111,8 @@ class BridgeConfig:
         for name, value in self.parameters.items():
             if not math.isfinite(value):
                 raise OptionError(f"--set {name}={value!r}: the value must be finite")
+        if "V_max" in self.parameters:  # one source: the loop's clamp sets the FMU's V_max too
+            raise OptionError("--set V_max: the controller's limit is --v-max")
         for t, vx, vy in self.voltage_steps:
             if not (math.isfinite(t) and t >= 0 and math.isfinite(vx) and math.isfinite(vy)):
                 raise OptionError(f"--voltage-steps {t:g}:{vx:g}:{vy:g}: the time must be >= 0 and every value "
@@ -612,7 +614,7 @@ def add_commands(commands) -> None:
     bridge.add_argument("--camera-position", default=None, metavar="X,Y,H",
                         help="camera centre [m] (height above the sphere plane) for the parallax correction")
     bridge.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help="controller FMU parameter, e.g. --set V_max=12")
+                        help="controller FMU parameter, e.g. --set 'K[1,1]=-900' (V_max is --v-max)")
     bridge.add_argument("--vision", choices=("loop", "process"), default=BridgeConfig.vision,
                         help="where the camera frames are received and measured: in the control loop (default) "
                              "or in a process of their own (fewer late cycles, but only on an otherwise idle "

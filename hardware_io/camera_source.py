@@ -116,6 +116,8 @@ class CameraSource:
         if self.kind == "opencv":
             self._stop = True
             self.thread.join(1.0)
+        elif self.kind == "udp":
+            self.socket.close()
 
     def poll(self, now: float):
         """Frames received since the last call, as (number, image) pairs."""

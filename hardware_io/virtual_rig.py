@@ -87,6 +87,8 @@ class RigConfig:
         for name, value in self.parameters.items():
             if not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise OptionError(f"--set {name}={value!r}: the value must be finite")
+        if "V_max" in self.parameters:  # one source: the drives' limit is --max-voltage
+            raise OptionError("--set V_max: the drives' limit is --max-voltage")
 
 
 MAX_VOLTAGE_LIMIT = 1000.0  # [V] the largest --max-voltage taken (a plausible drive) [assumption]
@@ -669,8 +671,10 @@ def run_rig(args) -> int:
     except OptionError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    from cosim.blocks import BlockError
+
     try:
         return rig.serve()
-    except (OSError, ValueError) as error:
+    except (OSError, ValueError, BlockError) as error:  # a port in use, the plant refusing a parameter
         print(f"error: virtual rig: {error}", file=sys.stderr)
         return 1
