@@ -363,6 +363,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: error: {error}", file=sys.stderr)
             failed = True
             continue
+        if not result.complete:  # a reference is a whole run: one that fell is not one
+            print(f"{name}: error: {result.outcome}: {result.reason}", file=sys.stderr)
+            failed = True
+            continue
         if args.update:
             try:
                 previous = read_reference(name, args.dir)
