@@ -1,12 +1,52 @@
 /* The shared FMI 2.0 shell of every ip3d FMU: Model Exchange and Co-Simulation in one
- * binary, around the CasADi-generated equations that ip3d_model.h describes.
+ * binary, around the CasADi-generated functions that ip3d_model.h describes.
  *
- * - Co-Simulation integrates with an embedded Dormand-Prince 5(4) method, error
- *   controlled with the tolerance of fmi2SetupExperiment; the parameter
- *   solver.fixed_step > 0 switches to classical Runge-Kutta 4 with that step.
- * - Every misuse (call out of order, bad value reference, NULL pointer, NaN value,
- *   non-positive step) returns fmi2Error with a message through the logger. */
+ * Values. All model values are doubles (ip3d_model.h, "Storage"); Integer and Boolean
+ * variables are read and written through the descriptor's `integers` and `booleans`
+ * tables (an Integer must hold an exact integer, a Boolean 0.0 or 1.0). Parameters are
+ * settable before initialization, inputs at any time the FMI state allows, states before
+ * initialization when their start is exact; calculated parameters, derivatives,
+ * algebraics and discrete states never. A value outside the variable's min/max is
+ * refused. A rejected call changes nothing.
+ *
+ * Events. d changes only in an event iteration: passes of `event_update` at one time
+ * until d no longer changes (at most MAX_EVENT_PASSES, else fmi2Error). The
+ * initialization runs one with initial_flag = 1 (d starting from discrete_start). A time
+ * event is due when t_next <= t + TIME_EVENT_TOLERANCE * max(1, |t|); its event_update is
+ * then called with the time t_next itself, so that the model's own test t >= t_next holds
+ * even when the importer's time differs from t_next in the last bits. After a converged
+ * iteration at t with initial_flag = 0, t_next must lie beyond that window (else
+ * fmi2Error: the model did not advance its next time event).
+ *   Model Exchange: the importer drives events (fmi2NewDiscreteStates = one pass).
+ *   Co-Simulation: fmi2ExitInitializationMode also runs a normal iteration at the start
+ *   time (as an ME importer's first fmi2NewDiscreteStates does). fmi2DoStep runs one at
+ *   its start when a time event is due or an input was set since the last one, never
+ *   integrates past t_next, runs one at each time event and at each state event, and
+ *   stops exactly at the communication point (events there happen in that fmi2DoStep).
+ *   A state event is a change of (z_i > 0) over an accepted integrator step [ta, tb]: its
+ *   time is bracketed by bisection, each trial point reached by one step of the same
+ *   method from (ta, x(ta)), until the bracket is below EVENT_BRACKET * max(1, |t|); the
+ *   event is at the right end of the bracket (where the sign has changed), and the
+ *   integration restarts there with a new step size estimate. Two sign changes of one
+ *   indicator within one integrator step are not seen (after an event the first step is
+ *   small: Hairer's starting step estimate).
+ *
+ * Co-Simulation integrator. Dormand-Prince 5(4) with error control, relative tolerance
+ * from fmi2SetupExperiment (else the model's default), absolute tolerance ABS_TOL_FACTOR
+ * times the relative one. solver.fixed_step = h > 0 selects classical Runge-Kutta 4 with
+ * equal steps of at most about h: each stretch between events of length L takes
+ * n = ceil(L/h - FIXED_STEP_SLACK) steps (at least one) of L/n. fmi2DoStep refuses (before
+ * any work, changing nothing) an h below FIXED_STEP_MIN_RELATIVE * max(1, |t|) (the time
+ * resolution) and an h that would take more than FIXED_STEP_MAX_COUNT steps for its
+ * communication step.
+ *
+ * Errors. Every misuse (a call not allowed in the current state, see ALLOWED; an unknown
+ * value reference, a NULL pointer, a wrong size, a non-finite or out-of-range value, a
+ * non-positive step) returns fmi2Error with a message through the logger. When fmi2DoStep
+ * fails, the FMU keeps the state of the start of that step (it can still be read) and goes
+ * to the Error state. */
 #include <float.h>
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -17,6 +57,22 @@
 #include "ip3d_model.h"
 
 #define M (&ip3d_model)
+
+/* ---- constants ---- */
+#define MAX_EVENT_PASSES 100          /* passes of one event iteration */
+#define TIME_EVENT_TOLERANCE 1e-12    /* relative: a time event this close is due now */
+#define EVENT_BRACKET 1e-12           /* relative: width to which a state event is located */
+#define MAX_BISECTIONS 200            /* safety bound; 60 halvings reach EVENT_BRACKET */
+#define MAX_EVENTS_PER_DOSTEP 100000  /* more means chattering (or a Zeno model) */
+#define FIXED_STEP_MAX_COUNT 1e9      /* RK4 steps per fmi2DoStep */
+#define FIXED_STEP_MIN_RELATIVE 1e-12 /* smallest fixed step relative to max(1, |t|) */
+#define FIXED_STEP_SLACK 1e-9         /* L/h = 10 + 1e-10 is 10 steps, not 11 */
+#define ABS_TOL_FACTOR 1e-2           /* absolute tolerance / relative: states of order 0.01 to 1 */
+#define STEP_SAFETY 0.9               /* step size controller: h * SAFETY * err^(-1/5) */
+#define STEP_GROWTH_MAX 5.0
+#define STEP_SHRINK_MIN 0.2
+#define STEP_MIN_RELATIVE 1e-14       /* smaller adaptive steps are a failure */
+#define MAX_STEPS_PER_DOSTEP 1000000
 
 /* Shell variables after the model's reals. */
 enum { SHELL_FIXED_STEP = 0, N_SHELL_REALS = 1 };
@@ -32,18 +88,88 @@ typedef enum {
 } shell_state;
 
 #define S_ANY (S_INSTANTIATED | S_INIT | S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_TERMINATED | S_ERROR)
-#define S_RUNNING (S_INIT | S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_TERMINATED | S_ERROR)
+#define S_BEFORE_INIT (S_INSTANTIATED | S_INIT)
+
+/* ---- where each function may be called (FMI 2.0, sections 3.2.3 and 4.2.4) ---- */
+typedef enum {
+    F_SET_DEBUG_LOGGING, F_SETUP_EXPERIMENT, F_ENTER_INITIALIZATION, F_EXIT_INITIALIZATION, F_TERMINATE,
+    F_RESET, F_GET_REAL, F_GET_INTEGER, F_GET_BOOLEAN, F_GET_STRING, F_SET_REAL, F_SET_INTEGER,
+    F_SET_BOOLEAN, F_SET_STRING, F_GET_FMU_STATE, F_SET_FMU_STATE, F_FREE_FMU_STATE, F_SERIALIZED_SIZE,
+    F_SERIALIZE, F_DESERIALIZE, F_DIRECTIONAL_DERIVATIVE, F_ENTER_EVENT_MODE, F_NEW_DISCRETE_STATES,
+    F_ENTER_CONTINUOUS_TIME_MODE, F_COMPLETED_INTEGRATOR_STEP, F_SET_TIME, F_SET_CONTINUOUS_STATES,
+    F_GET_DERIVATIVES, F_GET_EVENT_INDICATORS, F_GET_CONTINUOUS_STATES, F_GET_NOMINALS,
+    F_SET_REAL_INPUT_DERIVATIVES, F_GET_REAL_OUTPUT_DERIVATIVES, F_DO_STEP, F_CANCEL_STEP, F_GET_STATUS,
+    F_GET_REAL_STATUS, F_GET_INTEGER_STATUS, F_GET_BOOLEAN_STATUS, F_GET_STRING_STATUS, N_FUNCTIONS
+} function_id;
+
+#define ME_READ (S_INIT | S_EVENT | S_CONTINUOUS | S_TERMINATED | S_ERROR)
+#define CS_READ (S_INIT | S_STEP_COMPLETE | S_TERMINATED | S_ERROR)
+
+/* The states in which each function is allowed, for each interface type; 0: not
+ * available for that type. */
+static const struct {
+    const char *name;
+    int me, cs;
+} ALLOWED[N_FUNCTIONS] = {
+    [F_SET_DEBUG_LOGGING] = {"fmi2SetDebugLogging", S_ANY, S_ANY},
+    [F_SETUP_EXPERIMENT] = {"fmi2SetupExperiment", S_INSTANTIATED, S_INSTANTIATED},
+    [F_ENTER_INITIALIZATION] = {"fmi2EnterInitializationMode", S_INSTANTIATED, S_INSTANTIATED},
+    [F_EXIT_INITIALIZATION] = {"fmi2ExitInitializationMode", S_INIT, S_INIT},
+    [F_TERMINATE] = {"fmi2Terminate", S_EVENT | S_CONTINUOUS | S_ERROR, S_STEP_COMPLETE | S_ERROR},
+    [F_RESET] = {"fmi2Reset", S_ANY, S_ANY},
+    [F_GET_REAL] = {"fmi2GetReal", ME_READ, CS_READ},
+    [F_GET_INTEGER] = {"fmi2GetInteger", ME_READ, CS_READ},
+    [F_GET_BOOLEAN] = {"fmi2GetBoolean", ME_READ, CS_READ},
+    [F_GET_STRING] = {"fmi2GetString", ME_READ, CS_READ},
+    [F_SET_REAL] = {"fmi2SetReal", S_BEFORE_INIT | S_EVENT | S_CONTINUOUS, S_BEFORE_INIT | S_STEP_COMPLETE},
+    /* discrete inputs change only at events: not in Continuous-Time Mode */
+    [F_SET_INTEGER] = {"fmi2SetInteger", S_BEFORE_INIT | S_EVENT, S_BEFORE_INIT | S_STEP_COMPLETE},
+    [F_SET_BOOLEAN] = {"fmi2SetBoolean", S_BEFORE_INIT | S_EVENT, S_BEFORE_INIT | S_STEP_COMPLETE},
+    [F_SET_STRING] = {"fmi2SetString", S_BEFORE_INIT | S_EVENT, S_BEFORE_INIT | S_STEP_COMPLETE},
+    [F_GET_FMU_STATE] = {"fmi2GetFMUstate", S_ANY, S_ANY},
+    [F_SET_FMU_STATE] = {"fmi2SetFMUstate", S_ANY, S_ANY},
+    [F_FREE_FMU_STATE] = {"fmi2FreeFMUstate", S_ANY, S_ANY},
+    [F_SERIALIZED_SIZE] = {"fmi2SerializedFMUstateSize", S_ANY, S_ANY},
+    [F_SERIALIZE] = {"fmi2SerializeFMUstate", S_ANY, S_ANY},
+    [F_DESERIALIZE] = {"fmi2DeSerializeFMUstate", S_ANY, S_ANY},
+    [F_DIRECTIONAL_DERIVATIVE] = {"fmi2GetDirectionalDerivative", S_INIT | S_EVENT | S_CONTINUOUS | S_TERMINATED,
+                                  S_INIT | S_STEP_COMPLETE | S_TERMINATED},
+    [F_ENTER_EVENT_MODE] = {"fmi2EnterEventMode", S_EVENT | S_CONTINUOUS, 0},
+    [F_NEW_DISCRETE_STATES] = {"fmi2NewDiscreteStates", S_EVENT, 0},
+    [F_ENTER_CONTINUOUS_TIME_MODE] = {"fmi2EnterContinuousTimeMode", S_EVENT, 0},
+    [F_COMPLETED_INTEGRATOR_STEP] = {"fmi2CompletedIntegratorStep", S_CONTINUOUS, 0},
+    [F_SET_TIME] = {"fmi2SetTime", S_EVENT | S_CONTINUOUS, 0},
+    [F_SET_CONTINUOUS_STATES] = {"fmi2SetContinuousStates", S_CONTINUOUS, 0},
+    [F_GET_DERIVATIVES] = {"fmi2GetDerivatives", ME_READ, 0},
+    [F_GET_EVENT_INDICATORS] = {"fmi2GetEventIndicators", ME_READ, 0},
+    [F_GET_CONTINUOUS_STATES] = {"fmi2GetContinuousStates", ME_READ, 0},
+    [F_GET_NOMINALS] = {"fmi2GetNominalsOfContinuousStates", S_ANY, 0},
+    [F_SET_REAL_INPUT_DERIVATIVES] = {"fmi2SetRealInputDerivatives", 0, S_ANY},
+    [F_GET_REAL_OUTPUT_DERIVATIVES] = {"fmi2GetRealOutputDerivatives", 0, S_ANY},
+    [F_DO_STEP] = {"fmi2DoStep", 0, S_STEP_COMPLETE},
+    [F_CANCEL_STEP] = {"fmi2CancelStep", 0, S_ANY},
+    [F_GET_STATUS] = {"fmi2GetStatus", 0, S_STEP_COMPLETE | S_TERMINATED | S_ERROR},
+    [F_GET_REAL_STATUS] = {"fmi2GetRealStatus", 0, S_STEP_COMPLETE | S_TERMINATED | S_ERROR},
+    [F_GET_INTEGER_STATUS] = {"fmi2GetIntegerStatus", 0, S_STEP_COMPLETE | S_TERMINATED | S_ERROR},
+    [F_GET_BOOLEAN_STATUS] = {"fmi2GetBooleanStatus", 0, S_STEP_COMPLETE | S_TERMINATED | S_ERROR},
+    [F_GET_STRING_STATUS] = {"fmi2GetStringStatus", 0, S_STEP_COMPLETE | S_TERMINATED | S_ERROR},
+};
 
 typedef struct {
     ip3d_int n_arg, n_res, n_iw, n_w;
 } work_size;
 
-/* What a saved FMU state holds (also the serialized layout after the header). */
+/* The scalars of an FMU state (with the value block, also the serialized layout after the
+ * header). Explicit padding: the bytes are compared and serialized. */
 typedef struct {
     double time;
-    double step_size; /* last accepted step of the adaptive integrator */
+    double step_size; /* last accepted step of the adaptive integrator; 0: estimate anew */
+    double t_next;    /* next time event, +inf when none */
+    double tolerance;
     int state;
-    int initialized_values;
+    int initialized_values; /* calculated parameters, x0 and the initial event done */
+    int inputs_changed;     /* an input was set since the last event iteration */
+    int padding;
 } snapshot_head;
 
 typedef struct {
@@ -56,14 +182,22 @@ typedef struct {
     double time;
     double tolerance;
     double step_size;
-    int values_current; /* derivatives and algebraics agree with t, x, u, p */
+    double t_next;
+    int initialized_values;
+    int inputs_changed;
+    int values_current; /* dx and alg agree with t, x, u, p, d */
     int jacobian_current;
-    int initialized_values; /* calculated parameters and start states computed */
 
-    double *real;     /* all reals, indexed by value reference */
-    double *jacobian; /* dense d[xdot; z]/d[x; u] */
+    /* every value, in one block (see n_values): p | cpar | x | dx | u | alg | d | shell | x_start */
+    double *values;
+    double *p, *cpar, *x, *dx, *u, *alg, *d, *shell, *x_start;
+    double *jacobian; /* dense d[dx; alg]/d[x; u] */
+    /* event scratch */
+    double *z, *d_new, *x_new;
+    unsigned char *sign_a, *sign_b;
     /* integrator scratch */
-    double *x0, *xtmp, *k[7], *err;
+    double *xtmp, *xhi, *k[7];
+    unsigned char *rollback; /* the FMU state at the start of fmi2DoStep */
     /* CasADi work memory, sized for the largest function */
     const double **arg;
     double **res;
@@ -72,14 +206,64 @@ typedef struct {
 } instance;
 
 /* ---- layout ---- */
-static int off_par(void) { return 0; }
-static int off_cpar(void) { return M->n_parameters; }
-static int off_x(void) { return off_cpar() + M->n_calculated; }
-static int off_dx(void) { return off_x() + M->n_states; }
-static int off_u(void) { return off_dx() + M->n_states; }
-static int off_z(void) { return off_u() + M->n_inputs; }
-static int n_model_reals(void) { return off_z() + M->n_algebraics; }
-static int n_reals(void) { return n_model_reals() + N_SHELL_REALS; }
+static int n_values(void) {
+    return M->n_parameters_all + M->n_calculated + 2 * M->n_states + M->n_inputs_all + M->n_algebraics_all +
+           M->n_discrete + N_SHELL_REALS + M->n_states;
+}
+
+/* Real value references: contiguous by kind, in this order. */
+typedef enum { K_PARAMETER, K_CALCULATED, K_STATE, K_DERIVATIVE, K_INPUT, K_ALGEBRAIC, K_DISCRETE, K_SHELL, N_KINDS } kind;
+
+static int kind_count(kind k) {
+    switch (k) {
+    case K_PARAMETER: return M->n_parameters;
+    case K_CALCULATED: return M->n_calculated;
+    case K_STATE: case K_DERIVATIVE: return M->n_states;
+    case K_INPUT: return M->n_inputs;
+    case K_ALGEBRAIC: return M->n_algebraics;
+    case K_DISCRETE: return M->n_discrete_reals;
+    case K_SHELL: return N_SHELL_REALS;
+    default: return 0;
+    }
+}
+
+static int vr_offset(kind k) {
+    int i, offset = 0;
+    for (i = 0; i < (int)k; i++) offset += kind_count((kind)i);
+    return offset;
+}
+
+static int n_model_reals(void) { return vr_offset(K_SHELL); }
+
+/* The kind of a Real value reference; N_KINDS when there is no such variable. */
+static kind kind_of(fmi2ValueReference vr) {
+    int k;
+    unsigned offset = 0;
+    for (k = 0; k < N_KINDS; k++) {
+        offset += (unsigned)kind_count((kind)k);
+        if (vr < offset) return (kind)k;
+    }
+    return N_KINDS;
+}
+
+static double *kind_base(instance *c, kind k) {
+    switch (k) {
+    case K_PARAMETER: return c->p;
+    case K_CALCULATED: return c->cpar;
+    case K_STATE: return c->x;
+    case K_DERIVATIVE: return c->dx;
+    case K_INPUT: return c->u;
+    case K_ALGEBRAIC: return c->alg;
+    case K_DISCRETE: return c->d;
+    default: return c->shell;
+    }
+}
+
+/* The storage of a known Real value reference. */
+static double *real_slot(instance *c, fmi2ValueReference vr) {
+    kind k = kind_of(vr);
+    return kind_base(c, k) + ((int)vr - vr_offset(k));
+}
 
 static const char *real_name(fmi2ValueReference vr) {
     if ((int)vr < n_model_reals()) return M->names[vr];
@@ -133,22 +317,38 @@ static const char *state_name(shell_state s) {
     }
 }
 
-/* Checks the instance pointer and that the call is allowed in its current state. */
-static int not_allowed(instance *c, const char *function, int allowed) {
+/* 1 (after a message) when the call is not allowed: a NULL instance, the other interface
+ * type, or a state that ALLOWED does not list. */
+static int refused(instance *c, function_id f) {
+    int mask;
     if (c == NULL) return 1;
-    if (!(c->state & allowed)) {
-        fail(c, "%s: not allowed in state %s", function, state_name(c->state));
+    mask = c->type == fmi2ModelExchange ? ALLOWED[f].me : ALLOWED[f].cs;
+    if (mask == 0) {
+        int me = c->type == fmi2ModelExchange;
+        fail(c, "%s: only for %s (instantiated as %s)", ALLOWED[f].name, me ? "Co-Simulation" : "Model Exchange",
+             me ? "Model Exchange" : "Co-Simulation");
+        return 1;
+    }
+    if (!(c->state & mask)) {
+        fail(c, "%s: not allowed in state %s", ALLOWED[f].name, state_name(c->state));
         return 1;
     }
     return 0;
 }
 
-static int null_array(instance *c, const char *function, size_t n, const void *a, const char *what) {
+static int null_array(instance *c, function_id f, size_t n, const void *a, const char *what) {
     if (n > 0 && a == NULL) {
-        fail(c, "%s: %s is NULL", function, what);
+        fail(c, "%s: %s is NULL", ALLOWED[f].name, what);
         return 1;
     }
     return 0;
+}
+
+static int all_finite(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
 }
 
 /* ---- memory ---- */
@@ -171,70 +371,24 @@ static int call(instance *c, const ip3d_function *f, const double **arg, double 
     return f->eval(c->arg, c->res, c->iw, c->w, 0);
 }
 
-static int eval_ode(instance *c, double t, const double *x, double *dx) {
-    const double *arg[4];
-    double *res[1];
+/* The one packing of a model function's arguments: (t, x, u, p, d), and initial_flag for
+ * event_update (initial_flag NULL for the others). Nonzero when the evaluation failed. */
+static int eval_model(instance *c, const ip3d_function *f, double t, const double *x, const double *initial_flag,
+                      double **res, int n_res) {
+    const double *arg[6];
     arg[0] = &t;
     arg[1] = x;
-    arg[2] = c->real + off_u();
-    arg[3] = c->real + off_par();
+    arg[2] = c->u;
+    arg[3] = c->p;
+    arg[4] = c->d;
+    arg[5] = initial_flag;
+    return call(c, f, arg, res, initial_flag ? 6 : 5, n_res);
+}
+
+static int eval_ode(instance *c, double t, const double *x, double *dx) {
+    double *res[1];
     res[0] = dx;
-    return call(c, &M->ode, arg, res, 4, 1);
-}
-
-static int all_finite(const double *v, int n) {
-    int i;
-    for (i = 0; i < n; i++)
-        if (!isfinite(v[i])) return 0;
-    return 1;
-}
-
-static fmi2Status compute_initial(instance *c) {
-    const double *arg[2];
-    double *res[2];
-    arg[0] = c->real + off_par();
-    arg[1] = c->real + off_x();
-    res[0] = c->real + off_cpar();
-    res[1] = c->xtmp;
-    if (call(c, &M->initial, arg, res, 2, 2)) return fail(c, "evaluation of the initial values failed");
-    memcpy(c->real + off_x(), c->xtmp, sizeof(double) * M->n_states);
-    c->initialized_values = 1;
-    c->values_current = 0;
-    c->jacobian_current = 0;
-    return fmi2OK;
-}
-
-/* Brings derivatives and algebraics up to date with t, x, u and p. */
-static fmi2Status update(instance *c) {
-    const double *arg[4];
-    double *res[1];
-    if (c->state == S_INIT && !c->initialized_values && compute_initial(c) != fmi2OK) return fmi2Error;
-    if (c->values_current) return fmi2OK;
-    if (eval_ode(c, c->time, c->real + off_x(), c->real + off_dx()))
-        return fail(c, "evaluation of the derivatives failed at t = %g", c->time);
-    arg[0] = &c->time;
-    arg[1] = c->real + off_x();
-    arg[2] = c->real + off_u();
-    arg[3] = c->real + off_par();
-    res[0] = c->real + off_z();
-    if (call(c, &M->outputs, arg, res, 4, 1)) return fail(c, "evaluation of the outputs failed at t = %g", c->time);
-    c->values_current = 1;
-    return fmi2OK;
-}
-
-static fmi2Status update_jacobian(instance *c) {
-    const double *arg[4];
-    double *res[1];
-    if (c->jacobian_current) return fmi2OK;
-    if (c->state == S_INIT && !c->initialized_values && compute_initial(c) != fmi2OK) return fmi2Error;
-    arg[0] = &c->time;
-    arg[1] = c->real + off_x();
-    arg[2] = c->real + off_u();
-    arg[3] = c->real + off_par();
-    res[0] = c->jacobian;
-    if (call(c, &M->jacobian, arg, res, 4, 1)) return fail(c, "evaluation of the Jacobian failed at t = %g", c->time);
-    c->jacobian_current = 1;
-    return fmi2OK;
+    return eval_model(c, &M->ode, t, x, NULL, res, 1);
 }
 
 static void invalidate(instance *c) {
@@ -242,17 +396,220 @@ static void invalidate(instance *c) {
     c->jacobian_current = 0;
 }
 
+/* The name of d[i] for messages. */
+static const char *discrete_name(int i) {
+    int j;
+    if (i < M->n_discrete_reals) return M->names[vr_offset(K_DISCRETE) + i];
+    for (j = 0; j < M->n_integers; j++)
+        if (M->integers[j].area == IP3D_IN_D && M->integers[j].index == i) return M->integers[j].name;
+    for (j = 0; j < M->n_booleans; j++)
+        if (M->booleans[j].area == IP3D_IN_D && M->booleans[j].index == i) return M->booleans[j].name;
+    return "an internal discrete state";
+}
+
+/* ---- events ---- */
+static double time_window(double t) { return TIME_EVENT_TOLERANCE * fmax(1.0, fabs(t)); }
+
+static int time_event_due(const instance *c, double t) { return c->t_next <= t + time_window(t); }
+
+/* The time an event iteration at t runs at: t_next itself when that time event is due. */
+static double event_time(const instance *c, double t) {
+    return time_event_due(c, t) && c->t_next > t ? c->t_next : t;
+}
+
+/* One pass of event_update at time t: d and x take the new values. */
+static fmi2Status event_pass(instance *c, function_id f, double t, int initial, int *d_changed, int *x_changed) {
+    double flag = initial ? 1.0 : 0.0, t_next = INFINITY;
+    double *res[3];
+    int i;
+    res[0] = c->d_new;
+    res[1] = c->x_new;
+    res[2] = &t_next;
+    if (eval_model(c, &M->event_update, t, c->x, &flag, res, 3))
+        return fail(c, "%s: evaluation of the event update failed at t = %.17g", ALLOWED[f].name, t);
+    for (i = 0; i < M->n_discrete; i++)
+        if (!isfinite(c->d_new[i]))
+            return fail(c, "%s: the event update gave %g for %s (d[%d]) at t = %.17g", ALLOWED[f].name, c->d_new[i],
+                        discrete_name(i), i, t);
+    for (i = 0; i < M->n_states; i++)
+        if (!isfinite(c->x_new[i]))
+            return fail(c, "%s: the event update gave %g for the state %s at t = %.17g", ALLOWED[f].name,
+                        c->x_new[i], M->names[vr_offset(K_STATE) + i], t);
+    if (isnan(t_next)) return fail(c, "%s: the event update gave NaN for the next event time at t = %.17g", ALLOWED[f].name, t);
+    *d_changed = *x_changed = 0;
+    for (i = 0; i < M->n_discrete; i++)
+        if (c->d_new[i] != c->d[i]) *d_changed = 1;
+    for (i = 0; i < M->n_states; i++)
+        if (c->x_new[i] != c->x[i]) *x_changed = 1;
+    memcpy(c->d, c->d_new, sizeof(double) * (size_t)M->n_discrete);
+    memcpy(c->x, c->x_new, sizeof(double) * (size_t)M->n_states);
+    c->t_next = t_next;
+    invalidate(c);
+    return fmi2OK;
+}
+
+/* After a converged iteration at the current time the next time event must be later. */
+static fmi2Status check_next_event(instance *c, function_id f) {
+    if (time_event_due(c, c->time))
+        return fail(c, "%s: after the event iteration at t = %.17g the next time event is still due (t_next = %.17g): "
+                       "the model does not advance it", ALLOWED[f].name, c->time, c->t_next);
+    return fmi2OK;
+}
+
+/* Passes of event_update at the current time until d no longer changes. A change of d or
+ * x makes the integrator estimate its step size anew. */
+static fmi2Status event_iteration(instance *c, function_id f, int initial) {
+    double t = initial ? c->time : event_time(c, c->time);
+    int pass, d_changed = 1, x_changed = 0, changed = 0;
+    for (pass = 0; pass < MAX_EVENT_PASSES && d_changed; pass++) {
+        if (event_pass(c, f, t, initial, &d_changed, &x_changed) != fmi2OK) return fmi2Error;
+        changed = changed || d_changed || x_changed;
+    }
+    if (d_changed)
+        return fail(c, "%s: event iteration did not converge at t = %.17g after %d passes", ALLOWED[f].name, t,
+                    MAX_EVENT_PASSES);
+    if (changed) c->step_size = 0.0;
+    c->inputs_changed = 0;
+    log_message(c, fmi2OK, "logEvents", "%s: %s event iteration at t = %.17g: %d pass(es), next time event %g",
+                ALLOWED[f].name, initial ? "initial" : "an", t, pass, c->t_next);
+    return initial ? fmi2OK : check_next_event(c, f);
+}
+
+/* ---- initialization and derived values ---- */
+/* Calculated parameters, x0 from (p, x_start), d from discrete_start, then the initial
+ * event iteration. */
+static fmi2Status initialize_values(instance *c, function_id f) {
+    const double *arg[2];
+    double *res[2];
+    arg[0] = c->p;
+    arg[1] = c->x_start;
+    res[0] = c->cpar;
+    res[1] = c->x;
+    if (call(c, &M->initial, arg, res, 2, 2)) return fail(c, "%s: evaluation of the initial values failed", ALLOWED[f].name);
+    if (M->n_discrete > 0) memcpy(c->d, M->discrete_start, sizeof(double) * (size_t)M->n_discrete);
+    c->t_next = INFINITY;
+    invalidate(c);
+    if (event_iteration(c, f, 1) != fmi2OK) return fmi2Error;
+    c->initialized_values = 1;
+    return fmi2OK;
+}
+
+static fmi2Status ensure_initialized(instance *c, function_id f) {
+    if (c->state == S_INIT && !c->initialized_values) return initialize_values(c, f);
+    return fmi2OK;
+}
+
+/* Brings derivatives and algebraics up to date with t, x, u, p and d. */
+static fmi2Status update(instance *c, function_id f) {
+    double *res[1];
+    if (ensure_initialized(c, f) != fmi2OK) return fmi2Error;
+    if (c->values_current) return fmi2OK;
+    if (eval_ode(c, c->time, c->x, c->dx)) return fail(c, "%s: evaluation of the derivatives failed at t = %g", ALLOWED[f].name, c->time);
+    res[0] = c->alg;
+    if (eval_model(c, &M->outputs, c->time, c->x, NULL, res, 1))
+        return fail(c, "%s: evaluation of the outputs failed at t = %g", ALLOWED[f].name, c->time);
+    c->values_current = 1;
+    return fmi2OK;
+}
+
+static fmi2Status update_jacobian(instance *c, function_id f) {
+    double *res[1];
+    if (ensure_initialized(c, f) != fmi2OK) return fmi2Error;
+    if (c->jacobian_current) return fmi2OK;
+    res[0] = c->jacobian;
+    if (eval_model(c, &M->jacobian, c->time, c->x, NULL, res, 1))
+        return fail(c, "%s: evaluation of the Jacobian failed at t = %g", ALLOWED[f].name, c->time);
+    c->jacobian_current = 1;
+    return fmi2OK;
+}
+
+/* Event indicators at (t, x) into c->z and their signs (z > 0) into sign. */
+static fmi2Status indicator_signs(instance *c, function_id f, double t, const double *x, unsigned char *sign) {
+    double *res[1];
+    int i;
+    res[0] = c->z;
+    if (eval_model(c, &M->indicators, t, x, NULL, res, 1))
+        return fail(c, "%s: evaluation of the event indicators failed at t = %.17g", ALLOWED[f].name, t);
+    for (i = 0; i < M->n_event_indicators; i++) {
+        if (!isfinite(c->z[i])) return fail(c, "%s: event indicator %d is %g at t = %.17g", ALLOWED[f].name, i, c->z[i], t);
+        if (sign) sign[i] = c->z[i] > 0;
+    }
+    return fmi2OK;
+}
+
 /* ---- instance life cycle ---- */
 static void reset_values(instance *c) {
-    int i;
-    for (i = 0; i < n_model_reals(); i++) c->real[i] = M->start[i];
-    c->real[n_model_reals() + SHELL_FIXED_STEP] = 0.0;
+    int i, n_extra_p = M->n_parameters_all - M->n_parameters;
+    for (i = 0; i < M->n_parameters_all; i++)
+        c->p[i] = i < M->n_parameters ? M->start[i] : M->start_all[i - M->n_parameters];
+    for (i = 0; i < M->n_calculated; i++) c->cpar[i] = M->start[vr_offset(K_CALCULATED) + i];
+    for (i = 0; i < M->n_states; i++) {
+        c->x[i] = c->x_start[i] = M->start[vr_offset(K_STATE) + i];
+        c->dx[i] = M->start[vr_offset(K_DERIVATIVE) + i];
+    }
+    for (i = 0; i < M->n_inputs_all; i++)
+        c->u[i] = i < M->n_inputs ? M->start[vr_offset(K_INPUT) + i] : M->start_all[n_extra_p + i - M->n_inputs];
+    for (i = 0; i < M->n_algebraics_all; i++) c->alg[i] = i < M->n_algebraics ? M->start[vr_offset(K_ALGEBRAIC) + i] : 0.0;
+    for (i = 0; i < M->n_discrete; i++) c->d[i] = M->discrete_start[i];
+    c->shell[SHELL_FIXED_STEP] = 0.0;
     c->time = 0.0;
     c->tolerance = M->default_tolerance;
     c->step_size = 0.0;
+    c->t_next = INFINITY;
     c->initialized_values = 0;
+    c->inputs_changed = 0;
     invalidate(c);
     c->state = S_INSTANTIATED;
+}
+
+/* The first inconsistency of the model descriptor, or NULL. */
+static const char *descriptor_error(void) {
+    static const struct {
+        const ip3d_function *f;
+        const char *name;
+    } functions[] = {{&ip3d_model.initial, "initial"}, {&ip3d_model.ode, "ode"}, {&ip3d_model.outputs, "outputs"},
+                     {&ip3d_model.jacobian, "jacobian"}, {&ip3d_model.indicators, "indicators"},
+                     {&ip3d_model.event_update, "event_update"}};
+    static char message[200];
+    int i, t;
+    if (M->n_parameters < 0 || M->n_calculated < 0 || M->n_states < 0 || M->n_inputs < 0 || M->n_algebraics < 0 ||
+        M->n_event_indicators < 0 || M->n_integers < 0 || M->n_booleans < 0)
+        return "a negative count";
+    if (M->n_parameters_all < M->n_parameters) return "n_parameters_all < n_parameters";
+    if (M->n_inputs_all < M->n_inputs) return "n_inputs_all < n_inputs";
+    if (M->n_algebraics_all < M->n_algebraics) return "n_algebraics_all < n_algebraics";
+    if (M->n_discrete_reals < 0 || M->n_discrete < M->n_discrete_reals) return "n_discrete < n_discrete_reals";
+    if (M->start == NULL || M->names == NULL || M->minimum == NULL || M->maximum == NULL) return "start, names, minimum or maximum is NULL";
+    if (M->n_states > 0 && M->state_start_exact == NULL) return "state_start_exact is NULL";
+    if (M->n_parameters_all + M->n_inputs_all > M->n_parameters + M->n_inputs && M->start_all == NULL) return "start_all is NULL";
+    if (M->n_discrete > 0 && M->discrete_start == NULL) return "discrete_start is NULL";
+    if ((M->n_integers > 0 && M->integers == NULL) || (M->n_booleans > 0 && M->booleans == NULL)) return "integers or booleans is NULL";
+    if (!(M->default_tolerance > 0 && M->default_tolerance < 1)) return "default_tolerance is not in (0, 1)";
+    for (i = 0; i < (int)(sizeof functions / sizeof functions[0]); i++)
+        if (functions[i].f->eval == NULL || functions[i].f->work == NULL) {
+            snprintf(message, sizeof message, "function %s is NULL", functions[i].name);
+            return message;
+        }
+    for (t = 0; t < 2; t++) {
+        const ip3d_discrete_ref *table = t ? M->booleans : M->integers;
+        for (i = 0; i < (t ? M->n_booleans : M->n_integers); i++) {
+            const ip3d_discrete_ref *r = &table[i];
+            int lo, hi; /* the index range of the non-Real part of its area */
+            switch (r->area) {
+            case IP3D_IN_P: lo = M->n_parameters; hi = M->n_parameters_all; break;
+            case IP3D_IN_U: lo = M->n_inputs; hi = M->n_inputs_all; break;
+            case IP3D_IN_ALG: lo = M->n_algebraics; hi = M->n_algebraics_all; break;
+            case IP3D_IN_D: lo = M->n_discrete_reals; hi = M->n_discrete; break;
+            default: lo = 0; hi = -1;
+            }
+            if (r->name == NULL || r->index < lo || r->index >= hi) {
+                snprintf(message, sizeof message, "%s value reference %d (%s): area %d, index %d out of its range [%d, %d)",
+                         t ? "Boolean" : "Integer", i, r->name ? r->name : "no name", (int)r->area, r->index, lo, hi);
+                return message;
+            }
+        }
+    }
+    return NULL;
 }
 
 static void grow(work_size *total, const ip3d_function *f) {
@@ -264,21 +621,42 @@ static void grow(work_size *total, const ip3d_function *f) {
     if (w > total->n_w) total->n_w = w;
 }
 
+static size_t snapshot_size(void) { return sizeof(snapshot_head) + sizeof(double) * (size_t)n_values(); }
+
 static void free_instance(instance *c) {
     int i;
     if (c == NULL) return;
-    release(c, c->real);
+    release(c, c->values);
     release(c, c->jacobian);
-    release(c, c->x0);
+    release(c, c->z);
+    release(c, c->d_new);
+    release(c, c->x_new);
+    release(c, c->sign_a);
+    release(c, c->sign_b);
     release(c, c->xtmp);
-    release(c, c->err);
+    release(c, c->xhi);
     for (i = 0; i < 7; i++) release(c, c->k[i]);
+    release(c, c->rollback);
     release(c, (void *)c->arg);
     release(c, c->res);
     release(c, c->iw);
     release(c, c->w);
     release(c, (void *)c->instance_name);
     release(c, c);
+}
+
+/* Points the named vectors into the value block. */
+static void place_vectors(instance *c) {
+    double *v = c->values;
+    c->p = v;
+    c->cpar = c->p + M->n_parameters_all;
+    c->x = c->cpar + M->n_calculated;
+    c->dx = c->x + M->n_states;
+    c->u = c->dx + M->n_states;
+    c->alg = c->u + M->n_inputs_all;
+    c->d = c->alg + M->n_algebraics_all;
+    c->shell = c->d + M->n_discrete;
+    c->x_start = c->shell + N_SHELL_REALS;
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -290,6 +668,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     instance probe, *c;
     work_size ws = {0, 0, 0, 0};
     int i, n_x = M->n_states, ok;
+    const char *inconsistent;
     (void)fmuResourceLocation;
     (void)visible;
     if (functions == NULL) return NULL;
@@ -309,6 +688,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         fail(&probe, "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
         return NULL;
     }
+    inconsistent = descriptor_error();
+    if (inconsistent != NULL) {
+        fail(&probe, "fmi2Instantiate: the model descriptor of %s (model.c) is inconsistent: %s", M->model_name, inconsistent);
+        return NULL;
+    }
     c = (instance *)allocate(&probe, 1, sizeof(instance));
     if (c == NULL) return NULL;
     memset(c, 0, sizeof *c);
@@ -321,12 +705,22 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     grow(&ws, &M->ode);
     grow(&ws, &M->outputs);
     grow(&ws, &M->jacobian);
-    c->real = (double *)allocate(c, (size_t)n_reals(), sizeof(double));
+    grow(&ws, &M->indicators);
+    grow(&ws, &M->event_update);
+    if (ws.n_arg < 6) ws.n_arg = 6; /* eval_model fills up to six */
+    if (ws.n_res < 3) ws.n_res = 3;
+    c->values = (double *)allocate(c, (size_t)n_values(), sizeof(double));
     c->jacobian = (double *)allocate(c, (size_t)((n_x + M->n_algebraics) * (n_x + M->n_inputs)), sizeof(double));
-    c->x0 = (double *)allocate(c, (size_t)n_x, sizeof(double));
+    c->z = (double *)allocate(c, (size_t)M->n_event_indicators, sizeof(double));
+    c->d_new = (double *)allocate(c, (size_t)M->n_discrete, sizeof(double));
+    c->x_new = (double *)allocate(c, (size_t)n_x, sizeof(double));
+    c->sign_a = (unsigned char *)allocate(c, (size_t)M->n_event_indicators, 1);
+    c->sign_b = (unsigned char *)allocate(c, (size_t)M->n_event_indicators, 1);
     c->xtmp = (double *)allocate(c, (size_t)n_x, sizeof(double));
-    c->err = (double *)allocate(c, (size_t)n_x, sizeof(double));
-    ok = c->instance_name && c->real && c->jacobian && c->x0 && c->xtmp && c->err;
+    c->xhi = (double *)allocate(c, (size_t)n_x, sizeof(double));
+    c->rollback = (unsigned char *)allocate(c, snapshot_size(), 1);
+    ok = c->instance_name && c->values && c->jacobian && c->z && c->d_new && c->x_new && c->sign_a && c->sign_b &&
+         c->xtmp && c->xhi && c->rollback;
     for (i = 0; i < 7; i++) {
         c->k[i] = (double *)allocate(c, (size_t)n_x, sizeof(double));
         ok = ok && c->k[i];
@@ -340,6 +734,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free_instance(c);
         return NULL;
     }
+    place_vectors(c);
     reset_values(c);
     log_message(c, fmi2OK, "logEvents", "instantiated %s as %s", M->model_name,
                 fmuType == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
@@ -353,8 +748,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
     instance *c = (instance *)comp;
     size_t i;
     static const char *known[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
-    if (not_allowed(c, "fmi2SetDebugLogging", S_ANY)) return fmi2Error;
-    if (null_array(c, "fmi2SetDebugLogging", nCategories, categories, "categories")) return fmi2Error;
+    if (refused(c, F_SET_DEBUG_LOGGING)) return fmi2Error;
+    if (null_array(c, F_SET_DEBUG_LOGGING, nCategories, categories, "categories")) return fmi2Error;
     for (i = 0; i < nCategories; i++) {
         size_t j, found = 0;
         for (j = 0; j < sizeof known / sizeof known[0]; j++)
@@ -368,7 +763,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
 fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     instance *c = (instance *)comp;
-    if (not_allowed(c, "fmi2SetupExperiment", S_INSTANTIATED)) return fmi2Error;
+    if (refused(c, F_SETUP_EXPERIMENT)) return fmi2Error;
     if (!isfinite(startTime)) return fail(c, "fmi2SetupExperiment: startTime is not finite");
     if (toleranceDefined && !(tolerance > 0 && tolerance < 1))
         return fail(c, "fmi2SetupExperiment: tolerance %g is not in (0, 1)", tolerance);
@@ -381,7 +776,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
     instance *c = (instance *)comp;
-    if (not_allowed(c, "fmi2EnterInitializationMode", S_INSTANTIATED)) return fmi2Error;
+    if (refused(c, F_ENTER_INITIALIZATION)) return fmi2Error;
     c->state = S_INIT;
     c->initialized_values = 0;
     invalidate(c);
@@ -390,11 +785,19 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     instance *c = (instance *)comp;
-    if (not_allowed(c, "fmi2ExitInitializationMode", S_INIT)) return fmi2Error;
-    if (update(c) != fmi2OK) return fmi2Error;
-    if (!all_finite(c->real, n_model_reals())) {
+    int n_checked = (int)(c ? c->shell - c->values : 0); /* every model value */
+    if (refused(c, F_EXIT_INITIALIZATION)) return fmi2Error;
+    if (update(c, F_EXIT_INITIALIZATION) != fmi2OK) {
+        c->state = S_ERROR;
+        return fmi2Error;
+    }
+    if (!all_finite(c->values, n_checked)) {
         c->state = S_ERROR;
         return fail(c, "fmi2ExitInitializationMode: the initial values are not finite (check the parameters)");
+    }
+    if (c->type == fmi2CoSimulation && event_iteration(c, F_EXIT_INITIALIZATION, 0) != fmi2OK) {
+        c->state = S_ERROR;
+        return fmi2Error;
     }
     c->state = c->type == fmi2CoSimulation ? S_STEP_COMPLETE : S_EVENT;
     return fmi2OK;
@@ -402,124 +805,215 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
 
 fmi2Status fmi2Terminate(fmi2Component comp) {
     instance *c = (instance *)comp;
-    if (not_allowed(c, "fmi2Terminate", S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_ERROR)) return fmi2Error;
+    if (refused(c, F_TERMINATE)) return fmi2Error;
     c->state = S_TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component comp) {
     instance *c = (instance *)comp;
-    if (not_allowed(c, "fmi2Reset", S_ANY)) return fmi2Error;
+    if (refused(c, F_RESET)) return fmi2Error;
     reset_values(c);
     return fmi2OK;
 }
 
 /* ---- get and set ---- */
-typedef enum { K_PARAMETER, K_CALCULATED, K_STATE, K_DERIVATIVE, K_INPUT, K_ALGEBRAIC, K_SHELL } kind;
+/* Whether a variable of this kind can be set in the current state (the state table has
+ * already admitted the call). */
+static int settable(const instance *c, kind k, int state_index) {
+    int before_init = (c->state & S_BEFORE_INIT) != 0;
+    switch (k) {
+    case K_INPUT: return 1;
+    case K_PARAMETER: case K_SHELL: return before_init;
+    case K_STATE: return before_init && M->state_start_exact[state_index];
+    default: return 0;
+    }
+}
 
-static kind kind_of(fmi2ValueReference vr) {
-    int v = (int)vr;
-    if (v < off_cpar()) return K_PARAMETER;
-    if (v < off_x()) return K_CALCULATED;
-    if (v < off_dx()) return K_STATE;
-    if (v < off_u()) return K_DERIVATIVE;
-    if (v < off_z()) return K_INPUT;
-    if (v < n_model_reals()) return K_ALGEBRAIC;
-    return K_SHELL;
+/* Checks a value against a min/max pair (NaN: none). */
+static fmi2Status check_bounds(instance *c, function_id f, const char *name, double value, double minimum, double maximum) {
+    if (!isnan(minimum) && value < minimum)
+        return fail(c, "%s: %s = %.17g is below its min %.17g", ALLOWED[f].name, name, value, minimum);
+    if (!isnan(maximum) && value > maximum)
+        return fail(c, "%s: %s = %.17g is above its max %.17g", ALLOWED[f].name, name, value, maximum);
+    return fmi2OK;
+}
+
+/* After values were set: what they invalidate (in Initialization Mode the initial values
+ * and the initial event iteration, which may depend on inputs too). */
+static void values_set(instance *c, int input_set) {
+    if (input_set) c->inputs_changed = 1;
+    if (c->state == S_INIT) c->initialized_values = 0;
+    invalidate(c);
 }
 
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     instance *c = (instance *)comp;
     size_t i;
     int need_update = 0;
-    if (not_allowed(c, "fmi2GetReal", S_RUNNING)) return fmi2Error;
-    if (null_array(c, "fmi2GetReal", nvr, vr, "vr") || null_array(c, "fmi2GetReal", nvr, value, "value")) return fmi2Error;
+    if (refused(c, F_GET_REAL)) return fmi2Error;
+    if (null_array(c, F_GET_REAL, nvr, vr, "vr") || null_array(c, F_GET_REAL, nvr, value, "value")) return fmi2Error;
     for (i = 0; i < nvr; i++) {
-        if (vr[i] >= (fmi2ValueReference)n_reals()) return fail(c, "fmi2GetReal: unknown value reference %u", vr[i]);
-        if (kind_of(vr[i]) != K_PARAMETER && kind_of(vr[i]) != K_SHELL) need_update = 1;
+        kind k = kind_of(vr[i]);
+        if (k == N_KINDS) return fail(c, "fmi2GetReal: unknown value reference %u", vr[i]);
+        if (k != K_PARAMETER && k != K_SHELL) need_update = 1;
     }
-    if (need_update && update(c) != fmi2OK) return fmi2Error;
-    for (i = 0; i < nvr; i++) value[i] = c->real[vr[i]];
+    if (need_update && update(c, F_GET_REAL) != fmi2OK) return fmi2Error;
+    for (i = 0; i < nvr; i++) value[i] = *real_slot(c, vr[i]);
     return fmi2OK;
 }
 
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     instance *c = (instance *)comp;
     size_t i;
-    if (not_allowed(c, "fmi2SetReal", S_INSTANTIATED | S_INIT | S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE)) return fmi2Error;
-    if (null_array(c, "fmi2SetReal", nvr, vr, "vr") || null_array(c, "fmi2SetReal", nvr, value, "value")) return fmi2Error;
+    int input_set = 0;
+    if (refused(c, F_SET_REAL)) return fmi2Error;
+    if (null_array(c, F_SET_REAL, nvr, vr, "vr") || null_array(c, F_SET_REAL, nvr, value, "value")) return fmi2Error;
     /* Check everything first so that a rejected call changes nothing. */
     for (i = 0; i < nvr; i++) {
-        kind k;
-        int before_init = c->state & (S_INSTANTIATED | S_INIT);
-        if (vr[i] >= (fmi2ValueReference)n_reals()) return fail(c, "fmi2SetReal: unknown value reference %u", vr[i]);
-        k = kind_of(vr[i]);
-        if (!isfinite(value[i]))
-            return fail(c, "fmi2SetReal: value %g of %s is not finite", value[i], real_name(vr[i]));
-        if (k == K_INPUT) continue;
-        if ((k == K_PARAMETER || k == K_SHELL) && before_init) {
-            if (k == K_SHELL && value[i] < 0)
+        kind k = kind_of(vr[i]);
+        if (k == N_KINDS) return fail(c, "fmi2SetReal: unknown value reference %u", vr[i]);
+        if (!isfinite(value[i])) return fail(c, "fmi2SetReal: value %g of %s is not finite", value[i], real_name(vr[i]));
+        if (!settable(c, k, (int)vr[i] - vr_offset(K_STATE)))
+            return fail(c, "fmi2SetReal: %s cannot be set in %s", real_name(vr[i]), state_name(c->state));
+        if (k == K_SHELL) {
+            if (value[i] < 0)
                 return fail(c, "fmi2SetReal: solver.fixed_step must be >= 0 (0 selects the adaptive integrator), got %g", value[i]);
-            continue;
+        } else if (check_bounds(c, F_SET_REAL, real_name(vr[i]), value[i], M->minimum[vr[i]], M->maximum[vr[i]]) != fmi2OK) {
+            return fmi2Error;
         }
-        if (k == K_STATE && before_init && M->state_start_exact[vr[i] - off_x()]) continue;
-        return fail(c, "fmi2SetReal: %s cannot be set in %s", real_name(vr[i]), state_name(c->state));
     }
-    for (i = 0; i < nvr; i++) c->real[vr[i]] = value[i];
-    if (nvr > 0) {
-        if (c->state == S_INIT) {
-            int j;
-            for (j = 0; j < (int)nvr; j++)
-                if (kind_of(vr[j]) != K_INPUT) c->initialized_values = 0;
-        }
-        invalidate(c);
+    for (i = 0; i < nvr; i++) {
+        kind k = kind_of(vr[i]);
+        *real_slot(c, vr[i]) = value[i];
+        if (k == K_STATE) c->x_start[(int)vr[i] - vr_offset(K_STATE)] = value[i];
+        if (k == K_INPUT) input_set = 1;
     }
+    if (nvr > 0) values_set(c, input_set);
     return fmi2OK;
 }
 
-static fmi2Status no_variables(instance *c, const char *function, size_t nvr, const fmi2ValueReference vr[]) {
-    if (not_allowed(c, function, S_ANY)) return fmi2Error;
-    if (nvr == 0) return fmi2OK;
-    if (vr == NULL) return fail(c, "%s: vr is NULL", function);
-    return fail(c, "%s: unknown value reference %u (this FMU has only Real variables)", function, vr[0]);
+/* ---- Integer and Boolean variables (both int in FMI 2.0, doubles in the storage) ---- */
+typedef enum { T_INTEGER, T_BOOLEAN } discrete_type;
+
+static const ip3d_discrete_ref *discrete_ref(discrete_type type, fmi2ValueReference vr) {
+    if (type == T_INTEGER) return vr < (fmi2ValueReference)M->n_integers ? &M->integers[vr] : NULL;
+    return vr < (fmi2ValueReference)M->n_booleans ? &M->booleans[vr] : NULL;
+}
+
+static double *discrete_slot(instance *c, const ip3d_discrete_ref *r) {
+    switch (r->area) {
+    case IP3D_IN_P: return c->p + r->index;
+    case IP3D_IN_U: return c->u + r->index;
+    case IP3D_IN_ALG: return c->alg + r->index;
+    default: return c->d + r->index;
+    }
+}
+
+static kind area_kind(ip3d_area area) {
+    switch (area) {
+    case IP3D_IN_P: return K_PARAMETER;
+    case IP3D_IN_U: return K_INPUT;
+    case IP3D_IN_ALG: return K_ALGEBRAIC;
+    default: return K_DISCRETE;
+    }
+}
+
+static fmi2Status get_discrete(instance *c, function_id f, discrete_type type, const fmi2ValueReference vr[],
+                               size_t nvr, int value[]) {
+    const char *type_name = type == T_INTEGER ? "Integer" : "Boolean";
+    size_t i;
+    int need_update = 0;
+    if (refused(c, f)) return fmi2Error;
+    if (null_array(c, f, nvr, vr, "vr") || null_array(c, f, nvr, value, "value")) return fmi2Error;
+    for (i = 0; i < nvr; i++) {
+        const ip3d_discrete_ref *r = discrete_ref(type, vr[i]);
+        if (r == NULL)
+            return fail(c, "%s: unknown value reference %u (this FMU has %d %s variables)", ALLOWED[f].name, vr[i],
+                        type == T_INTEGER ? M->n_integers : M->n_booleans, type_name);
+        if (r->area != IP3D_IN_P) need_update = 1;
+    }
+    if (need_update && update(c, f) != fmi2OK) return fmi2Error;
+    for (i = 0; i < nvr; i++) { /* all checked before any is written */
+        const ip3d_discrete_ref *r = discrete_ref(type, vr[i]);
+        double v = *discrete_slot(c, r);
+        if (type == T_INTEGER && !(v == floor(v) && v >= INT_MIN && v <= INT_MAX))
+            return fail(c, "%s: %s holds %.17g, not an Integer value", ALLOWED[f].name, r->name, v);
+        if (type == T_BOOLEAN && v != 0.0 && v != 1.0)
+            return fail(c, "%s: %s holds %.17g, not a Boolean value (0 or 1)", ALLOWED[f].name, r->name, v);
+    }
+    for (i = 0; i < nvr; i++) value[i] = (int)*discrete_slot(c, discrete_ref(type, vr[i]));
+    return fmi2OK;
+}
+
+static fmi2Status set_discrete(instance *c, function_id f, discrete_type type, const fmi2ValueReference vr[],
+                               size_t nvr, const int value[]) {
+    const char *type_name = type == T_INTEGER ? "Integer" : "Boolean";
+    size_t i;
+    int input_set = 0;
+    if (refused(c, f)) return fmi2Error;
+    if (null_array(c, f, nvr, vr, "vr") || null_array(c, f, nvr, value, "value")) return fmi2Error;
+    for (i = 0; i < nvr; i++) {
+        const ip3d_discrete_ref *r = discrete_ref(type, vr[i]);
+        if (r == NULL)
+            return fail(c, "%s: unknown value reference %u (this FMU has %d %s variables)", ALLOWED[f].name, vr[i],
+                        type == T_INTEGER ? M->n_integers : M->n_booleans, type_name);
+        if (!settable(c, area_kind(r->area), 0))
+            return fail(c, "%s: %s cannot be set in %s", ALLOWED[f].name, r->name, state_name(c->state));
+        if (type == T_BOOLEAN && value[i] != fmi2True && value[i] != fmi2False)
+            return fail(c, "%s: value %d of %s is neither fmi2True (1) nor fmi2False (0)", ALLOWED[f].name, value[i], r->name);
+        if (type == T_INTEGER && check_bounds(c, f, r->name, (double)value[i], r->minimum, r->maximum) != fmi2OK)
+            return fmi2Error;
+    }
+    for (i = 0; i < nvr; i++) {
+        const ip3d_discrete_ref *r = discrete_ref(type, vr[i]);
+        *discrete_slot(c, r) = (double)value[i];
+        if (r->area == IP3D_IN_U) input_set = 1;
+    }
+    if (nvr > 0) values_set(c, input_set);
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    (void)value;
-    return no_variables((instance *)c, "fmi2GetInteger", nvr, vr);
+    return get_discrete((instance *)c, F_GET_INTEGER, T_INTEGER, vr, nvr, value);
 }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    (void)value;
-    return no_variables((instance *)c, "fmi2GetBoolean", nvr, vr);
-}
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    (void)value;
-    return no_variables((instance *)c, "fmi2GetString", nvr, vr);
+    return get_discrete((instance *)c, F_GET_BOOLEAN, T_BOOLEAN, vr, nvr, value);
 }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    (void)value;
-    return no_variables((instance *)c, "fmi2SetInteger", nvr, vr);
+    return set_discrete((instance *)c, F_SET_INTEGER, T_INTEGER, vr, nvr, value);
 }
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    (void)value;
-    return no_variables((instance *)c, "fmi2SetBoolean", nvr, vr);
+    return set_discrete((instance *)c, F_SET_BOOLEAN, T_BOOLEAN, vr, nvr, value);
+}
+
+static fmi2Status no_strings(instance *c, function_id f, size_t nvr, const fmi2ValueReference vr[], const void *value) {
+    if (refused(c, f)) return fmi2Error;
+    if (null_array(c, f, nvr, vr, "vr") || null_array(c, f, nvr, value, "value")) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    return fail(c, "%s: unknown value reference %u (this FMU has no String variables)", ALLOWED[f].name, vr[0]);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    return no_strings((instance *)c, F_GET_STRING, nvr, vr, value);
 }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    (void)value;
-    return no_variables((instance *)c, "fmi2SetString", nvr, vr);
+    return no_strings((instance *)c, F_SET_STRING, nvr, vr, value);
 }
 
 /* ---- FMU state ---- */
-static size_t snapshot_size(void) { return sizeof(snapshot_head) + sizeof(double) * (size_t)n_reals(); }
-
-static void take_snapshot(instance *c, unsigned char *buffer) {
+static void take_snapshot(const instance *c, unsigned char *buffer) {
     snapshot_head head;
+    memset(&head, 0, sizeof head);
     head.time = c->time;
     head.step_size = c->step_size;
+    head.t_next = c->t_next;
+    head.tolerance = c->tolerance;
     head.state = (int)c->state;
     head.initialized_values = c->initialized_values;
+    head.inputs_changed = c->inputs_changed;
     memcpy(buffer, &head, sizeof head);
-    memcpy(buffer + sizeof head, c->real, sizeof(double) * (size_t)n_reals());
+    memcpy(buffer + sizeof head, c->values, sizeof(double) * (size_t)n_values());
 }
 
 static void restore_snapshot(instance *c, const unsigned char *buffer) {
@@ -527,14 +1021,19 @@ static void restore_snapshot(instance *c, const unsigned char *buffer) {
     memcpy(&head, buffer, sizeof head);
     c->time = head.time;
     c->step_size = head.step_size;
+    c->t_next = head.t_next;
+    c->tolerance = head.tolerance;
     c->state = (shell_state)head.state;
     c->initialized_values = head.initialized_values;
-    memcpy(c->real, buffer + sizeof head, sizeof(double) * (size_t)n_reals());
+    c->inputs_changed = head.inputs_changed;
+    memcpy(c->values, buffer + sizeof head, sizeof(double) * (size_t)n_values());
     invalidate(c);
 }
 
 /* A saved state: a magic word, then the snapshot. */
 #define STATE_MAGIC 0x49503344u /* "IP3D" */
+/* The serialized layout's version: a state of another layout is refused. */
+#define SERIALIZATION_VERSION 2u
 typedef struct {
     unsigned magic;
     unsigned char data[1];
@@ -543,7 +1042,7 @@ typedef struct {
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     instance *c = (instance *)comp;
     saved_state *s;
-    if (not_allowed(c, "fmi2GetFMUstate", S_ANY)) return fmi2Error;
+    if (refused(c, F_GET_FMU_STATE)) return fmi2Error;
     if (FMUstate == NULL) return fail(c, "fmi2GetFMUstate: FMUstate is NULL");
     s = (saved_state *)*FMUstate;
     if (s == NULL) {
@@ -561,7 +1060,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     instance *c = (instance *)comp;
     saved_state *s = (saved_state *)FMUstate;
-    if (not_allowed(c, "fmi2SetFMUstate", S_ANY)) return fmi2Error;
+    if (refused(c, F_SET_FMU_STATE)) return fmi2Error;
     if (s == NULL || s->magic != STATE_MAGIC) return fail(c, "fmi2SetFMUstate: FMUstate is NULL or not a state of this FMU");
     restore_snapshot(c, s->data);
     return fmi2OK;
@@ -569,7 +1068,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
 
 fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     instance *c = (instance *)comp;
-    if (not_allowed(c, "fmi2FreeFMUstate", S_ANY)) return fmi2Error;
+    if (refused(c, F_FREE_FMU_STATE)) return fmi2Error;
     if (FMUstate == NULL) return fail(c, "fmi2FreeFMUstate: FMUstate is NULL");
     if (*FMUstate != NULL) {
         ((saved_state *)*FMUstate)->magic = 0;
@@ -579,12 +1078,13 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     return fmi2OK;
 }
 
-/* Serialized layout: magic, the GUID's length and text, then the snapshot. */
-static size_t serialized_size(void) { return sizeof(unsigned) * 2 + strlen(M->guid) + snapshot_size(); }
+/* Serialized layout: magic, layout version, the GUID's length and text, then the snapshot. */
+#define SERIAL_HEADER_WORDS 3
+static size_t serialized_size(void) { return sizeof(unsigned) * SERIAL_HEADER_WORDS + strlen(M->guid) + snapshot_size(); }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
     instance *c = (instance *)comp;
-    if (not_allowed(c, "fmi2SerializedFMUstateSize", S_ANY)) return fmi2Error;
+    if (refused(c, F_SERIALIZED_SIZE)) return fmi2Error;
     if (FMUstate == NULL || size == NULL) return fail(c, "fmi2SerializedFMUstateSize: NULL argument");
     *size = serialized_size();
     return fmi2OK;
@@ -593,80 +1093,92 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate,
 fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     instance *c = (instance *)comp;
     saved_state *s = (saved_state *)FMUstate;
-    unsigned header[2];
-    if (not_allowed(c, "fmi2SerializeFMUstate", S_ANY)) return fmi2Error;
+    unsigned header[SERIAL_HEADER_WORDS];
+    if (refused(c, F_SERIALIZE)) return fmi2Error;
     if (s == NULL || s->magic != STATE_MAGIC || serializedState == NULL)
         return fail(c, "fmi2SerializeFMUstate: NULL or foreign argument");
     if (size < serialized_size()) return fail(c, "fmi2SerializeFMUstate: buffer of %zu bytes, %zu needed", size, serialized_size());
     header[0] = STATE_MAGIC;
-    header[1] = (unsigned)strlen(M->guid);
+    header[1] = SERIALIZATION_VERSION;
+    header[2] = (unsigned)strlen(M->guid);
     memcpy(serializedState, header, sizeof header);
-    memcpy(serializedState + sizeof header, M->guid, header[1]);
-    memcpy(serializedState + sizeof header + header[1], s->data, snapshot_size());
+    memcpy(serializedState + sizeof header, M->guid, header[2]);
+    memcpy(serializedState + sizeof header + header[2], s->data, snapshot_size());
     return fmi2OK;
+}
+
+/* Whether a deserialized head could have come from take_snapshot. */
+static int plausible_head(const snapshot_head *h) {
+    return h->state > 0 && !(h->state & ~S_ANY) && !(h->state & (h->state - 1)) && isfinite(h->time) &&
+           isfinite(h->step_size) && h->step_size >= 0 && !isnan(h->t_next) && h->tolerance > 0 && h->tolerance < 1 &&
+           (h->initialized_values == 0 || h->initialized_values == 1) && (h->inputs_changed == 0 || h->inputs_changed == 1) &&
+           h->padding == 0;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate) {
     instance *c = (instance *)comp;
-    unsigned header[2];
+    unsigned header[SERIAL_HEADER_WORDS];
     saved_state *s;
     snapshot_head head;
-    if (not_allowed(c, "fmi2DeSerializeFMUstate", S_ANY)) return fmi2Error;
+    if (refused(c, F_DESERIALIZE)) return fmi2Error;
     if (serializedState == NULL || FMUstate == NULL) return fail(c, "fmi2DeSerializeFMUstate: NULL argument");
     if (size != serialized_size()) return fail(c, "fmi2DeSerializeFMUstate: %zu bytes, expected %zu", size, serialized_size());
     memcpy(header, serializedState, sizeof header);
-    if (header[0] != STATE_MAGIC || header[1] != strlen(M->guid) ||
-        memcmp(serializedState + sizeof header, M->guid, header[1]) != 0)
+    if (header[0] != STATE_MAGIC || header[2] != strlen(M->guid) ||
+        memcmp(serializedState + sizeof header, M->guid, header[2]) != 0)
         return fail(c, "fmi2DeSerializeFMUstate: the data is not a state of this FMU (%s)", M->guid);
-    memcpy(&head, serializedState + sizeof header + header[1], sizeof head);
-    if (head.state <= 0 || (head.state & ~S_ANY) || (head.state & (head.state - 1)) || !isfinite(head.time))
-        return fail(c, "fmi2DeSerializeFMUstate: corrupt state data");
+    if (header[1] != SERIALIZATION_VERSION)
+        return fail(c, "fmi2DeSerializeFMUstate: the state was serialized in layout version %u, this FMU reads version %u",
+                    header[1], SERIALIZATION_VERSION);
+    memcpy(&head, serializedState + sizeof header + header[2], sizeof head);
+    if (!plausible_head(&head)) return fail(c, "fmi2DeSerializeFMUstate: corrupt state data");
     s = (saved_state *)allocate(c, 1, sizeof(saved_state) + snapshot_size());
     if (s == NULL) return fail(c, "fmi2DeSerializeFMUstate: out of memory");
     s->magic = STATE_MAGIC;
-    memcpy(s->data, serializedState + sizeof header + header[1], snapshot_size());
+    memcpy(s->data, serializedState + sizeof header + header[2], snapshot_size());
     *FMUstate = s;
     return fmi2OK;
 }
 
-/* ---- directional derivatives ---- */
+/* ---- directional derivatives (d held) ---- */
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
     instance *c = (instance *)comp;
+    const function_id f = F_DIRECTIONAL_DERIVATIVE;
     size_t i, j;
     int rows = M->n_states + M->n_algebraics;
-    if (not_allowed(c, "fmi2GetDirectionalDerivative", S_INIT | S_EVENT | S_CONTINUOUS | S_STEP_COMPLETE | S_TERMINATED)) return fmi2Error;
-    if (null_array(c, "fmi2GetDirectionalDerivative", nUnknown, vUnknown_ref, "vUnknown_ref") ||
-        null_array(c, "fmi2GetDirectionalDerivative", nKnown, vKnown_ref, "vKnown_ref") ||
-        null_array(c, "fmi2GetDirectionalDerivative", nKnown, dvKnown, "dvKnown") ||
-        null_array(c, "fmi2GetDirectionalDerivative", nUnknown, dvUnknown, "dvUnknown"))
+    if (refused(c, f)) return fmi2Error;
+    if (null_array(c, f, nUnknown, vUnknown_ref, "vUnknown_ref") || null_array(c, f, nKnown, vKnown_ref, "vKnown_ref") ||
+        null_array(c, f, nKnown, dvKnown, "dvKnown") || null_array(c, f, nUnknown, dvUnknown, "dvUnknown"))
         return fmi2Error;
     for (i = 0; i < nUnknown; i++) {
-        kind k = vUnknown_ref[i] < (fmi2ValueReference)n_reals() ? kind_of(vUnknown_ref[i]) : K_SHELL;
+        kind k = kind_of(vUnknown_ref[i]);
         if (k != K_DERIVATIVE && k != K_ALGEBRAIC && k != K_STATE)
-            return fail(c, "fmi2GetDirectionalDerivative: unknown %u is not a derivative, output or local variable", vUnknown_ref[i]);
+            return fail(c, "fmi2GetDirectionalDerivative: unknown %u is not a derivative, a state or a Real output or local variable",
+                        vUnknown_ref[i]);
     }
     for (j = 0; j < nKnown; j++) {
-        kind k = vKnown_ref[j] < (fmi2ValueReference)n_reals() ? kind_of(vKnown_ref[j]) : K_SHELL;
+        kind k = kind_of(vKnown_ref[j]);
         if (k != K_STATE && k != K_INPUT)
-            return fail(c, "fmi2GetDirectionalDerivative: known %u is not a state or an input", vKnown_ref[j]);
+            return fail(c, "fmi2GetDirectionalDerivative: known %u is not a state or a Real input", vKnown_ref[j]);
         if (!isfinite(dvKnown[j])) return fail(c, "fmi2GetDirectionalDerivative: dvKnown[%zu] is not finite", j);
     }
-    if (update_jacobian(c) != fmi2OK) return fmi2Error;
+    if (update_jacobian(c, f) != fmi2OK) return fmi2Error;
     for (i = 0; i < nUnknown; i++) {
-        int row = kind_of(vUnknown_ref[i]) == K_DERIVATIVE ? (int)vUnknown_ref[i] - off_dx()
-                                                            : M->n_states + (int)vUnknown_ref[i] - off_z();
+        kind k = kind_of(vUnknown_ref[i]);
+        int row = k == K_DERIVATIVE ? (int)vUnknown_ref[i] - vr_offset(K_DERIVATIVE)
+                                    : M->n_states + (int)vUnknown_ref[i] - vr_offset(K_ALGEBRAIC);
         double sum = 0.0;
-        if (kind_of(vUnknown_ref[i]) == K_STATE) { /* a state output: d x / d x = I, d x / d u = 0 */
+        if (k == K_STATE) { /* a state output: d x / d x = I, d x / d u = 0 */
             for (j = 0; j < nKnown; j++)
                 if (vKnown_ref[j] == vUnknown_ref[i]) sum += dvKnown[j];
             dvUnknown[i] = sum;
             continue;
         }
         for (j = 0; j < nKnown; j++) {
-            int col = kind_of(vKnown_ref[j]) == K_STATE ? (int)vKnown_ref[j] - off_x()
-                                                         : M->n_states + (int)vKnown_ref[j] - off_u();
+            int col = kind_of(vKnown_ref[j]) == K_STATE ? (int)vKnown_ref[j] - vr_offset(K_STATE)
+                                                        : M->n_states + (int)vKnown_ref[j] - vr_offset(K_INPUT);
             sum += c->jacobian[(size_t)col * (size_t)rows + (size_t)row] * dvKnown[j];
         }
         dvUnknown[i] = sum;
@@ -675,37 +1187,33 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueRefer
 }
 
 /* ---- Model Exchange ---- */
-static int me_only(instance *c, const char *function) {
-    if (c != NULL && c->type != fmi2ModelExchange) {
-        fail(c, "%s: only for Model Exchange (instantiated as Co-Simulation)", function);
-        return 1;
-    }
-    return 0;
-}
-
 fmi2Status fmi2EnterEventMode(fmi2Component comp) {
     instance *c = (instance *)comp;
-    if (me_only(c, "fmi2EnterEventMode") || not_allowed(c, "fmi2EnterEventMode", S_EVENT | S_CONTINUOUS)) return fmi2Error;
+    if (refused(c, F_ENTER_EVENT_MODE)) return fmi2Error;
     c->state = S_EVENT;
     return fmi2OK;
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
     instance *c = (instance *)comp;
-    if (me_only(c, "fmi2NewDiscreteStates") || not_allowed(c, "fmi2NewDiscreteStates", S_EVENT)) return fmi2Error;
+    int d_changed = 0, x_changed = 0;
+    if (refused(c, F_NEW_DISCRETE_STATES)) return fmi2Error;
     if (info == NULL) return fail(c, "fmi2NewDiscreteStates: fmi2EventInfo is NULL");
-    info->newDiscreteStatesNeeded = fmi2False;
+    if (event_pass(c, F_NEW_DISCRETE_STATES, event_time(c, c->time), 0, &d_changed, &x_changed) != fmi2OK) return fmi2Error;
+    if (!d_changed && check_next_event(c, F_NEW_DISCRETE_STATES) != fmi2OK) return fmi2Error;
+    c->inputs_changed = 0;
+    info->newDiscreteStatesNeeded = d_changed ? fmi2True : fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = fmi2False;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0.0;
+    info->valuesOfContinuousStatesChanged = x_changed ? fmi2True : fmi2False;
+    info->nextEventTimeDefined = isfinite(c->t_next) ? fmi2True : fmi2False;
+    info->nextEventTime = isfinite(c->t_next) ? c->t_next : 0.0;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) {
     instance *c = (instance *)comp;
-    if (me_only(c, "fmi2EnterContinuousTimeMode") || not_allowed(c, "fmi2EnterContinuousTimeMode", S_EVENT)) return fmi2Error;
+    if (refused(c, F_ENTER_CONTINUOUS_TIME_MODE)) return fmi2Error;
     c->state = S_CONTINUOUS;
     return fmi2OK;
 }
@@ -714,7 +1222,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
     instance *c = (instance *)comp;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (me_only(c, "fmi2CompletedIntegratorStep") || not_allowed(c, "fmi2CompletedIntegratorStep", S_CONTINUOUS)) return fmi2Error;
+    if (refused(c, F_COMPLETED_INTEGRATOR_STEP)) return fmi2Error;
     if (enterEventMode == NULL || terminateSimulation == NULL) return fail(c, "fmi2CompletedIntegratorStep: NULL argument");
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
@@ -723,72 +1231,74 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
 
 fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
     instance *c = (instance *)comp;
-    if (me_only(c, "fmi2SetTime") || not_allowed(c, "fmi2SetTime", S_EVENT | S_CONTINUOUS)) return fmi2Error;
+    if (refused(c, F_SET_TIME)) return fmi2Error;
     if (!isfinite(time)) return fail(c, "fmi2SetTime: time is not finite");
     c->time = time;
     invalidate(c);
     return fmi2OK;
 }
 
+/* The size argument of a vector function against the model's size. */
+static int wrong_size(instance *c, function_id f, const char *what, size_t n, int expected, const char *of) {
+    if (n != (size_t)expected) {
+        fail(c, "%s: %s = %zu, the model has %d %s", ALLOWED[f].name, what, n, expected, of);
+        return 1;
+    }
+    return 0;
+}
+
 fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx) {
     instance *c = (instance *)comp;
-    if (me_only(c, "fmi2SetContinuousStates") || not_allowed(c, "fmi2SetContinuousStates", S_CONTINUOUS)) return fmi2Error;
-    if (nx != (size_t)M->n_states) return fail(c, "fmi2SetContinuousStates: nx = %zu, the model has %d states", nx, M->n_states);
-    if (null_array(c, "fmi2SetContinuousStates", nx, x, "x")) return fmi2Error;
+    const function_id f = F_SET_CONTINUOUS_STATES;
+    if (refused(c, f) || wrong_size(c, f, "nx", nx, M->n_states, "states") || null_array(c, f, nx, x, "x")) return fmi2Error;
     if (!all_finite(x, (int)nx)) return fail(c, "fmi2SetContinuousStates: a state value is not finite");
-    memcpy(c->real + off_x(), x, sizeof(double) * nx);
+    memcpy(c->x, x, sizeof(double) * nx);
     invalidate(c);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t nx) {
     instance *c = (instance *)comp;
-    if (me_only(c, "fmi2GetDerivatives") || not_allowed(c, "fmi2GetDerivatives", S_INIT | S_EVENT | S_CONTINUOUS | S_TERMINATED | S_ERROR)) return fmi2Error;
-    if (nx != (size_t)M->n_states) return fail(c, "fmi2GetDerivatives: nx = %zu, the model has %d states", nx, M->n_states);
-    if (null_array(c, "fmi2GetDerivatives", nx, derivatives, "derivatives")) return fmi2Error;
-    if (update(c) != fmi2OK) return fmi2Error;
-    memcpy(derivatives, c->real + off_dx(), sizeof(double) * nx);
-    if (!all_finite(derivatives, (int)nx)) return fail(c, "fmi2GetDerivatives: derivatives are not finite at t = %g", c->time);
+    const function_id f = F_GET_DERIVATIVES;
+    if (refused(c, f) || wrong_size(c, f, "nx", nx, M->n_states, "states") || null_array(c, f, nx, derivatives, "derivatives"))
+        return fmi2Error;
+    if (update(c, f) != fmi2OK) return fmi2Error;
+    if (!all_finite(c->dx, (int)nx)) return fail(c, "fmi2GetDerivatives: derivatives are not finite at t = %g", c->time);
+    memcpy(derivatives, c->dx, sizeof(double) * nx);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real eventIndicators[], size_t ni) {
     instance *c = (instance *)comp;
-    (void)eventIndicators;
-    if (me_only(c, "fmi2GetEventIndicators") || not_allowed(c, "fmi2GetEventIndicators", S_INIT | S_EVENT | S_CONTINUOUS | S_TERMINATED | S_ERROR)) return fmi2Error;
-    if (ni != 0) return fail(c, "fmi2GetEventIndicators: ni = %zu, the model has no event indicators", ni);
+    const function_id f = F_GET_EVENT_INDICATORS;
+    if (refused(c, f) || wrong_size(c, f, "ni", ni, M->n_event_indicators, "event indicators") ||
+        null_array(c, f, ni, eventIndicators, "eventIndicators"))
+        return fmi2Error;
+    if (ensure_initialized(c, f) != fmi2OK || indicator_signs(c, f, c->time, c->x, NULL) != fmi2OK) return fmi2Error;
+    memcpy(eventIndicators, c->z, sizeof(double) * ni);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) {
     instance *c = (instance *)comp;
-    if (me_only(c, "fmi2GetContinuousStates") || not_allowed(c, "fmi2GetContinuousStates", S_INIT | S_EVENT | S_CONTINUOUS | S_TERMINATED | S_ERROR)) return fmi2Error;
-    if (nx != (size_t)M->n_states) return fail(c, "fmi2GetContinuousStates: nx = %zu, the model has %d states", nx, M->n_states);
-    if (null_array(c, "fmi2GetContinuousStates", nx, x, "x")) return fmi2Error;
-    if (c->state == S_INIT && !c->initialized_values && compute_initial(c) != fmi2OK) return fmi2Error;
-    memcpy(x, c->real + off_x(), sizeof(double) * nx);
+    const function_id f = F_GET_CONTINUOUS_STATES;
+    if (refused(c, f) || wrong_size(c, f, "nx", nx, M->n_states, "states") || null_array(c, f, nx, x, "x")) return fmi2Error;
+    if (ensure_initialized(c, f) != fmi2OK) return fmi2Error;
+    memcpy(x, c->x, sizeof(double) * nx);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nominal[], size_t nx) {
     instance *c = (instance *)comp;
+    const function_id f = F_GET_NOMINALS;
     size_t i;
-    if (me_only(c, "fmi2GetNominalsOfContinuousStates") || not_allowed(c, "fmi2GetNominalsOfContinuousStates", S_ANY)) return fmi2Error;
-    if (nx != (size_t)M->n_states) return fail(c, "fmi2GetNominalsOfContinuousStates: nx = %zu, the model has %d states", nx, M->n_states);
-    if (null_array(c, "fmi2GetNominalsOfContinuousStates", nx, x_nominal, "x_nominal")) return fmi2Error;
+    if (refused(c, f) || wrong_size(c, f, "nx", nx, M->n_states, "states") || null_array(c, f, nx, x_nominal, "x_nominal"))
+        return fmi2Error;
     for (i = 0; i < nx; i++) x_nominal[i] = 1.0;
     return fmi2OK;
 }
 
-/* ---- Co-Simulation ---- */
-static int cs_only(instance *c, const char *function) {
-    if (c != NULL && c->type != fmi2CoSimulation) {
-        fail(c, "%s: only for Co-Simulation (instantiated as Model Exchange)", function);
-        return 1;
-    }
-    return 0;
-}
-
+/* ---- Co-Simulation: the embedded integrators ---- */
 /* Dormand-Prince 5(4) tableau. */
 static const double DP_C[7] = {0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1};
 static const double DP_A[7][6] = {
@@ -802,86 +1312,208 @@ static const double DP_A[7][6] = {
 /* fifth-order weights minus the embedded fourth-order ones */
 static const double DP_E[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
 
-/* Absolute tolerance relative to the relative one: states are of order 0.01 to 1. */
-#define ABS_TOL_FACTOR 1e-2
-
-static fmi2Status integrate_adaptive(instance *c, double t_end) {
-    int n = M->n_states, i, s, j, steps = 0;
-    double *x = c->real + off_x();
-    double t = c->time, h = c->step_size;
+/* One Dormand-Prince step of size h from (t, x), with k[0] = f(t, x) given: the
+ * fifth-order result into out, f there into k[6] (FSAL), the scaled error norm into *err.
+ * Nonzero when an evaluation failed. */
+static int dp_step(instance *c, double t, const double *x, double h, double *out, double *err) {
+    int n = M->n_states, i, s, j;
     double rtol = c->tolerance, atol = rtol * ABS_TOL_FACTOR;
-    double span = t_end - t;
-    if (n == 0) {
-        c->time = t_end;
-        return fmi2OK;
-    }
-    if (eval_ode(c, t, x, c->k[0])) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
-    if (!all_finite(c->k[0], n)) return fail(c, "fmi2DoStep: derivatives are not finite at t = %g", t);
-    if (!(h > 0)) h = span;
-    while (t < t_end) {
-        double err = 0.0, h_try = h;
-        int last = 0;
-        if (t + h_try >= t_end - 1e-12 * fabs(t_end)) {
-            h_try = t_end - t;
-            last = 1;
-        }
-        for (s = 1; s < 7; s++) {
-            for (i = 0; i < n; i++) {
-                double acc = x[i];
-                for (j = 0; j < s; j++) acc += h_try * DP_A[s][j] * c->k[j][i];
-                c->xtmp[i] = acc;
-            }
-            if (eval_ode(c, t + DP_C[s] * h_try, c->xtmp, c->k[s]))
-                return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
-        }
-        /* xtmp now holds the fifth-order solution (stage 7 is evaluated there: FSAL). */
+    for (s = 1; s < 7; s++) {
         for (i = 0; i < n; i++) {
-            double e = 0.0, scale;
-            for (s = 0; s < 7; s++) e += DP_E[s] * c->k[s][i];
-            e *= h_try;
-            scale = atol + rtol * fmax(fabs(x[i]), fabs(c->xtmp[i]));
-            err = fmax(err, fabs(e) / scale);
+            double acc = x[i];
+            for (j = 0; j < s; j++) acc += h * DP_A[s][j] * c->k[j][i];
+            out[i] = acc;
         }
-        if (!isfinite(err)) err = 1e10;
-        if (err <= 1.0) {
-            memcpy(x, c->xtmp, sizeof(double) * n);
-            memcpy(c->k[0], c->k[6], sizeof(double) * n);
-            t = last ? t_end : t + h_try;
-        }
-        {
-            double factor = err > 0 ? 0.9 * pow(err, -0.2) : 5.0;
-            factor = fmin(5.0, fmax(0.2, factor));
-            if (!last || err > 1.0) h = h_try * factor;
-            else h = fmax(h, h_try * factor); /* a step shortened to hit t_end says little */
-        }
-        if (h < 1e-14 * fmax(1.0, fabs(t)))
-            return fail(c, "fmi2DoStep: step size %g too small at t = %.17g (tolerance %g)", h, t, rtol);
-        if (++steps > 1000000) return fail(c, "fmi2DoStep: more than 10^6 steps in one communication step at t = %g", t);
+        if (eval_ode(c, t + DP_C[s] * h, out, c->k[s])) return 1;
     }
-    c->step_size = h;
-    c->time = t_end;
+    *err = 0.0;
+    for (i = 0; i < n; i++) {
+        double e = 0.0, scale;
+        for (s = 0; s < 7; s++) e += DP_E[s] * c->k[s][i];
+        scale = atol + rtol * fmax(fabs(x[i]), fabs(out[i]));
+        *err = fmax(*err, fabs(h * e) / scale);
+    }
+    if (!isfinite(*err)) *err = 1e10;
+    return 0;
+}
+
+/* One classical Runge-Kutta 4 step of size h from (t, x) into out (k[0..3] as scratch). */
+static int rk4_step(instance *c, double t, const double *x, double h, double *out) {
+    int n = M->n_states, i;
+    int failed = eval_ode(c, t, x, c->k[0]);
+    for (i = 0; i < n; i++) out[i] = x[i] + 0.5 * h * c->k[0][i];
+    failed = failed || eval_ode(c, t + 0.5 * h, out, c->k[1]);
+    for (i = 0; i < n; i++) out[i] = x[i] + 0.5 * h * c->k[1][i];
+    failed = failed || eval_ode(c, t + 0.5 * h, out, c->k[2]);
+    for (i = 0; i < n; i++) out[i] = x[i] + h * c->k[2][i];
+    failed = failed || eval_ode(c, t + h, out, c->k[3]);
+    for (i = 0; i < n; i++) out[i] = x[i] + h / 6.0 * (c->k[0][i] + 2 * c->k[1][i] + 2 * c->k[2][i] + c->k[3][i]);
+    return failed;
+}
+
+/* The first step of the adaptive integrator from (t, x) with k[0] = f(t, x): Hairer,
+ * Norsett and Wanner, Solving ODEs I, section II.4 (for order 5), at most span. */
+static double starting_step(instance *c, double t, const double *x, double span) {
+    int n = M->n_states, i;
+    double rtol = c->tolerance, atol = rtol * ABS_TOL_FACTOR, d0 = 0, d1 = 0, d2 = 0, h0, h1;
+    if (n == 0) return span;
+    for (i = 0; i < n; i++) {
+        double scale = atol + rtol * fabs(x[i]);
+        d0 += (x[i] / scale) * (x[i] / scale);
+        d1 += (c->k[0][i] / scale) * (c->k[0][i] / scale);
+    }
+    d0 = sqrt(d0 / n);
+    d1 = sqrt(d1 / n);
+    h0 = fmin(span, d0 < 1e-5 || d1 < 1e-5 ? 1e-6 : 0.01 * d0 / d1);
+    for (i = 0; i < n; i++) c->xtmp[i] = x[i] + h0 * c->k[0][i];
+    if (eval_ode(c, t + h0, c->xtmp, c->k[1])) return h0;
+    for (i = 0; i < n; i++) {
+        double scale = atol + rtol * fabs(x[i]), diff = (c->k[1][i] - c->k[0][i]) / scale;
+        d2 += diff * diff;
+    }
+    d2 = sqrt(d2 / n) / h0;
+    if (!isfinite(d2)) return h0;
+    h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 1.0 / 5);
+    return fmin(fmin(100 * h0, h1), span);
+}
+
+/* A sign change of the indicators over the step (ta, xa) -> (tb, xb): brackets the first
+ * crossing by bisection (each trial reached by one step of the same method from ta; for
+ * Dormand-Prince k[0] must still be f(ta, xa)), leaves x and time at the bracket's right
+ * end. */
+static fmi2Status locate_state_event(instance *c, int adaptive, double ta, const double *xa, double tb, const double *xb) {
+    int n = M->n_states, i;
+    double lo = ta, hi = tb, err;
+    memcpy(c->xhi, xb, sizeof(double) * (size_t)n);
+    for (i = 0; i < MAX_BISECTIONS && hi - lo > EVENT_BRACKET * fmax(1.0, fabs(hi)); i++) {
+        double mid = lo + 0.5 * (hi - lo);
+        int failed;
+        if (!(mid > lo && mid < hi)) break;
+        failed = adaptive ? dp_step(c, ta, xa, mid - ta, c->xtmp, &err) : rk4_step(c, ta, xa, mid - ta, c->xtmp);
+        if (failed) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %.17g", mid);
+        if (indicator_signs(c, F_DO_STEP, mid, c->xtmp, c->sign_b) != fmi2OK) return fmi2Error;
+        if (memcmp(c->sign_a, c->sign_b, (size_t)M->n_event_indicators) != 0) {
+            hi = mid;
+            memcpy(c->xhi, c->xtmp, sizeof(double) * (size_t)n);
+        } else {
+            lo = mid;
+        }
+    }
+    memcpy(c->x, c->xhi, sizeof(double) * (size_t)n);
+    c->time = hi;
+    c->step_size = 0.0; /* restart after the event */
     return fmi2OK;
 }
 
-static fmi2Status integrate_fixed(instance *c, double t_end, double step) {
-    int n = M->n_states, i, k, count;
-    double *x = c->real + off_x(), t0 = c->time, h;
-    count = (int)ceil((t_end - t0) / step - 1e-9);
-    if (count < 1) count = 1;
-    h = (t_end - t0) / count;
-    for (k = 0; k < count && n > 0; k++) {
-        double t = t0 + k * h;
-        int ok = !eval_ode(c, t, x, c->k[0]);
-        for (i = 0; i < n; i++) c->xtmp[i] = x[i] + 0.5 * h * c->k[0][i];
-        ok = ok && !eval_ode(c, t + 0.5 * h, c->xtmp, c->k[1]);
-        for (i = 0; i < n; i++) c->xtmp[i] = x[i] + 0.5 * h * c->k[1][i];
-        ok = ok && !eval_ode(c, t + 0.5 * h, c->xtmp, c->k[2]);
-        for (i = 0; i < n; i++) c->xtmp[i] = x[i] + h * c->k[2][i];
-        ok = ok && !eval_ode(c, t + h, c->xtmp, c->k[3]);
-        if (!ok) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
-        for (i = 0; i < n; i++) x[i] += h / 6.0 * (c->k[0][i] + 2 * c->k[1][i] + 2 * c->k[2][i] + c->k[3][i]);
+/* Whether the indicators' signs at (tb, xb) differ from sign_a (then sign_b holds them). */
+static fmi2Status signs_changed(instance *c, double tb, const double *xb, int *changed) {
+    *changed = 0;
+    if (M->n_event_indicators == 0) return fmi2OK;
+    if (indicator_signs(c, F_DO_STEP, tb, xb, c->sign_b) != fmi2OK) return fmi2Error;
+    *changed = memcmp(c->sign_a, c->sign_b, (size_t)M->n_event_indicators) != 0;
+    return fmi2OK;
+}
+
+/* Dormand-Prince from the current time to t_stop, or to the first state event. */
+static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_event) {
+    int n = M->n_states, steps = 0, changed;
+    double *x = c->x, t = c->time, h = c->step_size, err;
+    if (eval_ode(c, t, x, c->k[0])) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
+    if (!all_finite(c->k[0], n)) return fail(c, "fmi2DoStep: derivatives are not finite at t = %g", t);
+    if (!(h > 0)) h = starting_step(c, t, x, t_stop - t);
+    while (t < t_stop) {
+        double h_try = h;
+        int last = 0;
+        if (t + h_try >= t_stop - 1e-12 * fabs(t_stop)) {
+            h_try = t_stop - t;
+            last = 1;
+        }
+        if (dp_step(c, t, x, h_try, c->xtmp, &err)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
+        if (err <= 1.0) {
+            double tb = last ? t_stop : t + h_try;
+            if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
+            if (changed) {
+                *state_event = 1;
+                return locate_state_event(c, 1, t, x, tb, c->xtmp);
+            }
+            memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
+            memcpy(c->k[0], c->k[6], sizeof(double) * (size_t)n);
+            memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
+            t = tb;
+        }
+        {
+            double factor = err > 0 ? STEP_SAFETY * pow(err, -0.2) : STEP_GROWTH_MAX;
+            factor = fmin(STEP_GROWTH_MAX, fmax(STEP_SHRINK_MIN, factor));
+            if (!last || err > 1.0) h = h_try * factor;
+            else h = fmax(h, h_try * factor); /* a step shortened to hit t_stop says little */
+        }
+        if (h < STEP_MIN_RELATIVE * fmax(1.0, fabs(t)))
+            return fail(c, "fmi2DoStep: step size %g too small at t = %.17g (tolerance %g)", h, t, c->tolerance);
+        if (++steps > MAX_STEPS_PER_DOSTEP)
+            return fail(c, "fmi2DoStep: more than %d steps in one communication step at t = %g", MAX_STEPS_PER_DOSTEP, t);
     }
-    c->time = t_end;
+    c->step_size = h;
+    c->time = t_stop;
+    return fmi2OK;
+}
+
+/* The number of RK4 steps for a stretch of length span (checked: at most about
+ * FIXED_STEP_MAX_COUNT). */
+static long long fixed_step_count(double span, double step) {
+    double count = ceil(span / step - FIXED_STEP_SLACK);
+    return count < 1 ? 1 : (long long)count;
+}
+
+/* Runge-Kutta 4 from the current time to t_stop in equal steps, or to the first state event. */
+static fmi2Status integrate_fixed(instance *c, double t_stop, double step, int *state_event) {
+    int n = M->n_states, changed;
+    double *x = c->x, t0 = c->time, h;
+    long long k, count = fixed_step_count(t_stop - t0, step);
+    h = (t_stop - t0) / (double)count;
+    for (k = 0; k < count; k++) {
+        double ta = t0 + (double)k * h, tb = k + 1 == count ? t_stop : t0 + (double)(k + 1) * h;
+        if (rk4_step(c, ta, x, h, c->xtmp)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", ta);
+        if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
+        if (changed) {
+            *state_event = 1;
+            return locate_state_event(c, 0, ta, x, tb, c->xtmp);
+        }
+        memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
+        memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
+    }
+    c->time = t_stop;
+    return fmi2OK;
+}
+
+/* From the current time to t_stop (no time event before it), stopping early at a state
+ * event (*state_event = 1). */
+static fmi2Status integrate(instance *c, double t_stop, int *state_event) {
+    double fixed_step = c->shell[SHELL_FIXED_STEP];
+    *state_event = 0;
+    if (!(c->time < t_stop)) return fmi2OK;
+    if (M->n_event_indicators > 0 && indicator_signs(c, F_DO_STEP, c->time, c->x, c->sign_a) != fmi2OK) return fmi2Error;
+    if (M->n_states == 0 && M->n_event_indicators == 0) {
+        c->time = t_stop;
+        return fmi2OK;
+    }
+    return fixed_step > 0 ? integrate_fixed(c, t_stop, fixed_step, state_event) : integrate_adaptive(c, t_stop, state_event);
+}
+
+/* One communication step with its events, from the current time to t_end. */
+static fmi2Status advance(instance *c, double t_end) {
+    int events = 0, state_event;
+    if ((c->inputs_changed || time_event_due(c, c->time)) && event_iteration(c, F_DO_STEP, 0) != fmi2OK) return fmi2Error;
+    while (c->time < t_end) {
+        /* a time event within the window of t_end is taken at t_end */
+        double t_stop = c->t_next < t_end - time_window(t_end) ? c->t_next : t_end;
+        if (integrate(c, t_stop, &state_event) != fmi2OK) return fmi2Error;
+        if (state_event || time_event_due(c, c->time)) {
+            if (++events > MAX_EVENTS_PER_DOSTEP)
+                return fail(c, "fmi2DoStep: more than %d events in one communication step at t = %.17g (chattering?)",
+                            MAX_EVENTS_PER_DOSTEP, c->time);
+            if (event_iteration(c, F_DO_STEP, 0) != fmi2OK) return fmi2Error;
+        }
+    }
     return fmi2OK;
 }
 
@@ -891,33 +1523,44 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     double t_end, fixed_step;
     fmi2Status status;
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
-    if (cs_only(c, "fmi2DoStep") || not_allowed(c, "fmi2DoStep", S_STEP_COMPLETE)) return fmi2Error;
+    if (refused(c, F_DO_STEP)) return fmi2Error;
     if (!(communicationStepSize > 0) || !isfinite(communicationStepSize))
         return fail(c, "fmi2DoStep: communicationStepSize must be > 0, got %g", communicationStepSize);
     if (!isfinite(currentCommunicationPoint) ||
         fabs(currentCommunicationPoint - c->time) > 1e-9 * fmax(1.0, fabs(c->time)))
         return fail(c, "fmi2DoStep: currentCommunicationPoint %.17g differs from the FMU's time %.17g",
                     currentCommunicationPoint, c->time);
-    c->time = currentCommunicationPoint;
     t_end = currentCommunicationPoint + communicationStepSize;
-    fixed_step = c->real[n_model_reals() + SHELL_FIXED_STEP];
-    memcpy(c->x0, c->real + off_x(), sizeof(double) * M->n_states);
-    status = fixed_step > 0 ? integrate_fixed(c, t_end, fixed_step) : integrate_adaptive(c, t_end);
+    fixed_step = c->shell[SHELL_FIXED_STEP];
+    if (fixed_step > 0 && fixed_step < FIXED_STEP_MIN_RELATIVE * fmax(1.0, fabs(t_end)))
+        return fail(c, "fmi2DoStep: solver.fixed_step = %g s is below the smallest fixed step %g s "
+                       "(%g * max(1, |t|)) at t = %.17g", fixed_step, FIXED_STEP_MIN_RELATIVE * fmax(1.0, fabs(t_end)),
+                    FIXED_STEP_MIN_RELATIVE, t_end);
+    if (fixed_step > 0 && !(communicationStepSize / fixed_step <= FIXED_STEP_MAX_COUNT))
+        return fail(c, "fmi2DoStep: solver.fixed_step = %g s would take %.3g steps for the communication step %g s "
+                       "(at most %.0f per fmi2DoStep)", fixed_step, communicationStepSize / fixed_step,
+                    communicationStepSize, FIXED_STEP_MAX_COUNT);
+    c->time = currentCommunicationPoint;
+    take_snapshot(c, c->rollback);
+    status = advance(c, t_end);
     invalidate(c);
-    if (status != fmi2OK || !all_finite(c->real + off_x(), M->n_states)) {
+    if (status == fmi2OK && !(all_finite(c->x, M->n_states) && all_finite(c->d, M->n_discrete))) {
+        fail(c, "fmi2DoStep: the states became non-finite in [%g, %g]", currentCommunicationPoint, t_end);
+        status = fmi2Error;
+    }
+    if (status != fmi2OK) {
         /* Keep the last good state so the caller can still read it. */
-        memcpy(c->real + off_x(), c->x0, sizeof(double) * M->n_states);
-        c->time = currentCommunicationPoint;
+        restore_snapshot(c, c->rollback);
         c->state = S_ERROR;
-        if (status == fmi2OK) fail(c, "fmi2DoStep: the states became non-finite in [%g, %g]", currentCommunicationPoint, t_end);
         return fmi2Error;
     }
+    c->time = t_end;
     return fmi2OK;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component comp) {
     instance *c = (instance *)comp;
-    if (cs_only(c, "fmi2CancelStep") || not_allowed(c, "fmi2CancelStep", S_ANY)) return fmi2Error;
+    if (refused(c, F_CANCEL_STEP)) return fmi2Error;
     return fail(c, "fmi2CancelStep: fmi2DoStep never returns fmi2Pending in this FMU");
 }
 
@@ -925,7 +1568,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueRefere
                                        const fmi2Integer order[], const fmi2Real value[]) {
     instance *c = (instance *)comp;
     (void)vr; (void)order; (void)value;
-    if (cs_only(c, "fmi2SetRealInputDerivatives") || not_allowed(c, "fmi2SetRealInputDerivatives", S_ANY)) return fmi2Error;
+    if (refused(c, F_SET_REAL_INPUT_DERIVATIVES)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     return fail(c, "fmi2SetRealInputDerivatives: canInterpolateInputs is false for this FMU");
 }
@@ -934,20 +1577,20 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueRefer
                                         const fmi2Integer order[], fmi2Real value[]) {
     instance *c = (instance *)comp;
     (void)vr; (void)order; (void)value;
-    if (cs_only(c, "fmi2GetRealOutputDerivatives") || not_allowed(c, "fmi2GetRealOutputDerivatives", S_ANY)) return fmi2Error;
+    if (refused(c, F_GET_REAL_OUTPUT_DERIVATIVES)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     return fail(c, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0 for this FMU");
 }
 
-static fmi2Status status_query(instance *c, const char *function, const void *value) {
-    if (cs_only(c, function) || not_allowed(c, function, S_STEP_COMPLETE | S_ERROR | S_TERMINATED)) return fmi2Error;
-    if (value == NULL) return fail(c, "%s: value is NULL", function);
+static fmi2Status status_query(instance *c, function_id f, const void *value) {
+    if (refused(c, f)) return fmi2Error;
+    if (value == NULL) return fail(c, "%s: value is NULL", ALLOWED[f].name);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
     instance *c = (instance *)comp;
-    if (status_query(c, "fmi2GetStatus", value) != fmi2OK) return fmi2Error;
+    if (status_query(c, F_GET_STATUS, value) != fmi2OK) return fmi2Error;
     if (s != fmi2DoStepStatus) return fail(c, "fmi2GetStatus: status kind %d not available", (int)s);
     *value = c->state == S_ERROR ? fmi2Error : fmi2OK;
     return fmi2OK;
@@ -955,7 +1598,7 @@ fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status 
 
 fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
     instance *c = (instance *)comp;
-    if (status_query(c, "fmi2GetRealStatus", value) != fmi2OK) return fmi2Error;
+    if (status_query(c, F_GET_REAL_STATUS, value) != fmi2OK) return fmi2Error;
     if (s != fmi2LastSuccessfulTime) return fail(c, "fmi2GetRealStatus: status kind %d not available", (int)s);
     *value = c->time;
     return fmi2OK;
@@ -963,13 +1606,13 @@ fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Rea
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value) {
     instance *c = (instance *)comp;
-    if (status_query(c, "fmi2GetIntegerStatus", value) != fmi2OK) return fmi2Error;
+    if (status_query(c, F_GET_INTEGER_STATUS, value) != fmi2OK) return fmi2Error;
     return fail(c, "fmi2GetIntegerStatus: status kind %d not available", (int)s);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
     instance *c = (instance *)comp;
-    if (status_query(c, "fmi2GetBooleanStatus", value) != fmi2OK) return fmi2Error;
+    if (status_query(c, F_GET_BOOLEAN_STATUS, value) != fmi2OK) return fmi2Error;
     if (s != fmi2Terminated) return fail(c, "fmi2GetBooleanStatus: status kind %d not available", (int)s);
     *value = fmi2False;
     return fmi2OK;
@@ -977,6 +1620,6 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2
 
 fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
     instance *c = (instance *)comp;
-    if (status_query(c, "fmi2GetStringStatus", value) != fmi2OK) return fmi2Error;
+    if (status_query(c, F_GET_STRING_STATUS, value) != fmi2OK) return fmi2Error;
     return fail(c, "fmi2GetStringStatus: status kind %d not available", (int)s);
 }
