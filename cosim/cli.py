@@ -174,7 +174,7 @@ def run_calibrate(args) -> int:
             print("error: give either IMAGE or --render-example FILE, not both", file=sys.stderr)
             return 2
         try:
-            check_output(args.render_example, "example image")
+            check_output(args.render_example, "example image", suffix=".png")
         except OutputError as error:
             print(f"error: --render-example {error}", file=sys.stderr)
             return 2
@@ -190,18 +190,19 @@ def run_calibrate(args) -> int:
         print("error: give the IMAGE of the calibration sheet (or --render-example FILE to make one)", file=sys.stderr)
         return 2
     # refused before any work: bad options, outputs that could not be written, an unreadable image
-    outputs = [("--out", args.out, "calibration")] + ([("--overlay", args.overlay, "overlay")] if args.overlay else [])
+    outputs = [("--out", args.out, "calibration", None)] + ([("--overlay", args.overlay, "overlay", ".png")]
+                                                           if args.overlay else [])
     try:
         check_pitch(args.pitch)
     except CalibrationError as error:
         print(f"error: --pitch: {error}", file=sys.stderr)
         return 2
-    for option, path, what in outputs:
+    for option, path, what, suffix in outputs:
         if same_file(path, args.image):
             print(f"error: {option} {path} is the IMAGE itself, which the {what} would overwrite", file=sys.stderr)
             return 2
         try:
-            check_output(path, what)
+            check_output(path, what, suffix)
         except OutputError as error:
             print(f"error: {option} {error}", file=sys.stderr)
             return 2

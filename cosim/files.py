@@ -44,11 +44,16 @@ def _reserve(path, what: str) -> Path:
     return partial
 
 
-def check_output(path, what: str) -> Path:
+def check_output(path, what: str, suffix: str | None = None) -> Path:
     """Refuse (:class:`OutputError`) an output that could not be written, before the work
-    that makes it: the temporary file it would be written through is created and removed."""
+    that makes it: the temporary file it would be written through is created and removed.
+    With ``suffix`` (e.g. ``".png"``, the format written), a file name not ending with it is
+    refused too, rather than a PNG written under another format's name."""
+    path = Path(path)
+    if suffix is not None and path.suffix.lower() != suffix and not path.is_dir():
+        raise OutputError(f"{path}: the {what} is written as {suffix[1:].upper()}: give a file name ending with {suffix}")
     _reserve(path, what).unlink()
-    return Path(path)
+    return path
 
 
 @contextmanager

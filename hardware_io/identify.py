@@ -16,9 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["AxisFit", "IdentifyError", "fit_axis", "identify_log", "run_identify", "MIN_SAMPLES"]
+__all__ = ["AxisFit", "IdentifyError", "fit_axis", "identify_log", "run_identify", "MIN_SAMPLES", "MAX_RESTARTS"]
 
 MIN_SAMPLES = 50  # finite samples an axis needs
+# intervals of unknown voltage an axis may restart after: each adds two parameters, and the
+# fit's cost grows with their number times the samples (a log whose voltage changes every
+# cycle, with 2 % of the packets lost, took 25 s for 5 s of log; a step program has a few)
+MAX_RESTARTS = 20
 AXES = {"x": ("x_m", "Vx_applied"), "y": ("y_m", "Vy_applied")}  # axis: (position, voltage) columns
 
 
@@ -101,6 +105,10 @@ def fit_axis(t, position, voltage, restarts=None, lines=None, names=("position",
         raise ValueError(f"no voltage step: {names[1]} is {voltage[0]:g} V throughout")
     restarts[0] = False
     n_restarts = int(restarts.sum())
+    if n_restarts > MAX_RESTARTS:
+        raise ValueError(f"{n_restarts} intervals of unknown voltage (telemetry lost while {names[1]} changed), "
+                         f"more than the {MAX_RESTARTS} a fit takes: identify needs a log of a few voltage steps "
+                         "(ip3d bridge --voltage-steps), not one whose voltage changes every cycle")
 
     def residual(p):
         return _simulate(p[0], p[1], p[2], p[3:], t, position, voltage, restarts) - position
@@ -161,6 +169,8 @@ def identify_log(log: dict) -> dict:
     if "rig_time" in log and np.isfinite(log["rig_time"]).any():
         time_name = "rig_time"
         seq = log.get("rig_seq")
+        if seq is not None:
+            _check_sequence_numbers(seq, log["line"], path)
         has_seq = seq is not None and np.isfinite(seq).all() and (seq >= 0).all()
         if has_seq:  # one row per packet, in the rig's order (the 16-bit number unwrapped)
             seq = np.unwrap(seq, period=65536)
@@ -195,6 +205,18 @@ def identify_log(log: dict) -> dict:
         raise LogError(f"{path}: no voltage steps in the log ({' and '.join(v for _, v in AXES.values())} are 0 "
                        "throughout)")
     return fits
+
+
+def _check_sequence_numbers(seq: np.ndarray, lines: np.ndarray, path) -> None:
+    """Refuse a logged rig_seq that is not a telemetry frame's 16-bit sequence number; -1
+    (the bridge's value before the first telemetry) and empty cells are allowed: then the
+    rig's timestamps order the samples."""
+    from .log import LogError
+
+    bad = np.flatnonzero(np.isfinite(seq) & (seq != -1) & ((seq < 0) | (seq > 65535) | (seq != np.round(seq))))
+    if len(bad):
+        raise LogError(f"{path}: line {lines[bad[0]]}: rig_seq {seq[bad[0]]:.9g} is not a 16-bit sequence number "
+                       "(an integer 0 to 65535)")
 
 
 def _check_time_order(log: dict, name: str, path) -> None:

@@ -96,7 +96,7 @@ def run_plot_log(args) -> int:
         print(f"error: the plot {out} would overwrite the log itself; give --out", file=sys.stderr)
         return 2
     try:
-        check_output(out, "plot")
+        check_output(out, "plot", suffix=".png")
         log = read_log(args.log)
     except (OutputError, LogError) as error:
         print(f"error: {'--out ' if args.out and isinstance(error, OutputError) else ''}{error}", file=sys.stderr)

@@ -8,6 +8,7 @@ written with the bridge's own log writer and columns.
 """
 from __future__ import annotations
 
+import re
 import struct
 import zlib
 
@@ -192,6 +193,41 @@ def test_identify_log_without_steps_or_samples(tmp_path, capsys):
                                                  "Vx_applied, need at least 50")
 
 
+def test_identify_refuses_bad_sequence_numbers(tmp_path, capsys):
+    log = write_log(tmp_path / "seq.csv", change=lambda k, row: row.update(rig_seq=70000.5) if k == 7 else None)
+    status, _, err = run(capsys, "identify", log)
+    assert status == 2 and single_error(err) == (f"error: {log}: line 9: rig_seq 70000.5 is not a 16-bit sequence "
+                                                 "number (an integer 0 to 65535)")
+    # -1, the bridge's value before the first telemetry, is not an error
+    log = write_log(tmp_path / "start.csv", change=lambda k, row: row.update(rig_seq=-1) if k < 3 else None)
+    status, out, err = run(capsys, "identify", log)
+    assert status == 0 and "a_x = " in out, err
+
+
+def test_identify_refuses_a_closed_loop_log_with_losses(tmp_path, capsys):
+    """A voltage that changes every cycle with packets lost: every loss is an interval of
+    unknown voltage, two more parameters each; the fit would take minutes (25 s for 5000
+    rows), so it is refused before fitting."""
+    voltages = np.random.default_rng(1).normal(0, 2, 1000).round(2)
+
+    def change(k, row):
+        row.update(Vx_applied=float(voltages[k]), rig_seq=k + k // 20)  # a packet lost every 20
+    log = write_log(tmp_path / "closed_loop.csv", rows=1000, change=change)
+    status, _, err = run(capsys, "identify", log)
+    found = re.fullmatch(f"error: {re.escape(str(log))}: axis x: ([0-9]+) intervals of unknown voltage \\(telemetry "
+                         "lost while Vx_applied changed\\), more than the 20 a fit takes: identify needs a log of a few "
+                         "voltage steps \\(ip3d bridge --voltage-steps\\), not one whose voltage changes every cycle",
+                         single_error(err))
+    assert status == 2 and found and 40 < int(found[1]) <= 49  # of the 49 losses, those across a change
+
+
+def test_a_byte_order_mark_is_not_part_of_the_header(tmp_path, capsys):
+    log = write_log(tmp_path / "exported.csv")
+    log.write_bytes(b"\xef\xbb\xbf" + log.read_bytes())
+    status, out, err = run(capsys, "identify", log)
+    assert status == 0 and "a_x = " in out, err
+
+
 def test_torn_last_line_is_dropped_even_when_it_looks_complete(tmp_path, capsys):
     """A crash can cut the last value short ('0.0123' -> '0.01'): a last line without its
     line end is never read."""
@@ -217,6 +253,10 @@ def test_plot_log_never_writes_over_its_input_or_into_nowhere(tmp_path, capsys):
     assert single_error(err) == f"error: --out {tmp_path / 'file' / 'run.png'}: cannot write the plot: {tmp_path / 'file'} is not a directory"
     status, _, err = run(capsys, "plot-log", log, "--out", tmp_path)
     assert status == 2 and single_error(err) == f"error: --out {tmp_path}: is a directory; give a file name for the plot"
+    status, _, err = run(capsys, "plot-log", log, "--out", tmp_path / "run.pdf")
+    assert status == 2 and single_error(err) == (f"error: --out {tmp_path / 'run.pdf'}: the plot is written as PNG: "
+                                                 "give a file name ending with .png")
+    assert not (tmp_path / "run.pdf").exists()
     assert not list(tmp_path.glob(".*partial"))
 
 
@@ -284,8 +324,11 @@ def test_calibrate_outputs_that_would_overwrite_or_cannot_be(sheet, tmp_path, ca
     cases = [(["--out", sheet], f"error: --out {sheet} is the IMAGE itself, which the calibration would overwrite"),
              (["--overlay", sheet, "--out", tmp_path / "c.json"],
               f"error: --overlay {sheet} is the IMAGE itself, which the overlay would overwrite"),
-             (["--out", tmp_path / "x", "--overlay", tmp_path / "x"], f"error: --out and --overlay are the same file ({tmp_path / 'x'})"),
+             (["--out", tmp_path / "x.png", "--overlay", tmp_path / "x.png"],
+              f"error: --out and --overlay are the same file ({tmp_path / 'x.png'})"),
              (["--out", tmp_path], f"error: --out {tmp_path}: is a directory; give a file name for the calibration"),
+             (["--overlay", tmp_path / "x.jpg", "--out", tmp_path / "c.json"],
+              f"error: --overlay {tmp_path / 'x.jpg'}: the overlay is written as PNG: give a file name ending with .png"),
              (["--pitch", "nan", "--out", tmp_path / "c.json"],
               "error: --pitch: the circle pitch must be a positive length in metres, got nan"),
              (["--pitch", "-0.025", "--out", tmp_path / "c.json"],
@@ -294,7 +337,7 @@ def test_calibrate_outputs_that_would_overwrite_or_cannot_be(sheet, tmp_path, ca
         status, out, err = run(capsys, "calibrate", sheet, *options)
         assert status == 2 and not out and single_error(err) == message, options
     assert sheet.read_bytes() == before
-    assert not (tmp_path / "c.json").exists() and not (tmp_path / "x").exists()
+    assert not (tmp_path / "c.json").exists() and not (tmp_path / "x.png").exists()
     status, _, err = run(capsys, "calibrate", "--render-example", tmp_path / "none" / "sheet.png")
     assert status == 2 and single_error(err) == (f"error: --render-example {tmp_path / 'none' / 'sheet.png'}: cannot write "
                                                  f"the example image: directory {tmp_path / 'none'} does not exist")
@@ -307,12 +350,17 @@ def test_calibrate_bad_image_files(tmp_path, capsys):
     uniform_png(tmp_path / "whole.png", 64, 48)
     (tmp_path / "cut.png").write_bytes((tmp_path / "whole.png").read_bytes()[:60])
     (tmp_path / "header.pgm").write_bytes(b"P5\n800 600\n255\n")
+    width = height = 14000  # a BMP header of 196 megapixels, which Pillow refuses to open
+    (tmp_path / "huge.bmp").write_bytes(b"BM" + struct.pack("<IHHI", 1078 + width * height, 0, 0, 1078)
+                                        + struct.pack("<IiiHHIIiiII", 40, width, height, 1, 8, 0, width * height,
+                                                      2835, 2835, 256, 0) + bytes(1024))
     cases = {"missing.png": "no such file",
              "empty.png": "not a PNG or PGM image (an empty file)",
              "notes.png": "not a PNG or PGM image (starts with b'a calibration sh')",
              "folder.png": "is a directory, not a PNG or PGM image",
              "cut.png": "unreadable PNG image (",
-             "header.pgm": "unreadable PGM image (image file is truncated"}
+             "header.pgm": "unreadable PGM image (image file is truncated",
+             "huge.bmp": "an image of another format (too large for Pillow to open), not a PNG or PGM image"}
     for name, message in cases.items():
         status, out, err = run(capsys, "calibrate", tmp_path / name, "--out", tmp_path / "c.json")
         assert status == 2 and not out, (name, err)

@@ -39,18 +39,34 @@ def read_grey(path) -> np.ndarray:
     _check_size(path)
     kind = "PNG or PGM"
     try:
-        with Image.open(path) as image:
-            if image.format not in FORMATS:
-                raise ImageError(f"{path}: a {image.format} image, not a PNG or PGM image")
+        with Image.open(path, formats=list(FORMATS)) as image:
             kind = FORMATS[image.format]
             image.load()
             return _to_grey(image)
     except UnidentifiedImageError:
-        head = path.read_bytes()[:16]
-        found = "an empty file" if not head else f"starts with {head!r}"
-        raise ImageError(f"{path}: not a PNG or PGM image ({found})") from None
+        raise ImageError(f"{path}: {_other_format(path)}") from None
     except (OSError, SyntaxError, ValueError) as error:  # truncated or corrupt files
         raise ImageError(f"{path}: unreadable {kind} image ({error})") from None
+
+
+def _other_format(path: Path) -> str:
+    """What a file that is not a PNG or PGM image is, for the message: the format Pillow
+    knows it by, without decoding it (Pillow's size checks, a warning or an error for a huge
+    image of another format, are beside the point then), or how the file starts."""
+    import warnings
+
+    from PIL import Image, UnidentifiedImageError
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+        try:
+            with Image.open(path) as image:
+                return f"a {image.format} image, not a PNG or PGM image"
+        except Image.DecompressionBombError:
+            return "an image of another format (too large for Pillow to open), not a PNG or PGM image"
+        except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
+            head = path.read_bytes()[:16]
+            return "not a PNG or PGM image (" + ("an empty file" if not head else f"starts with {head!r}") + ")"
 
 
 def _check_size(path: Path) -> None:
