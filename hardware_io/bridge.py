@@ -100,6 +100,9 @@ class BridgeConfig:
                      "camera_timeout_s", "telemetry_timeout_s", "rod_length"):
             require_number(name, getattr(self, name), 0, low_open=True)
         require_number("watchdog_ms", self.watchdog_ms, 1, 65535, integer=True)  # a u16 on the wire; 0 is no watchdog
+        if 1e3 / self.rate >= self.watchdog_ms:
+            raise OptionError(f"--rate {self.rate:g} sends a command every {1e3 / self.rate:g} ms: the rig's watchdog "
+                              f"(--watchdog-ms {self.watchdog_ms}) would stop every run")
         require_number("realtime_priority", self.realtime_priority, 0, 99, integer=True)
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
@@ -316,6 +319,13 @@ class Bridge:
 
     # ---- the run ----
     def run(self) -> int:
+        """The run: checks, connects, controls until a stop; returns 0 (a requested stop) or 1.
+
+        Raises
+        ------
+        OptionError
+            A config value or file the run cannot use (before anything is opened).
+        """
         from .options import OptionError
 
         cfg = self.config
@@ -332,6 +342,7 @@ class Bridge:
         finally:
             if log is not None:
                 log.close()
+                self.echo(f"bridge: log written: {cfg.log} ({log.rows} rows)")
 
     def _run(self, log, clock, start) -> int:
         cfg = self.config

@@ -11,8 +11,10 @@ import contextlib
 import json
 import math
 import random
+import signal
 import socket
 import struct
+import subprocess
 import threading
 import time
 from collections import Counter
@@ -24,7 +26,7 @@ from hardware_io.bridge import Bridge, BridgeConfig, BridgeStop, drive_voltage
 from hardware_io.virtual_rig import RigConfig, VirtualRig
 from ip3d.cli import main
 from tests.conftest import ROOT
-from tests.test_hardware import MARGINS, START, Rig, calibration  # noqa: F401 (a fixture)
+from tests.test_hardware import IP3D, START, calibration  # noqa: F401 (a fixture)
 
 FMUS = ROOT / "build" / "fmus"
 NAN_BITS = struct.pack("<f", math.nan)
@@ -191,8 +193,31 @@ def test_a_non_finite_command_stops_the_motors(fmu_paths):
     assert rig.outcomes["bad_value"] == 0  # nothing non-finite was sent
 
 
+@contextlib.contextmanager
+def rig_process(tmp_path, *extra):
+    """``ip3d rig`` in a process of its own (free ports); yields (endpoints, output file)."""
+    ready, output = tmp_path / "ready.json", tmp_path / "rig.log"
+    command = [*IP3D, "rig", "--udp-port", "0", "--camera-port", "0", "--ready-file", str(ready), "--duration", "60",
+               *extra]
+    process = subprocess.Popen(command, cwd=ROOT, stdout=output.open("w"), stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while not ready.exists():
+            assert process.poll() is None, output.read_text()
+            assert time.monotonic() < deadline, "the virtual rig did not start"
+            time.sleep(0.05)
+        yield json.loads(ready.read_text()), output
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGTERM)
+            process.wait(10)
+
+
+NAN_AFTER = 50  # cycles
+
+
 class NanController(Bridge):
-    """The real controller FMU in the loop, its Vx output replaced by NaN after 300 cycles."""
+    """The real controller FMU in the loop, its Vx output replaced by NaN after NAN_AFTER cycles."""
 
     def _controller(self, *start):
         step = super()._controller(*start)
@@ -200,7 +225,7 @@ class NanController(Bridge):
 
         def failing(*args):
             vx, vy, estimates = step(*args)
-            return (math.nan if next(calls) >= 300 else vx), vy, estimates
+            return (math.nan if next(calls) >= NAN_AFTER else vx), vy, estimates
 
         return failing
 
@@ -208,21 +233,19 @@ class NanController(Bridge):
 def test_a_nan_from_the_controller_fmu_stops_the_closed_loop(tmp_path, calibration):  # noqa: F811
     from hardware_io.log import read_log
 
-    rig = Rig(tmp_path, *START)
     lines = []
-    try:
-        config = BridgeConfig(fmu=FMUS / "LQRController.fmu", rig=rig.endpoints["udp"], camera=rig.endpoints["camera"],
+    with rig_process(tmp_path, *START) as (endpoints, output):
+        config = BridgeConfig(fmu=FMUS / "LQRController.fmu", rig=endpoints["udp"], camera=endpoints["camera"],
                               calibration=calibration, duration=5.0, log=tmp_path / "nan.csv", watchdog_ms=250,
                               camera_timeout_s=0.25, telemetry_timeout_s=0.3)
         code = NanController(config, echo=lines.append).run()
-        time.sleep(0.4)
-    finally:
-        rig_output = rig.stop()
+        time.sleep(0.4)  # longer than the watchdog: had the drives been left on, it would trip
+    rig_output = output.read_text()
     text = "\n".join(lines)
     assert code == 1 and "the command Vx = nan" in text and "motors at 0 V and disabled" in text, text
     assert "watchdog" not in rig_output, rig_output
     log = read_log(tmp_path / "nan.csv")
-    assert len(log["Vx_cmd"]) == 300  # the NaN cycle sent nothing and logged nothing
+    assert len(log["Vx_cmd"]) == NAN_AFTER  # the NaN cycle sent nothing and logged nothing
     applied = [abs(v) for v in log["Vx_applied"] if not math.isnan(v)]
     assert applied and max(applied) < config.v_max  # the drives never saw the clamp's limit
 
@@ -476,12 +499,26 @@ OPEN_LOOP = ["--voltage-steps", "0.1:1:0"]
     (["--rig", "udp://127.0.0.1:9", *OPEN_LOOP, "--camera-position", "0,0"], "--camera-position is X,Y,H"),
     (["--rig", "udp://127.0.0.1:9", *OPEN_LOOP, "--camera-position", "0,nan,1"], "--camera-position is X,Y,H"),
     (["--rig", "udp://127.0.0.1:9"], "give --fmu and --camera (closed loop), or --voltage-steps"),
+    (["--rig", "udp://127.0.0.1:9", *OPEN_LOOP, "--rate", "10"], "--rate 10 sends a command every 100 ms: the rig's "
+                                                                  "watchdog (--watchdog-ms 50) would stop every run"),
     (["--rig", "udp://127.0.0.1:9", *OPEN_LOOP, "--set", "V_max=30"], "--set V_max: the controller's limit is --v-max"),
 ])
 def test_bridge_options_are_refused_with_exit_2(capsys, argv, message):
     assert main(["bridge", *argv]) == 2
     err = capsys.readouterr().err
     assert message in err and err.startswith("error: ") and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["rig", "--udp-port", "abc"], "argument --udp-port: invalid int value: 'abc'"),
+    (["rig", "--max-voltage", "lots"], "argument --max-voltage: invalid float value: 'lots'"),
+    (["bridge", "--rig", "udp://127.0.0.1:9", *OPEN_LOOP, "--watchdog-ms", "5.5"],
+     "argument --watchdog-ms: invalid int value: '5.5'"),
+])
+def test_options_that_are_not_numbers_exit_2(capsys, argv, message):
+    with pytest.raises(SystemExit) as stopped:
+        main(argv)
+    assert stopped.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_bridge_files_are_checked_before_connecting(tmp_path, capsys, calibration):  # noqa: F811
