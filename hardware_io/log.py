@@ -76,70 +76,91 @@ class LogData(dict):
         self.lines = lines
 
 
+MAX_LINE = 1 << 20  # [bytes] a longer line is not a log's (a row of the bridge is about 250)
+ROWS_PER_BLOCK = 4096  # rows parsed into floats before they go into an array (bounds the memory)
+
+
 def read_log(path: Path) -> LogData:
     """Columns of a cycle log as float arrays (``units`` maps names to units).
 
-    A last line without its line end (torn by a crash) is dropped; anything else that is
-    not a log (not UTF-8 text, no header, a repeated column, a malformed line, a cell that
-    is not a number) is a :class:`LogError` naming the file and the line (and column).
-    Empty cells are NaN. A header-only log gives arrays of length 0 (`require` refuses it).
+    The file is read line by line (an hour's log at 1 kHz is about 1 GB of text). A last
+    line without its line end (torn by a crash) is dropped; anything else that is not a
+    log (not a regular file, not UTF-8 text, no header, a repeated column, a malformed
+    line, a cell that is not a number) is a :class:`LogError` naming the file and the line
+    (and column). Empty cells are NaN. A header-only log gives arrays of length 0
+    (`require` refuses it).
     """
     path = Path(path)
-    text = _read_text(path)
-    lines = text.splitlines()
-    if not text.strip():
-        raise LogError(f"{path}: empty file, not a bridge log")
-    if not text.endswith(("\n", "\r")):
-        lines = lines[:-1]  # the torn last line of a crash: its last value may be cut short
-    if not lines:
-        raise LogError(f"{path}: the header has no line end: no complete line, not a bridge log")
-    reader = csv.reader(lines)
-    try:
-        header = next(reader)
-        names, units = _header(path, header)
-        rows, numbers = [], []
-        number = reader.line_num + 1  # the line a row starts on
-        for row in reader:
-            if len(row) != len(names):
-                what = "is empty" if not row else f"has {len(row)} field{'s' * (len(row) != 1)}, the header {len(names)}"
-                if reader.line_num > number:
-                    what += f" (a quoted field runs from there to line {reader.line_num})"
-                raise LogError(f"{path}: line {number} {what}")
-            try:
-                rows.append([float(cell) if cell != "" else math.nan for cell in row])
-            except ValueError:
-                raise LogError(_not_a_number(path, number, names, row)) from None
-            numbers.append(number)
-            number = reader.line_num + 1
-    except csv.Error as error:
-        raise LogError(f"{path}: line {reader.line_num}: {error}, not a bridge log") from None
-    data = np.array(rows, dtype=float).reshape(-1, len(names))
+    with _open(path) as handle:
+        reader = csv.reader(_text_lines(path, handle))
+        try:
+            header = next(reader, None)
+            if header is None:
+                raise LogError(f"{path}: the header has no line end: no complete line, not a bridge log")
+            names, units = _header(path, header)
+            blocks, rows, numbers = [], [], []
+            number = reader.line_num + 1  # the line a row starts on
+            for row in reader:
+                if len(row) != len(names):
+                    what = "is empty" if not row else f"has {len(row)} field{'s' * (len(row) != 1)}, the header {len(names)}"
+                    if reader.line_num > number:
+                        what += f" (a quoted field runs from there to line {reader.line_num})"
+                    raise LogError(f"{path}: line {number} {what}")
+                try:
+                    rows.append([float(cell) if cell != "" else math.nan for cell in row])
+                except ValueError:
+                    raise LogError(_not_a_number(path, number, names, row)) from None
+                numbers.append(number)
+                number = reader.line_num + 1
+                if len(rows) == ROWS_PER_BLOCK:
+                    blocks.append(np.array(rows, dtype=float))
+                    rows = []
+        except csv.Error as error:
+            raise LogError(f"{path}: line {reader.line_num}: {error}, not a bridge log") from None
+    data = np.concatenate([*blocks, np.array(rows, dtype=float).reshape(-1, len(names))])
     return LogData({name: data[:, k] for k, name in enumerate(names)}, units, path, np.array(numbers, dtype=int))
 
 
-def _read_text(path: Path) -> str:
+def _open(path: Path):
     if path.is_dir():
         raise LogError(f"{path}: is a directory, not a bridge log")
+    if path.exists() and not path.is_file():  # a device or a pipe could be endless
+        raise LogError(f"{path}: not a regular file, not a bridge log")
     try:
-        raw = path.read_bytes()
+        handle = path.open("rb")
     except FileNotFoundError:
         raise LogError(f"{path}: no such file") from None
     except OSError as error:
         raise LogError(f"{path}: cannot read the log ({error.strerror or error})") from None
-    try:
-        text = raw.decode("utf-8-sig")  # a byte order mark (a spreadsheet's export) is not part of the header
-    except UnicodeDecodeError as error:
-        line = raw[:error.start].count(b"\n") + 1
-        raise LogError(f"{path}: line {line} is not UTF-8 text (byte 0x{raw[error.start]:02x}), "
-                       "not a bridge log") from None
-    if "\0" in text:  # the csv module refuses NUL too, without saying where
-        line = text[:text.index("\0")].count("\n") + 1
-        raise LogError(f"{path}: line {line} holds a NUL byte (binary data), not a bridge log")
-    return text
+    if path.stat().st_size == 0:
+        handle.close()
+        raise LogError(f"{path}: empty file, not a bridge log")
+    return handle
+
+
+def _text_lines(path: Path, handle):
+    """The file's lines as text, checked (UTF-8, no NUL, not longer than MAX_LINE); a last
+    line without its line end is the torn line of a crash (its last value may be cut
+    short) and is left out."""
+    for number, raw in enumerate(iter(lambda: handle.readline(MAX_LINE + 1), b""), start=1):
+        if len(raw) > MAX_LINE:
+            raise LogError(f"{path}: line {number} is longer than {MAX_LINE} bytes, not a bridge log")
+        if not raw.endswith((b"\n", b"\r")):
+            return
+        try:
+            line = raw.decode("utf-8-sig" if number == 1 else "utf-8")  # a byte order mark: a spreadsheet's export
+        except UnicodeDecodeError as error:
+            raise LogError(f"{path}: line {number} is not UTF-8 text (byte 0x{raw[error.start]:02x}), "
+                           "not a bridge log") from None
+        if "\0" in line:  # the csv module refuses NUL too, without saying where
+            raise LogError(f"{path}: line {number} holds a NUL byte (binary data), not a bridge log")
+        yield line
 
 
 def _header(path: Path, header: list) -> tuple[list, dict]:
     """Column names and units of the header's cells ``name [unit]``."""
+    if not any(cell.strip() for cell in header):
+        raise LogError(f"{path}: line 1 is empty: no header, not a bridge log")
     names, units = [], {}
     for column, cell in enumerate(header, start=1):
         name, _, unit = cell.strip().partition(" [")

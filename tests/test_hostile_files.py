@@ -8,6 +8,7 @@ written with the bridge's own log writer and columns.
 """
 from __future__ import annotations
 
+import os
 import re
 import struct
 import zlib
@@ -98,7 +99,7 @@ def hostile_logs(tmp_path):
     make("binary.csv", b"\x89PNG\r\n\x1a\n" + bytes(range(256)), "line 1 is not UTF-8 text (byte 0x89), not a bridge log")
     make("nul.csv", b"\r\n".join(lines[:3] + [b"\0\0\0\0"] + lines[4:]), "line 4 holds a NUL byte (binary data), not a bridge log")
     make("empty.csv", b"", "empty file, not a bridge log")
-    make("blank.csv", b"\n \n", "empty file, not a bridge log")
+    make("blank.csv", b"\n \n", "line 1 is empty: no header, not a bridge log")
     make("header_only.csv", lines[0] + b"\r\n", "no cycles in the log (only its header): nothing for {command}")
     make("torn_header.csv", lines[0][:20], "the header has no line end: no complete line, not a bridge log")
     make("no_time.csv", good.replace(b"time [s]", b"clock [s]"), "line 1: no 'time' column in the header, not a bridge log")
@@ -116,14 +117,18 @@ def hostile_logs(tmp_path):
          "line 10 has 1 field, the header 23 (a quoted field runs from there to line")
     make("long_field.csv", b"\r\n".join(lines[:9] + [b"9" * 200000] + lines[9:]),
          "line 10: field larger than field limit (131072), not a bridge log")
+    make("long_line.csv", b"\r\n".join(lines[:9] + [b"9," * 600000] + lines[9:]),
+         "line 10 is longer than 1048576 bytes, not a bridge log")
     return cases
 
 
 @pytest.mark.parametrize("command", ["identify", "plot-log"])
 def test_unusable_logs_are_refused_with_file_and_line(tmp_path, capsys, command):
     (tmp_path / "a_directory.csv").mkdir()
+    os.mkfifo(tmp_path / "a_pipe.csv")  # reading it would wait for a writer for ever
     cases = hostile_logs(tmp_path)
     cases["a_directory.csv"] = "is a directory, not a bridge log"
+    cases["a_pipe.csv"] = "not a regular file, not a bridge log"
     for name, message in cases.items():
         status, out, err = run(capsys, command, tmp_path / name)
         line = single_error(err)
@@ -347,6 +352,7 @@ def test_calibrate_bad_image_files(tmp_path, capsys):
     (tmp_path / "empty.png").write_bytes(b"")
     (tmp_path / "notes.png").write_text("a calibration sheet\n")
     (tmp_path / "folder.png").mkdir()
+    os.mkfifo(tmp_path / "pipe.png")
     uniform_png(tmp_path / "whole.png", 64, 48)
     (tmp_path / "cut.png").write_bytes((tmp_path / "whole.png").read_bytes()[:60])
     (tmp_path / "header.pgm").write_bytes(b"P5\n800 600\n255\n")
@@ -358,6 +364,7 @@ def test_calibrate_bad_image_files(tmp_path, capsys):
              "empty.png": "not a PNG or PGM image (an empty file)",
              "notes.png": "not a PNG or PGM image (starts with b'a calibration sh')",
              "folder.png": "is a directory, not a PNG or PGM image",
+             "pipe.png": "not a regular file, not a PNG or PGM image",
              "cut.png": "unreadable PNG image (",
              "header.pgm": "unreadable PGM image (image file is truncated",
              "huge.bmp": "an image of another format (too large for Pillow to open), not a PNG or PGM image"}

@@ -36,6 +36,8 @@ def read_grey(path) -> np.ndarray:
         raise ImageError(f"{path}: no such file")
     if path.is_dir():
         raise ImageError(f"{path}: is a directory, not a PNG or PGM image")
+    if not path.is_file():  # a device or a pipe could be endless
+        raise ImageError(f"{path}: not a regular file, not a PNG or PGM image")
     _check_size(path)
     kind = "PNG or PGM"
     try:
@@ -65,7 +67,8 @@ def _other_format(path: Path) -> str:
         except Image.DecompressionBombError:
             return "an image of another format (too large for Pillow to open), not a PNG or PGM image"
         except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
-            head = path.read_bytes()[:16]
+            with path.open("rb") as handle:
+                head = handle.read(16)
             return "not a PNG or PGM image (" + ("an empty file" if not head else f"starts with {head!r}") + ")"
 
 
