@@ -42,14 +42,27 @@ static int indicators(const double **arg, double **res, ip3d_int *iw, double *w,
 }
 FIXTURE_WORK(indicators, 5, 1)
 
+/* Faulty variants for the error tests, chosen at compile time:
+ *   FIXTURE_NEVER_CONVERGES      d changes in every pass (from t = 0.25 on)
+ *   FIXTURE_STUCK_TIME_EVENT     the tick at 0.3 never fires but stays the next event
+ *   FIXTURE_NAN_AT_TICK          xs becomes NaN at the tick at 0.3 */
 static int event_update(const double **arg, double **res, ip3d_int *iw, double *w, int mem) {
     double t = arg[ARG_T][0], period = arg[ARG_P][0];
     const double *d = arg[ARG_D];
     int fire = arg[ARG_INITIAL][0] == 0.0 && t >= d[D_K] * period;
     (void)iw; (void)w; (void)mem;
+#ifdef FIXTURE_STUCK_TIME_EVENT
+    if (d[D_K] == 3) fire = 0;
+#endif
     res[0][D_XS] = fire ? arg[ARG_X][0] : d[D_XS];
+#ifdef FIXTURE_NAN_AT_TICK
+    if (fire && d[D_K] == 3) res[0][D_XS] = NAN;
+#endif
     res[0][D_TICKS] = d[D_TICKS] + fire;
     res[0][D_K] = d[D_K] + fire;
+#ifdef FIXTURE_NEVER_CONVERGES
+    if (t >= 0.25) res[0][D_TICKS] = d[D_TICKS] + 1;
+#endif
     res[1][0] = arg[ARG_X][0];
     res[2][0] = res[0][D_K] * period;
     return 0;
