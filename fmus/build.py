@@ -18,7 +18,8 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import basemodelica, codegen, frontend, symbolic
+from . import codegen, frontend, rumoca_ir, symbolic
+from .flat import FlatModelError
 from .model_description import Experiment, model_description
 
 __all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "load_catalog",
@@ -134,20 +135,24 @@ def _build_description(name: str, files: list[str]) -> str:
 
 
 def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FMU_DIR,
-              force: bool = False, flat_text: str | None = None) -> BuildResult:
+              force: bool = False) -> BuildResult:
     """Build one FMU (skipped when its key is unchanged, unless ``force``)."""
     started = time.perf_counter()
     out_dir = Path(out_dir)
     fmu_path = out_dir / f"{spec.name}.fmu"
     key_path = out_dir / f".{spec.name}.key"
-    if flat_text is None:
-        flat_text = frontend.flatten(package_dir, spec.model_class)
-    key = hashlib.sha256((flat_text + repr(spec.experiment) + _pipeline_fingerprint()).encode()).hexdigest()
+    source = frontend.flatten(package_dir, spec.model_class)
+    key = hashlib.sha256((source.key + repr(spec.experiment) + _pipeline_fingerprint()).encode()).hexdigest()
     if not force and fmu_path.is_file() and key_path.is_file() and key_path.read_text() == key:
         return BuildResult(spec.name, fmu_path, False, time.perf_counter() - started)
     try:
-        model = symbolic.build_symbolic(basemodelica.parse(flat_text))
-    except (basemodelica.FlatModelError, symbolic.ModelStructureError) as error:
+        where = frontend.class_location(Path(package_dir).resolve(), spec.model_class)
+        model = symbolic.build_symbolic(rumoca_ir.read_flat_ir(source, where))
+    except FlatModelError as error:
+        raise frontend.ModelicaError(f"{spec.name} ({spec.model_class}): {error.message}"
+                                     + (f" (in: {error.text})" if error.text else ""),
+                                     [error.location] if error.location else []) from None
+    except symbolic.ModelStructureError as error:
         raise BuildError(f"{spec.name} ({spec.model_class}): {error}") from None
     guid = "{" + str(uuid.UUID(key[:32])) + "}"
     work = out_dir.parent / "work" / spec.name
@@ -161,7 +166,9 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
     (work / "modelDescription.xml").write_bytes(
         model_description(model, spec.name, guid, spec.experiment, _tool_versions(), files))
     (work / "documentation").mkdir()
-    (work / "documentation" / "flat_model.mo").write_text(flat_text)
+    (work / "documentation" / "flat_model.mo").write_text(
+        "// rumoca's printed flat model, for reading only: the FMU is built from rumoca's flat IR\n"
+        "// (it holds when clauses and algorithms that this print leaves out).\n" + source.text)
     _compile(sources, work / "binaries" / PLATFORM / f"{spec.name}.so")
     out_dir.mkdir(parents=True, exist_ok=True)
     partial = fmu_path.with_suffix(".fmu.partial")

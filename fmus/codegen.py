@@ -29,10 +29,9 @@ FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_updat
 
 def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
     """The CasADi functions the shell calls (``ip3d_model.h``), with dense outputs."""
-    t, x, u, p = model.time, model.states, model.inputs, model.parameters
-    d, initial_flag = ca.SX(0, 1), ca.SX.sym("initial_flag")  # continuous models only
+    t, x, u, p, d = model.time, model.states, model.inputs, model.parameters, model.discrete
     unknowns = ca.vertcat(model.derivatives, model.algebraics)
-    jacobian = ca.jacobian(unknowns, ca.vertcat(x, u))
+    jacobian = ca.jacobian(unknowns, ca.vertcat(x, model.real_inputs))
     args = [t, x, u, p, d]
     return {
         "initial": ca.Function(PREFIX + "initial", [p, model.state_start],
@@ -40,9 +39,10 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
         "ode": ca.Function(PREFIX + "ode", args, [ca.densify(model.derivatives)]),
         "outputs": ca.Function(PREFIX + "outputs", args, [ca.densify(model.algebraics)]),
         "jacobian": ca.Function(PREFIX + "jacobian", args, [ca.densify(jacobian)]),
-        "indicators": ca.Function(PREFIX + "indicators", args, [ca.SX(0, 1)]),
-        "event_update": ca.Function(PREFIX + "event_update", args + [initial_flag],
-                                    [ca.SX(0, 1), ca.densify(x), ca.SX(ca.inf)]),
+        "indicators": ca.Function(PREFIX + "indicators", args, [ca.densify(model.indicators)]),
+        "event_update": ca.Function(PREFIX + "event_update", [t, x, u, p, model.pre_discrete, model.initial_flag],
+                                    [ca.densify(model.discrete_update), ca.densify(model.reinit_states),
+                                     model.next_event_time]),
     }
 
 
@@ -67,21 +67,21 @@ def write_sources(model: SymbolicModel, guid: str, tolerance: float, directory: 
         "/* Equations of " + model.name + ", written by CasADi's code generator from the flat model. */\n"
         + generator.dump())
 
-    reals = model.scalars
+    reals = model.reals
     names = ",\n    ".join(_c_string(v.name) for v in reals)
     starts = ", ".join(_c_double(v.start) for v in reals)
     minima = ", ".join(_c_double(v.minimum) for v in reals)
     maxima = ", ".join(_c_double(v.maximum) for v in reals)
     exact = ", ".join("1" if v.start is not None else "0" for v in model.of("state")) or "0"
-    start_all = discrete_start = ""
+    start_all = ", ".join(_c_double(v.start) for v in model.non_real_parameters + model.non_real_inputs)
+    discrete_start = ", ".join(_c_double(v) for v in model.discrete_start)
     functions = "\n".join(
         f"int {PREFIX}{f}(const double **arg, double **res, ip3d_int *iw, double *w, int mem);\n"
         f"int {PREFIX}{f}_work(ip3d_int *sz_arg, ip3d_int *sz_res, ip3d_int *sz_iw, ip3d_int *sz_w);"
         for f in FUNCTIONS)
-    integers = booleans = "{IP3D_IN_P, 0, \"\", NAN, NAN}"
-    counts = {c: len(model.of(c)) for c in ("parameter", "calculated_parameter", "state", "input", "algebraic")}
-    counts.update(parameter_all=counts["parameter"], input_all=counts["input"], algebraic_all=counts["algebraic"],
-                  discrete_real=0, discrete=0, event_indicator=0)
+    integers = ",\n    ".join(_c_ref(v) for v in model.fmi_integers) or "{IP3D_IN_P, 0, \"\", NAN, NAN}"
+    booleans = ",\n    ".join(_c_ref(v) for v in model.fmi_booleans) or "{IP3D_IN_P, 0, \"\", NAN, NAN}"
+    counts = model.counts()
     calls = "\n".join(f"    .{f} = {{{PREFIX}{f}, {PREFIX}{f}_work}}," for f in FUNCTIONS)
     text = f"""/* Model descriptor of {model.name} for the shared FMI 2.0 shell (written by fmus/codegen.py). */
 #include <math.h>
@@ -128,9 +128,9 @@ const ip3d_model_t ip3d_model = {{
     .n_event_indicators = {counts["event_indicator"]},
     .start_all = start_all,
     .discrete_start = discrete_start,
-    .n_integers = 0,
+    .n_integers = {len(model.fmi_integers)},
     .integers = integers,
-    .n_booleans = 0,
+    .n_booleans = {len(model.fmi_booleans)},
     .booleans = booleans,
 {calls}
 }};

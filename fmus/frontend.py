@@ -1,8 +1,11 @@
-"""Modelica front end: the rumoca compiler flattens a model to Base Modelica text.
+"""Modelica front end: the rumoca compiler flattens a model to its structured flat IR.
 
-The flat text is the seam between the front end and the rest of the pipeline
-(:mod:`fmus.basemodelica` parses it), so another front end that writes Base Modelica (for
-example OpenModelica's export) can replace this module.
+The seam between the front end and the rest of the pipeline is rumoca's flat IR
+(``Model.to_dict("flat")``), read by :mod:`fmus.rumoca_ir`: it holds every equation,
+``when`` clause, algorithm and source span, where the printed Base Modelica text leaves
+events and algorithms out. rumoca runs in a subprocess (``python -m fmus.frontend``) so
+that a crash inside it (it can overflow its stack on very deep expressions) becomes an
+error message instead of taking the build down.
 
 Errors of the compiler reach the user as :class:`ModelicaError` naming the file and line.
 rumoca gives a location for syntax errors but not for unresolved names or an unbalanced
@@ -11,11 +14,17 @@ declaration, in the package sources.
 """
 from __future__ import annotations
 
+import json
 import re
-from dataclasses import dataclass
+import subprocess
+import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["ModelicaError", "SourceLocation", "flatten", "package_files", "class_file"]
+__all__ = ["ModelicaError", "SourceLocation", "FlatSource", "flatten", "package_files", "class_file"]
+
+# Seconds the front end may take for one class before the build gives up on it.
+FRONTEND_TIMEOUT = 300.0
 
 
 @dataclass(frozen=True)
@@ -38,6 +47,34 @@ class ModelicaError(Exception):
         self.locations = list(locations or [])
         where = "\n".join(f"  at {loc}" for loc in self.locations)
         super().__init__(message + ("\n" + where if where else ""))
+
+
+@dataclass
+class FlatSource:
+    """What the front end gives the back end: rumoca's flat IR and where its spans point.
+
+    ``ir`` is ``Model.to_dict("flat")``; ``files`` maps rumoca's source ids to files (and
+    their text, to turn byte offsets into lines); ``text`` is rumoca's printed flat Modelica,
+    kept as documentation only; ``key`` is a digest of the IR for the build cache.
+    """
+
+    model: str
+    ir: dict
+    files: dict[int, tuple[Path, str]] = field(default_factory=dict)
+    text: str = ""
+    key: str = ""
+
+    def location(self, span) -> SourceLocation | None:
+        """The file, line and column of a rumoca span (``{"source", "start", "end"}``)."""
+        if not isinstance(span, dict) or span.get("source") not in self.files:
+            return None
+        path, text = self.files[span["source"]]
+        encoded = text.encode()
+        start = max(0, min(int(span.get("start", 0)), len(encoded)))
+        before = encoded[:start].decode(errors="replace")
+        line = before.count("\n") + 1
+        column = start - (encoded.rfind(b"\n", 0, start) + 1) + 1
+        return SourceLocation(path, line, column)
 
 
 def package_files(package_dir: Path) -> list[Path]:
@@ -142,8 +179,8 @@ def _class_declaration(package_dir: Path, model: str) -> list[SourceLocation]:
     return [SourceLocation(path, 1, 1)]
 
 
-def flatten(package_dir: Path | str, model: str) -> str:
-    """Compile ``model`` (e.g. ``"InvertedPendulum3D.Plant.Rig"``) to Base Modelica text.
+def flatten(package_dir: Path | str, model: str) -> FlatSource:
+    """Compile ``model`` (e.g. ``"InvertedPendulum3D.Plant.Rig"``) to rumoca's flat IR.
 
     Parameters
     ----------
@@ -155,14 +192,48 @@ def flatten(package_dir: Path | str, model: str) -> str:
     Raises
     ------
     ModelicaError
-        On any compiler error, with the file and line of its cause.
+        On any compiler error, with the file and line of its cause; also when rumoca
+        crashes or takes longer than ``FRONTEND_TIMEOUT`` seconds.
     """
+    package_dir = Path(package_dir).resolve()
+    command = [sys.executable, "-m", "fmus.frontend", str(package_dir), model]
+    try:
+        completed = subprocess.run(command, capture_output=True, timeout=FRONTEND_TIMEOUT,
+                                   cwd=Path(__file__).resolve().parent.parent)
+    except subprocess.TimeoutExpired:
+        raise ModelicaError(f"the Modelica front end (rumoca) took more than {FRONTEND_TIMEOUT:.0f} s "
+                            f"on {model}", _class_declaration(package_dir, model)) from None
+    if completed.returncode < 0:
+        raise ModelicaError(
+            f"the Modelica front end (rumoca) crashed (signal {-completed.returncode}) on {model}; "
+            f"a likely cause is an expression nested too deeply for it: split it with "
+            f"intermediate variables", _class_declaration(package_dir, model))
+    try:
+        reply = json.loads(completed.stdout)
+    except (ValueError, RecursionError):
+        detail = completed.stderr.decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
+        raise ModelicaError(f"the Modelica front end (rumoca) failed on {model}: {detail[0]}",
+                            _class_declaration(package_dir, model)) from None
+    if "error" in reply:
+        error = reply["error"]
+        raise ModelicaError(error["message"], [SourceLocation(Path(f), l, c) for f, l, c in error["locations"]])
+    files = {int(source): (Path(path), text) for source, path, text in reply["files"]}
+    return FlatSource(model, reply["ir"], files, reply["text"], reply["key"])
+
+
+def _flatten_here(package_dir: Path, model: str) -> dict:
+    """The worker's part of :func:`flatten` (runs rumoca in this process)."""
+    import hashlib
+
     import rumoca
 
-    package_dir = Path(package_dir).resolve()
     top = package_dir / "package.mo"
     if not top.is_file():
         raise ModelicaError(f"no package.mo in {package_dir}")
+    undecodable = _undecodable_files(package_dir)
+    if undecodable:
+        raise ModelicaError("Modelica files must be UTF-8: " + "; ".join(m for m, _ in undecodable),
+                            [loc for _, loc in undecodable])
     syntax = _syntax_errors(package_dir)
     if syntax:
         message = "Modelica syntax error: " + "; ".join(dict.fromkeys(m for m, _ in syntax))
@@ -173,7 +244,49 @@ def flatten(package_dir: Path | str, model: str) -> str:
         compiled = rumoca.Session().load(str(top), model=model)
     except rumoca.CompileError as error:
         raise _explain(str(error), package_dir, model) from None
-    return compiled.render("base-modelica")
+    ir = compiled.to_dict("flat")
+    try:
+        files = compiled.to_dict("dae")["source_map"]["files"]
+    except Exception:  # rumoca's DAE export is only used for its map of files
+        files = []
+    try:
+        text = compiled.render("flat-modelica")
+    except Exception:
+        text = ""
+    # the key leaves out source positions: a comment or a blank line is not a new model
+    encoded = json.dumps(_without_positions(ir), sort_keys=True)
+    key = hashlib.sha256(encoded.encode()).hexdigest()
+    return {"ir": ir, "files": files, "text": text, "key": key}
+
+
+_POSITION_KEYS = frozenset({"span", "source_span", "location", "token_number"})
+
+
+def _without_positions(node):
+    if isinstance(node, dict):
+        return {k: _without_positions(v) for k, v in node.items() if k not in _POSITION_KEYS}
+    if isinstance(node, list):
+        return [_without_positions(v) for v in node]
+    return node
+
+
+def _undecodable_files(package_dir: Path) -> list[tuple[str, SourceLocation]]:
+    found = []
+    for path in package_files(package_dir):
+        data = path.read_bytes()
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError as error:
+            line = data[:error.start].count(b"\n") + 1
+            found.append((f"{path.name} has a byte 0x{data[error.start]:02x} that is not UTF-8 (line {line})",
+                          SourceLocation(path, line)))
+    return found
+
+
+def class_location(package_dir: Path, model: str) -> SourceLocation | None:
+    """Where the class ``model`` is declared (None when it is not found)."""
+    found = _class_declaration(Path(package_dir), model)
+    return found[0] if found else None
 
 
 def _explain(text: str, package_dir: Path, model: str) -> ModelicaError:
@@ -195,3 +308,23 @@ def _explain(text: str, package_dir: Path, model: str) -> ModelicaError:
         )
     locations = [SourceLocation(Path(f), 1) for f in re.findall(r"^- (/\S+\.mo) ", text, re.M)]
     return ModelicaError(f"{model}: {first}", locations or _class_declaration(package_dir, model))
+
+
+def _worker(argv: list[str]) -> int:
+    """``python -m fmus.frontend PACKAGE_DIR CLASS``: the flat IR as JSON on stdout."""
+    sys.setrecursionlimit(20000)
+    package_dir, model = Path(argv[0]), argv[1]
+    try:
+        reply = _flatten_here(package_dir, model)
+    except ModelicaError as error:
+        reply = {"error": {"message": error.message,
+                           "locations": [[str(l.file), l.line, l.column] for l in error.locations]}}
+    except RecursionError:
+        reply = {"error": {"message": f"{model}: an expression is nested too deeply for the front end; "
+                                      f"split it with intermediate variables", "locations": []}}
+    sys.stdout.write(json.dumps(reply))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_worker(sys.argv[1:]))

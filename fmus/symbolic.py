@@ -1,17 +1,24 @@
-"""Back end: a :class:`~fmus.basemodelica.FlatModel` becomes CasADi expressions.
+"""Back end: a :class:`~fmus.flat.FlatModel` becomes CasADi expressions.
 
-The flat equations are residuals ``lhs - rhs = 0`` in the unknowns (state derivatives and
-algebraic variables). They are sorted into blocks (block lower triangular form, from
-CasADi's Dulmage-Mendelsohn decomposition of the incidence), and every block is solved
-symbolically: a block linear in its unknowns (the implicit Lagrange equations of the rod,
-an alias, an output definition) is solved exactly; a block nonlinear in its unknowns is an
-algebraic loop, reported as :class:`ModelStructureError` naming its equations.
+Continuous part. The equations that do not define a discrete variable are residuals
+``lhs - rhs = 0`` in the unknowns (state derivatives and Real algebraic variables). They are
+sorted into blocks (block lower triangular form, from CasADi's Dulmage-Mendelsohn
+decomposition of the incidence) and every block is solved symbolically: a block linear in
+its unknowns is solved exactly; a block nonlinear in its unknowns is an algebraic loop,
+reported as :class:`ModelStructureError` naming its equations.
 
-The result, :class:`SymbolicModel`, is an explicit ODE with outputs::
+Discrete part. Every variable that changes only at events (Integer, Boolean,
+enumeration, ``discrete`` and Reals assigned in a ``when`` clause) is a slot of the
+discrete state ``d``, next to internal slots: the held value of every relation that can
+generate a state event, the value of every when-condition, a tick counter per
+``sample()``. Between events the model sees ``d`` as constants; at an event the shell
+calls ``event_update`` until ``d`` stops changing (the event iteration), which also gives
+the reinitialised states and the next time event.
 
-    der(x) = f(t, x, u, p)      z = h(t, x, u, p)      x(t0) = x0(p, x_start)
+The result, :class:`SymbolicModel`::
 
-with every scalar variable described by a :class:`ScalarVariable`.
+    der(x) = f(t, x, u, p, d)   z = h(t, x, u, p, d)   indicators = g(t, x, u, p, d)
+    (d+, x+, t_next) = e(t, x, u, p, pre(d), initial)       x(t0) = x0(p, x_start)
 """
 from __future__ import annotations
 
@@ -21,17 +28,21 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .basemodelica import Equation, FlatModel, Variable
+from .flat import Equation, FlatModel, FlatModelError, Variable
 
 __all__ = ["ModelStructureError", "ScalarVariable", "SymbolicModel", "build_symbolic"]
 
 
 class ModelStructureError(Exception):
-    """The flat model cannot be turned into an explicit ODE (names what and where)."""
+    """The model cannot be turned into an FMU by this back end (names what and where)."""
 
 
-# Categories of scalar variables, in the order of their value references.
-CATEGORIES = ("parameter", "calculated_parameter", "state", "derivative", "input", "algebraic")
+# Categories of Real scalars, in the order of their value references.
+CATEGORIES = ("parameter", "calculated_parameter", "state", "derivative", "input", "algebraic", "discrete_real")
+
+# Sample ticks: an event at t counts as the tick start + k*interval when t is within this
+# fraction of the interval before it (the integrators land on the tick itself).
+SAMPLE_TICK_TOLERANCE = 1e-9
 
 
 @dataclass
@@ -48,41 +59,114 @@ class ScalarVariable:
     state_of: str | None = None  # for a derivative: the name of its state
     minimum: float | None = None
     maximum: float | None = None
+    type: str = "Real"  # "Real", "Integer", "Boolean" or "enum:<type>"
+    area: str = ""  # for non-Real variables: "parameter", "input" or "discrete"
+    index: int = 0  # for non-Real variables: the index in p, u or d
+
+    @property
+    def fmi_type(self) -> str:
+        if self.type.startswith("enum:"):
+            return "Enumeration"
+        return self.type
 
 
 @dataclass
 class SymbolicModel:
-    """An explicit ODE with outputs, in CasADi SX, and the description of every scalar."""
+    """The model in CasADi SX, and the description of every scalar."""
 
     name: str
     description: str
     time: ca.SX
     states: ca.SX
-    inputs: ca.SX
-    parameters: ca.SX  # independent parameters only
+    inputs: ca.SX  # Real inputs first, then the others
+    parameters: ca.SX  # independent parameters: Real first, then the others
     state_start: ca.SX  # symbols standing for the settable start values of the states
-    derivatives: ca.SX  # f(t, x, u, p)
-    algebraics: ca.SX  # h(t, x, u, p)
+    derivatives: ca.SX  # f(t, x, u, p, d)
+    algebraics: ca.SX  # h(t, x, u, p, d), Real
     calculated_parameters: ca.SX  # of p
     initial_states: ca.SX  # of p and state_start
+    discrete: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    pre_discrete: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # event_update's d argument
+    initial_flag: ca.SX = field(default_factory=lambda: ca.SX.sym("initial_flag"))
+    indicators: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    discrete_update: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # of t, x, u, p, pre(d), initial
+    reinit_states: ca.SX | None = None  # of the same
+    next_event_time: ca.SX = field(default_factory=lambda: ca.SX(ca.inf))
+    discrete_start: list[float] = field(default_factory=list)
     variables: dict[str, list[ScalarVariable]] = field(default_factory=dict)
+    non_real: list[ScalarVariable] = field(default_factory=list)  # Integer/Boolean/enumeration
+    enumerations: dict[str, list[tuple[str, str]]] = field(default_factory=dict)
+    n_real_inputs: int = 0
 
     def of(self, category: str) -> list[ScalarVariable]:
         return self.variables[category]
 
     @property
     def scalars(self) -> list[ScalarVariable]:
-        """All scalars in value-reference order."""
+        """All Real scalars in value-reference order."""
         return [v for c in CATEGORIES for v in self.variables[c]]
+
+    reals = scalars
+
+    @property
+    def real_inputs(self) -> ca.SX:
+        return self.inputs[:self.n_real_inputs]
+
+    @property
+    def non_real_parameters(self) -> list[ScalarVariable]:
+        return [v for v in self.non_real if v.area == "parameter"]
+
+    @property
+    def non_real_inputs(self) -> list[ScalarVariable]:
+        return [v for v in self.non_real if v.area == "input"]
+
+    @property
+    def fmi_integers(self) -> list[ScalarVariable]:
+        return [v for v in self.non_real if v.fmi_type in ("Integer", "Enumeration")]
+
+    @property
+    def fmi_booleans(self) -> list[ScalarVariable]:
+        return [v for v in self.non_real if v.fmi_type == "Boolean"]
+
+    def counts(self) -> dict[str, int]:
+        counts = {c: len(self.variables[c]) for c in CATEGORIES}
+        counts["parameter_all"] = self.parameters.numel()
+        counts["input_all"] = self.inputs.numel()
+        counts["algebraic_all"] = counts["algebraic"]
+        counts["discrete"] = self.discrete.numel()
+        counts["event_indicator"] = self.indicators.numel()
+        return counts
 
 
 _UNARY = {
     "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "asin": ca.asin, "acos": ca.acos,
     "atan": ca.atan, "sinh": ca.sinh, "cosh": ca.cosh, "tanh": ca.tanh, "exp": ca.exp,
     "log": ca.log, "log10": lambda a: ca.log(a) / math.log(10), "sqrt": ca.sqrt,
-    "abs": ca.fabs, "sign": ca.sign, "floor": ca.floor, "ceil": ca.ceil,
-    "noEvent": lambda a: a, "transpose": lambda a: a.T, "sum": ca.sum1,
+    "abs": ca.fabs, "sign": ca.sign, "transpose": lambda a: a.T, "sum": lambda a: ca.sum1(ca.sum2(a)),
+    "product": lambda a: _product(a), "diagonal": lambda a: ca.diag(a), "skew": lambda a: ca.skew(a),
+    "scalar": lambda a: a[0, 0], "vector": lambda a: ca.vec(a), "symmetric": lambda a: ca.triu(a) + ca.triu(a, False).T,
 }
+
+# Functions that are discontinuous: with a continuous-time argument they would need events
+# (Modelica 3.4, 3.7.1), which the back end generates only for relations.
+_EVENT_FUNCTIONS = ("floor", "ceil", "integer", "div", "mod", "rem")
+# Refused outright, with the reason.
+_REFUSED = {
+    "delay": "delay() needs a history buffer, which the FMU shell does not keep",
+    "terminal": "terminal() is not supported",
+    "semiLinear": "semiLinear() is not supported",
+    "cat": "cat() is not supported; write the array with {...} or [...]",
+    "ndims": "ndims() is not supported",
+    "linspace": "linspace() is not supported",
+    "matrix": "matrix() is not supported",
+}
+
+
+def _product(a):
+    result = ca.SX(1)
+    for k in range(a.numel()):
+        result = result * a[k]
+    return result
 
 
 def _elements(shape):
@@ -96,17 +180,44 @@ def _scalar_name(name, index):
     return name + ("[" + ",".join(map(str, index)) + "]" if index else "")
 
 
+@dataclass
+class _Relation:
+    op: str
+    left: ca.SX
+    right: ca.SX
+    slot: ca.SX  # the held value's symbol (a slot of d)
+
+
+@dataclass
+class _Sample:
+    start: ca.SX
+    interval: ca.SX
+    counter: ca.SX  # slot of d: ticks done
+    value: ca.SX  # symbol standing for sample() during an event update
+
+
 class _Evaluator:
     """Evaluates expression tuples to CasADi SX with a symbol table of variables."""
 
-    def __init__(self, symbols, derivative_symbols, time):
-        self.symbols = symbols  # name -> SX of the variable's shape (vectors as columns)
-        self.derivative_symbols = derivative_symbols  # state name -> SX of der(state)
+    def __init__(self, model: FlatModel, time):
+        self.model = model
+        self.symbols = {}  # name -> SX of the variable's shape (vectors as columns)
+        self.pre_symbols = {}  # discrete name -> SX of pre(name)
+        self.derivative_symbols = {}  # state name -> SX of der(state)
         self.time = time
-        self.context = ""
+        self.continuous_time = ca.SX(0, 1)  # symbols whose change between events needs events
+        self.relations: list[_Relation] = []
+        self._relation_keys = {}
+        self.samples: list[_Sample] = []
+        self.new_slot = None  # callback: name -> fresh d-slot symbol
+        self.no_event = 0
+        self.initial_symbol = ca.SX.sym("initial()")
+        self.location = None
+        self.text = ""
+        self.call_depth = 0
 
     def fail(self, message):
-        raise ModelStructureError(f"{self.context}: {message}" if self.context else message)
+        raise FlatModelError(message, self.location, self.text)
 
     def __call__(self, expr):
         kind = expr[0]
@@ -114,6 +225,10 @@ class _Evaluator:
             return ca.SX(expr[1])
         if kind == "bool":
             return ca.SX(1.0 if expr[1] else 0.0)
+        if kind == "enum":
+            return ca.SX(float(expr[2]))
+        if kind == "str":
+            self.fail("a string is used where a number is expected")
         if kind == "time":
             return self.time
         if kind == "ref":
@@ -123,102 +238,332 @@ class _Evaluator:
         if kind == "not":
             return ca.logic_not(self(expr[1]))
         if kind == "bin":
-            return self.binary(expr[1], self(expr[2]), self(expr[3]))
+            return self.binary(expr[1], expr[2], expr[3])
         if kind == "if":
             result = self(expr[2])
             for condition, value in reversed(expr[1]):
-                result = ca.if_else(self(condition), self(value), result)
+                then = self(value)
+                if then.shape != result.shape and not (then.is_scalar() or result.is_scalar()):
+                    self.fail(f"the branches of an if-expression have shapes {then.shape} and {result.shape}")
+                result = ca.if_else(self(condition), then, result)
             return result
         if kind == "array":
             items = [self(item) for item in expr[1]]
+            if not items:
+                self.fail("empty arrays are not supported")
             if all(i.is_scalar() for i in items):
                 return ca.vertcat(*items)
-            if all(i.is_column() for i in items):
+            if all(i.is_column() for i in items) and len({i.shape for i in items}) == 1:
                 return ca.horzcat(*items).T
             self.fail("arrays of more than two dimensions are not supported")
-        if kind == "matrix":
-            return ca.vertcat(*[ca.horzcat(*[self(item) for item in row]) for row in expr[1]])
+        if kind == "hcat":
+            return ca.horzcat(*[self(item) for item in expr[1]])
+        if kind == "vcat":
+            parts = [self(item) for item in expr[1]]
+            return ca.vertcat(*parts)
+        if kind == "range":
+            start, step, stop = (self.constant(e, "a range bound") for e in expr[1:])
+            if step == 0:
+                self.fail("a range with step 0")
+            values = np.arange(start, stop + step * 0.5, step) if (stop - start) * step >= 0 else []
+            return ca.SX(ca.DM(list(values)))
         if kind == "call":
             return self.call(expr[1], expr[2])
+        if kind == "fcall":
+            outputs = self.function_call(expr[1], expr[2])
+            return outputs[0]
+        if kind == "tuple":
+            self.fail("a tuple is used where one value is expected")
         self.fail(f"unsupported expression {kind!r}")
+
+    def constant(self, expr, what):
+        value = self(expr)
+        if ca.symvar(value) or not value.is_scalar():
+            self.fail(f"{what} must be a constant scalar")
+        return float(ca.evalf(value))
 
     def reference(self, name, subscripts):
         if name not in self.symbols:
             self.fail(f"unknown variable {name!r}")
         value = self.symbols[name]
+        return self.subscripted(value, name, subscripts)
+
+    def subscripted(self, value, name, subscripts):
         if not subscripts:
             return value
         indices = []
         for sub in subscripts:
             number = self(sub)
-            if not number.is_constant():
-                self.fail(f"subscript of {name} must be a constant")
-            indices.append(int(float(number)) - 1)
+            if ca.symvar(number) or not number.is_scalar():
+                self.fail(f"subscript of {name} must be a constant (or a for-loop index)")
+            indices.append(int(round(float(ca.evalf(number)))) - 1)
+        rows, cols = value.shape
         if len(indices) == 1:
+            if not 0 <= indices[0] < rows:
+                self.fail(f"subscript {indices[0] + 1} of {name} is outside 1..{rows}")
             return value[indices[0]] if value.is_column() else value[indices[0], :].T
-        return value[indices[0], indices[1]]
+        if len(indices) == 2:
+            if not (0 <= indices[0] < rows and 0 <= indices[1] < cols):
+                self.fail(f"subscript [{indices[0] + 1},{indices[1] + 1}] of {name} is outside its shape {rows}x{cols}")
+            return value[indices[0], indices[1]]
+        self.fail(f"{len(indices)} subscripts of {name}: arrays of more than two dimensions are not supported")
 
-    def binary(self, op, a, b):
-        if op == "+":
-            return a + b
-        if op == "-":
-            return a - b
+    def binary(self, op, left_expr, right_expr):
+        if op in ("<", "<=", ">", ">="):
+            return self.relation(op, self(left_expr), self(right_expr))
+        a, b = self(left_expr), self(right_expr)
+        if op in ("+", "-", ".+", ".-"):
+            if a.shape != b.shape and not (a.is_scalar() or b.is_scalar()) and op in ("+", "-"):
+                self.fail(f"'{op}' of arrays of shapes {a.shape} and {b.shape}")
+            return a + b if op in ("+", ".+") else a - b
         if op == "*":
             if a.is_scalar() or b.is_scalar():
                 return a * b
-            if a.is_column() and b.is_column() and a.shape == b.shape:
+            if a.is_column() and b.is_column():
+                if a.shape != b.shape:
+                    self.fail(f"scalar product of vectors of sizes {a.numel()} and {b.numel()}")
                 return ca.dot(a, b)  # vector * vector is the scalar product in Modelica
+            if a.is_column():  # vector * matrix: the vector is a row here
+                if a.numel() != b.shape[0]:
+                    self.fail(f"vector of size {a.numel()} times a {b.shape[0]}x{b.shape[1]} matrix")
+                return ca.mtimes(a.T, b).T
+            if a.shape[1] != b.shape[0]:
+                self.fail(f"product of a {a.shape[0]}x{a.shape[1]} and a {b.shape[0]}x{b.shape[1]} array")
             return ca.mtimes(a, b)
-        if op in ("/", "./"):
-            return a / b
         if op == ".*":
-            return a * b
-        if op in ("^", ".^"):
-            return a ** b
-        table = {"<": ca.lt, "<=": ca.le, ">": ca.gt, ">=": ca.ge, "==": ca.eq, "<>": ca.ne,
-                 "and": ca.logic_and, "or": ca.logic_or}
-        return table[op](a, b)
+            return self.elementwise(op, a, b, lambda x, y: x * y)
+        if op in ("/", "./"):
+            if op == "/" and not b.is_scalar():
+                self.fail("division by an array (use ./ for elementwise division)")
+            return self.elementwise(op, a, b, lambda x, y: x / y)
+        if op == ".^":
+            return self.elementwise(op, a, b, lambda x, y: x ** y)
+        if op == "^":
+            if a.is_scalar() and b.is_scalar():
+                return a ** b
+            if not b.is_scalar():
+                self.fail("the exponent of '^' must be a scalar")
+            if a.shape[0] != a.shape[1]:
+                self.fail(f"'^' of a non-square {a.shape[0]}x{a.shape[1]} array (use .^ for elementwise powers)")
+            power = self.constant(right_expr, "the exponent of a matrix power")
+            if power != int(power) or power < 0:
+                self.fail("the exponent of a matrix power must be a non-negative Integer")
+            result = ca.SX.eye(a.shape[0])
+            for _ in range(int(power)):
+                result = ca.mtimes(result, a)
+            return result
+        if op in ("==", "<>"):
+            if not (a.is_scalar() and b.is_scalar()):
+                self.fail(f"'{op}' of arrays")
+            if ca.depends_on(ca.vertcat(a, b), self.continuous_time) and not self.no_event:
+                self.fail(f"'{op}' of continuous-time Real expressions is not allowed (Modelica 3.5)")
+            return ca.eq(a, b) if op == "==" else ca.ne(a, b)
+        if op in ("and", "or"):
+            return (ca.logic_and if op == "and" else ca.logic_or)(a, b)
+        self.fail(f"unsupported operator {op}")
+
+    def elementwise(self, op, a, b, f):
+        if a.shape != b.shape and not (a.is_scalar() or b.is_scalar()):
+            self.fail(f"'{op}' of arrays of shapes {a.shape} and {b.shape}")
+        return f(a, b)
+
+    def relation(self, op, a, b):
+        compare = {"<": ca.lt, "<=": ca.le, ">": ca.gt, ">=": ca.ge}[op]
+        if not (a.is_scalar() and b.is_scalar()):
+            self.fail(f"relation '{op}' of arrays")
+        if self.no_event or self.new_slot is None or not ca.depends_on(ca.vertcat(a, b), self.continuous_time):
+            return compare(a, b)
+        key = (op, str(a), str(b))
+        if key not in self._relation_keys:
+            slot = self.new_slot(f"relation({self.text or op})")
+            self._relation_keys[key] = len(self.relations)
+            self.relations.append(_Relation(op, a, b, slot))
+        return self.relations[self._relation_keys[key]].slot
 
     def call(self, function, args):
         if function == "der":
             if len(args) != 1 or args[0][0] != "ref" or args[0][1] not in self.derivative_symbols:
-                self.fail("der() is supported only of a state variable")
+                self.fail("der() is supported only of a state variable (write der(x) for a variable x)")
             name, subscripts = args[0][1], args[0][2]
-            saved = self.symbols
-            self.symbols = {name: self.derivative_symbols[name]}
+            return self.subscripted(self.derivative_symbols[name], name, subscripts)
+        if function == "pre":
+            if len(args) != 1 or args[0][0] != "ref":
+                self.fail("pre() is supported only of a variable")
+            name, subscripts = args[0][1], args[0][2]
+            if name in self.pre_symbols:
+                return self.subscripted(self.pre_symbols[name], name, subscripts)
+            return self.reference(name, subscripts)  # pre of a continuous variable: its value now
+        if function == "edge":
+            value = self(args[0])
+            return ca.logic_and(value, ca.logic_not(self.call("pre", args)))
+        if function == "change":
+            value = self(args[0])
+            return ca.ne(value, self.call("pre", args))
+        if function == "initial":
+            return self.initial_symbol
+        if function == "noEvent":
+            self.no_event += 1
             try:
-                return self.reference(name, subscripts)
+                return self(args[0])
             finally:
-                self.symbols = saved
+                self.no_event -= 1
+        if function == "smooth":
+            return self(args[1])
+        if function == "homotopy":
+            return self(args[0])
+        if function == "sample":
+            return self.sample(args)
+        if function in _REFUSED:
+            self.fail(_REFUSED[function])
+        if function == "reinit":
+            self.fail("reinit() is allowed only inside a when clause")
         values = [self(a) for a in args]
+        if function in _EVENT_FUNCTIONS:
+            if not self.no_event and ca.depends_on(ca.vertcat(*values), self.continuous_time):
+                self.fail(f"{function}() of a continuous-time expression generates events, which the back end "
+                          f"does not support for it; use noEvent({function}(...)) or compute it in a when clause")
+            return self.discontinuous(function, values)
         if function in _UNARY and len(values) == 1:
             return _UNARY[function](values[0])
         if function == "atan2" and len(values) == 2:
             return ca.atan2(values[0], values[1])
         if function in ("min", "max") and len(values) == 2:
             return (ca.fmin if function == "min" else ca.fmax)(values[0], values[1])
-        if function in ("smooth",) and len(values) == 2:
-            return values[1]
-        if function == "homotopy" and len(values) == 2:
-            return values[0]
-        if function in ("zeros", "ones") and values:
-            dims = [int(float(v)) for v in values]
-            return (ca.SX.zeros if function == "zeros" else ca.SX.ones)(*(dims + [1] * (2 - len(dims))))
+        if function in ("min", "max") and len(values) == 1:
+            return (ca.mmin if function == "min" else ca.mmax)(values[0])
+        if function in ("zeros", "ones", "fill"):
+            fill_value = values[0] if function == "fill" else ca.SX(0 if function == "zeros" else 1)
+            dims = [int(self.constant(a, f"a size of {function}()")) for a in (args[1:] if function == "fill" else args)]
+            if not 1 <= len(dims) <= 2:
+                self.fail(f"{function}() with {len(dims)} sizes")
+            rows, cols = (dims + [1])[:2]
+            return ca.repmat(fill_value, rows, cols)
         if function == "identity" and len(values) == 1:
-            return ca.SX.eye(int(float(values[0])))
+            return ca.SX.eye(int(self.constant(args[0], "the size of identity()")))
+        if function == "cross" and len(values) == 2:
+            if values[0].numel() != 3 or values[1].numel() != 3:
+                self.fail("cross() of vectors that are not of size 3")
+            return ca.cross(values[0], values[1])
+        if function == "outerProduct" and len(values) == 2:
+            return ca.mtimes(values[0], values[1].T)
+        if function == "size":
+            shape = values[0].shape
+            if len(values) == 2:
+                return ca.SX(shape[int(self.constant(args[1], "the dimension of size()")) - 1])
+            return ca.SX(ca.DM(list(shape)))
         self.fail(f"unsupported function {function}() with {len(values)} argument(s)")
 
+    def discontinuous(self, function, values):
+        if function in ("floor", "integer"):
+            return ca.floor(values[0])
+        if function == "ceil":
+            return ca.ceil(values[0])
+        a, b = values
+        truncated = ca.sign(a / b) * ca.floor(ca.fabs(a / b))
+        if function == "div":
+            return truncated
+        if function == "rem":
+            return a - truncated * b
+        return a - ca.floor(a / b) * b  # mod
 
-def _symbol_matrix(name, shape):
+    def sample(self, args):
+        if len(args) != 2:
+            self.fail("sample() needs two arguments (start, interval); clocked sample(u, clock) is not supported")
+        start, interval = self(args[0]), self(args[1])
+        if ca.depends_on(ca.vertcat(start, interval), self.continuous_time):
+            self.fail("the start and interval of sample() must be parameters")
+        if self.new_slot is None:
+            self.fail("sample() is allowed only in when conditions")
+        for existing in self.samples:
+            if ca.is_equal(existing.start, start, 10) and ca.is_equal(existing.interval, interval, 10):
+                return existing.value
+        counter = self.new_slot(f"sample({self.text})")
+        value = ca.SX.sym(f"sample#{len(self.samples)}")
+        self.samples.append(_Sample(start, interval, counter, value))
+        return value
+
+    # -- user functions: the algorithm runs symbolically ---------------------------------------
+    def function_call(self, name, args):
+        function = self.model.functions.get(name)
+        if function is None:
+            self.fail(f"unknown function {name}()")
+        if self.call_depth > 20:
+            self.fail(f"function {name}() calls itself (recursion is not supported)")
+        if len(args) > len(function.inputs):
+            self.fail(f"{name}() takes {len(function.inputs)} arguments, got {len(args)}")
+        values = [self(a) for a in args]
+        env = {}
+        for k, (arg_name, shape, default) in enumerate(function.inputs):
+            if k < len(values):
+                env[arg_name] = values[k]
+            elif default is not None:
+                env[arg_name] = self.in_function(env, default)
+            else:
+                self.fail(f"{name}(): argument {arg_name} is missing")
+        for out_name, shape, default in function.outputs + function.locals:
+            env[out_name] = self.in_function(env, default) if default is not None else None
+        self.call_depth += 1
+        try:
+            env = self.run(function.body, env, name)
+        finally:
+            self.call_depth -= 1
+        results = []
+        for out_name, _, _ in function.outputs:
+            if env.get(out_name) is None:
+                self.fail(f"{name}(): output {out_name} is not assigned")
+            results.append(env[out_name])
+        return results
+
+    def in_function(self, env, expr):
+        saved = self.symbols
+        self.symbols = {**saved, **{k: v for k, v in env.items() if v is not None}}
+        try:
+            return self(expr)
+        finally:
+            self.symbols = saved
+
+    def run(self, statements, env, name):
+        env = dict(env)
+        for statement in statements:
+            kind = statement[0]
+            if kind == "assign":
+                target = statement[1]
+                if target[2]:
+                    self.fail(f"{name}(): assignment to an element ({target[1]}[...]) is not supported")
+                env[target[1]] = self.in_function(env, statement[2])
+            elif kind == "if":
+                branches, otherwise = statement[1], statement[2]
+                result = self.run(otherwise, env, name)
+                for condition, body in reversed(branches):
+                    chosen = self.in_function(env, condition)
+                    taken = self.run(body, env, name)
+                    merged = {}
+                    for key in set(taken) | set(result):
+                        a, b = taken.get(key), result.get(key)
+                        if a is None or b is None:
+                            merged[key] = a if b is None else b
+                            if a is None or b is None and key in env and env[key] is None:
+                                if (a is None) != (b is None):
+                                    self.fail(f"{name}(): {key} is assigned in one branch of an if only")
+                        else:
+                            merged[key] = ca.if_else(chosen, a, b)
+                    result = merged
+                env = result
+            else:
+                self.fail(f"{name}(): statement {kind} is not supported")
+        return env
+
+
+def _symbol_matrix(name, shape, prefix=""):
     """An SX of ``shape`` whose elements are fresh symbols named like FMI scalars."""
-    rows, cols = (shape + (1, 1))[:2] if len(shape) < 2 else shape
     if len(shape) > 2:
         raise ModelStructureError(f"{name}: arrays of more than two dimensions are not supported")
+    rows, cols = (tuple(shape) + (1, 1))[:2]
     matrix = ca.SX(rows, cols)
     for index in _elements(shape):
         i = index[0] - 1 if index else 0
         j = index[1] - 1 if len(index) > 1 else 0
-        matrix[i, j] = ca.SX.sym(_scalar_name(name, index))
+        matrix[i, j] = ca.SX.sym(prefix + _scalar_name(name, index))
     return matrix
 
 
@@ -232,168 +577,31 @@ def _flat_elements(matrix, shape):
     return out
 
 
-def _broadcast(value, variable: Variable, count: int) -> list:
+def _broadcast(value, variable: Variable, count: int, evaluator) -> list:
     """The scalar expressions of ``value`` for each element of ``variable`` (row-major)."""
     if value.is_scalar():
         return [value] * count
     if value.numel() != count:
-        raise ModelStructureError(f"line {variable.line}: {variable.name} of shape {variable.shape} "
-                                  f"gets a value of shape {value.shape}")
-    rows, cols = (variable.shape + (1,))[:2]
-    return _flat_elements(ca.reshape(value, rows, cols), variable.shape)
+        evaluator.fail(f"{variable.name} of shape {variable.shape} gets a value of shape {value.shape}")
+    rows, cols = (tuple(variable.shape) + (1,))[:2]
+    if len(variable.shape) == 2 and value.shape == (cols, rows) and rows != cols:
+        evaluator.fail(f"{variable.name} of shape {variable.shape} gets a value of shape {value.shape}")
+    return _flat_elements(ca.reshape(value, rows, cols) if value.shape != (rows, cols) else value, variable.shape)
 
 
 def _is_interface(variable: Variable) -> bool:
-    # rumoca keeps input/output prefixes of sub-components; only top-level ones are the
-    # model's interface. Its names are dotted for sub-components.
+    # inputs/outputs of sub-components are not the model's interface (dotted names)
     return "." not in variable.name
 
 
-def _number(expr, what):
-    if expr is None:
-        return None
-    if expr[0] == "num":
-        return expr[1]
-    if expr[0] == "neg" and expr[1][0] == "num":
-        return -expr[1][1]
-    return None
-
-
-def _constant_values(evaluator, expr, variable: Variable, count: int):
-    """The numbers of an expression free of variables (e.g. ``3/180*3.14159``), or None."""
+def _literals(evaluator, expr, variable: Variable, count: int):
+    """The numbers of an expression free of variables, or None."""
     if expr is None:
         return [0.0] * count
     value = evaluator(expr)
     if ca.symvar(value):
         return None
-    return [float(v) for v in _broadcast(ca.evalf(value), variable, count)]
-
-
-def build_symbolic(flat: FlatModel) -> SymbolicModel:
-    """Turn a flat model into an explicit ODE with outputs.
-
-    Raises
-    ------
-    ModelStructureError
-        When a variable or equation is outside what the back end supports, when the model
-        is structurally singular, or when it contains a nonlinear algebraic loop.
-    """
-    time = ca.SX.sym("time")
-    evaluator = _Evaluator({}, {}, time)
-    state_names = _states_of(flat)
-    for name in state_names:
-        if flat.variables[name].variability != "continuous":
-            raise ModelStructureError(f"line {flat.variables[name].line}: der() of parameter {name}")
-
-    # Symbols for every variable (shape-aware) and for the derivatives of the states.
-    symbols, derivative_symbols = {}, {}
-    for variable in flat.variables.values():
-        symbols[variable.name] = _symbol_matrix(variable.name, variable.shape)
-    for name in state_names:
-        derivative_symbols[name] = _symbol_matrix(f"der({name})", flat.variables[name].shape)
-    evaluator.symbols, evaluator.derivative_symbols = symbols, derivative_symbols
-
-    groups = {c: [] for c in CATEGORIES}
-    group_symbols = {c: [] for c in CATEGORIES}
-    bindings = {}  # calculated parameter scalar symbol -> expression
-    start_values = {}  # state scalar name -> (literal or None, SX expression)
-
-    def describe(variable, index, category, start=None, **extra):
-        return ScalarVariable(
-            name=_scalar_name(variable.name, index), category=category,
-            unit=variable.unit, quantity=variable.attribute("quantity") or "",
-            description=variable.description, start=start,
-            minimum=_number(variable.modifiers.get("min"), "min"),
-            maximum=_number(variable.modifiers.get("max"), "max"), **extra)
-
-    for variable in flat.variables.values():
-        elements = _elements(variable.shape)
-        scalars = _flat_elements(symbols[variable.name], variable.shape)
-        evaluator.context = f"line {variable.line} ({variable.name})"
-        if variable.variability == "constant":
-            raise ModelStructureError(f"line {variable.line}: constants are not supported ({variable.name}); use a parameter")
-        if variable.variability == "parameter":
-            expr = variable.binding if variable.binding is not None else variable.modifiers.get("start")
-            literals = _constant_values(evaluator, expr, variable, len(elements))
-            if literals is not None:
-                for index, symbol, value in zip(elements, scalars, literals):
-                    groups["parameter"].append(describe(variable, index, "parameter", value))
-                    group_symbols["parameter"].append(symbol)
-            else:
-                value = evaluator(expr)
-                values = _broadcast(value, variable, len(elements))
-                for index, symbol, expression in zip(elements, scalars, values):
-                    groups["calculated_parameter"].append(describe(variable, index, "calculated_parameter"))
-                    group_symbols["calculated_parameter"].append(symbol)
-                    bindings[symbol.name()] = expression
-            continue
-        if variable.binding is not None:
-            raise ModelStructureError(f"line {variable.line}: binding equation of non-parameter {variable.name} is not supported")
-        if variable.name in state_names:
-            start_expr = variable.modifiers.get("start")
-            literals = _constant_values(evaluator, start_expr, variable, len(elements))
-            if literals is None:
-                expressions = _broadcast(evaluator(start_expr), variable, len(elements))
-            for k, (index, symbol) in enumerate(zip(elements, scalars)):
-                literal = literals[k] if literals is not None else None
-                groups["state"].append(describe(variable, index, "state", literal,
-                                                is_output=_is_interface(variable) and variable.causality == "output"))
-                group_symbols["state"].append(symbol)
-                start_values[symbol.name()] = (literal, None if literal is not None else expressions[k])
-            derivative_elements = _flat_elements(derivative_symbols[variable.name], variable.shape)
-            for index, symbol in zip(elements, derivative_elements):
-                groups["derivative"].append(ScalarVariable(
-                    name=f"der({_scalar_name(variable.name, index)})", category="derivative",
-                    unit=_derivative_unit(variable.unit), description=f"der({variable.description or variable.name})",
-                    state_of=_scalar_name(variable.name, index)))
-                group_symbols["derivative"].append(symbol)
-            continue
-        if _is_interface(variable) and variable.causality == "input":
-            literals = _constant_values(evaluator, variable.modifiers.get("start"), variable, len(elements))
-            if literals is None:
-                raise ModelStructureError(f"line {variable.line}: the start value of input {variable.name} must be a constant")
-            for index, symbol, value in zip(elements, scalars, literals):
-                groups["input"].append(describe(variable, index, "input", value))
-                group_symbols["input"].append(symbol)
-            continue
-        for index, symbol in zip(elements, scalars):
-            groups["algebraic"].append(describe(variable, index, "algebraic",
-                                                is_output=_is_interface(variable) and variable.causality == "output"))
-            group_symbols["algebraic"].append(symbol)
-
-    vec = {c: ca.vertcat(*group_symbols[c]) if group_symbols[c] else ca.SX(0, 1) for c in CATEGORIES}
-
-    # Calculated parameters in terms of the independent parameters only.
-    calculated = _resolve_bindings(group_symbols["calculated_parameter"], bindings, vec["parameter"])
-
-    residuals, origins = _residuals(flat.equations, evaluator)
-    unknowns = ca.vertcat(vec["derivative"], vec["algebraic"])
-    if residuals.numel() != unknowns.numel():
-        raise ModelStructureError(
-            f"{flat.name}: {residuals.numel()} scalar equations for {unknowns.numel()} unknowns "
-            f"(state derivatives and algebraic variables)")
-    residuals = ca.substitute(residuals, vec["calculated_parameter"], calculated)
-    solution = _solve(residuals, unknowns, origins, [v.name for v in groups["derivative"] + groups["algebraic"]])
-    n_der = vec["derivative"].numel()
-    derivatives, algebraics = solution[:n_der], solution[n_der:]
-
-    state_start = ca.vertcat(*[ca.SX.sym(f"start({v.name})") for v in groups["state"]]) if groups["state"] else ca.SX(0, 1)
-    initial = []
-    for k, scalar in enumerate(group_symbols["state"]):
-        literal, expression = start_values[scalar.name()]
-        initial.append(state_start[k] if literal is not None else expression)
-    initial_states = ca.vertcat(*initial) if initial else ca.SX(0, 1)
-    initial_states = ca.substitute(initial_states, vec["calculated_parameter"], calculated)
-    allowed = {s.name() for s in ca.symvar(ca.vertcat(vec["parameter"], state_start))}
-    free = sorted(s.name() for s in ca.symvar(initial_states) if s.name() not in allowed)
-    if free:
-        raise ModelStructureError(f"start values of states depend on non-parameters: {', '.join(free)}")
-
-    return SymbolicModel(
-        name=flat.name, description=flat.description, time=time, states=vec["state"],
-        inputs=vec["input"], parameters=vec["parameter"], state_start=state_start,
-        derivatives=derivatives, algebraics=algebraics, calculated_parameters=calculated,
-        initial_states=initial_states, variables=groups)
+    return [float(v) for v in _broadcast(ca.evalf(value), variable, count, evaluator)]
 
 
 def _states_of(flat: FlatModel) -> list[str]:
@@ -410,6 +618,17 @@ def _states_of(flat: FlatModel) -> list[str]:
         visit(equation.lhs)
         visit(equation.rhs)
     return [name for name in flat.variables if name in found]
+
+
+def _when_targets(flat: FlatModel) -> dict[str, object]:
+    """Variables assigned in when clauses -> the location of the first assignment."""
+    targets = {}
+    for clause in flat.whens:
+        for _, statements in clause.branches:
+            for statement in statements:
+                if statement.kind == "assign":
+                    targets.setdefault(statement.args[0][1], statement)
+    return targets
 
 
 def _derivative_unit(unit: str) -> str:
@@ -440,18 +659,500 @@ def _resolve_bindings(symbols, bindings, parameters):
     raise ModelStructureError(f"cyclic parameter bindings: {', '.join(cyclic)}")
 
 
-def _residuals(equations: list[Equation], evaluator: _Evaluator):
+def _fail_at(thing, message):
+    raise FlatModelError(message, getattr(thing, "location", None), getattr(thing, "text", ""))
+
+
+def build_symbolic(flat: FlatModel) -> SymbolicModel:
+    """Turn a flat model into the SX functions of an FMU.
+
+    Raises
+    ------
+    FlatModelError
+        For a construct outside what the back end supports, with its ``.mo`` location.
+    ModelStructureError
+        When the model is structurally singular or contains a nonlinear algebraic loop.
+    """
+    if flat.initial_equations:
+        _fail_at(flat.initial_equations[0], "initial equations are not supported yet; give start values "
+                                            "(with fixed = true) instead")
+    if flat.assertions:
+        _fail_at(flat.assertions[0], "assert() is not supported yet")
+    time = ca.SX.sym("time")
+    evaluator = _Evaluator(flat, time)
+    state_names = _states_of(flat)
+    when_targets = _when_targets(flat)
+
+    # -- classify every variable ------------------------------------------------------------
+    kinds = {}
+    for variable in flat.variables.values():
+        if variable.variability == "constant":
+            kinds[variable.name] = "constant"
+        elif variable.variability == "parameter":
+            if variable.attribute("fixed") is False:
+                _fail_at(variable, f"parameters with fixed = false ({variable.name}) are not supported yet")
+            kinds[variable.name] = "parameter"
+        elif variable.name in state_names:
+            if not variable.is_real or variable.variability == "discrete":
+                _fail_at(variable, f"der() of the discrete-time variable {variable.name}")
+            kinds[variable.name] = "state"
+        elif _is_interface(variable) and variable.causality == "input":
+            kinds[variable.name] = "input"
+        elif not variable.is_real or variable.variability == "discrete" or variable.name in when_targets:
+            kinds[variable.name] = "discrete"
+        else:
+            kinds[variable.name] = "algebraic"
+        if variable.binding is not None and kinds[variable.name] not in ("constant", "parameter"):
+            _fail_at(variable, f"a declaration equation of the non-parameter {variable.name} "
+                               f"(write it as an equation)")
+    for name, statement in when_targets.items():
+        if name not in flat.variables:
+            _fail_at(statement, f"when clause assigns unknown variable {name}")
+        if kinds[name] in ("parameter", "constant", "input", "state"):
+            _fail_at(statement, f"a when clause assigns the {kinds[name]} {name}")
+
+    # -- symbols ---------------------------------------------------------------------------
+    d_slots, d_names, d_start = [], [], []  # symbols, names, start values of the discrete state
+
+    def new_slot(label, start=0.0):
+        symbol = ca.SX.sym(f"d#{len(d_slots)}:{label}"[:80])
+        d_slots.append(symbol)
+        d_names.append(label)
+        d_start.append(start)
+        return symbol
+
+    for variable in flat.variables.values():
+        kind = kinds[variable.name]
+        if kind == "constant":
+            continue
+        evaluator.symbols[variable.name] = _symbol_matrix(variable.name, variable.shape)
+    for name in state_names:
+        evaluator.derivative_symbols[name] = _symbol_matrix(name, flat.variables[name].shape, "der:")
+    # constants: their values, in dependency order
+    pending = [v for v in flat.variables.values() if kinds[v.name] == "constant"]
+    for _ in range(len(pending) + 1):
+        left = []
+        for variable in pending:
+            evaluator.location, evaluator.text = variable.location, variable.name
+            expr = variable.binding if variable.binding is not None else variable.modifiers.get("start")
+            try:
+                value = evaluator(expr) if expr is not None else None
+            except FlatModelError:
+                left.append(variable)
+                continue
+            if value is None or ca.symvar(value):
+                _fail_at(variable, f"constant {variable.name} must have a constant value")
+            evaluator.symbols[variable.name] = ca.SX(ca.evalf(value))
+        if not left:
+            break
+        if len(left) == len(pending):
+            _fail_at(left[0], f"the value of constant {left[0].name} cannot be evaluated")
+        pending = left
+
+    groups = {c: [] for c in CATEGORIES}
+    group_symbols = {c: [] for c in CATEGORIES}
+    non_real, non_real_parameter_symbols, non_real_input_symbols = [], [], []
+    bindings = {}
+    start_values = {}
+
+    def describe(variable, index, category, start=None, **extra):
+        return ScalarVariable(
+            name=_scalar_name(variable.name, index), category=category, unit=variable.unit,
+            quantity=variable.quantity, description=variable.description, start=start,
+            minimum=_literal_attribute(evaluator, variable, "min"),
+            maximum=_literal_attribute(evaluator, variable, "max"), type=variable.type, **extra)
+
+    discrete_vars = [v for v in flat.variables.values() if kinds[v.name] == "discrete"]
+    # discrete Reals first (they have Real value references), then the others
+    discrete_vars.sort(key=lambda v: 0 if v.is_real else 1)
+    for variable in flat.variables.values():
+        kind = kinds[variable.name]
+        evaluator.location, evaluator.text = variable.location, variable.name
+        elements = _elements(variable.shape)
+        if kind in ("constant", "discrete"):
+            continue
+        scalars = _flat_elements(evaluator.symbols[variable.name], variable.shape)
+        if kind == "parameter":
+            expr = variable.binding if variable.binding is not None else variable.modifiers.get("start")
+            literals = _literals(evaluator, expr, variable, len(elements))
+            if literals is not None:
+                for index, symbol, value in zip(elements, scalars, literals):
+                    if variable.is_real:
+                        groups["parameter"].append(describe(variable, index, "parameter", value))
+                        group_symbols["parameter"].append(symbol)
+                    else:
+                        non_real.append(describe(variable, index, "parameter", value, area="parameter"))
+                        non_real_parameter_symbols.append(symbol)
+            else:
+                if not variable.is_real:
+                    _fail_at(variable, f"the {variable.type} parameter {variable.name} must have a literal value "
+                                       f"(calculated non-Real parameters are not supported)")
+                values = _broadcast(evaluator(expr), variable, len(elements), evaluator)
+                for index, symbol, expression in zip(elements, scalars, values):
+                    groups["calculated_parameter"].append(describe(variable, index, "calculated_parameter"))
+                    group_symbols["calculated_parameter"].append(symbol)
+                    bindings[symbol.name()] = expression
+        elif kind == "state":
+            start_expr = variable.modifiers.get("start")
+            literals = _literals(evaluator, start_expr, variable, len(elements))
+            expressions = None if literals is not None else _broadcast(evaluator(start_expr), variable, len(elements), evaluator)
+            for k, (index, symbol) in enumerate(zip(elements, scalars)):
+                literal = literals[k] if literals is not None else None
+                groups["state"].append(describe(variable, index, "state", literal,
+                                                is_output=_is_interface(variable) and variable.causality == "output"))
+                group_symbols["state"].append(symbol)
+                start_values[symbol.name()] = (literal, None if literal is not None else expressions[k])
+            for index, symbol in zip(elements, _flat_elements(evaluator.derivative_symbols[variable.name], variable.shape)):
+                groups["derivative"].append(ScalarVariable(
+                    name=f"der({_scalar_name(variable.name, index)})", category="derivative",
+                    unit=_derivative_unit(variable.unit), description=f"der({variable.description or variable.name})",
+                    state_of=_scalar_name(variable.name, index)))
+                group_symbols["derivative"].append(symbol)
+        elif kind == "input":
+            literals = _literals(evaluator, variable.modifiers.get("start"), variable, len(elements))
+            if literals is None:
+                _fail_at(variable, f"the start value of input {variable.name} must be a constant")
+            for index, symbol, value in zip(elements, scalars, literals):
+                if variable.is_real:
+                    groups["input"].append(describe(variable, index, "input", value))
+                    group_symbols["input"].append(symbol)
+                else:
+                    non_real.append(describe(variable, index, "input", value, area="input"))
+                    non_real_input_symbols.append(symbol)
+        else:
+            for index, symbol in zip(elements, scalars):
+                groups["algebraic"].append(describe(variable, index, "algebraic",
+                                                    is_output=_is_interface(variable) and variable.causality == "output"))
+                group_symbols["algebraic"].append(symbol)
+
+    # discrete variables: their symbols are slots of d (replace the plain symbols)
+    for variable in discrete_vars:
+        evaluator.location, evaluator.text = variable.location, variable.name
+        elements = _elements(variable.shape)
+        literals = _literals(evaluator, variable.modifiers.get("start"), variable, len(elements))
+        if literals is None:
+            _fail_at(variable, f"the start value of the discrete variable {variable.name} must be a constant")
+        matrix = ca.SX(*((tuple(variable.shape) + (1, 1))[:2]))
+        pre = ca.SX(*matrix.shape)
+        for k, index in enumerate(elements):
+            i = index[0] - 1 if index else 0
+            j = index[1] - 1 if len(index) > 1 else 0
+            slot = new_slot(_scalar_name(variable.name, index), literals[k])
+            matrix[i, j] = slot
+            pre[i, j] = ca.SX.sym(f"pre({_scalar_name(variable.name, index)})")
+            is_output = _is_interface(variable) and variable.causality == "output"
+            if variable.is_real:
+                groups["discrete_real"].append(describe(variable, index, "discrete_real", literals[k], is_output=is_output))
+            else:
+                non_real.append(describe(variable, index, "discrete", literals[k], area="discrete",
+                                         index=len(d_slots) - 1, is_output=is_output))
+        evaluator.symbols[variable.name] = matrix
+        evaluator.pre_symbols[variable.name] = pre
+
+    for k, v in enumerate([v for v in non_real if v.area == "parameter"]):
+        v.index = len(group_symbols["parameter"]) + k
+    for k, v in enumerate([v for v in non_real if v.area == "input"]):
+        v.index = len(group_symbols["input"]) + k
+
+    vec = {c: ca.vertcat(*group_symbols[c]) if group_symbols[c] else ca.SX(0, 1)
+           for c in CATEGORIES if c != "discrete_real"}
+    parameters = ca.vertcat(vec["parameter"], *non_real_parameter_symbols)
+    inputs = ca.vertcat(vec["input"], *non_real_input_symbols)
+    evaluator.continuous_time = ca.vertcat(time, vec["state"], vec["derivative"], vec["algebraic"], inputs)
+    evaluator.new_slot = new_slot
+    calculated = _resolve_bindings(group_symbols["calculated_parameter"], bindings, vec["parameter"])
+
+    # -- split the equations: discrete definitions and continuous residuals ---------------------
+    discrete_names = {v.name for v in discrete_vars}
+    definitions = []  # (variable name, subscripts, value expr, equation)
+    continuous = []
+    for equation in flat.equations:
+        target = _discrete_target(equation, discrete_names, when_targets)
+        if target is None:
+            continuous.append(equation)
+        else:
+            definitions.append((target[0], target[1], target[2], equation))
+    defined = {}
+    for name, subs, _, equation in definitions:
+        if name in when_targets:
+            _fail_at(equation, f"{name} is assigned in a when clause and defined by an equation too")
+        defined.setdefault(name, equation)
+
     residuals, origins = [], []
-    for equation in equations:
-        evaluator.context = f"line {equation.line} ({equation.text})"
-        lhs, rhs = evaluator(equation.lhs), evaluator(equation.rhs)
-        if lhs.shape != rhs.shape and not (lhs.is_scalar() or rhs.is_scalar()):
-            evaluator.fail(f"the two sides have shapes {lhs.shape} and {rhs.shape}")
-        difference = ca.vec(lhs - rhs)
-        for k in range(difference.numel()):
-            residuals.append(difference[k])
+    for equation in continuous:
+        evaluator.location, evaluator.text = equation.location, equation.text
+        for residual in _equation_residuals(evaluator, equation):
+            residuals.append(residual)
             origins.append(equation)
-    return (ca.vertcat(*residuals) if residuals else ca.SX(0, 1)), origins
+    residual_vec = ca.vertcat(*residuals) if residuals else ca.SX(0, 1)
+    unknowns = ca.vertcat(vec["derivative"], vec["algebraic"])
+    if residual_vec.numel() != unknowns.numel():
+        raise ModelStructureError(
+            f"{flat.name}: {residual_vec.numel()} scalar equations for {unknowns.numel()} unknowns "
+            f"(state derivatives and continuous algebraic variables)")
+    residual_vec = ca.substitute(residual_vec, vec["calculated_parameter"], calculated)
+    names = [v.name for v in groups["derivative"] + groups["algebraic"]]
+    solution = _solve(residual_vec, unknowns, origins, names)
+    n_der = vec["derivative"].numel()
+
+    # -- the discrete part ---------------------------------------------------------------------
+    slot_values = {}  # slot index -> new-value expression (current values as slot symbols)
+    reinit = {}  # state scalar index -> (fire, value)
+    fired_any = []
+    for name, subs, value_expr, equation in definitions:
+        evaluator.location, evaluator.text = equation.location, equation.text
+        variable = flat.variables[name]
+        value = evaluator(value_expr)
+        for slot, expression in _assigned_slots(evaluator, variable, subs, value):
+            index = _slot_index(d_slots, slot)
+            if index in slot_values:
+                _fail_at(equation, f"{variable.name} has more than one defining equation")
+            slot_values[index] = expression
+    for name in discrete_names - set(defined) - set(when_targets):
+        _fail_at(flat.variables[name], f"the discrete variable {name} has no equation")
+
+    assigned = {}  # slot index -> list of (fire, value) in priority order
+    for clause in flat.whens:
+        fired_before = ca.SX(0)
+        for condition_expr, statements in clause.branches:
+            evaluator.location, evaluator.text = clause.location, clause.text
+            condition = evaluator(condition_expr)
+            uses_initial = ca.depends_on(condition, evaluator.initial_symbol)
+            edges = []
+            for k in range(condition.numel()):
+                slot = new_slot(f"when({clause.text})[{k + 1}]")
+                # the condition's value is itself a slot; its new value is the condition
+                slot_values[len(d_slots) - 1] = condition[k]
+                edges.append(ca.logic_and(slot, ca.logic_not(_pre_of(slot))))
+            fire = edges[0]
+            for edge in edges[1:]:
+                fire = ca.logic_or(fire, edge)
+            if not uses_initial:
+                fire = ca.logic_and(fire, ca.logic_not(evaluator.initial_symbol))
+            fire = ca.logic_and(fire, ca.logic_not(fired_before))
+            fired_before = ca.logic_or(fired_before, fire)
+            fired_any.append(fire)
+            for statement in statements:
+                evaluator.location, evaluator.text = statement.location, statement.text
+                if statement.kind == "assign":
+                    target, value_expr = statement.args
+                    variable = flat.variables[target[1]]
+                    value = evaluator(value_expr)
+                    for slot, expression in _assigned_slots(evaluator, variable, target[2], value):
+                        assigned.setdefault(_slot_index(d_slots, slot), []).append((fire, expression))
+                elif statement.kind == "reinit":
+                    target, value_expr = statement.args
+                    if target[1] not in state_names:
+                        _fail_at(statement, f"reinit() of {target[1]}, which is not a state")
+                    variable = flat.variables[target[1]]
+                    value = evaluator(value_expr)
+                    symbols = _flat_elements(evaluator.symbols[target[1]], variable.shape)
+                    if target[2]:
+                        chosen = evaluator.reference(target[1], target[2])
+                        pairs = [(chosen, value)]
+                    else:
+                        pairs = list(zip(symbols, _broadcast(value, variable, len(symbols), evaluator)))
+                    for state_symbol, expression in pairs:
+                        k = [i for i, s in enumerate(group_symbols["state"]) if ca.is_equal(s, state_symbol)][0]
+                        previous = reinit.get(k)
+                        reinit[k] = (fire, expression) if previous is None else \
+                            (ca.logic_or(previous[0], fire), ca.if_else(fire, expression, previous[1]))
+                else:
+                    _fail_at(statement, f"{statement.kind}() in a when clause is not supported yet")
+    for index, branches in assigned.items():
+        value = _pre_of(d_slots[index])
+        for fire, expression in reversed(branches):
+            value = ca.if_else(fire, expression, value)
+        slot_values[index] = value
+    # relations: their new value is the relation evaluated now
+    compare = {"<": ca.lt, "<=": ca.le, ">": ca.gt, ">=": ca.ge}
+    for relation in evaluator.relations:
+        slot_values[_slot_index(d_slots, relation.slot)] = compare[relation.op](relation.left, relation.right)
+    # sample counters
+    tick_values = []
+    for sample in evaluator.samples:
+        counter = _pre_of(sample.counter)
+        tick = sample.start + counter * sample.interval
+        at_tick = ca.logic_and(ca.logic_not(evaluator.initial_symbol),
+                               time >= tick - SAMPLE_TICK_TOLERANCE * sample.interval)
+        slot_values[_slot_index(d_slots, sample.counter)] = counter + at_tick
+        tick_values.append((sample.value, at_tick))
+
+    d = ca.vertcat(*d_slots) if d_slots else ca.SX(0, 1)
+    pre_d = ca.vertcat(*[_pre_of(s) for s in d_slots]) if d_slots else ca.SX(0, 1)
+    x = vec["state"]
+    # continuous functions: the held values; pre() of a discrete variable is its value
+    pre_symbols = [s for name in evaluator.pre_symbols for s in _flat_elements(evaluator.pre_symbols[name], flat.variables[name].shape)]
+    pre_vec = ca.vertcat(*pre_symbols) if pre_symbols else ca.SX(0, 1)
+    held_vec = ca.vertcat(*[evaluator.symbols[name][i, j] for name in evaluator.pre_symbols
+                            for i, j in _positions(flat.variables[name].shape)]) if pre_symbols else ca.SX(0, 1)
+
+    def continuous_form(expr):
+        expr = ca.substitute(expr, unknowns, solution)
+        expr = ca.substitute(expr, vec["calculated_parameter"], calculated)
+        expr = ca.substitute(expr, pre_vec, held_vec)
+        expr = ca.substitute(expr, evaluator.initial_symbol, ca.SX(0))
+        return expr
+
+    derivatives = continuous_form(solution[:n_der])
+    algebraics = continuous_form(solution[n_der:])
+    unknown_sample = [s.value for s in evaluator.samples]
+    for expr, what in ((derivatives, "derivatives"), (algebraics, "algebraic variables")):
+        if unknown_sample and ca.depends_on(expr, ca.vertcat(*unknown_sample)):
+            raise ModelStructureError("sample() is used outside a when condition")
+    indicators = ca.vertcat(*[continuous_form(r.left - r.right) for r in evaluator.relations]) \
+        if evaluator.relations else ca.SX(0, 1)
+
+    # event update: new slot values in terms of the current ones, resolved in dependency order
+    new_values = ca.vertcat(*[slot_values.get(k, d_slots[k]) for k in range(len(d_slots))]) if d_slots else ca.SX(0, 1)
+    reinit_values = ca.vertcat(*[ca.if_else(reinit[k][0], reinit[k][1], x[k]) if k in reinit else x[k]
+                                 for k in range(x.numel())]) if x.numel() else ca.SX(0, 1)
+
+    def event_form(expr):
+        expr = ca.substitute(expr, unknowns, solution)
+        expr = ca.substitute(expr, vec["calculated_parameter"], calculated)
+        expr = ca.substitute(expr, pre_vec, _pre_of_vector(held_vec, d_slots, pre_d))
+        for value, at_tick in tick_values:
+            expr = ca.substitute(expr, value, at_tick)
+        return expr
+
+    new_values = event_form(new_values)
+    reinit_values = event_form(reinit_values)
+    # current values: substitute the slots by their new values until none is left (acyclic),
+    # the rest (a cycle) takes the pre values and converges in the event iteration
+    if d_slots:
+        for _ in range(len(d_slots) + 1):
+            if not ca.depends_on(ca.vertcat(new_values, reinit_values), d):
+                break
+            new_values, reinit_values = (ca.substitute(e, d, new_values) for e in (new_values, reinit_values))
+        new_values = ca.substitute(new_values, d, pre_d)
+        reinit_values = ca.substitute(reinit_values, d, pre_d)
+    next_times = []
+    for sample in evaluator.samples:
+        counter_new = new_values[_slot_index(d_slots, sample.counter)]
+        next_times.append(ca.substitute(sample.start + counter_new * sample.interval, vec["calculated_parameter"], calculated))
+    next_event_time = ca.SX(ca.inf)
+    for t_next in next_times:
+        next_event_time = ca.fmin(next_event_time, t_next)
+
+    state_start = ca.vertcat(*[ca.SX.sym(f"start({v.name})") for v in groups["state"]]) if groups["state"] else ca.SX(0, 1)
+    initial = []
+    for k, scalar in enumerate(group_symbols["state"]):
+        literal, expression = start_values[scalar.name()]
+        initial.append(state_start[k] if literal is not None else expression)
+    initial_states = ca.vertcat(*initial) if initial else ca.SX(0, 1)
+    initial_states = ca.substitute(initial_states, vec["calculated_parameter"], calculated)
+    allowed = {s.name() for s in ca.symvar(ca.vertcat(parameters, state_start))}
+    free = sorted(s.name() for s in ca.symvar(initial_states) if s.name() not in allowed)
+    if free:
+        raise ModelStructureError(f"start values of states depend on non-parameters: {', '.join(free)}")
+
+    # the update function takes pre(d) as its d argument
+    discrete_update = new_values
+    model = SymbolicModel(
+        name=flat.name, description=flat.description, time=time, states=x,
+        inputs=inputs, parameters=parameters, state_start=state_start,
+        derivatives=derivatives, algebraics=algebraics, calculated_parameters=calculated,
+        initial_states=initial_states, discrete=d, initial_flag=evaluator.initial_symbol,
+        indicators=indicators, discrete_update=discrete_update, reinit_states=reinit_values,
+        next_event_time=next_event_time, discrete_start=d_start, variables=groups,
+        non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]))
+    model.pre_discrete = pre_d
+    model.variables["discrete_real"] = groups["discrete_real"]
+    for k, v in enumerate(groups["discrete_real"]):
+        v.index = k
+    return model
+
+
+_PRE = {}
+
+
+def _pre_of(slot):
+    """The symbol of pre() of a d slot (one per slot)."""
+    key = slot.name()
+    if key not in _PRE:
+        _PRE[key] = ca.SX.sym(f"pre[{key}]")
+    return _PRE[key]
+
+
+def _pre_of_vector(held_vec, d_slots, pre_d):
+    """pre(v) of discrete variables, as the pre symbols of their slots."""
+    if held_vec.numel() == 0:
+        return held_vec
+    return ca.substitute(held_vec, ca.vertcat(*d_slots), pre_d)
+
+
+def _positions(shape):
+    for index in _elements(shape):
+        yield (index[0] - 1 if index else 0, index[1] - 1 if len(index) > 1 else 0)
+
+
+def _slot_index(d_slots, slot):
+    for k, s in enumerate(d_slots):
+        if ca.is_equal(s, slot):
+            return k
+    raise ModelStructureError(f"internal: {slot} is not a discrete slot")
+
+
+def _literal_attribute(evaluator, variable, name):
+    expr = variable.modifiers.get(name)
+    if expr is None:
+        return None
+    try:
+        value = evaluator(expr)
+    except FlatModelError:
+        return None
+    if ca.symvar(value) or not value.is_scalar():
+        return None
+    return float(ca.evalf(value))
+
+
+def _discrete_target(equation: Equation, discrete_names, when_targets):
+    """(name, subscripts, value) when the equation is ``v = expr`` for a discrete ``v``."""
+    lhs, rhs = equation.lhs, equation.rhs
+    if lhs[0] == "ref" and lhs[1] in discrete_names:
+        return lhs[1], lhs[2], rhs
+    if rhs[0] == "ref" and rhs[1] in discrete_names and not when_targets.get(rhs[1]) and lhs[0] != "ref":
+        return rhs[1], rhs[2], lhs
+    return None
+
+
+def _assigned_slots(evaluator, variable, subscripts, value):
+    """(slot symbol, value) for each element of ``variable`` (or the subscripted one)."""
+    matrix = evaluator.symbols[variable.name]
+    if subscripts:
+        target = evaluator.subscripted(matrix, variable.name, subscripts)
+        if target.numel() != value.numel() and not value.is_scalar():
+            evaluator.fail(f"{variable.name}[...] of size {target.numel()} gets a value of size {value.numel()}")
+        values = [value] * target.numel() if value.is_scalar() else [value[k] for k in range(value.numel())]
+        return [(target[k], values[k]) for k in range(target.numel())]
+    slots = _flat_elements(matrix, variable.shape)
+    return list(zip(slots, _broadcast(value, variable, len(slots), evaluator)))
+
+
+def _equation_residuals(evaluator, equation: Equation) -> list:
+    """The scalar residuals of one equation (tuples on the left for function calls)."""
+    lhs, rhs = equation.lhs, equation.rhs
+    if lhs[0] == "tuple" or rhs[0] == "tuple":
+        targets, call = (lhs, rhs) if lhs[0] == "tuple" else (rhs, lhs)
+        if call[0] != "fcall":
+            evaluator.fail("a tuple equation needs a function call on the other side")
+        outputs = evaluator.function_call(call[1], call[2])
+        out = []
+        for target, value in zip(targets[1], outputs):
+            if target is None or target == ("tuple", ()):
+                continue
+            left = evaluator(target)
+            out.extend(_difference(evaluator, left, value))
+        return out
+    return _difference(evaluator, evaluator(lhs), evaluator(rhs))
+
+
+def _difference(evaluator, left, right):
+    if left.shape != right.shape and not (left.is_scalar() or right.is_scalar()):
+        evaluator.fail(f"the two sides have shapes {left.shape} and {right.shape}")
+    difference = ca.vec(left - right)
+    return [difference[k] for k in range(difference.numel())]
 
 
 def _solve(residuals, unknowns, origins, names):
@@ -477,7 +1178,7 @@ def _solve(residuals, unknowns, origins, names):
             block_res = ca.substitute(block_res, ca.vertcat(*known_syms), ca.vertcat(*known_vals))
         jac = ca.jacobian(block_res, block_unk)
         if ca.depends_on(jac, block_unk):
-            equations = "; ".join(sorted({f"line {origins[r].line}: {origins[r].text}" for r in rows}))
+            equations = "; ".join(sorted({f"{origins[r].location}: {origins[r].text}" for r in rows}))
             raise ModelStructureError(
                 f"nonlinear algebraic loop in the unknowns {', '.join(names[c] for c in cols)} "
                 f"(equations {equations}); the back end solves only equations linear in their unknowns")
@@ -504,13 +1205,21 @@ def _topological_blocks(blocks, incidence):
             needs[row_block[r]].add(col_block[c])
     order, done = [], set()
 
-    def visit(b, stack=()):
-        if b in done:
-            return
-        for dep in needs[b]:
-            visit(dep, stack + (b,))
-        done.add(b)
-        order.append(b)
+    def visit(b):
+        stack = [(b, iter(sorted(needs[b])))]
+        while stack:
+            node, deps = stack[-1]
+            if node in done:
+                stack.pop()
+                continue
+            for dep in deps:
+                if dep not in done:
+                    stack.append((dep, iter(sorted(needs[dep]))))
+                    break
+            else:
+                done.add(node)
+                order.append(node)
+                stack.pop()
 
     for b in range(len(blocks)):
         visit(b)
@@ -527,5 +1236,5 @@ def _structural_report(incidence, origins, names):
     free_eq = [r for r in range(incidence.shape[0]) if match[r] < 0]
     matched_cols = set(int(c) for c in match if c >= 0)
     free_unknowns = [names[c] for c in range(incidence.shape[1]) if c not in matched_cols]
-    eqs = "; ".join(sorted({f"line {origins[r].line}: {origins[r].text}" for r in free_eq}))
+    eqs = "; ".join(sorted({f"{origins[r].location}: {origins[r].text}" for r in free_eq}))
     return f"no equation determines {', '.join(free_unknowns)}; equations left over: {eqs}"

@@ -1,0 +1,354 @@
+"""Reader of rumoca's flat IR (``Model.to_dict("flat")``, rumoca 0.10) into a FlatModel.
+
+The IR is a tree of tagged dictionaries (``{"Binary": {...}}``, ``{"VarRef": {...}}``).
+Every tag this reader knows becomes an expression tuple of :mod:`fmus.flat`; any other
+tag, field or form is a :class:`~fmus.flat.FlatModelError` naming it with the file and
+line of the ``.mo`` source it came from -- never skipped. That is what keeps a model the
+back end does not understand from becoming a wrong FMU.
+"""
+from __future__ import annotations
+
+from .flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
+                   WhenClause)
+from .frontend import FlatSource
+
+__all__ = ["read_flat_ir"]
+
+_BINARY = {"Add": "+", "Sub": "-", "Mul": "*", "Div": "/", "Exp": "^",
+           "AddElem": ".+", "SubElem": ".-", "MulElem": ".*", "DivElem": "./", "ExpElem": ".^",
+           "Lt": "<", "Le": "<=", "Gt": ">", "Ge": ">=", "Eq": "==", "Neq": "<>",
+           "And": "and", "Or": "or"}
+
+# rumoca's builtin tags -> Modelica names
+_BUILTINS = {
+    "Der": "der", "Pre": "pre", "Abs": "abs", "Sign": "sign", "Sqrt": "sqrt", "Div": "div",
+    "Mod": "mod", "Rem": "rem", "Floor": "floor", "Ceil": "ceil", "Min": "min", "Max": "max",
+    "Sin": "sin", "Cos": "cos", "Tan": "tan", "Asin": "asin", "Acos": "acos", "Atan": "atan",
+    "Atan2": "atan2", "Sinh": "sinh", "Cosh": "cosh", "Tanh": "tanh", "Exp": "exp", "Log": "log",
+    "Log10": "log10", "Edge": "edge", "Change": "change", "Reinit": "reinit", "Sample": "sample",
+    "Initial": "initial", "Terminal": "terminal", "NoEvent": "noEvent", "Smooth": "smooth",
+    "Homotopy": "homotopy", "SemiLinear": "semiLinear", "Delay": "delay", "Integer": "integer",
+    "Sum": "sum", "Product": "product", "Ndims": "ndims", "Size": "size", "Scalar": "scalar",
+    "Vector": "vector", "Matrix": "matrix", "Identity": "identity", "Diagonal": "diagonal",
+    "Zeros": "zeros", "Ones": "ones", "Fill": "fill", "Linspace": "linspace",
+    "Transpose": "transpose", "OuterProduct": "outerProduct", "Symmetric": "symmetric",
+    "Cross": "cross", "Skew": "skew", "Cat": "cat",
+}
+
+_VARIABILITY = {"Parameter": "parameter", "Constant": "constant", "Discrete": "discrete", "Empty": "continuous"}
+_CAUSALITY = {"Input": "input", "Output": "output", "Empty": "local"}
+
+
+def _tag(node):
+    """The single key of a tagged dict and its body."""
+    if isinstance(node, dict) and len(node) == 1:
+        (key, body), = node.items()
+        return key, body
+    if isinstance(node, str):
+        return node, None
+    return None, node
+
+
+class _Reader:
+    def __init__(self, source: FlatSource):
+        self.source = source
+        self.where = None  # location of the equation being read
+        self.text = ""
+        ordinals = source.ir.get("enum_literal_ordinals", {})
+        self.enum_literals: dict[str, int] = {k: v for k, v in ordinals.items() if "'" not in k}
+
+    # -- locations ---------------------------------------------------------------------------
+    def locate(self, span):
+        location = self.source.location(span)
+        return location
+
+    def excerpt(self, span) -> str:
+        if not isinstance(span, dict) or span.get("source") not in self.source.files:
+            return ""
+        _, text = self.source.files[span["source"]]
+        raw = text.encode()[int(span.get("start", 0)):int(span.get("end", 0))]
+        return " ".join(raw.decode(errors="replace").split())[:160]
+
+    def fail(self, message, span=None):
+        location = self.locate(span) if span else None
+        raise FlatModelError(message, location or self.where, self.text if location is None else self.excerpt(span))
+
+    def enter(self, span):
+        self.where = self.locate(span)
+        self.text = self.excerpt(span)
+
+    # -- expressions ---------------------------------------------------------------------------
+    def expr(self, node):
+        kind, body = _tag(node)
+        span = body.get("span") if isinstance(body, dict) else None
+        if kind == "Literal":
+            value_kind, value = _tag(body["value"])
+            if value_kind in ("Real", "Integer"):
+                return ("num", float(value))
+            if value_kind == "Boolean":
+                return ("bool", bool(value))
+            if value_kind == "String":
+                return ("str", str(value))
+            self.fail(f"literal of kind {value_kind!r} is not supported", span)
+        if kind == "VarRef":
+            name = body["name"]["name"]
+            subs = tuple(self.subscript(s) for s in body.get("subscripts", []))
+            if name == "time" and not subs:
+                return ("time",)
+            if name in self.enum_literals:
+                type_name = name.rsplit(".", 1)[0]
+                return ("enum", type_name, self.enum_literals[name])
+            return ("ref", name, subs)
+        if kind == "Binary":
+            op = _BINARY.get(body["op"])
+            if op is None:
+                self.fail(f"operator {body['op']!r} is not supported", span)
+            return ("bin", op, self.expr(body["lhs"]), self.expr(body["rhs"]))
+        if kind == "Unary":
+            op = body["op"]
+            if op in ("Minus", "DotMinus"):
+                return ("neg", self.expr(body["rhs"]))
+            if op in ("Plus", "DotPlus"):
+                return self.expr(body["rhs"])
+            if op == "Not":
+                return ("not", self.expr(body["rhs"]))
+            self.fail(f"unary operator {op!r} is not supported", span)
+        if kind == "BuiltinCall":
+            name = _BUILTINS.get(body["function"])
+            if name is None:
+                self.fail(f"built-in {body['function']!r} is not supported", span)
+            return ("call", name, tuple(self.expr(a) for a in body["args"]))
+        if kind == "FunctionCall":
+            name = body["name"]["name"]
+            if body.get("is_constructor"):
+                self.fail(f"record constructor {name}() is not supported", span)
+            return ("fcall", name, tuple(self.expr(a) for a in body["args"]))
+        if kind == "If":
+            branches = [(self.expr(c), self.expr(v)) for c, v in body["branches"]]
+            return ("if", branches, self.expr(body["else_branch"]))
+        if kind == "Array":
+            items = tuple(self.expr(e) for e in body["elements"])
+            layout = body.get("kind", "Array")
+            if layout == "Array":
+                return ("array", items)
+            if layout == "Horizontal":
+                return ("hcat", items)
+            if layout == "Vertical":
+                return ("vcat", items)
+            self.fail(f"array constructor of kind {layout!r} is not supported", span)
+        if kind == "Tuple":
+            return ("tuple", tuple(self.expr(e) for e in body["elements"]))
+        if kind == "Range":
+            step = self.expr(body["step"]) if body.get("step") is not None else ("num", 1.0)
+            return ("range", self.expr(body["start"]), step, self.expr(body["end"]))
+        if kind == "Index":
+            base = self.expr(body["base"])
+            subs = tuple(self.subscript(s) for s in body.get("subscripts", []))
+            if base[0] == "ref" and not base[2]:
+                return ("ref", base[1], subs)
+            self.fail("subscripts of an expression (other than a variable) are not supported", span)
+        if kind == "ArrayComprehension":
+            self.fail("array comprehensions ({e for i in ...}) are not supported", span)
+        if kind == "FieldAccess":
+            self.fail(f"record field access (.{body.get('field')}) is not supported", span)
+        self.fail(f"expression of kind {kind!r} is not supported", span)
+
+    def subscript(self, node):
+        kind, body = _tag(node)
+        if kind == "Index":
+            return ("num", float(body["value"]))
+        if kind == "Expr":
+            return self.expr(body["expr"])
+        if kind == "Colon":
+            self.fail("':' subscripts are not supported; write the elements or a range")
+        self.fail(f"subscript of kind {kind!r} is not supported")
+
+    def residual_equation(self, entry) -> Equation:
+        self.enter(entry.get("span"))
+        kind, body = _tag(entry["residual"])
+        if kind == "Binary" and body["op"] == "Sub":
+            return Equation(self.expr(body["lhs"]), self.expr(body["rhs"]), self.where, self.text)
+        return Equation(self.expr(entry["residual"]), ("num", 0.0), self.where, self.text)
+
+    # -- when clauses and statements -----------------------------------------------------------
+    def when_branch(self, branch):
+        self.enter(branch.get("span"))
+        condition = self.expr(branch["condition"])
+        statements = []
+        for item in branch["equations"]:
+            kind, body = _tag(item)
+            span = body.get("span") if isinstance(body, dict) else None
+            location = self.locate(span) or self.where
+            text = self.excerpt(span) or self.text
+            if kind == "Assign":
+                target = body["target"]
+                statements.append(Statement("assign", (self.target(target), self.expr(body["value"])), location, text))
+            elif kind == "Reinit":
+                statements.append(Statement("reinit", (self.target(body["state"]), self.expr(body["value"])), location, text))
+            elif kind == "Assert":
+                statements.append(Statement("assert", (self.expr(body["condition"]), self.expr(body["message"]),
+                                                       self.expr(body["level"]) if body.get("level") else None),
+                                            location, text))
+            elif kind == "Terminate":
+                statements.append(Statement("terminate", (self.expr(body["message"]),), location, text))
+            else:
+                self.fail(f"'{kind}' inside a when clause is not supported", span)
+        return condition, statements
+
+    def target(self, target):
+        if isinstance(target, str):
+            return ("ref", target, ())
+        return self.expr(target)
+
+    # -- functions -------------------------------------------------------------------------------
+    def function(self, name, body) -> Function:
+        if body.get("external"):
+            self.fail(f"external function {name} is not supported")
+        def params(items):
+            out = []
+            for item in items:
+                dims = tuple(int(d) for d in item.get("effective_type", {}).get("dimensions", []) or [])
+                if item.get("type_name") not in ("Real", "Integer", "Boolean"):
+                    self.fail(f"function {name}: argument {item['name']} of type {item.get('type_name')} is not supported")
+                default = self.expr(item["default"]) if item.get("default") is not None else None
+                out.append((item["name"], dims, default))
+            return out
+        return Function(name, params(body["inputs"]), params(body["outputs"]), params(body.get("locals", [])),
+                        [self.statement(s, name) for s in body["body"]])
+
+    def statement(self, node, where):
+        kind, body = _tag(node)
+        if kind == "Assignment":
+            parts = body["comp"]["parts"]
+            if len(parts) != 1:
+                self.fail(f"function {where}: assignment to a dotted name is not supported")
+            subs = tuple(self.subscript(s) for s in parts[0].get("subs", []))
+            return ("assign", ("ref", parts[0]["ident"], subs), self.expr(body["value"]))
+        if kind == "If":
+            blocks = [(self.expr(b["cond"]), [self.statement(s, where) for s in b["stmts"]]) for b in body["cond_blocks"]]
+            return ("if", blocks, [self.statement(s, where) for s in body.get("else_block", [])])
+        if kind == "For":
+            self.fail(f"function {where}: for loops are not supported")
+        if kind == "While":
+            self.fail(f"function {where}: while loops are not supported")
+        self.fail(f"function {where}: statement {kind!r} is not supported")
+
+    # -- variables -------------------------------------------------------------------------------
+    def variable(self, name, body, enum_types) -> Variable:
+        self.enter(body.get("source_span"))
+        variability_kind, _ = _tag(body.get("variability", "Empty"))
+        causality_kind, _ = _tag(body.get("causality", "Empty"))
+        if variability_kind not in _VARIABILITY:
+            self.fail(f"variability {variability_kind!r} of {name} is not supported")
+        if causality_kind not in _CAUSALITY:
+            self.fail(f"causality {causality_kind!r} of {name} is not supported")
+        if body.get("flow") or body.get("stream"):
+            self.fail(f"flow and stream variables are not supported ({name})")
+        type_name = self.source.ir.get("variable_type_names", {}).get(name, "Real")
+        if type_name not in ("Real", "Integer", "Boolean"):
+            full = enum_types.get(type_name)
+            if full is None:
+                self.fail(f"variable {name} has type {type_name}, which is not supported "
+                          f"(Real, Integer, Boolean and enumerations are)")
+            type_name = "enum:" + full
+        modifiers = {}
+        for key in ("start", "fixed", "min", "max", "nominal"):
+            value = body.get(key)
+            if value is None:
+                continue
+            if key == "fixed":
+                values = value if isinstance(value, list) else [value]
+                if len(set(map(bool, values))) != 1:
+                    self.fail(f"{name}: different fixed attributes per element are not supported")
+                modifiers[key] = ("bool", bool(values[0]))
+            else:
+                modifiers[key] = self.expr(value)
+        binding = self.expr(body["binding"]) if body.get("binding") is not None else None
+        if body.get("binding_from_modification") is None:
+            pass
+        return Variable(
+            name=name, shape=tuple(int(d) for d in body.get("dims", [])), type=type_name,
+            variability=_VARIABILITY[variability_kind], causality=_CAUSALITY[causality_kind],
+            modifiers=modifiers, unit=body.get("unit") or "", quantity=body.get("quantity") or "",
+            binding=binding, description=body.get("description") or "", location=self.where,
+            protected=bool(body.get("is_protected")))
+
+
+_KNOWN_KEYS = {
+    "predefined_string_declaration", "predefined_types", "effective_types", "enumeration_types",
+    "type_ids_by_def_id", "enumeration_type_roots", "variables", "record_instances", "record_types",
+    "variable_type_names", "variable_final_flags", "equations", "structured_equations",
+    "assert_equations", "initial_equations", "initial_structured_equations",
+    "initial_assert_equations", "algorithms", "initial_algorithms", "when_chains", "functions",
+    "is_partial", "class_type", "model_description", "definite_roots", "branches", "optional_edges",
+    "potential_roots", "parameter_branch_selections", "top_level_connectors",
+    "top_level_input_components", "oc_break_edge_scalar_count", "enum_literal_ordinals",
+    "instance_relations",
+}
+
+
+def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
+    """The :class:`~fmus.flat.FlatModel` of a flattened class.
+
+    Raises
+    ------
+    FlatModelError
+        For any part of the IR outside what the back end handles, with its source location.
+    """
+    ir = source.ir
+    reader = _Reader(source)
+    reader.where = class_location
+    unknown = sorted(set(ir) - _KNOWN_KEYS)
+    if unknown:
+        reader.fail(f"rumoca's flat IR has sections this back end does not know: {', '.join(unknown)}")
+    for key, what in (("algorithms", "algorithm sections"), ("initial_algorithms", "initial algorithm sections"),
+                      ("record_instances", "records"), ("branches", "overconstrained connectors"),
+                      ("initial_assert_equations", "asserts in initial equations")):
+        if ir.get(key):
+            first = ir[key][0] if isinstance(ir[key], list) else None
+            span = first.get("span") if isinstance(first, dict) else None
+            reader.fail(f"{what} are not supported; write them as equations", span)
+    if ir.get("is_partial"):
+        reader.fail(f"{source.model} is partial: it cannot be built")
+
+    # enumeration types: short name -> full name, full name -> literals in order
+    enumerations: dict[str, list[tuple[str, str]]] = {}
+    for literal, ordinal in sorted(reader.enum_literals.items(), key=lambda item: item[1]):
+        type_name, _, name = literal.rpartition(".")
+        if type_name in ("StateSelect", "AssertionLevel"):
+            continue
+        enumerations.setdefault(type_name, []).append((name, ""))
+    short = {}
+    for full in enumerations:
+        short.setdefault(full.rsplit(".", 1)[-1], []).append(full)
+    enum_types = {name: fulls[0] for name, fulls in short.items() if len(fulls) == 1}
+
+    variables = {}
+    for name, body in ir["variables"].items():
+        variables[name] = reader.variable(name, body, enum_types)
+    equations = [reader.residual_equation(e) for e in ir["equations"]]
+    initial = [reader.residual_equation(e) for e in ir.get("initial_equations", [])]
+    whens = []
+    for chain in ir.get("when_chains", []):
+        branches = [reader.when_branch(chain["first"])] + [reader.when_branch(b) for b in chain.get("else_when", [])]
+        reader.enter(chain["first"].get("span"))
+        whens.append(WhenClause(branches, reader.where, reader.text))
+    assertions = []
+    for entry in ir.get("assert_equations", []):
+        reader.enter(entry.get("span"))
+        message = reader.expr(entry["message"])
+        if message[0] != "str":
+            reader.fail("the message of an assert must be a string literal")
+        level = "error"
+        if entry.get("level") is not None:
+            value = reader.expr(entry["level"])
+            if value[0] == "num":
+                level = {1.0: "warning", 2.0: "error"}.get(value[1])
+            elif value[0] == "enum":
+                level = {1: "warning", 2: "error"}.get(value[2])
+            if level is None:
+                reader.fail("the level of an assert must be AssertionLevel.warning or .error")
+        assertions.append(Assertion(reader.expr(entry["condition"]), message[1], level, reader.where, reader.text))
+    functions = {name: reader.function(name, body) for name, body in (ir.get("functions") or {}).items()}
+    return FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,
+                     assertions, functions, enumerations, class_location)
