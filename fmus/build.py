@@ -154,6 +154,10 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
                                      [error.location] if error.location else []) from None
     except symbolic.ModelStructureError as error:
         raise BuildError(f"{spec.name} ({spec.model_class}): {error}") from None
+    except RecursionError:
+        raise frontend.ModelicaError(f"{spec.name} ({spec.model_class}): an expression is nested too deeply "
+                                     f"for the back end; split it with intermediate variables",
+                                     [frontend.class_location(Path(package_dir).resolve(), spec.model_class)]) from None
     guid = "{" + str(uuid.UUID(key[:32])) + "}"
     work = out_dir.parent / "work" / spec.name
     shutil.rmtree(work, ignore_errors=True)
@@ -179,6 +183,23 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
     partial.replace(fmu_path)
     key_path.write_text(key)
     return BuildResult(spec.name, fmu_path, True, time.perf_counter() - started)
+
+
+def build_class(model_class: str, package_dir: Path = PACKAGE_DIR, out_dir: Path = FMU_DIR,
+                force: bool = False) -> BuildResult:
+    """Build one class of a package into ``<out_dir>/<last name>.fmu``.
+
+    The class's ``experiment`` annotation (StartTime, StopTime, Tolerance, Interval) gives
+    the DefaultExperiment; what it leaves out keeps the defaults of :class:`Experiment`.
+    """
+    package_dir = Path(package_dir).resolve()
+    if not (package_dir / "package.mo").is_file():
+        raise BuildError(f"--package {package_dir}: no package.mo there")
+    if model_class.split(".")[0] != package_dir.name:
+        raise BuildError(f"--class {model_class}: it must start with the package's name {package_dir.name}")
+    experiment = frontend.experiment_annotation(package_dir, model_class)
+    spec = FmuSpec(model_class.rsplit(".", 1)[-1], model_class, Experiment(**experiment))
+    return build_fmu(spec, package_dir, out_dir, force)
 
 
 def build_fmus(names: list[str] | None = None, force: bool = False, package_dir: Path = PACKAGE_DIR,

@@ -25,6 +25,9 @@ __all__ = ["ModelicaError", "SourceLocation", "FlatSource", "flatten", "package_
 
 # Seconds the front end may take for one class before the build gives up on it.
 FRONTEND_TIMEOUT = 300.0
+# Python recursion limit while reading and compiling a model (default 1000 allows only
+# about 300 levels of nested expressions).
+RECURSION_LIMIT = 20000
 
 
 @dataclass(frozen=True)
@@ -196,6 +199,8 @@ def flatten(package_dir: Path | str, model: str) -> FlatSource:
         crashes or takes longer than ``FRONTEND_TIMEOUT`` seconds.
     """
     package_dir = Path(package_dir).resolve()
+    # deep expressions are deep JSON trees: the reader and the back end recurse through them
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), RECURSION_LIMIT))
     command = [sys.executable, "-m", "fmus.frontend", str(package_dir), model]
     try:
         completed = subprocess.run(command, capture_output=True, timeout=FRONTEND_TIMEOUT,
@@ -240,6 +245,12 @@ def _flatten_here(package_dir: Path, model: str) -> dict:
         raise ModelicaError(message, [loc for _, loc in syntax])
     if class_file(package_dir, model) is None:
         raise ModelicaError(f"unknown class {model!r}: no such file in {package_dir}")
+    redeclared = _redeclare_modifiers(package_dir)
+    if redeclared:
+        raise ModelicaError(
+            "rumoca 0.10 drops the modifier of a redeclared class (redeclare model D = C(p = v) keeps "
+            "C's default of p; docs/fmus.md, upstream issues), so the FMU would be wrong: declare the "
+            "modified class first (model C2 = C(p = v);) and redeclare that", redeclared)
     try:
         compiled = rumoca.Session().load(str(top), model=model)
     except rumoca.CompileError as error:
@@ -257,6 +268,21 @@ def _flatten_here(package_dir: Path, model: str) -> dict:
     encoded = json.dumps(_without_positions(ir), sort_keys=True)
     key = hashlib.sha256(encoded.encode()).hexdigest()
     return {"ir": ir, "files": files, "text": text, "key": key}
+
+
+_REDECLARE_MODIFIER = re.compile(
+    r"\bredeclare\s+(?:replaceable\s+)?(?:model|block|class|record|package|function|connector)\s+\w+\s*=\s*[\w.]+\s*\(")
+
+
+def _redeclare_modifiers(package_dir: Path) -> list[SourceLocation]:
+    """Where a redeclaration carries a class modifier (which rumoca 0.10 loses)."""
+    found = []
+    for path in package_files(package_dir):
+        text = path.read_text(errors="replace")
+        code = re.sub(r"//[^\n]*", "", text)
+        for match in _REDECLARE_MODIFIER.finditer(code):
+            found.append(SourceLocation(path, code[:match.start()].count("\n") + 1, 1))
+    return found
 
 
 _POSITION_KEYS = frozenset({"span", "source_span", "location", "token_number"})
@@ -280,6 +306,35 @@ def _undecodable_files(package_dir: Path) -> list[tuple[str, SourceLocation]]:
             line = data[:error.start].count(b"\n") + 1
             found.append((f"{path.name} has a byte 0x{data[error.start]:02x} that is not UTF-8 (line {line})",
                           SourceLocation(path, line)))
+    return found
+
+
+_EXPERIMENT = re.compile(r"experiment\s*\(([^)]*)\)", re.S)
+_EXPERIMENT_KEYS = {"StartTime": "start_time", "StopTime": "stop_time", "Tolerance": "tolerance",
+                    "Interval": "step_size"}
+
+
+def experiment_annotation(package_dir: Path, model: str) -> dict[str, float]:
+    """The ``experiment(...)`` annotation of a class as Experiment keyword arguments."""
+    path = class_file(Path(package_dir), model)
+    if path is None or not path.is_file():
+        return {}
+    text = path.read_text(errors="replace")
+    short = model.rsplit(".", 1)[-1]
+    start = re.search(r"\b(model|block|class)\s+" + re.escape(short) + r"\b", text)
+    end = re.search(r"\bend\s+" + re.escape(short) + r"\s*;", text)
+    body = text[start.start() if start else 0:end.end() if end else len(text)]
+    found = {}
+    for match in _EXPERIMENT.finditer(body):
+        for item in match.group(1).split(","):
+            key, _, value = item.partition("=")
+            key = key.strip()
+            if key in _EXPERIMENT_KEYS:
+                try:
+                    found[_EXPERIMENT_KEYS[key]] = float(value.strip())
+                except ValueError:
+                    raise ModelicaError(f"experiment annotation of {model}: {key} = {value.strip()} is not a number",
+                                        [SourceLocation(path, text[:match.start()].count("\n") + 1)]) from None
     return found
 
 
@@ -312,7 +367,7 @@ def _explain(text: str, package_dir: Path, model: str) -> ModelicaError:
 
 def _worker(argv: list[str]) -> int:
     """``python -m fmus.frontend PACKAGE_DIR CLASS``: the flat IR as JSON on stdout."""
-    sys.setrecursionlimit(20000)
+    sys.setrecursionlimit(RECURSION_LIMIT)
     package_dir, model = Path(argv[0]), argv[1]
     try:
         reply = _flatten_here(package_dir, model)

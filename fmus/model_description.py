@@ -62,13 +62,15 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": model.name.replace("_", "."), "guid": guid,
         "description": description or model.description, "generationTool": generation_tool,
-        "variableNamingConvention": "structured", "numberOfEventIndicators": "0",
+        "variableNamingConvention": "structured",
+        "numberOfEventIndicators": str(model.indicators.numel()),
     })
     common = {"modelIdentifier": model_identifier, "canGetAndSetFMUstate": "true",
               "canSerializeFMUstate": "true", "providesDirectionalDerivative": "true",
               "canNotUseMemoryManagementFunctions": "false",
               "canBeInstantiatedOnlyOncePerProcess": "false", "needsExecutionTool": "false"}
     me = ET.SubElement(root, "ModelExchange", {**common, "completedIntegratorStepNotNeeded": "true"})
+    hybrid = model.discrete.numel() > 0
     cs = ET.SubElement(root, "CoSimulation", {**common, "canHandleVariableCommunicationStepSize": "true",
                                              "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
                                              "canRunAsynchronuously": "false"})
@@ -86,6 +88,19 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
         if factor != 1.0:
             attributes["factor"] = _fmt(factor)
         ET.SubElement(ET.SubElement(unit_defs, "Unit", {"name": unit}), "BaseUnit", attributes)
+
+    if model.enumerations and any(v.fmi_type == "Enumeration" for v in model.non_real):
+        types = ET.SubElement(root, "TypeDefinitions")
+        for type_name, literals in sorted(model.enumerations.items()):
+            if not any(v.type == "enum:" + type_name for v in model.non_real):
+                continue
+            simple = ET.SubElement(types, "SimpleType", {"name": type_name})
+            enumeration = ET.SubElement(simple, "Enumeration")
+            for ordinal, (literal, text) in enumerate(literals, 1):
+                item = {"name": literal, "value": str(ordinal)}
+                if text:
+                    item["description"] = text
+                ET.SubElement(enumeration, "Item", item)
 
     categories = ET.SubElement(root, "LogCategories")
     for name, text in (("logEvents", "Life-cycle events of the instance"),
@@ -121,6 +136,10 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
         elif v.category == "input":
             attributes.update(causality="input", variability="continuous")
             real["start"] = _fmt(v.start if v.start is not None else 0.0)
+        elif v.category == "discrete_real":
+            attributes.update(causality="output" if v.is_output else "local", variability="discrete",
+                              initial="exact")
+            real["start"] = _fmt(v.start)
         else:
             attributes.update(causality="output" if v.is_output else "local", variability="continuous",
                               initial="calculated")
@@ -141,6 +160,35 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
             "initial": "exact"})
         ET.SubElement(element, "Real", {"unit": shell["unit"], "min": "0.0", "start": _fmt(shell["start"])})
 
+    # Integer, Boolean and enumeration variables: value references of their own per type
+    type_index = {"Integer": 0, "Boolean": 0}
+    for v in model.non_real:
+        fmi = "Boolean" if v.fmi_type == "Boolean" else "Integer"
+        attributes = {"name": v.name, "valueReference": str(type_index[fmi])}
+        type_index[fmi] += 1
+        if v.description:
+            attributes["description"] = v.description
+        if v.area == "parameter":
+            attributes.update(causality="parameter", variability="fixed", initial="exact")
+        elif v.area == "input":
+            attributes.update(causality="input", variability="discrete")
+        else:
+            attributes.update(causality="output" if v.is_output else "local", variability="discrete",
+                              initial="exact")
+        element = ET.SubElement(variables, "ScalarVariable", attributes)
+        typed = {}
+        if v.fmi_type == "Enumeration":
+            typed["declaredType"] = v.type[len("enum:"):]
+        if v.fmi_type != "Boolean":
+            if v.minimum is not None:
+                typed["min"] = str(int(v.minimum))
+            if v.maximum is not None:
+                typed["max"] = str(int(v.maximum))
+        if v.start is not None:
+            typed["start"] = ("true" if v.start else "false") if fmi == "Boolean" else str(int(v.start))
+        ET.SubElement(element, v.fmi_type, typed)
+        index[v.name] = len(scalars) + len(SHELL_VARIABLES) + type_index["Integer"] + type_index["Boolean"]
+
     structure = ET.SubElement(root, "ModelStructure")
     states = model.of("state")
     knowns_run = [(model.states[k], index[v.name]) for k, v in enumerate(states)] + \
@@ -156,6 +204,9 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
             outputs.append((index[v.name], [index[v.name]]))
     for k in output_rows:
         outputs.append((index[algebraics[k].name], algebraic_deps[k]))
+    for v in model.of("discrete_real") + [v for v in model.non_real if v.area == "discrete"]:
+        if v.is_output:
+            outputs.append((index[v.name], []))  # changes at events only
     outputs.sort()
     if outputs:
         element = ET.SubElement(structure, "Outputs")

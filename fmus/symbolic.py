@@ -702,9 +702,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             kinds[variable.name] = "discrete"
         else:
             kinds[variable.name] = "algebraic"
-        if variable.binding is not None and kinds[variable.name] not in ("constant", "parameter"):
-            _fail_at(variable, f"a declaration equation of the non-parameter {variable.name} "
-                               f"(write it as an equation)")
+        if variable.binding is not None and kinds[variable.name] == "input":
+            _fail_at(variable, f"the input {variable.name} has a declaration equation")
     for name, statement in when_targets.items():
         if name not in flat.variables:
             _fail_at(statement, f"when clause assigns unknown variable {name}")
@@ -755,9 +754,9 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     bindings = {}
     start_values = {}
 
-    def describe(variable, index, category, start=None, **extra):
+    def describe(variable, element, category, start=None, **extra):
         return ScalarVariable(
-            name=_scalar_name(variable.name, index), category=category, unit=variable.unit,
+            name=_scalar_name(variable.name, element), category=category, unit=variable.unit,
             quantity=variable.quantity, description=variable.description, start=start,
             minimum=_literal_attribute(evaluator, variable, "min"),
             maximum=_literal_attribute(evaluator, variable, "max"), type=variable.type, **extra)
@@ -866,7 +865,11 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     discrete_names = {v.name for v in discrete_vars}
     definitions = []  # (variable name, subscripts, value expr, equation)
     continuous = []
-    for equation in flat.equations:
+    # a declaration equation of a variable (Real f = -k*x) is an equation like any other
+    declared = [Equation(("ref", v.name, ()), v.binding, v.location, f"{v.name} = ...")
+                for v in flat.variables.values()
+                if v.binding is not None and kinds[v.name] not in ("constant", "parameter")]
+    for equation in flat.equations + declared:
         target = _discrete_target(equation, discrete_names, when_targets)
         if target is None:
             continuous.append(equation)
@@ -1000,8 +1003,9 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     for expr, what in ((derivatives, "derivatives"), (algebraics, "algebraic variables")):
         if unknown_sample and ca.depends_on(expr, ca.vertcat(*unknown_sample)):
             raise ModelStructureError("sample() is used outside a when condition")
-    indicators = ca.vertcat(*[continuous_form(r.left - r.right) for r in evaluator.relations]) \
-        if evaluator.relations else ca.SX(0, 1)
+    # (z > 0) is the relation's value away from equality: a - b for > and >=, b - a for < and <=
+    indicators = ca.vertcat(*[continuous_form(r.left - r.right if r.op in (">", ">=") else r.right - r.left)
+                              for r in evaluator.relations]) if evaluator.relations else ca.SX(0, 1)
 
     # event update: new slot values in terms of the current ones, resolved in dependency order
     new_values = ca.vertcat(*[slot_values.get(k, d_slots[k]) for k in range(len(d_slots))]) if d_slots else ca.SX(0, 1)

@@ -1,0 +1,2 @@
+package Features "small models of the Modelica feature suite (tests/test_modelica_features.py)"
+end Features;

@@ -1,0 +1,228 @@
+"""The Modelica feature suite: small models of tests/modelica/Features, each built with
+``ip3d build --class`` and run in Co-Simulation (our integrator) and Model Exchange (FMPy's
+CVODE with our event indicators), compared with an analytic answer or a solve_ivp written
+here; and the exact error of every construct that stays unsupported."""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from scipy.integrate import solve_ivp
+
+from fmus.build import build_class
+from fmus.frontend import ModelicaError
+
+FEATURES = Path(__file__).parent / "modelica" / "Features"
+BOTH = ["CoSimulation", "ModelExchange"]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    out = tmp_path_factory.mktemp("features")
+    cache = {}
+
+    def fmu(name: str) -> Path:
+        if name not in cache:
+            cache[name] = build_class(f"Features.{name}", FEATURES, out).path
+        return cache[name]
+
+    return fmu
+
+
+def run(path, fmi_type, **options):
+    options.setdefault("relative_tolerance", 1e-10)
+    return simulate_fmu(str(path), fmi_type=fmi_type, **options)
+
+
+# ---- hybrid benchmarks ----------------------------------------------------------------------
+
+G, E = 9.81, 0.8
+
+
+def ball_height(t):
+    """Analytic height of the bouncing ball (h0 = 1, v0 = 0) and its impact times."""
+    v1 = np.sqrt(2 * G)
+    impacts = [np.sqrt(2 / G)]
+    for k in range(1, 30):
+        impacts.append(impacts[-1] + 2 * E ** k * v1 / G)
+    impacts = np.array(impacts)
+    h = np.empty_like(t)
+    for i, ti in enumerate(t):
+        k = np.searchsorted(impacts, ti, side="right") - 1
+        if k < 0:
+            h[i] = 1 - G / 2 * ti ** 2
+        else:
+            s = ti - impacts[k]
+            h[i] = E ** (k + 1) * v1 * s - G / 2 * s ** 2
+    return h, impacts
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_bouncing_ball_impacts_to_1e8_over_ten_bounces(built, fmi_type):
+    _, impacts = ball_height(np.zeros(1))
+    stop = (impacts[9] + impacts[10]) / 2  # ten impacts
+    result = run(built("BouncingBall"), fmi_type, stop_time=stop, output_interval=1e-3,
+                 relative_tolerance=1e-12, output=["h", "v", "bounces"])
+    h, _ = ball_height(result["time"])
+    # a misplaced impact by dt shifts the height after it by about v*dt (v up to 4.4 m/s)
+    assert np.abs(result["h"] - h).max() < 1e-8 * 4.4
+    assert result["bounces"][-1] == 10
+    assert result["h"].min() > -1e-9
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_staircase_counts_time_events(built, fmi_type):
+    result = run(built("Staircase"), fmi_type, stop_time=1.0, output_interval=0.05, output=["count", "y"])
+    t = result["time"]
+    inside = np.abs((t / 0.25) - np.round(t / 0.25)) > 1e-6  # away from the ticks themselves
+    expected = np.floor(t / 0.25 + 1e-9) + 1  # sample(0, 0.25) fires at 0, 0.25, ...
+    assert np.array_equal(result["count"][inside], expected[inside])
+    assert np.allclose(result["y"][inside], 0.5 * expected[inside])
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_sampled_controller_holds_between_samples(built, fmi_type):
+    k, Ts = 2.0, 0.1
+    result = run(built("SampledP"), fmi_type, stop_time=1.0, output_interval=0.01, output=["x", "u"])
+    # exact solution: u = -k x(t_j) held on [t_j, t_j+1), x relaxes towards u
+    x_tick = [1.0]
+    for _ in range(12):
+        u = -k * x_tick[-1]
+        x_tick.append(u + (x_tick[-1] - u) * np.exp(-Ts))
+    t = result["time"]
+    j = np.floor(t / Ts + 1e-9).astype(int)
+    u = -k * np.array(x_tick)[j]
+    x = u + (np.array(x_tick)[j] - u) * np.exp(-(t - j * Ts))
+    away = np.abs(t / Ts - np.round(t / Ts)) > 1e-6
+    assert np.abs(result["x"][away] - x[away]).max() < 1e-7
+    assert np.abs(result["u"][away] - u[away]).max() < 1e-7
+
+
+# ME with FMPy's fixed-step Euler: with CVODE, the crossing of T < high that follows the
+# switch-off within a microsecond is lost and the relay stays off (docs/fmus.md, open findings).
+@pytest.mark.parametrize("fmi_type, options, margin", [
+    ("CoSimulation", {}, 1e-6),
+    ("ModelExchange", {"solver": "Euler", "step_size": 1e-4}, 1e-3)])
+def test_relay_with_hysteresis_switches_at_its_thresholds(built, fmi_type, options, margin):
+    result = run(built("Relay"), fmi_type, stop_time=5.0, output_interval=1e-3, output=["T", "on"], **options)
+    T, on = result["T"], result["on"].astype(bool)
+    assert T.max() < 0.6 + margin and T[result["time"] > 1].min() > 0.4 - margin
+    # the analytic first switch-off: T = 1 - exp(-t) reaches 0.6 at t = ln 2.5
+    first_off = result["time"][np.argmax(~on)]
+    assert abs(first_off - np.log(2.5)) < 2e-3
+    switches = np.count_nonzero(np.diff(on.astype(int)))
+    assert switches >= 6
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_coulomb_friction_against_solve_ivp(built, fmi_type):
+    m, F, c, k = 1.0, 0.5, 0.1, 1.0
+
+    def rhs(t, y, sign):
+        x, v = y
+        return [v, (-k * x - c * v - F * sign) / m]
+
+    # the mass starts sliding (v < 0) and slides until v returns to zero; there, with
+    # |k x| < F, this friction law (without stiction) chatters, so the comparison ends there
+    stop = lambda t, y, sign: y[1]
+    stop.terminal, stop.direction = True, 1
+    first = solve_ivp(rhs, (0.0, 5.0), [1.0, -0.2], args=(-1.0,), events=stop, rtol=1e-11, atol=1e-12,
+                      dense_output=True)
+    until = first.t[-1]
+    result = run(built("Friction"), fmi_type, stop_time=until - 1e-3, output_interval=0.01, output=["x", "v", "f"])
+    t = result["time"]
+    mask = t > 0
+    expected = first.sol(t[mask])
+    assert np.abs(result["x"][mask] - expected[0]).max() < 1e-6
+    assert np.allclose(result["f"][mask], -F)
+
+
+# ---- arrays keep their Modelica meaning ---------------------------------------------------------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_array_operators(built, fmi_type):
+    result = run(built("ArrayOps"), fmi_type, stop_time=1.0, output_interval=0.5)
+    x = np.exp(-1.0) * np.ones(2)
+    A, a = np.array([[1.0, 2.0], [3.0, 4.0]]), np.array([1.0, 2.0])
+    final = {name: result[name][-1] for name in result.dtype.names}
+    got = lambda name, n: np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
+    assert np.allclose(got("elementwise", 2), a * x, rtol=1e-7)
+    assert np.allclose(got("squared", 2), A @ A @ x, rtol=1e-7)
+    assert np.allclose(got("unit", 2), x, rtol=1e-7)
+    assert np.allclose(got("row", 2), x @ A, rtol=1e-7)
+    assert np.allclose(got("scaled", 3), [x[0], 2 * x[0], 3 * x[0]], rtol=1e-7)
+    assert np.allclose(got("divided", 2), x / a, rtol=1e-7)
+
+
+def test_array_of_components_with_declaration_equations(built):
+    result = run(built("Masses"), "CoSimulation", stop_time=2.0, output_interval=0.5)
+    for name, k in (("x1", 1.0), ("x2", 4.0)):
+        ode = solve_ivp(lambda t, y: [y[1], -k * y[0] - 0.1 * y[1]], (0, 2), [1, 0], rtol=1e-11, atol=1e-12,
+                        t_eval=result["time"])
+        assert np.abs(result[name] - ode.y[0]).max() < 1e-7
+
+
+# ---- refused, with the .mo file and line ----------------------------------------------------------
+
+REFUSED = {
+    "initial equation": ("  Real x(start = 1);\ninitial equation\n  x = 2;\nequation\n  der(x) = -x;\n",
+                         "initial equations are not supported yet", "x = 2"),
+    "fixed = false": ("  parameter Real k(fixed = false);\n  Real x(start = 1, fixed = true);\n"
+                      "initial equation\n  k = 2;\nequation\n  der(x) = -k*x;\n",
+                      "initial equations are not supported yet", "k = 2"),
+    "assert": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -x;\n  assert(x > 0, \"positive\");\n",
+               "assert() is not supported yet", "assert(x > 0"),
+    "delay": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -delay(x, 0.1);\n",
+              "delay() needs a history buffer", "der(x) = -delay(x, 0.1)"),
+    "floor of a continuous variable": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -floor(x);\n",
+                                       "floor() of a continuous-time expression generates events",
+                                       "der(x) = -floor(x)"),
+    "nonlinear loop": ("  Real x(start = 1, fixed = true);\n  Real y;\nequation\n  der(x) = -y;\n  y^3 + y = x;\n",
+                       "nonlinear algebraic loop in the unknowns y", None),
+    # rumoca refuses it and names only the class
+    "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
+                             "unsupported Flat semantic owner `derivative expression`", "model M"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSED))
+def test_unsupported_construct_is_refused_with_its_line(tmp_path, case):
+    body, message, line_text = REFUSED[case]
+    package = tmp_path / "Refused"
+    package.mkdir()
+    (package / "package.mo").write_text("package Refused\nend Refused;\n")
+    source = package / "M.mo"
+    source.write_text(f"within Refused;\nmodel M\n{body}end M;\n")
+    with pytest.raises(Exception) as caught:
+        build_class("Refused.M", package, tmp_path / "out")
+    text = str(caught.value)
+    assert message in text
+    if line_text is not None:
+        assert isinstance(caught.value, ModelicaError)
+        line = next(n for n, l in enumerate(source.read_text().splitlines(), 1) if line_text in l)
+        assert (caught.value.locations[0].file, caught.value.locations[0].line) == (source, line)
+
+
+def test_redeclare_with_modifier_is_refused(tmp_path):
+    package = tmp_path / "Redecl"
+    shutil.copytree(FEATURES, package)
+    (package / "package.mo").write_text("package Redecl\nend Redecl;\n")
+    (package / "Damped.mo").write_text(
+        "within Redecl;\nmodel Damped\n  partial model Damper\n    parameter Real c = 1;\n    input Real v;\n"
+        "    output Real f;\n  end Damper;\n  model Quad\n    extends Damper;\n  equation\n    f = c*v*abs(v);\n"
+        "  end Quad;\n  model Lin\n    extends Damper(c = 2);\n  equation\n    f = c*v;\n  end Lin;\n"
+        "  model Mass\n    replaceable model D = Lin constrainedby Damper;\n    D d;\n"
+        "    Real x(start = 1, fixed = true);\n    Real v(start = 0, fixed = true);\n  equation\n"
+        "    d.v = v;\n    der(x) = v;\n    der(v) = -x - d.f;\n  end Mass;\n"
+        "  Mass m(redeclare model D = Quad(c = 0.5));\nend Damped;\n")
+    for path in package.glob("*.mo"):
+        if path.name not in ("package.mo", "Damped.mo"):
+            path.unlink()
+    with pytest.raises(ModelicaError) as caught:
+        build_class("Redecl.Damped", package, tmp_path / "out")
+    assert "modifier of a redeclared class" in caught.value.message
+    source = (package / "Damped.mo").read_text().splitlines()
+    assert caught.value.locations[0].line == 1 + next(n for n, l in enumerate(source) if "redeclare model D = Quad" in l)
