@@ -28,11 +28,13 @@ def plot_log(log: dict, path: Path, title: str = "") -> Path:
 
     from cosim.files import atomic_write
 
-    from .log import require
+    from .log import LogError, require
 
     optional = [name for group in OPTIONAL if any(name in log for name in group) for name in group]
     require(log, [*COLUMNS, *optional], "plot-log")
     t = log["time"]
+    if not np.isfinite(t).any():
+        raise LogError(f"{getattr(log, 'path', 'the log')}: no values in column 'time': nothing to plot against")
     fig, axes = plt.subplots(2, 2, figsize=(12, 8))
     (ax_angle, ax_cart), (ax_volt, ax_time) = axes
     deg = 180 / np.pi
@@ -53,8 +55,9 @@ def plot_log(log: dict, path: Path, title: str = "") -> Path:
     ax_angle.set(xlabel="time [s]", ylabel="tilt [deg]", title="Rod angles")
     ax_cart.set(xlabel="time [s]", ylabel="position [cm]", title="Cart (encoders)")
     ax_volt.set(xlabel="time [s]", ylabel="voltage [V]", title="Drive voltages")
-    misses = np.nansum(log["deadline_miss"]) if np.isfinite(log["deadline_miss"]).any() else np.nan
-    ax_time.set(xlabel="time [s]", ylabel="[ms]", title=f"Timing ({misses:.0f} deadline misses)")
+    misses = (f"{np.nansum(log['deadline_miss']):.6g} deadline misses" if np.isfinite(log["deadline_miss"]).any()
+              else "deadline misses not logged")
+    ax_time.set(xlabel="time [s]", ylabel="[ms]", title=f"Timing ({misses})")
     for ax in axes.flat:
         ax.grid(True)
         ax.legend(fontsize=7)
@@ -75,11 +78,11 @@ def _trace(ax, t, values, scale: float, style: str, label: str) -> None:
     with np.errstate(over="ignore", invalid="ignore"):
         scaled = values * scale
     drawable = np.isfinite(scaled) & (np.abs(scaled) < DRAWABLE) & np.isfinite(t)
-    off_scale = np.count_nonzero(~np.isnan(values) & ~drawable)
+    off_scale = np.count_nonzero(np.isfinite(t) & ~np.isnan(values) & ~drawable)
     if not np.isfinite(values).any():
         label += " (no values)"
     elif off_scale:
-        label += f" ({off_scale} values too large to draw)"
+        label += f" ({off_scale} value{'s' * (off_scale != 1)} too large to draw)"
     ax.plot(np.where(drawable, t, np.nan), np.where(drawable, scaled, np.nan), style,
             **({"ms": 1} if style == "." else {}), label=label)
 

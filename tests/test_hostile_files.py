@@ -146,6 +146,31 @@ def test_log_with_x_all_nan(tmp_path, capsys):
     assert status == 0 and not err and (tmp_path / "no_x.png").exists()
 
 
+def test_plot_traces_say_what_they_cannot_show():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hardware_io.plot import _trace
+
+    figure, axes = plt.subplots()
+    t = np.arange(10.0)
+    _trace(axes, t, np.full(10, np.nan), 100, "-", "x")
+    _trace(axes, t, np.where(t % 3 == 0, 1e308, 0.1), 100, "-", "y")  # 1e310 cm: beyond a float
+    _trace(axes, t, np.where(t == 4, np.inf, 0.1), 1, "-", "V")
+    _trace(axes, t, np.where(t == 4, np.nan, 0.1), 1, "-", "period")  # a missing value is not hidden
+    assert [line.get_label() for line in axes.get_lines()] == [
+        "x (no values)", "y (4 values too large to draw)", "V (1 value too large to draw)", "period"]
+    plt.close(figure)
+
+
+def test_plot_log_refuses_a_log_without_times(tmp_path, capsys):
+    log = write_log(tmp_path / "no_time.csv", change=lambda k, row: row.update(time=np.nan))
+    status, _, err = run(capsys, "plot-log", log)
+    assert status == 2 and single_error(err) == f"error: {log}: no values in column 'time': nothing to plot against"
+
+
 def test_log_without_psi_is_refused_by_plot_log_not_by_identify(tmp_path, capsys):
     columns = {name: unit for name, unit in LOG_COLUMNS.items() if name != "psi_m"}
     log = write_log(tmp_path / "no_psi.csv", columns=columns)
