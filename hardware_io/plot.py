@@ -78,7 +78,7 @@ def _trace(ax, t, values, scale: float, style: str, label: str) -> None:
     with np.errstate(over="ignore", invalid="ignore"):
         scaled = values * scale
     drawable = np.isfinite(scaled) & (np.abs(scaled) < DRAWABLE) & np.isfinite(t)
-    off_scale = np.count_nonzero(np.isfinite(t) & ~np.isnan(values) & ~drawable)
+    off_scale = int(np.count_nonzero(np.isfinite(t) & ~np.isnan(values) & ~drawable))
     if not np.isfinite(values).any():
         label += " (no values)"
     elif off_scale:
