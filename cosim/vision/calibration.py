@@ -267,7 +267,7 @@ def find_circles(image) -> np.ndarray:
     blobs = _bright_blobs(image)
     n = len(blobs.centres)
     if n < NEED:
-        message = f"found {n} circles, need {NEED}"
+        message = f"found {n} circle{'s' * (n != 1)}, need {NEED}"
         if n:
             cut = np.count_nonzero(blobs.border_areas <= 2 * np.max(blobs.areas))
             if cut:
