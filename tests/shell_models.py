@@ -82,7 +82,7 @@ MODELS: dict[str, list[Var]] = {
         Var("positive", "Boolean", 2, "output", "continuous", "calculated"),
     ],
     "decay": [
-        _p("k", 0, 1.0), _p("c", 1, 2.0), _p("x0", 2, 1.0),
+        _p("k", 0, 1.0), _p("c", 1, 2.0), _p("x0", 2, 0.5),
         Var("x", "Real", 3, initial="calculated"),
         Var("der(x)", "Real", 4, derivative_of="x"),
         Var("u", "Real", 5, "input", start=0.0),

@@ -1,5 +1,7 @@
-"""API misuse against the Rig FMU: the C harness tests/c/fmu_misuse.c (also under
-valgrind) and the same kind of misuse through FMPy.
+"""API misuse against the Rig FMU and the shell's hand-written test models
+(tests/c/model_*.c: events, Integer and Boolean variables, a purely continuous model): the
+C harness tests/c/fmu_misuse.c (also under valgrind) and the same kind of misuse through
+FMPy.
 
 Every misuse must return fmi2Error, log a message with status fmi2Error and leave the
 instance usable (or at least freeable); the correct path must stay exact (FMU state and
@@ -17,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+import shell_models
 from fmus.build import c_compiler, fmi_include
 
 HARNESS = Path(__file__).parent / "c" / "fmu_misuse.c"
@@ -36,7 +39,26 @@ REQUIRED_CHECKS = {
     "set_debug_logging_unknown_category", "correct_100_dosteps", "fmu_state_roundtrip_identical",
     "serialize_roundtrip_identical", "reset_rerun_identical", "get_real_after_terminate_current",
     "get_real_in_error_is_last_good", "allocations_balanced",
+    # the event interface, serialization layout and fixed-step refusals (every model)
+    "me_new_discrete_states_in_instantiated", "me_new_discrete_states_in_initialization",
+    "me_new_discrete_states_in_continuous_time_mode", "me_get_event_indicators_wrong_ni",
+    "me_get_event_indicators", "me_event_iteration", "me_enter_event_mode_after_terminate",
+    "me_completed_integrator_step_in_event_mode", "cs_new_discrete_states", "deserialize_other_version",
+    "deserialize_nan_t_next", "deserialize_bad_tolerance", "dostep_fixed_step_too_many_steps",
+    "fixed_step_refusal_names_variable", "fixed_step_refusal_changes_nothing",
 }
+# Checks only a model with such variables can report.
+MODEL_CHECKS = {
+    "bouncing_ball": {"me_get_event_indicators_null", "get_integer_output", "set_integer_output",
+                      "set_integer_output_instantiated", "get_integer_after_terminate"},
+    "switch": {"set_integer_above_max", "set_integer_parameter_after_initialization", "set_integer_batch_out_of_bounds",
+               "rejected_integer_set_changes_nothing", "set_integer_input", "set_boolean_not_true_or_false",
+               "set_boolean_negative", "set_boolean_output", "set_boolean_output_instantiated", "boolean_input_value",
+               "me_set_discrete_input_in_event_mode", "me_set_discrete_input_in_continuous_time_mode"},
+    "decay": set(),
+}
+# The communication step of the harness's correct runs: the ball bounces within 100 of them.
+HARNESS_STEP = {"bouncing_ball": 0.01}
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +86,11 @@ def rig(tmp_path_factory):
         "dir": root,
         "md": md,
         "binary": root / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so",
-        "args": [md.guid, str(len(model_reals)), str(parameter.valueReference),
-                 str(inputs[0].valueReference), str(output.valueReference), str(len(md.derivatives))],
+        "args": [md.guid, str(len(model_reals)), f"param={parameter.valueReference}",
+                 f"input={inputs[0].valueReference}", f"output={output.valueReference}",
+                 f"states={len(md.derivatives)}", f"indicators={md.numberOfEventIndicators}",
+                 f"integers={sum(v.type in ('Integer', 'Enumeration') for v in md.modelVariables)}",
+                 f"booleans={sum(v.type == 'Boolean' for v in md.modelVariables)}"],
         "input": inputs[0],
         "output": output,
     }
@@ -98,10 +123,10 @@ def _checks(stdout: str) -> tuple[dict[str, bool], list[str]]:
     return results, failures
 
 
-def _assert_all_ok(completed: subprocess.CompletedProcess) -> None:
+def _assert_all_ok(completed: subprocess.CompletedProcess, required: set[str] = REQUIRED_CHECKS) -> None:
     results, failures = _checks(completed.stdout)
     assert not failures, "\n".join(failures)
-    missing = REQUIRED_CHECKS - set(results)
+    missing = required - set(results)
     assert not missing, f"checks not reported: {sorted(missing)}\n{completed.stdout[-2000:]}"
     summary = re.search(r"^# (\d+) checks, (\d+) failed", completed.stdout, re.M)
     assert summary, f"no summary line (crash?)\n{completed.stdout[-2000:]}\n{completed.stderr[-2000:]}"
@@ -113,6 +138,59 @@ def test_c_harness(rig, harness):
     completed = subprocess.run([str(harness), str(rig["binary"]), *rig["args"]],
                                capture_output=True, text=True, timeout=60)
     _assert_all_ok(completed)
+
+
+def _first(variables, **attributes):
+    """Value reference of the first variable with these attributes, -1 when none."""
+    for v in variables:
+        if all(getattr(v, key) == value for key, value in attributes.items()):
+            return v.vr
+    return -1
+
+
+def _harness_args(model: shell_models.BuiltModel) -> list[str]:
+    """The harness's arguments for a test model, from its variables."""
+    reals = [v for v in model.variables if v.type == "Real" and v.name != shell_models.FIXED_STEP]
+    integers = [v for v in model.variables if v.type == "Integer"]
+    booleans = [v for v in model.variables if v.type == "Boolean"]
+    integer_param = next((v for v in integers if v.causality == "parameter" and v.max is not None), None)
+    args = [model.guid, str(model.n_model_reals),
+            f"param={_first(reals, causality='parameter')}", f"input={_first(reals, causality='input')}",
+            f"output={_first(reals, causality='output', variability='continuous')}",
+            f"states={sum(v.derivative_of is not None for v in reals)}",
+            f"indicators={shell_models.N_EVENT_INDICATORS[model.name]}", f"step={HARNESS_STEP.get(model.name, 1e-3)}",
+            f"integers={len(integers)}", f"booleans={len(booleans)}",
+            f"integer_input={_first(integers, causality='input')}", f"integer_output={_first(integers, causality='output')}",
+            f"boolean_input={_first(booleans, causality='input')}", f"boolean_output={_first(booleans, causality='output')}"]
+    if integer_param is not None:
+        args += [f"integer_param={integer_param.vr}", f"integer_param_max={int(integer_param.max)}"]
+    return args
+
+
+@pytest.fixture(scope="module")
+def test_models(tmp_path_factory):
+    root = tmp_path_factory.mktemp("harness_models")
+    return {name: shell_models.build(name, root) for name in MODEL_CHECKS}
+
+
+@pytest.mark.parametrize("name", sorted(MODEL_CHECKS))
+def test_c_harness_test_model(test_models, harness, name):
+    model = test_models[name]
+    completed = subprocess.run([str(harness), str(model.binary), *_harness_args(model)],
+                               capture_output=True, text=True, timeout=60)
+    _assert_all_ok(completed, REQUIRED_CHECKS | MODEL_CHECKS[name])
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
+@pytest.mark.parametrize("name", ["bouncing_ball", "switch"])
+def test_c_harness_test_model_valgrind(test_models, harness, name):
+    model = test_models[name]
+    command = ["valgrind", "--error-exitcode=3", "--leak-check=full", "--errors-for-leak-kinds=definite",
+               str(harness), str(model.binary), *_harness_args(model)]
+    completed = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert completed.returncode != 3, f"valgrind found errors:\n{completed.stderr[-4000:]}"
+    assert re.search(r"ERROR SUMMARY: 0 errors", completed.stderr), completed.stderr[-4000:]
+    _assert_all_ok(completed, REQUIRED_CHECKS | MODEL_CHECKS[name])
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")

@@ -346,11 +346,11 @@ def test_continuous_only_model(models):
     model = models["decay"]
     result = simulate_fmu(str(model.directory), fmi_type="CoSimulation", stop_time=2.0, output_interval=0.1,
                           relative_tolerance=1e-8, output=["x", "y"])
-    np.testing.assert_allclose(result["x"], np.exp(-result["time"]), rtol=1e-6)
+    np.testing.assert_allclose(result["x"], 0.5 * np.exp(-result["time"]), rtol=1e-6)
     np.testing.assert_allclose(result["y"], 2 * result["x"], rtol=1e-15)
     result = simulate_fmu(str(model.directory), fmi_type="ModelExchange", stop_time=2.0, output_interval=0.1,
                           relative_tolerance=1e-8, output=["x"])
-    np.testing.assert_allclose(result["x"], np.exp(-result["time"]), rtol=1e-6)
+    np.testing.assert_allclose(result["x"], 0.5 * np.exp(-result["time"]), rtol=1e-6)
 
 
 # ---- refusals ----

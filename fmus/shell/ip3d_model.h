@@ -58,7 +58,9 @@ typedef struct {
     const unsigned char *state_start_exact; /* per state: 1 if its start value is settable */
     double default_tolerance;
 
-    /* Hybrid part (all zero / NULL for a purely continuous model). */
+    /* Hybrid part. A purely continuous model has n_*_all = n_* and the rest zero / NULL
+     * (indicators and event_update still exist: no outputs; d, x unchanged, t_next = +inf).
+     * fmi2Instantiate refuses a descriptor that breaks these rules, naming the field. */
     int n_parameters_all;   /* >= n_parameters */
     int n_inputs_all;       /* >= n_inputs */
     int n_algebraics_all;   /* >= n_algebraics */
@@ -88,7 +90,8 @@ typedef struct {
      * one pass of the event iteration at time t; d is pre(d). initial_flag is 1.0 during
      * the initialization event, else 0.0. x_new holds the reinit'd states (x where none),
      * t_next the next time event after t (+inf when none). The iteration has converged
-     * when d_new == d element by element. */
+     * when d_new == d element by element. At a time event the shell passes t = t_next
+     * exactly (the value the previous pass returned), so a test t >= t_next holds. */
     ip3d_function event_update;
 } ip3d_model_t;
 

@@ -1,11 +1,19 @@
-/* API-misuse harness for an ip3d FMU (written against the Rig FMU).
+/* API-misuse harness for an ip3d FMU (the Rig FMU, and the shell's test models
+ * tests/c/model_*.c).
  *
- *   fmu_misuse <binary.so> <guid> <n_model_reals> [param_vr input_vr output_vr n_states]
+ *   fmu_misuse <binary.so> <guid> <n_model_reals> [key=value ...]
  *
  * n_model_reals is the number of the model's Real variables; the shell's own
- * solver.fixed_step follows them at value reference n_model_reals. The optional value
- * references name one parameter, one input and one output that is not a state (an
- * algebraic); the defaults are the Rig's (l = 0, Vx = 38, psi = 40, 8 states).
+ * solver.fixed_step follows them at value reference n_model_reals. The keys:
+ *   param, input, output   value references of a Real parameter, a Real input and a Real
+ *                          output that is not a state (an algebraic)
+ *   states, indicators     numbers of continuous states and event indicators
+ *   step                   the communication step of the correct runs (s)
+ *   integers, booleans     numbers of Integer and Boolean variables; with them (-1: none)
+ *   integer_param, integer_param_max, integer_input, integer_output,
+ *   boolean_input, boolean_output   one of each kind (an output cannot be set)
+ * Defaults are the Rig's (l = 0, Vx = 38, psi = 40, 8 states, no events, no Integer or
+ * Boolean variables, step 1 ms).
  *
  * Every misuse must return fmi2Error and report a message with status fmi2Error through
  * the logger (except where no logger can exist: a NULL instance or NULL callbacks). The
@@ -44,8 +52,13 @@ static struct { FMI2_API(DECLARE) } F;
 static const char *GUID;
 static int N_REALS;      /* model reals; solver.fixed_step is at N_REALS */
 static fmi2ValueReference VR_PARAM = 0, VR_INPUT = 38, VR_OUTPUT = 40;
-static int N_STATES = 8;
+static int N_STATES = 8, N_INDICATORS = 0;
+static double STEP = 1e-3;
+static int N_INTEGERS = 0, N_BOOLEANS = 0;
+static long INT_PARAM = -1, INT_PARAM_MAX = 0, INT_INPUT = -1, INT_OUTPUT = -1, BOOL_INPUT = -1, BOOL_OUTPUT = -1;
 static fmi2ValueReference VR_FIXED_STEP, VR_UNKNOWN, VR_HUGE = 0xFFFFFFFFu;
+/* A fixed step so large that one RK4 step of a long communication step overflows. */
+#define DIVERGING_FIXED_STEP 1e300
 
 /* ---- results ---- */
 static int n_checks, n_failures;
@@ -392,11 +405,16 @@ static void check_cs_misuse(void) {
     MISUSE("get_real_null_vr", F.fmi2GetReal(c, NULL, 1, value));
     MISUSE("get_real_null_value", F.fmi2GetReal(c, vr, 1, NULL));
     CORRECT("get_real_zero_count_null_arrays", F.fmi2GetReal(c, NULL, 0, NULL));
-    vr[0] = 0;
+    vr[0] = (fmi2ValueReference)N_INTEGERS;
     MISUSE("get_integer_unknown_vr", F.fmi2GetInteger(c, vr, 1, &ivalue));
     MISUSE("set_integer_unknown_vr", F.fmi2SetInteger(c, vr, 1, &ivalue));
+    vr[0] = (fmi2ValueReference)N_BOOLEANS;
     MISUSE("get_boolean_unknown_vr", F.fmi2GetBoolean(c, vr, 1, &bvalue));
     MISUSE("set_boolean_unknown_vr", F.fmi2SetBoolean(c, vr, 1, &bvalue));
+    vr[0] = VR_HUGE;
+    MISUSE("get_integer_unknown_vr_max", F.fmi2GetInteger(c, vr, 1, &ivalue));
+    MISUSE("set_boolean_unknown_vr_max", F.fmi2SetBoolean(c, vr, 1, &bvalue));
+    vr[0] = 0;
     MISUSE("get_string_unknown_vr", F.fmi2GetString(c, vr, 1, &svalue));
     MISUSE("set_string_unknown_vr", F.fmi2SetString(c, vr, 1, &svalue));
     MISUSE("get_integer_null_vr", F.fmi2GetInteger(c, NULL, 1, &ivalue));
@@ -437,7 +455,7 @@ static void check_cs_misuse(void) {
     MISUSE("cs_set_time", F.fmi2SetTime(c, 0.0));
     MISUSE("cs_set_continuous_states", F.fmi2SetContinuousStates(c, x, (size_t)N_STATES));
     MISUSE("cs_get_derivatives", F.fmi2GetDerivatives(c, x, (size_t)N_STATES));
-    MISUSE("cs_get_event_indicators", F.fmi2GetEventIndicators(c, x, 0));
+    MISUSE("cs_get_event_indicators", F.fmi2GetEventIndicators(c, x, (size_t)N_INDICATORS));
     MISUSE("cs_get_continuous_states", F.fmi2GetContinuousStates(c, x, (size_t)N_STATES));
     MISUSE("cs_get_nominals", F.fmi2GetNominalsOfContinuousStates(c, x, (size_t)N_STATES));
 
@@ -495,6 +513,13 @@ static void check_cs_misuse(void) {
     report("output_finite_after_terminate", isfinite(value[0]), "output is %g", value[0]);
     F.fmi2FreeInstance(c);
 }
+
+/* The serialized layout (fmi2_shell.c): magic, version and GUID length (unsigned), the
+ * GUID, then the snapshot head and the values. */
+#define SERIAL_HEADER (3 * sizeof(unsigned))
+#define HEAD_T_NEXT 16
+#define HEAD_TOLERANCE 24
+#define HEAD_STATE 32
 
 /* A rejected deserialization: fmi2Error, logged, and no FMU state handed out. */
 static void deserialize_misuse(const char *name, fmi2Component c, const fmi2Byte *bytes, size_t size) {
@@ -558,39 +583,49 @@ static void check_state_misuse(void) {
     deserialize_misuse("deserialize_garbage_short", c, garbage, 7);
     deserialize_misuse("deserialize_empty", c, garbage, 0);
     deserialize_misuse("deserialize_truncated", c, buffer, size - 1);
-    /* the right header (magic and GUID) followed by garbage */
+    /* the right header (magic, version and GUID) followed by garbage */
     memcpy(garbage, buffer, size);
-    for (i = size - 1; i + 8 * (size_t)(N_REALS + 1) + 24 > size && i > 0; i--) garbage[i] = 0xFF;
+    for (i = SERIAL_HEADER + strlen(GUID); i < size; i++) garbage[i] = 0xFF;
     deserialize_misuse("deserialize_corrupt_body", c, garbage, size);
+    memcpy(garbage, buffer, size);
+    garbage[4] ^= 0x01; /* the layout version */
+    deserialize_misuse("deserialize_other_version", c, garbage, size);
     memcpy(garbage, buffer, size);
     garbage[3] ^= 0x10; /* the magic word */
     deserialize_misuse("deserialize_bad_magic", c, garbage, size);
     memcpy(garbage, buffer, size);
-    garbage[12] ^= 0x01; /* inside the GUID text */
+    garbage[SERIAL_HEADER + 1] ^= 0x01; /* inside the GUID text */
     deserialize_misuse("deserialize_other_guid", c, garbage, size);
     {
-        /* The snapshot head, after the 8-byte header and the GUID: time, step, state, flag. */
-        size_t head = 8 + strlen(GUID);
-        double nan_time = NAN;
+        /* The snapshot head, after the header and the GUID: time, step size, t_next,
+         * tolerance (doubles), state, flags (ints). */
+        size_t head = SERIAL_HEADER + strlen(GUID);
+        double nan_value = NAN, bad_tolerance = 2.0;
         int bad_state;
         memcpy(garbage, buffer, size);
-        memcpy(garbage + head, &nan_time, sizeof nan_time);
+        memcpy(garbage + head, &nan_value, sizeof nan_value);
         deserialize_misuse("deserialize_nan_time", c, garbage, size);
         memcpy(garbage, buffer, size);
+        memcpy(garbage + head + HEAD_T_NEXT, &nan_value, sizeof nan_value);
+        deserialize_misuse("deserialize_nan_t_next", c, garbage, size);
+        memcpy(garbage, buffer, size);
+        memcpy(garbage + head + HEAD_TOLERANCE, &bad_tolerance, sizeof bad_tolerance);
+        deserialize_misuse("deserialize_bad_tolerance", c, garbage, size);
+        memcpy(garbage, buffer, size);
         bad_state = 0;
-        memcpy(garbage + head + 16, &bad_state, sizeof bad_state);
+        memcpy(garbage + head + HEAD_STATE, &bad_state, sizeof bad_state);
         deserialize_misuse("deserialize_state_zero", c, garbage, size);
         memcpy(garbage, buffer, size);
         bad_state = 0x7F; /* every state at once */
-        memcpy(garbage + head + 16, &bad_state, sizeof bad_state);
+        memcpy(garbage + head + HEAD_STATE, &bad_state, sizeof bad_state);
         deserialize_misuse("deserialize_state_mixture", c, garbage, size);
         memcpy(garbage, buffer, size);
         bad_state = -1;
-        memcpy(garbage + head + 16, &bad_state, sizeof bad_state);
+        memcpy(garbage + head + HEAD_STATE, &bad_state, sizeof bad_state);
         deserialize_misuse("deserialize_state_negative", c, garbage, size);
         memcpy(garbage, buffer, size);
         bad_state = 1 << 7; /* beyond the last state */
-        memcpy(garbage + head + 16, &bad_state, sizeof bad_state);
+        memcpy(garbage + head + HEAD_STATE, &bad_state, sizeof bad_state);
         deserialize_misuse("deserialize_state_unknown_bit", c, garbage, size);
     }
     out = NULL;
@@ -623,9 +658,19 @@ static void check_me(void) {
     }
     MISUSE("me_enter_continuous_time_mode_in_instantiated", F.fmi2EnterContinuousTimeMode(c));
     MISUSE("me_get_derivatives_in_instantiated", F.fmi2GetDerivatives(c, dx, (size_t)N_STATES));
+    MISUSE("me_new_discrete_states_in_instantiated", F.fmi2NewDiscreteStates(c, &info));
+    MISUSE("me_enter_event_mode_in_instantiated", F.fmi2EnterEventMode(c));
+    MISUSE("me_set_time_in_instantiated", F.fmi2SetTime(c, 0.0));
+    MISUSE("me_get_event_indicators_in_instantiated", F.fmi2GetEventIndicators(c, x, (size_t)N_INDICATORS));
+    MISUSE("me_completed_integrator_step_in_instantiated", F.fmi2CompletedIntegratorStep(c, fmi2True, &bvalue, &terminate));
     CORRECT("me_setup_experiment", F.fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
     CORRECT("me_enter_initialization", F.fmi2EnterInitializationMode(c));
+    MISUSE("me_new_discrete_states_in_initialization", F.fmi2NewDiscreteStates(c, &info));
+    MISUSE("me_enter_event_mode_in_initialization", F.fmi2EnterEventMode(c));
+    CORRECT("me_get_event_indicators_in_initialization", F.fmi2GetEventIndicators(c, x, (size_t)N_INDICATORS));
     CORRECT("me_exit_initialization", F.fmi2ExitInitializationMode(c));
+    MISUSE("me_completed_integrator_step_in_event_mode", F.fmi2CompletedIntegratorStep(c, fmi2True, &bvalue, &terminate));
+    CORRECT("me_enter_event_mode_in_event_mode", F.fmi2EnterEventMode(c));
 
     /* Co-Simulation functions on a Model Exchange instance */
     MISUSE("me_do_step", F.fmi2DoStep(c, 0.0, 1e-3, fmi2True));
@@ -639,7 +684,14 @@ static void check_me(void) {
     MISUSE("me_get_real_output_derivatives", F.fmi2GetRealOutputDerivatives(c, &vr, 1, &order, &r));
 
     MISUSE("me_new_discrete_states_null", F.fmi2NewDiscreteStates(c, NULL));
-    CORRECT("me_new_discrete_states", F.fmi2NewDiscreteStates(c, &info));
+    {
+        int passes = 0, ok = 1, before = n_log_error;
+        info.newDiscreteStatesNeeded = fmi2True;
+        while (ok && info.newDiscreteStatesNeeded && passes++ < 100)
+            ok = F.fmi2NewDiscreteStates(c, &info) == fmi2OK;
+        report("me_new_discrete_states", ok && !info.newDiscreteStatesNeeded && n_log_error == before,
+               "%d passes, still needed %d (%s)", passes, info.newDiscreteStatesNeeded, last_message);
+    }
     MISUSE("me_set_continuous_states_in_event_mode", F.fmi2SetContinuousStates(c, x, (size_t)N_STATES));
     CORRECT("me_enter_continuous_time_mode", F.fmi2EnterContinuousTimeMode(c));
     MISUSE("me_enter_continuous_time_mode_twice", F.fmi2EnterContinuousTimeMode(c));
@@ -654,7 +706,11 @@ static void check_me(void) {
     x[0] = dx[0];
     MISUSE("me_get_derivatives_wrong_nx", F.fmi2GetDerivatives(c, dx, 0));
     MISUSE("me_get_derivatives_null", F.fmi2GetDerivatives(c, NULL, (size_t)N_STATES));
-    MISUSE("me_get_event_indicators_nonzero", F.fmi2GetEventIndicators(c, dx, 1));
+    MISUSE("me_get_event_indicators_wrong_ni", F.fmi2GetEventIndicators(c, dx, (size_t)N_INDICATORS + 1));
+    if (N_INDICATORS > 0) MISUSE("me_get_event_indicators_null", F.fmi2GetEventIndicators(c, NULL, (size_t)N_INDICATORS));
+    CORRECT("me_get_event_indicators", F.fmi2GetEventIndicators(c, dx, (size_t)N_INDICATORS));
+    MISUSE("me_new_discrete_states_in_continuous_time_mode", F.fmi2NewDiscreteStates(c, &info));
+    MISUSE("me_set_real_fixed_step_in_continuous_time_mode", F.fmi2SetReal(c, &VR_FIXED_STEP, 1, &r));
     MISUSE("me_get_nominals_wrong_nx", F.fmi2GetNominalsOfContinuousStates(c, dx, 3 * (size_t)N_STATES));
     MISUSE("me_set_time_nan", F.fmi2SetTime(c, nan));
     MISUSE("me_completed_integrator_step_null", F.fmi2CompletedIntegratorStep(c, fmi2True, NULL, &terminate));
@@ -672,18 +728,37 @@ static void check_me(void) {
         }
         report("me_euler_run", ok && n_log_error == before && finite_all(x, (size_t)N_STATES), "failed at step %d (%s)", k, last_message);
     }
+    {
+        /* an event at the end: Event Mode, the iteration, back to Continuous-Time Mode */
+        int passes = 0, ok, before = n_log_error;
+        ok = F.fmi2EnterEventMode(c) == fmi2OK;
+        info.newDiscreteStatesNeeded = fmi2True;
+        while (ok && info.newDiscreteStatesNeeded && passes++ < 100) ok = F.fmi2NewDiscreteStates(c, &info) == fmi2OK;
+        ok = ok && F.fmi2EnterContinuousTimeMode(c) == fmi2OK;
+        report("me_event_iteration", ok && n_log_error == before, "(%s)", last_message);
+    }
     CORRECT("me_terminate", F.fmi2Terminate(c));
+    MISUSE("me_enter_event_mode_after_terminate", F.fmi2EnterEventMode(c));
+    MISUSE("me_new_discrete_states_after_terminate", F.fmi2NewDiscreteStates(c, &info));
+    CORRECT("me_get_event_indicators_after_terminate", F.fmi2GetEventIndicators(c, dx, (size_t)N_INDICATORS));
     F.fmi2FreeInstance(c);
 }
 
 /* ---- the correct path ---- */
-#define STEP 1e-3
 #define N_STEPS 100
 
-static fmi2ValueReference *ALL_VRS; /* 0 .. N_REALS - 1 */
+static fmi2ValueReference *ALL_VRS; /* 0 .. max(N_REALS, N_INTEGERS, N_BOOLEANS) - 1 */
+static int N_ROW; /* values in a row of a trajectory: the reals, Integers and Booleans */
 
+/* Every Real, Integer and Boolean variable into out (N_ROW values). */
 static int read_all(fmi2Component c, double *out) {
-    return F.fmi2GetReal(c, ALL_VRS, (size_t)N_REALS, out) == fmi2OK;
+    int i, ok = F.fmi2GetReal(c, ALL_VRS, (size_t)N_REALS, out) == fmi2OK;
+    fmi2Integer *ints = (fmi2Integer *)calloc((size_t)(N_INTEGERS + N_BOOLEANS + 1), sizeof(fmi2Integer));
+    ok = ok && F.fmi2GetInteger(c, ALL_VRS, (size_t)N_INTEGERS, ints) == fmi2OK;
+    ok = ok && F.fmi2GetBoolean(c, ALL_VRS, (size_t)N_BOOLEANS, ints + N_INTEGERS) == fmi2OK;
+    for (i = 0; i < N_INTEGERS + N_BOOLEANS; i++) out[N_REALS + i] = ints[i];
+    free(ints);
+    return ok;
 }
 
 static int finite_all(const double *v, size_t n) {
@@ -716,7 +791,7 @@ static int run_steps(fmi2Component c, double *t, int n, double *traj) {
     for (k = 0; k < n; k++) {
         if (F.fmi2DoStep(c, *t, STEP, fmi2True) != fmi2OK) return k;
         *t += STEP;
-        if (!read_all(c, traj + (size_t)k * (size_t)N_REALS)) return k;
+        if (!read_all(c, traj + (size_t)k * (size_t)N_ROW)) return k;
     }
     return n;
 }
@@ -725,13 +800,13 @@ static void check_same(const char *name, const double *a, const double *b, size_
     size_t i;
     for (i = 0; i < n; i++)
         if (memcmp(&a[i], &b[i], sizeof(double)) != 0) break;
-    report(name, i == n, "entry %zu (vr %zu, row %zu) differs: %.17g vs %.17g", i, i % (size_t)N_REALS,
-           i / (size_t)N_REALS, i < n ? a[i] : 0.0, i < n ? b[i] : 0.0);
+    report(name, i == n, "entry %zu (column %zu, row %zu) differs: %.17g vs %.17g", i, i % (size_t)N_ROW,
+           i / (size_t)N_ROW, i < n ? a[i] : 0.0, i < n ? b[i] : 0.0);
 }
 
 static void check_correct_path(void) {
     const int half = N_STEPS / 2;
-    size_t row = (size_t)N_REALS, total = (size_t)N_STEPS * row;
+    size_t row = (size_t)N_ROW, total = (size_t)N_STEPS * row;
     double *traj1 = (double *)calloc(total, sizeof(double));
     double *traj2 = (double *)calloc(total, sizeof(double));
     double *traj3 = (double *)calloc(total, sizeof(double));
@@ -850,7 +925,7 @@ out:
 /* Values read after fmi2Terminate must be those at the final time, even when nothing
  * was read after the last step. */
 static void check_terminate_values(void) {
-    size_t row = (size_t)N_REALS;
+    size_t row = (size_t)N_ROW;
     double *a = (double *)calloc(10 * row, sizeof(double));
     double *b = (double *)calloc(10 * row, sizeof(double));
     fmi2Component ca = instantiate("terminate_a", fmi2CoSimulation, fmi2False);
@@ -869,11 +944,11 @@ static void check_terminate_values(void) {
     free(b);
 }
 
-/* A diverging step (fixed-step RK4 with an absurd step) ends in the Error state: the
+/* A diverging step (one fixed-step RK4 step over 1e300 s) ends in the Error state: the
  * values read there are those at the last good time, and only reads, fmi2Terminate,
  * fmi2Reset and fmi2FreeInstance remain. */
 static void check_error_state(void) {
-    size_t row = (size_t)N_REALS;
+    size_t row = (size_t)N_ROW;
     double *a = (double *)calloc(5 * row, sizeof(double));
     double *b = (double *)calloc(5 * row, sizeof(double));
     fmi2Component ca = instantiate("error_a", fmi2CoSimulation, fmi2False);
@@ -881,7 +956,7 @@ static void check_error_state(void) {
     fmi2ValueReference vr = VR_INPUT;
     fmi2Status status = fmi2OK;
     double ta = 0.0, tb = 0.0, value = 0.0;
-    int ok = ca && cb && start_run(ca, 1e6) && start_run(cb, 1e6);
+    int ok = ca && cb && start_run(ca, DIVERGING_FIXED_STEP) && start_run(cb, DIVERGING_FIXED_STEP);
     ok = ok && run_steps(ca, &ta, 5, a) == 5 && run_steps(cb, &tb, 4, b) == 4;
     ok = ok && F.fmi2DoStep(cb, tb, STEP, fmi2True) == fmi2OK; /* not read */
     tb += STEP;
@@ -892,14 +967,14 @@ static void check_error_state(void) {
     report("get_status_reports_error", status == fmi2Error, "status is %s", status_text(status));
     CORRECT("get_real_status_in_error", F.fmi2GetRealStatus(cb, fmi2LastSuccessfulTime, &value));
     report("error_keeps_last_good_time", value == tb, "time %.17g, expected %.17g", value, tb);
-    CORRECT("get_real_in_error", F.fmi2GetReal(cb, ALL_VRS, row, b + 4 * row));
+    report("get_values_in_error", read_all(cb, b + 4 * row), "a read failed (%s)", last_message);
     check_same("get_real_in_error_is_last_good", a + 4 * row, b + 4 * row, row);
     MISUSE("dostep_in_error", F.fmi2DoStep(cb, tb, STEP, fmi2True));
     MISUSE("set_real_in_error", F.fmi2SetReal(cb, &vr, 1, &value));
     CORRECT("terminate_in_error", F.fmi2Terminate(cb));
     CORRECT("reset_after_error", F.fmi2Reset(cb));
     tb = 0.0;
-    ok = start_run(cb, 1e6) && run_steps(cb, &tb, 5, b) == 5;
+    ok = start_run(cb, DIVERGING_FIXED_STEP) && run_steps(cb, &tb, 5, b) == 5;
     report("rerun_after_error", ok, "(%s)", last_message);
     if (ok) check_same("rerun_after_error_identical", a, b, 5 * row);
 out:
@@ -909,23 +984,191 @@ out:
     free(b);
 }
 
+/* ---- Integer and Boolean variables: setting rules, bounds, sizes ---- */
+static void check_discrete(void) {
+    fmi2Component c;
+    fmi2ValueReference vr[2];
+    fmi2Integer ivalue[2] = {0, 0}, before_value = 0;
+    fmi2Boolean bvalue[2] = {fmi2False, fmi2False};
+    fmi2EventInfo info;
+    int before;
+    if (N_INTEGERS == 0 && N_BOOLEANS == 0) return;
+    c = instantiate("discrete", fmi2CoSimulation, fmi2False);
+    if (c == NULL) {
+        report("discrete_instantiate", 0, "fmi2Instantiate returned NULL");
+        return;
+    }
+    if (N_INTEGERS > 0) {
+        vr[0] = 0;
+        MISUSE("get_integer_in_instantiated", F.fmi2GetInteger(c, vr, 1, ivalue));
+        MISUSE("get_integer_null_value_instantiated", F.fmi2GetInteger(c, vr, 1, NULL));
+        MISUSE("set_integer_null_value", F.fmi2SetInteger(c, vr, 1, NULL));
+        MISUSE("set_integer_null_vr", F.fmi2SetInteger(c, NULL, 1, ivalue));
+        CORRECT("set_integer_zero_count_null_arrays", F.fmi2SetInteger(c, NULL, 0, NULL));
+    }
+    if (N_BOOLEANS > 0) {
+        vr[0] = 0;
+        MISUSE("get_boolean_in_instantiated", F.fmi2GetBoolean(c, vr, 1, bvalue));
+        MISUSE("set_boolean_null_value", F.fmi2SetBoolean(c, vr, 1, NULL));
+        MISUSE("get_boolean_null_vr", F.fmi2GetBoolean(c, NULL, 1, bvalue));
+    }
+    if (INT_PARAM >= 0) {
+        vr[0] = (fmi2ValueReference)INT_PARAM;
+        ivalue[0] = (fmi2Integer)INT_PARAM_MAX + 1;
+        MISUSE("set_integer_above_max", F.fmi2SetInteger(c, vr, 1, ivalue));
+        ivalue[0] = (fmi2Integer)INT_PARAM_MAX;
+        CORRECT("set_integer_parameter_instantiated", F.fmi2SetInteger(c, vr, 1, ivalue));
+    }
+    if (INT_OUTPUT >= 0) {
+        vr[0] = (fmi2ValueReference)INT_OUTPUT;
+        MISUSE("set_integer_output_instantiated", F.fmi2SetInteger(c, vr, 1, ivalue));
+    }
+    if (BOOL_OUTPUT >= 0) {
+        vr[0] = (fmi2ValueReference)BOOL_OUTPUT;
+        bvalue[0] = fmi2True;
+        MISUSE("set_boolean_output_instantiated", F.fmi2SetBoolean(c, vr, 1, bvalue));
+    }
+    if (BOOL_INPUT >= 0) {
+        vr[0] = (fmi2ValueReference)BOOL_INPUT;
+        bvalue[0] = 2;
+        MISUSE("set_boolean_not_true_or_false", F.fmi2SetBoolean(c, vr, 1, bvalue));
+        bvalue[0] = -1;
+        MISUSE("set_boolean_negative", F.fmi2SetBoolean(c, vr, 1, bvalue));
+    }
+    CORRECT("discrete_setup_experiment", F.fmi2SetupExperiment(c, fmi2True, 1e-6, 0.0, fmi2False, 0.0));
+    CORRECT("discrete_enter_initialization", F.fmi2EnterInitializationMode(c));
+    if (INT_PARAM >= 0) {
+        vr[0] = (fmi2ValueReference)INT_PARAM;
+        CORRECT("get_integer_parameter_initialization", F.fmi2GetInteger(c, vr, 1, &before_value));
+        report("integer_parameter_value", before_value == (fmi2Integer)INT_PARAM_MAX, "%d, set %ld", before_value, INT_PARAM_MAX);
+        vr[1] = (fmi2ValueReference)N_INTEGERS;
+        ivalue[0] = 1;
+        MISUSE("set_integer_batch_with_unknown_vr", F.fmi2SetInteger(c, vr, 2, ivalue));
+        if (INT_INPUT >= 0) {
+            vr[1] = (fmi2ValueReference)INT_INPUT;
+            ivalue[1] = 1 << 30; /* beyond any max of the test models */
+            MISUSE("set_integer_batch_out_of_bounds", F.fmi2SetInteger(c, vr, 2, ivalue));
+        }
+        before = n_log_error;
+        ivalue[0] = -12345;
+        if (F.fmi2GetInteger(c, vr, 1, ivalue) == fmi2OK && n_log_error == before)
+            report("rejected_integer_set_changes_nothing", ivalue[0] == before_value, "%d, was %d", ivalue[0], before_value);
+        else
+            report("rejected_integer_set_changes_nothing", 0, "fmi2GetInteger failed");
+    }
+    CORRECT("discrete_exit_initialization", F.fmi2ExitInitializationMode(c));
+    if (INT_PARAM >= 0) {
+        vr[0] = (fmi2ValueReference)INT_PARAM;
+        MISUSE("set_integer_parameter_after_initialization", F.fmi2SetInteger(c, vr, 1, &before_value));
+    }
+    if (INT_INPUT >= 0) {
+        vr[0] = (fmi2ValueReference)INT_INPUT;
+        ivalue[0] = 0;
+        CORRECT("set_integer_input", F.fmi2SetInteger(c, vr, 1, ivalue));
+        CORRECT("discrete_dostep_after_integer_input", F.fmi2DoStep(c, 0.0, STEP, fmi2True));
+    }
+    if (INT_OUTPUT >= 0) {
+        vr[0] = (fmi2ValueReference)INT_OUTPUT;
+        CORRECT("get_integer_output", F.fmi2GetInteger(c, vr, 1, ivalue));
+        MISUSE("set_integer_output", F.fmi2SetInteger(c, vr, 1, ivalue));
+    }
+    if (BOOL_INPUT >= 0) {
+        vr[0] = (fmi2ValueReference)BOOL_INPUT;
+        bvalue[0] = fmi2False;
+        CORRECT("set_boolean_input", F.fmi2SetBoolean(c, vr, 1, bvalue));
+        CORRECT("get_boolean_input", F.fmi2GetBoolean(c, vr, 1, bvalue));
+        report("boolean_input_value", bvalue[0] == fmi2False, "%d", bvalue[0]);
+    }
+    if (BOOL_OUTPUT >= 0) {
+        vr[0] = (fmi2ValueReference)BOOL_OUTPUT;
+        CORRECT("get_boolean_output", F.fmi2GetBoolean(c, vr, 1, bvalue));
+        MISUSE("set_boolean_output", F.fmi2SetBoolean(c, vr, 1, bvalue));
+    }
+    CORRECT("discrete_terminate", F.fmi2Terminate(c));
+    vr[0] = 0;
+    if (N_INTEGERS > 0) MISUSE("set_integer_after_terminate", F.fmi2SetInteger(c, vr, 1, ivalue));
+    if (N_INTEGERS > 0) CORRECT("get_integer_after_terminate", F.fmi2GetInteger(c, vr, 1, ivalue));
+    F.fmi2FreeInstance(c);
+
+    /* Model Exchange: discrete inputs only outside Continuous-Time Mode */
+    if (INT_INPUT < 0 && BOOL_INPUT < 0) return;
+    c = initialized("discrete_me", fmi2ModelExchange);
+    if (c == NULL) return;
+    vr[0] = (fmi2ValueReference)(INT_INPUT >= 0 ? INT_INPUT : BOOL_INPUT);
+    ivalue[0] = 0;
+    CORRECT("me_set_discrete_input_in_event_mode", INT_INPUT >= 0 ? F.fmi2SetInteger(c, vr, 1, ivalue)
+                                                                  : F.fmi2SetBoolean(c, vr, 1, ivalue));
+    CORRECT("me_discrete_new_discrete_states", F.fmi2NewDiscreteStates(c, &info));
+    CORRECT("me_discrete_enter_continuous_time_mode", F.fmi2EnterContinuousTimeMode(c));
+    MISUSE("me_set_discrete_input_in_continuous_time_mode", INT_INPUT >= 0 ? F.fmi2SetInteger(c, vr, 1, ivalue)
+                                                                           : F.fmi2SetBoolean(c, vr, 1, ivalue));
+    F.fmi2FreeInstance(c);
+}
+
+/* ---- solver.fixed_step refusals: before any work, changing nothing ---- */
+static void check_fixed_step_refusal(void) {
+    fmi2Component c = instantiate("fixed_step_refusal", fmi2CoSimulation, fmi2False);
+    fmi2ValueReference vr = VR_FIXED_STEP;
+    fmi2Real step = 1e-11, t = -1.0;
+    fmi2Status status = fmi2Error;
+    int before = n_log_error;
+    if (c == NULL) {
+        report("fixed_step_refusal_instantiate", 0, "fmi2Instantiate returned NULL");
+        return;
+    }
+    if (F.fmi2SetReal(c, &vr, 1, &step) != fmi2OK || F.fmi2SetupExperiment(c, fmi2False, 0, 0.0, fmi2False, 0) != fmi2OK ||
+        F.fmi2EnterInitializationMode(c) != fmi2OK || F.fmi2ExitInitializationMode(c) != fmi2OK || n_log_error != before) {
+        report("fixed_step_refusal_setup", 0, "(%s)", last_message);
+        F.fmi2FreeInstance(c);
+        return;
+    }
+    MISUSE("dostep_fixed_step_too_many_steps", F.fmi2DoStep(c, 0.0, 0.1, fmi2True));
+    report("fixed_step_refusal_names_variable", strstr(last_message, "solver.fixed_step") != NULL, "message: %s", last_message);
+    CORRECT("fixed_step_refusal_status", F.fmi2GetStatus(c, fmi2DoStepStatus, &status));
+    CORRECT("fixed_step_refusal_time", F.fmi2GetRealStatus(c, fmi2LastSuccessfulTime, &t));
+    report("fixed_step_refusal_changes_nothing", status == fmi2OK && t == 0.0, "status %s, time %g", status_text(status), t);
+    CORRECT("dostep_fixed_step_short_step", F.fmi2DoStep(c, 0.0, 1e-8, fmi2True)); /* 1000 steps */
+    F.fmi2FreeInstance(c);
+}
+
 int main(int argc, char **argv) {
     void *library;
     int i;
-    if (argc != 4 && argc != 8) {
-        fprintf(stderr, "usage: %s <binary.so> <guid> <n_model_reals> [param_vr input_vr output_vr n_states]\n", argv[0]);
+    if (argc < 4) {
+        fprintf(stderr, "usage: %s <binary.so> <guid> <n_model_reals> [key=value ...]\n", argv[0]);
         return 2;
     }
     GUID = argv[2];
     N_REALS = atoi(argv[3]);
-    if (argc == 8) {
-        VR_PARAM = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
-        VR_INPUT = (fmi2ValueReference)strtoul(argv[5], NULL, 10);
-        VR_OUTPUT = (fmi2ValueReference)strtoul(argv[6], NULL, 10);
-        N_STATES = atoi(argv[7]);
+    for (i = 4; i < argc; i++) {
+        char *eq = strchr(argv[i], '=');
+        const char *value = eq ? eq + 1 : "";
+        size_t key = eq ? (size_t)(eq - argv[i]) : strlen(argv[i]);
+#define KEY(name) (key == strlen(name) && strncmp(argv[i], name, key) == 0)
+        if (KEY("param")) VR_PARAM = (fmi2ValueReference)strtoul(value, NULL, 10);
+        else if (KEY("input")) VR_INPUT = (fmi2ValueReference)strtoul(value, NULL, 10);
+        else if (KEY("output")) VR_OUTPUT = (fmi2ValueReference)strtoul(value, NULL, 10);
+        else if (KEY("states")) N_STATES = atoi(value);
+        else if (KEY("indicators")) N_INDICATORS = atoi(value);
+        else if (KEY("step")) STEP = strtod(value, NULL);
+        else if (KEY("integers")) N_INTEGERS = atoi(value);
+        else if (KEY("booleans")) N_BOOLEANS = atoi(value);
+        else if (KEY("integer_param")) INT_PARAM = strtol(value, NULL, 10);
+        else if (KEY("integer_param_max")) INT_PARAM_MAX = strtol(value, NULL, 10);
+        else if (KEY("integer_input")) INT_INPUT = strtol(value, NULL, 10);
+        else if (KEY("integer_output")) INT_OUTPUT = strtol(value, NULL, 10);
+        else if (KEY("boolean_input")) BOOL_INPUT = strtol(value, NULL, 10);
+        else if (KEY("boolean_output")) BOOL_OUTPUT = strtol(value, NULL, 10);
+        else {
+            fprintf(stderr, "unknown argument %s\n", argv[i]);
+            return 2;
+        }
+#undef KEY
     }
     if (N_REALS <= 0 || (int)VR_PARAM >= N_REALS || (int)VR_INPUT >= N_REALS || (int)VR_OUTPUT >= N_REALS ||
-        N_STATES <= 0 || N_STATES > 64) {
+        N_STATES <= 0 || N_STATES > 64 || N_INDICATORS < 0 || N_INDICATORS > 64 || !(STEP > 0) || N_INTEGERS < 0 ||
+        N_BOOLEANS < 0 || INT_PARAM >= N_INTEGERS || INT_INPUT >= N_INTEGERS || INT_OUTPUT >= N_INTEGERS ||
+        BOOL_INPUT >= N_BOOLEANS || BOOL_OUTPUT >= N_BOOLEANS) {
         fprintf(stderr, "bad arguments\n");
         return 2;
     }
@@ -951,14 +1194,17 @@ int main(int argc, char **argv) {
     report("types_platform", strcmp(F.fmi2GetTypesPlatform(), "default") == 0, "fmi2GetTypesPlatform is %s",
            F.fmi2GetTypesPlatform());
 
-    ALL_VRS = (fmi2ValueReference *)malloc(sizeof(fmi2ValueReference) * (size_t)N_REALS);
-    for (i = 0; i < N_REALS; i++) ALL_VRS[i] = (fmi2ValueReference)i;
+    N_ROW = N_REALS + N_INTEGERS + N_BOOLEANS;
+    ALL_VRS = (fmi2ValueReference *)malloc(sizeof(fmi2ValueReference) * (size_t)N_ROW);
+    for (i = 0; i < N_ROW; i++) ALL_VRS[i] = (fmi2ValueReference)i;
 
     check_instantiate();
     check_null_component();
     check_cs_misuse();
     check_state_misuse();
     check_me();
+    check_discrete();
+    check_fixed_step_refusal();
     check_correct_path();
     check_terminate_values();
     check_error_state();

@@ -52,7 +52,7 @@ static int event_update(const double **arg, double **res, ip3d_int *iw, double *
 FIXTURE_WORK(event_update, 6, 3)
 
 static const char *const names[] = {"k", "c", "x0", "x", "der(x)", "u", "y"};
-static const double start[] = {1.0, 2.0, 1.0, NAN, NAN, 0.0, NAN};
+static const double start[] = {1.0, 2.0, 0.5, NAN, NAN, 0.0, NAN};
 static const double minimum[] = {NAN, NAN, NAN, NAN, NAN, NAN, NAN};
 static const double maximum[] = {NAN, NAN, NAN, NAN, NAN, NAN, NAN};
 static const unsigned char state_start_exact[] = {0};
