@@ -289,8 +289,8 @@ def _build_system(scenario: Scenario, ssp) -> System:
                             f"{unknown[0]!r} (its components: {', '.join(sorted(ssp.components))})")
     init = scenario.initial
     starts = {"rig": {"psi_0": init["psi"], "theta_0": init["theta"], "x_0": init["x"], "y_0": init["y"]},
-              "controller": {"observer.X_hat[1]": init["psi"], "observer.X_hat[3]": init["x"],
-                             "observer.X_hat[5]": init["theta"], "observer.X_hat[7]": init["y"]}}
+              "controller": {"psi_hat_0": init["psi"], "x_hat_0": init["x"],
+                             "theta_hat_0": init["theta"], "y_hat_0": init["y"]}}
     blocks = {}
     for name, component in ssp.components.items():
         try:

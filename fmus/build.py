@@ -104,7 +104,9 @@ def _tool_versions() -> str:
     import casadi
     import rumoca
 
-    return f"ip3d fmus (rumoca {rumoca.version()}, CasADi {casadi.__version__})"
+    from ip3d import __version__
+
+    return f"ip3d {__version__} (rumoca {rumoca.version()}, CasADi {casadi.__version__})"
 
 
 def _compile(sources: Path, binary: Path) -> None:
@@ -125,10 +127,11 @@ def _build_description(name: str, files: list[str]) -> str:
     items = "\n".join(f'      <SourceFile name="{f}"/>' for f in files if f.endswith(".c"))
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <fmiBuildDescription fmiVersion="3.0">
-  <BuildConfiguration modelIdentifier="{name}" description="FMI 2.0 ME+CS; compile all files as C99 with the FMI 2.0 headers on the include path and link with libm">
+  <BuildConfiguration modelIdentifier="{name}" description="FMI 2.0 ME+CS; compile all files as C99 with the FMI 2.0 headers on the include path">
     <SourceFileSet language="C99">
 {items}
     </SourceFileSet>
+    <Library name="m"/>
   </BuildConfiguration>
 </fmiBuildDescription>
 """

@@ -7,6 +7,7 @@ equations, so they are exact, not conservative guesses.
 """
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
@@ -15,7 +16,11 @@ import casadi as ca
 from .symbolic import SymbolicModel
 from .units import base_units
 
-__all__ = ["Experiment", "model_description", "SHELL_VARIABLES"]
+__all__ = ["Experiment", "model_description", "SHELL_VARIABLES", "DISPLAY_UNITS"]
+
+# How importers show a unit: (display unit, factor) with display value = factor * value.
+# Angles in degrees (the rig's people think in degrees; the model computes in radians).
+DISPLAY_UNITS = {"rad": ("deg", 180.0 / math.pi), "rad/s": ("deg/s", 180.0 / math.pi)}
 
 # The shell's own variables (fmus/shell/fmi2_shell.c), after the model's reals.
 SHELL_VARIABLES = [
@@ -55,13 +60,21 @@ def _dependencies(expressions: ca.SX, knowns: list[tuple[ca.SX, int]]) -> list[l
 
 
 def model_description(model: SymbolicModel, model_identifier: str, guid: str, experiment: Experiment,
-                      generation_tool: str, source_files: list[str], description: str = "") -> bytes:
-    """The XML text (UTF-8 bytes) of the model description."""
+                      generation_tool: str, source_files: list[str], description: str = "",
+                      version: str = "") -> bytes:
+    """The XML text (UTF-8 bytes) of the model description.
+
+    ``model.name`` (the Modelica class name) is the ``modelName``; ``version`` the FMU's
+    ``version`` attribute (default: the ip3d package version).
+    """
+    from ip3d import __version__
+
     scalars = model.scalars
     index = {v.name: i + 1 for i, v in enumerate(scalars)}
     root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": model.name.replace("_", "."), "guid": guid,
-        "description": description or model.description, "generationTool": generation_tool,
+        "fmiVersion": "2.0", "modelName": model.name, "guid": guid,
+        "description": description or model.description, "version": version or __version__,
+        "generationTool": generation_tool,
         "variableNamingConvention": "structured",
         "numberOfEventIndicators": str(model.indicators.numel()),
     })
@@ -87,7 +100,11 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
         attributes = {k: str(v) for k, v in exponents.items()}
         if factor != 1.0:
             attributes["factor"] = _fmt(factor)
-        ET.SubElement(ET.SubElement(unit_defs, "Unit", {"name": unit}), "BaseUnit", attributes)
+        element = ET.SubElement(unit_defs, "Unit", {"name": unit})
+        ET.SubElement(element, "BaseUnit", attributes)
+        if unit in DISPLAY_UNITS:
+            shown, scale = DISPLAY_UNITS[unit]
+            ET.SubElement(element, "DisplayUnit", {"name": shown, "factor": _fmt(scale)})
 
     if model.enumerations and any(v.fmi_type == "Enumeration" for v in model.non_real):
         types = ET.SubElement(root, "TypeDefinitions")
@@ -147,12 +164,14 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
             real["quantity"] = v.quantity
         if v.unit:
             real["unit"] = v.unit
+            if v.unit in DISPLAY_UNITS:
+                real["displayUnit"] = DISPLAY_UNITS[v.unit][0]
         if v.minimum is not None:
             real["min"] = _fmt(v.minimum)
         if v.maximum is not None:
             real["max"] = _fmt(v.maximum)
         element = ET.SubElement(variables, "ScalarVariable", attributes)
-        ET.SubElement(element, "Real", {k: real[k] for k in ("quantity", "unit", "min", "max", "start", "derivative") if k in real})
+        ET.SubElement(element, "Real", {k: real[k] for k in ("quantity", "unit", "displayUnit", "min", "max", "start", "derivative") if k in real})
     for offset, shell in enumerate(SHELL_VARIABLES):
         element = ET.SubElement(variables, "ScalarVariable", {
             "name": shell["name"], "valueReference": str(len(scalars) + offset),

@@ -540,7 +540,7 @@ class Bridge:
 
         path = Path(self.config.fmu)
         block = FmuBlock("controller", path, self.config.parameters)
-        start = {"observer.X_hat[1]": psi, "observer.X_hat[3]": x, "observer.X_hat[5]": theta, "observer.X_hat[7]": y}
+        start = {"psi_hat_0": psi, "x_hat_0": x, "theta_hat_0": theta, "y_hat_0": y}
         block.parameters.update({k: v for k, v in start.items() if k in block.variables})
         if "V_max" in block.variables:
             block.parameters["V_max"] = self.config.v_max

@@ -62,7 +62,7 @@ def cosimulate(rig_path, controller_path, workdir, controller_parameters=None, d
         first = dict(zip(measured, rig.get(*measured)))
         controller.fmu.setupExperiment(startTime=0.0)
         # start the observer at the first measurement, rates zero (as ClosedLoop* do)
-        controller.set(**{f"observer.X_hat[{i}]": first[n] for i, n in ((1, "psi"), (3, "x"), (5, "theta"), (7, "y"))},
+        controller.set(**{f"{n}_hat_0": first[n] for n in ("psi", "x", "theta", "y")},
                        **(controller_parameters or {}))
         controller.fmu.enterInitializationMode()
         controller.fmu.exitInitializationMode()

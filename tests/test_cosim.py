@@ -115,8 +115,7 @@ def test_cosimulation_converges_to_the_monolithic_closed_loop(fmu_paths, control
     from fmpy import simulate_fmu
 
     start = {"psi_0": 3 * DEG, "theta_0": 3 * DEG, "x_0": 0.05, "y_0": 0.05}
-    observer = {"observer.X_hat[1]": 3 * DEG, "observer.X_hat[3]": 0.05, "observer.X_hat[5]": 3 * DEG,
-                "observer.X_hat[7]": 0.05}
+    observer = {"psi_hat_0": 3 * DEG, "x_hat_0": 0.05, "theta_hat_0": 3 * DEG, "y_hat_0": 0.05}
     outputs = ("psi", "x", "theta", "y")
 
     def cosim(h):

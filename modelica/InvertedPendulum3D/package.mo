@@ -1,6 +1,6 @@
 within;
 package InvertedPendulum3D "3D inverted pendulum on an xy-table: plant, controllers and examples"
-  annotation(Documentation(info="<html>
+  annotation(version = "0.1.0", Documentation(info="<html>
 <p>Models of the 3D inverted pendulum rig: a rod of length <code>l</code> stands on a
 two-axis joint on a cart that an xy-table moves in the horizontal plane; a white sphere at
 the top of the rod is seen by a camera. The equations are those of the reference paper

@@ -6,6 +6,14 @@ block LQRController "LQR with a full-order observer: measurements and setpoints 
   parameter Real L[8, 4] = Design.L "Observer gain";
   parameter Real K[2, 8] = Design.K "LQR gain (rows Vx, Vy)";
   parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drives [assumption]";
+  parameter Units.Angle psi_hat_0 = 0 "Start of the observer's psi (a system sets the first measurement)";
+  parameter Units.AngularVelocity psi_dot_hat_0 = 0 "Start of the observer's rate of psi";
+  parameter Units.Position x_hat_0 = 0 "Start of the observer's cart position x (a system sets the first measurement)";
+  parameter Units.Velocity x_dot_hat_0 = 0 "Start of the observer's cart velocity x";
+  parameter Units.Angle theta_hat_0 = 0 "Start of the observer's theta (a system sets the first measurement)";
+  parameter Units.AngularVelocity theta_dot_hat_0 = 0 "Start of the observer's rate of theta";
+  parameter Units.Position y_hat_0 = 0 "Start of the observer's cart position y (a system sets the first measurement)";
+  parameter Units.Velocity y_dot_hat_0 = 0 "Start of the observer's cart velocity y";
   Interfaces.RealInput psi_m(unit = "rad") "Measured tilt psi";
   Interfaces.RealInput x_m(unit = "m") "Measured cart position x";
   Interfaces.RealInput theta_m(unit = "rad") "Measured tilt theta";
@@ -22,7 +30,8 @@ block LQRController "LQR with a full-order observer: measurements and setpoints 
   Interfaces.RealOutput theta_dot_hat(unit = "rad/s") "Estimated rate of theta";
   Interfaces.RealOutput y_hat(unit = "m") "Estimated cart position y";
   Interfaces.RealOutput y_dot_hat(unit = "m/s") "Estimated cart velocity y";
-  Observer observer(A = A, B = B, C = C, L = L) "State observer";
+  Observer observer(A = A, B = B, C = C, L = L, X_hat_start = {psi_hat_0, psi_dot_hat_0, x_hat_0,
+    x_dot_hat_0, theta_hat_0, theta_dot_hat_0, y_hat_0, y_dot_hat_0}) "State observer";
   LQR lqr(K = K, V_max = V_max) "State feedback";
 equation
   observer.y_m = {psi_m, x_m, theta_m, y_m};

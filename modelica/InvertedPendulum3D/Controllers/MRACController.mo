@@ -6,6 +6,14 @@ block MRACController "MRAC per plane on the observer's estimate: the same ports 
   parameter Real L[8, 4] = Design.L "Observer gain";
   parameter Real gamma(min = 0) = Design.gamma "Adaptation gain";
   parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drives [assumption]";
+  parameter Units.Angle psi_hat_0 = 0 "Start of the observer's psi (a system sets the first measurement)";
+  parameter Units.AngularVelocity psi_dot_hat_0 = 0 "Start of the observer's rate of psi";
+  parameter Units.Position x_hat_0 = 0 "Start of the observer's cart position x (a system sets the first measurement)";
+  parameter Units.Velocity x_dot_hat_0 = 0 "Start of the observer's cart velocity x";
+  parameter Units.Angle theta_hat_0 = 0 "Start of the observer's theta (a system sets the first measurement)";
+  parameter Units.AngularVelocity theta_dot_hat_0 = 0 "Start of the observer's rate of theta";
+  parameter Units.Position y_hat_0 = 0 "Start of the observer's cart position y (a system sets the first measurement)";
+  parameter Units.Velocity y_dot_hat_0 = 0 "Start of the observer's cart velocity y";
   Interfaces.RealInput psi_m(unit = "rad") "Measured tilt psi";
   Interfaces.RealInput x_m(unit = "m") "Measured cart position x";
   Interfaces.RealInput theta_m(unit = "rad") "Measured tilt theta";
@@ -24,7 +32,8 @@ block MRACController "MRAC per plane on the observer's estimate: the same ports 
   Interfaces.RealOutput y_dot_hat(unit = "m/s") "Estimated cart velocity y";
   Interfaces.RealOutput K_x[4] "Adapted gain of the x plane (canonical coordinates)";
   Interfaces.RealOutput K_y[4] "Adapted gain of the y plane (canonical coordinates)";
-  Observer observer(A = A, B = B, C = C, L = L) "State observer";
+  Observer observer(A = A, B = B, C = C, L = L, X_hat_start = {psi_hat_0, psi_dot_hat_0, x_hat_0,
+    x_dot_hat_0, theta_hat_0, theta_dot_hat_0, y_hat_0, y_dot_hat_0}) "State observer";
   MRAC mrac_x(Tinv = Design.Tinv_x, K0 = Design.K0_x, gamma = gamma, V_max = V_max) "MRAC of the xz plane (psi, x; Vx)";
   MRAC mrac_y(Tinv = Design.Tinv_y, K0 = Design.K0_y, gamma = gamma, V_max = V_max) "MRAC of the yz plane (theta, y; Vy)";
 equation

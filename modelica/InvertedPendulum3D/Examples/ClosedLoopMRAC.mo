@@ -15,7 +15,8 @@ model ClosedLoopMRAC "Rig with the MRACController, ideal measurements"
   Plant.Rig rig(psi_0 = psi_0, theta_0 = theta_0, x_0 = x_0, y_0 = y_0) "The rig";
   // The observer starts at the first (ideal) measurement, the rates at zero, as a rig
   // start-up does; from zero it would see a 3 degree, 5 cm error at once.
-  Controllers.MRACController controller(observer(X_hat(start = {psi_0, 0, x_0, 0, theta_0, 0, y_0, 0})))
+  Controllers.MRACController controller(psi_hat_0 = psi_0, x_hat_0 = x_0, theta_hat_0 = theta_0,
+    y_hat_0 = y_0)
     "The controller";
 equation
   controller.psi_m = rig.psi;
@@ -32,7 +33,8 @@ equation
   y = rig.y;
   Vx = controller.Vx;
   Vy = controller.Vy;
-  annotation(Documentation(info="<html>
+  annotation(experiment(StartTime = 0, StopTime = 5, Tolerance = 1e-6, Interval = 0.001),
+    Documentation(info="<html>
 <p>From psi_0 = theta_0 = 3 degrees and the cart 5 cm off centre on both axes, the
 controller brings the rod upright and the cart to (x_ref, y_ref). The measurements are
 ideal (the plant's own angles and positions) and the observer starts at the initial
