@@ -20,8 +20,10 @@ $(STAMP): requirements.txt pyproject.toml
 
 venv: $(STAMP)
 
+# The FMUs, then the SSP systems packed with them (build/systems/*.ssp).
 fmus: $(STAMP)
 	$(BIN)/ip3d build
+	$(BIN)/python -m cosim.ssp
 
 simulate: $(STAMP)
 	$(BIN)/ip3d simulate

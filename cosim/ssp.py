@@ -3,10 +3,12 @@
 An ``.ssp`` is a zip holding ``SystemStructure.ssd`` and the FMUs it names under
 ``resources/``; other SSP tools (FMPy's ``fmpy.ssp``, OMSimulator, ...) can load it. This
 module reads the subset the project writes: one system of FMU components with Real
-connectors, inline parameter sets, and connections.
+connectors, inline parameter sets, and connections, after validating the ``.ssd`` against
+the SSP 1.0 schema. ``python -m cosim.ssp`` packs the systems (``make fmus`` runs it).
 """
 from __future__ import annotations
 
+import functools
 import math
 import shutil
 import tempfile
@@ -17,7 +19,8 @@ from pathlib import PurePosixPath
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["SspError", "SspSystem", "SspComponent", "pack_ssp", "build_systems", "read_ssp", "SYSTEMS_DIR"]
+__all__ = ["SspError", "SspSystem", "SspComponent", "pack_ssp", "build_systems", "read_ssp", "parse_ssd",
+           "validate_ssd", "main", "SYSTEMS_DIR"]
 
 SYSTEMS_DIR = Path(__file__).with_name("systems")
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -81,10 +84,43 @@ def _source_path(source: str, where: str) -> str:
     return source
 
 
+@functools.lru_cache(maxsize=1)
+def _ssd_schema():
+    """The SSP 1.0 schema of SystemStructureDescription (the copy FMPy ships, with its imports)."""
+    import fmpy
+    from lxml import etree
+
+    return etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureDescription.xsd"))
+
+
+def validate_ssd(text: str, where: str) -> None:
+    """Refuse SSD text that is not well-formed or not valid against the SSP 1.0 schema.
+
+    The message is the schema's (or the XML parser's), prefixed with ``where`` and the line.
+    """
+    from lxml import etree
+
+    try:
+        document = etree.fromstring(text.encode("utf-8"), etree.XMLParser(resolve_entities=False, no_network=True))
+    except etree.XMLSyntaxError as error:
+        line = error.position[0] if error.position else error.lineno
+        raise SspError(f"{where}:{line}: not well-formed XML ({error.msg})") from None
+    schema = _ssd_schema()
+    if not schema.validate(document):
+        first = schema.error_log[0]
+        more = len(schema.error_log) - 1
+        raise SspError(f"{where}:{first.line}: not a valid SSP 1.0 system structure: {first.message}"
+                       + (f" (and {more} more schema error{'s' * (more > 1)})" if more else ""))
+
+
 def parse_ssd(text: str | bytes, where: str) -> tuple[str, dict, list, float | None]:
-    """Components, connections and stop time of SSD text (``where`` names it in errors)."""
+    """Components, connections and stop time of SSD text (``where`` names it in errors).
+
+    The text is validated against the SSP 1.0 schema first (:func:`validate_ssd`).
+    """
     if isinstance(text, bytes):
         text = _text(text, where)
+    validate_ssd(text, where)
     try:
         root = ET.fromstring(text)
     except ET.ParseError as error:
@@ -224,3 +260,22 @@ def _member(archive: zipfile.ZipFile, member: str, path: Path) -> bytes:
         return archive.read(member)
     except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, RuntimeError) as error:
         raise SspError(f"{path}: member {member} cannot be read ({error})") from None
+
+
+def main() -> int:
+    """Pack every system into ``build/systems/`` from the FMUs in ``build/fmus/`` (``make fmus``)."""
+    import sys
+
+    from fmus.build import FMU_DIR
+
+    print("Packing systems:")
+    try:
+        build_systems(FMU_DIR, FMU_DIR.parent / "systems")
+    except SspError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
