@@ -6,6 +6,7 @@ radius 6 mm, grey levels (background 20, sphere 235, sheet 8, circles 240, table
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,44 +48,130 @@ def _downsample(samples, rows, cols):
 
 
 def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1):
-    """Fraction of each pixel of the window covered by the sphere, and the shading cosine."""
-    U, V = _subpixel_grid(u0, u1, v0, v1)
-    d = camera.rays(U, V)
-    oc = np.asarray(centre) - camera.position
-    along = d @ oc
-    miss2 = oc @ oc - along ** 2
-    hit = miss2 <= radius ** 2
-    # surface normal at the visible hit point, for lighting and glare
-    depth = along - np.sqrt(np.clip(radius ** 2 - miss2, 0, None))
-    normal = (camera.position + d * depth[..., None] - centre) / radius
-    up = np.clip(normal[..., 2], 0, 1)
-    rows, cols = v1 - v0, u1 - u0
-    return _downsample(hit.astype(float), rows, cols), _downsample(hit * up, rows, cols), _downsample(hit * up ** 40, rows, cols)
+    """Fraction of each pixel of the window covered by the sphere, its mean shading cosine
+    and its mean glint (``cos**40``), each (rows, cols).
+
+    Exact where it matters: the pixels that the silhouette crosses (an edge band a little
+    wider than a pixel) are supersampled ``SUPERSAMPLING`` x ``SUPERSAMPLING`` with a ray
+    cast to the exact sphere per sample, so the silhouette is the true perspective one.
+    The pixels inside the band are covered whole and shaded from their centre ray; the
+    ones outside are not covered.
+    """
+    centre = np.asarray(centre, dtype=float)
+    oc = centre - camera.position
+    distance2 = float(oc @ oc)
+    # a pixel's corners are 0.71 px from its centre, at most 0.71 / f rad (off axis
+    # less), so its rays' miss distances lie within 0.71 |oc| / f of its centre ray's: a
+    # band of 1 px is safe (with distortion, which can widen a pixel's rays: 2.5 px)
+    band = (2.5 if camera.k1 else 1.0) * math.sqrt(distance2) / camera.focal_px
+    rays = _Rays(camera, oc)
+    us = np.arange(u0, u1, dtype=float)
+    vs = np.arange(v0, v1, dtype=float)
+    along, dz = rays.along(us[None, :], vs[:, None])
+    miss = np.sqrt(np.maximum(distance2 - along ** 2, 0.0))
+    inside = miss <= radius - band
+    up = _up(camera, along, dz, distance2, centre, radius)
+    coverage = inside.astype(float)
+    lit = np.where(inside, up, 0.0)
+    glint = np.where(inside, up ** 40, 0.0)
+    rows, cols = np.nonzero(np.abs(miss - radius) < band)
+    if len(rows):
+        n = SUPERSAMPLING ** 2
+        su = (us[cols][:, None] + _SAMPLES_U[None, :]).ravel()  # the edge pixels' samples, flat
+        sv = (vs[rows][:, None] + _SAMPLES_V[None, :]).ravel()
+        along_s, dz_s = rays.along(su, sv)
+        hit = distance2 - along_s ** 2 <= radius ** 2
+        up_s = np.where(hit, _up(camera, along_s, dz_s, distance2, centre, radius), 0.0)
+        coverage[rows, cols] = hit.reshape(-1, n).sum(axis=1) / n
+        lit[rows, cols] = up_s.reshape(-1, n).sum(axis=1) / n
+        glint[rows, cols] = (up_s ** 40).reshape(-1, n).sum(axis=1) / n
+    return coverage, lit, glint
 
 
+_OFFSETS = (np.arange(SUPERSAMPLING) + 0.5) / SUPERSAMPLING - 0.5
+_SAMPLES_U = np.tile(_OFFSETS, SUPERSAMPLING)  # the sample points of a pixel, row by row
+_SAMPLES_V = np.repeat(_OFFSETS, SUPERSAMPLING)
+
+
+class _Rays:
+    """Rays of a camera as seen against one sphere centre ``oc`` (from the camera, [m]).
+
+    Without distortion the unnormalized ray through pixel (u, v) is linear in (u, v),
+    ``w = u a + v b + c`` (the rows of ``K^-T R``), so the distance along it to the point
+    nearest the centre and its vertical component are linear forms over the root of a
+    quadratic one: no (..., 3) arrays. With distortion, :meth:`Camera.rays`.
+    """
+
+    def __init__(self, camera: Camera, oc):
+        self.camera, self.oc = camera, oc
+        if not camera.k1:
+            self.a, self.b, self.c = np.linalg.inv(camera.K).T @ camera.R
+            self.oa, self.ob, self.occ = float(self.a @ oc), float(self.b @ oc), float(self.c @ oc)
+
+    def along(self, u, v):
+        """``d . oc`` [m] and ``d_z`` of the unit rays ``d`` through (u, v) (broadcast)."""
+        if self.camera.k1:
+            d = self.camera.rays(*np.broadcast_arrays(u, v))
+            return d @ self.oc, d[..., 2]
+        a, b, c = self.a, self.b, self.c
+        wz = u * a[2] + v * b[2] + c[2]
+        norm = np.sqrt((u * a[0] + v * b[0] + c[0]) ** 2 + (u * a[1] + v * b[1] + c[1]) ** 2 + wz * wz)
+        return (u * self.oa + v * self.ob + self.occ) / norm, wz / norm
+
+
+def _up(camera, along, dz, distance2, centre, radius):
+    """The vertical component of the sphere's surface normal where the rays first hit it
+    (clipped to [0, 1]; meaningless for a ray that misses)."""
+    depth = along - np.sqrt(np.clip(radius ** 2 - (distance2 - along ** 2), 0, None))
+    return np.clip((camera.position[2] + dz * depth - centre[2]) / radius, 0.0, 1.0)
+
+
+_NOISE_SPARE = 64
+"""Rows a bank field is longer than the frame: the room of the frame's random offset."""
 _NOISE_BANKS: dict = {}
+_BACKGROUNDS: dict = {}
 
 
-def _noise_field(camera: Camera, rng) -> np.ndarray | None:
-    """Unit Gaussian noise over the frame (float32), or None without noise.
+def _noise_bank(height: int, width: int) -> np.ndarray:
+    """16 fields of unit Gaussian noise (float32), flat, ``_NOISE_SPARE`` rows longer than a frame."""
+    shape = (16, (height + _NOISE_SPARE) * width)
+    bank = _NOISE_BANKS.get((height, width))
+    if bank is None:
+        bank = np.random.default_rng(12345).standard_normal(shape, dtype=np.float32)
+        _NOISE_BANKS.clear()  # one frame size at a time: bound the memory
+        _BACKGROUNDS.clear()
+        _NOISE_BANKS[(height, width)] = bank
+    return bank
+
+
+def _background(camera: Camera, scene: Scene, rng):
+    """The empty frame (a new uint8 array) and the unit noise field it was made with
+    (a float32 view, None without noise).
 
     Drawing 480 000 normal numbers per frame would dominate a simulation, so the field is
-    one of a bank of 16 independent fields, picked at random and rolled by a random offset
-    each frame: white and Gaussian within a frame, uncorrelated between successive frames
-    for a detector that looks at a few hundred pixels. The same field serves the
-    background and the sphere, so a sphere moved a little sees the same noise (results
-    change continuously with the plant's motion).
+    a stretch of one of a bank of 16 independent fields, picked at random and starting at
+    a random one of its first ``_NOISE_SPARE`` x width pixels each frame (819 200
+    different fields at 800 x 600): white and Gaussian within a frame, uncorrelated
+    between successive frames for a detector that looks at a few hundred pixels. The
+    background levels of each field are quantized once (a bank of empty frames), so a
+    frame costs one contiguous copy. The same field serves the background and the sphere,
+    so a sphere moved a little sees the same noise (results change continuously with the
+    plant's motion).
     """
-    if rng is None or not camera.noise_std:
-        return None
     shape = (camera.height, camera.width)
-    bank = _NOISE_BANKS.get(shape)
-    if bank is None:
-        bank = np.random.default_rng(12345).standard_normal((16, *shape), dtype=np.float32)
-        _NOISE_BANKS.clear()  # one frame size at a time: bound the memory
-        _NOISE_BANKS[shape] = bank
-    field = bank[rng.integers(16)]
-    return np.roll(field, (int(rng.integers(shape[0])), int(rng.integers(shape[1]))), axis=(0, 1))
+    if rng is None or not camera.noise_std:
+        return np.full(shape, np.uint8(np.clip(round(scene.background), 0, 255))), None
+    bank = _noise_bank(*shape)
+    key = (shape, float(scene.background), float(camera.noise_std))
+    levels = _BACKGROUNDS.get(key)
+    if levels is None:
+        if len(_BACKGROUNDS) >= 4:  # a few scenes at a time: bound the memory
+            _BACKGROUNDS.clear()
+        levels = _BACKGROUNDS[key] = np.clip(np.rint(scene.background + camera.noise_std * bank), 0, 255
+                                             ).astype(np.uint8)
+    k, start = (int(n) for n in rng.integers(0, (16, _NOISE_SPARE * shape[1])))
+    stretch = slice(start, start + shape[0] * shape[1])
+    return levels[k, stretch].reshape(shape).copy(), bank[k, stretch].reshape(shape)
 
 
 def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = None, cart=None, rng=None,
@@ -106,11 +193,7 @@ def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = No
         A dark rectangle [px] drawn over the sphere (a partly occluded sphere).
     """
     scene = scene or Scene()
-    noise = _noise_field(camera, rng)
-    if noise is None:
-        image = np.full((camera.height, camera.width), np.uint8(np.clip(round(scene.background), 0, 255)))
-    else:
-        image = np.clip(np.rint(scene.background + camera.noise_std * noise), 0, 255).astype(np.uint8)
+    image, noise = _background(camera, scene, rng)
     centres = np.atleast_2d(np.asarray(sphere_centres, dtype=float))
     if cart is not None:
         _draw_cart_and_rod(image, camera, centres[0], np.asarray(cart, dtype=float), scene)
@@ -119,13 +202,12 @@ def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = No
         u0, v0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
         u1, v1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
         window = image[v0:v1, u0:u1].astype(np.float32)
-        layer = np.zeros_like(window)
-        covered = np.zeros_like(window)
+        layer, covered = 0.0, 0.0
         for centre in centres:
             coverage, lit, glint = _sphere_coverage(camera, centre, scene.sphere_radius, u0, u1, v0, v1)
             shade = scene.sphere * (0.85 + 0.15 * np.where(coverage > 0, lit / np.maximum(coverage, 1e-9), 0))
-            layer += (shade * coverage + scene.glare * glint) / len(centres)
-            covered += coverage / len(centres)
+            layer = layer + (shade * coverage + scene.glare * glint) / len(centres)
+            covered = covered + coverage / len(centres)
         window = window * (1 - covered) + layer
         if noise is not None:  # the sphere's pixels: the same noise field as the background
             window += covered * camera.noise_std * noise[v0:v1, u0:u1]
@@ -145,8 +227,7 @@ def _sphere_box(camera, centre, radius, margin=2):
     if pc[2] <= radius:
         return None
     # bound the silhouette by projecting points on a box around the sphere
-    corners = np.array([[dx, dy, dz] for dx in (-1, 1) for dy in (-1, 1) for dz in (-1, 1)]) * radius * 1.05
-    uv = camera.project(np.asarray(centre) + corners)
+    uv = camera.project(np.asarray(centre) + _BOX_CORNERS * (radius * 1.05))
     u0, v0 = np.floor(uv.min(axis=0)).astype(int) - margin
     u1, v1 = np.ceil(uv.max(axis=0)).astype(int) + margin + 1
     u0, v0 = max(u0, 0), max(v0, 0)
@@ -154,6 +235,9 @@ def _sphere_box(camera, centre, radius, margin=2):
     if u0 >= u1 or v0 >= v1:
         return None
     return u0, u1, v0, v1
+
+
+_BOX_CORNERS = np.array([[dx, dy, dz] for dx in (-1, 1) for dy in (-1, 1) for dz in (-1, 1)], dtype=float)
 
 
 def _draw_cart_and_rod(image, camera, sphere, cart, scene):
