@@ -1013,11 +1013,11 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
                                  for k in range(x.numel())]) if x.numel() else ca.SX(0, 1)
 
     def event_form(expr):
+        for value, at_tick in tick_values:
+            expr = ca.substitute(expr, value, at_tick)
         expr = ca.substitute(expr, unknowns, solution)
         expr = ca.substitute(expr, vec["calculated_parameter"], calculated)
         expr = ca.substitute(expr, pre_vec, _pre_of_vector(held_vec, d_slots, pre_d))
-        for value, at_tick in tick_values:
-            expr = ca.substitute(expr, value, at_tick)
         return expr
 
     new_values = event_form(new_values)
