@@ -24,10 +24,10 @@ perspective term (about 0.01 px at 20 cm off axis with the default camera).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 __all__ = ["Detection", "SphereDetector", "detect_sphere"]
 
@@ -91,17 +91,15 @@ class SphereDetector:
         coarse = image[s // 2::s, s // 2::s]
         if coarse.size == 0:
             return Detection(False, mode="full", reason="frame too small")
-        median, peak = float(np.median(coarse)), float(image.max())
+        median, peak = _median(coarse), float(image.max())
         if peak - median < 40:
             return Detection(False, mode="full", reason=f"no bright object (max {peak:.0f}, background {median:.0f})")
         threshold = self.threshold if self.threshold is not None else median + 0.5 * (peak - median)
-        rows, cols = np.nonzero(coarse > threshold)
-        if len(rows) == 0:
+        # the candidate: the brightest scan-line pixel (the first in raster order)
+        row, col = np.unravel_index(int(np.argmax(coarse)), coarse.shape)
+        if not coarse[row, col] > threshold:
             return Detection(False, mode="full", reason="no pixel above the threshold on the scan lines")
-        # the candidate: the scan-line hit nearest to the brightest hit's cluster
-        values = coarse[rows, cols]
-        k = int(np.argmax(values))
-        centre = (cols[k] * s + s // 2, rows[k] * s + s // 2)
+        centre = (int(col) * s + s // 2, int(row) * s + s // 2)
         return self._search(image, self._window(image, centre, int(3 * self.radius) + s), "full", threshold)
 
     @staticmethod
@@ -116,55 +114,127 @@ class SphereDetector:
         u0, u1, v0, v1 = window
         if u1 - u0 < 3 or v1 - v0 < 3:
             return Detection(False, mode=mode, reason="search window outside the frame")
-        patch = image[v0:v1, u0:u1].astype(np.float32)
+        patch = image[v0:v1, u0:u1]
+        if patch.dtype != np.uint8:  # OpenCV's kernels below take 8-bit frames; others as float
+            patch = patch.astype(np.float32)
         border = np.concatenate([patch[0], patch[-1], patch[1:-1, 0], patch[1:-1, -1]])
-        background = float(np.median(border))
+        background = _median(border)
         peak = float(patch.max())
         if peak - background < 40:
             return Detection(False, mode=mode, reason=f"no bright object in the window (max {peak:.0f}, "
                                                       f"background {background:.0f})")
         level = threshold if threshold is not None else background + 0.5 * (peak - background)
-        labels, count = ndimage.label(patch > level)
+        count, labels, best, area, (x0, y0, w, h) = _components(patch > level)
         if count == 0:
             return Detection(False, mode=mode, reason="nothing above the threshold")
-        areas = ndimage.sum_labels(np.ones_like(patch), labels, index=np.arange(1, count + 1))
-        best = int(np.argmax(areas)) + 1
-        area = float(areas[best - 1])
         expected = np.pi * self.radius ** 2
         if area < 0.15 * expected or area > 6.0 * expected:
             return Detection(False, mode=mode, area_px=area,
                              reason=f"bright blob of {area:.0f} px, expected about {expected:.0f} px")
-        blob = labels == best
-        ys, xs = np.nonzero(blob)
-        if mode == "tracking" and (xs.min() == 0 or ys.min() == 0 or xs.max() == patch.shape[1] - 1
-                                   or ys.max() == patch.shape[0] - 1) and (u1 - u0, v1 - v0) != image.shape[::-1]:
+        if mode == "tracking" and (x0 == 0 or y0 == 0 or x0 + w == patch.shape[1] or y0 + h == patch.shape[0]
+                                   ) and (u1 - u0, v1 - v0) != image.shape[::-1]:
             return Detection(False, mode=mode, reason="sphere at the edge of the tracking window")
+        # the blob's box and a rim of RIM pixels: all the rest of the window weighs nothing
+        r0, r1 = max(y0 - RIM, 0), min(y0 + h + RIM, patch.shape[0])
+        c0, c1 = max(x0 - RIM, 0), min(x0 + w + RIM, patch.shape[1])
+        blob = labels[r0:r1, c0:c1] == best
+        box = patch[r0:r1, c0:c1].astype(np.float32)
         # coverage weights over the blob and a two-pixel rim
-        region = ndimage.binary_dilation(blob, iterations=2)
-        reference = float(np.percentile(patch[blob], 10))  # the dimmest (edge-shaded) interior level
-        weights = np.clip((patch - background) / max(reference - background, 1.0), 0.0, 1.0) * region
+        region = _dilate(blob)
+        reference = _percentile10(box[blob])  # the dimmest (edge-shaded) interior level
+        weights = np.clip((box - background) / max(reference - background, 1.0), 0.0, 1.0) * region
         total = float(weights.sum())
-        vv, uu = np.indices(patch.shape)
-        u = u0 + float((weights * uu).sum()) / total
-        v = v0 + float((weights * vv).sum()) / total
+        u = u0 + c0 + float(weights.sum(axis=0) @ np.arange(c1 - c0)) / total
+        v = v0 + r0 + float(weights.sum(axis=1) @ np.arange(r1 - r0)) / total
         occluded = _occlusion_fit(blob)
         if occluded is not None:  # part of the outline is not on the circle: fit the arc instead
-            return Detection(True, u0 + occluded[0], v0 + occluded[1], total, mode, "partly occluded: arc fit")
+            return Detection(True, u0 + c0 + occluded[0], v0 + r0 + occluded[1], total, mode,
+                             "partly occluded: arc fit")
         return Detection(True, u, v, total, mode)
 
 
+RIM = 2
+"""Pixels around the blob that weigh their coverage (the anti-aliased edge)."""
+_DIAMOND = np.array([[abs(i) + abs(j) <= RIM for j in range(-RIM, RIM + 1)] for i in range(-RIM, RIM + 1)],
+                    dtype=np.uint8)  # RIM steps of the 4-neighbour cross: scipy's binary_dilation(iterations=RIM)
+_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=np.uint8)
+
+
+def _median(values: np.ndarray) -> float:
+    """The median, as ``np.median`` gives it (the mean of the two middle values of an even
+    count); of 8-bit values from their histogram (no sort)."""
+    flat = values.ravel()
+    n = len(flat)
+    if flat.dtype == np.uint8:
+        cumulative = np.cumsum(np.bincount(flat, minlength=256))
+        low, high = np.searchsorted(cumulative, [(n - 1) // 2 + 1, n // 2 + 1])
+        return (float(low) + float(high)) / 2
+    middle = np.partition(flat, [(n - 1) // 2, n // 2])
+    return (float(middle[(n - 1) // 2]) + float(middle[n // 2])) / 2
+
+
+def _percentile10(values: np.ndarray) -> float:
+    """The 10th percentile with linear interpolation, as ``np.percentile(values, 10)``."""
+    n = len(values)
+    position = 0.1 * (n - 1)
+    low = int(position)
+    high = min(low + 1, n - 1)
+    part = np.partition(values, [low, high])
+    return float(part[low] + (position - low) * (float(part[high]) - float(part[low])))
+
+
+def _components(mask: np.ndarray):
+    """4-connected components of a boolean mask: count, labels (0 background, 1..count) and
+    the largest's label, area and box (x, y, width, height) [px]; the first in raster
+    order of the equally large."""
+    import cv2
+
+    count, labels = cv2.connectedComponents(mask.view(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    if count < 2:
+        return 0, labels, 0, 0, (0, 0, 0, 0)
+    areas = np.bincount(labels.ravel(), minlength=count)[1:]
+    best = int(np.argmax(areas)) + 1
+    blob = labels == best
+    rows, cols = np.flatnonzero(blob.any(axis=1)), np.flatnonzero(blob.any(axis=0))
+    box = (int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1))
+    return count - 1, labels, best, int(areas[best - 1]), box
+
+
+def _dilate(blob: np.ndarray) -> np.ndarray:
+    """``blob`` grown by ``RIM`` 4-neighbour steps (zeros outside)."""
+    import cv2
+
+    return cv2.dilate(blob.view(np.uint8), _DIAMOND, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+
+
+def _erode(blob: np.ndarray) -> np.ndarray:
+    """``blob`` shrunk by one 4-neighbour step (outside the array counts as empty)."""
+    import cv2
+
+    return cv2.erode(blob.view(np.uint8), _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+
+
 def _fit_circle(points):
-    """Least-squares circle (centre u, v and radius) through points (n, 2)."""
-    A = np.column_stack([2 * points, np.ones(len(points))])
-    b = (points ** 2).sum(axis=1)
-    (cu, cv, c), *_ = np.linalg.lstsq(A, b, rcond=None)
-    return cu, cv, float(np.sqrt(max(c + cu * cu + cv * cv, 0.0)))
+    """Least-squares circle (centre u, v and radius) through points (n, 2): the algebraic
+    fit ``x^2 + y^2 = 2 a x + 2 b y + c``, solved about the points' mean, where its normal
+    equations split into a 2 x 2 system and ``c`` (LinAlgError if they are singular)."""
+    mean = points.mean(axis=0)
+    x, y = (points - mean).T
+    z = x * x + y * y
+    sxx, sxy, syy = float(x @ x), float(x @ y), float(y @ y)
+    det = sxx * syy - sxy * sxy
+    if not det > 1e-12 * max(sxx * syy, 1e-300):
+        raise np.linalg.LinAlgError("the points lie on a line")
+    zx, zy = float(z @ x) / 2, float(z @ y) / 2
+    a, b = (syy * zx - sxy * zy) / det, (sxx * zy - sxy * zx) / det
+    c = float(z.mean())
+    return a + mean[0], b + mean[1], math.sqrt(max(c + a * a + b * b, 0.0))
 
 
 def _occlusion_fit(blob, tolerance_px: float = 1.0, inlier_share: float = 0.85, seed: int = 0):
     """For a blob whose outline is partly not circular (an occluded sphere): the centre of
     the circle through its circular part (RANSAC on the outline pixels), else None."""
-    outline = blob & ~ndimage.binary_erosion(blob)
+    outline = blob & ~_erode(blob)
     ys, xs = np.nonzero(outline)
     points = np.column_stack([xs, ys]).astype(float)
     if len(points) < 12:
