@@ -165,7 +165,8 @@ SSD = "SystemStructure.ssd"
     ("latin1", lambda m: {**m, SSD: m[SSD].decode().replace("LQRLoop", "LQRLoop\u00e9", 1).encode("latin-1")},
      r"latin1\.ssp:SystemStructure\.ssd: not UTF-8 text \(byte 0xe9 at offset \d+\)"),
     ("stop", lambda m: {**m, SSD: re.sub(r'stopTime="[^"]*"', 'stopTime="five"', m[SSD].decode()).encode()},
-     r"stop\.ssp:SystemStructure\.ssd: <ssd:DefaultExperiment> stopTime 'five' is not a number"),
+     r"stop\.ssp:SystemStructure\.ssd:\d+: not a valid SSP 1\.0 system structure: .*DefaultExperiment', "
+         r"attribute 'stopTime': 'five' is not a valid value of the atomic type 'xs:double'"),
     ("nanparam", lambda m: {**m, SSD: _first_parameter_value(m[SSD], "nan")},
      r"nanparam\.ssp:SystemStructure\.ssd: component \w+, parameter \S+: value 'nan' is not finite"),
     ("escape", lambda m: {**m, SSD: m[SSD].replace(b'source="resources/Rig.fmu"', b'source="../../Rig.fmu"')},
