@@ -538,13 +538,22 @@ class VirtualRig:
                   "dropped: " + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in sorted(dropped.items())), flush=True)
 
     def _hold_fallen(self, stopped, start):
-        """After a fall, keep receiving (a DISABLE, a new HELLO) until stopped; the drives stay off."""
+        """After a fall, keep receiving (a DISABLE, a new HELLO) and reporting until stopped:
+        the drives stay off and the plant is held, but telemetry and camera frames go on, as
+        a real rig's encoders and camera do (a new bridge run then sees the fallen rod and
+        refuses to start, instead of waiting for telemetry that never comes)."""
         while not stopped():
             now = time.perf_counter() - start
             if self.config.duration is not None and now >= self.config.duration:
                 return
             self.receive(now)
             self._drives_off()
+            self.applied = self.drive_voltages()
+            self.time += min(max(now - self.time, 0.0), 0.02)  # the rig's clock, as in run()
+            if self.peer is not None:
+                self._send(self.telemetry(), self.peer)
+            if self.renderer is not None and self.camera_peer is not None:
+                self.renderer.maybe_send(self.time, self.cam, self.camera_peer)
             time.sleep(self.config.step)
 
     def receive(self, now: float) -> None:
