@@ -74,10 +74,10 @@ def run_simulate(args) -> int:
     if problem:
         print(f"error: --out {args.out}: {problem}", file=sys.stderr)
         return 2
-    print("Building FMUs:")
+    print("Building FMUs:", file=sys.stderr)  # messages on stderr; the results (table, files) on stdout
     try:
-        fmus = {r.name: r.path for r in build.build_fmus()}
-        build_systems(build.FMU_DIR, build.FMU_DIR.parent / "systems")
+        fmus = {r.name: r.path for r in build.build_fmus(echo=_message)}
+        build_systems(build.FMU_DIR, build.FMU_DIR.parent / "systems", echo=_message)
     except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
@@ -87,9 +87,9 @@ def run_simulate(args) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     try:
-        print("Open loop:")
+        print("Open loop:", file=sys.stderr)
         open_loop.run(fmus["Rig"], args.out)
-        print("Scenarios (co-simulation of the Rig and controller FMUs):")
+        print("Scenarios (co-simulation of the Rig and controller FMUs):", file=sys.stderr)
         run_prepared(scenarios, prepared, args.out)
     except ScenariosFailed as error:
         print(f"error: {error}", file=sys.stderr)
@@ -108,6 +108,11 @@ def run_simulate(args) -> int:
         for _, ssp in prepared:  # also when the open loop fails or is interrupted
             ssp.cleanup()
     return 0
+
+
+def _message(line: str) -> None:
+    """A progress message (stderr: stdout holds the results)."""
+    print(line, file=sys.stderr)
 
 
 def _output_folder_problem(path: Path) -> str | None:
@@ -135,9 +140,13 @@ def run_design(args) -> int:
 
     from .design import DesignError, design_from_fmu, load_weights
 
-    try:
+    try:  # refused before any work: a missing or wrong weights file
         weights = load_weights(args.config)
-        (rig,) = build.build_fmus(["Rig"], echo=lambda line: print(line, file=sys.stderr))
+    except DesignError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    try:
+        (rig,) = build.build_fmus(["Rig"], echo=_message)
         result = design_from_fmu(rig.path, weights)
     except (ModelicaError, build.BuildError, DesignError) as error:
         print(f"error: {error}", file=sys.stderr)

@@ -161,10 +161,12 @@ def _raise_on_cycle(edges):
 
 
 class _Progress:
-    """A one-line progress bar on stderr, shown only for runs longer than a second."""
+    """A one-line progress bar on stderr, shown only for runs longer than a second and only
+    when stderr is a terminal (a redirected stderr gets no carriage returns)."""
 
     def __init__(self, label: str, total: float, enabled: bool):
-        self.label, self.total, self.enabled = label, total, enabled
+        self.label, self.total = label, total
+        self.enabled = enabled and sys.stderr.isatty()
         self.started = wallclock.perf_counter()
         self.last = self.started
         self.shown = False

@@ -11,27 +11,55 @@ def add_commands(commands) -> None:
                                             "FMI 2.0 FMUs (Model Exchange and Co-Simulation) in build/fmus/.")
     build.add_argument("names", nargs="*", metavar="NAME", help="FMUs to build (default: all in the catalog)")
     build.add_argument("--force", action="store_true", help="rebuild even when nothing changed")
-    build.add_argument("--package", type=Path, default=None, help="Modelica package directory")
-    build.add_argument("--out", type=Path, default=None, help="output directory (default build/fmus)")
+    build.add_argument("--package", type=Path, default=None, metavar="DIR",
+                       help="Modelica package directory (default modelica/InvertedPendulum3D)")
+    build.add_argument("--out", type=Path, default=None, metavar="DIR", help="output directory (default build/fmus)")
     build.add_argument("--class", dest="model_class", default=None, metavar="Pkg.Model",
                        help="build this class of --package (no catalog entry needed); its experiment "
                             "annotation gives the FMU's DefaultExperiment")
     build.set_defaults(run=run_build)
 
 
+def _refusal(args) -> str | None:
+    """Why the arguments cannot be built, checked before any work (exit 2), or None."""
+    from . import build
+
+    if args.model_class and args.names:
+        return "give either FMU names of the catalog or --class, not both"
+    if args.package is not None and not (args.package / "package.mo").is_file():
+        return f"--package {args.package}: no package.mo there"
+    if args.model_class:
+        package = (args.package or build.PACKAGE_DIR).resolve().name
+        if args.model_class.split(".")[0] != package:
+            return f"--class {args.model_class}: it must start with the package's name {package}"
+        return None
+    try:
+        catalog = build.load_catalog()
+    except build.BuildError as error:
+        return str(error)
+    unknown = [n for n in args.names if n not in catalog]
+    if unknown:
+        return f"unknown FMU {', '.join(unknown)}; {build.CATALOG} lists {', '.join(catalog)}"
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        return f"--out {args.out}: exists and is not a folder"
+    return None
+
+
 def run_build(args) -> int:
+    """Build; 0 when every FMU is built or up to date, 1 when a build failed, 2 for refused arguments."""
     from . import build
     from .frontend import ModelicaError
 
+    problem = _refusal(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     options = {}
     if args.package:
         options["package_dir"] = args.package
     if args.out:
         options["out_dir"] = args.out
-    if args.model_class and args.names:
-        print("error: give either FMU names of the catalog or --class, not both", file=sys.stderr)
-        return 2
-    print("Building FMUs:")
+    print("Building FMUs:", file=sys.stderr)
     try:
         if args.model_class:
             result = build.build_class(args.model_class, force=args.force, **options)

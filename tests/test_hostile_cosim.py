@@ -85,14 +85,14 @@ def test_malformed_scenarios_are_refused_before_building(capsys, tmp_path, text,
     status, out, err, _ = simulate_cli(capsys, tmp_path, write(tmp_path, text))
     assert status == 2
     assert re.search(r"^error: .*" + message, err), err
-    assert "Building FMUs" not in out  # nothing was done
+    assert "Building FMUs" not in out + err  # nothing was done
 
 
 def test_a_missing_scenario_file_is_refused_before_building(capsys, tmp_path):
     status, out, err, _ = simulate_cli(capsys, tmp_path, tmp_path / "nosuch.toml")
     assert status == 2
     assert "error: " in err and "nosuch.toml: No such file or directory" in err
-    assert "Building FMUs" not in out
+    assert "Building FMUs" not in out + err
 
 
 def test_two_scenarios_with_one_label_are_refused(capsys, tmp_path):
@@ -100,7 +100,7 @@ def test_two_scenarios_with_one_label_are_refused(capsys, tmp_path):
     status, out, err, _ = simulate_cli(capsys, tmp_path, write(tmp_path, text, "a"), write(tmp_path, text, "b"))
     assert status == 2
     assert "a.toml and" in err and "b.toml have the same label 'same'" in err
-    assert "Building FMUs" not in out
+    assert "Building FMUs" not in out + err
 
 
 def test_an_output_path_that_is_a_file_is_refused(capsys, tmp_path):
