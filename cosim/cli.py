@@ -4,7 +4,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from ip3d import work_root
+
+ROOT = work_root()  # results/ go here: the checkout, or the current directory of an installed ip3d
 
 
 def add_commands(commands) -> None:

@@ -18,6 +18,8 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from ip3d import work_root
+
 from . import codegen, frontend, rumoca_ir, symbolic
 from .flat import FlatModelError
 from .model_description import Experiment, model_description
@@ -26,9 +28,10 @@ __all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "l
            "fmi_include", "c_compiler",
            "ROOT", "PACKAGE_DIR", "FMU_DIR"]
 
-ROOT = Path(__file__).resolve().parent.parent
-PACKAGE_DIR = ROOT / "modelica" / "InvertedPendulum3D"
-CATALOG = ROOT / "modelica" / "fmus.toml"
+SOURCE_ROOT = Path(__file__).resolve().parent.parent  # the checkout, or site-packages (modelica/ is shipped)
+ROOT = work_root()  # where build/ goes: the checkout, or the current directory of an installed ip3d
+PACKAGE_DIR = SOURCE_ROOT / "modelica" / "InvertedPendulum3D"
+CATALOG = SOURCE_ROOT / "modelica" / "fmus.toml"
 FMU_DIR = ROOT / "build" / "fmus"
 PLATFORM = "linux64"
 
