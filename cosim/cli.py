@@ -20,6 +20,32 @@ def add_commands(commands) -> None:
     simulate.add_argument("--out", type=Path, default=ROOT / "results", help="results directory")
     simulate.set_defaults(run=run_simulate)
 
+    sweep = commands.add_parser(
+        "sweep", help="run a sweep file's runs on a Dask cluster, a Parquet row per run",
+        description="Run every run of a sweep file (cosim/sweeps/*.toml: a base scenario, the controllers, "
+                    "grids and random samples of scenario fields and FMU parameters) on a local Dask cluster "
+                    "of one single-threaded worker process per core, or on an existing cluster "
+                    "(--scheduler). Writes OUT/<name>.parquet (a row per run) and its plots; runs already in "
+                    "the file are skipped (--force runs them again). docs/sweeps.md has the format.")
+    sweep.add_argument("file", type=Path, metavar="FILE", help="sweep TOML file")
+    sweep.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="worker processes of the local cluster (default: one per core)")
+    sweep.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="run on the existing Dask cluster of this scheduler instead")
+    sweep.add_argument("--out", type=Path, default=ROOT / "results" / "sweeps", help="results directory")
+    sweep.add_argument("--force", action="store_true", help="run again the runs already in the results")
+    sweep.add_argument("--no-plots", action="store_true", help="do not write the plots at the end")
+    sweep.add_argument("--scenarios", type=Path, default=None, metavar="DIR",
+                       help="write each run's scenario as a TOML file into DIR (for ip3d simulate) and exit")
+    sweep.set_defaults(run=run_sweep)
+
+    sweep_plot = commands.add_parser("sweep-plot", help="plot the results of sweeps",
+                                     description="Write the plots of every sweep result (*.parquet) in DIR: maps "
+                                                 "of 2-D grids, curves of 1-D grids, distributions and a "
+                                                 "sensitivity ranking of random samples.")
+    sweep_plot.add_argument("folder", type=Path, metavar="DIR", help="folder of sweep results (ip3d sweep --out)")
+    sweep_plot.set_defaults(run=run_sweep_plot)
+
     design = commands.add_parser("design", help="design LQR, observer and MRAC from the Rig model",
                                  description="Linearize the Rig FMU at the upright equilibrium and compute "
                                              "the LQR gain, the observer gain and the MRAC design per plane.")
@@ -130,6 +156,122 @@ def _output_folder_problem(path: Path) -> str | None:
     if not os.access(path, os.W_OK | os.X_OK):
         return "is not writable"
     return None
+
+
+def run_sweep(args) -> int:
+    """Check the sweep (file, options, every run), build, run; 0 if every run ran (a fall is a
+    finding), 1 if a run failed or the cluster could not be reached, 2 for a refused input, 130 on Ctrl-C."""
+    from fmus import build
+    from fmus.frontend import ModelicaError
+
+    from .ssp import SspError, build_systems
+    from .sweep import SweepInterrupted, check_sweep, export_scenarios, run_sweep as run
+    from .sweep_file import SweepError, load_sweep
+
+    if args.workers is not None and args.workers < 1:
+        print(f"error: --workers must be >= 1, got {args.workers}", file=sys.stderr)
+        return 2
+    if args.scheduler is not None:
+        if args.workers is not None:
+            print("error: --workers sets the size of the local cluster; with --scheduler the cluster has its own "
+                  "workers", file=sys.stderr)
+            return 2
+        if not args.scheduler.startswith(("tcp://", "tls://")) or len(args.scheduler.split("://", 1)[1]) == 0:
+            print(f"error: --scheduler must be an address tcp://HOST:PORT, got {args.scheduler!r}", file=sys.stderr)
+            return 2
+    try:
+        sweep = load_sweep(args.file)
+    except SweepError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    problem = _output_folder_problem(args.scenarios or args.out)
+    if problem:
+        print(f"error: {'--scenarios' if args.scenarios else '--out'} {args.scenarios or args.out}: {problem}",
+              file=sys.stderr)
+        return 2
+    print("Building FMUs:", file=sys.stderr)
+    try:
+        build.build_fmus(echo=lambda line: print(line, file=sys.stderr))
+        build_systems(build.FMU_DIR, build.FMU_DIR.parent / "systems", echo=lambda line: print(line, file=sys.stderr))
+    except (ModelicaError, build.BuildError, SspError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    try:
+        checked = check_sweep(sweep)
+    except SweepError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if args.scenarios is not None:
+        paths = export_scenarios(checked, args.scenarios)
+        print(f"wrote {len(paths)} scenario files into {args.scenarios}")
+        return 0
+    print(f"Sweep {sweep.name}: {len(checked.runs)} runs ({len(sweep.studies)} studies x "
+          f"{len(sweep.controllers)} controllers)", file=sys.stderr)
+    try:
+        with _sigterm_as_interrupt():
+            summary = run(checked, args.out, workers=args.workers, scheduler=args.scheduler, force=args.force,
+                          echo=lambda line: print(line, file=sys.stderr))
+    except SweepInterrupted as interrupt:
+        print(f"interrupted: {interrupt.done} of {interrupt.total} runs done, their rows are in {interrupt.path} "
+              "(run the same command again to go on)", file=sys.stderr)
+        return 130
+    except SweepError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except (OSError, TimeoutError) as error:
+        where = args.scheduler or "the local cluster"
+        print(f"error: {where}: {error}", file=sys.stderr)
+        return 1
+    print(f"wrote {summary['path']}: {summary['total']} runs ({summary['run']} run now, {summary['skipped']} before), "
+          f"{summary['not_ok']} not ok now")
+    if not args.no_plots:
+        from .sweep_plots import write_plots
+
+        for path in write_plots(summary["path"]):
+            print(f"wrote {path}")
+    if summary["failed"]:
+        print(f"error: {summary['failed']} run(s) failed (status 'failed'; the 'reason' column of "
+              f"{summary['path']} says why)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _sigterm_as_interrupt():
+    """A context in which SIGTERM stops the work like Ctrl-C (finished results are kept)."""
+    import contextlib
+    import signal
+
+    @contextlib.contextmanager
+    def context():
+        def interrupt(signum, frame):
+            raise KeyboardInterrupt
+        previous = signal.signal(signal.SIGTERM, interrupt)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+    return context()
+
+
+def run_sweep_plot(args) -> int:
+    from .sweep_file import SweepError
+    from .sweep_plots import write_plots
+
+    if not args.folder.is_dir():
+        print(f"error: {args.folder}: not a folder", file=sys.stderr)
+        return 2
+    files = sorted(args.folder.glob("*.parquet"))
+    if not files:
+        print(f"error: {args.folder}: no sweep results (*.parquet) in it", file=sys.stderr)
+        return 2
+    try:
+        for file in files:
+            for path in write_plots(file):
+                print(f"wrote {path}")
+    except SweepError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def run_design(args) -> int:

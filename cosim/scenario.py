@@ -17,8 +17,8 @@ from .master import Connection, RecordTooLarge, Result, System, check_record_siz
 from .ssp import SspError, read_ssp
 from .vision.calibration import CalibrationError
 
-__all__ = ["ScenarioError", "Scenario", "Sensor", "Limits", "load_scenario", "build_system", "run_scenario",
-           "SCENARIO_DIR"]
+__all__ = ["ScenarioError", "Scenario", "Sensor", "Limits", "load_scenario", "parse_scenario", "build_system",
+           "assemble_system", "run_scenario", "SCENARIO_DIR"]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 DEG = math.pi / 180
@@ -169,8 +169,6 @@ def resolve_system(name: str, base: Path, systems_dir: Path) -> Path:
 
 def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
     """Read and check a scenario file."""
-    from fmus.build import ROOT
-
     path = Path(path)
     where = str(path)
     try:
@@ -181,6 +179,16 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
         raise ScenarioError(f"{where}: not UTF-8 text (byte at offset {error.start})") from None
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(f"{where}: {error}") from None
+    return parse_scenario(data, path, systems_dir)
+
+
+def parse_scenario(data: dict, path: Path, systems_dir: Path | None = None) -> Scenario:
+    """Check the fields of a scenario read from TOML (``data``); ``path`` names it in errors
+    and is the folder a relative ``.ssp`` path starts from."""
+    from fmus.build import ROOT
+
+    path = Path(path)
+    where = str(path)
     _only(data, TOP_FIELDS, where)
     if not isinstance(data.get("system"), str) or not data["system"].strip():
         raise ScenarioError(f"{where}: field 'system' must name a system (e.g. \"LQRLoop\") or an .ssp file")
@@ -274,13 +282,18 @@ def build_system(scenario: Scenario) -> tuple[System, object]:
     except SspError as error:
         raise ScenarioError(f"{scenario.path}: field 'system': {error}") from None
     try:
-        return _build_system(scenario, ssp), ssp
+        return assemble_system(scenario, ssp), ssp
     except BaseException:
         ssp.cleanup()
         raise
 
 
-def _build_system(scenario: Scenario, ssp) -> System:
+def assemble_system(scenario: Scenario, ssp, make_fmu_block=FmuBlock) -> System:
+    """The master's system of a scenario on an opened ``.ssp`` (see :func:`build_system`).
+
+    ``make_fmu_block(name, path, parameters)`` gives the block of each FMU component
+    (default: a new :class:`~cosim.blocks.FmuBlock`; ``ip3d sweep`` passes blocks it reuses).
+    """
     if "rig" not in ssp.components or "controller" not in ssp.components:
         raise ScenarioError(f"{scenario.path}: system {ssp.name} needs components 'rig' and 'controller'")
     unknown = sorted(set(scenario.parameters) - set(ssp.components))
@@ -294,7 +307,7 @@ def _build_system(scenario: Scenario, ssp) -> System:
     blocks = {}
     for name, component in ssp.components.items():
         try:
-            block = FmuBlock(name, ssp.fmu_path(name), {**component.parameters, **starts.get(name, {})})
+            block = make_fmu_block(name, ssp.fmu_path(name), {**component.parameters, **starts.get(name, {})})
         except ValueError as error:
             raise ScenarioError(f"{scenario.path}: field 'system': {scenario.system}: {error}") from None
         for key, value in component.parameters.items():  # the .ssp's own bindings, checked as ours are
