@@ -15,6 +15,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
+import logging
 import math
 import os
 import random
@@ -28,6 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from . import protocol as P
+from .console import add_verbosity_options, configure_logging
+
+LOG = logging.getLogger("ip3d.rig")
 
 __all__ = ["RigConfig", "VirtualRig", "add_commands"]
 
@@ -285,6 +289,7 @@ class VirtualRig:
                        detail=P.PROTOCOL_VERSION | P.PROTOCOL_VERSION << 8)
             return "version_mismatch"
         self.peer = peer  # the session belongs to whoever said HELLO; telemetry goes there only
+        LOG.debug(f"virtual rig: a session opened by {peer} at t = {now:.3f} s")
         self.tracker.reset()
         self.tracker.update(seq)  # the HELLO's number is the baseline
         self.last_seq = seq
@@ -375,8 +380,7 @@ class VirtualRig:
         self.faults |= events
         if new and self.enabled:
             self._drives_off()
-            print(f"virtual rig: fault {', '.join(P.describe_faults(new))} at t = {now:.3f} s: drives off",
-                  flush=True)
+            LOG.warning(f"virtual rig: fault {', '.join(P.describe_faults(new))} at t = {now:.3f} s: drives off")
 
     def drive_voltages(self) -> tuple[float, float]:
         """Step 4: the voltages the drives get; towards a pressed limit switch, 0."""
@@ -449,7 +453,7 @@ class VirtualRig:
         if self.enabled and (now - self.last_command) * 1e3 > self.watchdog_ms:
             self._drives_off()
             self.status |= P.STATUS_WATCHDOG
-            print(f"virtual rig: watchdog tripped at t = {now:.3f} s (no command for {self.watchdog_ms} ms)", flush=True)
+            LOG.warning(f"virtual rig: watchdog tripped at t = {now:.3f} s (no command for {self.watchdog_ms} ms)")
         if self.enabled and not self.released:
             self.released = True
             self.released_at = now
@@ -464,8 +468,8 @@ class VirtualRig:
         if self.has_rod:
             out = self.plant.get_outputs(self.plant_time)
             if abs(out["theta"]) > 1.4:  # the rod lies on the table: stop before the model's singularity
-                print(f"virtual rig: the rod fell (theta = {math.degrees(out['theta']):.0f} deg) at t = "
-                      f"{self.time:.3f} s; holding the plant", flush=True)
+                LOG.warning(f"virtual rig: the rod fell (theta = {math.degrees(out['theta']):.0f} deg) at t = "
+                            f"{self.time:.3f} s; holding the plant")
                 return False
         if not silent:
             if self.peer is not None:
@@ -479,8 +483,8 @@ class VirtualRig:
         """Open, run in real time until SIGTERM/SIGINT or ``duration``, close. Returns 0."""
         cfg = self.config
         ready = self.open()
-        print(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if ready["serial"] else "")
-              + (f", camera on {ready['camera']}" if self.renderer else ""), flush=True)
+        LOG.info(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if ready["serial"] else "")
+                 + (f", camera on {ready['camera']}" if self.renderer else ""))
         if cfg.ready_file:
             Path(cfg.ready_file).write_text(json.dumps(ready))
         stop = {"now": False}
@@ -527,15 +531,15 @@ class VirtualRig:
             elif delay < -0.05:  # far behind (the machine was busy): do not try to catch up in a burst
                 next_tick = time.perf_counter()
         if self.stalls:
-            print(f"virtual rig: this process stalled {self.stalls} times for more than 20 ms (longest "
-                  f"{self.longest_stall * 1e3:.0f} ms, {self.longest_stall_at:.3f} s after the start): the machine "
-                  "is not real-time", flush=True)
+            LOG.warning(f"virtual rig: this process stalled {self.stalls} times for more than 20 ms (longest "
+                        f"{self.longest_stall * 1e3:.0f} ms, {self.longest_stall_at:.3f} s after the start): the "
+                        "machine is not real-time")
 
     def _print_counts(self) -> None:
         dropped = {k: n for k, n in self.outcomes.items() if k != "applied" and n}
         if dropped:
-            print(f"virtual rig: received {sum(self.outcomes.values())} frames, {self.outcomes['applied']} applied; "
-                  "dropped: " + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in sorted(dropped.items())), flush=True)
+            LOG.info(f"virtual rig: received {sum(self.outcomes.values())} frames, {self.outcomes['applied']} applied; "
+                     "dropped: " + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in sorted(dropped.items())))
 
     def _hold_fallen(self, stopped, start):
         """After a fall, keep receiving (a DISABLE, a new HELLO) and reporting until stopped:
@@ -642,25 +646,26 @@ def _fault(text: str) -> tuple[str, float, float]:
 def add_commands(commands) -> None:
     rig = commands.add_parser("rig", help="run the virtual rig (plant FMU in real time, protocol over UDP and a pty)",
                               description=__doc__.split("\n\n")[0] + " Prints where it listens.")
-    rig.add_argument("--plant", type=Path, default=None, help="plant FMU (default build/fmus/Rig.fmu; Cart.fmu: rod removed)")
-    rig.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="plant parameter, e.g. psi_0=0.02")
-    rig.add_argument("--udp-port", type=int, default=RigConfig.udp_port, help="protocol port (0: one the system picks, see --ready-file)")
-    rig.add_argument("--camera-port", type=int, default=RigConfig.camera_port, help="camera stream port (0: one the system picks)")
-    rig.add_argument("--no-serial", action="store_true", help="do not open a pseudo-terminal")
-    rig.add_argument("--no-camera", action="store_true")
-    rig.add_argument("--duration", type=float, default=None, help="stop after this many seconds of real time")
+    rig.add_argument("--plant", type=Path, default=None, help="plant FMU (default: build/fmus/Rig.fmu; Cart.fmu: the rod removed)")
+    rig.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="plant parameter in its own unit, e.g. psi_0=0.02 [rad]; repeatable (default: the FMU's values)")
+    rig.add_argument("--udp-port", type=int, default=RigConfig.udp_port, help="UDP port of the protocol (0: one the system picks, see --ready-file)")
+    rig.add_argument("--camera-port", type=int, default=RigConfig.camera_port, help="UDP port of the camera stream (0: one the system picks)")
+    rig.add_argument("--no-serial", action="store_true", help="do not open a pseudo-terminal (the serial line; default: opened)")
+    rig.add_argument("--no-camera", action="store_true", help="do not stream camera frames (default: streamed)")
+    rig.add_argument("--duration", type=float, default=None, help="stop after this many seconds of real time [s] (default: until Ctrl-C or SIGTERM)")
     rig.add_argument("--max-voltage", type=float, default=RigConfig.max_voltage, help="the drives' limit [V], positive")
-    rig.add_argument("--counts-per-m", type=float, default=RigConfig.counts_per_m, help="encoder resolution")
-    rig.add_argument("--drop-rate", type=float, default=0.0, help="fault injection: drop outgoing packets")
-    rig.add_argument("--corrupt-rate", type=float, default=0.0, help="fault injection: corrupt outgoing packets")
-    rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no frames (seconds after the first ENABLE)")
-    rig.add_argument("--silence", default=None, metavar="START,DURATION", help="fault injection: a disconnect (seconds after the first ENABLE)")
+    rig.add_argument("--counts-per-m", type=float, default=RigConfig.counts_per_m, help="encoder resolution [counts/m]")
+    rig.add_argument("--drop-rate", type=float, default=0.0, help="fault injection: share of outgoing packets dropped [0..1] (default: 0)")
+    rig.add_argument("--corrupt-rate", type=float, default=0.0, help="fault injection: share of outgoing packets corrupted [0..1] (default: 0)")
+    rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no camera frames from START for DURATION [s] (START after the first ENABLE; default: none)")
+    rig.add_argument("--silence", default=None, metavar="START,DURATION", help="fault injection: a disconnect from START for DURATION [s] (START after the first ENABLE; default: none)")
     rig.add_argument("--fault", action="append", default=[], metavar="NAME,START,DURATION",
                      help="fault injection: a persisting fault cause (" + ", ".join(INJECTABLE_FAULTS)
-                     + ") from START for DURATION seconds after the first ENABLE; repeatable")
+                     + ") from START for DURATION [s] after the first ENABLE; repeatable (default: none)")
     rig.add_argument("--travel-limit-m", type=float, default=RigConfig.travel_limit_m, help="the limit switches close at +-this [m]")
-    rig.add_argument("--ready-file", type=Path, default=None, help="write the endpoints as JSON when ready")
-    rig.add_argument("--seed", type=int, default=0)
+    rig.add_argument("--ready-file", type=Path, default=None, help="write the endpoints as JSON when ready (default: none)")
+    rig.add_argument("--seed", type=int, default=0, help="seed of the camera's sensor noise (default: 0)")
+    add_verbosity_options(rig)
     rig.set_defaults(run=run_rig)
 
 
@@ -677,6 +682,7 @@ def run_rig(args) -> int:
                            ready_file=args.ready_file, faults=[_fault(text) for text in args.fault],
                            travel_limit_m=args.travel_limit_m)
         rig = VirtualRig(config)
+        configure_logging(LOG.name, args)
     except OptionError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
