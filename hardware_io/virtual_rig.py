@@ -50,6 +50,9 @@ class RigConfig:
     step: float = 1e-3
     duration: float | None = None  # [s] of real time, None: until stopped
     camera: bool = True
+    # the camera sees the calibration sheet (laid in the plane of the upright sphere, as the
+    # paper calibrates) instead of the rod: for `ip3d calibrate --camera`
+    calibration_sheet: bool = False
     seed: int = 0
     drop_rate: float = 0.0  # fraction of outgoing protocol packets dropped
     corrupt_rate: float = 0.0  # fraction of outgoing protocol packets with a flipped byte
@@ -67,6 +70,8 @@ class RigConfig:
 
         for name in ("udp_port", "camera_port"):
             require_port(name, getattr(self, name))
+        if self.calibration_sheet and not self.camera:
+            raise OptionError("--calibration-sheet shows the sheet to the camera: it cannot go with --no-camera")
         if self.udp_port and self.udp_port == self.camera_port:
             raise OptionError(f"--udp-port and --camera-port must differ, both are {self.udp_port}")
         # positive: a negative limit would make the clip drive the plant the wrong way
@@ -417,10 +422,11 @@ class VirtualRig:
             os.set_blocking(self.pty_master, False)
             self._slave = slave  # kept open so the line exists before a client opens it
         self.plant.start(0.0)
-        if cfg.camera and self.has_rod:
+        if cfg.camera and (self.has_rod or cfg.calibration_sheet):
             from cosim.vision.camera import Camera
 
-            self.renderer = _CameraStream(Camera(), self.plant, cfg.seed)
+            stream = _SheetStream if cfg.calibration_sheet else _CameraStream
+            self.renderer = stream(Camera(), self.plant, cfg.seed)
             self.renderer.warm_up()
         udp_port, camera_port = self.udp.getsockname()[1], self.cam.getsockname()[1]
         return {"udp": f"udp://127.0.0.1:{udp_port}", "camera": f"udp://127.0.0.1:{camera_port}",
@@ -634,6 +640,30 @@ class _CameraStream:
         self.number += 1
 
 
+class _SheetStream(_CameraStream):
+    """The calibration sheet as the rig's camera sees it, at the camera's frame rate.
+
+    The sheet lies in the plane of the upright sphere (z = 0), its centre circle at the
+    origin, its rows along x. A few noisy frames are rendered once (one takes about
+    0.1 s) and sent in turn: each frame has its own sensor noise, as a real camera's.
+    """
+
+    BANK = 4
+
+    def __init__(self, camera, plant, seed):
+        super().__init__(camera, plant, seed)
+        self.frames = []
+
+    def render(self, t):
+        return self.frames[self.number % len(self.frames)]
+
+    def warm_up(self) -> None:
+        from cosim.vision.render import render_calibration_sheet
+
+        self.frames = [render_calibration_sheet(self.camera, rng=np.random.default_rng([self.seed, k]))
+                       for k in range(self.BANK)]
+
+
 def _fault(text: str) -> tuple[str, float, float]:
     from .options import OptionError, parse_window
 
@@ -651,6 +681,9 @@ def add_commands(commands) -> None:
     rig.add_argument("--udp-port", type=int, default=RigConfig.udp_port, help="UDP port of the protocol (0: one the system picks, see --ready-file)")
     rig.add_argument("--camera-port", type=int, default=RigConfig.camera_port, help="UDP port of the camera stream (0: one the system picks)")
     rig.add_argument("--no-serial", action="store_true", help="do not open a pseudo-terminal (the serial line; default: opened)")
+    rig.add_argument("--calibration-sheet", action="store_true",
+                     help="the camera sees the calibration sheet at the sphere's height instead of the rod "
+                          "(then: ip3d calibrate --camera udp://127.0.0.1:9101)")
     rig.add_argument("--no-camera", action="store_true", help="do not stream camera frames (default: streamed)")
     rig.add_argument("--duration", type=float, default=None, help="stop after this many seconds of real time [s] (default: until Ctrl-C or SIGTERM)")
     rig.add_argument("--max-voltage", type=float, default=RigConfig.max_voltage, help="the drives' limit [V], positive")
@@ -676,6 +709,7 @@ def run_rig(args) -> int:
         config = RigConfig(plant=args.plant, parameters=parse_settings(args.set), udp_port=args.udp_port,
                            camera_port=args.camera_port, serial=not args.no_serial, counts_per_m=args.counts_per_m,
                            max_voltage=args.max_voltage, duration=args.duration, camera=not args.no_camera,
+                           calibration_sheet=args.calibration_sheet,
                            seed=args.seed, drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate,
                            camera_pause=parse_window(args.camera_pause, "--camera-pause") if args.camera_pause else None,
                            silence=parse_window(args.silence, "--silence") if args.silence else None,
