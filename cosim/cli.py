@@ -70,6 +70,15 @@ def add_commands(commands) -> None:
                     "example image (slightly turned and tilted camera, sensor noise), then "
                     "'ip3d calibrate sheet.png --overlay overlay.png'.")
     calibrate.add_argument("image", nargs="?", type=Path, metavar="IMAGE", help="PNG or PGM image of the sheet")
+    calibrate.add_argument("--camera", default=None, metavar="SOURCE",
+                           help="take the image from this camera instead of IMAGE: any camera source of ip3d "
+                                "bridge (udp://HOST:PORT of a rig, a directory of frames, a video file, "
+                                "/dev/videoN or its index); the average of --frames frames is calibrated")
+    calibrate.add_argument("--frames", type=int, default=8, metavar="N",
+                           help="with --camera: frames to average (default 8)")
+    calibrate.add_argument("--camera-wait-s", type=float, default=10.0, metavar="SECONDS",
+                           help="with --camera: give up when the frames have not come within this time [s] "
+                                "(default 10)")
     calibrate.add_argument("--out", type=Path, default=Path("calibration.json"), metavar="FILE",
                            help="calibration JSON to write (default calibration.json)")
     calibrate.add_argument("--overlay", type=Path, default=None, metavar="FILE",
@@ -141,6 +150,44 @@ def run_simulate(args) -> int:
 def _message(line: str) -> None:
     """A progress message (stderr: stdout holds the results)."""
     print(line, file=sys.stderr)
+
+
+def _camera_options_problem(args) -> str | None:
+    """Why IMAGE, --camera, --frames and --camera-wait-s cannot go together, or None."""
+    import math
+
+    if args.image is None and args.camera is None:
+        return "give the IMAGE of the calibration sheet or --camera SOURCE (or --render-example FILE to make one)"
+    if args.image is not None and args.camera is not None:
+        return "give either IMAGE or --camera SOURCE, not both"
+    if not 1 <= args.frames <= 1000:
+        return f"--frames must be 1..1000, got {args.frames}"
+    if not (math.isfinite(args.camera_wait_s) and args.camera_wait_s > 0):
+        return f"--camera-wait-s must be a positive number of seconds, got {args.camera_wait_s}"
+    return None
+
+
+def _grab_frames(source: str, count: int, wait_s: float) -> list:
+    """``count`` frames from a camera source (hardware_io.camera_source), within ``wait_s`` [s]."""
+    import time
+
+    from hardware_io.camera_source import CameraSource
+    from hardware_io.transport import LinkError
+
+    camera = CameraSource(source)
+    frames = []
+    try:
+        started = time.monotonic()
+        while len(frames) < count:
+            now = time.monotonic()
+            if now - started > wait_s:
+                raise LinkError(f"{len(frames)} of {count} frames came within {wait_s:g} s (--camera-wait-s); "
+                                "is the camera streaming?")
+            frames += [image for _, image in camera.poll(now)]
+            time.sleep(0.002)
+    finally:
+        camera.close()
+    return frames[:count]
 
 
 def _output_folder_problem(path: Path) -> str | None:
@@ -319,12 +366,13 @@ def run_design(args) -> int:
 
 def run_calibrate(args) -> int:
     from .files import OutputError, check_output, same_file
-    from .vision.calibration import CalibrationError, calibrate, check_pitch, render_example, write_overlay
+    from .vision.calibration import (CalibrationError, average_frames, calibrate, check_pitch, render_example,
+                                     write_overlay)
     from .vision.images import ImageError, read_grey
 
     if args.render_example is not None:
-        if args.image is not None:
-            print("error: give either IMAGE or --render-example FILE, not both", file=sys.stderr)
+        if args.image is not None or args.camera is not None:
+            print("error: give either IMAGE, --camera SOURCE or --render-example FILE, not two", file=sys.stderr)
             return 2
         try:
             check_output(args.render_example, "example image", suffix=".png")
@@ -339,8 +387,9 @@ def run_calibrate(args) -> int:
         print(f"wrote {args.render_example} (a rendered image of the calibration sheet); "
               f"try: ip3d calibrate {args.render_example} --overlay overlay.png")
         return 0
-    if args.image is None:
-        print("error: give the IMAGE of the calibration sheet (or --render-example FILE to make one)", file=sys.stderr)
+    problem = _camera_options_problem(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     # refused before any work: bad options, outputs that could not be written, an unreadable image
     outputs = [("--out", args.out, "calibration", None)] + ([("--overlay", args.overlay, "overlay", ".png")]
@@ -351,7 +400,7 @@ def run_calibrate(args) -> int:
         print(f"error: --pitch: {error}", file=sys.stderr)
         return 2
     for option, path, what, suffix in outputs:
-        if same_file(path, args.image):
+        if args.image is not None and same_file(path, args.image):
             print(f"error: {option} {path} is the IMAGE itself, which the {what} would overwrite", file=sys.stderr)
             return 2
         try:
@@ -362,15 +411,32 @@ def run_calibrate(args) -> int:
     if args.overlay and same_file(args.out, args.overlay):
         print(f"error: --out and --overlay are the same file ({args.out})", file=sys.stderr)
         return 2
+    if args.camera is not None:
+        from hardware_io.camera_source import CameraSource
+        from hardware_io.transport import LinkError
+
+        try:
+            CameraSource.check(args.camera)
+        except LinkError as error:
+            print(f"error: --camera {error}", file=sys.stderr)
+            return 2
+        try:
+            image = average_frames(_grab_frames(args.camera, args.frames, args.camera_wait_s))
+        except (LinkError, OSError, ImageError, CalibrationError) as error:
+            print(f"error: --camera {args.camera}: {error}", file=sys.stderr)
+            return 1
+        name = f"{args.camera} ({args.frames} frames averaged)"
+    else:
+        try:
+            image = read_grey(args.image)
+        except ImageError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        name = str(args.image)
     try:
-        image = read_grey(args.image)
-    except ImageError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    try:
-        calibration = calibrate(image, pitch=args.pitch, name=str(args.image))
+        calibration = calibrate(image, pitch=args.pitch, name=name)
     except CalibrationError as error:
-        print(f"error: {args.image}: {error}", file=sys.stderr)
+        print(f"error: {name}: {error}", file=sys.stderr)
         return 1
     try:
         calibration.save(args.out)
@@ -383,7 +449,7 @@ def run_calibrate(args) -> int:
         except OutputError as error:
             print(f"error: {error} (the calibration was written to {args.out})", file=sys.stderr)
             return 1
-    print(f"49 circles found in {args.image}: residual RMS {calibration.rms_mm:.3f} mm, "
+    print(f"49 circles found in {name}: residual RMS {calibration.rms_mm:.3f} mm, "
           f"largest {calibration.max_mm:.3f} mm")
     print(f"wrote {args.out}" + (f" and {args.overlay}" if args.overlay is not None else ""))
     return 0

@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Calibration", "CalibrationError", "GRID", "PARAMETERS", "calibrate", "find_circles",
-           "order_grid", "fit", "grid_world", "check_pitch", "otsu_threshold", "render_example", "write_overlay"]
+           "order_grid", "fit", "grid_world", "check_pitch", "otsu_threshold", "render_example", "write_overlay",
+           "average_frames"]
 
 GRID = 7  # circles per row and per column
 NEED = GRID * GRID
@@ -475,6 +476,24 @@ def calibrate(image, pitch: float = 0.025, name: str | None = None) -> Calibrati
     calibration.pitch_m = float(pitch)
     calibration.centres = ordered
     return calibration
+
+
+def average_frames(frames) -> np.ndarray:
+    """The mean of camera frames (uint8 arrays of one shape), rounded to uint8.
+
+    Averaging N frames divides the sensor noise by sqrt(N) before the circles are found.
+    Frames of different sizes are a CalibrationError (the source changed under us).
+    """
+    frames = [np.asarray(frame) for frame in frames]
+    if not frames:
+        raise CalibrationError("no frames to average")
+    shapes = sorted({frame.shape for frame in frames})
+    if len(shapes) > 1 or frames[0].ndim != 2:
+        raise CalibrationError(f"the frames are not grey images of one size (shapes {', '.join(map(str, shapes))})")
+    total = np.zeros(frames[0].shape, dtype=np.float64)
+    for frame in frames:
+        total += frame
+    return np.clip(np.rint(total / len(frames)), 0, 255).astype(np.uint8)
 
 
 # --- pictures --------------------------------------------------------------------------
