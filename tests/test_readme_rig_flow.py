@@ -1,0 +1,87 @@
+"""The README's hardware-bridge sequence, run as written (so the two cannot drift apart).
+
+The block is taken from README.md's "Hardware bridge" section and run by bash in a fresh
+folder that holds the clone's ``.venv`` and ``build`` (symlinks), with three changes a
+shared test machine needs, each checked to apply: free ports instead of 9100/9101 (other
+tests run rigs at the same time), no pseudo-terminal, and the bridge's timeouts that the
+other real-time tests use (this machine is not real-time, docs/bridge.md).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import socket
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RELAXED = " --watchdog-ms 250 --camera-timeout-s 0.25 --telemetry-timeout-s 0.3"
+
+
+def readme_block(section: str = "## Hardware bridge") -> list[str]:
+    """The first indented code block of a README section, continuation lines joined."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    body = text.split(section + "\n", 1)[1].split("\n## ", 1)[0]
+    lines, block = body.splitlines(), []
+    for line in lines:
+        if line.startswith("    "):
+            block.append(line[4:])
+        elif block and line.strip():
+            break
+    joined = "\n".join(block).replace("\\\n", " ")
+    return [re.sub(r"\s+", " ", line).strip() for line in joined.splitlines() if line.strip()]
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def adapted(lines: list[str], rig_port: int, camera_port: int) -> str:
+    script = []
+    for line in lines:
+        original = line
+        line = line.replace("127.0.0.1:9100", f"127.0.0.1:{rig_port}").replace("127.0.0.1:9101",
+                                                                               f"127.0.0.1:{camera_port}")
+        if line.startswith("ip3d rig"):
+            line = line.replace("ip3d rig", f"ip3d rig --udp-port {rig_port} --camera-port {camera_port} --no-serial", 1)
+        if line.startswith("ip3d bridge"):
+            command, comment = (line.split(" #", 1) + [""])[:2]
+            line = command.rstrip() + RELAXED + (f" #{comment}" if comment else "")
+        assert ("9100" not in line and "9101" not in line), original
+        script.append(line)
+    return "set -e\n" + "\n".join(script) + "\n"
+
+
+def test_the_readme_rig_sequence_runs_as_written(tmp_path, fmu_paths):
+    lines = readme_block()
+    commands = [line.split()[1] for line in lines if line.startswith("ip3d ")]
+    assert commands == ["build", "rig", "calibrate", "rig", "bridge", "plot-log"], commands
+    assert sum("--calibration-sheet" in line for line in lines) == 1
+    for name in (".venv", "build"):
+        (tmp_path / name).symlink_to(ROOT / name)
+    script = adapted(lines, free_udp_port(), free_udp_port())
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    completed = subprocess.run(["bash", "-c", script], cwd=tmp_path, capture_output=True, text=True, env=env,
+                               timeout=240)
+    said = completed.stdout + completed.stderr
+    assert completed.returncode == 0, said
+    assert "Traceback" not in said
+
+    calibration = json.loads((tmp_path / "calibration.json").read_text())
+    assert calibration["rms_mm"] < 0.1, calibration  # the rig's own camera: a sharp fit
+    assert (tmp_path / "overlay.png").stat().st_size > 0
+    with open(tmp_path / "run.csv", newline="") as log:
+        rows = list(csv.DictReader(log))
+    header = list(rows[0])
+    psi = [float(row[next(h for h in header if h.startswith("psi_m"))]) for row in rows]
+    theta = [float(row[next(h for h in header if h.startswith("theta_m"))]) for row in rows]
+    seconds = float(rows[-1][next(h for h in header if h.startswith("time"))])
+    assert seconds > 4.5, seconds  # the whole --duration 5: the rod was balanced throughout
+    # the calibrated camera sees the rod upright (the issue's bug: 7 degrees at the start)
+    assert abs(psi[0]) < 0.01 and abs(theta[0]) < 0.01, (psi[0], theta[0])
+    assert max(map(abs, psi + theta)) < 0.1
+    assert (tmp_path / "run.png").stat().st_size > 0
