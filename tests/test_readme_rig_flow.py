@@ -9,6 +9,7 @@ other real-time tests use (this machine is not real-time, docs/bridge.md).
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import re
@@ -85,3 +86,72 @@ def test_the_readme_rig_sequence_runs_as_written(tmp_path, fmu_paths):
     assert abs(psi[0]) < 0.01 and abs(theta[0]) < 0.01, (psi[0], theta[0])
     assert max(map(abs, psi + theta)) < 0.1
     assert (tmp_path / "run.png").stat().st_size > 0
+
+
+# ---- ip3d calibrate --camera: every kind of camera source the bridge takes ----
+
+@functools.lru_cache(maxsize=None)
+def _sheet_frames(count: int):
+    """Rendered frames of the sheet seen by the default camera (rendered once per count)."""
+    import numpy as np
+
+    from cosim.vision.camera import Camera
+    from cosim.vision.render import render_calibration_sheet
+
+    clean = render_calibration_sheet(Camera()).astype(float)  # one render; each frame its own sensor noise
+    noise = Camera().noise_std
+    return [np.clip(np.rint(clean + np.random.default_rng(k).normal(0, noise, clean.shape)), 0, 255).astype(np.uint8)
+            for k in range(count)]
+
+
+def _calibrate(capsys, *argv):
+    from ip3d.cli import main
+
+    status = main(["calibrate", *argv])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_calibrate_from_a_directory_of_frames_averages_them(capsys, tmp_path):
+    from cosim.vision.images import write_png
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for k, image in enumerate(_sheet_frames(4)[:3]):
+        write_png(frames / f"{k:03d}.png", image)
+    out = tmp_path / "calibration.json"
+    status, stdout, err = _calibrate(capsys, "--camera", str(frames), "--frames", "3", "--out", str(out))
+    assert status == 0, err
+    assert f"49 circles found in {frames} (3 frames averaged)" in stdout
+    assert json.loads(out.read_text())["rms_mm"] < 0.1
+
+
+def test_calibrate_from_a_video_file(capsys, tmp_path):
+    import cv2
+
+    video = tmp_path / "sheet.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (800, 600), isColor=False)
+    for image in _sheet_frames(4):
+        writer.write(image)
+    writer.release()
+    out = tmp_path / "calibration.json"
+    status, stdout, err = _calibrate(capsys, "--camera", str(video), "--frames", "4", "--out", str(out))
+    assert status == 0, err
+    assert json.loads(out.read_text())["rms_mm"] < 0.2
+
+
+def test_calibrate_camera_refusals_and_a_silent_camera(capsys, tmp_path):
+    out = tmp_path / "calibration.json"
+    status, _, err = _calibrate(capsys, "--camera", str(tmp_path / "nosuch.avi"), "--out", str(out))
+    assert (status, err) == (2, f"error: --camera {tmp_path / 'nosuch.avi'}: no such video file\n")
+    status, _, err = _calibrate(capsys, "sheet.png", "--camera", "udp://127.0.0.1:9", "--out", str(out))
+    assert (status, err) == (2, "error: give either IMAGE or --camera SOURCE, not both\n")
+    status, _, err = _calibrate(capsys, "--camera", "udp://127.0.0.1:9", "--frames", "0", "--out", str(out))
+    assert (status, err) == (2, "error: --frames must be 1..1000, got 0\n")
+    port = free_udp_port()  # nobody streams there
+    status, _, err = _calibrate(capsys, "--camera", f"udp://127.0.0.1:{port}", "--camera-wait-s", "0.3",
+                                "--out", str(out))
+    assert status == 1
+    assert err == (f"error: --camera udp://127.0.0.1:{port}: 0 of 8 frames came within 0.3 s (--camera-wait-s); "
+                   "is the camera streaming?\n")
+    assert not out.exists()
