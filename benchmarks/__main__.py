@@ -12,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import bridge_timing, c_driver, cosim_master, fmu_build, fmu_calls, vision
+from . import bridge_timing, c_driver, cosim_master, fmu_build, fmu_calls, sweep, vision
 
 STEP = 1e-3
 """Communication step [s]."""
@@ -156,6 +156,8 @@ def measure(args, work: Path) -> dict:
     results["vision"]["loop"] = vision.time_sensor_in_loop(systems, args.repeats)
     progress("7. bridge: ip3d rig and ip3d bridge (LQR) for 5 s of real time")
     results["bridge"] = bridge_timing.run_both(5.0)
+    progress("8. ip3d sweep on local Dask clusters, and the master against libcosim")
+    results["sweep"] = sweep.measure(systems, args.repeats, progress)
     return results
 
 
@@ -200,6 +202,7 @@ def format_table(results: dict, args) -> str:
     lines += [""] + cosim_master.format_part(results["cosim"], args.repeats)
     lines += [""] + vision.format_part(results["vision"], args.repeats)
     lines += [""] + bridge_timing.format_part(results["bridge"], 5.0)
+    lines += [""] + sweep.format_part(results["sweep"], args.repeats)
     lines += ["",
               "Checks (Python and C, master and bare loop must do the same work):",
               f"  states after the adaptive run: {adaptive['check']}",

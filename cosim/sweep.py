@@ -272,11 +272,11 @@ def run_batch(specs: list[dict], payload: tuple[str, str, bytes], base: str) -> 
 
 # ---- results ---------------------------------------------------------------------------------------
 def _git_revision() -> str:
-    from fmus.build import ROOT
-
+    """The revision of this code's checkout (``-dirty`` with uncommitted changes), or ``unknown``."""
+    source = Path(__file__).resolve().parent
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=source, capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=source,
                                capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.TimeoutExpired):
         return "unknown"
@@ -407,7 +407,7 @@ class SweepProgress:
         self.failed += sum(row["status"] == "failed" for row in rows)
         self.not_ok += sum(row["status"] != "ok" for row in rows)
         now = wallclock.monotonic()
-        if now - self.last >= (0.5 if self.tty else 10.0):
+        if self.done < self.total and now - self.last >= (0.5 if self.tty else 10.0):  # the last: close()
             self.last = now
             self._show(end="\r" if self.tty else "\n")
 
@@ -468,7 +468,9 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
               force: bool = False, echo=print) -> dict:
     """Run the runs of ``checked`` not yet in its results file; gather the file.
 
-    Returns ``{"path", "total", "run", "skipped", "not_ok", "failed"}``. Raises
+    Returns ``{"path", "total", "run", "skipped", "not_ok", "failed"}`` and, if it ran any,
+    ``workers``, ``connect_s`` (starting or reaching the cluster) and ``compute_s`` (from the
+    first task sent to the last row back) [s]. Raises
     :class:`SweepInterrupted` on Ctrl-C after writing every finished row.
     """
     from distributed import as_completed
@@ -488,7 +490,9 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
     client = cluster = None
     futures = []
     try:
+        connecting = wallclock.perf_counter()
         client, cluster = connect(workers, scheduler)
+        summary["connect_s"] = wallclock.perf_counter() - connecting
         n_workers = len(client.scheduler_info()["workers"]) or 1
         payloads = {}
         for label, path in checked.systems.items():
@@ -497,6 +501,7 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
             payloads[label] = client.scatter(payload, broadcast=True, hash=False)
         echo(f"  {len(todo)} runs on {n_workers} worker(s) ({scheduler or 'local cluster'})")
         batches = _batches(todo, n_workers, checked.sweep.runs_per_task)
+        submitting = wallclock.perf_counter()
         by_future = {}
         for batch in batches:
             future = client.submit(run_batch, [run.spec() for run in batch], payloads[batch[0].controller],
@@ -515,6 +520,8 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
             future.release()
             store.add(rows)
             progress.update(rows)
+        summary["compute_s"] = wallclock.perf_counter() - submitting
+        summary["workers"] = n_workers
         progress.close()
     except KeyboardInterrupt:
         progress.close()

@@ -79,10 +79,9 @@ def _plot_study(rows, study, controllers, path: Path) -> Path | None:
         fig, axes = plt.subplots(2, len(controllers), figsize=(4.2 * len(controllers), 7), squeeze=False)
         longest = max([v for r in rows if (v := r.get("settling_time_tilt_s")) is not None], default=1.0)
         for k, c in enumerate(controllers):
-            _map(axes[0, k], by[c], study, "balanced", f"{c}: balanced (yellow) / fell or failed", "viridis", 0, 1)
+            _map(axes[0, k], by[c], study, "balanced", f"{c}: balanced (yellow), fell (purple)", "viridis", 0, 1)
             image = _map(axes[1, k], [r for r in by[c] if r["balanced"]], study, "settling_time_tilt_s",
-                         f"{c}: 2% settling time of the tilt [s] (grey: not balanced or not settled)", "magma_r",
-                         0, longest)
+                         f"{c}: 2% settling of the tilt [s]\n(grey: fell, or not settled)", "magma_r", 0, longest)
             fig.colorbar(image, ax=axes[1, k], shrink=0.8)
     elif study["kind"] == "grid" and len(study["grid"]) == 1:
         axis = study["grid"][0]
@@ -98,9 +97,12 @@ def _plot_study(rows, study, controllers, path: Path) -> Path | None:
     elif study["random"]:
         sampled = [a["name"] for a in study["random"]]
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        peaks = _values(rows, "peak_tilt_deg")
+        peaks = peaks[np.isfinite(peaks)]
+        bins = np.linspace(peaks.min(), peaks.max() + 1e-9, 30) if len(peaks) else 10
         for c in controllers:
             balanced = np.mean([bool(r["balanced"]) for r in by[c]]) if by[c] else float("nan")
-            axes[0].hist(_values(by[c], "peak_tilt_deg"), bins=20, alpha=0.5,
+            axes[0].hist(_values(by[c], "peak_tilt_deg"), bins=bins, alpha=0.5,
                          label=f"{c} ({balanced:.0%} balanced)")
         axes[0].set_xlabel("peak tilt [deg]")
         axes[0].set_ylabel("runs")
