@@ -330,11 +330,17 @@ def run_design(args) -> int:
     from fmus.frontend import ModelicaError
 
     from .design import DesignError, design_from_fmu, load_weights
+    from .files import OutputError, check_output
 
-    try:  # refused before any work: a missing or wrong weights file
+    try:  # refused before any work: a missing or wrong weights file, a report that could not be written
         weights = load_weights(args.config)
+        if args.report:
+            check_output(args.report, "report")
     except DesignError as error:
         print(f"error: {error}", file=sys.stderr)
+        return 2
+    except OutputError as error:
+        print(f"error: --report {error}", file=sys.stderr)
         return 2
     try:
         (rig,) = build.build_fmus(["Rig"], echo=_message)

@@ -49,6 +49,7 @@ BAD_ARGUMENTS = [
     (["sweep", "{tmp}/nosuch.toml", "--workers", "0"], "error: --workers must be >= 1, got 0"),
     (["sweep-plot", "{tmp}/nosuch"], "error: {tmp}/nosuch: not a folder"),
     (["design", "--config", "{tmp}/nosuch.toml"], "error: {tmp}/nosuch.toml: No such file or directory"),
+    (["design", "--report", "{tmp}/no/such/dir/report.md"], "error: --report {tmp}/no/such/dir/report.md: "),
     (["calibrate", "{tmp}/nosuch.png"], "error: {tmp}/nosuch.png: no such file"),
     (["calibrate", "--pitch", "abc", "x.png"], "argument --pitch: invalid float value: 'abc'"),
     (["calibrate", "--pitch", "-1", "x.png"], "error: --pitch: "),
