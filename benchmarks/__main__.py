@@ -154,6 +154,8 @@ def measure(args, work: Path) -> dict:
     results["vision"]["calibration"] = vision.time_calibration(args.repeats)
     progress(f"   {vision.SCENARIO} scenario with sensor.kind = vision, then ideal x {args.repeats}")
     results["vision"]["loop"] = vision.time_sensor_in_loop(systems, args.repeats)
+    progress("   accuracy: detection without noise, angles over a tilt sweep")
+    results["vision"]["accuracy"] = vision.accuracy()
     progress("7. bridge: ip3d rig and ip3d bridge (LQR) for 5 s of real time")
     results["bridge"] = bridge_timing.run_both(5.0)
     progress("8. ip3d sweep on local Dask clusters, and the master against libcosim")

@@ -3,14 +3,17 @@
 Runs ``ip3d rig`` and ``ip3d bridge`` with the LQR controller for a few seconds and reads
 the timing the bridge prints at exit: loop period p50, p99 and max, deadline misses (a
 period over 1.5 times the nominal) and the sensor-to-command latency (camera frame
-received to the command computed from it). Three times, side by side: with the camera frames
-measured in the loop (``--vision loop``, the default), in a process of their own
-(``--vision process``), and in their own process with the loop in SCHED_FIFO
-(``--realtime-priority 50``).
+received to the command computed from it). Four times, side by side: with the camera frames
+measured in the loop (``--vision loop``, the default), the same with one CPU-bound process
+beside the rig and the bridge, in a process of their own (``--vision process``), and in
+their own process with the loop in SCHED_FIFO (``--realtime-priority 50``). The rig's own
+rates (telemetry packets and camera frames it sent per second) are printed next to the
+bridge's, to tell a slow rig from a slow bridge.
 """
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
 import subprocess
@@ -24,8 +27,17 @@ __all__ = ["run_bridge", "run_both", "format_part"]
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "process", priority: int = 0) -> dict:
-    """One bridge run against a fresh virtual rig; the figures it printed."""
+TARGETS = {"late_pct": 0.5, "p99": 1.20, "latency_p50": 0.8, "latency_p99": 1.5, "hog_late_pct": 2.0}
+"""Issue 12's targets for the default options (late cycles and period on an idle machine;
+``hog_late_pct`` with one CPU-bound process beside the rig and the bridge)."""
+
+
+def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "loop", priority: int = 0,
+               hog: bool = False) -> dict:
+    """One bridge run against a fresh virtual rig; the figures it and the rig printed.
+
+    ``hog``: a CPU-bound process (a busy loop) runs beside them for the whole run.
+    """
     import numpy as np
 
     from cosim.vision.calibration import calibrate
@@ -35,15 +47,16 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bridge-") as folder:
         folder = Path(folder)
         calibrate(render_calibration_sheet(Camera(), rng=np.random.default_rng(1))).save(folder / "calibration.json")
-        ready = folder / "ready.json"
-        rig = subprocess.Popen([sys.executable, "-m", "ip3d.cli", "rig", "--udp-port", "9480", "--camera-port", "9481",
-                                "--set", "psi_0=0.02", "--ready-file", str(ready), "--duration", str(seconds + 30)],
-                               cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        ready, rig_log = folder / "ready.json", folder / "rig.log"
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
+        rig = subprocess.Popen([sys.executable, "-m", "ip3d.cli", "rig", "--udp-port", "0", "--camera-port", "0",
+                                "--no-serial", "--set", "psi_0=0.02", "--ready-file", str(ready), "--duration",
+                                str(seconds + 30)], cwd=ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
         try:
             deadline = time.monotonic() + 30
             while not ready.exists():
                 if rig.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError("the virtual rig did not start")
+                    raise RuntimeError("the virtual rig did not start: " + rig_log.read_text())
                 time.sleep(0.05)
             endpoints = json.loads(ready.read_text())
             out = subprocess.run([sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
@@ -54,54 +67,75 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
         finally:
             rig.send_signal(signal.SIGTERM)
             rig.wait(10)
-    figures = {"output": out}
+            if busy is not None:
+                busy.kill()
+                busy.wait(10)
+        rig_out = rig_log.read_text()
+    figures = {"output": out, "rig_output": rig_out}
     for key, pattern in (("cycles", r"(\d+) cycles"), ("p50", r"period p50 ([\d.]+) ms"), ("p99", r"p99 ([\d.]+) ms, max"),
                          ("max", r"max ([\d.]+) ms"), ("misses", r"(\d+) deadline misses"),
                          ("latency_p50", r"sensor-to-command p50 ([\d.]+) ms"),
-                         ("latency_p99", r"sensor-to-command p50 [\d.]+ ms, p99 ([\d.]+) ms")):
+                         ("latency_p99", r"sensor-to-command p50 [\d.]+ ms, p99 ([\d.]+) ms"),
+                         ("telemetry", r"link: (\d+) frames")):
         match = re.search(pattern, out)
         figures[key] = float(match.group(1)) if match else float("nan")
+    match = re.search(r"sent (\d+) telemetry packets and (\d+) camera frames in ([\d.]+) s", rig_out)
+    figures["rig_telemetry_rate"], figures["rig_frame_rate"] = (
+        (int(match.group(1)) / float(match.group(3)), int(match.group(2)) / float(match.group(3))) if match
+        else (float("nan"), float("nan")))
+    figures["telemetry_rate"] = figures["telemetry"] / seconds
+    figures["late_pct"] = 100 * figures["misses"] / figures["cycles"] if figures["cycles"] else float("nan")
     figures["ok"] = "end of the run" in out
     figures["refused"] = "not permitted" in out
     return figures
 
 
-PLACEMENTS = (("loop", "loop", 0), ("process", "process", 0), ("process, FIFO 50", "process", 50))
+PLACEMENTS = (("loop", "loop", 0, False), ("loop, 1 CPU hog", "loop", 0, True), ("process", "process", 0, False),
+              ("process, FIFO 50", "process", 50, False))
+"""(label, --vision, --realtime-priority, a CPU hog beside the run); the first is the default."""
 
 
 def run_both(seconds: float = 5.0) -> dict:
-    """The vision work in the loop (default), in its own process, and in its own process
-    with the loop in SCHED_FIFO (needs root: shown as refused otherwise), one after the other."""
-    return {label: run_bridge(seconds, vision=vision, priority=priority) for label, vision, priority in PLACEMENTS}
+    """The default (the vision work in the loop) alone and with one CPU hog beside it, then
+    in its own process, and in its own process with the loop in SCHED_FIFO (needs root:
+    shown as refused otherwise), one after the other."""
+    return {label: run_bridge(seconds, vision=vision, priority=priority, hog=hog)
+            for label, vision, priority, hog in PLACEMENTS}
 
 
 def format_part(runs: dict, seconds: float) -> list[str]:
-    labels = [label for label, _, _ in PLACEMENTS]
+    labels = [label for label, *_ in PLACEMENTS]
     base = runs["loop"]
 
-    def cell(f, key, ratio):
-        text = f"{f[key]:.3f} {ratio}".strip() if f[key] == f[key] else "-"
-        return f"{text:>18}"
+    def cell(f, key):
+        return f"{f[key]:18.3f}" if f[key] == f[key] else f"{'-':>18}"
 
     lines = [f"7. Bridge real-time loop: LQRController against the virtual rig, {seconds:g} s at 1 kHz, "
              "separate processes, camera frames over UDP; where the vision work runs",
-             f"  {'ms':<32}" + "".join(f"{label:>18}" for label in labels),
-             ]
-    for label, key in (("loop period p50", "p50"), ("loop period p99", "p99"), ("loop period max", "max"),
-                       ("sensor-to-command latency p50", "latency_p50"),
-                       ("sensor-to-command latency p99", "latency_p99")):
-        row = f"  {label:<32}"
-        for name in labels:
-            f = runs[name]
-            ratio = f"({f[key] / base[key]:.2f}x)" if name != "loop" and f[key] == f[key] and base[key] else ""
-            row += cell(f, key, ratio)
-        lines.append(row)
+             f"  {'ms':<32}" + "".join(f"{label:>18}" for label in labels) + "   target (default, idle machine)"]
+    for label, key, target in (("loop period p50", "p50", ""), ("loop period p99", "p99", f"<= {TARGETS['p99']:g}"),
+                               ("loop period max", "max", ""),
+                               ("sensor-to-command latency p50", "latency_p50", f"<= {TARGETS['latency_p50']:g}"),
+                               ("sensor-to-command latency p99", "latency_p99", f"<= {TARGETS['latency_p99']:g}")):
+        lines.append(f"  {label:<32}" + "".join(cell(runs[name], key) for name in labels) + f"   {target}")
+    lines.append(f"  {'late cycles (> 1.5 ms) [%]':<32}" + "".join(cell(runs[name], "late_pct") for name in labels)
+                 + f"   <= {TARGETS['late_pct']:g} (with the hog <= {TARGETS['hog_late_pct']:g})")
+    lines.append(f"  {'telemetry received [1/s]':<32}" + "".join(cell(runs[name], "telemetry_rate") for name in labels))
+    lines.append(f"  {'rig: telemetry sent [1/s]':<32}" + "".join(cell(runs[name], "rig_telemetry_rate")
+                                                                  for name in labels) + "   (1000: the rig keeps up)")
+    lines.append(f"  {'rig: camera frames sent [1/s]':<32}" + "".join(cell(runs[name], "rig_frame_rate")
+                                                                      for name in labels) + "   (123)")
     for name in labels:
         f = runs[name]
         if f["refused"]:
             lines.append(f"  {name:<18} not permitted here (SCHED_FIFO needs root or CAP_SYS_NICE)")
             continue
+        verdict = ""
+        if name in ("loop", "loop, 1 CPU hog"):
+            limit = TARGETS["late_pct" if name == "loop" else "hog_late_pct"]
+            verdict = f"; late-cycle target {'met' if f['late_pct'] <= limit and f['ok'] else 'NOT met'}"
         lines.append(f"  {name:<18} deadline misses (period > 1.5 ms): {f['misses']:.0f} of {f['cycles']:.0f} cycles "
-                     f"({100 * f['misses'] / max(f['cycles'], 1):.1f} %); rod kept up: {'yes' if f['ok'] else 'NO'}")
-    lines.append("  (x): ratio to the default, loop")
+                     f"({f['late_pct']:.2f} %); rod kept up: {'yes' if f['ok'] else 'NO'}{verdict}")
+    lines.append(f"  (the targets hold for an idle machine; machine load when this part ran: {os.getloadavg()[0]:.2f})"
+                 if hasattr(os, "getloadavg") else "")
     return lines + [""]

@@ -20,7 +20,13 @@ import numpy as np
 
 from .fmu_calls import _timed
 
-__all__ = ["time_detection", "time_rendering", "time_calibration", "time_sensor_in_loop", "format_part"]
+__all__ = ["time_detection", "time_rendering", "time_calibration", "time_sensor_in_loop", "accuracy", "format_part",
+           "TARGETS"]
+
+TARGETS = {"tracking_ms": 0.10, "full_ms": 0.40, "render_ms": 0.30, "real_time": 20.0,
+           "detection_px": 0.05, "calibration_mm": 0.2, "angle_deg": 0.1}
+"""Issue 12's targets (times on an idle machine) and the accuracy bounds of the tests
+(tests/test_vision.py, tests/test_calibration.py), printed next to the figures."""
 
 POSITIONS = ((0.0, 0.0, 0.0), (0.08, 0.05, 0.0), (-0.2, 0.12, 0.0), (0.3, -0.25, 0.0))
 """Sphere centres [m] in the sphere plane (z = 0); the camera looks down from 1.2 m."""
@@ -204,6 +210,54 @@ def time_sensor_in_loop(systems_dir: Path, repeats: int) -> dict:
             "vision_ok": float(np.mean(results["vision"]["camera.vision_ok"]))}
 
 
+def accuracy() -> dict:
+    """The accuracy the tests bound, measured as they measure it.
+
+    Returns
+    -------
+    dict
+        ``detection_px``: the largest distance of a detection from the exact silhouette
+        centre over 60 noise-free frames at random positions in the field of view
+        (tests/test_vision.py); ``angle_deg``: the RMS angle error of the whole pipeline
+        (render with noise, detect, calibration, parallax-corrected angles) over a 7 x 7
+        sweep of tilts up to 15 degrees with the cart at random.
+    """
+    from cosim.vision.angles import tilt_angles
+    from cosim.vision.calibration import calibrate
+    from cosim.vision.camera import Camera
+    from cosim.vision.detect import SphereDetector, detect_sphere
+    from cosim.vision.render import Scene, render_calibration_sheet, render_sphere_frame
+
+    quiet = Camera(noise_std=0.0)
+    rng = np.random.default_rng(0)
+    radius = Scene().sphere_radius
+    worst = 0.0
+    for _ in range(60):
+        centre = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.25, 0.25), rng.uniform(-0.04, 0.0)])
+        found = detect_sphere(render_sphere_frame(quiet, centre))
+        truth = quiet.sphere_image_centre(centre, radius)
+        worst = max(worst, math.hypot(found.u - truth[0], found.v - truth[1]) if found.found else math.inf)
+    camera, length = _camera(), Scene().rod_length
+    mapping = calibrate(render_calibration_sheet(camera, rng=np.random.default_rng(3)))
+    detector, errors = SphereDetector(), []
+    for psi in np.radians(np.linspace(-15, 15, 7)):
+        for theta in np.radians(np.linspace(-15, 15, 7)):
+            cart = rng.uniform(-0.1, 0.1, 2)
+            centre = np.array([cart[0] + length * math.cos(theta) * math.sin(psi), cart[1] + length * math.sin(theta),
+                               length * math.cos(theta) * math.cos(psi) - length])
+            found = detector.detect(render_sphere_frame(camera, centre, cart=cart, rng=rng))
+            X, Y = mapping.to_world(found.u, found.v) if found.found else (math.nan, math.nan)
+            tilt = tilt_angles(float(X), float(Y), *cart, length, camera.position)
+            errors += [tilt.psi - psi, tilt.theta - theta]
+    return {"detection_px": worst, "angle_deg": math.degrees(math.sqrt(np.mean(np.square(errors))))}
+
+
+def _met(value: float, target: float, at_most: bool = True) -> str:
+    """``target <= 0.1: met`` (or ``NOT met``)."""
+    ok = value <= target if at_most else value >= target
+    return f"target {'<=' if at_most else '>='} {target:g}: {'met' if ok else 'NOT met'}"
+
+
 def _rate(seconds: float, frame_rate: float) -> str:
     """``ms/frame  frames/s  x camera`` columns."""
     return f"{seconds * 1e3:9.3f} {1.0 / seconds:9.0f} {1.0 / (seconds * frame_rate):8.1f}x"
@@ -227,6 +281,8 @@ def format_part(results: dict, repeats: int) -> list[str]:
         lines.append(f"  {where:<19} {_rate(row['tracking_s'], rate)}   {_rate(row['full_s'], rate)} "
                      f"{row['error_px']:8.3f}")
     lines += [f"  {'mean':<19} {_rate(d['tracking_s'], rate)}   {_rate(d['full_s'], rate)}",
+              f"  {'':<19} {_met(d['tracking_s'] * 1e3, TARGETS['tracking_ms']):>29}   "
+              f"{_met(d['full_s'] * 1e3, TARGETS['full_ms']):>29}",
               "  (x camera: how many times faster than the camera's frame rate; error: largest distance of a "
               "detection from the exact silhouette centre)",
               ""]
@@ -234,12 +290,13 @@ def format_part(results: dict, repeats: int) -> list[str]:
     lines += [f"  b. Rendering one frame (render_sphere_frame: sphere, rod and cart, noise), {r['frames']} frames "
               "at the positions above, rod tilted 3 deg",
               f"  {'':<19} {head}",
-              f"  {'render':<19} {_rate(r['render_s'], rate)}",
+              f"  {'render':<19} {_rate(r['render_s'], rate)}   {_met(r['render_s'] * 1e3, TARGETS['render_ms'])}",
               f"  {'render + tracking':<19} {_rate(r['render_s'] + d['tracking_s'], rate)}",
               ""]
     c = results["calibration"]
     lines += [f"  c. Calibration on a rendered sheet of 49 circles (RMS {c['rms_mm']:.3f} mm, "
-              f"largest {c['max_mm']:.3f} mm in the sheet plane), {CALIBRATIONS} calls per repeat",
+              f"largest {c['max_mm']:.3f} mm in the sheet plane; {_met(c['rms_mm'], TARGETS['calibration_mm'])}), "
+              f"{CALIBRATIONS} calls per repeat",
               f"  {'':<48} {'ms':>8}",
               f"  {'calibrate(image)':<48} {c['calibrate_s'] * 1e3:8.2f}",
               f"  {'  find_circles (threshold, blobs, centroids)':<48} {c['find_circles_s'] * 1e3:8.2f}",
@@ -254,9 +311,19 @@ def format_part(results: dict, repeats: int) -> list[str]:
               f"     only sensor.kind differs (the same camera rate and latency, {SCENARIO}.toml otherwise)",
               f"  {'sensor.kind':<48} {'wall [s]':>9} {'real-time':>10}",
               f"  {'vision (render, detect, calibration, angles)':<48} {o['vision_s']:9.3f} "
-              f"{o['duration'] / o['vision_s']:9.2f}x",
+              f"{o['duration'] / o['vision_s']:9.2f}x   {_met(o['duration'] / o['vision_s'], TARGETS['real_time'], False)}",
               f"  {'ideal (sampled angles)':<48} {o['ideal_s']:9.3f} {o['duration'] / o['ideal_s']:9.2f}x",
               f"  {'ratio vision/ideal':<48} {o['vision_s'] / o['ideal_s']:8.1f}x",
               f"  {'extra cost per camera frame [ms]':<48} {extra * 1e3:9.3f}",
               f"  (both build the system; vision_ok over the run: {100 * o['vision_ok']:.1f} % of the steps)"]
+    a = results.get("accuracy")
+    if a is not None:
+        lines += ["",
+                  "  e. Accuracy (the tests' bounds; must not move with the speed)",
+                  f"  {'detection error, 60 noise-free frames, largest [px]':<56} {a['detection_px']:8.4f}   "
+                  f"{_met(a['detection_px'], TARGETS['detection_px'])}",
+                  f"  {'calibration residual, RMS [mm] (c.)':<56} {c['rms_mm']:8.4f}   "
+                  f"{_met(c['rms_mm'], TARGETS['calibration_mm'])}",
+                  f"  {'angle error, 7 x 7 tilts to 15 deg with noise, RMS [deg]':<56} {a['angle_deg']:8.4f}   "
+                  f"{_met(a['angle_deg'], TARGETS['angle_deg'])}"]
     return lines

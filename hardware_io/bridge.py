@@ -8,8 +8,12 @@ for the behaviour on faults, and docs/protocol.md for the wire protocol.
 """
 from __future__ import annotations
 
+import collections
+import gc
+import logging
 import math
 import os
+import select
 import signal
 import sys
 import time
@@ -20,11 +24,14 @@ import numpy as np
 
 from . import protocol as P
 from .camera_source import CameraSource
+from .console import add_verbosity_options, configure_logging
 from .log import CycleLog
 from .transport import LinkError, open_link
 from .vision_process import VisionProcess
 
 __all__ = ["BridgeConfig", "Bridge", "BridgeStop", "add_commands"]
+
+LOG = logging.getLogger("ip3d.bridge")
 
 LOG_COLUMNS = {
     "time": "s", "cycle": "", "period": "s", "deadline_miss": "", "psi_m": "rad", "theta_m": "rad", "x_m": "m",
@@ -183,9 +190,10 @@ def drive_voltage(name: str, value: float, limit: float, t: float) -> float:
 class Bridge:
     """One run of the bridge (see the module docstring)."""
 
-    def __init__(self, config: BridgeConfig, echo=print):
+    def __init__(self, config: BridgeConfig, echo=None):
+        """``echo``: a callable taking each message line instead of the ``ip3d.bridge`` logger."""
         self.config = config
-        self.echo = echo
+        self._echo = echo
         self.stop_requested = None
         self.seq = 0
         self.tracker = P.SequenceTracker()
@@ -203,6 +211,19 @@ class Bridge:
         self.nacks: dict = {}  # (reason, rejected type) -> count
         self._previous_scheduling = None  # (policy, param) before --realtime-priority
         self.enable_refused = None
+        self.clock = time.perf_counter  # [s]; the same clock as the vision process's times
+        self.unmeasured = None  # (image, arrival [s from the start]): the newest frame not yet measured
+        self.frames_skipped = 0  # frames a newer one replaced before they were measured
+        self.vision_cost = 3e-4  # [s] a measurement's cost, learnt as the run goes
+        self._vision_costs = collections.deque(maxlen=32)  # [s] the last measurements' costs
+        self.frames_in_slack = self.frames_in_cycle = 0  # frames measured while waiting, in a cycle
+
+    def echo(self, line: str, level: int = logging.INFO) -> None:
+        """Say ``line`` (to ``echo`` if one was given, else to the ``ip3d.bridge`` logger)."""
+        if self._echo is not None:
+            self._echo(line)
+        else:
+            LOG.log(level, line)
 
     # ---- link ----
     def send(self, message) -> None:
@@ -253,7 +274,7 @@ class Bridge:
         key = (nack.reason, nack.rejected_type)
         self.nacks[key] = self.nacks.get(key, 0) + 1
         if self.nacks[key] == 1:
-            self.echo(f"bridge: the rig refused {_type_name(nack.rejected_type)}: {_nack_text(nack)}")
+            self.echo(f"bridge: the rig refused {_type_name(nack.rejected_type)}: {_nack_text(nack)}", logging.WARNING)
 
     def enable(self, clock) -> None:
         """ENABLE, then wait for the telemetry to show the drives enabled (or a NACK)."""
@@ -290,7 +311,10 @@ class Bridge:
 
     # ---- measurement ----
     def take_frames(self, now: float) -> None:
-        """The sphere sightings since the last cycle -> the tilt angles (``self.measurement``)."""
+        """The sphere sightings since the last cycle -> the tilt angles (``self.measurement``).
+
+        In the loop (``--vision loop``), the newest frame not yet measured is measured now;
+        :meth:`wait` measures most frames in the slack before a cycle instead."""
         if isinstance(self.camera, VisionProcess):
             try:
                 sightings = self.camera.poll()
@@ -300,11 +324,52 @@ class Bridge:
                 if sighting.found:
                     self._measure(sighting.X, sighting.Y, sighting.arrival - self.start)
             return
-        for number, image in self.camera.poll(now):
-            found = self.detector.detect(image)
-            if found.found:
-                X, Y = self.calibration.to_world(found.u, found.v)
-                self._measure(float(X), float(Y), now)
+        self._receive_frames()
+        if self.unmeasured is not None:
+            self._measure_frame()
+            self.frames_in_cycle += 1
+
+    def _receive_frames(self) -> None:
+        """The frames that arrived: the newest waits to be measured; an older one still
+        waiting is dropped (counted), a late frame is worth less than a fresh one."""
+        for _number, image in self.camera.poll(self.clock() - self.start):
+            if self.unmeasured is not None:
+                self.frames_skipped += 1
+            self.unmeasured = (image, self.clock() - self.start)
+
+    def _measure_frame(self) -> None:
+        """Detect the sphere in the waiting frame, map it, and take the angles."""
+        image, arrival = self.unmeasured
+        self.unmeasured = None
+        began = self.clock()
+        found = self.detector.detect(image)
+        if found.found:
+            X, Y = self.calibration.to_world(found.u, found.v)
+            self._measure(float(X), float(Y), arrival)
+        # what a measurement costs, for wait(): the median of the last 32 (one that was
+        # preempted does not count)
+        self._vision_costs.append(self.clock() - began)
+        self.vision_cost = sorted(self._vision_costs)[len(self._vision_costs) // 2]
+
+    def wait(self, deadline: float) -> None:
+        """Sleep until ``deadline`` (a ``clock()`` value). With a UDP camera in the loop, the
+        frames' datagrams are received while waiting, and a complete frame is measured at
+        once if that fits before the deadline: the cycles stay short and the command that
+        follows uses the frame (sensor-to-command latency)."""
+        socket = getattr(self.camera, "socket", None) if isinstance(self.camera, CameraSource) else None
+        while True:
+            remaining = deadline - self.clock()
+            if remaining <= 0:
+                return
+            if socket is None:
+                time.sleep(remaining)
+                return
+            readable, _, _ = select.select([socket], [], [], remaining)
+            if readable:
+                self._receive_frames()
+                if self.unmeasured is not None and deadline - self.clock() > 2 * self.vision_cost + 1e-4:
+                    self._measure_frame()
+                    self.frames_in_slack += 1
 
     def _measure(self, X: float, Y: float, seen: float) -> None:
         from cosim.vision.angles import tilt_angles
@@ -330,7 +395,7 @@ class Bridge:
 
         cfg = self.config
         cfg.check()
-        clock = time.perf_counter
+        clock = self.clock
         start = self.start = clock()
         self.camera = None
         try:  # before the link: a log that cannot be written is refused before connecting
@@ -375,7 +440,7 @@ class Bridge:
             self._restore_scheduling()
             raise
         controller = None
-        enabled = False
+        enabled = steady = False
         reason, ok = "", False
         previous_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
@@ -406,6 +471,8 @@ class Bridge:
                                      f"{math.degrees(theta):.1f} deg and the cart at ({x * 100:.1f}, {y * 100:.1f}) cm; "
                                      f"start within {cfg.start_tilt_deg:g} deg and {cfg.start_travel_m * 100:g} cm")
                 controller = self._controller(psi, x, theta, y)
+            _steady_state()  # before ENABLE: its full collection takes tens of milliseconds
+            steady = True
             enabled = True  # from here on, every way out sends 0 V and DISABLE
             self.enable(clock)
             dt = 1.0 / cfg.rate
@@ -463,7 +530,7 @@ class Bridge:
                 next_deadline += dt
                 delay = next_deadline - clock()
                 if delay > 0:
-                    time.sleep(delay)
+                    self.wait(next_deadline)
                 elif delay < -0.05:
                     next_deadline = clock()
         except BridgeStop as stop:
@@ -473,6 +540,8 @@ class Bridge:
         except Exception as error:  # the controller FMU or anything else: stop safely, say what
             reason = f"{type(error).__name__}: {error}"
         finally:
+            if steady:
+                _steady_state(False)
             if enabled:
                 self._safe_stop()
             if getattr(self, "_block", None) is not None:
@@ -483,7 +552,7 @@ class Bridge:
                 signal.signal(s, handler)
             self._restore_scheduling()
             self.link.close()
-        self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled")
+        self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled", logging.INFO if ok else logging.WARNING)
         d, q = self.link.decoder, self.tracker
         self.echo(f"bridge: link: {d.frames} frames, {d.crc_errors} CRC errors, {d.malformed} malformed, "
                   f"{q.lost} lost by sequence" + (f", {self.link.foreign} datagrams from other hosts ignored"
@@ -587,6 +656,39 @@ class Bridge:
         if "latency_p50_ms" in s:
             line += f"; sensor-to-command p50 {s['latency_p50_ms']:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms"
         self.echo(line)
+        if isinstance(self.camera, CameraSource):
+            self.echo(f"bridge: camera frames measured in the loop: {self.frames_in_slack} while waiting for a cycle, "
+                      f"{self.frames_in_cycle} in a cycle, {self.frames_skipped} skipped for a newer one; a measurement "
+                      f"took {self.vision_cost * 1e3:.2f} ms (the median of the last 32)", logging.DEBUG)
+
+
+def _steady_state(on: bool = True) -> None:
+    """Prepare the process for the fixed-rate loop (``on``) or undo it.
+
+    The objects made at the start (FMU, imports, buffers) are frozen out of the garbage
+    collector and automatic collection is off while the loop runs: a collection of the
+    whole heap takes milliseconds, more than a cycle. What little cyclic garbage the loop
+    makes waits for the end of the run. The timer slack (Linux: 50 us by default, added to
+    every sleep) is cut to 1 us so that the wake-ups keep the period.
+    """
+    if on:
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+    else:
+        gc.enable()
+        gc.unfreeze()
+    _set_timer_slack(1000 if on else 50000)
+
+
+def _set_timer_slack(nanoseconds: int) -> None:
+    """prctl(PR_SET_TIMERSLACK) of this thread; nothing where there is no such call."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(29, ctypes.c_ulong(nanoseconds), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
 
 
 def _steps(text: str) -> list:
@@ -606,16 +708,23 @@ def _steps(text: str) -> list:
 def add_commands(commands) -> None:
     bridge = commands.add_parser("bridge", help="run a controller FMU against the rig in real time",
                                  description=__doc__.split("\n\n")[1])
-    bridge.add_argument("--fmu", type=Path, default=None, help="controller FMU (e.g. build/fmus/LQRController.fmu)")
-    bridge.add_argument("--rig", required=True, help="serial:///dev/ttyUSB0?baud=115200 or udp://HOST:PORT")
-    bridge.add_argument("--camera", default=None, help="udp://HOST:PORT (virtual rig) or a directory of frames")
-    bridge.add_argument("--calibration", type=Path, default=Path("calibration.json"))
-    bridge.add_argument("--duration", type=float, default=None, help="[s] (default: until Ctrl-C)")
-    bridge.add_argument("--log", type=Path, default=None, help="CSV log of every cycle")
+    bridge.add_argument("--fmu", type=Path, default=None,
+                        help="controller FMU, e.g. build/fmus/LQRController.fmu (closed loop; default: none)")
+    bridge.add_argument("--rig", required=True,
+                        help="the rig: serial:///dev/ttyUSB0?baud=921600 or udp://HOST:PORT (required)")
+    bridge.add_argument("--camera", default=None,
+                        help="camera: udp://HOST:PORT (virtual rig), a directory of PNG/PGM frames, a video file or "
+                             "a V4L2 device /dev/videoN (closed loop; default: none)")
+    bridge.add_argument("--calibration", type=Path, default=Path("calibration.json"),
+                        help="the camera calibration JSON of ip3d calibrate")
+    bridge.add_argument("--duration", type=float, default=None, help="run time [s] (default: until Ctrl-C)")
+    bridge.add_argument("--log", type=Path, default=None, help="CSV log of every cycle (default: none)")
     bridge.add_argument("--rate", type=float, default=BridgeConfig.rate, help="control rate [Hz]")
     bridge.add_argument("--v-max", type=float, default=BridgeConfig.v_max, help="voltage clamp [V]")
-    bridge.add_argument("--tilt-limit-deg", type=float, default=BridgeConfig.tilt_limit_deg)
-    bridge.add_argument("--travel-limit-m", type=float, default=BridgeConfig.travel_limit_m)
+    bridge.add_argument("--tilt-limit-deg", type=float, default=BridgeConfig.tilt_limit_deg,
+                        help="stop when |psi| or |theta| exceeds this [deg]")
+    bridge.add_argument("--travel-limit-m", type=float, default=BridgeConfig.travel_limit_m,
+                        help="stop when |x| or |y| exceeds this [m]")
     bridge.add_argument("--camera-timeout-s", type=float, default=BridgeConfig.camera_timeout_s,
                         help="stop when no usable camera frame came for this long [s]")
     bridge.add_argument("--telemetry-timeout-s", type=float, default=BridgeConfig.telemetry_timeout_s,
@@ -623,30 +732,34 @@ def add_commands(commands) -> None:
     bridge.add_argument("--watchdog-ms", type=int, default=BridgeConfig.watchdog_ms,
                         help="the rig's watchdog: drives off when no command came for this long [ms]")
     bridge.add_argument("--camera-position", default=None, metavar="X,Y,H",
-                        help="camera centre [m] (height above the sphere plane) for the parallax correction")
+                        help="camera centre [m] (H: height above the sphere plane) for the parallax correction "
+                             "(default: none, no correction)")
     bridge.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help="controller FMU parameter, e.g. --set 'K[1,1]=-900' (V_max is --v-max)")
+                        help="controller FMU parameter in its own unit, e.g. --set 'K[1,1]=-900' (V_max is --v-max); "
+                             "repeatable (default: the FMU's values)")
     bridge.add_argument("--vision", choices=("loop", "process"), default=BridgeConfig.vision,
-                        help="where the camera frames are received and measured: in the control loop (default) "
-                             "or in a process of their own (fewer late cycles, but only on an otherwise idle "
-                             "machine; see docs/bridge.md)")
+                        help="where the camera frames are received and measured: loop: in the control loop (in the "
+                             "slack before a cycle when the measurement fits there); process: in a process of their "
+                             "own (only on an otherwise idle machine or with --realtime-priority; see docs/bridge.md)")
     bridge.add_argument("--realtime-priority", type=int, default=BridgeConfig.realtime_priority, metavar="N",
                         help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
-                             "CAP_SYS_NICE); 0: the normal class (default)")
+                             "CAP_SYS_NICE); 0: the normal class")
     bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
-                        help="open loop: apply these voltage steps (T [s] from the start of the run) instead of a controller (identification)")
+                        help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
+                             "instead of a controller, for identification (default: none, closed loop)")
+    add_verbosity_options(bridge)
     bridge.set_defaults(run=run_bridge)
 
     from .identify import run_identify
     from .plot import run_plot_log
 
     plot = commands.add_parser("plot-log", help="plot a bridge log")
-    plot.add_argument("log", type=Path)
+    plot.add_argument("log", type=Path, help="a CSV log of ip3d bridge --log")
     plot.add_argument("--out", type=Path, default=None, help="PNG to write (default: LOG with .png)")
     plot.set_defaults(run=run_plot_log)
 
     identify = commands.add_parser("identify", help="fit the cart model (a, b per axis) from a log of voltage steps")
-    identify.add_argument("log", type=Path)
+    identify.add_argument("log", type=Path, help="a CSV log of ip3d bridge --voltage-steps ... --log")
     identify.set_defaults(run=run_identify)
 
 
@@ -668,7 +781,8 @@ def run_bridge(args) -> int:
                               voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [],
                               vision=args.vision, realtime_priority=args.realtime_priority)
         config.check()
-        return Bridge(config, echo=lambda line: print(line, flush=True)).run()
+        configure_logging(LOG.name, args)
+        return Bridge(config).run()
     except OptionError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
