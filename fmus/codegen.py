@@ -38,7 +38,7 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
                                [ca.densify(model.calculated_parameters), ca.densify(model.initial_states)]),
         "ode": ca.Function(PREFIX + "ode", args, [ca.densify(model.derivatives)]),
         "outputs": ca.Function(PREFIX + "outputs", args, [ca.densify(model.algebraics)]),
-        "jacobian": ca.Function(PREFIX + "jacobian", args, [ca.densify(jacobian)]),
+        "jacobian": ca.Function(PREFIX + "jacobian", args, [jacobian]),  # sparse: ip3d_model.h
         "indicators": ca.Function(PREFIX + "indicators", args, [ca.densify(model.indicators)]),
         "event_update": ca.Function(PREFIX + "event_update", [t, x, u, p, model.pre_discrete, model.initial_flag],
                                     [ca.densify(model.discrete_update), ca.densify(model.reinit_states),
@@ -82,6 +82,10 @@ def write_sources(model: SymbolicModel, guid: str, tolerance: float, directory: 
     integers = ",\n    ".join(_c_ref(v) for v in model.fmi_integers) or "{IP3D_IN_P, 0, \"\", NAN, NAN}"
     booleans = ",\n    ".join(_c_ref(v) for v in model.fmi_booleans) or "{IP3D_IN_P, 0, \"\", NAN, NAN}"
     counts = model.counts()
+    pattern = casadi_functions(model)["jacobian"].sparsity_out(0)
+    rows, cols = pattern.get_triplet()  # in CasADi's column-major nonzero order
+    jac_rows = ", ".join(map(str, rows)) or "0"
+    jac_cols = ", ".join(map(str, cols)) or "0"
     calls = "\n".join(f"    .{f} = {{{PREFIX}{f}, {PREFIX}{f}_work}}," for f in FUNCTIONS)
     text = f"""/* Model descriptor of {model.name} for the shared FMI 2.0 shell (written by fmus/codegen.py). */
 #include <math.h>
@@ -99,6 +103,8 @@ static const double maximum[] = {{ {maxima or "0"} }};
 static const unsigned char state_start_exact[] = {{ {exact} }};
 static const double start_all[] = {{ {start_all or "0"} }};
 static const double discrete_start[] = {{ {discrete_start or "0"} }};
+static const int jacobian_rows[] = {{ {jac_rows} }};
+static const int jacobian_cols[] = {{ {jac_cols} }};
 static const ip3d_discrete_ref integers[] = {{
     {integers}
 }};
@@ -133,6 +139,9 @@ const ip3d_model_t ip3d_model = {{
     .n_booleans = {len(model.fmi_booleans)},
     .booleans = booleans,
 {calls}
+    .jacobian_nnz = {len(rows)},
+    .jacobian_rows = jacobian_rows,
+    .jacobian_cols = jacobian_cols,
 }};
 """
     (directory / "model.c").write_text(text)

@@ -192,6 +192,7 @@ typedef struct {
     double *values;
     double *p, *cpar, *x, *dx, *u, *alg, *d, *shell, *x_start;
     double *jacobian; /* dense d[dx; alg]/d[x; u] */
+    double *jacobian_nz; /* its structural nonzeros, as the generated function writes them */
     /* event scratch */
     double *z, *d_new, *x_new;
     unsigned char *sign_a, *sign_b;
@@ -512,13 +513,18 @@ static fmi2Status update(instance *c, function_id f) {
     return fmi2OK;
 }
 
+/* The dense Jacobian from the generated function's structural nonzeros. */
 static fmi2Status update_jacobian(instance *c, function_id f) {
     double *res[1];
+    size_t rows = (size_t)(M->n_states + M->n_algebraics), k;
     if (ensure_initialized(c, f) != fmi2OK) return fmi2Error;
     if (c->jacobian_current) return fmi2OK;
-    res[0] = c->jacobian;
+    res[0] = c->jacobian_nz;
     if (eval_model(c, &M->jacobian, c->time, c->x, NULL, res, 1))
         return fail(c, "%s: evaluation of the Jacobian failed at t = %g", ALLOWED[f].name, c->time);
+    memset(c->jacobian, 0, sizeof(double) * rows * (size_t)(M->n_states + M->n_inputs));
+    for (k = 0; k < (size_t)M->jacobian_nnz; k++)
+        c->jacobian[(size_t)M->jacobian_cols[k] * rows + (size_t)M->jacobian_rows[k]] = c->jacobian_nz[k];
     c->jacobian_current = 1;
     return fmi2OK;
 }
@@ -585,6 +591,13 @@ static const char *descriptor_error(void) {
     if (M->n_discrete > 0 && M->discrete_start == NULL) return "discrete_start is NULL";
     if ((M->n_integers > 0 && M->integers == NULL) || (M->n_booleans > 0 && M->booleans == NULL)) return "integers or booleans is NULL";
     if (!(M->default_tolerance > 0 && M->default_tolerance < 1)) return "default_tolerance is not in (0, 1)";
+    if (M->jacobian_nnz < 0 || M->jacobian_nnz > (M->n_states + M->n_algebraics) * (M->n_states + M->n_inputs) ||
+        (M->jacobian_nnz > 0 && (M->jacobian_rows == NULL || M->jacobian_cols == NULL)))
+        return "jacobian_nnz is out of range or its pattern is NULL";
+    for (i = 0; i < M->jacobian_nnz; i++)
+        if (M->jacobian_rows[i] < 0 || M->jacobian_rows[i] >= M->n_states + M->n_algebraics ||
+            M->jacobian_cols[i] < 0 || M->jacobian_cols[i] >= M->n_states + M->n_inputs)
+            return "a nonzero of the Jacobian's pattern is outside the matrix";
     for (i = 0; i < (int)(sizeof functions / sizeof functions[0]); i++)
         if (functions[i].f->eval == NULL || functions[i].f->work == NULL) {
             snprintf(message, sizeof message, "function %s is NULL", functions[i].name);
@@ -628,6 +641,7 @@ static void free_instance(instance *c) {
     if (c == NULL) return;
     release(c, c->values);
     release(c, c->jacobian);
+    release(c, c->jacobian_nz);
     release(c, c->z);
     release(c, c->d_new);
     release(c, c->x_new);
@@ -711,6 +725,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (ws.n_res < 3) ws.n_res = 3;
     c->values = (double *)allocate(c, (size_t)n_values(), sizeof(double));
     c->jacobian = (double *)allocate(c, (size_t)((n_x + M->n_algebraics) * (n_x + M->n_inputs)), sizeof(double));
+    c->jacobian_nz = (double *)allocate(c, (size_t)(M->jacobian_nnz > 0 ? M->jacobian_nnz : 1), sizeof(double));
     c->z = (double *)allocate(c, (size_t)M->n_event_indicators, sizeof(double));
     c->d_new = (double *)allocate(c, (size_t)M->n_discrete, sizeof(double));
     c->x_new = (double *)allocate(c, (size_t)n_x, sizeof(double));
@@ -719,7 +734,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->xtmp = (double *)allocate(c, (size_t)n_x, sizeof(double));
     c->xhi = (double *)allocate(c, (size_t)n_x, sizeof(double));
     c->rollback = (unsigned char *)allocate(c, snapshot_size(), 1);
-    ok = c->instance_name && c->values && c->jacobian && c->z && c->d_new && c->x_new && c->sign_a && c->sign_b &&
+    ok = c->instance_name && c->values && c->jacobian && c->jacobian_nz && c->z && c->d_new && c->x_new && c->sign_a && c->sign_b &&
          c->xtmp && c->xhi && c->rollback;
     for (i = 0; i < 7; i++) {
         c->k[i] = (double *)allocate(c, (size_t)n_x, sizeof(double));

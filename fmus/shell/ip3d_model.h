@@ -80,9 +80,14 @@ typedef struct {
     ip3d_function ode;
     /* outputs(t, x, u, p, d) -> alg (all n_algebraics_all) */
     ip3d_function outputs;
-    /* jacobian(t, x, u, p, d) -> d[der(x); alg[0..n_algebraics-1]]/d[x; u[0..n_inputs-1]],
-     * dense, column-major */
+    /* jacobian(t, x, u, p, d) -> the structural nonzeros of
+     * d[der(x); alg[0..n_algebraics-1]]/d[x; u[0..n_inputs-1]] in CasADi's column-major
+     * order; nonzero k sits at row jacobian_rows[k], column jacobian_cols[k] (the rest of
+     * the matrix is zero). Sparse so that a large model's C stays small. */
     ip3d_function jacobian;
+    int jacobian_nnz;
+    const int *jacobian_rows;
+    const int *jacobian_cols;
     /* indicators(t, x, u, p, d) -> z (n_event_indicators); a state event is a change of
      * (z_i > 0) between two points of the integration */
     ip3d_function indicators;

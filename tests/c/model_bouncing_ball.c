@@ -84,6 +84,10 @@ static const unsigned char state_start_exact[] = {0, 1};
 static const double discrete_start[N_D] = {0.0, 0.0, 0.0, 0.0, 0.0};
 static const ip3d_discrete_ref integers[] = {{IP3D_IN_D, D_N, "n", NAN, NAN}};
 
+/* the Jacobian written dense: every entry a structural nonzero, column-major */
+static const int jacobian_rows[] = {0, 1, 2, 0, 1, 2, 0, 1, 2};
+static const int jacobian_cols[] = {0, 0, 0, 1, 1, 1, 2, 2, 2};
+
 const ip3d_model_t ip3d_model = {
     .model_name = "BouncingBall",
     .guid = "{b0a1c2d3-0000-4000-8000-000000000001}",
@@ -114,6 +118,9 @@ const ip3d_model_t ip3d_model = {
     .ode = FIXTURE_FUNCTION(ode),
     .outputs = FIXTURE_FUNCTION(outputs),
     .jacobian = FIXTURE_FUNCTION(jacobian),
+    .jacobian_nnz = 9,
+    .jacobian_rows = jacobian_rows,
+    .jacobian_cols = jacobian_cols,
     .indicators = FIXTURE_FUNCTION(indicators),
     .event_update = FIXTURE_FUNCTION(event_update),
 };

@@ -57,6 +57,10 @@ static const double minimum[] = {NAN, NAN, NAN, NAN, NAN, NAN, NAN};
 static const double maximum[] = {NAN, NAN, NAN, NAN, NAN, NAN, NAN};
 static const unsigned char state_start_exact[] = {0};
 
+/* the Jacobian written dense: every entry a structural nonzero, column-major */
+static const int jacobian_rows[] = {0, 1, 0, 1};
+static const int jacobian_cols[] = {0, 0, 1, 1};
+
 const ip3d_model_t ip3d_model = {
     .model_name = "Decay",
     .guid = "{b0a1c2d3-0000-4000-8000-000000000004}",
@@ -87,6 +91,9 @@ const ip3d_model_t ip3d_model = {
     .ode = FIXTURE_FUNCTION(ode),
     .outputs = FIXTURE_FUNCTION(outputs),
     .jacobian = FIXTURE_FUNCTION(jacobian),
+    .jacobian_nnz = 4,
+    .jacobian_rows = jacobian_rows,
+    .jacobian_cols = jacobian_cols,
     .indicators = FIXTURE_FUNCTION(indicators),
     .event_update = FIXTURE_FUNCTION(event_update),
 };

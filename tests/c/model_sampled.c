@@ -77,6 +77,10 @@ static const unsigned char state_start_exact[] = {1};
 static const double discrete_start[N_D] = {-1.0, 0.0, 0.0};
 static const ip3d_discrete_ref integers[] = {{IP3D_IN_D, D_TICKS, "ticks", NAN, NAN}};
 
+/* the Jacobian written dense: every entry a structural nonzero, column-major */
+static const int jacobian_rows[] = {0, 1};
+static const int jacobian_cols[] = {0, 0};
+
 const ip3d_model_t ip3d_model = {
     .model_name = "Sampled",
     .guid = "{b0a1c2d3-0000-4000-8000-000000000002}",
@@ -107,6 +111,9 @@ const ip3d_model_t ip3d_model = {
     .ode = FIXTURE_FUNCTION(ode),
     .outputs = FIXTURE_FUNCTION(outputs),
     .jacobian = FIXTURE_FUNCTION(jacobian),
+    .jacobian_nnz = 2,
+    .jacobian_rows = jacobian_rows,
+    .jacobian_cols = jacobian_cols,
     .indicators = FIXTURE_FUNCTION(indicators),
     .event_update = FIXTURE_FUNCTION(event_update),
 };

@@ -75,6 +75,10 @@ static const ip3d_discrete_ref integers[] = {{IP3D_IN_P, P_N, "N", 1.0, 10.0}, {
 static const ip3d_discrete_ref booleans[] = {
     {IP3D_IN_P, P_ENABLED, "enabled", NAN, NAN}, {IP3D_IN_U, U_ON, "on", NAN, NAN}, {IP3D_IN_ALG, 1, "positive", NAN, NAN}};
 
+/* the Jacobian written dense: every entry a structural nonzero, column-major */
+static const int jacobian_rows[] = {0, 1, 0, 1};
+static const int jacobian_cols[] = {0, 0, 1, 1};
+
 const ip3d_model_t ip3d_model = {
     .model_name = "Switch",
     .guid = "{b0a1c2d3-0000-4000-8000-000000000003}",
@@ -105,6 +109,9 @@ const ip3d_model_t ip3d_model = {
     .ode = FIXTURE_FUNCTION(ode),
     .outputs = FIXTURE_FUNCTION(outputs),
     .jacobian = FIXTURE_FUNCTION(jacobian),
+    .jacobian_nnz = 4,
+    .jacobian_rows = jacobian_rows,
+    .jacobian_cols = jacobian_cols,
     .indicators = FIXTURE_FUNCTION(indicators),
     .event_update = FIXTURE_FUNCTION(event_update),
 };
