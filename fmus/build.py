@@ -140,9 +140,16 @@ def _build_description(name: str, files: list[str]) -> str:
 """
 
 
+# Generated C above this size takes the compiler long enough to say so first [bytes].
+LARGE_SOURCE = 1_000_000
+
+
 def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FMU_DIR,
-              force: bool = False) -> BuildResult:
-    """Build one FMU (skipped when its key is unchanged, unless ``force``)."""
+              force: bool = False, echo=None) -> BuildResult:
+    """Build one FMU (skipped when its key is unchanged, unless ``force``).
+
+    ``echo`` (a print-like callable) hears about the long stages of a large model.
+    """
     started = time.perf_counter()
     out_dir = Path(out_dir)
     fmu_path = out_dir / f"{spec.name}.fmu"
@@ -179,6 +186,9 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
     (work / "documentation" / "flat_model.mo").write_text(
         "// rumoca's printed flat model, for reading only: the FMU is built from rumoca's flat IR\n"
         "// (it holds when clauses and algorithms that this print leaves out).\n" + source.text)
+    size = sum(path.stat().st_size for path in sources.glob("*.c"))
+    if echo is not None and size > LARGE_SOURCE:
+        echo(f"  {spec.name}: compiling {size / 1e6:.1f} MB of generated C (a large model: this can take minutes)")
     _compile(sources, work / "binaries" / PLATFORM / f"{spec.name}.so")
     out_dir.mkdir(parents=True, exist_ok=True)
     partial = fmu_path.with_suffix(".fmu.partial")
@@ -192,7 +202,7 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
 
 
 def build_class(model_class: str, package_dir: Path = PACKAGE_DIR, out_dir: Path = FMU_DIR,
-                force: bool = False) -> BuildResult:
+                force: bool = False, echo=None) -> BuildResult:
     """Build one class of a package into ``<out_dir>/<last name>.fmu``.
 
     The class's ``experiment`` annotation (StartTime, StopTime, Tolerance, Interval) gives
@@ -205,7 +215,7 @@ def build_class(model_class: str, package_dir: Path = PACKAGE_DIR, out_dir: Path
         raise BuildError(f"--class {model_class}: it must start with the package's name {package_dir.name}")
     experiment = frontend.experiment_annotation(package_dir, model_class)
     spec = FmuSpec(model_class.rsplit(".", 1)[-1], model_class, Experiment(**experiment))
-    return build_fmu(spec, package_dir, out_dir, force)
+    return build_fmu(spec, package_dir, out_dir, force, echo=echo)
 
 
 def build_fmus(names: list[str] | None = None, force: bool = False, package_dir: Path = PACKAGE_DIR,
@@ -221,7 +231,7 @@ def build_fmus(names: list[str] | None = None, force: bool = False, package_dir:
         if generator and generator not in generated:
             _run_generator(generator, package_dir, out_dir, echo)
             generated.add(generator)
-        result = build_fmu(specs[name], package_dir, out_dir, force)
+        result = build_fmu(specs[name], package_dir, out_dir, force, echo=echo)
         state = "built" if result.rebuilt else "up to date"
         echo(f"  {name + '.fmu':<24} {state:<11} {result.seconds:6.2f} s")
         results.append(result)

@@ -62,7 +62,7 @@ def run_build(args) -> int:
     print("Building FMUs:", file=sys.stderr)
     try:
         if args.model_class:
-            result = build.build_class(args.model_class, force=args.force, **options)
+            result = build.build_class(args.model_class, force=args.force, echo=print, **options)
             print(f"  {result.path}  {'built' if result.rebuilt else 'up to date'}  {result.seconds:.2f} s")
         else:
             build.build_fmus(args.names or None, force=args.force, **options)
