@@ -242,30 +242,38 @@ _BOX_CORNERS = np.array([[dx, dy, dz] for dx in (-1, 1) for dy in (-1, 1) for dz
 
 def _draw_cart_and_rod(image, camera, sphere, cart, scene):
     joint = np.array([cart[0], cart[1], -scene.rod_length])
-    # cart: a square at the joint's height
+    # cart: a square at the joint's height; rod: a thick line from the joint to the sphere
     h = scene.cart_half_size
-    square = np.array([[cart[0] + sx * h, cart[1] + sy * h, joint[2]] for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
-    _fill_polygon(image, camera.project(square), scene.cart)
-    # rod: a thick line from the joint to the sphere
-    ends = camera.project(np.array([joint, sphere]))
+    points = np.array([[cart[0] + sx * h, cart[1] + sy * h, joint[2]] for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+                      + [joint, sphere])
+    uv = camera.project(points)  # one projection for the six points
+    _fill_polygon(image, uv[:4], scene.cart)
     width = max(1.0, camera.focal_px * scene.rod_radius / camera.to_camera(sphere)[2])
-    _draw_segment(image, ends[0], ends[1], width, scene.rod)
+    _draw_segment(image, uv[4], uv[5], width, scene.rod)
 
 
 def _fill_polygon(image, corners, level):
+    """Set the pixels whose centres lie inside the convex polygon ``corners`` (n, 2) [px]
+    or on its edges, row by row: on row v each edge bounds u from one side."""
     u0, v0 = np.maximum(np.floor(corners.min(axis=0)).astype(int), 0)
     u1, v1 = np.minimum(np.ceil(corners.max(axis=0)).astype(int) + 1, [image.shape[1], image.shape[0]])
     if u0 >= u1 or v0 >= v1:
         return
-    U, V = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
-    inside = np.ones(U.shape, dtype=bool)
-    n = len(corners)
-    signs = []
-    for k in range(n):
-        a, b = corners[k], corners[(k + 1) % n]
-        signs.append((b[0] - a[0]) * (V - a[1]) - (b[1] - a[1]) * (U - a[0]))
-    signs = np.array(signs)
-    inside = np.all(signs >= 0, axis=0) | np.all(signs <= 0, axis=0)
+    a, b = corners, np.roll(corners, -1, axis=0)
+    orientation = np.sign(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]))
+    if orientation == 0:
+        return  # a degenerate polygon covers no pixel centre
+    # edge k: orientation * ((bx - ax) (v - ay) - (by - ay) (u - ax)) >= 0, i.e. e u <= c
+    v = np.arange(v0, v1, dtype=float)
+    e = orientation * (b[:, 1] - a[:, 1])[:, None]
+    c = orientation * ((b[:, 0] - a[:, 0])[:, None] * (v[None, :] - a[:, 1:2]) + (b[:, 1] - a[:, 1])[:, None] * a[:, 0:1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = c / e
+    low = np.max(np.where(e < 0, bound, -np.inf), axis=0)
+    high = np.min(np.where(e > 0, bound, np.inf), axis=0)
+    empty = np.any((e == 0) & (c < 0), axis=0)
+    u = np.arange(u0, u1, dtype=float)
+    inside = (u[None, :] >= low[:, None]) & (u[None, :] <= high[:, None]) & ~empty[:, None]
     image[v0:v1, u0:u1][inside] = level
 
 
@@ -274,11 +282,11 @@ def _draw_segment(image, a, b, width, level):
     u1, v1 = np.minimum(np.ceil(np.maximum(a, b) + width).astype(int) + 1, [image.shape[1], image.shape[0]])
     if u0 >= u1 or v0 >= v1:
         return
-    U, V = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
+    du = np.arange(u0, u1, dtype=float)[None, :] - a[0]  # pixel centres relative to a, broadcast
+    dv = np.arange(v0, v1, dtype=float)[:, None] - a[1]
     d = b - a
-    t = np.clip(((U - a[0]) * d[0] + (V - a[1]) * d[1]) / max(d @ d, 1e-12), 0, 1)
-    dist = np.hypot(U - (a[0] + t * d[0]), V - (a[1] + t * d[1]))
-    image[v0:v1, u0:u1][dist <= width / 2] = level
+    t = np.clip((du * d[0] + dv * d[1]) / max(d @ d, 1e-12), 0, 1)  # the nearest point of the segment
+    image[v0:v1, u0:u1][(du - t * d[0]) ** 2 + (dv - t * d[1]) ** 2 <= (width / 2) ** 2] = level
 
 
 def render_calibration_sheet(camera: Camera, pitch: float = 0.025, circle_radius: float = 0.006,
