@@ -24,7 +24,7 @@ SHELL_SOURCES = ("fmi2_shell.c", "ip3d_model.h")
 PREFIX = "ip3d_eq_"
 
 
-FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update")
+FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update", "init_residual")
 
 
 def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
@@ -40,6 +40,8 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
         "outputs": ca.Function(PREFIX + "outputs", args, [ca.densify(model.algebraics)]),
         "jacobian": ca.Function(PREFIX + "jacobian", args, [jacobian]),  # sparse: ip3d_model.h
         "indicators": ca.Function(PREFIX + "indicators", args, [ca.densify(model.indicators)]),
+        "init_residual": ca.Function(PREFIX + "init_residual", args,
+                                     [ca.densify(model.init_residual), ca.densify(model.init_jacobian)]),
         "event_update": ca.Function(PREFIX + "event_update", [t, x, u, p, model.pre_discrete, model.initial_flag],
                                     [ca.densify(model.discrete_update), ca.densify(model.reinit_states),
                                      model.next_event_time]),
@@ -103,6 +105,7 @@ static const double maximum[] = {{ {maxima or "0"} }};
 static const unsigned char state_start_exact[] = {{ {exact} }};
 static const double start_all[] = {{ {start_all or "0"} }};
 static const double discrete_start[] = {{ {discrete_start or "0"} }};
+static const int init_unknown_states[] = {{ {", ".join(map(str, model.init_unknown_states)) or "0"} }};
 static const int jacobian_rows[] = {{ {jac_rows} }};
 static const int jacobian_cols[] = {{ {jac_cols} }};
 static const ip3d_discrete_ref integers[] = {{
@@ -139,6 +142,8 @@ const ip3d_model_t ip3d_model = {{
     .n_booleans = {len(model.fmi_booleans)},
     .booleans = booleans,
 {calls}
+    .n_init_unknowns = {len(model.init_unknown_states)},
+    .init_unknown_states = init_unknown_states,
     .jacobian_nnz = {len(rows)},
     .jacobian_rows = jacobian_rows,
     .jacobian_cols = jacobian_cols,

@@ -142,7 +142,10 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
             attributes.update(causality="calculatedParameter", variability="fixed", initial="calculated")
         elif v.category == "state":
             attributes.update(causality="output" if v.is_output else "local", variability="continuous")
-            if v.start is not None:
+            if v.start_is_guess:  # solved by the initial equations, from this first guess
+                attributes["initial"] = "approx"
+                real["start"] = _fmt(v.start if v.start is not None else 0.0)
+            elif v.start is not None:
                 attributes["initial"] = "exact"
                 real["start"] = _fmt(v.start)
             else:
@@ -246,15 +249,20 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
     initial += list(zip([index[v.name] for v in model.of("calculated_parameter")],
                         _dependencies(model.calculated_parameters, knowns_init)))
     state_deps = _dependencies(model.initial_states, knowns_init)
-    initial += [(index[v.name], state_deps[k]) for k, v in enumerate(states) if v.start is None]
+    initial += [(index[v.name], state_deps[k]) for k, v in enumerate(states) if v.start is None and not v.start_is_guess]
+    # states of the initialization system: they depend on everything known (no list)
+    initial += [(index[v.name], None) for v in states if v.start_is_guess]
     initial += list(zip([index[v.name] for v in model.of("derivative")],
                         _dependencies(at_start(model.derivatives), knowns_init)))
     alg_init = _dependencies(at_start(model.algebraics), knowns_init)
     initial += [(index[algebraics[k].name], alg_init[k]) for k in output_rows]
-    initial.sort()
+    initial.sort(key=lambda item: item[0])
     if initial:
         element = ET.SubElement(structure, "InitialUnknowns")
         for i, deps in initial:
-            ET.SubElement(element, "Unknown", {"index": str(i), "dependencies": " ".join(map(str, deps))})
+            item = {"index": str(i)}
+            if deps is not None:
+                item["dependencies"] = " ".join(map(str, deps))
+            ET.SubElement(element, "Unknown", item)
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")

@@ -60,6 +60,7 @@ class ScalarVariable:
     minimum: float | None = None
     maximum: float | None = None
     type: str = "Real"  # "Real", "Integer", "Boolean" or "enum:<type>"
+    start_is_guess: bool = False  # a state solved by the initialization system
     area: str = ""  # for non-Real variables: "parameter", "input" or "discrete"
     index: int = 0  # for non-Real variables: the index in p, u or d
 
@@ -93,6 +94,10 @@ class SymbolicModel:
     reinit_states: ca.SX | None = None  # of the same
     next_event_time: ca.SX = field(default_factory=lambda: ca.SX(ca.inf))
     discrete_start: list[float] = field(default_factory=list)
+    # the initialization system: residuals in the states without fixed = true (Newton in the shell)
+    init_residual: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # of t, x, u, p, d
+    init_jacobian: ca.SX = field(default_factory=lambda: ca.SX(0, 0))  # d init_residual / d x[free]
+    init_unknown_states: list[int] = field(default_factory=list)  # state index of each unknown
     variables: dict[str, list[ScalarVariable]] = field(default_factory=dict)
     non_real: list[ScalarVariable] = field(default_factory=list)  # Integer/Boolean/enumeration
     enumerations: dict[str, list[tuple[str, str]]] = field(default_factory=dict)
@@ -673,9 +678,6 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     ModelStructureError
         When the model is structurally singular or contains a nonlinear algebraic loop.
     """
-    if flat.initial_equations:
-        _fail_at(flat.initial_equations[0], "initial equations are not supported yet; give start values "
-                                            "(with fixed = true) instead")
     if flat.assertions:
         _fail_at(flat.assertions[0], "assert() is not supported yet")
     time = ca.SX.sym("time")
@@ -1051,6 +1053,10 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     if free:
         raise ModelStructureError(f"start values of states depend on non-parameters: {', '.join(free)}")
 
+    # -- the initialization system: initial equations in the states without fixed = true ------
+    init_residual, init_jacobian, init_states = _initialization(
+        flat, evaluator, groups, group_symbols, continuous_form)
+
     # the update function takes pre(d) as its d argument
     discrete_update = new_values
     model = SymbolicModel(
@@ -1060,12 +1066,53 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         initial_states=initial_states, discrete=d, initial_flag=evaluator.initial_symbol,
         indicators=indicators, discrete_update=discrete_update, reinit_states=reinit_values,
         next_event_time=next_event_time, discrete_start=d_start, variables=groups,
-        non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]))
+        non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]),
+        init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states)
     model.pre_discrete = pre_d
     model.variables["discrete_real"] = groups["discrete_real"]
     for k, v in enumerate(groups["discrete_real"]):
         v.index = k
     return model
+
+
+def _initialization(flat, evaluator, groups, group_symbols, continuous_form):
+    """Residuals of the initial equations, their Jacobian in the free states, the free
+    states' indices (all empty without initial equations).
+
+    The free states are those without ``fixed = true``; their start values are Newton's
+    first guess. The equations see der() and the algebraic variables as the model's
+    equations give them at the start time (steady state: ``der(x) = 0``).
+    """
+    if not flat.initial_equations:
+        return ca.SX(0, 1), ca.SX(0, 0), []
+    states = groups["state"]
+    fixed = {}
+    for variable in flat.variables.values():
+        if variable.name in evaluator.derivative_symbols:
+            for element in _elements(variable.shape):
+                fixed[_scalar_name(variable.name, element)] = variable.attribute("fixed") is True
+    free = [k for k, v in enumerate(states) if not fixed.get(v.name, False)]
+    residuals = []
+    saved_slot, evaluator.new_slot = evaluator.new_slot, None  # relations here need no events
+    try:
+        for equation in flat.initial_equations:
+            evaluator.location, evaluator.text = equation.location, equation.text
+            residuals.extend(_equation_residuals(evaluator, equation))
+    finally:
+        evaluator.new_slot = saved_slot
+    if len(residuals) != len(free):
+        where = flat.initial_equations[0]
+        names = ", ".join(states[k].name for k in free) or "none"
+        _fail_at(where, f"the initialization has {len(residuals)} initial equation(s) for {len(free)} unknown(s): "
+                        f"the states without fixed = true ({names}); give each state either fixed = true or "
+                        f"an initial equation")
+    residual = continuous_form(ca.vertcat(*residuals))
+    residual = ca.substitute(residual, evaluator.initial_symbol, ca.SX(1))
+    x_free = ca.vertcat(*[group_symbols["state"][k] for k in free])
+    jacobian = ca.jacobian(residual, x_free)
+    for k in free:
+        states[k].start_is_guess = True
+    return residual, jacobian, free
 
 
 _PRE = {}

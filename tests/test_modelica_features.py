@@ -140,6 +140,31 @@ def test_coulomb_friction_against_solve_ivp(built, fmi_type):
     assert np.allclose(result["f"][mask], -F)
 
 
+# ---- initialization ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_steady_state_initialization(built, fmi_type):
+    result = run(built("SteadyState"), fmi_type, stop_time=1.0, output_interval=0.25, output=["h", "v", "q_out"])
+    # der(h) = q_in - k sqrt(h) = 0 at the start: h = (q_in/k)^2, and it stays there
+    assert np.allclose(result["h"], (0.3 / 0.5) ** 2, rtol=1e-10, atol=1e-12)
+    assert np.allclose(result["q_out"], 0.3, rtol=1e-10)
+    assert np.allclose(result["v"], 0.2 * np.exp(-result["time"]), rtol=1e-7)  # fixed start kept
+
+
+def test_initial_equations_without_solution_are_an_fmu_error(tmp_path):
+    package = tmp_path / "NoSolution"
+    package.mkdir()
+    (package / "package.mo").write_text("package NoSolution\nend NoSolution;\n")
+    (package / "M.mo").write_text("within NoSolution;\nmodel M\n  Real x(start = 1);\ninitial equation\n"
+                                  "  x*x = -1;\nequation\n  der(x) = -x;\nend M;\n")
+    fmu = build_class("NoSolution.M", package, tmp_path / "out").path
+    messages = []
+    with pytest.raises(Exception):
+        simulate_fmu(str(fmu), stop_time=1.0, logger=lambda *args: messages.append(args[-1]), debug_logging=True)
+    text = " ".join(m.decode() if isinstance(m, bytes) else str(m) for m in messages)
+    assert "the initial equations have no solution Newton's method finds" in text and "the first x" in text
+
+
 # ---- arrays keep their Modelica meaning ---------------------------------------------------------
 
 @pytest.mark.parametrize("fmi_type", BOTH)
@@ -168,11 +193,12 @@ def test_array_of_components_with_declaration_equations(built):
 # ---- refused, with the .mo file and line ----------------------------------------------------------
 
 REFUSED = {
-    "initial equation": ("  Real x(start = 1);\ninitial equation\n  x = 2;\nequation\n  der(x) = -x;\n",
-                         "initial equations are not supported yet", "x = 2"),
+    "initial equations for fixed states": ("  Real x(start = 1, fixed = true);\ninitial equation\n  x = 2;\nequation\n"
+                                           "  der(x) = -x;\n",
+                                           "1 initial equation(s) for 0 unknown(s)", "x = 2"),
     "fixed = false": ("  parameter Real k(fixed = false);\n  Real x(start = 1, fixed = true);\n"
                       "initial equation\n  k = 2;\nequation\n  der(x) = -k*x;\n",
-                      "initial equations are not supported yet", "k = 2"),
+                      "parameters with fixed = false (k) are not supported yet", "parameter Real k(fixed = false)"),
     "assert": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -x;\n  assert(x > 0, \"positive\");\n",
                "assert() is not supported yet", "assert(x > 0"),
     "delay": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -delay(x, 0.1);\n",

@@ -73,6 +73,9 @@
 #define STEP_SHRINK_MIN 0.2
 #define STEP_MIN_RELATIVE 1e-14       /* smaller adaptive steps are a failure */
 #define MAX_STEPS_PER_DOSTEP 1000000
+#define NEWTON_MAX_ITERATIONS 100     /* of the initialization system */
+#define NEWTON_MAX_HALVINGS 30        /* step halvings while the residual does not decrease */
+#define NEWTON_TOLERANCE 1e-10        /* converged when max |r| <= this * (1 + max |r(guess)|) */
 
 /* Shell variables after the model's reals. */
 enum { SHELL_FIXED_STEP = 0, N_SHELL_REALS = 1 };
@@ -476,6 +479,104 @@ static fmi2Status event_iteration(instance *c, function_id f, int initial) {
     return initial ? fmi2OK : check_next_event(c, f);
 }
 
+/* ---- the initialization system: Newton's method with a dense LU ---- */
+/* Solves a*x = b in place (a: n x n column-major, overwritten; b becomes x). 0 when singular. */
+static int dense_solve(double *a, double *b, int n) {
+    int i, j, k;
+    for (k = 0; k < n; k++) {
+        int pivot = k;
+        double best = fabs(a[(size_t)k * n + k]);
+        for (i = k + 1; i < n; i++)
+            if (fabs(a[(size_t)k * n + i]) > best) best = fabs(a[(size_t)k * n + i]), pivot = i;
+        if (!(best > 0)) return 0;
+        if (pivot != k) {
+            double tmp;
+            for (j = 0; j < n; j++) tmp = a[(size_t)j * n + k], a[(size_t)j * n + k] = a[(size_t)j * n + pivot], a[(size_t)j * n + pivot] = tmp;
+            tmp = b[k], b[k] = b[pivot], b[pivot] = tmp;
+        }
+        for (i = k + 1; i < n; i++) {
+            double factor = a[(size_t)k * n + i] / a[(size_t)k * n + k];
+            for (j = k; j < n; j++) a[(size_t)j * n + i] -= factor * a[(size_t)j * n + k];
+            b[i] -= factor * b[k];
+        }
+    }
+    for (i = n - 1; i >= 0; i--) {
+        double sum = b[i];
+        for (j = i + 1; j < n; j++) sum -= a[(size_t)j * n + i] * b[j];
+        b[i] = sum / a[(size_t)i * n + i];
+    }
+    return 1;
+}
+
+static double max_abs(const double *v, int n) {
+    double m = 0;
+    int i;
+    for (i = 0; i < n; i++) m = fabs(v[i]) > m || isnan(v[i]) ? (isnan(v[i]) ? INFINITY : fabs(v[i])) : m;
+    return m;
+}
+
+static int eval_init_residual(instance *c, double *r, double *jac) {
+    double *res[2];
+    res[0] = r;
+    res[1] = jac;
+    return eval_model(c, &M->init_residual, c->time, c->x, NULL, res, 2);
+}
+
+/* The states without fixed = true from the initial equations (Newton from their starts,
+ * halving the step while the residual grows). */
+static fmi2Status solve_initialization(instance *c, function_id f) {
+    int n = M->n_init_unknowns, iteration, halving, i;
+    double *r, *jac, *step, *x_old, norm, scale, trial;
+    fmi2Status status = fmi2OK;
+    if (n == 0) return fmi2OK;
+    r = (double *)allocate(c, (size_t)n, sizeof(double));
+    jac = (double *)allocate(c, (size_t)n * (size_t)n, sizeof(double));
+    step = (double *)allocate(c, (size_t)n, sizeof(double));
+    x_old = (double *)allocate(c, (size_t)M->n_states, sizeof(double));
+    if (!r || !jac || !step || !x_old) {
+        status = fail(c, "%s: out of memory for the initialization system", ALLOWED[f].name);
+        goto done;
+    }
+    if (eval_init_residual(c, r, jac)) {
+        status = fail(c, "%s: evaluation of the initial equations failed", ALLOWED[f].name);
+        goto done;
+    }
+    norm = max_abs(r, n);
+    scale = 1.0 + (isfinite(norm) ? norm : 0.0);
+    for (iteration = 0; iteration < NEWTON_MAX_ITERATIONS && !(norm <= NEWTON_TOLERANCE * scale); iteration++) {
+        memcpy(step, r, sizeof(double) * (size_t)n);
+        if (!dense_solve(jac, step, n)) {
+            status = fail(c, "%s: the initial equations have no solution Newton's method finds from the start "
+                             "values: their Jacobian is singular after %d iteration(s) (max |residual| = %g; "
+                             "unknowns: %d state(s), the first %s)", ALLOWED[f].name, iteration, norm, n,
+                          M->names[vr_offset(K_STATE) + M->init_unknown_states[0]]);
+            goto done;
+        }
+        memcpy(x_old, c->x, sizeof(double) * (size_t)M->n_states);
+        for (halving = 0, trial = 1.0; halving <= NEWTON_MAX_HALVINGS; halving++, trial *= 0.5) {
+            for (i = 0; i < n; i++) c->x[M->init_unknown_states[i]] = x_old[M->init_unknown_states[i]] - trial * step[i];
+            if (eval_init_residual(c, r, jac) == 0 && max_abs(r, n) < norm) break;
+        }
+        if (halving > NEWTON_MAX_HALVINGS) break;
+        norm = max_abs(r, n);
+    }
+    if (!(norm <= NEWTON_TOLERANCE * scale)) {
+        status = fail(c, "%s: the initial equations have no solution Newton's method finds from the start values "
+                         "(max |residual| = %g after %d iterations; unknowns: %d state(s), the first %s)",
+                      ALLOWED[f].name, norm, iteration, n, M->names[vr_offset(K_STATE) + M->init_unknown_states[0]]);
+        goto done;
+    }
+    log_message(c, fmi2OK, "logEvents", "%s: initialization system solved in %d Newton iteration(s), max |residual| %g",
+                ALLOWED[f].name, iteration, norm);
+done:
+    release(c, r);
+    release(c, jac);
+    release(c, step);
+    release(c, x_old);
+    invalidate(c);
+    return status;
+}
+
 /* ---- initialization and derived values ---- */
 /* Calculated parameters, x0 from (p, x_start), d from discrete_start, then the initial
  * event iteration. */
@@ -490,6 +591,7 @@ static fmi2Status initialize_values(instance *c, function_id f) {
     if (M->n_discrete > 0) memcpy(c->d, M->discrete_start, sizeof(double) * (size_t)M->n_discrete);
     c->t_next = INFINITY;
     invalidate(c);
+    if (solve_initialization(c, f) != fmi2OK) return fmi2Error;
     if (event_iteration(c, f, 1) != fmi2OK) return fmi2Error;
     c->initialized_values = 1;
     return fmi2OK;
@@ -594,6 +696,11 @@ static const char *descriptor_error(void) {
     if (M->jacobian_nnz < 0 || M->jacobian_nnz > (M->n_states + M->n_algebraics) * (M->n_states + M->n_inputs) ||
         (M->jacobian_nnz > 0 && (M->jacobian_rows == NULL || M->jacobian_cols == NULL)))
         return "jacobian_nnz is out of range or its pattern is NULL";
+    if (M->n_init_unknowns < 0 || M->n_init_unknowns > M->n_states ||
+        (M->n_init_unknowns > 0 && (M->init_unknown_states == NULL || M->init_residual.eval == NULL || M->init_residual.work == NULL)))
+        return "n_init_unknowns is out of range or the initialization system is NULL";
+    for (i = 0; i < M->n_init_unknowns; i++)
+        if (M->init_unknown_states[i] < 0 || M->init_unknown_states[i] >= M->n_states) return "an unknown of the initialization system is not a state";
     for (i = 0; i < M->jacobian_nnz; i++)
         if (M->jacobian_rows[i] < 0 || M->jacobian_rows[i] >= M->n_states + M->n_algebraics ||
             M->jacobian_cols[i] < 0 || M->jacobian_cols[i] >= M->n_states + M->n_inputs)
@@ -721,6 +828,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     grow(&ws, &M->jacobian);
     grow(&ws, &M->indicators);
     grow(&ws, &M->event_update);
+    if (M->init_residual.work != NULL) grow(&ws, &M->init_residual);
     if (ws.n_arg < 6) ws.n_arg = 6; /* eval_model fills up to six */
     if (ws.n_res < 3) ws.n_res = 3;
     c->values = (double *)allocate(c, (size_t)n_values(), sizeof(double));
