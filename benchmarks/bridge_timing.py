@@ -79,10 +79,9 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
                          ("telemetry", r"link: (\d+) frames")):
         match = re.search(pattern, out)
         figures[key] = float(match.group(1)) if match else float("nan")
-    match = re.search(r"sent (\d+) telemetry packets and (\d+) camera frames in ([\d.]+) s", rig_out)
+    match = re.search(r"\(([\d.]+) and ([\d.]+) per second\)", rig_out)
     figures["rig_telemetry_rate"], figures["rig_frame_rate"] = (
-        (int(match.group(1)) / float(match.group(3)), int(match.group(2)) / float(match.group(3))) if match
-        else (float("nan"), float("nan")))
+        (float(match.group(1)), float(match.group(2))) if match else (float("nan"), float("nan")))
     figures["telemetry_rate"] = figures["telemetry"] / seconds
     figures["late_pct"] = 100 * figures["misses"] / figures["cycles"] if figures["cycles"] else float("nan")
     figures["ok"] = "end of the run" in out

@@ -172,7 +172,7 @@ class VirtualRig:
         self.outcomes = collections.Counter()
         self.datagrams = 0  # UDP datagrams received
         self.telemetry_sent = 0  # TELEMETRY packets sent (while running, not after a fall)
-        self.run_seconds = 0.0  # [s] real time run() ran
+        self.telemetry_span = [0.0, 0.0]  # perf_counter() [s] of the first and the last telemetry sent
         self.rng = random.Random(config.seed)
         self.peer = None  # the session's peer, ("udp", address) or SERIAL_PEER; None: no session
         self.camera_peer = None
@@ -483,6 +483,7 @@ class VirtualRig:
             if self.peer is not None:
                 self._send(self.telemetry(), self.peer)
                 self.telemetry_sent += 1
+                self.telemetry_span[self.telemetry_sent > 1] = time.perf_counter()
             paused = cfg.camera_pause is not None and cfg.camera_pause[0] <= since < sum(cfg.camera_pause)
             if self.renderer is not None and self.camera_peer is not None and not paused:
                 self.renderer.maybe_send(self.time, self.cam, self.camera_peer)
@@ -525,7 +526,7 @@ class VirtualRig:
                 self.stalls += 1
                 if wall - last_wall > self.longest_stall:
                     self.longest_stall, self.longest_stall_at = wall - last_wall, last_wall
-            last_wall = self.run_seconds = wall
+            last_wall = wall
             # the rig's clock (plant, watchdog, fault windows, telemetry) follows real time but
             # advances at most 20 ms per cycle: after a stall of this process it catches up
             # over a few cycles, so that the stall does not count against the bridge's
@@ -545,11 +546,12 @@ class VirtualRig:
                         "machine is not real-time")
 
     def _print_counts(self) -> None:
-        if self.run_seconds > 0:  # what the rig itself achieved: the bridge's figures are not the rig's
+        span = self.telemetry_span[1] - self.telemetry_span[0]
+        if span > 0:  # what the rig itself achieved while it had a session: not the bridge's figures
             frames = self.renderer.number if self.renderer is not None else 0
             LOG.info(f"virtual rig: sent {self.telemetry_sent} telemetry packets and {frames} camera frames in "
-                     f"{self.run_seconds:.1f} s ({self.telemetry_sent / self.run_seconds:.0f} and "
-                     f"{frames / self.run_seconds:.1f} per second)")
+                     f"{span:.1f} s of sessions ({(self.telemetry_sent - 1) / span:.0f} and {frames / span:.1f} "
+                     "per second)")
         dropped = {k: n for k, n in self.outcomes.items() if k != "applied" and n}
         if dropped:
             LOG.info(f"virtual rig: received {sum(self.outcomes.values())} frames, {self.outcomes['applied']} applied; "
