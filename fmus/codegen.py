@@ -24,7 +24,7 @@ SHELL_SOURCES = ("fmi2_shell.c", "ip3d_model.h")
 PREFIX = "ip3d_eq_"
 
 
-FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update", "init_residual")
+FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update", "init_residual", "asserts")
 
 
 def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
@@ -40,6 +40,7 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
         "outputs": ca.Function(PREFIX + "outputs", args, [ca.densify(model.algebraics)]),
         "jacobian": ca.Function(PREFIX + "jacobian", args, [jacobian]),  # sparse: ip3d_model.h
         "indicators": ca.Function(PREFIX + "indicators", args, [ca.densify(model.indicators)]),
+        "asserts": ca.Function(PREFIX + "asserts", args, [ca.densify(model.assert_conditions)]),
         "init_residual": ca.Function(PREFIX + "init_residual", args,
                                      [ca.densify(model.init_residual), ca.densify(model.init_jacobian)]),
         "event_update": ca.Function(PREFIX + "event_update", [t, x, u, p, model.pre_discrete, model.initial_flag],
@@ -105,6 +106,8 @@ static const double maximum[] = {{ {maxima or "0"} }};
 static const unsigned char state_start_exact[] = {{ {exact} }};
 static const double start_all[] = {{ {start_all or "0"} }};
 static const double discrete_start[] = {{ {discrete_start or "0"} }};
+static const char *const assert_messages[] = {{ {", ".join(_c_string(m) for m in model.assert_messages) or '""'} }};
+static const unsigned char assert_warning[] = {{ {", ".join("1" if w else "0" for w in model.assert_warning) or "0"} }};
 static const int init_unknown_states[] = {{ {", ".join(map(str, model.init_unknown_states)) or "0"} }};
 static const int jacobian_rows[] = {{ {jac_rows} }};
 static const int jacobian_cols[] = {{ {jac_cols} }};
@@ -142,6 +145,9 @@ const ip3d_model_t ip3d_model = {{
     .n_booleans = {len(model.fmi_booleans)},
     .booleans = booleans,
 {calls}
+    .n_asserts = {len(model.assert_messages)},
+    .assert_messages = assert_messages,
+    .assert_warning = assert_warning,
     .n_init_unknowns = {len(model.init_unknown_states)},
     .init_unknown_states = init_unknown_states,
     .jacobian_nnz = {len(rows)},

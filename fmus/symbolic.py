@@ -98,6 +98,10 @@ class SymbolicModel:
     init_residual: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # of t, x, u, p, d
     init_jacobian: ca.SX = field(default_factory=lambda: ca.SX(0, 0))  # d init_residual / d x[free]
     init_unknown_states: list[int] = field(default_factory=list)  # state index of each unknown
+    # assert(): conditions of t, x, u, p, d (1 holds) with their messages and levels
+    assert_conditions: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    assert_messages: list[str] = field(default_factory=list)
+    assert_warning: list[bool] = field(default_factory=list)
     variables: dict[str, list[ScalarVariable]] = field(default_factory=dict)
     non_real: list[ScalarVariable] = field(default_factory=list)  # Integer/Boolean/enumeration
     enumerations: dict[str, list[tuple[str, str]]] = field(default_factory=dict)
@@ -678,8 +682,6 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     ModelStructureError
         When the model is structurally singular or contains a nonlinear algebraic loop.
     """
-    if flat.assertions:
-        _fail_at(flat.assertions[0], "assert() is not supported yet")
     time = ca.SX.sym("time")
     evaluator = _Evaluator(flat, time)
     state_names = _states_of(flat)
@@ -1053,6 +1055,23 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     if free:
         raise ModelStructureError(f"start values of states depend on non-parameters: {', '.join(free)}")
 
+    # -- assert(): checked by the shell at every accepted point (no events of their own) -------
+    conditions, assert_messages, assert_warning = [], [], []
+    saved_slot, evaluator.new_slot = evaluator.new_slot, None
+    try:
+        for assertion in flat.assertions:
+            evaluator.location, evaluator.text = assertion.location, assertion.text
+            condition = evaluator(assertion.condition)
+            if not condition.is_scalar():
+                _fail_at(assertion, "the condition of an assert must be a scalar Boolean")
+            conditions.append(continuous_form(condition))
+            where = f" ({assertion.location})" if assertion.location else ""
+            assert_messages.append(assertion.message + where)
+            assert_warning.append(assertion.level == "warning")
+    finally:
+        evaluator.new_slot = saved_slot
+    assert_conditions = ca.vertcat(*conditions) if conditions else ca.SX(0, 1)
+
     # -- the initialization system: initial equations in the states without fixed = true ------
     init_residual, init_jacobian, init_states = _initialization(
         flat, evaluator, groups, group_symbols, continuous_form)
@@ -1067,7 +1086,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         indicators=indicators, discrete_update=discrete_update, reinit_states=reinit_values,
         next_event_time=next_event_time, discrete_start=d_start, variables=groups,
         non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]),
-        init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states)
+        init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states,
+        assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning)
     model.pre_discrete = pre_d
     model.variables["discrete_real"] = groups["discrete_real"]
     for k, v in enumerate(groups["discrete_real"]):

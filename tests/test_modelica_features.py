@@ -165,6 +165,23 @@ def test_initial_equations_without_solution_are_an_fmu_error(tmp_path):
     assert "the initial equations have no solution Newton's method finds" in text and "the first x" in text
 
 
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_assert_stops_with_its_message_and_warns(built, fmi_type):
+    messages = []
+    with pytest.raises(Exception):
+        run(built("Guarded"), fmi_type, stop_time=2.0, output_interval=0.1,
+            logger=lambda *args: messages.append((args[-3], args[-1])))
+    text = [(status, m.decode() if isinstance(m, bytes) else str(m)) for status, m in messages]
+    warnings = [m for status, m in text if "assert (warning)" in m]
+    errors = [m for status, m in text if "assert failed" in m]
+    # the warning once, when the level passes 0.5 (t = 0.5); the error when it reaches 0 (t = 1)
+    assert len(warnings) == 1 and "the level is low" in warnings[0] and "Guarded.mo:8" in warnings[0]
+    assert len(errors) == 1 and "the tank ran dry" in errors[0] and "Guarded.mo:7" in errors[0]
+    t_warn = float(warnings[0].split(" at t = ")[1].split(":")[0])
+    t_fail = float(errors[0].split(" at t = ")[1].split(":")[0])
+    assert 0.5 - 1e-9 <= t_warn <= 0.6 + 1e-9 and 1.0 - 1e-9 <= t_fail <= 1.1 + 1e-9  # within one output step
+
+
 # ---- arrays keep their Modelica meaning ---------------------------------------------------------
 
 @pytest.mark.parametrize("fmi_type", BOTH)
@@ -199,8 +216,6 @@ REFUSED = {
     "fixed = false": ("  parameter Real k(fixed = false);\n  Real x(start = 1, fixed = true);\n"
                       "initial equation\n  k = 2;\nequation\n  der(x) = -k*x;\n",
                       "parameters with fixed = false (k) are not supported yet", "parameter Real k(fixed = false)"),
-    "assert": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -x;\n  assert(x > 0, \"positive\");\n",
-               "assert() is not supported yet", "assert(x > 0"),
     "delay": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -delay(x, 0.1);\n",
               "delay() needs a history buffer", "der(x) = -delay(x, 0.1)"),
     "floor of a continuous variable": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -floor(x);\n",

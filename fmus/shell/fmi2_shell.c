@@ -196,6 +196,8 @@ typedef struct {
     double *p, *cpar, *x, *dx, *u, *alg, *d, *shell, *x_start;
     double *jacobian; /* dense d[dx; alg]/d[x; u] */
     double *jacobian_nz; /* its structural nonzeros, as the generated function writes them */
+    double *assert_values;        /* the asserts' conditions */
+    unsigned char *assert_warned; /* a warning-level assert is failing (said once) */
     /* event scratch */
     double *z, *d_new, *x_new;
     unsigned char *sign_a, *sign_b;
@@ -479,6 +481,32 @@ static fmi2Status event_iteration(instance *c, function_id f, int initial) {
     return initial ? fmi2OK : check_next_event(c, f);
 }
 
+/* ---- assert() ---- */
+/* The model's asserts at (t, x) and the current u, p, d: fmi2Error for a failing one,
+ * a warning when a warning-level one starts failing. */
+static fmi2Status check_asserts(instance *c, function_id f, double t, const double *x) {
+    double *res[1];
+    int i;
+    if (M->n_asserts == 0) return fmi2OK;
+    res[0] = c->assert_values;
+    if (eval_model(c, &M->asserts, t, x, NULL, res, 1))
+        return fail(c, "%s: evaluation of the asserts failed at t = %g", ALLOWED[f].name, t);
+    for (i = 0; i < M->n_asserts; i++) {
+        int holds = c->assert_values[i] != 0.0 && !isnan(c->assert_values[i]);
+        if (holds) {
+            c->assert_warned[i] = 0;
+            continue;
+        }
+        if (!M->assert_warning[i]) return fail(c, "%s: assert failed at t = %.17g: %s", ALLOWED[f].name, t, M->assert_messages[i]);
+        if (!c->assert_warned[i]) {
+            c->assert_warned[i] = 1;
+            log_message(c, fmi2Warning, "logStatusWarning", "%s: assert (warning) at t = %.17g: %s", ALLOWED[f].name, t,
+                        M->assert_messages[i]);
+        }
+    }
+    return fmi2OK;
+}
+
 /* ---- the initialization system: Newton's method with a dense LU ---- */
 /* Solves a*x = b in place (a: n x n column-major, overwritten; b becomes x). 0 when singular. */
 static int dense_solve(double *a, double *b, int n) {
@@ -593,6 +621,7 @@ static fmi2Status initialize_values(instance *c, function_id f) {
     invalidate(c);
     if (solve_initialization(c, f) != fmi2OK) return fmi2Error;
     if (event_iteration(c, f, 1) != fmi2OK) return fmi2Error;
+    if (check_asserts(c, f, c->time, c->x) == fmi2Error) return fmi2Error;
     c->initialized_values = 1;
     return fmi2OK;
 }
@@ -696,6 +725,9 @@ static const char *descriptor_error(void) {
     if (M->jacobian_nnz < 0 || M->jacobian_nnz > (M->n_states + M->n_algebraics) * (M->n_states + M->n_inputs) ||
         (M->jacobian_nnz > 0 && (M->jacobian_rows == NULL || M->jacobian_cols == NULL)))
         return "jacobian_nnz is out of range or its pattern is NULL";
+    if (M->n_asserts < 0 || (M->n_asserts > 0 && (M->assert_messages == NULL || M->assert_warning == NULL ||
+                                                   M->asserts.eval == NULL || M->asserts.work == NULL)))
+        return "n_asserts is negative or the asserts are NULL";
     if (M->n_init_unknowns < 0 || M->n_init_unknowns > M->n_states ||
         (M->n_init_unknowns > 0 && (M->init_unknown_states == NULL || M->init_residual.eval == NULL || M->init_residual.work == NULL)))
         return "n_init_unknowns is out of range or the initialization system is NULL";
@@ -749,6 +781,8 @@ static void free_instance(instance *c) {
     release(c, c->values);
     release(c, c->jacobian);
     release(c, c->jacobian_nz);
+    release(c, c->assert_values);
+    release(c, c->assert_warned);
     release(c, c->z);
     release(c, c->d_new);
     release(c, c->x_new);
@@ -829,11 +863,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     grow(&ws, &M->indicators);
     grow(&ws, &M->event_update);
     if (M->init_residual.work != NULL) grow(&ws, &M->init_residual);
+    if (M->asserts.work != NULL) grow(&ws, &M->asserts);
     if (ws.n_arg < 6) ws.n_arg = 6; /* eval_model fills up to six */
     if (ws.n_res < 3) ws.n_res = 3;
     c->values = (double *)allocate(c, (size_t)n_values(), sizeof(double));
     c->jacobian = (double *)allocate(c, (size_t)((n_x + M->n_algebraics) * (n_x + M->n_inputs)), sizeof(double));
     c->jacobian_nz = (double *)allocate(c, (size_t)(M->jacobian_nnz > 0 ? M->jacobian_nnz : 1), sizeof(double));
+    c->assert_values = (double *)allocate(c, (size_t)(M->n_asserts > 0 ? M->n_asserts : 1), sizeof(double));
+    c->assert_warned = (unsigned char *)allocate(c, (size_t)(M->n_asserts > 0 ? M->n_asserts : 1), 1);
     c->z = (double *)allocate(c, (size_t)M->n_event_indicators, sizeof(double));
     c->d_new = (double *)allocate(c, (size_t)M->n_discrete, sizeof(double));
     c->x_new = (double *)allocate(c, (size_t)n_x, sizeof(double));
@@ -842,7 +879,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->xtmp = (double *)allocate(c, (size_t)n_x, sizeof(double));
     c->xhi = (double *)allocate(c, (size_t)n_x, sizeof(double));
     c->rollback = (unsigned char *)allocate(c, snapshot_size(), 1);
-    ok = c->instance_name && c->values && c->jacobian && c->jacobian_nz && c->z && c->d_new && c->x_new && c->sign_a && c->sign_b &&
+    ok = c->instance_name && c->values && c->jacobian && c->jacobian_nz && c->assert_values && c->assert_warned && c->z && c->d_new && c->x_new && c->sign_a && c->sign_b &&
          c->xtmp && c->xhi && c->rollback;
     for (i = 0; i < 7; i++) {
         c->k[i] = (double *)allocate(c, (size_t)n_x, sizeof(double));
@@ -1337,6 +1374,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) {
     instance *c = (instance *)comp;
     if (refused(c, F_ENTER_CONTINUOUS_TIME_MODE)) return fmi2Error;
+    if (check_asserts(c, F_ENTER_CONTINUOUS_TIME_MODE, c->time, c->x) == fmi2Error) return fmi2Error;
     c->state = S_CONTINUOUS;
     return fmi2OK;
 }
@@ -1349,7 +1387,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
     if (enterEventMode == NULL || terminateSimulation == NULL) return fail(c, "fmi2CompletedIntegratorStep: NULL argument");
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    return fmi2OK;
+    return check_asserts(c, F_COMPLETED_INTEGRATOR_STEP, c->time, c->x) == fmi2Error ? fmi2Error : fmi2OK;
 }
 
 fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
@@ -1559,6 +1597,7 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
                 *state_event = 1;
                 return locate_state_event(c, 1, t, x, tb, c->xtmp);
             }
+            if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
             memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
             memcpy(c->k[0], c->k[6], sizeof(double) * (size_t)n);
             memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
@@ -1601,6 +1640,7 @@ static fmi2Status integrate_fixed(instance *c, double t_stop, double step, int *
             *state_event = 1;
             return locate_state_event(c, 0, ta, x, tb, c->xtmp);
         }
+        if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
         memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
         memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
     }
@@ -1635,6 +1675,7 @@ static fmi2Status advance(instance *c, double t_end) {
                 return fail(c, "fmi2DoStep: more than %d events in one communication step at t = %.17g (chattering?)",
                             MAX_EVENTS_PER_DOSTEP, c->time);
             if (event_iteration(c, F_DO_STEP, 0) != fmi2OK) return fmi2Error;
+            if (check_asserts(c, F_DO_STEP, c->time, c->x) == fmi2Error) return fmi2Error;
         }
     }
     return fmi2OK;

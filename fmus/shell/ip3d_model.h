@@ -104,6 +104,14 @@ typedef struct {
      * when d_new == d element by element. At a time event the shell passes t = t_next
      * exactly (the value the previous pass returned), so a test t >= t_next holds. */
     ip3d_function event_update;
+    /* assert(): asserts(t, x, u, p, d) -> n_asserts conditions (1.0: it holds), checked at
+     * every accepted point; a failing one is fmi2Error with its message, or, where
+     * assert_warning is 1 (AssertionLevel.warning), a warning each time it starts failing.
+     * NULL function when there are none. */
+    int n_asserts;
+    const char *const *assert_messages;
+    const unsigned char *assert_warning;
+    ip3d_function asserts;
 } ip3d_model_t;
 
 extern const ip3d_model_t ip3d_model;
