@@ -899,7 +899,10 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             f"(state derivatives and continuous algebraic variables)")
     residual_vec = ca.substitute(residual_vec, vec["calculated_parameter"], calculated)
     names = [v.name for v in groups["derivative"] + groups["algebraic"]]
-    solution = _solve(residual_vec, unknowns, origins, names)
+    guesses = [v.start if v.start is not None else 0.0 for v in groups["derivative"]] + \
+              [_literal_attribute(evaluator, flat.variables[_base_name(v.name)], "start") or 0.0 for v in groups["algebraic"]]
+    loops: list[NonlinearLoop] = []
+    solution = _solve(residual_vec, unknowns, origins, names, guesses, loops)
     n_der = vec["derivative"].numel()
 
     # -- the discrete part ---------------------------------------------------------------------
@@ -1070,6 +1073,12 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             assert_warning.append(assertion.level == "warning")
     finally:
         evaluator.new_slot = saved_slot
+    for loop in loops:
+        scale = 1 + ca.mmax(ca.fabs(loop.solution))
+        conditions.append(continuous_form(ca.mmax(ca.fabs(loop.residual)) <= LOOP_TOLERANCE * scale))
+        assert_messages.append(f"the nonlinear algebraic loop in {', '.join(loop.names)} did not converge "
+                               f"(Newton's method from their start values; equations {loop.equations})")
+        assert_warning.append(False)
     assert_conditions = ca.vertcat(*conditions) if conditions else ca.SX(0, 1)
 
     # -- the initialization system: initial equations in the states without fixed = true ------
@@ -1165,6 +1174,11 @@ def _slot_index(d_slots, slot):
     raise ModelStructureError(f"internal: {slot} is not a discrete slot")
 
 
+def _base_name(scalar_name: str) -> str:
+    """``a.b[2,1]`` -> ``a.b`` (the variable of a scalar)."""
+    return scalar_name.split("[", 1)[0] if scalar_name.endswith("]") else scalar_name
+
+
 def _literal_attribute(evaluator, variable, name):
     expr = variable.modifiers.get(name)
     if expr is None:
@@ -1226,8 +1240,35 @@ def _difference(evaluator, left, right):
     return [difference[k] for k in range(difference.numel())]
 
 
-def _solve(residuals, unknowns, origins, names):
-    """Solve residuals = 0 for the unknowns, block by block (see module docstring)."""
+# Newton's method inside the generated code for a nonlinear algebraic loop (CasADi's
+# fast_newton: it can be code-generated; it reports no failure, so every loop also gets a
+# check at each accepted point, see NonlinearLoop).
+LOOP_MAX_ITERATIONS = 50
+LOOP_TOLERANCE = 1e-10
+
+
+@dataclass
+class NonlinearLoop:
+    """A nonlinear block solved by Newton's method: its unknowns, equations and the check.
+
+    ``residual`` is the block's residual at the solution the generated code found; the
+    shell refuses any accepted point where its largest entry exceeds LOOP_TOLERANCE times
+    (1 + the largest unknown).
+    """
+
+    names: list[str]
+    equations: str
+    residual: ca.SX
+    solution: ca.SX
+
+
+def _solve(residuals, unknowns, origins, names, guesses=None, loops=None):
+    """Solve residuals = 0 for the unknowns, block by block (see module docstring).
+
+    A block nonlinear in its unknowns becomes a Newton iteration in the generated code,
+    started from ``guesses`` (the unknowns' start values), and is added to ``loops``.
+    Without ``loops`` such a block is refused.
+    """
     n = unknowns.numel()
     if n == 0:
         return ca.SX(0, 1)
@@ -1250,17 +1291,32 @@ def _solve(residuals, unknowns, origins, names):
         jac = ca.jacobian(block_res, block_unk)
         if ca.depends_on(jac, block_unk):
             equations = "; ".join(sorted({f"{origins[r].location}: {origins[r].text}" for r in rows}))
-            raise ModelStructureError(
-                f"nonlinear algebraic loop in the unknowns {', '.join(names[c] for c in cols)} "
-                f"(equations {equations}); the back end solves only equations linear in their unknowns")
-        offset = ca.substitute(block_res, block_unk, ca.SX.zeros(block_unk.shape))
-        values = -offset / jac if len(cols) == 1 else ca.solve(jac, -offset)
-        values = ca.simplify(values) if len(cols) == 1 else values
+            loop_names = [names[c] for c in cols]
+            if loops is None:
+                raise ModelStructureError(
+                    f"nonlinear algebraic loop in the unknowns {', '.join(loop_names)} (equations {equations})")
+            values = _newton_block(block_res, block_unk, [guesses[c] if guesses else 0.0 for c in cols], len(loops))
+            check = ca.substitute(block_res, block_unk, values)
+            loops.append(NonlinearLoop(loop_names, equations, check, values))
+        else:
+            offset = ca.substitute(block_res, block_unk, ca.SX.zeros(block_unk.shape))
+            values = -offset / jac if len(cols) == 1 else ca.solve(jac, -offset)
+            values = ca.simplify(values) if len(cols) == 1 else values
         for k, c in enumerate(cols):
             solution[c] = values[k]
             known_syms.append(unknowns[c])
             known_vals.append(values[k])
     return ca.vertcat(*solution)
+
+
+def _newton_block(block_res, block_unk, guess, number):
+    """The block's unknowns as a Newton iteration (CasADi rootfinder call) of its knowns."""
+    knowns = [s for s in ca.symvar(block_res) if not ca.depends_on(block_unk, s)]
+    z = ca.vertcat(*knowns) if knowns else ca.SX(0, 1)
+    g = ca.Function(f"loop{number}_residual", [block_unk, z], [block_res])
+    solver = ca.rootfinder(f"loop{number}", "fast_newton", g,
+                           {"max_iter": LOOP_MAX_ITERATIONS, "abstol": LOOP_TOLERANCE * 1e-2})
+    return solver(ca.DM(guess), z)
 
 
 def _topological_blocks(blocks, incidence):

@@ -182,6 +182,52 @@ def test_assert_stops_with_its_message_and_warns(built, fmi_type):
     assert 0.5 - 1e-9 <= t_warn <= 0.6 + 1e-9 and 1.0 - 1e-9 <= t_fail <= 1.1 + 1e-9  # within one output step
 
 
+# ---- nonlinear algebraic loops --------------------------------------------------------------------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_nonlinear_loop_is_solved_with_its_derivative(built, fmi_type):
+    result = run(built("NonlinearLoop"), fmi_type, stop_time=1.0, output_interval=0.1, output=["x", "y", "z"])
+    x, y = result["x"], result["y"]
+    assert np.allclose(x, 2 * np.exp(-result["time"]), rtol=1e-7)
+    assert np.abs(y ** 3 + y - x).max() < 1e-12
+    assert np.allclose(result["z"], 2 * y, rtol=1e-14)
+
+
+def test_nonlinear_loop_directional_derivative(built):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Model
+
+    path = built("NonlinearLoop")
+    md = read_model_description(path)
+    fmu = FMU2Model(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.modelExchange.modelIdentifier,
+                    instanceName="loop")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    y = fmu.getReal([refs["y"]])[0]
+    # implicit function: dy/dx = 1 / (3 y^2 + 1), z = 2 y
+    assert fmu.getDirectionalDerivative([refs["z"]], [refs["x"]], [1.0])[0] == pytest.approx(2 / (3 * y * y + 1), rel=1e-12)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_nonlinear_loop_without_solution_is_an_fmu_error(tmp_path):
+    package = tmp_path / "NoRoot"
+    package.mkdir()
+    (package / "package.mo").write_text("package NoRoot\nend NoRoot;\n")
+    (package / "M.mo").write_text("within NoRoot;\nmodel M\n  Real x(start = 1, fixed = true);\n  Real y(start = 1);\n"
+                                  "equation\n  der(x) = -x;\n  y*y + 1 = x;\nend M;\n")
+    fmu = build_class("NoRoot.M", package, tmp_path / "out").path
+    for fmi_type in BOTH:
+        messages = []
+        with pytest.raises(Exception):
+            simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=1.0, logger=lambda *args: messages.append(args[-1]))
+        text = " ".join(m.decode() if isinstance(m, bytes) else str(m) for m in messages)
+        assert "the nonlinear algebraic loop in y did not converge" in text and "M.mo:7" in text, text
+
+
 # ---- arrays keep their Modelica meaning ---------------------------------------------------------
 
 @pytest.mark.parametrize("fmi_type", BOTH)
@@ -221,8 +267,6 @@ REFUSED = {
     "floor of a continuous variable": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -floor(x);\n",
                                        "floor() of a continuous-time expression generates events",
                                        "der(x) = -floor(x)"),
-    "nonlinear loop": ("  Real x(start = 1, fixed = true);\n  Real y;\nequation\n  der(x) = -y;\n  y^3 + y = x;\n",
-                       "nonlinear algebraic loop in the unknowns y", None),
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
