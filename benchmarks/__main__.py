@@ -12,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import bridge_timing, c_driver, cosim_master, fmu_build, fmu_calls, sweep, vision
+from . import bridge_timing, c_driver, cosim_master, fmu_build, fmu_calls, hybrid, sweep, vision
 
 STEP = 1e-3
 """Communication step [s]."""
@@ -160,6 +160,8 @@ def measure(args, work: Path) -> dict:
     results["bridge"] = bridge_timing.run_both(5.0)
     progress("8. ip3d sweep on local Dask clusters, and the master against libcosim")
     results["sweep"] = sweep.measure(systems, args.repeats, progress)
+    progress("9. hybrid FMUs: the bouncing ball's events in CS and ME, the Rig against the previous pipeline")
+    results["hybrid"] = hybrid.measure(work, rig_fmu, results["builds"], args.steps, STEP, args.repeats, SCENARIO, progress)
     return results
 
 
@@ -205,6 +207,7 @@ def format_table(results: dict, args) -> str:
     lines += [""] + vision.format_part(results["vision"], args.repeats)
     lines += [""] + bridge_timing.format_part(results["bridge"], 5.0)
     lines += [""] + sweep.format_part(results["sweep"], args.repeats)
+    lines += [""] + hybrid.format_part(results["hybrid"], args.repeats)
     lines += ["",
               "Checks (Python and C, master and bare loop must do the same work):",
               f"  states after the adaptive run: {adaptive['check']}",
