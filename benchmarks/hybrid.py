@@ -103,9 +103,9 @@ def format_part(results: dict, repeats: int) -> list[str]:
     lines = [f"9. Hybrid FMUs (best of {repeats})",
              f"  bouncing ball, {BALL_STOP:g} s with {events} impacts (tests/modelica/Features/BouncingBall.mo):",
              f"    Co-Simulation (our DP5(4) with event location)  {results['cs_s'] * 1e3:8.2f} ms "
-             f"= {results["cs_s"] / events * 1e6:8.1f} us per impact (whole run / impacts: an upper bound of the cost of an event)",
+             f"= {results['cs_s'] / events * 1e6:8.1f} us per impact (whole run / impacts: an upper bound of the cost of an event)",
              f"    Model Exchange (FMPy's CVODE, our indicators)   {results['me_s'] * 1e3:8.2f} ms "
-             f"= {results["me_s"] / events * 1e6:8.1f} us per impact"]
+             f"= {results['me_s'] / events * 1e6:8.1f} us per impact"]
     if results["largest_build_s"] is not None:
         lines.append(f"  build of the largest hybrid FMU ({LARGEST_HYBRID}): {results['largest_build_s']:.2f} s")
     before = results["rig_before_ns"]
