@@ -311,3 +311,20 @@ def test_redeclare_with_modifier_is_refused(tmp_path):
     assert "modifier of a redeclared class" in caught.value.message
     source = (package / "Damped.mo").read_text().splitlines()
     assert caught.value.locations[0].line == 1 + next(n for n, l in enumerate(source) if "redeclare model D = Quad" in l)
+
+
+def test_build_any_class_from_the_command_line_as_the_readme_shows(tmp_path, capsys):
+    from ip3d.cli import main
+
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    command = next(line.strip() for line in readme.splitlines() if line.strip().startswith("ip3d build --package"))
+    argv = command.split()[1:]
+    argv[argv.index("--out") + 1] = str(tmp_path / "out")  # the README's build/features, here in tmp
+    argv[argv.index("--package") + 1] = str(FEATURES)
+    assert main(argv) == 0
+    assert (tmp_path / "out" / "BouncingBall.fmu").is_file()
+    from fmpy import read_model_description
+
+    description = read_model_description(str(tmp_path / "out" / "BouncingBall.fmu"))
+    assert description.defaultExperiment.stopTime == "3" or float(description.defaultExperiment.stopTime) == 3.0
+    assert description.numberOfEventIndicators == 1
