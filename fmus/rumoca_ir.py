@@ -318,6 +318,12 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
         if type_name in ("StateSelect", "AssertionLevel"):
             continue
         enumerations.setdefault(type_name, []).append((name, ""))
+    # rumoca lists a type under several names (Pkg.Gear and Gear): one type per list of
+    # literals, named by its longest (qualified) name
+    canonical = {}
+    for full, literals in sorted(enumerations.items(), key=lambda item: -len(item[0])):
+        canonical.setdefault((full.rsplit(".", 1)[-1], tuple(literals)), full)
+    enumerations = {full: list(literals) for (_, literals), full in canonical.items()}
     short = {}
     for full in enumerations:
         short.setdefault(full.rsplit(".", 1)[-1], []).append(full)

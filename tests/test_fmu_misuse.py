@@ -54,7 +54,7 @@ MODEL_CHECKS = {
     "switch": {"set_integer_above_max", "set_integer_parameter_after_initialization", "set_integer_batch_out_of_bounds",
                "rejected_integer_set_changes_nothing", "set_integer_input", "set_boolean_not_true_or_false",
                "set_boolean_negative", "set_boolean_output", "set_boolean_output_instantiated", "boolean_input_value",
-               "me_set_discrete_input_in_event_mode", "me_set_discrete_input_in_continuous_time_mode"},
+               "me_set_discrete_input_in_event_mode", "me_set_same_discrete_input_in_continuous_time_mode", "me_change_discrete_input_in_continuous_time_mode"},
     "decay": set(),
 }
 # The communication step of the harness's correct runs: the ball bounces within 100 of them.

@@ -140,6 +140,68 @@ def test_coulomb_friction_against_solve_ivp(built, fmi_type):
     assert np.allclose(result["f"][mask], -F)
 
 
+# ---- Integer, Boolean, enumerations; edge, change, elsewhen, initial(), functions -----------------
+
+def discrete_expectations(t, steps=3, hold_from=None, offset=0):
+    ticks = np.floor(t / 0.1 + 1e-9).astype(int)
+    if hold_from is not None:
+        ticks = np.minimum(ticks, int(np.floor(hold_from / 0.1 + 1e-9)))
+    gear = np.where(ticks >= 2 * steps, 3, np.where(ticks >= steps, 2, 1))
+    changes = (gear > 1).astype(int) + (gear > 2).astype(int) + np.where(t > 0.95, 100, 0)
+    return {"count": ticks + offset, "gear": gear, "changes": changes, "rises": (t > 0.55).astype(int),
+            "crossed": t > 0.55, "started": np.full_like(ticks, 7), "q": ticks // steps, "r": ticks % steps,
+            "big": np.maximum(ticks, steps), "m": np.mod(-ticks, steps)}
+
+
+def away_from_events(t):
+    return (np.abs(t / 0.1 - np.round(t / 0.1)) > 1e-6) & (np.abs(t - 0.55) > 1e-6) & (np.abs(t - 0.95) > 1e-6)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_discrete_variables_events_and_functions(built, fmi_type):
+    result = run(built("Discrete"), fmi_type, stop_time=1.0, output_interval=0.05)
+    t = result["time"]
+    keep = away_from_events(t)
+    for name, values in discrete_expectations(t).items():
+        assert np.array_equal(result[name][keep], values[keep]), name
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_integer_and_boolean_inputs_and_parameters(built, fmi_type):
+    inputs = np.array([(0.0, False, 5), (0.45, False, 5), (0.45, True, 5), (2.0, True, 5)],
+                      dtype=[("time", float), ("hold", bool), ("offset", np.int32)])
+    result = run(built("Discrete"), fmi_type, stop_time=1.0, output_interval=0.05, input=inputs,
+                 start_values={"steps": 2})
+    t = result["time"]
+    keep = away_from_events(t) & (np.abs(t - 0.45) > 1e-6)
+    expected = discrete_expectations(t, steps=2, hold_from=0.45, offset=5)
+    for name in ("count", "q", "r", "gear"):
+        assert np.array_equal(result[name][keep], expected[name][keep]), name
+    # a Boolean parameter switches the counting off; an Integer outside min/max is refused
+    off = run(built("Discrete"), fmi_type, stop_time=0.5, output_interval=0.05, start_values={"enabled": False})
+    assert (off["count"] == 0).all()
+    with pytest.raises(Exception):
+        run(built("Discrete"), fmi_type, stop_time=0.5, start_values={"steps": 11})
+
+
+def test_enumeration_is_a_type_definition(built):
+    from fmpy import read_model_description
+
+    description = read_model_description(str(built("Discrete")))
+    gear_type = {t.name: t for t in description.typeDefinitions}["Features.Gear"]
+    assert [(item.name, int(item.value)) for item in gear_type.items] == [("park", 1), ("slow", 2), ("fast", 3)]
+    gear = {v.name: v for v in description.modelVariables}["gear"]
+    assert gear.type == "Enumeration" and gear.declaredType.name == "Features.Gear"
+
+
+@pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
+                                  "SteadyState", "Guarded", "NonlinearLoop"])
+def test_feature_fmus_pass_fmpy_validation(built, name):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(built(name))) == []
+
+
 # ---- initialization ------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("fmi_type", BOTH)

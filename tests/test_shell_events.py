@@ -324,15 +324,16 @@ def test_integer_boolean_rules_and_bounds(models):
     fmu.freeInstance()
 
 
-def test_integer_input_not_settable_in_continuous_time_mode(models):
+def test_integer_input_does_not_change_in_continuous_time_mode(models):
     model = models["switch"]
     fmu = instantiate(model, "ME")
     initialize(fmu)
     fmu.setInteger([vr(model, "mode")], [2])  # Event Mode
     fmu.newDiscreteStates()
     fmu.enterContinuousTimeMode()
+    fmu.setInteger([vr(model, "mode")], [2])  # the value it holds: accepted (FMPy sets every input)
     message = refused(fmu, fmu.setInteger, [vr(model, "mode")], [1])
-    assert "fmi2SetInteger: not allowed in state Continuous-Time Mode" in message
+    assert "fmi2SetInteger: mode can change only in Event Mode (it holds 2; got 1 in Continuous-Time Mode)" in message
     fmu.setReal([vr(model, "u")], [0.5])  # a continuous input is
     dx = (ctypes.c_double * 1)()
     fmu.getDerivatives(dx, 1)

@@ -125,9 +125,10 @@ static const struct {
     [F_GET_BOOLEAN] = {"fmi2GetBoolean", ME_READ, CS_READ},
     [F_GET_STRING] = {"fmi2GetString", ME_READ, CS_READ},
     [F_SET_REAL] = {"fmi2SetReal", S_BEFORE_INIT | S_EVENT | S_CONTINUOUS, S_BEFORE_INIT | S_STEP_COMPLETE},
-    /* discrete inputs change only at events: not in Continuous-Time Mode */
-    [F_SET_INTEGER] = {"fmi2SetInteger", S_BEFORE_INIT | S_EVENT, S_BEFORE_INIT | S_STEP_COMPLETE},
-    [F_SET_BOOLEAN] = {"fmi2SetBoolean", S_BEFORE_INIT | S_EVENT, S_BEFORE_INIT | S_STEP_COMPLETE},
+    /* discrete inputs change only at events: in Continuous-Time Mode only the value they
+     * hold is accepted (set_discrete), as importers set every input at every step */
+    [F_SET_INTEGER] = {"fmi2SetInteger", S_BEFORE_INIT | S_EVENT | S_CONTINUOUS, S_BEFORE_INIT | S_STEP_COMPLETE},
+    [F_SET_BOOLEAN] = {"fmi2SetBoolean", S_BEFORE_INIT | S_EVENT | S_CONTINUOUS, S_BEFORE_INIT | S_STEP_COMPLETE},
     [F_SET_STRING] = {"fmi2SetString", S_BEFORE_INIT | S_EVENT, S_BEFORE_INIT | S_STEP_COMPLETE},
     [F_GET_FMU_STATE] = {"fmi2GetFMUstate", S_ANY, S_ANY},
     [F_SET_FMU_STATE] = {"fmi2SetFMUstate", S_ANY, S_ANY},
@@ -1124,13 +1125,16 @@ static fmi2Status set_discrete(instance *c, function_id f, discrete_type type, c
             return fail(c, "%s: value %d of %s is neither fmi2True (1) nor fmi2False (0)", ALLOWED[f].name, value[i], r->name);
         if (type == T_INTEGER && check_bounds(c, f, r->name, (double)value[i], r->minimum, r->maximum) != fmi2OK)
             return fmi2Error;
+        if (c->state == S_CONTINUOUS && *discrete_slot(c, r) != (double)value[i])
+            return fail(c, "%s: %s can change only in Event Mode (it holds %g; got %d in Continuous-Time Mode)",
+                        ALLOWED[f].name, r->name, *discrete_slot(c, r), value[i]);
     }
     for (i = 0; i < nvr; i++) {
         const ip3d_discrete_ref *r = discrete_ref(type, vr[i]);
         *discrete_slot(c, r) = (double)value[i];
         if (r->area == IP3D_IN_U) input_set = 1;
     }
-    if (nvr > 0) values_set(c, input_set);
+    if (nvr > 0 && c->state != S_CONTINUOUS) values_set(c, input_set);
     return fmi2OK;
 }
 

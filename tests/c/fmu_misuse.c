@@ -1100,8 +1100,12 @@ static void check_discrete(void) {
                                                                   : F.fmi2SetBoolean(c, vr, 1, ivalue));
     CORRECT("me_discrete_new_discrete_states", F.fmi2NewDiscreteStates(c, &info));
     CORRECT("me_discrete_enter_continuous_time_mode", F.fmi2EnterContinuousTimeMode(c));
-    MISUSE("me_set_discrete_input_in_continuous_time_mode", INT_INPUT >= 0 ? F.fmi2SetInteger(c, vr, 1, ivalue)
-                                                                           : F.fmi2SetBoolean(c, vr, 1, ivalue));
+    /* the value it holds is accepted (importers such as FMPy set every input at every step) */
+    CORRECT("me_set_same_discrete_input_in_continuous_time_mode", INT_INPUT >= 0 ? F.fmi2SetInteger(c, vr, 1, ivalue)
+                                                                                 : F.fmi2SetBoolean(c, vr, 1, ivalue));
+    ivalue[0] = 1;
+    MISUSE("me_change_discrete_input_in_continuous_time_mode", INT_INPUT >= 0 ? F.fmi2SetInteger(c, vr, 1, ivalue)
+                                                                              : F.fmi2SetBoolean(c, vr, 1, ivalue));
     F.fmi2FreeInstance(c);
 }
 
