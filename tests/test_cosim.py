@@ -217,7 +217,7 @@ def test_broken_ssp_files_are_named(tmp_path, systems):
             archive.writestr("SystemStructure.ssd", text)
         return path
 
-    with pytest.raises(SspError, match=r"bad\.ssp:SystemStructure\.ssd: not well-formed XML"):
+    with pytest.raises(SspError, match=r"bad\.ssp:SystemStructure\.ssd:3: not well-formed XML \(Comment not terminated"):
         read_ssp(repack(ssd[:200], "bad.ssp"))
     broken = ssd.replace('endElement="rig" endConnector="Vx"', 'endElement="rigg" endConnector="Vx"')
     with pytest.raises(SspError, match=r"connection controller\.Vx -> rigg\.Vx: no component 'rigg'"):
