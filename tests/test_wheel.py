@@ -87,8 +87,8 @@ def test_the_installed_ip3d_builds_and_simulates_outside_the_checkout(installed,
     import shutil
 
     bin_ = installed / "bin"
-    # the checkout's FMUs as a head start: the installed pipeline must find them up to date
-    # (same sources, same key); one FMU is then rebuilt for real
+    # the checkout's FMUs as a head start (same sources, same key: found up to date unless the
+    # checkout's pipeline changed meanwhile); one FMU is then rebuilt for real
     shutil.copytree(next(iter(fmu_paths.values())).parent, tmp_path / "build" / "fmus")
     env = _clean_env()
     where = subprocess.run([str(bin_ / "python"), "-c", "import fmus, cosim.vision, ip3d; print(fmus.__file__)"],
@@ -102,7 +102,10 @@ def test_the_installed_ip3d_builds_and_simulates_outside_the_checkout(installed,
     run = subprocess.run([str(bin_ / "ip3d"), "simulate", str(scenario), "--out", "results"], cwd=tmp_path,
                          capture_output=True, text=True, env=env, timeout=600)
     assert run.returncode == 0, run.stdout + run.stderr
-    assert re.search(r"Rig\.fmu\s+up to date", run.stderr), run.stderr  # the build looked in the current directory
+    # built (or found up to date: the head start) in the current directory, not in the installation
+    assert re.search(r"Rig\.fmu\s+(up to date|built)", run.stderr), run.stderr
+    assert (tmp_path / "build" / "fmus" / ".Rig.key").read_text()
+    assert not [p for p in installed.rglob("build") if p.is_dir() and (p / "fmus").exists()]
     assert (tmp_path / "build" / "systems" / "LQRLoop.ssp").is_file()
     assert (tmp_path / "results" / "summary.json").is_file()
     assert "Traceback" not in run.stderr
