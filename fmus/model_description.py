@@ -137,7 +137,10 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
         if v.description:
             attributes["description"] = v.description
         real = {}
-        if v.category == "parameter":
+        if v.category == "parameter" and v.start_is_guess:  # fixed = false: the initial equations give it
+            attributes.update(causality="calculatedParameter", variability="fixed", initial="approx")
+            real["start"] = _fmt(v.start)
+        elif v.category == "parameter":
             attributes.update(causality="parameter", variability="fixed", initial="exact")
             real["start"] = _fmt(v.start)
         elif v.category == "calculated_parameter":
@@ -243,7 +246,8 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
                                                "dependencies": " ".join(map(str, derivative_deps[k]))})
 
     # Initialization: knowns are the parameters, the inputs and the states with exact starts.
-    knowns_init = [(model.parameters[k], index[v.name]) for k, v in enumerate(model.of("parameter"))] + \
+    knowns_init = [(model.parameters[k], index[v.name]) for k, v in enumerate(model.of("parameter"))
+                   if not v.start_is_guess] + \
                   [(model.state_start[k], index[v.name]) for k, v in enumerate(states) if v.start is not None] + \
                   [(model.inputs[k], index[v.name]) for k, v in enumerate(model.of("input"))]
     at_start = lambda expr: ca.substitute(expr, model.states, model.initial_states)
@@ -252,8 +256,8 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
                         _dependencies(model.calculated_parameters, knowns_init)))
     state_deps = _dependencies(model.initial_states, knowns_init)
     initial += [(index[v.name], state_deps[k]) for k, v in enumerate(states) if v.start is None and not v.start_is_guess]
-    # states of the initialization system: they depend on everything known (no list)
-    initial += [(index[v.name], None) for v in states if v.start_is_guess]
+    # unknowns of the initialization system: they depend on everything known (no list)
+    initial += [(index[v.name], None) for v in states + model.of("parameter") if v.start_is_guess]
     initial += list(zip([index[v.name] for v in model.of("derivative")],
                         _dependencies(at_start(model.derivatives), knowns_init)))
     alg_init = _dependencies(at_start(model.algebraics), knowns_init)

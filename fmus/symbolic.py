@@ -98,6 +98,7 @@ class SymbolicModel:
     init_residual: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # of t, x, u, p, d
     init_jacobian: ca.SX = field(default_factory=lambda: ca.SX(0, 0))  # d init_residual / d x[free]
     init_unknown_states: list[int] = field(default_factory=list)  # state index of each unknown
+    init_unknown_parameters: list[int] = field(default_factory=list)  # p index of each fixed = false parameter
     # assert(): conditions of t, x, u, p, d (1 holds) with their messages and levels
     assert_conditions: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
     assert_messages: list[str] = field(default_factory=list)
@@ -693,8 +694,11 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         if variable.variability == "constant":
             kinds[variable.name] = "constant"
         elif variable.variability == "parameter":
-            if variable.attribute("fixed") is False:
-                _fail_at(variable, f"parameters with fixed = false ({variable.name}) are not supported yet")
+            if variable.attribute("fixed") is False and not variable.is_real:
+                _fail_at(variable, f"{variable.type} parameters with fixed = false ({variable.name}) are not supported")
+            if variable.attribute("fixed") is False and not flat.initial_equations:
+                _fail_at(variable, f"the parameter {variable.name} has fixed = false but the model has no initial "
+                                   f"equations to determine it")
             kinds[variable.name] = "parameter"
         elif variable.name in state_names:
             if not variable.is_real or variable.variability == "discrete":
@@ -778,7 +782,18 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         if kind == "parameter":
             expr = variable.binding if variable.binding is not None else variable.modifiers.get("start")
             literals = _literals(evaluator, expr, variable, len(elements))
-            if literals is not None:
+            if variable.attribute("fixed") is False:
+                # determined by the initial equations: its start (or binding) is the first guess
+                guess = variable.modifiers.get("start") or variable.binding
+                literals = _literals(evaluator, guess, variable, len(elements))
+                if literals is None:
+                    _fail_at(variable, f"the start of {variable.name} (fixed = false: Newton's first guess) must be a constant")
+                for index, symbol, value in zip(elements, scalars, literals):
+                    scalar = describe(variable, index, "parameter", value)
+                    scalar.start_is_guess = True
+                    groups["parameter"].append(scalar)
+                    group_symbols["parameter"].append(symbol)
+            elif literals is not None:
                 for index, symbol, value in zip(elements, scalars, literals):
                     if variable.is_real:
                         groups["parameter"].append(describe(variable, index, "parameter", value))
@@ -1082,7 +1097,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     assert_conditions = ca.vertcat(*conditions) if conditions else ca.SX(0, 1)
 
     # -- the initialization system: initial equations in the states without fixed = true ------
-    init_residual, init_jacobian, init_states = _initialization(
+    init_residual, init_jacobian, init_states, init_parameters = _initialization(
         flat, evaluator, groups, group_symbols, continuous_form)
 
     # the update function takes pre(d) as its d argument
@@ -1096,6 +1111,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         next_event_time=next_event_time, discrete_start=d_start, variables=groups,
         non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]),
         init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states,
+        init_unknown_parameters=init_parameters,
         assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning)
     model.pre_discrete = pre_d
     model.variables["discrete_real"] = groups["discrete_real"]
@@ -1105,15 +1121,16 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
 
 def _initialization(flat, evaluator, groups, group_symbols, continuous_form):
-    """Residuals of the initial equations, their Jacobian in the free states, the free
-    states' indices (all empty without initial equations).
+    """Residuals of the initial equations, their Jacobian in the unknowns, the unknown
+    states' and parameters' indices (all empty without initial equations).
 
-    The free states are those without ``fixed = true``; their start values are Newton's
-    first guess. The equations see der() and the algebraic variables as the model's
-    equations give them at the start time (steady state: ``der(x) = 0``).
+    The unknowns are the states without ``fixed = true`` and the parameters with
+    ``fixed = false``; their start values are Newton's first guess. The equations see der()
+    and the algebraic variables as the model's equations give them at the start time
+    (steady state: ``der(x) = 0``).
     """
     if not flat.initial_equations:
-        return ca.SX(0, 1), ca.SX(0, 0), []
+        return ca.SX(0, 1), ca.SX(0, 0), [], []
     states = groups["state"]
     fixed = {}
     for variable in flat.variables.values():
@@ -1121,6 +1138,7 @@ def _initialization(flat, evaluator, groups, group_symbols, continuous_form):
             for element in _elements(variable.shape):
                 fixed[_scalar_name(variable.name, element)] = variable.attribute("fixed") is True
     free = [k for k, v in enumerate(states) if not fixed.get(v.name, False)]
+    free_parameters = [k for k, v in enumerate(groups["parameter"]) if v.start_is_guess]
     residuals = []
     saved_slot, evaluator.new_slot = evaluator.new_slot, None  # relations here need no events
     try:
@@ -1129,19 +1147,21 @@ def _initialization(flat, evaluator, groups, group_symbols, continuous_form):
             residuals.extend(_equation_residuals(evaluator, equation))
     finally:
         evaluator.new_slot = saved_slot
-    if len(residuals) != len(free):
+    n_unknowns = len(free) + len(free_parameters)
+    if len(residuals) != n_unknowns:
         where = flat.initial_equations[0]
-        names = ", ".join(states[k].name for k in free) or "none"
-        _fail_at(where, f"the initialization has {len(residuals)} initial equation(s) for {len(free)} unknown(s): "
-                        f"the states without fixed = true ({names}); give each state either fixed = true or "
-                        f"an initial equation")
+        names = ", ".join([states[k].name for k in free] + [groups["parameter"][k].name for k in free_parameters]) or "none"
+        _fail_at(where, f"the initialization has {len(residuals)} initial equation(s) for {n_unknowns} unknown(s): "
+                        f"the states without fixed = true and the parameters with fixed = false ({names}); "
+                        f"give each state fixed = true or an initial equation")
     residual = continuous_form(ca.vertcat(*residuals))
     residual = ca.substitute(residual, evaluator.initial_symbol, ca.SX(1))
-    x_free = ca.vertcat(*[group_symbols["state"][k] for k in free])
-    jacobian = ca.jacobian(residual, x_free)
+    unknowns = ca.vertcat(*[group_symbols["state"][k] for k in free],
+                          *[group_symbols["parameter"][k] for k in free_parameters])
+    jacobian = ca.jacobian(residual, unknowns)
     for k in free:
         states[k].start_is_guess = True
-    return residual, jacobian, free
+    return residual, jacobian, free, free_parameters
 
 
 _PRE = {}

@@ -195,7 +195,7 @@ def test_enumeration_is_a_type_definition(built):
 
 
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
-                                  "SteadyState", "Guarded", "NonlinearLoop"])
+                                  "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
 
@@ -211,6 +211,16 @@ def test_steady_state_initialization(built, fmi_type):
     assert np.allclose(result["h"], (0.3 / 0.5) ** 2, rtol=1e-10, atol=1e-12)
     assert np.allclose(result["q_out"], 0.3, rtol=1e-10)
     assert np.allclose(result["v"], 0.2 * np.exp(-result["time"]), rtol=1e-7)  # fixed start kept
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_fixed_false_parameter_from_the_initial_equations(built, fmi_type):
+    result = run(built("FreeParameter"), fmi_type, stop_time=1.0, output_interval=0.5, output=["x", "y", "k", "k2"])
+    # y(0) = k x0 + 2k x0^2 = target: k = 2 / (0.5 + 0.5) = 2, and k2 = 2k follows it
+    assert result["k"][0] == pytest.approx(2.0, rel=1e-12) and result["k2"][0] == pytest.approx(4.0, rel=1e-12)
+    assert result["y"][0] == pytest.approx(2.0, rel=1e-12)
+    with pytest.raises(Exception):  # it is calculated, not set
+        run(built("FreeParameter"), fmi_type, stop_time=0.5, start_values={"k": 3.0})
 
 
 def test_initial_equations_without_solution_are_an_fmu_error(tmp_path):
@@ -321,9 +331,10 @@ REFUSED = {
     "initial equations for fixed states": ("  Real x(start = 1, fixed = true);\ninitial equation\n  x = 2;\nequation\n"
                                            "  der(x) = -x;\n",
                                            "1 initial equation(s) for 0 unknown(s)", "x = 2"),
-    "fixed = false": ("  parameter Real k(fixed = false);\n  Real x(start = 1, fixed = true);\n"
-                      "initial equation\n  k = 2;\nequation\n  der(x) = -k*x;\n",
-                      "parameters with fixed = false (k) are not supported yet", "parameter Real k(fixed = false)"),
+    "fixed = false without initial equations": ("  parameter Real k(fixed = false);\n  Real x(start = 1, fixed = true);\n"
+                                                "equation\n  der(x) = -k*x;\n",
+                                                "the parameter k has fixed = false but the model has no initial equations",
+                                                "parameter Real k(fixed = false)"),
     "delay": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -delay(x, 0.1);\n",
               "delay() needs a history buffer", "der(x) = -delay(x, 0.1)"),
     "floor of a continuous variable": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -floor(x);\n",

@@ -553,15 +553,25 @@ static int eval_init_residual(instance *c, double *r, double *jac) {
 
 /* The states without fixed = true from the initial equations (Newton from their starts,
  * halving the step while the residual grows). */
+/* The k-th unknown of the initialization system: a state, then a parameter. */
+static double *init_unknown(instance *c, int k) {
+    return k < M->n_init_unknowns ? &c->x[M->init_unknown_states[k]] : &c->p[M->init_unknown_parameters[k - M->n_init_unknowns]];
+}
+
+static const char *init_unknown_name(int k) {
+    return k < M->n_init_unknowns ? M->names[vr_offset(K_STATE) + M->init_unknown_states[k]]
+                                  : M->names[vr_offset(K_PARAMETER) + M->init_unknown_parameters[k - M->n_init_unknowns]];
+}
+
 static fmi2Status solve_initialization(instance *c, function_id f) {
-    int n = M->n_init_unknowns, iteration, halving, i;
+    int n = M->n_init_unknowns + M->n_init_parameters, iteration, halving, i;
     double *r, *jac, *step, *x_old, norm, scale, trial;
     fmi2Status status = fmi2OK;
     if (n == 0) return fmi2OK;
     r = (double *)allocate(c, (size_t)n, sizeof(double));
     jac = (double *)allocate(c, (size_t)n * (size_t)n, sizeof(double));
     step = (double *)allocate(c, (size_t)n, sizeof(double));
-    x_old = (double *)allocate(c, (size_t)M->n_states, sizeof(double));
+    x_old = (double *)allocate(c, (size_t)n, sizeof(double));
     if (!r || !jac || !step || !x_old) {
         status = fail(c, "%s: out of memory for the initialization system", ALLOWED[f].name);
         goto done;
@@ -577,13 +587,13 @@ static fmi2Status solve_initialization(instance *c, function_id f) {
         if (!dense_solve(jac, step, n)) {
             status = fail(c, "%s: the initial equations have no solution Newton's method finds from the start "
                              "values: their Jacobian is singular after %d iteration(s) (max |residual| = %g; "
-                             "unknowns: %d state(s), the first %s)", ALLOWED[f].name, iteration, norm, n,
-                          M->names[vr_offset(K_STATE) + M->init_unknown_states[0]]);
+                             "unknowns: %d, the first %s)", ALLOWED[f].name, iteration, norm, n,
+                          init_unknown_name(0));
             goto done;
         }
-        memcpy(x_old, c->x, sizeof(double) * (size_t)M->n_states);
+        for (i = 0; i < n; i++) x_old[i] = *init_unknown(c, i);
         for (halving = 0, trial = 1.0; halving <= NEWTON_MAX_HALVINGS; halving++, trial *= 0.5) {
-            for (i = 0; i < n; i++) c->x[M->init_unknown_states[i]] = x_old[M->init_unknown_states[i]] - trial * step[i];
+            for (i = 0; i < n; i++) *init_unknown(c, i) = x_old[i] - trial * step[i];
             if (eval_init_residual(c, r, jac) == 0 && max_abs(r, n) < norm) break;
         }
         if (halving > NEWTON_MAX_HALVINGS) break;
@@ -591,8 +601,8 @@ static fmi2Status solve_initialization(instance *c, function_id f) {
     }
     if (!(norm <= NEWTON_TOLERANCE * scale)) {
         status = fail(c, "%s: the initial equations have no solution Newton's method finds from the start values "
-                         "(max |residual| = %g after %d iterations; unknowns: %d state(s), the first %s)",
-                      ALLOWED[f].name, norm, iteration, n, M->names[vr_offset(K_STATE) + M->init_unknown_states[0]]);
+                         "(max |residual| = %g after %d iterations; unknowns: %d, the first %s)",
+                      ALLOWED[f].name, norm, iteration, n, init_unknown_name(0));
         goto done;
     }
     log_message(c, fmi2OK, "logEvents", "%s: initialization system solved in %d Newton iteration(s), max |residual| %g",
@@ -621,6 +631,10 @@ static fmi2Status initialize_values(instance *c, function_id f) {
     c->t_next = INFINITY;
     invalidate(c);
     if (solve_initialization(c, f) != fmi2OK) return fmi2Error;
+    if (M->n_init_parameters > 0) { /* the calculated parameters of the solved ones */
+        res[1] = c->xtmp;
+        if (call(c, &M->initial, arg, res, 2, 2)) return fail(c, "%s: evaluation of the initial values failed", ALLOWED[f].name);
+    }
     if (event_iteration(c, f, 1) != fmi2OK) return fmi2Error;
     if (check_asserts(c, f, c->time, c->x) == fmi2Error) return fmi2Error;
     c->initialized_values = 1;
@@ -734,6 +748,11 @@ static const char *descriptor_error(void) {
         return "n_init_unknowns is out of range or the initialization system is NULL";
     for (i = 0; i < M->n_init_unknowns; i++)
         if (M->init_unknown_states[i] < 0 || M->init_unknown_states[i] >= M->n_states) return "an unknown of the initialization system is not a state";
+    if (M->n_init_parameters < 0 || (M->n_init_parameters > 0 && (M->init_unknown_parameters == NULL || M->init_residual.eval == NULL)))
+        return "n_init_parameters is negative or the initialization system is NULL";
+    for (i = 0; i < M->n_init_parameters; i++)
+        if (M->init_unknown_parameters[i] < 0 || M->init_unknown_parameters[i] >= M->n_parameters)
+            return "a parameter of the initialization system is not a Real parameter";
     for (i = 0; i < M->jacobian_nnz; i++)
         if (M->jacobian_rows[i] < 0 || M->jacobian_rows[i] >= M->n_states + M->n_algebraics ||
             M->jacobian_cols[i] < 0 || M->jacobian_cols[i] >= M->n_states + M->n_inputs)
@@ -981,12 +1000,20 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 /* ---- get and set ---- */
 /* Whether a variable of this kind can be set in the current state (the state table has
  * already admitted the call). */
-static int settable(const instance *c, kind k, int state_index) {
+static int solved_parameter(int index) {
+    int i;
+    for (i = 0; i < M->n_init_parameters; i++)
+        if (M->init_unknown_parameters[i] == index) return 1;
+    return 0;
+}
+
+static int settable(const instance *c, kind k, int index) {
     int before_init = (c->state & S_BEFORE_INIT) != 0;
     switch (k) {
     case K_INPUT: return 1;
-    case K_PARAMETER: case K_SHELL: return before_init;
-    case K_STATE: return before_init && M->state_start_exact[state_index];
+    case K_PARAMETER: return before_init && !solved_parameter(index);
+    case K_SHELL: return before_init;
+    case K_STATE: return before_init && M->state_start_exact[index];
     default: return 0;
     }
 }
@@ -1035,7 +1062,10 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         kind k = kind_of(vr[i]);
         if (k == N_KINDS) return fail(c, "fmi2SetReal: unknown value reference %u", vr[i]);
         if (!isfinite(value[i])) return fail(c, "fmi2SetReal: value %g of %s is not finite", value[i], real_name(vr[i]));
-        if (!settable(c, k, (int)vr[i] - vr_offset(K_STATE)))
+        if (k == K_PARAMETER && solved_parameter((int)vr[i] - vr_offset(K_PARAMETER)))
+            return fail(c, "fmi2SetReal: %s is determined by the initial equations (fixed = false): it cannot be set",
+                        real_name(vr[i]));
+        if (!settable(c, k, (int)vr[i] - vr_offset(k == K_PARAMETER ? K_PARAMETER : K_STATE)))
             return fail(c, "fmi2SetReal: %s cannot be set in %s", real_name(vr[i]), state_name(c->state));
         if (k == K_SHELL) {
             if (value[i] < 0)

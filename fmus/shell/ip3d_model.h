@@ -88,11 +88,15 @@ typedef struct {
     int jacobian_nnz;
     const int *jacobian_rows;
     const int *jacobian_cols;
-    /* The initialization system (initial equations; NULL function when there are none): n_init_unknowns states, by index
-     * (their starts are the first guess), solved by Newton's method at initialization:
-     * init_residual(t, x, u, p, d) -> (r, dr/dx[init_unknown_states] dense, column-major). */
+    /* The initialization system (initial equations; NULL function when there are none):
+     * n_init_unknowns states and n_init_parameters parameters (fixed = false: not
+     * settable), by index into x and p, their starts the first guess, solved by Newton's
+     * method at initialization: init_residual(t, x, u, p, d) -> (r, dr/d[x[states]; p[params]]
+     * dense, column-major); the calculated parameters are computed again after it. */
     int n_init_unknowns;
     const int *init_unknown_states;
+    int n_init_parameters;
+    const int *init_unknown_parameters;
     ip3d_function init_residual;
     /* indicators(t, x, u, p, d) -> z (n_event_indicators); a state event is a change of
      * (z_i > 0) between two points of the integration */
