@@ -41,7 +41,7 @@ __all__ = ["SweepError", "SweepInterrupted", "ReusedFmuBlock", "CheckedSweep", "
 FIGURES = ["simulated_s", "peak_tilt_deg", "settling_time_tilt_s", "settling_time_cart_s", "step_settling_time_s",
            "step_overshoot_pct", "peak_voltage_V", "final_cart_offset_mm", "vision_angle_error_rms_deg",
            "vision_angle_error_max_deg", "vision_lost_fraction", "time_to_fall_s", "rms_effort_V"]
-RESULT_COLUMNS = ["status", "reason", "balanced", *FIGURES, "wall_s", "worker"]
+RESULT_COLUMNS = ["status", "reason", "balanced", *FIGURES, "trajectory", "wall_s", "worker"]
 # rows gathered before they are written as one part file (a kill loses at most these)
 PART_SECONDS = 1.0
 
@@ -255,6 +255,8 @@ def run_one(spec: dict, system: _WorkerSystem, base: Path) -> dict:
         except SimulationError as error:
             result = error.result
         row.update(figures(scenario, result))
+        if spec.get("trajectory") and len(result.time):  # plain arrays: written by the client
+            row["_trajectory"] = ({"time": result.time, **result.columns}, {"time": "s", **result.units})
     except SimulationInterrupted:
         raise
     except Exception as error:  # whatever went wrong is this run's row, not the end of the sweep
@@ -305,7 +307,8 @@ class ResultStore:
                 axes[axis.name] = _arrow_type([v for v in axis.values])
             for axis in study.random:
                 axes[axis.name] = pa.float64()
-        types = {"status": pa.string(), "reason": pa.string(), "balanced": pa.bool_(), "worker": pa.string()}
+        types = {"status": pa.string(), "reason": pa.string(), "balanced": pa.bool_(), "worker": pa.string(),
+                 "trajectory": pa.string()}
         self.schema = pa.schema([("key", pa.string()), ("study", pa.string()), ("controller", pa.string()),
                                  ("index", pa.int64()), *axes.items(),
                                  *[(c, types.get(c, pa.float64())) for c in RESULT_COLUMNS]])
@@ -336,10 +339,32 @@ class ResultStore:
         return rows
 
     def add(self, rows: list[dict], force_write: bool = False) -> None:
-        """Keep finished rows; write them as a part file at most every :data:`PART_SECONDS`."""
+        """Keep finished rows; write them as a part file at most every :data:`PART_SECONDS`.
+
+        A row's trajectory (every signal of a chosen run) is written at once, as
+        ``<name>.trajectories/<key>.parquet`` (column ``name [unit]`` per signal).
+        """
+        for row in rows:
+            trajectory = row.pop("_trajectory", None)
+            if trajectory is not None:
+                row["trajectory"] = self._write_trajectory(row["key"], *trajectory)
         self.pending += rows
         if self.pending and (force_write or wallclock.monotonic() - self.last_write >= PART_SECONDS):
             self._write_part()
+
+    def _write_trajectory(self, key: str, columns: dict, units: dict) -> str:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        folder = self.path.with_name(f"{self.checked.sweep.name}.trajectories")
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"{key}.parquet"
+        table = pa.table({name: pa.array(values, type=pa.float64()) for name, values in columns.items()})
+        table = table.replace_schema_metadata({"ip3d.units": json.dumps(units)})
+        temporary = path.with_name(f".{path.name}.tmp")
+        pq.write_table(table, temporary)
+        os.replace(temporary, path)
+        return f"{folder.name}/{path.name}"
 
     def _write_part(self) -> None:
         self.parts.mkdir(parents=True, exist_ok=True)

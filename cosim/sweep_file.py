@@ -73,6 +73,7 @@ class Study:
     samples: int = 0
     seed: int = 0
     method: str = "random"
+    trajectories: list | bool = False  # point indices whose runs keep every signal, or all (True)
 
     @property
     def kind(self) -> str:
@@ -114,15 +115,16 @@ class Run:
     fields: dict  # field path -> value it sets
     data: dict
     key: str = ""  # set by :func:`run_keys`: what the run simulates, hashed
+    trajectory: bool = False  # keep every signal of the run (``trajectories`` of its study)
 
     def spec(self) -> dict:
         """The run as plain data for a worker."""
         return {"key": self.key, "study": self.study, "controller": self.controller, "index": self.index,
-                "values": self.values, "data": self.data}
+                "values": self.values, "data": self.data, "trajectory": self.trajectory}
 
 
 TOP_FIELDS = {"name", "base", "controllers", "set", "study", "runs_per_task"}
-STUDY_FIELDS = {"name", "grid", "random", "samples", "seed", "method"}
+STUDY_FIELDS = {"name", "grid", "random", "samples", "seed", "method", "trajectories"}
 
 
 def _read_toml(path: Path) -> tuple[str, dict]:
@@ -250,6 +252,12 @@ def _study(table: dict, where: str, base_data: dict) -> Study:
         make = _axis if key == "grid" else _random_axis
         axes = [make(entry, f"{where} [[study.{key}]] #{k + 1}", base_data) for k, entry in enumerate(entries)]
         setattr(study, key, axes)
+    study.trajectories = table.get("trajectories", False)
+    chosen = study.trajectories
+    if not (isinstance(chosen, bool) or isinstance(chosen, list) and all(
+            isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in chosen)):
+        raise SweepError(f"{where}: field 'trajectories' must be true (every run) or a list of run indices "
+                         f"(whole numbers from 0), got {chosen!r}")
     names = [a.name for a in study.grid + study.random]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
@@ -388,22 +396,29 @@ def expand(sweep: Sweep) -> list[Run]:
     runs = []
     for study in sweep.studies:
         axes = {a.name: a.fields for a in study.grid + study.random}
-        for index, point in enumerate(_points(study)):
+        points = _points(study)
+        chosen = study.trajectories
+        if isinstance(chosen, list) and any(k >= len(points) for k in chosen):
+            raise SweepError(f"{sweep.path} [[study]] {study.name!r}: field 'trajectories': run "
+                             f"{max(chosen)} does not exist (the study has runs 0 to {len(points) - 1})")
+        for index, point in enumerate(points):
             fields = {path: value for name, value in point.items() for path in axes[name]}
             for label, system in sweep.controllers.items():
                 data = copy.deepcopy(sweep.base_data)
                 data["label"], data["system"] = label, system
                 for path, value in fields.items():
                     set_field(data, path, value, f"{sweep.path} [[study]] {study.name!r}: field {path!r}")
-                runs.append(Run(study.name, label, index, dict(point), fields, data))
+                runs.append(Run(study.name, label, index, dict(point), fields, data,
+                                trajectory=chosen is True or isinstance(chosen, list) and index in chosen))
     return runs
 
 
 def run_keys(runs: list[Run], guids: dict[str, dict]) -> None:
-    """Set each run's ``key``: a hash of what it simulates (its scenario and the FMUs' GUIDs)."""
+    """Set each run's ``key``: a hash of what it simulates (its scenario and the FMUs' GUIDs) and
+    whether its trajectory is kept."""
     for run in runs:
         identity = {"study": run.study, "controller": run.controller, "data": run.data,
-                    "guids": guids[run.controller]}
+                    "guids": guids[run.controller], "trajectory": run.trajectory}
         run.key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
 
 

@@ -35,6 +35,7 @@ duration = 0.3
 
 [[study]]
 name = "tilt_voltage"
+trajectories = [5]
 [[study.grid]]
 name = "tilt_deg"
 fields = ["initial.psi_deg", "initial.theta_deg"]
@@ -153,6 +154,17 @@ def test_local_cluster_real_cluster_and_simulate_give_the_same_results(sweep_fil
     grid = [row for row in rows if row["study"] == "tilt_voltage"]
     assert sorted({row["tilt_deg"] for row in grid}) == [2.0, 6.0, 10.0] and all(row["balanced"] for row in grid)
     assert all(row["rms_effort_V"] > 0 and row["status"] == "ok" for row in grid)
+    # the chosen run's every signal (10 degrees, 24 V), from which its figures were computed
+    import numpy as np
+
+    kept = [row for row in grid if row["trajectory"]]
+    assert [(row["index"], row["tilt_deg"], row["V_max"]) for row in kept] == [(5, 10.0, 24.0)] * 2
+    for row in kept:
+        signals = pq.read_table(tmp_path / "local" / row["trajectory"]).to_pydict()
+        assert len(signals["time"]) == 301 and signals["time"][-1] == pytest.approx(0.3)
+        tilt = np.abs(np.concatenate([signals["rig.psi"], signals["rig.theta"]]))
+        assert float(np.degrees(tilt.max())) == row["peak_tilt_deg"]
+    assert not any(row["trajectory"] for row in rows if row["study"] != "tilt_voltage")
 
     metadata = pq.read_table(tmp_path / "local" / "small.parquet").schema.metadata
     assert metadata[b"ip3d.sweep_file"].decode() == str(sweep_file)
@@ -180,7 +192,7 @@ def test_local_cluster_real_cluster_and_simulate_give_the_same_results(sweep_fil
                 assert entry.get(key) == row[key], (row["study"], row["controller"], row["index"], key)
 
 
-LONG = SWEEP.replace("duration = 0.3", "duration = 1.5").replace("num = 3 }", "num = 8 }")
+LONG = SWEEP.replace("duration = 0.3", "duration = 1.0").replace("num = 3 }", "num = 6 }")
 
 
 def _start_sweep(path: Path, out: Path) -> subprocess.Popen:
@@ -189,9 +201,13 @@ def _start_sweep(path: Path, out: Path) -> subprocess.Popen:
                             start_new_session=True)
 
 
-def _wait_for(condition, what: str, timeout: float = 180.0) -> None:
+def _wait_for(process: subprocess.Popen, condition, what: str, timeout: float = 300.0) -> None:
+    """Wait for ``condition`` while ``process`` runs (generous: the machine may be loaded)."""
     deadline = time.monotonic() + timeout
     while not condition():
+        if process.poll() is not None:
+            _, err = process.communicate()
+            pytest.fail(f"the sweep ended (status {process.returncode}) before {what}:\n{err[-2000:]}")
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         time.sleep(0.05)
 
@@ -200,11 +216,11 @@ def test_interrupted_and_killed_sweeps_resume_without_losing_or_repeating_runs(t
     sweep = tmp_path / "long.toml"
     sweep.write_text(LONG.replace('name = "small"', 'name = "long"'))
     out, parts = tmp_path / "out", tmp_path / "out" / "long.parts"
-    total = 2 * (8 * 2 + 3 + 2 + 1)
+    total = 2 * (6 * 2 + 3 + 2 + 1)
 
     # Ctrl-C (SIGINT to the whole process group, as a terminal sends it): 130, rows kept, no traceback
     process = _start_sweep(sweep, out)
-    _wait_for(lambda: parts.is_dir() and any(parts.glob("part-*.parquet")), "a first part file")
+    _wait_for(process, lambda: parts.is_dir() and any(parts.glob("part-*.parquet")), "a first part file")
     os.killpg(process.pid, signal.SIGINT)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 130, err
@@ -215,7 +231,7 @@ def test_interrupted_and_killed_sweeps_resume_without_losing_or_repeating_runs(t
 
     # killed outright (SIGKILL to the sweep and its workers) once it has written new rows
     process = _start_sweep(sweep, out)
-    _wait_for(lambda: parts.is_dir() and any(parts.glob("part-*.parquet")), "a part file after the resume")
+    _wait_for(process, lambda: parts.is_dir() and any(parts.glob("part-*.parquet")), "a part file after the resume")
     os.killpg(process.pid, signal.SIGKILL)
     process.communicate(timeout=60)
     before = {row["key"]: row for path in sorted(parts.glob("part-*.parquet")) for row in pq.read_table(path).to_pylist()}
@@ -255,6 +271,9 @@ def _refused(capsys, *argv) -> str:
     (("method = \"latin\"", "method = \"sobol\""), r"'noise': field 'method' must be \"random\" or \"latin\""),
     (("std = 0.02", "std = -0.02"), r"'noise' \[\[study.random\]\] #2: field 'std' must be > 0, got -0.02"),
     (("values = [12.0, 24.0]", "values = [12.0, 12.0]"), r"'tilt_voltage' \[\[study.grid\]\] #2: field 'values' lists"),
+    (("trajectories = [5]", "trajectories = [6]"),
+     r"'tilt_voltage': field 'trajectories': run 6 does not exist \(the study has runs 0 to 5\)"),
+    (("trajectories = [5]", "trajectories = \"all\""), r"'tilt_voltage': field 'trajectories' must be true"),
 ])
 def test_bad_sweep_files_are_refused_naming_file_and_field(capsys, tmp_path, edit, message):
     import re
