@@ -114,11 +114,9 @@ def _options(parser: argparse.ArgumentParser):
             yield action
 
 
-# The rig's and the bridge's options (hardware_io) are documented by their own owner.
-HELP_CHECKED = ("build", "simulate", "sweep", "sweep-plot", "design", "calibrate")
 
 
-@pytest.mark.parametrize("name", HELP_CHECKED)
+@pytest.mark.parametrize("name", sorted(subcommands()))
 def test_every_option_has_help_and_its_default(name):
     parser = subcommands()[name]
     for action in _options(parser):
