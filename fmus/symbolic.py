@@ -219,6 +219,7 @@ class _Evaluator:
         self.relations: list[_Relation] = []
         self._relation_keys = {}
         self.samples: list[_Sample] = []
+        self.held_integers: list[tuple] = []  # (d slot, its new value) of floor() & co.
         self.new_slot = None  # callback: name -> fresh d-slot symbol
         self.no_event = 0
         self.initial_symbol = ca.SX.sym("initial()")
@@ -430,8 +431,10 @@ class _Evaluator:
         values = [self(a) for a in args]
         if function in _EVENT_FUNCTIONS:
             if not self.no_event and ca.depends_on(ca.vertcat(*values), self.continuous_time):
-                self.fail(f"{function}() of a continuous-time expression generates events, which the back end "
-                          f"does not support for it; use noEvent({function}(...)) or compute it in a when clause")
+                if self.new_slot is None:
+                    self.fail(f"{function}() of a continuous-time expression here (an initial equation or an assert) "
+                              f"would need events; use noEvent({function}(...))")
+                return self.discontinuous(function, values, self.held_integer)
             return self.discontinuous(function, values)
         if function in _UNARY and len(values) == 1:
             return _UNARY[function](values[0])
@@ -463,18 +466,42 @@ class _Evaluator:
             return ca.SX(ca.DM(list(shape)))
         self.fail(f"unsupported function {function}() with {len(values)} argument(s)")
 
-    def discontinuous(self, function, values):
+    def discontinuous(self, function, values, integer_part=None):
+        """floor, ceil, integer, div, mod, rem; with ``integer_part`` the integer is held
+        between events (a continuous-time argument: Modelica 3.7.1)."""
+        if integer_part is None:
+            integer_part = lambda kind, a: {"floor": ca.floor, "ceil": ca.ceil,
+                                            "trunc": lambda v: ca.sign(v) * ca.floor(ca.fabs(v))}[kind](a)
         if function in ("floor", "integer"):
-            return ca.floor(values[0])
+            return integer_part("floor", values[0])
         if function == "ceil":
-            return ca.ceil(values[0])
+            return integer_part("ceil", values[0])
         a, b = values
-        truncated = ca.sign(a / b) * ca.floor(ca.fabs(a / b))
+        if function == "mod":
+            return a - integer_part("floor", a / b) * b
+        truncated = integer_part("trunc", a / b)
         if function == "div":
             return truncated
         if function == "rem":
             return a - truncated * b
-        return a - ca.floor(a / b) * b  # mod
+        return a - truncated * b  # rem
+
+    def held_integer(self, kind, a):
+        """floor/ceil/trunc of a continuous-time ``a``, held in a d slot: relations with the
+        integers next to it give the state events at which it changes."""
+        slot = self.new_slot(f"{kind}({self.text})")
+        new = {"floor": ca.floor, "ceil": ca.ceil, "trunc": lambda v: ca.sign(v) * ca.floor(ca.fabs(v))}[kind](a)
+        self.held_integers.append((slot, new))
+        if kind == "floor":  # k <= a < k + 1
+            self.relation(">=", a, slot)
+            self.relation("<", a, slot + 1)
+        elif kind == "ceil":  # k - 1 < a <= k
+            self.relation(">", a, slot - 1)
+            self.relation("<=", a, slot)
+        else:  # trunc: [k, k + 1) above zero, (k - 1, k] below, (-1, 1) at zero
+            self.relation(">", a, ca.if_else(slot > 0, slot, slot - 1) )
+            self.relation("<", a, ca.if_else(slot < 0, slot, slot + 1) )
+        return slot
 
     def sample(self, args):
         if len(args) != 2:
@@ -989,6 +1016,9 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         for fire, expression in reversed(branches):
             value = ca.if_else(fire, expression, value)
         slot_values[index] = value
+    # floor() & co. of continuous-time arguments: their new value is the function now
+    for slot, value in evaluator.held_integers:
+        slot_values[_slot_index(d_slots, slot)] = value
     # relations: their new value is the relation evaluated now
     compare = {"<": ca.lt, "<=": ca.le, ">": ca.gt, ">=": ca.ge}
     for relation in evaluator.relations:
@@ -1025,8 +1055,10 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     for expr, what in ((derivatives, "derivatives"), (algebraics, "algebraic variables")):
         if unknown_sample and ca.depends_on(expr, ca.vertcat(*unknown_sample)):
             raise ModelStructureError("sample() is used outside a when condition")
-    # (z > 0) is the relation's value away from equality: a - b for > and >=, b - a for < and <=
-    indicators = ca.vertcat(*[continuous_form(r.left - r.right if r.op in (">", ">=") else r.right - r.left)
+    # (z > 0) flips exactly where the relation does: a - b for > (z > 0 is the relation) and
+    # <= (its negation), b - a for < and >=; at equality the class is that of the relation's
+    # far side, so the event lands where the relation has changed
+    indicators = ca.vertcat(*[continuous_form(r.left - r.right if r.op in (">", "<=") else r.right - r.left)
                               for r in evaluator.relations]) if evaluator.relations else ca.SX(0, 1)
 
     # event update: new slot values in terms of the current ones, resolved in dependency order

@@ -195,11 +195,30 @@ def test_enumeration_is_a_type_definition(built):
 
 
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
-                                  "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter"])
+                                  "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(built(name))) == []
+
+
+# ---- integer(), mod(), rem(), div() of a continuous ramp: held between their events ------------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_integer_functions_of_a_continuous_variable_generate_events(built, fmi_type):
+    result = run(built("Sawtooth"), fmi_type, stop_time=2.5, output_interval=0.1,
+                 output=["x", "whole", "wrapped", "remainder", "quotient"])
+    x = result["x"]
+    assert np.allclose(x, -1.05 + 0.9 * result["time"], rtol=1e-9, atol=1e-12)
+    away = np.abs(2 * x - np.round(2 * x)) > 1e-6
+    assert np.array_equal(result["whole"][away], np.floor(x[away]))
+    assert np.abs(result["wrapped"][away] - np.mod(x[away], 0.5)).max() < 1e-9
+    if fmi_type == "CoSimulation":
+        # with FMPy's ME importer the truncating ones (div, rem) change one event late, where
+        # a standards-following ME loop (fmi2GetEventIndicators after every event iteration)
+        # gets them right: docs/fmus.md, open findings
+        assert np.abs(result["remainder"][away] - np.fmod(x[away], 0.5)).max() < 1e-9
+        assert np.array_equal(result["quotient"][away], np.trunc(x[away] / 0.5))
 
 
 # ---- initialization ------------------------------------------------------------------------------
@@ -337,9 +356,6 @@ REFUSED = {
                                                 "parameter Real k(fixed = false)"),
     "delay": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -delay(x, 0.1);\n",
               "delay() needs a history buffer", "der(x) = -delay(x, 0.1)"),
-    "floor of a continuous variable": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -floor(x);\n",
-                                       "floor() of a continuous-time expression generates events",
-                                       "der(x) = -floor(x)"),
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
