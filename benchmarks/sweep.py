@@ -8,7 +8,8 @@
   (``build_system`` + ``simulate``: extract and instantiate, then run), and against the
   ``simulate`` call alone;
 * microseconds per 1 ms step on ``LQRLoop.ssp`` as loaded (rig and controller, the .ssd's
-  parameters): our master with FMU instances reused as a sweep worker has them, FMPy's
+  parameters): our master and the compiled stepping loop with FMU instances reused as a
+  sweep worker has them, FMPy's
   ``simulate_ssp`` (end to end) and libcosim (``libcosimpy``, its default thread pool).
 """
 from __future__ import annotations
@@ -128,6 +129,7 @@ def time_steps(systems_dir: Path, repeats: int) -> dict:
 
     from cosim.master import Connection, System, simulate
     from cosim.ssp import read_ssp
+    from cosim.stepper import simulate_compiled
     from cosim.sweep import BlockCache, ReusedFmuBlock
 
     from .cosim_master import _parameter_set
@@ -136,17 +138,20 @@ def time_steps(systems_dir: Path, repeats: int) -> dict:
     steps = int(round(DURATION / 1e-3))
     ssp = read_ssp(path)
     cache = BlockCache(ReusedFmuBlock)
-    ours, final = [], {}
+    ours, compiled, final = [], [], {}
     try:
         for k in range(repeats + 1):  # the first run instantiates; the others reuse, as a sweep worker does
             blocks = {name: cache.make(name, ssp.fmu_path(name), component.parameters)
                       for name, component in ssp.components.items()}
             system = System(blocks, [Connection(*c) for c in ssp.connections])
-            started = time.perf_counter()
-            result = simulate(system, DURATION, 1e-3)
-            if k:
-                ours.append(time.perf_counter() - started)
-        final["ours"] = [float(result[f"rig.{p}"][-1]) for p in ("psi", "x", "theta", "y")]
+            for master, times in ((simulate, ours), (simulate_compiled, compiled)):  # side by side
+                started = time.perf_counter()
+                result = master(system, DURATION, 1e-3)
+                if k:
+                    times.append(time.perf_counter() - started)
+                final.setdefault(master.__name__, result)
+        final["ours"] = [float(final["simulate"][f"rig.{p}"][-1]) for p in ("psi", "x", "theta", "y")]
+        identical = all((final["simulate"][c] == final["simulate_compiled"][c]).all() for c in final["simulate"].columns)
     finally:
         cache.release()
         ssp.cleanup()
@@ -159,7 +164,8 @@ def time_steps(systems_dir: Path, repeats: int) -> dict:
     libcosim, load = _time_libcosim(path, steps, repeats, final)
     agree = final.get("libcosim") is not None and all(
         abs(a - b) <= 1e-9 * max(1.0, abs(a)) for a, b in zip(final["ours"], final["libcosim"]))
-    return {"steps": steps, "ours_s": min(ours) / steps, "fmpy_s": min(fmpy) / steps,
+    return {"steps": steps, "ours_s": min(ours) / steps, "compiled_s": min(compiled) / steps,
+            "compiled_check": "bit-identical" if identical else "DIFFERENT", "fmpy_s": min(fmpy) / steps,
             "libcosim_s": min(libcosim) / steps if libcosim else None, "libcosim_load_s": load,
             "check": "agree to 1e-9" if agree else f"differ: ours {final['ours']}, libcosim {final.get('libcosim')}"}
 
@@ -231,10 +237,10 @@ def format_part(results: dict, repeats: int) -> list[str]:
                ("FMPy: fmpy.ssp.simulate_ssp, end to end", steps["fmpy_s"])]
     if steps["libcosim_s"] is not None:
         entries.append(("libcosim (libcosimpy), default thread pool: simulate_until", steps["libcosim_s"]))
-    entries.append(("compiled stepping loop (issue 13, item 5)", None))
+    entries.append((f"compiled stepping loop (cosim.stepper), reused instances", steps["compiled_s"]))
     for label, seconds in entries:
-        lines.append(f"  {label:<62} " + (f"{seconds * 1e6:8.2f} {1e-3 / seconds:9.0f}x" if seconds else
-                                          f"{'not built':>8}"))
+        lines.append(f"  {label:<62} {seconds * 1e6:8.2f} {1e-3 / seconds:9.0f}x")
+    lines.append(f"  (compiled loop against our master: {steps['compiled_check']}; target <= 2 us/step)")
     if steps["libcosim_load_s"] is not None:
         lines.append(f"  (libcosim's from_ssp_file: {steps['libcosim_load_s'] * 1e3:.0f} ms; final rig outputs, ours "
                      f"vs libcosim: {steps['check']})")

@@ -22,8 +22,8 @@ import numpy as np
 from .blocks import BlockError, RunStopped
 
 __all__ = ["Connection", "System", "Result", "AlgebraicLoopError", "SimulationError", "SimulationInterrupted",
-           "RecordTooLarge", "MAX_RECORD_BYTES", "SINK_ROWS", "evaluation_order", "record_size", "check_record_size",
-           "simulate"]
+           "RecordTooLarge", "MAX_RECORD_BYTES", "SINK_ROWS", "PlanStep", "evaluation_order", "connection_plan",
+           "record_size", "check_record_size", "simulate"]
 
 # The record of a run is kept in memory (the summary and the plots need whole signals):
 # 1 GiB holds about 40 minutes of simulated time at the 1 ms step with 50 signals; a
@@ -227,6 +227,52 @@ def _bytes(size: float) -> str:
     return f"{size:.0f} B"
 
 
+@dataclass
+class PlanStep:
+    """What the master does for one block at each communication point, in evaluation order.
+
+    ``now``: the connected inputs some output depends on at once (set before reading the
+    outputs), ``later``: the other connected inputs (set once every output at t_k is known);
+    ``*_sources``: the index in the value row of each one's source; ``first``, ``end``: the
+    block's outputs' slice of the value row.
+    """
+
+    name: str
+    now: list[str]
+    now_sources: list[int]
+    later: list[str]
+    later_sources: list[int]
+    first: int
+    end: int
+
+
+def connection_plan(system: System, order: list[str] | None = None) -> tuple[list[str], dict, list[PlanStep]]:
+    """The value row's names (``block.port``) and units, and a :class:`PlanStep` per block.
+
+    ``order`` is :func:`evaluation_order` (computed if not given).
+    """
+    order = order or evaluation_order(system)
+    names, units, index = [], {}, {}
+    for name in order:
+        block = system.blocks[name]
+        for port in block.outputs:
+            index[(name, port)] = len(names)
+            names.append(f"{name}.{port}")
+            units[names[-1]] = block.units.get(port, "")
+    sources = {(c.target, c.input): index[(c.source, c.output)] for c in system.connections}
+    plan = []
+    for name in order:
+        block = system.blocks[name]
+        direct = set().union(*block.feedthrough.values()) if block.feedthrough else set()
+        connected = [inp for inp in block.inputs if (name, inp) in sources]
+        first = index[(name, block.outputs[0])] if block.outputs else 0
+        now = [inp for inp in connected if inp in direct]
+        later = [inp for inp in connected if inp not in direct]
+        plan.append(PlanStep(name, now, [sources[(name, i)] for i in now], later, [sources[(name, i)] for i in later],
+                             first, first + len(block.outputs)))
+    return names, units, plan
+
+
 def simulate(system: System, duration: float, step: float = 1e-3, start_time: float = 0.0,
              progress: bool | str = False, sink=None) -> Result:
     """Run ``system`` for ``duration`` seconds at the communication step ``step``.
@@ -268,29 +314,14 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
     order = evaluation_order(system)
     check_record_size(system, duration, step)
     steps = int(round(duration / step))
-    names, units, index = [], {}, {}
-    for name in order:
-        block = system.blocks[name]
-        for port in block.outputs:
-            index[(name, port)] = len(names)
-            names.append(f"{name}.{port}")
-            units[names[-1]] = block.units.get(port, "")
-    sources = {(c.target, c.input): index[(c.source, c.output)] for c in system.connections}
-    # Per block: its outputs' slice of the value row, and its connected inputs split into
-    # those some output depends on at once (set before reading the outputs) and the others
-    # (set once every output at t_k is known).
+    names, units, steps_of_blocks = connection_plan(system, order)
     plan, held = [], []
-    for name in order:
-        block = system.blocks[name]
-        direct = set().union(*block.feedthrough.values()) if block.feedthrough else set()
-        connected = [inp for inp in block.inputs if (name, inp) in sources]
-        first = index[(name, block.outputs[0])] if block.outputs else 0
-        now = [inp for inp in connected if inp in direct]
-        later = [inp for inp in connected if inp not in direct]
-        plan.append((block.bind_inputs(now) if now else None, [sources[(name, i)] for i in now],
-                     block.bind_outputs() if block.outputs else None, first, first + len(block.outputs)))
-        if later:
-            held.append((block.bind_inputs(later), [sources[(name, i)] for i in later]))
+    for entry in steps_of_blocks:
+        block = system.blocks[entry.name]
+        plan.append((block.bind_inputs(entry.now) if entry.now else None, entry.now_sources,
+                     block.bind_outputs() if block.outputs else None, entry.first, entry.end))
+        if entry.later:
+            held.append((block.bind_inputs(entry.later), entry.later_sources))
     blocks = [system.blocks[name] for name in order]
     rows = np.full((steps + 1, len(names)), np.nan)
     times = start_time + step * np.arange(steps + 1)

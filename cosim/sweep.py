@@ -6,9 +6,10 @@ descriptions), then sends the ``.ssp`` files to the workers once and the runs in
 several runs. A worker keeps one instance of each FMU per system and reuses it: between
 runs it is reset (``fmi2Terminate``, ``fmi2Reset``) and initialized with the run's start
 values, never extracted or instantiated again; what travels is plain data (scenario
-dicts, bytes), never an object holding a ctypes pointer. Each run is simulated by the
-master of ``ip3d simulate`` on the system ``ip3d simulate`` builds, so its figures are
-those of ``ip3d simulate`` for the same scenario, bit for bit.
+dicts, bytes), never an object holding a ctypes pointer. Each run is simulated on the
+system ``ip3d simulate`` builds by the compiled stepping loop (:mod:`cosim.stepper`, which
+makes the Python master's calls in the same order), so its figures are those of
+``ip3d simulate`` for the same scenario, bit for bit.
 
 Results are written while the sweep goes on (``<out>/<name>.parts/``, one file per batch of
 finished runs) and gathered into ``<out>/<name>.parquet`` at the end, on Ctrl-C or on the
@@ -240,9 +241,24 @@ def figures(scenario, result) -> dict:
     return {key: _finite_or_none(value) for key, value in row.items()}
 
 
+def _master():
+    """The compiled stepping loop (:mod:`cosim.stepper`, bit-identical to the Python master), or
+    the Python master on a worker that cannot compile it (the same results, slower)."""
+    from fmus.build import BuildError
+
+    from .master import simulate
+    from .stepper import library, simulate_compiled
+
+    try:
+        library()
+    except (BuildError, OSError):
+        return simulate
+    return simulate_compiled
+
+
 def run_one(spec: dict, system: _WorkerSystem, base: Path) -> dict:
     """Simulate one run (a :meth:`Run.spec`) on a worker's system; every failure is its row."""
-    from .master import SimulationError, SimulationInterrupted, simulate
+    from .master import SimulationError, SimulationInterrupted
 
     started = wallclock.perf_counter()
     row = {"key": spec["key"], "study": spec["study"], "controller": spec["controller"], "index": spec["index"],
@@ -251,7 +267,7 @@ def run_one(spec: dict, system: _WorkerSystem, base: Path) -> dict:
         scenario = parse_scenario(spec["data"], base)
         built = assemble_system(scenario, system.ssp, system.blocks.make)
         try:
-            result = simulate(built, scenario.duration, scenario.step)
+            result = _master()(built, scenario.duration, scenario.step)
         except SimulationError as error:
             result = error.result
         row.update(figures(scenario, result))

@@ -324,3 +324,57 @@ def test_latin_hypercube_samples_each_stratum_once():
     assert sorted(math.floor(p["a"] * 10) for p in points) == list(range(10))
     assert sorted(math.floor((p["b"] + 1) / 2 * 10) for p in points) == list(range(10))
     assert points == _points(study)  # seeded
+
+
+# ---- the compiled stepping loop ----------------------------------------------------------------------
+def _both_masters(scenario):
+    """The Python master's and the compiled loop's result of a scenario (an exception is a result)."""
+    from cosim.master import SimulationError, simulate
+    from cosim.scenario import build_system
+    from cosim.stepper import simulate_compiled
+
+    results = []
+    for master in (simulate, simulate_compiled):
+        system, ssp = build_system(scenario)
+        try:
+            results.append(master(system, scenario.duration, scenario.step))
+        except SimulationError as error:
+            results.append(error.result)
+        finally:
+            ssp.cleanup()
+    return results
+
+
+def _identical(a, b) -> bool:
+    import numpy as np
+
+    return (list(a.columns) == list(b.columns) and np.array_equal(a.time, b.time)
+            and all(np.array_equal(a.columns[k], b.columns[k], equal_nan=True) for k in a.columns)
+            and (a.complete, a.outcome, a.reason) == (b.complete, b.outcome, b.reason))
+
+
+@pytest.mark.parametrize("name", ["lqr", "mrac"])
+@pytest.mark.parametrize("kind, duration", [("ideal", 8.0), ("direct", 8.0), ("vision", 0.5)])
+def test_compiled_loop_is_bit_identical_to_the_python_master(systems, name, kind, duration):
+    from cosim.scenario import SCENARIO_DIR, load_scenario
+
+    scenario = load_scenario(SCENARIO_DIR / f"{name}.toml")
+    scenario.sensor.kind, scenario.duration = kind, duration
+    python, compiled = _both_masters(scenario)
+    assert python.complete and len(python.time) == round(duration / scenario.step) + 1
+    assert _identical(python, compiled)
+
+
+def test_compiled_loop_ends_runs_as_the_python_master_does(systems):
+    from cosim.scenario import SCENARIO_DIR, load_scenario
+
+    fell = load_scenario(SCENARIO_DIR / "lqr.toml")
+    fell.sensor.kind, fell.parameters["rig"]["V_max"], fell.parameters["controller"]["V_max"] = "ideal", 6.0, 6.0
+    python, compiled = _both_masters(fell)
+    assert python.outcome == "fell" and "the rod fell at t = " in python.reason and _identical(python, compiled)
+    failed = load_scenario(SCENARIO_DIR / "mrac.toml")
+    failed.sensor.kind, failed.duration = "direct", 0.1
+    failed.parameters["rig"]["solver.fixed_step"] = 1e-13
+    python, compiled = _both_masters(failed)
+    assert python.outcome == "failed" and "rig: fmi2DoStep failed at t = 0 s" in python.reason
+    assert _identical(python, compiled)
