@@ -490,8 +490,7 @@ class _Evaluator:
         """floor/ceil/trunc of a continuous-time ``a``, held in a d slot: relations with the
         integers next to it give the state events at which it changes."""
         slot = self.new_slot(f"{kind}({self.text})")
-        new = {"floor": ca.floor, "ceil": ca.ceil, "trunc": lambda v: ca.sign(v) * ca.floor(ca.fabs(v))}[kind](a)
-        self.held_integers.append((slot, new))
+        self.held_integers.append((slot, kind, a))
         if kind == "floor":  # k <= a < k + 1
             self.relation(">=", a, slot)
             self.relation("<", a, slot + 1)
@@ -1016,9 +1015,6 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         for fire, expression in reversed(branches):
             value = ca.if_else(fire, expression, value)
         slot_values[index] = value
-    # floor() & co. of continuous-time arguments: their new value is the function now
-    for slot, value in evaluator.held_integers:
-        slot_values[_slot_index(d_slots, slot)] = value
     # relations: their new value is the relation evaluated now
     compare = {"<": ca.lt, "<=": ca.le, ">": ca.gt, ">=": ca.ge}
     for relation in evaluator.relations:
@@ -1050,6 +1046,17 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         return expr
 
     derivatives = continuous_form(solution[:n_der])
+    # floor() & co. of continuous-time arguments: their new value is the function now; on an
+    # integer itself (an event located exactly there) the value on the side the argument
+    # moves to, so that it agrees with the relation that changed
+    integer_part = {"floor": ca.floor, "ceil": ca.ceil, "trunc": lambda v: ca.sign(v) * ca.floor(ca.fabs(v))}
+    for slot, kind, a in evaluator.held_integers:
+        a_now = ca.substitute(a, unknowns, solution)
+        rate = ca.mtimes(ca.jacobian(a_now, x), solution[:n_der]) + ca.jacobian(a_now, time)
+        scale = ca.fmax(1, ca.fabs(a))
+        on_integer = ca.fabs(a - ca.floor(a + 0.5)) <= 1e-12 * scale
+        nudged = a + ca.if_else(on_integer, ca.sign(rate) * 1e-9 * scale, 0)
+        slot_values[_slot_index(d_slots, slot)] = integer_part[kind](nudged)
     algebraics = continuous_form(solution[n_der:])
     unknown_sample = [s.value for s in evaluator.samples]
     for expr, what in ((derivatives, "derivatives"), (algebraics, "algebraic variables")):

@@ -213,12 +213,8 @@ def test_integer_functions_of_a_continuous_variable_generate_events(built, fmi_t
     away = np.abs(2 * x - np.round(2 * x)) > 1e-6
     assert np.array_equal(result["whole"][away], np.floor(x[away]))
     assert np.abs(result["wrapped"][away] - np.mod(x[away], 0.5)).max() < 1e-9
-    if fmi_type == "CoSimulation":
-        # with FMPy's ME importer the truncating ones (div, rem) change one event late, where
-        # a standards-following ME loop (fmi2GetEventIndicators after every event iteration)
-        # gets them right: docs/fmus.md, open findings
-        assert np.abs(result["remainder"][away] - np.fmod(x[away], 0.5)).max() < 1e-9
-        assert np.array_equal(result["quotient"][away], np.trunc(x[away] / 0.5))
+    assert np.abs(result["remainder"][away] - np.fmod(x[away], 0.5)).max() < 1e-9
+    assert np.array_equal(result["quotient"][away], np.trunc(x[away] / 0.5))
 
 
 # ---- initialization ------------------------------------------------------------------------------
