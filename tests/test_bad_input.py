@@ -74,11 +74,20 @@ def test_ip3d_build_exits_nonzero_with_the_location(package_copy, tmp_path):
     assert not (tmp_path / "out" / "Rig.fmu").exists()
 
 
-def test_nonlinear_algebraic_loop_is_a_clear_error(package_copy, tmp_path):
+def test_nonlinear_algebraic_loop_in_a_plant_is_solved(package_copy, tmp_path):
+    """Issue 10: a nonlinear loop is solved by Newton in the FMU (it used to be refused)."""
+    import math
+
+    from fmpy import simulate_fmu
+
     edit(package_copy / "Plant" / "Cart.mo", "Vx_applied = min(max(Vx, -V_max), V_max);",
          "Vx_applied + 0.1*sin(Vx_applied) = min(max(Vx, -V_max), V_max);")
-    with pytest.raises(BuildError, match=r"nonlinear algebraic loop in the unknowns Vx_applied"):
-        build_fmu(load_catalog()["Cart"], package_dir=package_copy, out_dir=tmp_path)
+    fmu = build_fmu(load_catalog()["Cart"], package_dir=package_copy, out_dir=tmp_path).path
+    result = simulate_fmu(str(fmu), stop_time=0.1, output_interval=0.05, start_values={"Vx": 3.0},
+                          output=["Vx_applied", "x_dot"])
+    value = result["Vx_applied"][-1]
+    assert value + 0.1 * math.sin(value) == pytest.approx(3.0, abs=1e-10)
+    assert result["x_dot"][-1] > 0  # the cart accelerates by b_x times the solved voltage
 
 
 def test_unknown_fmu_name_and_bad_catalog(tmp_path):
