@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from . import protocol as P
+from .camera_stream import CameraFrameAssembler
 from .transport import LinkError
 
 __all__ = ["CameraSource"]
@@ -37,7 +37,7 @@ class CameraSource:
             self.socket.bind(("127.0.0.1" if self.peer[0].startswith("127.") else "0.0.0.0", 0))
             self.socket.setblocking(False)
             self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # a few 480 kB frames
-            self.assembler = P.CameraFrameAssembler()
+            self.assembler = CameraFrameAssembler()
             self.last_subscribe = -1e9
         elif self.kind == "dir":
             self.files = self._frame_files(path)

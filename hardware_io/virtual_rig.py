@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import protocol as P
+from .camera_stream import split_camera_frame
 from .console import add_verbosity_options, configure_logging
 
 LOG = logging.getLogger("ip3d.rig")
@@ -642,7 +643,7 @@ class _CameraStream:
             return
         self.next += self.period
         image = self.render(t)
-        for datagram in P.split_camera_frame(self.number, int(t * 1e6), image):
+        for datagram in split_camera_frame(self.number, int(t * 1e6), image):
             try:
                 sock.sendto(datagram, peer)
             except OSError:

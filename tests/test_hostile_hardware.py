@@ -22,6 +22,7 @@ from collections import Counter
 import pytest
 
 from hardware_io import protocol as P
+from hardware_io.camera_stream import split_camera_frame
 from hardware_io.bridge import Bridge, BridgeConfig, BridgeStop, drive_voltage
 from hardware_io.virtual_rig import RigConfig, VirtualRig
 from ip3d.cli import main
@@ -612,12 +613,12 @@ def test_the_camera_stream_takes_fragments_from_the_rig_only():
         assert source.poll(0.0) == []
         _, subscriber = fake_camera.recvfrom(64)
         forged = np.full((600, 800), 7, np.uint8)
-        for datagram in P.split_camera_frame(1, 1000, forged):
+        for datagram in split_camera_frame(1, 1000, forged):
             stranger.sendto(datagram, subscriber)
         time.sleep(0.05)
         assert source.poll(0.01) == [] and source.foreign == 8
         image = np.full((600, 800), 9, np.uint8)
-        for datagram in P.split_camera_frame(2, 2000, image):
+        for datagram in split_camera_frame(2, 2000, image):
             fake_camera.sendto(datagram, subscriber)
         time.sleep(0.05)
         (number, got), = source.poll(0.02)

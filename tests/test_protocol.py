@@ -1,5 +1,6 @@
 """The rig wire protocol (hardware_io.protocol, docs/protocol.md): framing, messages,
-the decoder under corruption, sequence numbers and the camera stream."""
+the decoder under corruption, sequence numbers, the camera stream (hardware_io.camera_stream)
+and the generated examples of docs/protocol.md (hardware_io.protocol_doc)."""
 from __future__ import annotations
 
 import math
@@ -14,11 +15,13 @@ import numpy as np
 import pytest
 
 from hardware_io import protocol as P
+from hardware_io.camera_stream import CameraFrameAssembler, parse_camera_fragment, split_camera_frame
 from hardware_io.protocol import (
-    CameraFrameAssembler, CobsError, Disable, Enable, Frame, FrameDecoder, Hello, HelloReply, MsgType,
-    Nack, NackReason, SeqEvent, SequenceTracker, SetVoltages, Telemetry, ZeroEncoders, cobs_decode, cobs_encode,
-    crc16, decode_datagram, encode, pack_frame, parse_camera_fragment, parse_frame, split_camera_frame,
+    CobsError, Disable, Enable, Frame, FrameDecoder, Hello, HelloReply, MsgType, Nack, NackReason, SeqEvent,
+    SequenceTracker, SetVoltages, Telemetry, ZeroEncoders, cobs_decode, cobs_encode, crc16, decode_datagram,
+    encode, pack_frame, parse_frame,
 )
+from hardware_io.protocol_doc import format_examples
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "protocol.md"
@@ -203,7 +206,7 @@ def test_docs_examples_match_the_code():
     text = DOC.read_text()
     section = re.search(r"<!-- examples:begin -->\n(.*)<!-- examples:end -->", text, re.S)
     assert section, "docs/protocol.md has lost its examples markers"
-    assert section.group(1) == P.format_examples(), "regenerate with: python -m hardware_io.protocol"
+    assert section.group(1) == format_examples(), "regenerate with: python -m hardware_io.protocol_doc"
 
 
 def test_docs_tables_match_the_constants():
