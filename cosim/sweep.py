@@ -404,7 +404,8 @@ class ResultStore:
         """Write every row of the current runs into the one file; remove the parts.
 
         Rows of runs the sweep no longer has (its file was changed) are not carried over:
-        the file holding them is kept as ``<name>.parquet.previous``. Returns (rows, dropped).
+        the file holding them is kept as ``<name>.parquet.previous``. Returns (rows, dropped,
+        failed): the rows written, left out, and those of runs that ``failed``.
         """
         if self.pending:
             self._write_part()
@@ -416,7 +417,7 @@ class ResultStore:
         kept = sorted((row for key, row in rows.items() if key in keys), key=lambda row: keys[row["key"]])
         self._write(self.path, kept)
         shutil.rmtree(self.parts, ignore_errors=True)
-        return len(kept), len(dropped)
+        return len(kept), len(dropped), sum(row["status"] == "failed" for row in kept)
 
 
 def _arrow_type(values: list):
@@ -509,7 +510,8 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
               force: bool = False, echo=print) -> dict:
     """Run the runs of ``checked`` not yet in its results file; gather the file.
 
-    Returns ``{"path", "total", "run", "skipped", "not_ok", "failed"}`` and, if it ran any,
+    Returns ``{"path", "total", "run", "skipped", "not_ok", "failed"}`` (``not_ok``: of the
+    runs run now; ``failed``: rows of failed runs in the file, earlier ones too) and, if it ran any,
     ``workers``, ``connect_s`` (starting or reaching the cluster) and ``compute_s`` (from the
     first task sent to the last row back) [s]. Raises
     :class:`SweepInterrupted` on Ctrl-C after writing every finished row.
@@ -526,7 +528,7 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
         echo(f"  {skipped} of {len(checked.runs)} runs are in {store.path} already" +
              ("" if todo else ": nothing to run (--force runs them again)"))
     if not todo:
-        store.gather()
+        summary["failed"] = store.gather()[2]
         return summary
     client = cluster = None
     futures = []
@@ -575,8 +577,8 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
             client.close()
         if cluster is not None:
             cluster.close()
-    rows, dropped = store.gather()
-    summary.update(run=progress.done, not_ok=progress.not_ok, failed=progress.failed)
+    rows, dropped, failed = store.gather()
+    summary.update(run=progress.done, not_ok=progress.not_ok, failed=failed)
     if dropped:
         echo(f"  {dropped} rows of runs the sweep no longer has were left out (kept in {store.path}.previous)")
     return summary

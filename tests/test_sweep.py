@@ -192,7 +192,9 @@ def test_local_cluster_real_cluster_and_simulate_give_the_same_results(sweep_fil
                 assert entry.get(key) == row[key], (row["study"], row["controller"], row["index"], key)
 
 
-LONG = SWEEP.replace("duration = 0.3", "duration = 1.0").replace("num = 3 }", "num = 6 }")
+# small tasks (a part file every second at most) so that the interruptions land mid-sweep
+LONG = SWEEP.replace("duration = 0.3", "duration = 1.0").replace("num = 3 }", "num = 10 }").replace(
+    'controllers =', 'runs_per_task = 2\ncontrollers =')
 
 
 def _start_sweep(path: Path, out: Path) -> subprocess.Popen:
@@ -216,7 +218,7 @@ def test_interrupted_and_killed_sweeps_resume_without_losing_or_repeating_runs(t
     sweep = tmp_path / "long.toml"
     sweep.write_text(LONG.replace('name = "small"', 'name = "long"'))
     out, parts = tmp_path / "out", tmp_path / "out" / "long.parts"
-    total = 2 * (6 * 2 + 3 + 2 + 1)
+    total = 2 * (10 * 2 + 3 + 2 + 1)
 
     # Ctrl-C (SIGINT to the whole process group, as a terminal sends it): 130, rows kept, no traceback
     process = _start_sweep(sweep, out)
@@ -251,7 +253,8 @@ def test_interrupted_and_killed_sweeps_resume_without_losing_or_repeating_runs(t
     assert not parts.exists()
     again = _start_sweep(sweep, out)
     _, err = again.communicate(timeout=120)
-    assert again.returncode == 0 and f"{total} of {total} runs are in" in err and "nothing to run" in err
+    assert again.returncode == 1 and f"{total} of {total} runs are in" in err and "nothing to run" in err
+    assert "error: 2 run(s) failed" in err  # the failed rows of the file, whenever they ran
 
 
 def _refused(capsys, *argv) -> str:
