@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from .design import Design, PLANES, STATE_ORDER
+from . import paper_values as paper
+from .design import Design, PLANES, STATE_ORDER, itae_model, lqr, controllable_canonical
 
-__all__ = ["write_report", "analytic_matrices"]
+__all__ = ["write_report", "analytic_matrices", "paper_side_by_side", "closed_form_terms_check"]
 
 
 def analytic_matrices(l=0.5, g=9.81, a_x=14.0056, b_x=0.3375, a_y=25.0, b_y=0.5975):
@@ -173,16 +174,203 @@ def write_report(result: Design, path: Path, fmu: Path) -> Path:
                 f"p14 e1 + p24 e2 + p34 e3 + p44 e4 with (p14, p24, p34, p44) = {np.round(m.P[:, 3], 6).tolist()}. "
                 "Its sign makes V = e^T P e + tr(dK dK^T)/gamma non-increasing (tests/test_design.py "
                 "integrates it on the linear plant with a wrong initial gain).", ""]
+    out += paper_side_by_side(result)
     out += ["## Discrepancies and notes", "",
             "- The paper rounds the cart pole in A_p (14 for 14.0056) and b_x in C_p (0.338 for 0.3375); "
             "we keep the identified values everywhere, so our A_p and C_p differ from the printed ones "
             "by those roundings only.",
-            "- The paper prints P in closed form in wn and q; that text is not available to this project, so "
-            "P is computed numerically and checked against its defining equation and an independent solve. "
-            "No closed form is used.",
+            "- The design uses the numerical Lyapunov solution; the paper's closed form of P (eq. 18) is only "
+            "checked against it (section \"The paper side by side\"), never used.",
             "- The q values of the Lyapunov equation are not given by the paper; q = [1, 1, 1, 1] is our "
             "documented assumption (cosim/design_defaults.toml).", ""]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(out))
     return path
+
+
+# ---- the paper side by side ------------------------------------------------------------
+
+TERM_RTOL = 1e-9  # a printed rational coefficient against the numerical Lyapunov solution
+
+
+def _rel(paper_value: float, ours: float) -> str:
+    if paper_value == 0:
+        return f"abs {abs(ours):.1e}"
+    return f"{(ours - paper_value) / abs(paper_value):+.2%}"
+
+
+def _row(quantity, entry, paper_value, ours, why) -> str:
+    ours = ours + 0.0  # no "-0"
+    return f"| {quantity} | {entry} | {paper_value:.6g} | {ours:.6g} | {_rel(paper_value, ours)} | {why} |"
+
+
+def _plane_lqr(a, b, R, g=paper.G, l=paper.L_ROD, Q=(30, 0, 1000, 0)):
+    """The xz-type LQR row for a plant variant (what-if, for explaining differences only)."""
+    A, B = analytic_matrices(l=l, g=g, a_x=a, b_x=b)
+    return lqr(A[:4, :4], B[:4, :1], np.diag(Q), np.array([[R]]), "what-if")[0]
+
+
+def _lyapunov(q, wn):
+    Am, _ = itae_model(wn)
+    return scipy.linalg.solve_continuous_lyapunov(Am.T, -np.diag(np.asarray(q, float)))
+
+
+def closed_form_terms_check(wn_values=(1.0, 20.0)):
+    """Every printed term of eq. 18 against the numerical Lyapunov solution.
+
+    For q = e_k the numerical p_ij is the term of q_k alone. At wn = 1 it is the printed
+    coefficient; at the other ``wn_values`` it must be coefficient * wn^exponent.
+
+    Returns
+    -------
+    list of dict
+        One per (i, j, k): ``coefficient_ok`` (wn = 1), ``printed_ok`` (all wn with the
+        printed exponent), ``scaled_ok`` (all wn with the exponent 2k - i - j - 1).
+    """
+    solutions = {(wn, k): _lyapunov(np.eye(4)[k - 1], wn) for wn in (1.0, *wn_values) for k in range(1, 5)}
+    checks = []
+    for (i, j), row in paper.P_TERMS.items():
+        for k, (coefficient, exponent) in enumerate(row, start=1):
+            def agrees(power, wns=(1.0, *wn_values)):
+                ok = True
+                for wn in wns:
+                    P = solutions[(wn, k)]
+                    want = float(coefficient) * wn ** power  # a printed 0 against the largest entry
+                    ok &= abs(P[i - 1, j - 1] - want) <= TERM_RTOL * (abs(want) or np.abs(P).max())
+                return bool(ok)
+            checks.append({"i": i, "j": j, "k": k, "coefficient": coefficient, "exponent": exponent,
+                           "scaling_exponent": paper.wn_exponent(i, j, k),
+                           "numerical_wn1": float(solutions[(1.0, k)][i - 1, j - 1]),
+                           "coefficient_ok": agrees(0, wns=(1.0,)),
+                           "printed_ok": agrees(exponent), "scaled_ok": agrees(paper.wn_exponent(i, j, k))})
+    return checks
+
+
+def corrected_P_terms(checks):
+    """The printed terms with each exponent that fails the check replaced by the scaling one."""
+    terms = {key: list(row) for key, row in paper.P_TERMS.items()}
+    for c in checks:
+        if not c["printed_ok"] and c["scaled_ok"]:
+            terms[(c["i"], c["j"])][c["k"] - 1] = (c["coefficient"], c["scaling_exponent"])
+    return {key: tuple(row) for key, row in terms.items()}
+
+
+def paper_side_by_side(result: Design) -> list[str]:
+    """Report lines: every number the paper prints against ours, with what explains each difference."""
+    x = result.mrac["x"]
+    mrac = result.weights["mrac"]
+    Kx, Ky = -result.K[0, :4], -result.K[1, 4:]
+    rounded = -_plane_lqr(14.0, 0.338, 0.0038)
+    g98 = -_plane_lqr(14.0056, 0.3375, 0.0038, g=9.8)
+    r004 = -_plane_lqr(14.0056, 0.3375, 0.004)
+    A14, B14 = analytic_matrices(a_x=14.0, b_x=0.338)
+    A14 = A14[:4, :4]
+    Ap14 = np.diag(np.ones(3), 1)
+    Ap14[3] = paper.AP_LAST_ROW
+    T_printed = np.array(paper.T)
+    T_flipped = T_printed.copy()
+    T_flipped[2, 2] *= -1
+    residual = {name: np.abs(np.linalg.inv(Tm) @ A14 @ Tm - Ap14).max() for name, Tm in
+                (("printed", T_printed), ("flipped", T_flipped))}
+
+    def k0_of(Ap, Q0):
+        return lqr(Ap, x.Bp, np.diag(Q0), np.array([[mrac["R0"]]]), "what-if")[0]
+
+    k0_rounded = k0_of(Ap14, mrac["Q0"])
+    k0_z24 = k0_of(x.Ap, [mrac["Q0"][0], 1, mrac["Q0"][2], 1])
+    wrong_sign = x.Ap.copy()
+    wrong_sign[3, 2] *= -1
+    k0_sign = k0_of(wrong_sign, mrac["Q0"])
+
+    def numbers(values):
+        return ", ".join(f"{v:.1f}" for v in values)
+
+    notes = [
+        "[1] The gain on the plant's only integrating state (x in eq. 9, z_1 in the canonical form) of an LQR "
+        "is sqrt(Q/R) whatever the rest of the plant: Kalman's return-difference equality as s -> 0, where "
+        "both sides are dominated by that pole. So the stated weights fix it: sqrt(1000/0.0038) = "
+        f"{np.sqrt(1000 / 0.0038):.2f} (the paper's own yz row prints 513), sqrt(5000/0.0038) = "
+        f"{np.sqrt(5000 / 0.0038):.2f}.",
+        "[2] The printed 500 is sqrt(1000/0.004): the xz row was computed with R = 0.004 (or 0.0038 rounded), "
+        f"not the stated 0.0038. With R = 0.004 our xz row is {numbers(r004)}; the remaining differences are "
+        "the unexplained ones of [3].",
+        f"[3] Unexplained. Tried: a = 14, b = 0.338 (xz row {numbers(rounded)}) and g = 9.8 ({numbers(g98)}): "
+        "both change the gains by less than 0.1 %, far less than the differences.",
+        "[4] Rounding of the identified cart: the paper's 14 for the cart pole 14.0056, 0.338 for b_x = 0.3375.",
+        f"[5] Misprint (sign), proven from the paper's own equations: with the printed -0.338, T^-1 A T differs "
+        f"from the printed A_p by {residual['printed']:.3g} (A from eqs. 2-3 with a = 14, b = 0.338); with +0.338 "
+        f"by {residual['flipped']:.1e}. The paper's own C_p = C T also has +0.338 in that place (c23).",
+        "[6] Unexplained. Tried: the printed A_p (14 and 14 g/l): "
+        f"{numbers(k0_rounded)}; weights 1 on z2 and z4 in Q0: {numbers(k0_z24)}; the sign of g/l in A_p's last "
+        f"row flipped: {numbers(k0_sign)}. None comes near the printed 940.8, 213.2, 12.1.",
+        "[7] Noise of the numerical solvers; the printed value is exactly 0.",
+    ]
+    rows = []
+    for entry, p, o in zip(("psi", "psi'", "x", "x'"), paper.LQR_K["x"], Kx):
+        rows.append(("K (eq. 9), Vx", entry, p, o, "misprint of R [1], [2]" if entry == "x" else "unexplained [2], [3]"))
+    for entry, p, o in zip(("theta", "theta'", "y", "y'"), paper.LQR_K["y"], Ky):
+        rows.append(("K (eq. 9), Vy", entry, p, o, "rounding [1]" if entry == "y" else "unexplained [3]"))
+    off_plane = max(np.abs(result.K[0, 4:]).max(), np.abs(result.K[1, :4]).max())
+    rows.append(("K (eq. 9)", "the 8 cross-plane zeros (largest)", 0.0, off_plane, "[7]; the planes decouple"))
+    for n, (p, o) in enumerate(zip(paper.AP_LAST_ROW, x.Ap[3]), start=1):
+        rows.append(("A_p last row (eq. 12)", f"a4{n}", p, o, "rounding [4]" if p else "exact"))
+    for i, row in enumerate(paper.CP):
+        for j, p in enumerate(row):
+            if p:
+                rows.append(("C_p (eq. 12)", f"c{i + 1}{j + 1}", p, x.Cp[i, j], "rounding [4]"))
+    for i in range(4):
+        for j in range(4):
+            p = T_printed[i, j]
+            if p == 0 and abs(x.T[i, j]) < 1e-9:
+                continue
+            why = "**misprint (sign)** [5]" if (i, j) == (2, 2) else "[7]" if p == 0 else "rounding [4]"
+            rows.append(("T (eq. 13)", f"t{i + 1}{j + 1}", p, x.T[i, j], why))
+    for n, (p, o) in enumerate(zip(paper.K0, x.K0[0]), start=1):
+        rows.append(("K0, xz", f"k{n}", p, o, "rounding [1]" if n == 1 else "unexplained [6]"))
+    rows.append(("gamma (eq. 15)", "1e3", paper.GAMMA, x.gamma, "exact"))
+    out = ["## The paper side by side", "",
+           "Every number the paper prints as a result (`../shared/spec/paper-values.md`, transcribed in "
+           "`cosim/paper_values.py`) against ours (xz plane unless said; the paper prints no yz MRAC numbers "
+           "and no observer gain). They are compared only, never fed into the design. Difference = "
+           "(ours - paper) / |paper|; symbolic entries evaluated with g = 9.81, l = 0.5.", "",
+           "| quantity | entry | paper | ours | difference | explanation |", "|---|---|---|---|---|---|",
+           *(_row(*row) for row in rows), "", *(f"- {note}" for note in notes), "",
+           "The adaptive law of eq. 15 has our form: K' = -gamma (p14 e1 + p24 e2 + p34 e3 + p44 e4) z_p, "
+           "the fourth column of P.", ""]
+
+    checks = closed_form_terms_check()
+    bad = [c for c in checks if not c["printed_ok"]]
+    terms = corrected_P_terms(checks)
+    numerical = x.P
+    printed_P = paper.closed_form_P(x.q, x.wn)
+    corrected_P = paper.closed_form_P(x.q, x.wn, terms)
+    scale = np.abs(numerical).max()
+    out += ["### The closed form of P (eq. 18) against the numerical Lyapunov solution", "",
+            "Each of the 40 printed terms (p_ij, the term of q_k) is checked alone: for q = e_k the numerical "
+            "solution of P A_m + A_m^T P = -diag(q) is that term, at wn = 1 its coefficient and at wn = 20 "
+            "coefficient * wn^exponent. The equation fixes the exponent: A_m(wn) = wn D A_m(1) D^-1 with "
+            "D = diag(1, wn, wn^2, wn^3), so the term of q_k in p_ij goes as wn^(2k - i - j - 1).", "",
+            f"- coefficients: {sum(c['coefficient_ok'] for c in checks)} of {len(checks)} agree with the "
+            f"numerical solution at wn = 1 (relative {TERM_RTOL:g}).",
+            f"- exponents: {len(checks) - len(bad)} of {len(checks)} agree."]
+    for c in bad:
+        out.append(f"- **misprint**: the term of q{c['k']} in p{c['i']}{c['j']} is printed with wn^{c['exponent']}; "
+                   f"the scaling requires wn^{c['scaling_exponent']}, and with it the term "
+                   f"{'matches' if c['scaled_ok'] else '**still does not match**'} the numerical solution at every wn.")
+    out += ["", f"With the design's q = {x.q.tolist()} and wn = {x.wn:g} rad/s, entry by entry "
+            "(differences relative to the entry; for entries below 1e-9 of the largest, such as p14, against the largest: the solver's noise):", "",
+            "| entry | printed closed form | corrected closed form | numerical (design) | printed - numerical | corrected - numerical |",
+            "|---|---|---|---|---|---|"]
+
+    def rel(a, b):
+        return (a - b) / abs(b) if abs(b) > 1e-9 * scale else (a - b) / scale
+
+    for (i, j) in paper.P_TERMS:
+        n_ = numerical[i - 1, j - 1]
+        out.append(f"| p{i}{j} | {printed_P[i - 1, j - 1]:.8g} | {corrected_P[i - 1, j - 1]:.8g} | {n_:.8g} | "
+                   f"{rel(printed_P[i - 1, j - 1], n_):.1e} | {rel(corrected_P[i - 1, j - 1], n_):.1e} |")
+    worst = max(abs(rel(corrected_P[i - 1, j - 1], numerical[i - 1, j - 1])) for (i, j) in paper.P_TERMS)
+    out += ["", f"- check: the corrected closed form against the numerical P: largest difference {worst:.1e}, "
+            f"{'holds' if worst < TERM_RTOL else '**FAILS**'} (relative {TERM_RTOL:g}).", ""]
+    return out
