@@ -193,6 +193,9 @@ def time_overhead(systems_dir: Path, repeats: int) -> dict:
     scenario = _scenario("lqr", systems_dir, sensors=False)
     steps = int(round(scenario.duration / scenario.step))
     system, ssp = build_system(scenario)
+    # bare_loop has no fall monitor (a Python block with no outputs): the master runs without it too
+    system.blocks.pop("fall", None)
+    system.connections = [c for c in system.connections if c.target != "fall"]
     try:
         if evaluation_order(system) != BARE_ORDER:
             raise RuntimeError(f"the master's order is {evaluation_order(system)}, bare_loop assumes {BARE_ORDER}")
