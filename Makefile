@@ -21,8 +21,12 @@ $(STAMP): requirements.txt pyproject.toml
 
 venv: $(STAMP)
 
-# The FMUs, then the SSP systems packed with them (build/systems/*.ssp).
+# The FMUs in three stages: the Rig, the design from it (Controllers/Design.mo, generated),
+# then every FMU of modelica/fmus.toml (the controllers refuse a Design.mo older than the
+# Rig model); then the SSP systems packed with them (build/systems/*.ssp).
 fmus: $(STAMP)
+	$(BIN)/ip3d build Rig
+	$(BIN)/ip3d design --write-modelica
 	$(BIN)/ip3d build
 	$(BIN)/python -m cosim.ssp
 

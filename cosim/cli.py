@@ -54,6 +54,11 @@ def add_commands(commands) -> None:
                         help="TOML file of design weights (see cosim/design_defaults.toml)")
     design.add_argument("--report", nargs="?", type=Path, const=ROOT / "docs" / "reproduction.md", default=None,
                         metavar="FILE", help="write the reproduction report (default docs/reproduction.md)")
+    design.add_argument("--write-modelica", action="store_true",
+                        help="the design stage of the build (make fmus runs it between the Rig and the controller "
+                             "FMUs): write the design as the controllers' parameter defaults, "
+                             "modelica/InvertedPendulum3D/Controllers/Design.mo (generated; rewritten only when "
+                             "it changed)")
     design.set_defaults(run=run_design)
 
     calibrate = commands.add_parser(
@@ -342,6 +347,21 @@ def run_design(args) -> int:
     except OutputError as error:
         print(f"error: --report {error}", file=sys.stderr)
         return 2
+    if args.write_modelica:
+        from .modelica_design import DESIGN_FILE, write_design
+
+        try:
+            changed = write_design(build.PACKAGE_DIR, build.FMU_DIR, echo=_message, config=args.config)
+        except (ModelicaError, build.BuildError, DesignError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+        except OSError as error:
+            print(f"error: cannot write {build.PACKAGE_DIR / DESIGN_FILE}: {error.strerror}", file=sys.stderr)
+            return 1
+        if not changed:
+            print(f"  {build.PACKAGE_DIR / DESIGN_FILE}: up to date", file=sys.stderr)
+        if not (args.report or args.json):
+            return 0
     try:
         (rig,) = build.build_fmus(["Rig"], echo=_message)
         result = design_from_fmu(rig.path, weights)

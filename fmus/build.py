@@ -15,7 +15,7 @@ import time
 import tomllib
 import uuid
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ip3d import work_root
@@ -25,6 +25,7 @@ from .flat import FlatModelError
 from .model_description import Experiment, model_description
 
 __all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "load_catalog",
+           "check_generated", "generated_from_lines",
            "fmi_include", "c_compiler",
            "ROOT", "PACKAGE_DIR", "FMU_DIR"]
 
@@ -47,7 +48,8 @@ class FmuSpec:
     name: str
     model_class: str
     experiment: Experiment
-    generate: str | None = None  # "module:function" writing generated sources first
+    # generated sources the class needs (relative to the package) -> the command that writes them
+    requires: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -68,11 +70,14 @@ def load_catalog(path: Path = CATALOG) -> dict[str, FmuSpec]:
     for name, entry in data.items():
         if not isinstance(entry, dict) or "class" not in entry:
             raise BuildError(f"{path}: [{name}] needs a 'class' key naming the Modelica class")
-        unknown = set(entry) - {"class", "generate", "start_time", "stop_time", "tolerance", "step_size"}
+        unknown = set(entry) - {"class", "requires", "start_time", "stop_time", "tolerance", "step_size"}
         if unknown:
             raise BuildError(f"{path}: [{name}] has unknown keys {sorted(unknown)}")
-        experiment = Experiment(**{k: float(v) for k, v in entry.items() if k not in ("class", "generate")})
-        specs[name] = FmuSpec(name, entry["class"], experiment, entry.get("generate"))
+        requires = entry.get("requires", {})
+        if not isinstance(requires, dict) or not all(isinstance(v, str) for v in requires.values()):
+            raise BuildError(f"{path}: [{name}] requires must be a table of generated file = \"command that writes it\"")
+        experiment = Experiment(**{k: float(v) for k, v in entry.items() if k not in ("class", "requires")})
+        specs[name] = FmuSpec(name, entry["class"], experiment, dict(requires))
     return specs
 
 
@@ -225,12 +230,12 @@ def build_fmus(names: list[str] | None = None, force: bool = False, package_dir:
     unknown = [n for n in names or [] if n not in specs]
     if unknown:
         raise BuildError(f"unknown FMU {', '.join(unknown)}; {catalog} lists {', '.join(specs)}")
-    results, generated = [], set()
+    results, current = [], set()
     for name in names or list(specs):
-        generator = specs[name].generate
-        if generator and generator not in generated:
-            _run_generator(generator, package_dir, out_dir, echo)
-            generated.add(generator)
+        for generated, command in specs[name].requires.items():
+            if generated not in current:
+                check_generated(Path(package_dir), generated, command, needed_by=specs[name].model_class)
+                current.add(generated)
         result = build_fmu(specs[name], package_dir, out_dir, force, echo=echo)
         state = "built" if result.rebuilt else "up to date"
         echo(f"  {name + '.fmu':<24} {state:<11} {result.seconds:6.2f} s")
@@ -238,13 +243,56 @@ def build_fmus(names: list[str] | None = None, force: bool = False, package_dir:
     return results
 
 
-def _run_generator(reference: str, package_dir: Path, out_dir: Path, echo) -> None:
-    """Call ``module:function(package_dir, out_dir, echo=...)`` named in the catalog."""
-    import importlib
+GENERATED_FROM = "// generated-from: "  # a generated source's record of what it was generated from
 
-    module_name, _, function_name = reference.partition(":")
-    try:
-        function = getattr(importlib.import_module(module_name), function_name)
-    except (ImportError, AttributeError) as error:
-        raise BuildError(f"generator {reference!r} of the catalog cannot be loaded: {error}") from None
-    function(Path(package_dir), Path(out_dir), echo=echo)
+
+def generated_from_lines(model_class: str, model_key: str, files=()) -> list[str]:
+    """The header lines by which :func:`check_generated` knows a generated source is current.
+
+    Parameters
+    ----------
+    model_class : str
+        The Modelica class the file was computed from (its flat model's key is recorded).
+    model_key : str
+        ``frontend.flatten(package_dir, model_class).key`` at generation time.
+    files : iterable of Path
+        Other inputs (e.g. a weights file); recorded by path (relative to the checkout
+        when inside it) and SHA-256.
+    """
+    lines = [f"{GENERATED_FROM}model {model_class} {model_key}"]
+    for path in files:
+        path = Path(path).resolve()
+        shown = path.relative_to(SOURCE_ROOT) if path.is_relative_to(SOURCE_ROOT) else path
+        lines.append(f"{GENERATED_FROM}file {shown.as_posix()} {hashlib.sha256(path.read_bytes()).hexdigest()}")
+    return lines
+
+
+def check_generated(package_dir: Path, generated: str, command: str, needed_by: str) -> None:
+    """Refuse to build from a generated source that is missing or older than its inputs.
+
+    The file's ``// generated-from:`` lines name the model (by its flat model's key) and the
+    files it was computed from; any that changed since, or a file without them, is an error
+    naming ``command``, the step that writes it (``make fmus`` runs it first).
+    """
+    path = Path(package_dir) / generated
+    run = f"run `{command}` first (make fmus does)"
+    if not path.is_file():
+        raise BuildError(f"{needed_by} needs the generated {path}, which is missing: {run}")
+    records = [line[len(GENERATED_FROM):].split() for line in path.read_text().splitlines()
+               if line.startswith(GENERATED_FROM)]
+    if not records:
+        raise BuildError(f"{needed_by} needs the generated {path}, which does not say what it was "
+                         f"generated from: {run}")
+    for record in records:
+        kind, name, digest = (record + ["", "", ""])[:3]
+        if kind == "model":
+            if frontend.flatten(package_dir, name).key != digest:
+                raise BuildError(f"{needed_by} needs the generated {path}, which is older than the model "
+                                 f"{name} (it changed since): {run}")
+        elif kind == "file":
+            source = Path(name) if Path(name).is_absolute() else SOURCE_ROOT / name
+            if not source.is_file() or hashlib.sha256(source.read_bytes()).hexdigest() != digest:
+                raise BuildError(f"{needed_by} needs the generated {path}, which is older than {source} "
+                                 f"({'missing now' if not source.is_file() else 'it changed since'}): {run}")
+        else:
+            raise BuildError(f"{path}: unknown generated-from record {' '.join(record)!r}: {run}")

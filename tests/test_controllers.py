@@ -125,7 +125,7 @@ def test_design_values_are_the_parameter_defaults(fmu_paths):
     L = np.array([[start[f"L[{i},{j}]"] for j in range(1, 5)] for i in range(1, 9)])
     np.testing.assert_allclose(K, result.K, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(L, result.L, rtol=1e-10, atol=1e-9)
-    assert (PACKAGE_DIR / DESIGN_FILE).read_text() == design_package_text(result)
+    assert (PACKAGE_DIR / DESIGN_FILE).read_text().endswith(design_package_text(result))  # after the generated-from header
 
 
 def test_a_changed_plant_changes_the_written_design(package_copy, tmp_path):
