@@ -9,13 +9,13 @@ for the behaviour on faults, and docs/protocol.md for the wire protocol.
 from __future__ import annotations
 
 import collections
+import enum
 import gc
 import logging
 import math
 import os
 import select
 import signal
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,12 +24,12 @@ import numpy as np
 
 from . import protocol as P
 from .camera_source import CameraSource
-from .console import add_verbosity_options, configure_logging
 from .log import CycleLog
+from .pacing import reschedule
 from .transport import LinkError, open_link
 from .vision_process import VisionProcess
 
-__all__ = ["BridgeConfig", "Bridge", "BridgeStop", "add_commands"]
+__all__ = ["BridgeConfig", "Bridge", "BridgeState", "BridgeStop", "drive_voltage"]
 
 LOG = logging.getLogger("ip3d.bridge")
 
@@ -187,14 +187,57 @@ def drive_voltage(name: str, value: float, limit: float, t: float) -> float:
     return min(limit, max(-limit, value))
 
 
+# ---- the timeouts and limits of a run, and why each value ----
+HELLO_ATTEMPTS = 10  # HELLOs sent before giving up: rides out lost datagrams and a rig still starting (3 s in all)
+HELLO_REPLY_TIMEOUT_S = 0.3  # [s] for the reply to one HELLO: a rig answers within a cycle (1 ms); the rest is
+#                              room for a loaded PC, and short enough that a lost HELLO costs little
+HANDSHAKE_POLL_S = 0.02  # [s] receive timeout while waiting for HELLO_REPLY: nothing else to do meanwhile
+START_TIMEOUT_S = 3.0  # [s] for the first telemetry and (closed loop) the first frame showing the sphere:
+#                        telemetry comes every 1 ms and frames every 8 ms; the rest covers a camera stream that
+#                        starts on subscription and a first frame read from a file or a device
+WAIT_POLL_S = 0.002  # [s] receive timeout while waiting for the start or for ENABLE: short, the camera's
+#                       frames are taken in between
+ENABLE_TIMEOUT_S = 0.5  # [s] for the telemetry to show the drives enabled: the next telemetry (1 ms) does; the
+#                         rest is room for lost packets. The drives are at 0 V until the loop's first command
+DEADLINE_MISS_FACTOR = 1.5  # a cycle longer than this many periods is a deadline miss (half a period late)
+MIN_CONTROLLER_STEP = 0.1  # [periods] the controller's step when a cycle ran past the next deadline (> 0:
+#                            an FMU refuses a zero step)
+SAFE_STOP_REPEATS = 3  # 0 V and DISABLE are sent this often: a packet may be lost; the watchdog is the backstop
+VISION_COST_START_S = 3e-4  # [s] a measurement's cost until the run has measured some (a typical 800x600 frame)
+VISION_COST_WINDOW = 32  # measurements whose median is the cost: one that was preempted does not count
+VISION_SLACK_MARGIN_S = 1e-4  # [s] kept free before a deadline when a frame is measured in the slack
+
+
+class BridgeState(enum.Enum):
+    """Where a run is; :meth:`Bridge.run` goes through them in this order, or stops."""
+
+    IDLE = "idle"              # nothing opened
+    CONNECTED = "connected"    # the link (and the camera) open, no session: HELLOs are sent
+    SESSION = "session"        # the rig answered HELLO: waiting for telemetry and (closed loop) the sphere
+    ENABLED = "enabled"        # ENABLE sent: from here on every way out sends 0 V and DISABLE
+    RUNNING = "running"        # the fixed-rate loop
+    STOPPED = "stopped"        # everything closed (and 0 V and DISABLE sent, if it was enabled)
+
+
 class Bridge:
-    """One run of the bridge (see the module docstring)."""
+    """One run of the bridge (see the module docstring): :meth:`run` connects, shakes hands,
+    waits for the start, enables the drives, runs the loop and stops (:class:`BridgeState`)."""
 
     def __init__(self, config: BridgeConfig, echo=None):
         """``echo``: a callable taking each message line instead of the ``ip3d.bridge`` logger."""
         self.config = config
         self._echo = echo
-        self.stop_requested = None
+        self.state = BridgeState.IDLE
+        self.clock = time.perf_counter  # [s]; the same clock as the vision process's times
+        self.start = 0.0  # clock() at the start of run(): every time of the run counts from it
+        self.link = None  # the link to the rig (transport.open_link)
+        self.camera = None  # CameraSource (vision in the loop), VisionProcess (beside it), None (open loop)
+        self.calibration = None  # with the vision in the loop: the camera calibration ...
+        self.detector = None  # ... and the sphere detector
+        self.controller_block = None  # the controller FMU (cosim.blocks.FmuBlock) once started
+        self.stop_requested = None  # the name of the signal that asked to stop
+        self._previous_handlers: dict = {}  # the signal handlers before the run's own
+        self._previous_scheduling = None  # (policy, param) before --realtime-priority
         self.seq = 0
         self.tracker = P.SequenceTracker()
         self.nonce = None  # of the HELLO sent last
@@ -209,13 +252,11 @@ class Bridge:
         self.misses = 0
         self.loop_start = 0.0  # [s] from the start of run(), when the control loop began
         self.nacks: dict = {}  # (reason, rejected type) -> count
-        self._previous_scheduling = None  # (policy, param) before --realtime-priority
         self.enable_refused = None
-        self.clock = time.perf_counter  # [s]; the same clock as the vision process's times
         self.unmeasured = None  # (image, arrival [s from the start]): the newest frame not yet measured
         self.frames_skipped = 0  # frames a newer one replaced before they were measured
-        self.vision_cost = 3e-4  # [s] a measurement's cost, learnt as the run goes
-        self._vision_costs = collections.deque(maxlen=32)  # [s] the last measurements' costs
+        self.vision_cost = VISION_COST_START_S  # [s] a measurement's cost, learnt as the run goes
+        self._vision_costs = collections.deque(maxlen=VISION_COST_WINDOW)  # [s] the last measurements' costs
         self.frames_in_slack = self.frames_in_cycle = 0  # frames measured while waiting, in a cycle
 
     def echo(self, line: str, level: int = logging.INFO) -> None:
@@ -264,6 +305,7 @@ class Bridge:
             raise BridgeStop(f"--watchdog-ms {self.config.watchdog_ms} is outside the rig's range "
                              f"{reply.watchdog_min_ms}..{reply.watchdog_max_ms} ms")
         self.reply = reply
+        self.state = BridgeState.SESSION
         self.tracker.reset()
         self.tracker.update(seq)
 
@@ -275,35 +317,6 @@ class Bridge:
         self.nacks[key] = self.nacks.get(key, 0) + 1
         if self.nacks[key] == 1:
             self.echo(f"bridge: the rig refused {_type_name(nack.rejected_type)}: {_nack_text(nack)}", logging.WARNING)
-
-    def enable(self, clock) -> None:
-        """ENABLE, then wait for the telemetry to show the drives enabled (or a NACK)."""
-        self.enable_refused = None
-        self.send(P.Enable(watchdog_ms=self.config.watchdog_ms))
-        deadline = clock() + 0.5
-        while clock() < deadline:
-            self.receive(0.002, clock())
-            if self.enable_refused is not None:
-                raise BridgeStop(f"the rig refused ENABLE: {_nack_text(self.enable_refused, ' still present')}")
-            if self.telemetry is not None and self.telemetry.status & P.STATUS_ENABLED:
-                return
-        raise BridgeStop("the rig did not enable its drives within 0.5 s of ENABLE")
-
-    def handshake(self, clock) -> None:
-        for attempt in range(10):
-            self.nonce = attempt + 1
-            self.send(P.Hello(nonce=self.nonce))
-            deadline = clock() + 0.3
-            while clock() < deadline and self.reply is None:
-                self.receive(0.02, clock())
-            if self.reply is not None:
-                if self.reply.version != P.PROTOCOL_VERSION:
-                    raise BridgeStop(f"the rig speaks protocol version {self.reply.version}, this bridge "
-                                     f"{P.PROTOCOL_VERSION}")
-                self.echo(f"bridge: connected to '{self.reply.firmware_id}' (protocol {self.reply.version}, "
-                          f"{self.reply.counts_per_m_x:g} counts/m, max {self.reply.max_voltage:g} V)")
-                return
-        raise BridgeStop(f"no answer from the rig at {self.config.rig} (10 HELLO sent)")
 
     def position(self):
         t = self.telemetry
@@ -346,8 +359,7 @@ class Bridge:
         if found.found:
             X, Y = self.calibration.to_world(found.u, found.v)
             self._measure(float(X), float(Y), arrival)
-        # what a measurement costs, for wait(): the median of the last 32 (one that was
-        # preempted does not count)
+        # what a measurement costs, for wait(): the median of the last VISION_COST_WINDOW
         self._vision_costs.append(self.clock() - began)
         self.vision_cost = sorted(self._vision_costs)[len(self._vision_costs) // 2]
 
@@ -367,7 +379,7 @@ class Bridge:
             readable, _, _ = select.select([socket], [], [], remaining)
             if readable:
                 self._receive_frames()
-                if self.unmeasured is not None and deadline - self.clock() > 2 * self.vision_cost + 1e-4:
+                if self.unmeasured is not None and deadline - self.clock() > 2 * self.vision_cost + VISION_SLACK_MARGIN_S:
                     self._measure_frame()
                     self.frames_in_slack += 1
 
@@ -382,7 +394,7 @@ class Bridge:
             self.measurement = (tilt.psi, tilt.theta, seen)
             self.fresh = True
 
-    # ---- the run ----
+    # ---- the run: connect, handshake, wait for the start, enable, loop, stop ----
     def run(self) -> int:
         """The run: checks, connects, controls until a stop; returns 0 (a requested stop) or 1.
 
@@ -395,32 +407,60 @@ class Bridge:
 
         cfg = self.config
         cfg.check()
-        clock = self.clock
-        start = self.start = clock()
-        self.camera = None
+        self.start = self.clock()
         try:  # before the link: a log that cannot be written is refused before connecting
             log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
         except OSError as error:
             raise OptionError(f"--log {cfg.log}: cannot write it ({error.strerror or error})") from None
         try:
-            return self._run(log, clock, start)
+            return self._run(log)
         finally:
             if log is not None:
                 log.close()
                 self.echo(f"bridge: log written: {cfg.log} ({log.rows} rows)")
 
-    def _run(self, log, clock, start) -> int:
+    def _run(self, log) -> int:
+        """The steps after the checks; every way out after :meth:`connect` goes through :meth:`stop`."""
+        self._raise_priority()
+        self.connect()
+        reason, ok = "", False
+        try:
+            self._catch_stop_signals()
+            self.handshake()
+            controller = self.wait_for_start()
+            self.enable()
+            self.loop(controller, log)
+        except BridgeStop as stop:
+            reason, ok = stop.reason, stop.ok
+        except LinkError as error:
+            reason = f"link to the rig failed: {error}"
+        except Exception as error:  # the controller FMU or anything else: stop safely, say what
+            reason = f"{type(error).__name__}: {error}"
+        finally:
+            self.stop()
+        self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled", logging.INFO if ok else logging.WARNING)
+        self._print_link_counts()
+        self._print_timing()
+        return 0 if ok else 1
+
+    def _raise_priority(self) -> None:
+        """``--realtime-priority``: the loop in SCHED_FIFO (the previous class is restored at the end)."""
+        priority = self.config.realtime_priority
+        if not priority:
+            return
+        previous = (os.sched_getscheduler(0), os.sched_getparam(0))
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except PermissionError:
+            raise BridgeStop(f"--realtime-priority {priority}: not permitted (needs root or "
+                             "CAP_SYS_NICE, or an rtprio limit: ulimit -r)") from None
+        self._previous_scheduling = previous
+        self.echo(f"bridge: control loop in SCHED_FIFO at priority {priority}")
+
+    def connect(self) -> None:
+        """Open the link to the rig and the camera (state CONNECTED); on a failure close what
+        was opened and give the scheduling class back."""
         cfg = self.config
-        if cfg.realtime_priority:
-            previous = (os.sched_getscheduler(0), os.sched_getparam(0))
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
-            except PermissionError:
-                raise BridgeStop(f"--realtime-priority {cfg.realtime_priority}: not permitted (needs root or "
-                                 "CAP_SYS_NICE, or an rtprio limit: ulimit -r)") from None
-            self._previous_scheduling = previous
-            self.echo(f"bridge: control loop in SCHED_FIFO at priority {cfg.realtime_priority}")
-        self.link = None
         try:
             self.link = open_link(cfg.rig)
             if cfg.camera and cfg.vision == "process":
@@ -438,128 +478,167 @@ class Bridge:
             if self.link is not None:
                 self.link.close()
             self._restore_scheduling()
+            self.state = BridgeState.STOPPED
             raise
-        controller = None
-        enabled = steady = False
-        reason, ok = "", False
-        previous_handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        self.state = BridgeState.CONNECTED
 
+    def _catch_stop_signals(self) -> None:
+        """SIGINT and SIGTERM ask the loop to stop (``stop_requested``); :meth:`stop` puts the
+        previous handlers back."""
         def on_signal(number, _frame):
             self.stop_requested = signal.Signals(number).name
 
-        for s in previous_handlers:
-            signal.signal(s, on_signal)
-        try:
-            self.handshake(clock)
-            # wait for telemetry and (closed loop) a first good camera measurement
-            deadline = clock() + 3.0
-            while clock() < deadline and (self.telemetry is None or (self.camera is not None and self.measurement is None)):
-                self.receive(0.002, clock() - start)
-                if self.camera is not None:
-                    self.take_frames(clock() - start)
-                if self.stop_requested:
-                    raise BridgeStop(f"stopped by {self.stop_requested} before the start", ok=True)
-            if self.telemetry is None:
-                raise BridgeStop("no telemetry from the rig within 3 s")
+        for number in (signal.SIGINT, signal.SIGTERM):
+            self._previous_handlers[number] = signal.getsignal(number)
+            signal.signal(number, on_signal)
+
+    def handshake(self) -> None:
+        """HELLO until the rig answers (state SESSION), at most :data:`HELLO_ATTEMPTS` times."""
+        clock = self.clock
+        for attempt in range(HELLO_ATTEMPTS):
+            self.nonce = attempt + 1
+            self.send(P.Hello(nonce=self.nonce))
+            deadline = clock() + HELLO_REPLY_TIMEOUT_S
+            while clock() < deadline and self.reply is None:
+                self.receive(HANDSHAKE_POLL_S, clock() - self.start)
+            if self.reply is not None:
+                if self.reply.version != P.PROTOCOL_VERSION:
+                    raise BridgeStop(f"the rig speaks protocol version {self.reply.version}, this bridge "
+                                     f"{P.PROTOCOL_VERSION}")
+                self.echo(f"bridge: connected to '{self.reply.firmware_id}' (protocol {self.reply.version}, "
+                          f"{self.reply.counts_per_m_x:g} counts/m, max {self.reply.max_voltage:g} V)")
+                return
+        raise BridgeStop(f"no answer from the rig at {self.config.rig} ({HELLO_ATTEMPTS} HELLO sent)")
+
+    def wait_for_start(self):
+        """Telemetry and (closed loop) a first measurement of the rod within
+        :data:`START_TIMEOUT_S`, inside the start limits; returns the controller's step
+        function (None: open loop)."""
+        cfg, clock = self.config, self.clock
+        deadline = clock() + START_TIMEOUT_S
+        while clock() < deadline and (self.telemetry is None or (self.camera is not None and self.measurement is None)):
+            self.receive(WAIT_POLL_S, clock() - self.start)
+            if self.camera is not None:
+                self.take_frames(clock() - self.start)
+            if self.stop_requested:
+                raise BridgeStop(f"stopped by {self.stop_requested} before the start", ok=True)
+        if self.telemetry is None:
+            raise BridgeStop(f"no telemetry from the rig within {START_TIMEOUT_S:g} s")
+        if self.camera is None:
+            return None
+        if self.measurement is None:
+            raise BridgeStop(f"no camera frame with the sphere within {START_TIMEOUT_S:g} s (check --camera and the "
+                             "lighting)")
+        x, y = self.position()
+        psi, theta, _ = self.measurement
+        if max(abs(psi), abs(theta)) > math.radians(cfg.start_tilt_deg) or max(abs(x), abs(y)) > cfg.start_travel_m:
+            raise BridgeStop(f"not starting: the rod is at psi = {math.degrees(psi):.1f}, theta = "
+                             f"{math.degrees(theta):.1f} deg and the cart at ({x * 100:.1f}, {y * 100:.1f}) cm; "
+                             f"start within {cfg.start_tilt_deg:g} deg and {cfg.start_travel_m * 100:g} cm")
+        return self._controller(psi, x, theta, y)
+
+    def enable(self) -> None:
+        """ENABLE (state ENABLED), then wait for the telemetry to show the drives enabled (or a NACK)."""
+        self.state = BridgeState.ENABLED  # from here on, every way out sends 0 V and DISABLE
+        _steady_state()  # before ENABLE: its full collection takes tens of milliseconds
+        self.enable_refused = None
+        self.send(P.Enable(watchdog_ms=self.config.watchdog_ms))
+        deadline = self.clock() + ENABLE_TIMEOUT_S
+        while self.clock() < deadline:
+            self.receive(WAIT_POLL_S, self.clock() - self.start)
+            if self.enable_refused is not None:
+                raise BridgeStop(f"the rig refused ENABLE: {_nack_text(self.enable_refused, ' still present')}")
+            if self.telemetry is not None and self.telemetry.status & P.STATUS_ENABLED:
+                return
+        raise BridgeStop(f"the rig did not enable its drives within {ENABLE_TIMEOUT_S:g} s of ENABLE")
+
+    def loop(self, controller, log) -> None:
+        """The fixed-rate loop (state RUNNING) until a :class:`BridgeStop`: the end of the run,
+        a signal, a limit or a fault. ``controller``: the step function of :meth:`_controller`,
+        None for the open-loop voltage steps."""
+        cfg, clock, start = self.config, self.clock, self.start
+        dt = 1.0 / cfg.rate
+        t0 = clock()  # the loop's start; every time below is measured from ``start``
+        t_loop = self.loop_start = t0 - start
+        next_deadline = t0 + dt
+        last = t0
+        cycle = 0
+        controller_time = 0.0
+        self.state = BridgeState.RUNNING
+        self.echo(f"bridge: running at {cfg.rate:g} Hz" + (f" for {cfg.duration:g} s" if cfg.duration else ""))
+        while True:
+            now = clock()
+            t = now - start
+            if cfg.duration is not None and t - t_loop >= cfg.duration:
+                raise BridgeStop(f"end of the run ({cfg.duration:g} s)", ok=True)
+            if self.stop_requested:
+                raise BridgeStop(f"stopped by {self.stop_requested}", ok=True)
+            self.receive(0.0, t)
+            if self.camera is not None:
+                self.take_frames(t)
+            self._check(t)
             x, y = self.position()
-            if self.camera is not None:
-                if self.measurement is None:
-                    raise BridgeStop("no camera frame with the sphere within 3 s (check --camera and the lighting)")
-                psi, theta, _ = self.measurement
-                if max(abs(psi), abs(theta)) > math.radians(cfg.start_tilt_deg) or max(abs(x), abs(y)) > cfg.start_travel_m:
-                    raise BridgeStop(f"not starting: the rod is at psi = {math.degrees(psi):.1f}, theta = "
-                                     f"{math.degrees(theta):.1f} deg and the cart at ({x * 100:.1f}, {y * 100:.1f}) cm; "
-                                     f"start within {cfg.start_tilt_deg:g} deg and {cfg.start_travel_m * 100:g} cm")
-                controller = self._controller(psi, x, theta, y)
-            _steady_state()  # before ENABLE: its full collection takes tens of milliseconds
-            steady = True
-            enabled = True  # from here on, every way out sends 0 V and DISABLE
-            self.enable(clock)
-            dt = 1.0 / cfg.rate
-            t0 = clock()  # the loop's start; every time below is measured from ``start``
-            t_loop = self.loop_start = t0 - start
-            next_deadline = t0 + dt
-            last = t0
-            cycle = 0
-            controller_time = 0.0
-            self.echo(f"bridge: running at {cfg.rate:g} Hz" + (f" for {cfg.duration:g} s" if cfg.duration else ""))
-            while True:
-                now = clock()
-                t = now - start
-                if cfg.duration is not None and t - t_loop >= cfg.duration:
-                    raise BridgeStop(f"end of the run ({cfg.duration:g} s)", ok=True)
-                if self.stop_requested:
-                    raise BridgeStop(f"stopped by {self.stop_requested}", ok=True)
-                self.receive(0.0, t)
-                if self.camera is not None:
-                    self.take_frames(t)
-                self._check(t)
-                x, y = self.position()
-                if controller is not None:
-                    psi, theta, seen = self.measurement
-                    # the controller steps over the real time to the next cycle's deadline, so that
-                    # its clock follows the plant's even when a cycle runs late
-                    step = max(next_deadline - t0 - controller_time, 0.1 * dt)
-                    vx, vy, estimates = controller(controller_time, step, psi, x, theta, y)
-                    controller_time += step
-                else:
-                    psi = theta = seen = math.nan
-                    vx, vy = self._program(t - t_loop)  # step times count from the start of the run
-                    estimates, latency = (math.nan,) * 4, math.nan
-                vx, vy = (drive_voltage(name, v, cfg.v_max, t) for name, v in (("Vx", vx), ("Vy", vy)))
-                self.send(P.SetVoltages(vx, vy))
-                if controller is not None and self.fresh:  # frame received -> its command sent
-                    latency = clock() - start - seen
-                    self.fresh = False
-                elif controller is not None:
-                    latency = math.nan
-                period = now - last
-                last = now
-                if cycle:
-                    self.periods.append(period)
-                    self.latencies.append(latency)
-                miss = int(period > 1.5 * dt) if cycle else 0
-                self.misses += miss
-                if log is not None:
-                    tel = self.telemetry
-                    log.write([t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
-                               t - seen if controller is not None else math.nan, *estimates, vx, vy,
-                               tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6,
-                               self.telemetry_seq])
-                cycle += 1
-                next_deadline += dt
-                delay = next_deadline - clock()
-                if delay > 0:
-                    self.wait(next_deadline)
-                elif delay < -0.05:
-                    next_deadline = clock()
-        except BridgeStop as stop:
-            reason, ok = stop.reason, stop.ok
-        except LinkError as error:
-            reason = f"link to the rig failed: {error}"
-        except Exception as error:  # the controller FMU or anything else: stop safely, say what
-            reason = f"{type(error).__name__}: {error}"
-        finally:
-            if steady:
-                _steady_state(False)
-            if enabled:
-                self._safe_stop()
-            if getattr(self, "_block", None) is not None:
-                self._block.stop()
-            if self.camera is not None:
-                self.camera.close()
-            for s, handler in previous_handlers.items():
-                signal.signal(s, handler)
-            self._restore_scheduling()
-            self.link.close()
-        self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled", logging.INFO if ok else logging.WARNING)
+            latency = math.nan
+            if controller is not None:
+                psi, theta, seen = self.measurement
+                # the controller steps over the real time to the next cycle's deadline, so that
+                # its clock follows the plant's even when a cycle runs late
+                step = max(next_deadline - t0 - controller_time, MIN_CONTROLLER_STEP * dt)
+                vx, vy, estimates = controller(controller_time, step, psi, x, theta, y)
+                controller_time += step
+            else:
+                psi = theta = seen = math.nan
+                vx, vy = self._program(t - t_loop)  # step times count from the start of the run
+                estimates = (math.nan,) * 4
+            vx, vy = (drive_voltage(name, v, cfg.v_max, t) for name, v in (("Vx", vx), ("Vy", vy)))
+            self.send(P.SetVoltages(vx, vy))
+            if controller is not None and self.fresh:  # frame received -> its command sent
+                latency = clock() - start - seen
+                self.fresh = False
+            period = now - last
+            last = now
+            if cycle:
+                self.periods.append(period)
+                self.latencies.append(latency)
+            miss = int(period > DEADLINE_MISS_FACTOR * dt) if cycle else 0
+            self.misses += miss
+            if log is not None:
+                tel = self.telemetry
+                log.write([t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
+                           t - seen if controller is not None else math.nan, *estimates, vx, vy,
+                           tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6,
+                           self.telemetry_seq])
+            cycle += 1
+            next_deadline += dt
+            if next_deadline > clock():
+                self.wait(next_deadline)
+            else:
+                next_deadline = reschedule(next_deadline, clock())
+
+    def stop(self) -> None:
+        """Every way out after :meth:`connect` (state STOPPED): 0 V and DISABLE if the drives may
+        be on, the controller FMU and the camera stopped, the signal handlers and the
+        scheduling class given back, the link closed."""
+        if self.state in (BridgeState.ENABLED, BridgeState.RUNNING):
+            _steady_state(False)
+            self._safe_stop()
+        if self.controller_block is not None:
+            self.controller_block.stop()
+        if self.camera is not None:
+            self.camera.close()
+        for number, handler in self._previous_handlers.items():
+            signal.signal(number, handler)
+        self._previous_handlers.clear()
+        self._restore_scheduling()
+        self.link.close()
+        self.state = BridgeState.STOPPED
+
+    def _print_link_counts(self) -> None:
         d, q = self.link.decoder, self.tracker
         self.echo(f"bridge: link: {d.frames} frames, {d.crc_errors} CRC errors, {d.malformed} malformed, "
                   f"{q.lost} lost by sequence" + (f", {self.link.foreign} datagrams from other hosts ignored"
                                                    if self.link.foreign else "") + "".join(
                       f", {n} NACK {_reason_name(r)} of {_type_name(m)}" for (r, m), n in self.nacks.items()))
-        self._print_timing()
-        return 0 if ok else 1
 
     def _restore_scheduling(self) -> None:
         if self._previous_scheduling is not None:  # the caller's own class back (run() as a library)
@@ -567,7 +646,7 @@ class Bridge:
             self._previous_scheduling = None
 
     def _safe_stop(self) -> None:
-        for _ in range(3):  # repeated: a packet may be lost; the rig's watchdog is the backstop
+        for _ in range(SAFE_STOP_REPEATS):
             try:
                 self.send(P.SetVoltages(0.0, 0.0))
                 self.send(P.Disable())
@@ -614,7 +693,7 @@ class Bridge:
         if "V_max" in block.variables:
             block.parameters["V_max"] = self.config.v_max
         block.start(0.0)
-        self._block = block
+        self.controller_block = block
         set_inputs = block.bind_inputs(["psi_m", "x_m", "theta_m", "y_m", "x_ref", "y_ref"])
         get = block.bind_outputs()
         index = {n: block.outputs.index(n) for n in ("Vx", "Vy", "psi_hat", "theta_hat", "x_hat", "y_hat")}
@@ -659,7 +738,7 @@ class Bridge:
         if isinstance(self.camera, CameraSource):
             self.echo(f"bridge: camera frames measured in the loop: {self.frames_in_slack} while waiting for a cycle, "
                       f"{self.frames_in_cycle} in a cycle, {self.frames_skipped} skipped for a newer one; a measurement "
-                      f"took {self.vision_cost * 1e3:.2f} ms (the median of the last 32)", logging.DEBUG)
+                      f"took {self.vision_cost * 1e3:.2f} ms (the median of the last {VISION_COST_WINDOW})", logging.DEBUG)
 
 
 def _steady_state(on: bool = True) -> None:
@@ -689,103 +768,3 @@ def _set_timer_slack(nanoseconds: int) -> None:
         ctypes.CDLL(None, use_errno=True).prctl(29, ctypes.c_ulong(nanoseconds), 0, 0, 0)
     except (OSError, AttributeError):
         pass
-
-
-def _steps(text: str) -> list:
-    """``T:VX:VY,T:VX:VY,...`` -> [(t, vx, vy)] (OptionError for an item that is not three numbers)."""
-    from .options import OptionError
-
-    steps = []
-    for item in text.split(","):
-        try:
-            t, vx, vy = (float(v) for v in item.split(":"))
-        except ValueError:
-            raise OptionError(f"--voltage-steps item {item!r} is not TIME:VX:VY") from None
-        steps.append((t, vx, vy))
-    return sorted(steps)
-
-
-def add_commands(commands) -> None:
-    bridge = commands.add_parser("bridge", help="run a controller FMU against the rig in real time",
-                                 description=__doc__.split("\n\n")[1])
-    bridge.add_argument("--fmu", type=Path, default=None,
-                        help="controller FMU, e.g. build/fmus/LQRController.fmu (closed loop; default: none)")
-    bridge.add_argument("--rig", required=True,
-                        help="the rig: serial:///dev/ttyUSB0?baud=921600 or udp://HOST:PORT (required)")
-    bridge.add_argument("--camera", default=None,
-                        help="camera: udp://HOST:PORT (virtual rig), a directory of PNG/PGM frames, a video file or "
-                             "a V4L2 device /dev/videoN (closed loop; default: none)")
-    bridge.add_argument("--calibration", type=Path, default=Path("calibration.json"),
-                        help="the camera calibration JSON of ip3d calibrate")
-    bridge.add_argument("--duration", type=float, default=None, help="run time [s] (default: until Ctrl-C)")
-    bridge.add_argument("--log", type=Path, default=None, help="CSV log of every cycle (default: none)")
-    bridge.add_argument("--rate", type=float, default=BridgeConfig.rate, help="control rate [Hz]")
-    bridge.add_argument("--v-max", type=float, default=BridgeConfig.v_max, help="voltage clamp [V]")
-    bridge.add_argument("--tilt-limit-deg", type=float, default=BridgeConfig.tilt_limit_deg,
-                        help="stop when |psi| or |theta| exceeds this [deg]")
-    bridge.add_argument("--travel-limit-m", type=float, default=BridgeConfig.travel_limit_m,
-                        help="stop when |x| or |y| exceeds this [m]")
-    bridge.add_argument("--camera-timeout-s", type=float, default=BridgeConfig.camera_timeout_s,
-                        help="stop when no usable camera frame came for this long [s]")
-    bridge.add_argument("--telemetry-timeout-s", type=float, default=BridgeConfig.telemetry_timeout_s,
-                        help="stop when no telemetry came for this long [s]")
-    bridge.add_argument("--watchdog-ms", type=int, default=BridgeConfig.watchdog_ms,
-                        help="the rig's watchdog: drives off when no command came for this long [ms]")
-    bridge.add_argument("--camera-position", default=None, metavar="X,Y,H",
-                        help="camera centre [m] (H: height above the sphere plane) for the parallax correction "
-                             "(default: none, no correction)")
-    bridge.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help="controller FMU parameter in its own unit, e.g. --set 'K[1,1]=-900' (V_max is --v-max); "
-                             "repeatable (default: the FMU's values)")
-    bridge.add_argument("--vision", choices=("loop", "process"), default=BridgeConfig.vision,
-                        help="where the camera frames are received and measured: loop: in the control loop (in the "
-                             "slack before a cycle when the measurement fits there); process: in a process of their "
-                             "own (only on an otherwise idle machine or with --realtime-priority; see docs/bridge.md)")
-    bridge.add_argument("--realtime-priority", type=int, default=BridgeConfig.realtime_priority, metavar="N",
-                        help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
-                             "CAP_SYS_NICE); 0: the normal class")
-    bridge.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
-                        help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
-                             "instead of a controller, for identification (default: none, closed loop)")
-    add_verbosity_options(bridge)
-    bridge.set_defaults(run=run_bridge)
-
-    from .identify import run_identify
-    from .plot import run_plot_log
-
-    plot = commands.add_parser("plot-log", help="plot a bridge log")
-    plot.add_argument("log", type=Path, help="a CSV log of ip3d bridge --log")
-    plot.add_argument("--out", type=Path, default=None, help="PNG to write (default: LOG with .png)")
-    plot.set_defaults(run=run_plot_log)
-
-    identify = commands.add_parser("identify", help="fit the cart model (a, b per axis) from a log of voltage steps")
-    identify.add_argument("log", type=Path, help="a CSV log of ip3d bridge --voltage-steps ... --log")
-    identify.set_defaults(run=run_identify)
-
-
-def run_bridge(args) -> int:
-    from .options import OptionError, parse_settings
-
-    try:  # every option is checked before connecting: exit 2
-        position = None
-        if args.camera_position:
-            try:
-                position = tuple(float(v) for v in args.camera_position.split(","))
-            except ValueError:
-                raise OptionError(f"--camera-position is X,Y,H in metres, got {args.camera_position!r}") from None
-        config = BridgeConfig(fmu=args.fmu, parameters=parse_settings(args.set), rig=args.rig, camera=args.camera,
-                              calibration=args.calibration, duration=args.duration, log=args.log, rate=args.rate,
-                              v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
-                              camera_timeout_s=args.camera_timeout_s, telemetry_timeout_s=args.telemetry_timeout_s,
-                              watchdog_ms=args.watchdog_ms, camera_position=position,
-                              voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [],
-                              vision=args.vision, realtime_priority=args.realtime_priority)
-        config.check()
-        configure_logging(LOG.name, args)
-        return Bridge(config).run()
-    except OptionError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    except (LinkError, BridgeStop) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1

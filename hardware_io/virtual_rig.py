@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import enum
 import json
 import logging
 import math
@@ -21,7 +22,7 @@ import os
 import random
 import signal
 import socket
-import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,11 +31,11 @@ import numpy as np
 
 from . import protocol as P
 from .camera_stream import split_camera_frame
-from .console import add_verbosity_options, configure_logging
+from .pacing import reschedule
 
 LOG = logging.getLogger("ip3d.rig")
 
-__all__ = ["RigConfig", "VirtualRig", "add_commands"]
+__all__ = ["RigConfig", "VirtualRig", "INJECTABLE_FAULTS", "OUTCOMES", "check_plant"]
 
 
 @dataclass
@@ -78,7 +79,7 @@ class RigConfig:
         # positive: a negative limit would make the clip drive the plant the wrong way
         require_number("max_voltage", self.max_voltage, 0, MAX_VOLTAGE_LIMIT, low_open=True)
         require_number("counts_per_m", self.counts_per_m, 0, MAX_COUNTS_PER_M, low_open=True)
-        require_number("step", self.step, 0, 0.02, low_open=True)
+        require_number("step", self.step, 0, MAX_STEP_S, low_open=True)
         require_number("travel_limit_m", self.travel_limit_m, 0, 10, low_open=True)
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
@@ -101,6 +102,17 @@ class RigConfig:
             raise OptionError("--set V_max: the drives' limit is --max-voltage")
 
 
+MAX_STEP_S = 0.02  # [s] the longest control cycle taken: a real rig's is 1 ms; 50 Hz is still a rig
+NACK_INTERVAL_S = 0.01  # [s] at most one NACK per reason this often (docs/protocol.md section 7): a flood
+#                         of bad frames must not become a flood of NACKs
+STALL_S = 0.02  # [s] a cycle this late means the process did not run (the machine is not real-time)
+MAX_CLOCK_STEP_S = 0.02  # [s] the most the rig's clock advances in one cycle: after a stall of this process it
+#                          catches up over a few cycles, so that the stall does not count against the
+#                          bridge's commands (a real rig's firmware does not stall with the PC)
+FALLEN_THETA_RAD = 1.4  # [rad] the rod lies on the table (80 deg): the plant is held before the model's
+#                         singularity at 90 deg
+CAMERA_SEND_BUFFER = 4 << 20  # [bytes] a frame is 480 kB in 8 datagrams: room for a few in the kernel's buffer
+MAX_DATAGRAM = 65536  # [bytes] read at once: more than any UDP datagram (or a serial burst within a cycle)
 MAX_VOLTAGE_LIMIT = 1000.0  # [V] the largest --max-voltage taken (a plausible drive) [assumption]
 MAX_COUNTS_PER_M = 1e7  # [counts/m] the finest encoder taken: +-214 m still fit the i32 counts
 
@@ -120,6 +132,14 @@ SERIAL_PEER = ("serial", None)  # the pseudo-terminal: one line, one peer
 # what became of each received frame (VirtualRig.outcomes): applied, or why it was dropped
 OUTCOMES = ("applied", "crc", "malformed", "stale", "foreign", "no_session", "bad_value", "not_enabled",
             "wrong_state", "fault_active", "version_mismatch")
+
+
+class RigPhase(enum.Enum):
+    """The rod's phase on the virtual rig."""
+
+    HELD = "held"          # standing at its start position, held as by a hand, until the first ENABLE
+    RELEASED = "released"  # the plant runs
+    FALLEN = "fallen"      # it lies on the table: the plant is held, the drives stay off
 
 
 class VirtualRig:
@@ -178,11 +198,13 @@ class VirtualRig:
         self.peer = None  # the session's peer, ("udp", address) or SERIAL_PEER; None: no session
         self.camera_peer = None
         self._last_nack: dict = {}
-        # the rod stands at its start position, held as by a hand, until the first ENABLE
-        self.released = False
-        self.released_at = None
-        self.stalls, self.longest_stall, self.longest_stall_at = 0, 0.0, 0.0  # cycles this process did not run for > 20 ms
-        self.udp = self.cam = self.pty_master = self.renderer = None
+        self.phase = RigPhase.HELD
+        self.released_at = None  # the rig's time of the first ENABLE
+        self.stalls, self.longest_stall, self.longest_stall_at = 0, 0.0, 0.0  # cycles this process did not run for > STALL_S
+        self.udp = self.cam = self.renderer = None  # the sockets of the protocol and the camera, its renderer
+        # the pseudo-terminal (the serial line); the slave end is kept open so that the line
+        # exists before a client opens it
+        self.pty_master = self.pty_slave = None
         self.time = 0.0  # the rig's clock (telemetry timestamps)
         self.plant_time = 0.0  # the plant's, which starts when the rod is released
 
@@ -210,8 +232,7 @@ class VirtualRig:
     def _nack(self, reason, msg_type, seq, peer, now, detail=0) -> None:
         if msg_type == P.MsgType.DISABLE:  # a DISABLE is never NACKed
             return
-        # at most one NACK per reason every 10 ms (docs/protocol.md section 7)
-        if now - self._last_nack.get(reason, -1.0) < 0.01:
+        if now - self._last_nack.get(reason, -1.0) < NACK_INTERVAL_S:
             return
         self._last_nack[reason] = now
         self._send(P.Nack(reason=int(reason), rejected_type=msg_type, rejected_seq=seq, detail=detail), peer)
@@ -416,14 +437,12 @@ class VirtualRig:
         self.cam = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.cam.bind(("127.0.0.1", cfg.camera_port))
         self.cam.setblocking(False)
-        # a frame is 480 kB in 8 datagrams: room for a few frames in the kernel's buffer
-        self.cam.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+        self.cam.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, CAMERA_SEND_BUFFER)
         pty_path = None
         if cfg.serial:
-            self.pty_master, slave = os.openpty()
-            pty_path = os.ttyname(slave)
+            self.pty_master, self.pty_slave = os.openpty()
+            pty_path = os.ttyname(self.pty_slave)
             os.set_blocking(self.pty_master, False)
-            self._slave = slave  # kept open so the line exists before a client opens it
         self.plant.start(0.0)
         if cfg.camera and (self.has_rod or cfg.calibration_sheet):
             from cosim.vision.camera import Camera
@@ -443,8 +462,8 @@ class VirtualRig:
                 sock.close()
         if self.pty_master is not None:
             os.close(self.pty_master)
-            os.close(self._slave)
-        self.udp = self.cam = self.pty_master = None
+            os.close(self.pty_slave)
+        self.udp = self.cam = self.pty_master = self.pty_slave = None
 
     def cycle(self, elapsed: float) -> bool:
         """One control cycle over ``elapsed`` seconds of rig time (docs/protocol.md section
@@ -463,8 +482,8 @@ class VirtualRig:
             self._drives_off()
             self.status |= P.STATUS_WATCHDOG
             LOG.warning(f"virtual rig: watchdog tripped at t = {now:.3f} s (no command for {self.watchdog_ms} ms)")
-        if self.enabled and not self.released:
-            self.released = True
+        if self.enabled and self.phase is RigPhase.HELD:
+            self.phase = RigPhase.RELEASED
             self.released_at = now
         applied = self.applied = self.drive_voltages()
         # the plant steps over the time since the last cycle (a late cycle, e.g. one that
@@ -476,7 +495,8 @@ class VirtualRig:
         self.time = now
         if self.has_rod:
             out = self.plant.get_outputs(self.plant_time)
-            if abs(out["theta"]) > 1.4:  # the rod lies on the table: stop before the model's singularity
+            if abs(out["theta"]) > FALLEN_THETA_RAD:
+                self.phase = RigPhase.FALLEN
                 LOG.warning(f"virtual rig: the rod fell (theta = {math.degrees(out['theta']):.0f} deg) at t = "
                             f"{self.time:.3f} s; holding the plant")
                 return False
@@ -490,27 +510,30 @@ class VirtualRig:
                 self.renderer.maybe_send(self.time, self.cam, self.camera_peer)
         return True
 
+    @property
+    def released(self) -> bool:
+        """Whether the rod has been let go (the first ENABLE came)."""
+        return self.phase is not RigPhase.HELD
+
     def serve(self) -> int:
-        """Open, run in real time until SIGTERM/SIGINT or ``duration``, close. Returns 0."""
-        cfg = self.config
-        ready = self.open()
-        LOG.info(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if ready["serial"] else "")
-                 + (f", camera on {ready['camera']}" if self.renderer else ""))
-        if cfg.ready_file:
-            Path(cfg.ready_file).write_text(json.dumps(ready))
-        stop = {"now": False}
-
-        def request_stop(*_):
-            stop["now"] = True
-
-        signal.signal(signal.SIGTERM, request_stop)
-        signal.signal(signal.SIGINT, request_stop)
+        """Open, announce, run in real time until SIGTERM/SIGINT or ``duration``, close. Returns 0."""
+        self._announce(self.open())
+        stop = threading.Event()
+        for number in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(number, lambda *_: stop.set())
         try:
-            self.run(lambda: stop["now"])
+            self.run(stop.is_set)
         finally:
             self.close()
             self._print_counts()
         return 0
+
+    def _announce(self, ready: dict) -> None:
+        """Say where the rig listens, and write ``--ready-file``."""
+        LOG.info(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if ready["serial"] else "")
+                 + (f", camera on {ready['camera']}" if self.renderer else ""))
+        if self.config.ready_file:
+            Path(self.config.ready_file).write_text(json.dumps(ready))
 
     def run(self, stopped) -> None:
         """The real-time loop of an opened rig, until ``stopped()`` is true or ``duration``
@@ -523,26 +546,23 @@ class VirtualRig:
             wall = time.perf_counter() - start
             if cfg.duration is not None and wall >= cfg.duration:
                 break
-            if wall - last_wall > 0.02:  # this process did not run: the machine is not real-time
+            if wall - last_wall > STALL_S:
                 self.stalls += 1
                 if wall - last_wall > self.longest_stall:
                     self.longest_stall, self.longest_stall_at = wall - last_wall, last_wall
             last_wall = wall
-            # the rig's clock (plant, watchdog, fault windows, telemetry) follows real time but
-            # advances at most 20 ms per cycle: after a stall of this process it catches up
-            # over a few cycles, so that the stall does not count against the bridge's
-            # commands (a real rig's firmware does not stall with the PC)
-            if not self.cycle(min(max(wall - self.time, 0.0), 0.02)):
+            # the rig's clock (plant, watchdog, fault windows, telemetry) follows real time
+            if not self.cycle(min(max(wall - self.time, 0.0), MAX_CLOCK_STEP_S)):
                 self._hold_fallen(stopped, start)
                 break
             next_tick += cfg.step
             delay = next_tick - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            elif delay < -0.05:  # far behind (the machine was busy): do not try to catch up in a burst
-                next_tick = time.perf_counter()
+            else:
+                next_tick = reschedule(next_tick, time.perf_counter())
         if self.stalls:
-            LOG.warning(f"virtual rig: this process stalled {self.stalls} times for more than 20 ms (longest "
+            LOG.warning(f"virtual rig: this process stalled {self.stalls} times for more than {STALL_S * 1e3:.0f} ms (longest "
                         f"{self.longest_stall * 1e3:.0f} ms, {self.longest_stall_at:.3f} s after the start): the "
                         "machine is not real-time")
 
@@ -570,7 +590,7 @@ class VirtualRig:
             self.receive(now)
             self._drives_off()
             self.applied = self.drive_voltages()
-            self.time += min(max(now - self.time, 0.0), 0.02)  # the rig's clock, as in run()
+            self.time += min(max(now - self.time, 0.0), MAX_CLOCK_STEP_S)  # the rig's clock, as in run()
             if self.peer is not None:
                 self._send(self.telemetry(), self.peer)
             if self.renderer is not None and self.camera_peer is not None:
@@ -582,13 +602,13 @@ class VirtualRig:
         camera subscriptions."""
         while True:
             try:
-                data, address = self.udp.recvfrom(65536)
+                data, address = self.udp.recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, ConnectionRefusedError):
                 break
             self.receive_datagram(data, address, now)
         if self.pty_master is not None:
             try:
-                data = os.read(self.pty_master, 65536)
+                data = os.read(self.pty_master, MAX_DATAGRAM)
             except (BlockingIOError, OSError):
                 data = b""
             if data:
@@ -673,68 +693,3 @@ class _SheetStream(_CameraStream):
 
         self.frames = [render_calibration_sheet(self.camera, rng=np.random.default_rng([self.seed, k]))
                        for k in range(self.BANK)]
-
-
-def _fault(text: str) -> tuple[str, float, float]:
-    from .options import OptionError, parse_window
-
-    name, _, window = text.partition(",")
-    if name not in INJECTABLE_FAULTS:
-        raise OptionError(f"--fault {text!r}: the fault is one of {', '.join(INJECTABLE_FAULTS)}")
-    return (name, *parse_window(window, f"--fault {name}"))
-
-
-def add_commands(commands) -> None:
-    rig = commands.add_parser("rig", help="run the virtual rig (plant FMU in real time, protocol over UDP and a pty)",
-                              description=__doc__.split("\n\n")[0] + " Prints where it listens.")
-    rig.add_argument("--plant", type=Path, default=None, help="plant FMU (default: build/fmus/Rig.fmu; Cart.fmu: the rod removed)")
-    rig.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="plant parameter in its own unit, e.g. psi_0=0.02 [rad]; repeatable (default: the FMU's values)")
-    rig.add_argument("--udp-port", type=int, default=RigConfig.udp_port, help="UDP port of the protocol (0: one the system picks, see --ready-file)")
-    rig.add_argument("--camera-port", type=int, default=RigConfig.camera_port, help="UDP port of the camera stream (0: one the system picks)")
-    rig.add_argument("--no-serial", action="store_true", help="do not open a pseudo-terminal (the serial line; default: opened)")
-    rig.add_argument("--calibration-sheet", action="store_true",
-                     help="the camera sees the calibration sheet at the sphere's height instead of the rod "
-                          "(then: ip3d calibrate --camera udp://127.0.0.1:9101)")
-    rig.add_argument("--no-camera", action="store_true", help="do not stream camera frames (default: streamed)")
-    rig.add_argument("--duration", type=float, default=None, help="stop after this many seconds of real time [s] (default: until Ctrl-C or SIGTERM)")
-    rig.add_argument("--max-voltage", type=float, default=RigConfig.max_voltage, help="the drives' limit [V], positive")
-    rig.add_argument("--counts-per-m", type=float, default=RigConfig.counts_per_m, help="encoder resolution [counts/m]")
-    rig.add_argument("--drop-rate", type=float, default=0.0, help="fault injection: share of outgoing packets dropped [0..1] (default: 0)")
-    rig.add_argument("--corrupt-rate", type=float, default=0.0, help="fault injection: share of outgoing packets corrupted [0..1] (default: 0)")
-    rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no camera frames from START for DURATION [s] (START after the first ENABLE; default: none)")
-    rig.add_argument("--silence", default=None, metavar="START,DURATION", help="fault injection: a disconnect from START for DURATION [s] (START after the first ENABLE; default: none)")
-    rig.add_argument("--fault", action="append", default=[], metavar="NAME,START,DURATION",
-                     help="fault injection: a persisting fault cause (" + ", ".join(INJECTABLE_FAULTS)
-                     + ") from START for DURATION [s] after the first ENABLE; repeatable (default: none)")
-    rig.add_argument("--travel-limit-m", type=float, default=RigConfig.travel_limit_m, help="the limit switches close at +-this [m]")
-    rig.add_argument("--ready-file", type=Path, default=None, help="write the endpoints as JSON when ready (default: none)")
-    rig.add_argument("--seed", type=int, default=0, help="seed of the camera's sensor noise (default: 0)")
-    add_verbosity_options(rig)
-    rig.set_defaults(run=run_rig)
-
-
-def run_rig(args) -> int:
-    from .options import OptionError, parse_settings, parse_window
-
-    try:  # every option is checked before anything is opened: exit 2
-        config = RigConfig(plant=args.plant, parameters=parse_settings(args.set), udp_port=args.udp_port,
-                           camera_port=args.camera_port, serial=not args.no_serial, counts_per_m=args.counts_per_m,
-                           max_voltage=args.max_voltage, duration=args.duration, camera=not args.no_camera,
-                           calibration_sheet=args.calibration_sheet,
-                           seed=args.seed, drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate,
-                           camera_pause=parse_window(args.camera_pause, "--camera-pause") if args.camera_pause else None,
-                           silence=parse_window(args.silence, "--silence") if args.silence else None,
-                           ready_file=args.ready_file, faults=[_fault(text) for text in args.fault],
-                           travel_limit_m=args.travel_limit_m)
-        rig = VirtualRig(config)
-        configure_logging(LOG.name, args)
-    except OptionError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    from cosim.blocks import BlockError
-
-    try:
-        return rig.serve()
-    except (OSError, ValueError, BlockError) as error:  # a port in use, the plant refusing a parameter
-        print(f"error: virtual rig: {error}", file=sys.stderr)
-        return 1

@@ -15,7 +15,7 @@ import sys
 from . import __version__
 
 # (module, function adding its subcommands) in data-flow order.
-_REGISTRARS = ("fmus.cli", "cosim.cli", "hardware_io.virtual_rig", "hardware_io.bridge")
+_REGISTRARS = ("fmus.cli", "cosim.cli", "hardware_io.cli")
 
 # Set to see the traceback of an unexpected error (a bug) instead of its one-line message.
 TRACEBACK_VARIABLE = "IP3D_TRACEBACK"
