@@ -251,6 +251,7 @@ class Bridge:
         self.latencies: list[float] = []
         self.misses = 0
         self.loop_start = 0.0  # [s] from the start of run(), when the control loop began
+        self.controller_time = 0.0  # [s] the controller FMU's time: how far it has stepped
         self.nacks: dict = {}  # (reason, rejected type) -> count
         self.enable_refused = None
         self.unmeasured = None  # (image, arrival [s from the start]): the newest frame not yet measured
@@ -563,7 +564,6 @@ class Bridge:
         next_deadline = t0 + dt
         last = t0
         cycle = 0
-        controller_time = 0.0
         self.state = BridgeState.RUNNING
         self.echo(f"bridge: running at {cfg.rate:g} Hz" + (f" for {cfg.duration:g} s" if cfg.duration else ""))
         while True:
@@ -578,30 +578,16 @@ class Bridge:
                 self.take_frames(t)
             self._check(t)
             x, y = self.position()
-            latency = math.nan
-            if controller is not None:
-                psi, theta, seen = self.measurement
-                # the controller steps over the real time to the next cycle's deadline, so that
-                # its clock follows the plant's even when a cycle runs late
-                step = max(next_deadline - t0 - controller_time, MIN_CONTROLLER_STEP * dt)
-                vx, vy, estimates = controller(controller_time, step, psi, x, theta, y)
-                controller_time += step
-            else:
-                psi = theta = seen = math.nan
-                vx, vy = self._program(t - t_loop)  # step times count from the start of the run
-                estimates = (math.nan,) * 4
+            vx, vy, (psi, theta, seen), estimates = self._command(controller, t, x, y, next_deadline - t0, dt)
             vx, vy = (drive_voltage(name, v, cfg.v_max, t) for name, v in (("Vx", vx), ("Vy", vy)))
             self.send(P.SetVoltages(vx, vy))
+            latency = math.nan
             if controller is not None and self.fresh:  # frame received -> its command sent
                 latency = clock() - start - seen
                 self.fresh = False
             period = now - last
             last = now
-            if cycle:
-                self.periods.append(period)
-                self.latencies.append(latency)
-            miss = int(period > DEADLINE_MISS_FACTOR * dt) if cycle else 0
-            self.misses += miss
+            miss = self._count_cycle(cycle, period, latency, dt)
             if log is not None:
                 tel = self.telemetry
                 log.write([t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
@@ -614,6 +600,33 @@ class Bridge:
                 self.wait(next_deadline)
             else:
                 next_deadline = reschedule(next_deadline, clock())
+
+    def _command(self, controller, t: float, x: float, y: float, until: float, dt: float):
+        """The cycle's voltages [V] (not yet clamped), the measurement they use (psi, theta
+        [rad], its arrival [s]; NaN in open loop) and the controller's estimates.
+
+        ``until`` [s from the loop's start]: the next deadline. The controller steps over the
+        real time up to it, so that its clock follows the plant's even when a cycle runs late.
+        """
+        if controller is None:
+            vx, vy = self._program(t - self.loop_start)  # step times count from the start of the run
+            return vx, vy, (math.nan,) * 3, (math.nan,) * 4
+        psi, theta, seen = self.measurement
+        step = max(until - self.controller_time, MIN_CONTROLLER_STEP * dt)
+        vx, vy, estimates = controller(self.controller_time, step, psi, x, theta, y)
+        self.controller_time += step
+        return vx, vy, (psi, theta, seen), estimates
+
+    def _count_cycle(self, cycle: int, period: float, latency: float, dt: float) -> int:
+        """Keep a cycle's period and latency [s] for the timing summary; 1 if it was a
+        deadline miss. The first cycle has no period."""
+        if not cycle:
+            return 0
+        self.periods.append(period)
+        self.latencies.append(latency)
+        miss = int(period > DEADLINE_MISS_FACTOR * dt)
+        self.misses += miss
+        return miss
 
     def stop(self) -> None:
         """Every way out after :meth:`connect` (state STOPPED): 0 V and DISABLE if the drives may
