@@ -9,10 +9,18 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from cosim.vision.camera import Camera
+
 from .camera_stream import CameraFrameAssembler
 from .transport import LinkError
 
 __all__ = ["CameraSource"]
+
+FRAME_RATE = Camera.frame_rate  # [frames/s] a directory of frames plays at the rig camera's rate (the paper's)
+SUBSCRIBE_INTERVAL_S = 0.5  # [s] the subscription to the rig's camera is renewed this often: a rig that
+#                             restarted (or a lost datagram) costs at most this much of the stream
+RECEIVE_BUFFER = 4 << 20  # [bytes] the kernel's receive buffer: a few 480 kB frames
+FRAMES_KEPT = 4  # frames an OpenCV source keeps for the loop; older ones are dropped (the newest matters)
 
 
 class CameraSource:
@@ -21,7 +29,7 @@ class CameraSource:
 
     VIDEO_SUFFIXES = (".avi", ".mp4", ".mkv", ".mov")
 
-    def __init__(self, source: str, rate: float = 123.0):
+    def __init__(self, source: str, rate: float = FRAME_RATE):
         self.source = source
         self.kind = self.check(source)
         path = Path(source)
@@ -36,7 +44,7 @@ class CameraSource:
             self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self.socket.bind(("127.0.0.1" if self.peer[0].startswith("127.") else "0.0.0.0", 0))
             self.socket.setblocking(False)
-            self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # a few 480 kB frames
+            self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER)
             self.assembler = CameraFrameAssembler()
             self.last_subscribe = -1e9
         elif self.kind == "dir":
@@ -90,7 +98,7 @@ class CameraSource:
             raise LinkError(f"{source}: OpenCV cannot open it (no such device, or no permission)")
         live = not path.suffix.lower() in self.VIDEO_SUFFIXES
         period = 0.0 if live else 1.0 / (capture.get(cv2.CAP_PROP_FPS) or rate)
-        self.queue = collections.deque(maxlen=4)  # the newest frames; older ones are dropped
+        self.queue = collections.deque(maxlen=FRAMES_KEPT)
 
         def grab():
             number, started = 0, time.perf_counter()
@@ -123,7 +131,7 @@ class CameraSource:
         """Frames received since the last call, as (number, image) pairs."""
         frames = []
         if self.kind == "udp":
-            if now - self.last_subscribe > 0.5:
+            if now - self.last_subscribe > SUBSCRIBE_INTERVAL_S:
                 try:
                     self.socket.sendto(b"SUBSCRIBE", self.peer)
                 except OSError:

@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from .camera_source import FRAME_RATE
 from .transport import LinkError
 
 __all__ = ["SphereSighting", "VisionProcess"]
@@ -104,7 +105,7 @@ class VisionProcess:
         The source cannot be opened (the message says why), or the process did not start.
     """
 
-    def __init__(self, source: str, calibration: Path, rate: float = 123.0, timeout: float = 20.0,
+    def __init__(self, source: str, calibration: Path, rate: float = FRAME_RATE, timeout: float = 20.0,
                  idle: bool = True):
         context = multiprocessing.get_context("spawn")  # no fork of a process with FMUs and threads
         self.connection, child = context.Pipe(duplex=True)
