@@ -23,6 +23,14 @@ from .transport import LinkError
 
 __all__ = ["SphereSighting", "VisionProcess"]
 
+START_TIMEOUT_S = 20.0  # [s] for the process to be ready: a spawned interpreter imports numpy and cosim
+#                         afresh (0.5 s measured here) and may open a device; the rest is for a loaded machine
+DATAGRAM_WAIT_S = 0.005  # [s] the process waits at most this for the next camera datagram: it then checks
+#                          whether the bridge asked it to stop
+SOURCE_POLL_S = 0.001  # [s] the wait between two polls of a directory or OpenCV source
+STOP_TIMEOUT_S = 2.0  # [s] for the process to stop when asked, before it is terminated
+TERMINATE_TIMEOUT_S = 1.0  # [s] for it to end once terminated
+
 
 @dataclass(frozen=True)
 class SphereSighting:
@@ -73,9 +81,9 @@ def _serve(source: str, calibration: str, connection, rate: float, idle: bool) -
                     connection.send(("frame", SphereSighting(number, arrival, False)))
             if not frames:  # wait for the next datagram (or a little, for the other sources)
                 if camera.kind == "udp":
-                    select.select([camera.socket], [], [], 0.005)
+                    select.select([camera.socket], [], [], DATAGRAM_WAIT_S)
                 else:
-                    time.sleep(0.001)
+                    time.sleep(SOURCE_POLL_S)
     except (BrokenPipeError, EOFError):
         pass  # the bridge has gone
     finally:
@@ -105,7 +113,7 @@ class VisionProcess:
         The source cannot be opened (the message says why), or the process did not start.
     """
 
-    def __init__(self, source: str, calibration: Path, rate: float = FRAME_RATE, timeout: float = 20.0,
+    def __init__(self, source: str, calibration: Path, rate: float = FRAME_RATE, timeout: float = START_TIMEOUT_S,
                  idle: bool = True):
         context = multiprocessing.get_context("spawn")  # no fork of a process with FMUs and threads
         self.connection, child = context.Pipe(duplex=True)
@@ -150,8 +158,8 @@ class VisionProcess:
             self.connection.send("stop")
         except (BrokenPipeError, OSError):
             pass
-        self.process.join(2.0)
+        self.process.join(STOP_TIMEOUT_S)
         if self.process.is_alive():
             self.process.terminate()
-            self.process.join(1.0)
+            self.process.join(TERMINATE_TIMEOUT_S)
         self.connection.close()
