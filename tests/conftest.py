@@ -39,3 +39,27 @@ def edit(path: Path, old: str, new: str) -> None:
     text = path.read_text()
     assert text.count(old) == 1, f"{old!r} occurs {text.count(old)} times in {path}"
     path.write_text(text.replace(old, new))
+
+
+def one_model_package(root: Path, package: str, model_body: str, name: str = "M") -> Path:
+    """A package directory ``root/package`` with one model ``name`` of that body."""
+    directory = root / package
+    directory.mkdir()
+    (directory / "package.mo").write_text(f"package {package}\nend {package};\n")
+    (directory / f"{name}.mo").write_text(f"within {package};\nmodel {name}\n{model_body}end {name};\n")
+    return directory
+
+
+def initialized_model_exchange(fmu: Path, name: str = "test"):
+    """An FMPy FMU2Model of ``fmu``, initialized at t = 0; and its value references by name."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Model
+
+    description = read_model_description(str(fmu))
+    instance = FMU2Model(guid=description.guid, unzipDirectory=extract(str(fmu)),
+                         modelIdentifier=description.modelExchange.modelIdentifier, instanceName=name)
+    instance.instantiate()
+    instance.setupExperiment(startTime=0)
+    instance.enterInitializationMode()
+    instance.exitInitializationMode()
+    return instance, {v.name: v.valueReference for v in description.modelVariables}

@@ -50,8 +50,8 @@ def test_large_model_has_a_sparse_jacobian_and_right_derivatives(tmp_path):
     """300 states: the C stays small (the Jacobian's structural nonzeros only, no dense
     300x300 matrix: it took cc -O2 over 5 minutes) and the directional derivatives are right."""
     import numpy as np
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Model
+
+    from tests.conftest import initialized_model_exchange
 
     n = 150
     body = (f"within Hostile;\nmodel Chain\n  constant Integer n = {n};\n  parameter Real k = 1;\n"
@@ -63,14 +63,7 @@ def test_large_model_has_a_sparse_jacobian_and_right_derivatives(tmp_path):
     fmu = build_class("Hostile.Chain", package, tmp_path / "out").path
     sources = tmp_path / "work" / "Chain" / "sources" / "model_equations.c"
     assert sources.stat().st_size < 500_000  # was 3.2 MB with the dense Jacobian
-    md = read_model_description(fmu)
-    instance = FMU2Model(guid=md.guid, unzipDirectory=extract(fmu), modelIdentifier=md.modelExchange.modelIdentifier,
-                         instanceName="chain")
-    instance.instantiate()
-    instance.setupExperiment(startTime=0)
-    instance.enterInitializationMode()
-    instance.exitInitializationMode()
-    refs = {v.name: v.valueReference for v in md.modelVariables}
+    instance, refs = initialized_model_exchange(fmu, "chain")
     # d der(v[2]) / d x[1..3] = k, -2k, k and nothing else; d der(v[1]) / d F = 1
     row = instance.getDirectionalDerivative([refs["der(v[2])"]], [refs["x[1]"], refs["x[2]"], refs["x[3]"], refs["x[9]"]],
                                             [1.0, 0.0, 0.0, 0.0])

@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 
 from fmus.build import build_class
 from fmus.frontend import ModelicaError
+from tests.conftest import initialized_model_exchange, one_model_package
 
 FEATURES = Path(__file__).parent / "modelica" / "Features"
 BOTH = ["CoSimulation", "ModelExchange"]
@@ -239,11 +240,8 @@ def test_fixed_false_parameter_from_the_initial_equations(built, fmi_type):
 
 
 def test_initial_equations_without_solution_are_an_fmu_error(tmp_path):
-    package = tmp_path / "NoSolution"
-    package.mkdir()
-    (package / "package.mo").write_text("package NoSolution\nend NoSolution;\n")
-    (package / "M.mo").write_text("within NoSolution;\nmodel M\n  Real x(start = 1);\ninitial equation\n"
-                                  "  x*x = -1;\nequation\n  der(x) = -x;\nend M;\n")
+    package = one_model_package(tmp_path, "NoSolution", "  Real x(start = 1);\ninitial equation\n  x*x = -1;\n"
+                                                         "equation\n  der(x) = -x;\n")
     fmu = build_class("NoSolution.M", package, tmp_path / "out").path
     messages = []
     with pytest.raises(Exception):
@@ -281,18 +279,7 @@ def test_nonlinear_loop_is_solved_with_its_derivative(built, fmi_type):
 
 
 def test_nonlinear_loop_directional_derivative(built):
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Model
-
-    path = built("NonlinearLoop")
-    md = read_model_description(path)
-    fmu = FMU2Model(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.modelExchange.modelIdentifier,
-                    instanceName="loop")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    refs = {v.name: v.valueReference for v in md.modelVariables}
+    fmu, refs = initialized_model_exchange(built("NonlinearLoop"), "loop")
     y = fmu.getReal([refs["y"]])[0]
     # implicit function: dy/dx = 1 / (3 y^2 + 1), z = 2 y
     assert fmu.getDirectionalDerivative([refs["z"]], [refs["x"]], [1.0])[0] == pytest.approx(2 / (3 * y * y + 1), rel=1e-12)
@@ -301,11 +288,8 @@ def test_nonlinear_loop_directional_derivative(built):
 
 
 def test_nonlinear_loop_without_solution_is_an_fmu_error(tmp_path):
-    package = tmp_path / "NoRoot"
-    package.mkdir()
-    (package / "package.mo").write_text("package NoRoot\nend NoRoot;\n")
-    (package / "M.mo").write_text("within NoRoot;\nmodel M\n  Real x(start = 1, fixed = true);\n  Real y(start = 1);\n"
-                                  "equation\n  der(x) = -x;\n  y*y + 1 = x;\nend M;\n")
+    package = one_model_package(tmp_path, "NoRoot", "  Real x(start = 1, fixed = true);\n  Real y(start = 1);\n"
+                                                    "equation\n  der(x) = -x;\n  y*y + 1 = x;\n")
     fmu = build_class("NoRoot.M", package, tmp_path / "out").path
     for fmi_type in BOTH:
         messages = []
@@ -361,11 +345,8 @@ REFUSED = {
 @pytest.mark.parametrize("case", sorted(REFUSED))
 def test_unsupported_construct_is_refused_with_its_line(tmp_path, case):
     body, message, line_text = REFUSED[case]
-    package = tmp_path / "Refused"
-    package.mkdir()
-    (package / "package.mo").write_text("package Refused\nend Refused;\n")
+    package = one_model_package(tmp_path, "Refused", body)
     source = package / "M.mo"
-    source.write_text(f"within Refused;\nmodel M\n{body}end M;\n")
     with pytest.raises(Exception) as caught:
         build_class("Refused.M", package, tmp_path / "out")
     text = str(caught.value)
