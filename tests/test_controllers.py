@@ -9,11 +9,17 @@ from fmpy.fmi2 import FMU2Slave
 
 from cosim.design import design_from_fmu
 from cosim.modelica_design import DESIGN_FILE, design_package_text, write_design
-from fmus.build import PACKAGE_DIR
+from fmus.build import FMU_DIR, PACKAGE_DIR
 from tests.conftest import edit
 
 DEG = np.pi / 180
-V_MAX = 12.0
+
+
+def drive_limit() -> float:
+    """The models' drive limit [V]: the Rig FMU's V_max default (Plant.drive_limit)."""
+    md = read_model_description(str(FMU_DIR / "Rig.fmu"))
+    return float(next(v.start for v in md.modelVariables if v.name == "V_max"))
+
 START = {"psi_0": 3 * DEG, "theta_0": 3 * DEG, "x_0": 0.05, "y_0": 0.05}
 
 
@@ -22,7 +28,7 @@ def assert_balanced(psi, x, theta, y, vx, vy):
     assert np.abs(np.concatenate([psi[-1:], theta[-1:]])).max() < 0.01 * DEG
     assert np.abs(np.concatenate([x[-1:], y[-1:]])).max() < 1e-3
     assert np.abs(np.concatenate([psi, theta])).max() < 10 * DEG
-    assert np.abs(np.concatenate([vx, vy])).max() <= V_MAX + 1e-9
+    assert np.abs(np.concatenate([vx, vy])).max() <= drive_limit() + 1e-9
 
 
 @pytest.mark.parametrize("name", ["ClosedLoopLQR", "ClosedLoopMRAC"])

@@ -12,7 +12,7 @@ from fmpy import simulate_fmu
 from scipy.integrate import solve_ivp
 
 L, G = 0.5, 9.81
-A_X, B_X, A_Y, B_Y, V_MAX = 14.0056, 0.3375, 25.0, 0.5975, 12.0
+A_X, B_X, A_Y, B_Y, V_MAX = 14.0056, 0.3375, 25.0, 0.5975, 24.0  # V_max: Plant.drive_limit
 T_END = 1.0
 TIMES = np.linspace(0.0, T_END, 1001)
 
@@ -70,7 +70,7 @@ def test_pendulum_released_from_tilt_with_cart_acceleration(fmu_paths, fmi_type)
 
 @pytest.mark.parametrize("fmi_type", FMI_TYPES)
 def test_cart_voltage_steps_with_saturation(fmu_paths, fmi_type):
-    vx, vy = 5.0, -15.0  # vy beyond V_max: the drive delivers -12 V
+    vx, vy = 5.0, -30.0  # vy beyond V_max: the drive delivers -24 V
 
     def rhs(t, s):
         x, x_d, y, y_d = s
@@ -80,7 +80,7 @@ def test_cart_voltage_steps_with_saturation(fmu_paths, fmi_type):
     expected = reference(rhs, [0.01, 0.0, -0.02, 0.0])
     result = fmu_run(fmu_paths["Cart"], fmi_type, {"Vx": vx, "Vy": vy, "x_0": 0.01, "y_0": -0.02}, names)
     assert_close(result, names, expected)
-    assert result["y_dot"][-1] == pytest.approx(-B_Y * 12.0 / A_Y, rel=1e-6)
+    assert result["y_dot"][-1] == pytest.approx(-B_Y * V_MAX / A_Y, rel=1e-6)
 
 
 @pytest.mark.parametrize("fmi_type", FMI_TYPES)

@@ -36,7 +36,7 @@ def test_monolithic_sampled_loop_agrees_with_the_cosimulation(fmu_paths, systems
     x_ref = np.array([(0.0, 0.0, 0.0), (STEP_TIME, 0.0, 0.0), (STEP_TIME, values["x_ref"], 0.0), (10.0, values["x_ref"], 0.0)],
                      dtype=[("time", float), ("x_ref", float), ("y_ref", float)])
     mono = simulate_fmu(str(fmu_paths[fmu]), stop_time=6.0, output_interval=scenario.step, input=x_ref,
-                        start_values={"V_max": scenario.parameters["rig"]["V_max"], "camera_latency": LATENCY},
+                        start_values={"camera_latency": LATENCY},  # V_max: the models' default on both sides
                         relative_tolerance=1e-8)
     assert np.allclose(mono["time"], cosim.time, atol=1e-9)
     for cosim_name, mono_name, tolerance in (("rig.psi", "psi", 2e-6), ("rig.theta", "theta", 2e-6),

@@ -41,5 +41,5 @@ def test_unchanged_model_is_not_rebuilt_and_a_changed_one_is(package_copy, tmp_p
     # a comment does not change the flat model: still up to date
     edit(package_copy / "Plant" / "Cart.mo", "equation\n", "equation\n  // a comment\n")
     assert not build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
-    edit(package_copy / "Plant" / "Cart.mo", "V_max(min = 0) = 12", "V_max(min = 0) = 10")
+    edit(package_copy / "Plant" / "Cart.mo", "V_max(min = 0) = Plant.drive_limit", "V_max(min = 0) = 10")
     assert build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt

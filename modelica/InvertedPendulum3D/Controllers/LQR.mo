@@ -1,7 +1,7 @@
 within InvertedPendulum3D.Controllers;
 block LQR "State feedback u = -K (X_hat - X_ref) with the drive saturation"
   parameter Real K[2, 8] = Design.K "LQR gain (rows Vx, Vy; SI state units per volt)";
-  parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drives [assumption]";
+  parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   Interfaces.RealInput X_hat[8] "State estimate psi, psi_dot, x, x_dot, theta, theta_dot, y, y_dot";
   Interfaces.RealInput x_ref(unit = "m") "Cart position setpoint along x";
   Interfaces.RealInput y_ref(unit = "m") "Cart position setpoint along y";

@@ -6,7 +6,7 @@ block MRAC "Model reference adaptive control of one plane (Winsor and Roy 1968, 
   parameter Real p4[4] = Design.p4 "Last column of P (P Am + Am' P = -Q): B' P e = p4 * e";
   parameter Real gamma(min = 0) = Design.gamma "Adaptation gain";
   parameter Real K0[4] "Initial gain (LQR on the canonical form)";
-  parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drive [assumption]";
+  parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   Interfaces.RealInput z[4] "State of the plane relative to the setpoint: angle [rad], rate [rad/s], position [m], velocity [m/s]";
   Interfaces.RealInput r "Input of the reference model (0 for regulation)";
   Interfaces.RealOutput u(unit = "V") "Drive voltage, saturated";

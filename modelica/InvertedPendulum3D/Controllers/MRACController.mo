@@ -5,7 +5,7 @@ block MRACController "MRAC per plane on the observer's estimate: the same ports 
   parameter Real C[4, 8] = Design.C "Measurement matrix: psi, x, theta, y";
   parameter Real L[8, 4] = Design.L "Observer gain";
   parameter Real gamma(min = 0) = Design.gamma "Adaptation gain";
-  parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drives [assumption]";
+  parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   parameter Units.Angle psi_hat_0 = 0 "Start of the observer's psi (a system sets the first measurement)";
   parameter Units.AngularVelocity psi_dot_hat_0 = 0 "Start of the observer's rate of psi";
   parameter Units.Position x_hat_0 = 0 "Start of the observer's cart position x (a system sets the first measurement)";

@@ -3,7 +3,7 @@ block SampledMRACController "MRACController as the rig runs it: camera frames at
   parameter Real camera_rate(unit = "Hz", min = 0) = 123 "Camera frame rate";
   parameter Units.Time camera_latency(min = 0) = 0 "From a frame to its angles, at most one frame period";
   parameter Units.Time control_period(min = 0) = 0.001 "Period of the control law, the encoders and the drives";
-  parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drives [assumption]";
+  parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   Interfaces.RealInput psi(unit = "rad") "Tilt psi of the rod (what the camera sees)";
   Interfaces.RealInput x(unit = "m") "Cart position x (what the encoder counts)";
   Interfaces.RealInput theta(unit = "rad") "Tilt theta of the rod (what the camera sees)";

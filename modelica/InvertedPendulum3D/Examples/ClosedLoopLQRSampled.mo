@@ -4,7 +4,7 @@ model ClosedLoopLQRSampled "Rig with the SampledLQRController: the 123 Hz camera
   parameter Units.Angle theta_0 = 3*3.14159265358979/180 "Initial tilt theta (3 degrees)";
   parameter Units.Position x_0 = 0.05 "Initial cart position along x";
   parameter Units.Position y_0 = 0.05 "Initial cart position along y";
-  parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drives [assumption]";
+  parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   parameter Units.Time camera_latency(min = 0) = 0 "From a frame to its angles, at most one frame period";
   Interfaces.RealInput x_ref(unit = "m") "Cart position setpoint along x";
   Interfaces.RealInput y_ref(unit = "m") "Cart position setpoint along y";

@@ -4,7 +4,7 @@ model Cart "Identified two-axis cart: first-order velocity response to the drive
   parameter Units.VoltageGain b_x = 0.3375 "Voltage gain of the x axis";
   parameter Units.DampingCoefficient a_y = 25.0 "Velocity pole of the y axis, y'' = -a_y y' + b_y Vy";
   parameter Units.VoltageGain b_y = 0.5975 "Voltage gain of the y axis";
-  parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drives [assumption]";
+  parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   parameter Units.Position x_0 = 0 "Initial cart position along x";
   parameter Units.Position y_0 = 0 "Initial cart position along y";
 
@@ -32,6 +32,6 @@ equation
 <p>Each axis of the xy-table answers a voltage step with a first-order velocity response
 and no overshoot; the paper fits <code>x'' = -14.0056 x' + 0.3375 Vx</code> and
 <code>y'' = -25.0 y' + 0.5975 Vy</code>. The drive voltage saturates at
-<code>V_max</code> [assumption, 12 V by default].</p>
+<code>V_max</code> (by default <code>Plant.drive_limit</code>).</p>
 </html>"));
 end Cart;

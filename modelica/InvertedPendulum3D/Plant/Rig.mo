@@ -6,7 +6,7 @@ model Rig "The rig: identified cart carrying the nonlinear rod; voltages in, the
   parameter Units.VoltageGain b_x = 0.3375 "Voltage gain of the x axis";
   parameter Units.DampingCoefficient a_y = 25.0 "Velocity pole of the y axis";
   parameter Units.VoltageGain b_y = 0.5975 "Voltage gain of the y axis";
-  parameter Units.Voltage V_max(min = 0) = 12 "Saturation of the motor drives [assumption]";
+  parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   parameter Units.Angle psi_0 = 0 "Initial tilt psi";
   parameter Units.Angle theta_0 = 0 "Initial tilt theta";
   parameter Units.Position x_0 = 0 "Initial cart position along x";

@@ -1,9 +1,17 @@
 within InvertedPendulum3D;
 package Plant "The rig: nonlinear rod, identified cart, their composition and the linear model"
+  constant Units.Voltage drive_limit = 24
+    "Saturation of the motor drives in the experiment we run [assumption]: the default V_max of every plant and controller";
   annotation(Documentation(info="<html>
 <p><code>Pendulum3D</code> is the nonlinear rod of paper section 2, driven by the cart
 accelerations. <code>Cart</code> is the identified two-axis table of section 3.
 <code>Rig</code> connects them and is the plant most users import;
 <code>LinearRig</code> is the linear model of section 4 with the same interface.</p>
+<p><code>drive_limit</code> is the one source of the drives' voltage limit: every
+<code>V_max</code> of the plants and controllers defaults to it, and the scenarios, the
+bridge and the virtual rig read it from the FMUs (an override is an experiment choice that
+says so). 24 V [assumption: the paper gives no drive voltage]: with 12 V, the 123 Hz camera
+and the default start (3 degrees, 5 cm) the LQR loop of the paper's weights saturates into
+a growing oscillation and loses the rod (docs/cosim.md).</p>
 </html>"));
 end Plant;
