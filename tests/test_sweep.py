@@ -372,12 +372,13 @@ def test_compiled_loop_ends_runs_as_the_python_master_does(systems):
     from cosim.scenario import SCENARIO_DIR, load_scenario
 
     fell = load_scenario(SCENARIO_DIR / "lqr.toml")
-    fell.sensor.kind, fell.parameters["rig"]["V_max"], fell.parameters["controller"]["V_max"] = "ideal", 6.0, 6.0
+    fell.sensor.kind = "ideal"
+    fell.parameters.update({"rig": {"V_max": 6.0}, "controller": {"V_max": 6.0}})  # weak drives: the rod falls
     python, compiled = _both_masters(fell)
     assert python.outcome == "fell" and "the rod fell at t = " in python.reason and _identical(python, compiled)
     failed = load_scenario(SCENARIO_DIR / "mrac.toml")
     failed.sensor.kind, failed.duration = "direct", 0.1
-    failed.parameters["rig"]["solver.fixed_step"] = 1e-13
+    failed.parameters.setdefault("rig", {})["solver.fixed_step"] = 1e-13
     python, compiled = _both_masters(failed)
     assert python.outcome == "failed" and "rig: fmi2DoStep failed at t = 0 s" in python.reason
     assert _identical(python, compiled)
