@@ -81,7 +81,9 @@ class BridgeConfig:
     duration: float | None = None
     log: Path | None = None
     rate: float = 1000.0
-    v_max: float = 24.0
+    # the clamp [V]; None: the controller FMU's V_max default (Plant.drive_limit), in open
+    # loop the built Rig FMU's; a number is an explicit experiment choice
+    v_max: float | None = None
     tilt_limit_deg: float = 20.0
     travel_limit_m: float = 0.25
     start_tilt_deg: float = 5.0
@@ -103,7 +105,9 @@ class BridgeConfig:
         from .options import OptionError, fmu_interface, require_number
         from .transport import parse_url
 
-        for name in ("rate", "v_max", "tilt_limit_deg", "travel_limit_m", "start_tilt_deg", "start_travel_m",
+        if self.v_max is not None:
+            require_number("v_max", self.v_max, 0, low_open=True)
+        for name in ("rate", "tilt_limit_deg", "travel_limit_m", "start_tilt_deg", "start_travel_m",
                      "camera_timeout_s", "telemetry_timeout_s", "rod_length"):
             require_number(name, getattr(self, name), 0, low_open=True)
         require_number("watchdog_ms", self.watchdog_ms, 1, 65535, integer=True)  # a u16 on the wire; 0 is no watchdog
@@ -123,11 +127,19 @@ class BridgeConfig:
                 raise OptionError(f"--set {name}={value!r}: the value must be finite")
         if "V_max" in self.parameters:  # one source: the loop's clamp sets the FMU's V_max too
             raise OptionError("--set V_max: the controller's limit is --v-max")
+        if self.v_max is None and self.voltage_steps:  # open loop: the models' limit, the Rig FMU's V_max
+            from fmus.build import FMU_DIR
+
+            rig_fmu = FMU_DIR / "Rig.fmu"
+            if not rig_fmu.is_file():
+                raise OptionError(f"--v-max: no controller FMU in open loop and no {rig_fmu} to take the models' "
+                                  "drive limit from: give --v-max (or ip3d build Rig)")
+            self.v_max = _drive_limit(fmu_interface(rig_fmu, "--v-max (default)", what="Rig FMU"), rig_fmu)
         for t, vx, vy in self.voltage_steps:
             if not (math.isfinite(t) and t >= 0 and math.isfinite(vx) and math.isfinite(vy)):
                 raise OptionError(f"--voltage-steps {t:g}:{vx:g}:{vy:g}: the time must be >= 0 and every value "
                                   "finite")
-            if max(abs(vx), abs(vy)) > self.v_max:
+            if self.v_max is not None and max(abs(vx), abs(vy)) > self.v_max:
                 raise OptionError(f"--voltage-steps {t:g}:{vx:g}:{vy:g}: beyond --v-max {self.v_max:g} V")
         if self.voltage_steps and (self.fmu is not None or self.camera is not None):
             raise OptionError("--voltage-steps (open loop) takes neither --fmu nor --camera")
@@ -139,9 +151,25 @@ class BridgeConfig:
             raise OptionError(f"--rig {error}") from None
         if self.camera is not None:
             check_camera_source(self.camera)
-            fmu_interface(self.fmu, "--fmu", inputs=CONTROLLER_INPUTS, outputs=CONTROLLER_OUTPUTS,
-                          variables=tuple(self.parameters), what="controller FMU")
+            description = fmu_interface(self.fmu, "--fmu", inputs=CONTROLLER_INPUTS, outputs=CONTROLLER_OUTPUTS,
+                                        variables=tuple(self.parameters), what="controller FMU")
+            if self.v_max is None:
+                self.v_max = _drive_limit(description, self.fmu)
             _load_calibration(self.calibration)
+
+
+def _drive_limit(description, fmu) -> float:
+    """The controller FMU's V_max default [V] (OptionError unless positive and finite)."""
+    from .options import OptionError
+
+    start = next((v.start for v in description.modelVariables if v.name == "V_max"), None)
+    try:
+        limit = float(start)
+    except (TypeError, ValueError):
+        limit = math.nan
+    if not (math.isfinite(limit) and limit > 0):
+        raise OptionError(f"{fmu}: no positive V_max default to clamp at ({start!r}); give --v-max")
+    return limit
 
 
 # the controller FMU's interface the loop feeds and reads (the co-simulation's controllers)

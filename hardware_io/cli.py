@@ -44,7 +44,8 @@ def _add_rig(commands) -> None:
                           "(then: ip3d calibrate --camera udp://127.0.0.1:9101)")
     rig.add_argument("--no-camera", action="store_true", help="do not stream camera frames (default: streamed)")
     rig.add_argument("--duration", type=float, default=RigConfig.duration, help="stop after this many seconds of real time [s] (default: until Ctrl-C or SIGTERM)")
-    rig.add_argument("--max-voltage", type=float, default=RigConfig.max_voltage, help="the drives' limit [V], positive")
+    rig.add_argument("--max-voltage", type=float, default=RigConfig.max_voltage,
+                     help="the drives' limit [V], positive (default: the plant FMU's V_max, 24 V in the models)")
     rig.add_argument("--counts-per-m", type=float, default=RigConfig.counts_per_m, help="encoder resolution [counts/m]")
     rig.add_argument("--drop-rate", type=float, default=RigConfig.drop_rate, help=f"fault injection: share of outgoing packets dropped [0..1] (default: {RigConfig.drop_rate:g})")
     rig.add_argument("--corrupt-rate", type=float, default=RigConfig.corrupt_rate, help=f"fault injection: share of outgoing packets corrupted [0..1] (default: {RigConfig.corrupt_rate:g})")
@@ -111,7 +112,9 @@ def _add_bridge(commands) -> None:
                         help="run time [s] (default: until Ctrl-C)")
     parser.add_argument("--log", type=Path, default=BridgeConfig.log, help="CSV log of every cycle (default: none)")
     parser.add_argument("--rate", type=float, default=BridgeConfig.rate, help="control rate [Hz]")
-    parser.add_argument("--v-max", type=float, default=BridgeConfig.v_max, help="voltage clamp [V]")
+    parser.add_argument("--v-max", type=float, default=BridgeConfig.v_max,
+                        help="voltage clamp [V] (default: the controller FMU's V_max, 24 V in the models; "
+                             "in open loop the Rig FMU's)")
     parser.add_argument("--tilt-limit-deg", type=float, default=BridgeConfig.tilt_limit_deg,
                         help="stop when |psi| or |theta| exceeds this [deg]")
     parser.add_argument("--travel-limit-m", type=float, default=BridgeConfig.travel_limit_m,

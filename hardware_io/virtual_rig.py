@@ -48,7 +48,7 @@ class RigConfig:
     camera_port: int = 9101
     serial: bool = True
     counts_per_m: float = 20000.0  # encoder resolution [counts/m] (50 um per count)
-    max_voltage: float = 24.0
+    max_voltage: float | None = None  # the drives' limit [V]; None: the plant FMU's V_max (Plant.drive_limit)
     step: float = 1e-3
     duration: float | None = None  # [s] of real time, None: until stopped
     camera: bool = True
@@ -77,7 +77,8 @@ class RigConfig:
         if self.udp_port and self.udp_port == self.camera_port:
             raise OptionError(f"--udp-port and --camera-port must differ, both are {self.udp_port}")
         # positive: a negative limit would make the clip drive the plant the wrong way
-        require_number("max_voltage", self.max_voltage, 0, MAX_VOLTAGE_LIMIT, low_open=True)
+        if self.max_voltage is not None:  # an explicit experiment choice over the plant's own limit
+            require_number("max_voltage", self.max_voltage, 0, MAX_VOLTAGE_LIMIT, low_open=True)
         require_number("counts_per_m", self.counts_per_m, 0, MAX_COUNTS_PER_M, low_open=True)
         require_number("step", self.step, 0, MAX_STEP_S, low_open=True)
         require_number("travel_limit_m", self.travel_limit_m, 0, 10, low_open=True)
@@ -163,12 +164,13 @@ class VirtualRig:
         config.check()
         self.config = config
         plant = Path(config.plant or FMU_DIR / "Rig.fmu")
-        check_plant(plant, config.parameters)
-        self.plant = FmuBlock("plant", plant, {"V_max": config.max_voltage, **config.parameters})
+        plant_limit = check_plant(plant, config.parameters)
+        self.max_voltage = plant_limit if config.max_voltage is None else config.max_voltage  # [V]
+        self.plant = FmuBlock("plant", plant, {"V_max": self.max_voltage, **config.parameters})
         self.has_rod = "psi" in self.plant.outputs
         # the rig's limits as HELLO_REPLY reports them (its watchdog range: the protocol's defaults)
         self.limits = P.HelloReply(version=P.PROTOCOL_VERSION, nonce=0, counts_per_m_x=config.counts_per_m,
-                                   counts_per_m_y=config.counts_per_m, max_voltage=config.max_voltage,
+                                   counts_per_m_y=config.counts_per_m, max_voltage=self.max_voltage,
                                    telemetry_period_us=round(config.step * 1e6), firmware_id="ip3d virtual rig")
         self.enabled = False
         self.watchdog_ms = P.DEFAULT_WATCHDOG_MS
@@ -353,7 +355,7 @@ class VirtualRig:
             if not self.enabled:
                 self._nack(P.NackReason.NOT_ENABLED, msg_type, seq, peer, now)
                 return "not_enabled"
-            limit = self.config.max_voltage
+            limit = self.max_voltage
             vx, vy = (min(limit, max(-limit, v)) for v in (message.vx, message.vy))  # finite: checked above
             self.voltages = (vx, vy)
             self.clipped = (vx, vy) != (message.vx, message.vy)
@@ -621,16 +623,29 @@ class VirtualRig:
             pass
 
 
-def check_plant(path: Path, parameters: dict) -> None:
+def check_plant(path: Path, parameters: dict) -> float:
     """Refuse a plant FMU without the interface the virtual rig drives (OptionError names
     what is missing): inputs Vx, Vy, outputs x, y, a V_max parameter, the parameters set;
-    with a rod (output psi), also theta and the sphere's position for the camera."""
+    with a rod (output psi), also theta and the sphere's position for the camera.
+
+    Returns the plant's drive limit, its V_max default [V] (positive and finite, or refused)."""
     from .options import fmu_interface
 
     description = fmu_interface(path, "--plant", inputs=("Vx", "Vy"), outputs=("x", "y"),
                                 variables=("V_max", *parameters), what="plant FMU")
     if any(v.name == "psi" and v.causality == "output" for v in description.modelVariables):
         fmu_interface(path, "--plant", outputs=("theta", "X_B", "Y_B", "Z_B"), what="plant FMU with a rod")
+    from .options import OptionError
+
+    start = next(v.start for v in description.modelVariables if v.name == "V_max")
+    try:
+        limit = float(start)
+    except (TypeError, ValueError):
+        limit = math.nan
+    if not (math.isfinite(limit) and 0 < limit <= MAX_VOLTAGE_LIMIT):
+        raise OptionError(f"--plant {path}: its V_max default {start!r} is not a drive limit in (0, "
+                          f"{MAX_VOLTAGE_LIMIT:g}] V; give --max-voltage")
+    return limit
 
 
 class _CameraStream:
