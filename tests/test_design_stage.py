@@ -92,3 +92,49 @@ def test_cli_design_stage_reports_up_to_date_and_refuses_a_bad_config(tmp_path):
                              cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert refused.returncode == 2 and "error:" in refused.stderr and "unknown key lqr.S" in refused.stderr
     assert "Traceback" not in refused.stderr
+
+
+# ---- one drive limit: Plant.drive_limit, read from the FMUs by everything that runs them ----
+
+def _v_max_default(fmu) -> float:
+    from fmpy import read_model_description
+
+    return float(next(v.start for v in read_model_description(str(fmu)).modelVariables if v.name == "V_max"))
+
+
+def test_every_v_max_of_the_package_defaults_to_the_one_drive_limit():
+    import re
+
+    package = ROOT / "modelica" / "InvertedPendulum3D"
+    declarations = [(path.relative_to(package).as_posix(), line.strip()) for path in sorted(package.rglob("*.mo"))
+                    for line in path.read_text().splitlines() if re.search(r"parameter\s+\S+\s+V_max\b", line)]
+    assert len(declarations) >= 10
+    assert all("= Plant.drive_limit" in line for _, line in declarations), declarations
+    assert re.search(r"constant Units\.Voltage drive_limit = 24\b", (package / "Plant" / "package.mo").read_text())
+    for scenario in sorted((ROOT / "cosim" / "scenarios").glob("*.toml")):
+        assert not re.search(r"^\s*V_max\s*=", scenario.read_text(), re.M), f"{scenario} overrides V_max"
+
+
+def test_the_fmus_the_bridge_and_the_virtual_rig_share_the_drive_limit(fmu_paths):
+    from hardware_io.bridge import BridgeConfig
+    from hardware_io.virtual_rig import RigConfig, VirtualRig
+
+    limits = {name: _v_max_default(fmu_paths[name]) for name in ("Rig", "Cart", "LQRController", "MRACController")}
+    assert set(limits.values()) == {24.0}, limits
+    for override, expected in ((None, 24.0), (12.0, 12.0)):
+        rig = VirtualRig(RigConfig(plant=fmu_paths["Cart"], max_voltage=override, udp_port=0, camera_port=0,
+                                   serial=False, camera=False))
+        try:
+            assert rig.max_voltage == expected and rig.limits.max_voltage == expected
+            assert rig.plant.parameters["V_max"] == expected  # what the plant clamps at
+        finally:
+            rig.close()
+    open_loop = BridgeConfig(fmu=None, rig="udp://127.0.0.1:9", camera=None, voltage_steps=[(0.0, 30.0, 0.0)])
+    from hardware_io.options import OptionError
+
+    with pytest.raises(OptionError, match="beyond --v-max 24 V"):  # the Rig FMU's limit, before connecting
+        open_loop.check()
+    explicit = BridgeConfig(fmu=None, rig="udp://127.0.0.1:9", camera=None, v_max=36.0,
+                            voltage_steps=[(0.0, 30.0, 0.0)])
+    explicit.check()
+    assert explicit.v_max == 36.0
