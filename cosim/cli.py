@@ -4,9 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ip3d import work_root
-
-ROOT = work_root()  # results/ go here: the checkout, or the current directory of an installed ip3d
+from ip3d.paths import RESULTS_DIR, SYSTEMS_BUILD_DIR, WORK_ROOT
 
 
 def add_commands(commands) -> None:
@@ -17,7 +15,7 @@ def add_commands(commands) -> None:
                                                "to results/.")
     simulate.add_argument("scenarios", nargs="*", type=Path, metavar="SCENARIO",
                           help="scenario TOML files (default: cosim/scenarios/*.toml)")
-    simulate.add_argument("--out", type=Path, default=ROOT / "results", help="results directory")
+    simulate.add_argument("--out", type=Path, default=RESULTS_DIR, help="results directory")
     simulate.set_defaults(run=run_simulate)
 
     sweep = commands.add_parser(
@@ -32,7 +30,7 @@ def add_commands(commands) -> None:
                        help="worker processes of the local cluster (default: one per core)")
     sweep.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                        help="run on the existing Dask cluster of this scheduler instead")
-    sweep.add_argument("--out", type=Path, default=ROOT / "results" / "sweeps", help="results directory")
+    sweep.add_argument("--out", type=Path, default=RESULTS_DIR / "sweeps", help="results directory")
     sweep.add_argument("--force", action="store_true", help="run again the runs already in the results")
     sweep.add_argument("--no-plots", action="store_true", help="do not write the plots at the end")
     sweep.add_argument("--scenarios", type=Path, default=None, metavar="DIR",
@@ -52,7 +50,7 @@ def add_commands(commands) -> None:
     design.add_argument("--json", action="store_true", help="print the whole design as one JSON object")
     design.add_argument("--config", type=Path, default=None,
                         help="TOML file of design weights (see cosim/design_defaults.toml)")
-    design.add_argument("--report", nargs="?", type=Path, const=ROOT / "docs" / "reproduction.md", default=None,
+    design.add_argument("--report", nargs="?", type=Path, const=WORK_ROOT / "docs" / "reproduction.md", default=None,
                         metavar="FILE", help="write the reproduction report (default docs/reproduction.md)")
     design.add_argument("--write-modelica", action="store_true",
                         help="the design stage of the build (make fmus runs it between the Rig and the controller "
@@ -119,7 +117,7 @@ def run_simulate(args) -> int:
     print("Building FMUs:", file=sys.stderr)  # messages on stderr; the results (table, files) on stdout
     try:
         fmus = {r.name: r.path for r in build.build_fmus(echo=_message)}
-        build_systems(build.FMU_DIR, build.FMU_DIR.parent / "systems", echo=_message)
+        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=_message)
     except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
@@ -244,7 +242,7 @@ def run_sweep(args) -> int:
     print("Building FMUs:", file=sys.stderr)
     try:
         build.build_fmus(echo=lambda line: print(line, file=sys.stderr))
-        build_systems(build.FMU_DIR, build.FMU_DIR.parent / "systems", echo=lambda line: print(line, file=sys.stderr))
+        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=lambda line: print(line, file=sys.stderr))
     except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

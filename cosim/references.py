@@ -62,14 +62,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ip3d.paths import SOURCE_ROOT
+
 __all__ = ["SIGNALS", "DECIMATION", "DEFAULT_TUBE", "REFERENCE_DIR", "Tube", "Violation", "Report", "Reference",
            "tube", "compare", "summary", "reference_from_result", "write_reference", "read_reference",
            "check_result", "main"]
 
 SIGNALS = ("rig.psi", "rig.theta", "rig.x", "rig.y", "controller.Vx", "controller.Vy")
 DECIMATION = 10  # keep every 10th communication point (10 ms at the 1 ms step)
-ROOT = Path(__file__).resolve().parent.parent
-REFERENCE_DIR = ROOT / "tests" / "references"
+REFERENCE_DIR = SOURCE_ROOT / "tests" / "references"
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 
 
@@ -305,11 +306,12 @@ def check_result(result, name: str, directory: Path = REFERENCE_DIR) -> Report:
 def _prepare(echo=lambda *_: None) -> None:
     """Build (or find up to date) the FMUs and the SSP system files."""
     from fmus.build import FMU_DIR, build_fmus
+    from ip3d.paths import SYSTEMS_BUILD_DIR
 
     from .ssp import build_systems
 
     build_fmus(echo=echo)
-    build_systems(FMU_DIR, FMU_DIR.parent / "systems", echo=echo)
+    build_systems(FMU_DIR, SYSTEMS_BUILD_DIR, echo=echo)
 
 
 def _movement_table(old: dict | None, new: dict) -> list[str]:

@@ -185,7 +185,7 @@ def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
 def parse_scenario(data: dict, path: Path, systems_dir: Path | None = None) -> Scenario:
     """Check the fields of a scenario read from TOML (``data``); ``path`` names it in errors
     and is the folder a relative ``.ssp`` path starts from."""
-    from fmus.build import ROOT
+    from ip3d.paths import SYSTEMS_BUILD_DIR
 
     path = Path(path)
     where = str(path)
@@ -196,7 +196,7 @@ def parse_scenario(data: dict, path: Path, systems_dir: Path | None = None) -> S
     if not isinstance(label, str) or not label.strip():
         raise ScenarioError(f"{where}: field 'label' must be a non-empty string, got {label!r}")
     scenario = Scenario(path=path, label=label,
-                        system=resolve_system(data["system"], path.parent, systems_dir or ROOT / "build" / "systems"),
+                        system=resolve_system(data["system"], path.parent, systems_dir or SYSTEMS_BUILD_DIR),
                         duration=_number(data, "duration", where, positive=True),
                         step=_number(data, "step", where, default=1e-3, positive=True))
     if scenario.step > scenario.duration:

@@ -266,11 +266,11 @@ def main() -> int:
     """Pack every system into ``build/systems/`` from the FMUs in ``build/fmus/`` (``make fmus``)."""
     import sys
 
-    from fmus.build import FMU_DIR
+    from ip3d.paths import FMU_DIR, SYSTEMS_BUILD_DIR
 
     print("Packing systems:")
     try:
-        build_systems(FMU_DIR, FMU_DIR.parent / "systems")
+        build_systems(FMU_DIR, SYSTEMS_BUILD_DIR)
     except SspError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

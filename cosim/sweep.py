@@ -170,9 +170,9 @@ def check_sweep(sweep: Sweep, systems_dir: Path | None = None) -> CheckedSweep:
 
 
 def _default_systems_dir() -> Path:
-    from fmus.build import ROOT
+    from ip3d.paths import SYSTEMS_BUILD_DIR
 
-    return ROOT / "build" / "systems"
+    return SYSTEMS_BUILD_DIR
 
 
 # ---- the worker's side ------------------------------------------------------------------------------

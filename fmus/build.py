@@ -18,7 +18,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ip3d import work_root
+from ip3d.paths import CATALOG, FMU_DIR, PACKAGE_DIR, SOURCE_ROOT
+from ip3d.paths import WORK_ROOT as ROOT
 
 from . import codegen, frontend, rumoca_ir, symbolic
 from .flat import FlatModelError
@@ -29,11 +30,6 @@ __all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "l
            "fmi_include", "c_compiler",
            "ROOT", "PACKAGE_DIR", "FMU_DIR"]
 
-SOURCE_ROOT = Path(__file__).resolve().parent.parent  # the checkout, or site-packages (modelica/ is shipped)
-ROOT = work_root()  # where build/ goes: the checkout, or the current directory of an installed ip3d
-PACKAGE_DIR = SOURCE_ROOT / "modelica" / "InvertedPendulum3D"
-CATALOG = SOURCE_ROOT / "modelica" / "fmus.toml"
-FMU_DIR = ROOT / "build" / "fmus"
 PLATFORM = "linux64"
 
 

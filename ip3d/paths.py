@@ -1,0 +1,23 @@
+"""Every place the project reads from or writes to, in one module.
+
+Sources (the Modelica package, the catalog) live beside the code: the checkout, or
+site-packages for an installed ip3d. What the project makes (``build/``, ``results/``) goes
+to :func:`ip3d.work_root`: the checkout, or the current directory of an installed ip3d.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ip3d import work_root
+
+__all__ = ["SOURCE_ROOT", "WORK_ROOT", "PACKAGE_DIR", "CATALOG", "BUILD_DIR", "FMU_DIR", "SYSTEMS_BUILD_DIR",
+           "RESULTS_DIR"]
+
+SOURCE_ROOT = Path(__file__).resolve().parent.parent  # the checkout, or site-packages (modelica/ is shipped)
+WORK_ROOT = work_root()
+PACKAGE_DIR = SOURCE_ROOT / "modelica" / "InvertedPendulum3D"
+CATALOG = SOURCE_ROOT / "modelica" / "fmus.toml"
+BUILD_DIR = WORK_ROOT / "build"
+FMU_DIR = BUILD_DIR / "fmus"
+SYSTEMS_BUILD_DIR = BUILD_DIR / "systems"  # the packed .ssp files (their .ssd sources: cosim/systems/)
+RESULTS_DIR = WORK_ROOT / "results"
