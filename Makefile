@@ -30,7 +30,8 @@ fmus: $(STAMP)
 	$(BIN)/ip3d build
 	$(BIN)/python -m cosim.ssp
 
-simulate: $(STAMP)
+# after the FMU stages, so that an edited model gets its design before the controllers build
+simulate: fmus
 	$(BIN)/ip3d simulate
 
 test: $(STAMP)
