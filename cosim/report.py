@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg
 
 from . import paper_values as paper
-from .design import Design, PLANES, STATE_ORDER, itae_model, lqr, controllable_canonical
+from .design import PLANES, STATE_ORDER, Design, itae_model, lqr
 
 __all__ = ["write_report", "analytic_matrices", "paper_side_by_side", "closed_form_terms_check"]
 
@@ -264,7 +264,7 @@ def paper_side_by_side(result: Design) -> list[str]:
     rounded = -_plane_lqr(14.0, 0.338, 0.0038)
     g98 = -_plane_lqr(14.0056, 0.3375, 0.0038, g=9.8)
     r004 = -_plane_lqr(14.0056, 0.3375, 0.004)
-    A14, B14 = analytic_matrices(a_x=14.0, b_x=0.338)
+    A14, _ = analytic_matrices(a_x=14.0, b_x=0.338)
     A14 = A14[:4, :4]
     Ap14 = np.diag(np.ones(3), 1)
     Ap14[3] = paper.AP_LAST_ROW
