@@ -11,6 +11,31 @@ from fmus.build import PACKAGE_DIR, build_fmus
 ROOT = Path(__file__).resolve().parent.parent
 
 
+_LOGGER_THUNK = []  # a logger callback that lives as long as the process
+
+
+@pytest.fixture(autouse=True)
+def fmpy_logger_proxy():
+    """Points FMPy's native logger proxy back at a logger that never dies, after each test.
+
+    FMPy's ``addLoggerProxy`` keeps ONE global target: ``simulate_fmu(logger=...)`` (and a
+    test's own callbacks) point it at a ctypes thunk that is freed when the call returns,
+    and a later FMU with FMPy's default callbacks that logs (an fmi2Error's message) then
+    calls freed memory: a segfault far from its cause.
+    """
+    yield
+    import ctypes
+
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
+    from fmpy.logging import addLoggerProxy
+
+    if not _LOGGER_THUNK:
+        _LOGGER_THUNK.append(fmi2CallbackLoggerTYPE(printLogMessage))
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _LOGGER_THUNK[0]
+    addLoggerProxy(ctypes.byref(callbacks))  # the proxy's target is now the lasting thunk
+
+
 @pytest.fixture(scope="session")
 def fmu_paths() -> dict[str, Path]:
     """Name -> path of every catalog FMU, built (or found up to date) in build/fmus."""
