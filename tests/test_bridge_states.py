@@ -14,7 +14,8 @@ def open_loop(url: str, **settings) -> BridgeConfig:
     return BridgeConfig(fmu=None, rig=url, camera=None, voltage_steps=[(0.0, 1.0, 0.0)], **settings)
 
 
-def test_a_rig_that_never_answers_gets_the_named_number_of_hellos():
+def test_a_rig_that_never_answers_gets_the_named_number_of_hellos(fmu_paths):
+    # (fmu_paths: the open loop's drive limit is the built Rig FMU's V_max)
     silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     silent.bind(("127.0.0.1", 0))
     silent.setblocking(False)
