@@ -64,7 +64,8 @@ def write_sources(model: SymbolicModel, guid: str, tolerance: float, directory: 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     generator = ca.CodeGenerator("model_equations.c", {"with_header": False, "prefix": PREFIX})
-    for function in casadi_functions(model).values():
+    functions_of_model = casadi_functions(model)
+    for function in functions_of_model.values():
         generator.add(function)
     (directory / "model_equations.c").write_text(
         "/* Equations of " + model.name + ", written by CasADi's code generator from the flat model. */\n"
@@ -85,7 +86,7 @@ def write_sources(model: SymbolicModel, guid: str, tolerance: float, directory: 
     integers = ",\n    ".join(_c_ref(v) for v in model.fmi_integers) or "{IP3D_IN_P, 0, \"\", NAN, NAN}"
     booleans = ",\n    ".join(_c_ref(v) for v in model.fmi_booleans) or "{IP3D_IN_P, 0, \"\", NAN, NAN}"
     counts = model.counts()
-    pattern = casadi_functions(model)["jacobian"].sparsity_out(0)
+    pattern = functions_of_model["jacobian"].sparsity_out(0)
     rows, cols = pattern.get_triplet()  # in CasADi's column-major nonzero order
     jac_rows = ", ".join(map(str, rows)) or "0"
     jac_cols = ", ".join(map(str, cols)) or "0"

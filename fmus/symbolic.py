@@ -744,6 +744,14 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         if kinds[name] in ("parameter", "constant", "input", "state"):
             _fail_at(statement, f"a when clause assigns the {kinds[name]} {name}")
 
+    pre_of_slot = {}  # d slot name -> the symbol of its pre() (event_update's d argument)
+
+    def _pre_of(slot):
+        key = slot.name()
+        if key not in pre_of_slot:
+            pre_of_slot[key] = ca.SX.sym(f"pre[{key}]")
+        return pre_of_slot[key]
+
     # -- symbols ---------------------------------------------------------------------------
     d_slots, d_names, d_start = [], [], []  # symbols, names, start values of the discrete state
 
@@ -795,6 +803,17 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             minimum=_literal_attribute(evaluator, variable, "min"),
             maximum=_literal_attribute(evaluator, variable, "max"), type=variable.type, **extra)
 
+    def add_known(variable, category, elements, scalars, literals, non_real_symbols):
+        """Parameters and inputs with literal values: Real ones in their category, the others
+        (Integer, Boolean, enumeration) after them in p or u."""
+        for index, symbol, value in zip(elements, scalars, literals):
+            if variable.is_real:
+                groups[category].append(describe(variable, index, category, value))
+                group_symbols[category].append(symbol)
+            else:
+                non_real.append(describe(variable, index, category, value, area=category))
+                non_real_symbols.append(symbol)
+
     discrete_vars = [v for v in flat.variables.values() if kinds[v.name] == "discrete"]
     # discrete Reals first (they have Real value references), then the others
     discrete_vars.sort(key=lambda v: 0 if v.is_real else 1)
@@ -820,13 +839,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
                     groups["parameter"].append(scalar)
                     group_symbols["parameter"].append(symbol)
             elif literals is not None:
-                for index, symbol, value in zip(elements, scalars, literals):
-                    if variable.is_real:
-                        groups["parameter"].append(describe(variable, index, "parameter", value))
-                        group_symbols["parameter"].append(symbol)
-                    else:
-                        non_real.append(describe(variable, index, "parameter", value, area="parameter"))
-                        non_real_parameter_symbols.append(symbol)
+                add_known(variable, "parameter", elements, scalars, literals, non_real_parameter_symbols)
             else:
                 if not variable.is_real:
                     _fail_at(variable, f"the {variable.type} parameter {variable.name} must have a literal value "
@@ -856,13 +869,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             literals = _literals(evaluator, variable.modifiers.get("start"), variable, len(elements))
             if literals is None:
                 _fail_at(variable, f"the start value of input {variable.name} must be a constant")
-            for index, symbol, value in zip(elements, scalars, literals):
-                if variable.is_real:
-                    groups["input"].append(describe(variable, index, "input", value))
-                    group_symbols["input"].append(symbol)
-                else:
-                    non_real.append(describe(variable, index, "input", value, area="input"))
-                    non_real_input_symbols.append(symbol)
+            add_known(variable, "input", elements, scalars, literals, non_real_input_symbols)
         else:
             for index, symbol in zip(elements, scalars):
                 groups["algebraic"].append(describe(variable, index, "algebraic",
@@ -1203,15 +1210,6 @@ def _initialization(flat, evaluator, groups, group_symbols, continuous_form):
     return residual, jacobian, free, free_parameters
 
 
-_PRE = {}
-
-
-def _pre_of(slot):
-    """The symbol of pre() of a d slot (one per slot)."""
-    key = slot.name()
-    if key not in _PRE:
-        _PRE[key] = ca.SX.sym(f"pre[{key}]")
-    return _PRE[key]
 
 
 def _pre_of_vector(held_vec, d_slots, pre_d):

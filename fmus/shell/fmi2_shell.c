@@ -1110,18 +1110,24 @@ static kind area_kind(ip3d_area area) {
     }
 }
 
+/* The table entry of an Integer/Boolean value reference, or NULL after saying it is unknown. */
+static const ip3d_discrete_ref *known_discrete_ref(instance *c, function_id f, discrete_type type, fmi2ValueReference vr) {
+    const ip3d_discrete_ref *r = discrete_ref(type, vr);
+    if (r == NULL)
+        fail(c, "%s: unknown value reference %u (this FMU has %d %s variables)", ALLOWED[f].name, vr,
+             type == T_INTEGER ? M->n_integers : M->n_booleans, type == T_INTEGER ? "Integer" : "Boolean");
+    return r;
+}
+
 static fmi2Status get_discrete(instance *c, function_id f, discrete_type type, const fmi2ValueReference vr[],
                                size_t nvr, int value[]) {
-    const char *type_name = type == T_INTEGER ? "Integer" : "Boolean";
     size_t i;
     int need_update = 0;
     if (refused(c, f)) return fmi2Error;
     if (null_array(c, f, nvr, vr, "vr") || null_array(c, f, nvr, value, "value")) return fmi2Error;
     for (i = 0; i < nvr; i++) {
-        const ip3d_discrete_ref *r = discrete_ref(type, vr[i]);
-        if (r == NULL)
-            return fail(c, "%s: unknown value reference %u (this FMU has %d %s variables)", ALLOWED[f].name, vr[i],
-                        type == T_INTEGER ? M->n_integers : M->n_booleans, type_name);
+        const ip3d_discrete_ref *r = known_discrete_ref(c, f, type, vr[i]);
+        if (r == NULL) return fmi2Error;
         if (r->area != IP3D_IN_P) need_update = 1;
     }
     if (need_update && update(c, f) != fmi2OK) return fmi2Error;
@@ -1139,16 +1145,13 @@ static fmi2Status get_discrete(instance *c, function_id f, discrete_type type, c
 
 static fmi2Status set_discrete(instance *c, function_id f, discrete_type type, const fmi2ValueReference vr[],
                                size_t nvr, const int value[]) {
-    const char *type_name = type == T_INTEGER ? "Integer" : "Boolean";
     size_t i;
     int input_set = 0;
     if (refused(c, f)) return fmi2Error;
     if (null_array(c, f, nvr, vr, "vr") || null_array(c, f, nvr, value, "value")) return fmi2Error;
     for (i = 0; i < nvr; i++) {
-        const ip3d_discrete_ref *r = discrete_ref(type, vr[i]);
-        if (r == NULL)
-            return fail(c, "%s: unknown value reference %u (this FMU has %d %s variables)", ALLOWED[f].name, vr[i],
-                        type == T_INTEGER ? M->n_integers : M->n_booleans, type_name);
+        const ip3d_discrete_ref *r = known_discrete_ref(c, f, type, vr[i]);
+        if (r == NULL) return fmi2Error;
         if (!settable(c, area_kind(r->area), 0))
             return fail(c, "%s: %s cannot be set in %s", ALLOWED[f].name, r->name, state_name(c->state));
         if (type == T_BOOLEAN && value[i] != fmi2True && value[i] != fmi2False)
