@@ -12,6 +12,7 @@ bridge's, to tell a slow rig from a slow bridge.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -32,6 +33,37 @@ TARGETS = {"late_pct": 0.5, "p99": 1.20, "latency_p50": 0.8, "latency_p99": 1.5,
 ``hog_late_pct`` with one CPU-bound process beside the rig and the bridge)."""
 
 
+@contextlib.contextmanager
+def virtual_rig(folder: Path, seconds: float, hog: bool = False):
+    """A fresh virtual rig (and a CPU hog beside it if ``hog``) for a run of ``seconds``;
+    yields its endpoints (``udp``, ``camera`` URLs) and the path of its output."""
+    ready, rig_log = folder / "ready.json", folder / "rig.log"
+    ready.unlink(missing_ok=True)
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
+    rig = subprocess.Popen([sys.executable, "-m", "ip3d.cli", "rig", "--udp-port", "0", "--camera-port", "0",
+                            "--no-serial", "--set", "psi_0=0.02", "--ready-file", str(ready), "--duration",
+                            str(seconds + 30)], cwd=ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 30
+        while not ready.exists():
+            if rig.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("the virtual rig did not start: " + rig_log.read_text())
+            time.sleep(0.05)
+        yield json.loads(ready.read_text()), rig_log
+    finally:
+        rig.send_signal(signal.SIGTERM)
+        rig.wait(10)
+        if busy is not None:
+            busy.kill()
+            busy.wait(10)
+
+
+def _rig_rates(figures: dict, rig_out: str) -> None:
+    match = re.search(r"\(([\d.]+) and ([\d.]+) per second\)", rig_out)
+    figures["rig_telemetry_rate"], figures["rig_frame_rate"] = (
+        (float(match.group(1)), float(match.group(2))) if match else (float("nan"), float("nan")))
+
+
 def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "loop", priority: int = 0,
                hog: bool = False) -> dict:
     """One bridge run against a fresh virtual rig; the figures it and the rig printed.
@@ -47,29 +79,12 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bridge-") as folder:
         folder = Path(folder)
         calibrate(render_calibration_sheet(Camera(), rng=np.random.default_rng(1))).save(folder / "calibration.json")
-        ready, rig_log = folder / "ready.json", folder / "rig.log"
-        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
-        rig = subprocess.Popen([sys.executable, "-m", "ip3d.cli", "rig", "--udp-port", "0", "--camera-port", "0",
-                                "--no-serial", "--set", "psi_0=0.02", "--ready-file", str(ready), "--duration",
-                                str(seconds + 30)], cwd=ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
-        try:
-            deadline = time.monotonic() + 30
-            while not ready.exists():
-                if rig.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError("the virtual rig did not start: " + rig_log.read_text())
-                time.sleep(0.05)
-            endpoints = json.loads(ready.read_text())
+        with virtual_rig(folder, seconds, hog) as (endpoints, rig_log):
             out = subprocess.run([sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
                                   endpoints["camera"], "--fmu", str(ROOT / "build" / "fmus" / f"{fmu}.fmu"),
                                   "--calibration", str(folder / "calibration.json"), "--duration", str(seconds),
                                   "--vision", vision, "--realtime-priority", str(priority)],
                                  cwd=ROOT, capture_output=True, text=True, timeout=seconds + 60).stdout
-        finally:
-            rig.send_signal(signal.SIGTERM)
-            rig.wait(10)
-            if busy is not None:
-                busy.kill()
-                busy.wait(10)
         rig_out = rig_log.read_text()
     figures = {"output": out, "rig_output": rig_out}
     for key, pattern in (("cycles", r"(\d+) cycles"), ("p50", r"period p50 ([\d.]+) ms"), ("p99", r"p99 ([\d.]+) ms, max"),
@@ -79,9 +94,7 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
                          ("telemetry", r"link: (\d+) frames")):
         match = re.search(pattern, out)
         figures[key] = float(match.group(1)) if match else float("nan")
-    match = re.search(r"\(([\d.]+) and ([\d.]+) per second\)", rig_out)
-    figures["rig_telemetry_rate"], figures["rig_frame_rate"] = (
-        (float(match.group(1)), float(match.group(2))) if match else (float("nan"), float("nan")))
+    _rig_rates(figures, rig_out)
     figures["telemetry_rate"] = figures["telemetry"] / seconds
     figures["late_pct"] = 100 * figures["misses"] / figures["cycles"] if figures["cycles"] else float("nan")
     figures["ok"] = "end of the run" in out
@@ -89,22 +102,63 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     return figures
 
 
+def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, slice_us: int = 0) -> dict:
+    """The bare receiving loop (``bare_loop.py`` or ``c/bare_loop.c``, compiled to ``exe``)
+    against a fresh virtual rig: the machine's own floor under the bridge's figures."""
+    with tempfile.TemporaryDirectory(prefix="ip3d-bench-bare-") as folder:
+        with virtual_rig(Path(folder), seconds) as (endpoints, rig_log):
+            if language == "c":
+                host, port = endpoints["camera"].removeprefix("udp://").rsplit(":", 1)
+                command = [str(exe), host, port, str(seconds), str(slice_us)]
+            else:
+                command = [sys.executable, "-m", "benchmarks.bare_loop", endpoints["camera"], str(seconds),
+                           str(slice_us)]
+            completed = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=seconds + 60)
+        rig_out = rig_log.read_text()
+    if completed.returncode != 0:
+        raise RuntimeError(f"the bare {language} loop failed: {completed.stderr.strip()}")
+    values = dict(item.split("=") for item in completed.stdout.split())
+    figures = {"cycles": float(values["cycles"]), "misses": float(values["misses"]), "p50": float(values["p50_ms"]),
+               "p99": float(values["p99_ms"]), "max": float(values["max_ms"]), "refused": False, "ok": True}
+    figures["late_pct"] = 100 * figures["misses"] / figures["cycles"]
+    figures["latency_p50"] = figures["latency_p99"] = figures["telemetry_rate"] = float("nan")
+    _rig_rates(figures, rig_out)
+    return figures
+
+
+def compile_bare_loop(out_dir: Path) -> Path:
+    """``c/bare_loop.c`` compiled with ``cc -O2`` into ``out_dir``."""
+    from fmus.build import c_compiler
+
+    exe = Path(out_dir) / "bare_loop"
+    command = [c_compiler(), "-O2", "-Wall", str(Path(__file__).parent / "c" / "bare_loop.c"), "-o", str(exe)]
+    completed = subprocess.run(command, capture_output=True, text=True)
+    if completed.returncode != 0:
+        raise RuntimeError(f"compiling the bare loop failed:\n{' '.join(command)}\n{completed.stderr}")
+    return exe
+
+
 PLACEMENTS = (("loop", "loop", 0, False), ("loop, 1 CPU hog", "loop", 0, True), ("process", "process", 0, False),
               ("process, FIFO 50", "process", 50, False))
 """(label, --vision, --realtime-priority, a CPU hog beside the run); the first is the default."""
+FLOORS = (("bare loop, C", "c"), ("bare loop, Python", "python"))
+"""The loops that only receive the camera stream while they wait (the machine's floor)."""
 
 
 def run_both(seconds: float = 5.0) -> dict:
-    """The default (the vision work in the loop) alone and with one CPU hog beside it, then
-    in its own process, and in its own process with the loop in SCHED_FIFO (needs root:
-    shown as refused otherwise), one after the other."""
-    return {label: run_bridge(seconds, vision=vision, priority=priority, hog=hog)
-            for label, vision, priority, hog in PLACEMENTS}
+    """The two bare loops (the floor), then the default (the vision work in the loop) alone
+    and with one CPU hog beside it, in its own process, and in its own process with the
+    loop in SCHED_FIFO (needs root: shown as refused otherwise), one after the other."""
+    with tempfile.TemporaryDirectory(prefix="ip3d-bench-bare-") as folder:
+        exe = compile_bare_loop(Path(folder))
+        runs = {label: run_bare(seconds, language, exe) for label, language in FLOORS}
+    runs.update({label: run_bridge(seconds, vision=vision, priority=priority, hog=hog)
+                 for label, vision, priority, hog in PLACEMENTS})
+    return runs
 
 
 def format_part(runs: dict, seconds: float) -> list[str]:
-    labels = [label for label, *_ in PLACEMENTS]
-    base = runs["loop"]
+    labels = [label for label, _ in FLOORS] + [label for label, *_ in PLACEMENTS]
 
     def cell(f, key):
         return f"{f[key]:18.3f}" if f[key] == f[key] else f"{'-':>18}"
@@ -124,7 +178,11 @@ def format_part(runs: dict, seconds: float) -> list[str]:
                                                                   for name in labels) + "   (1000: the rig keeps up)")
     lines.append(f"  {'rig: camera frames sent [1/s]':<32}" + "".join(cell(runs[name], "rig_frame_rate")
                                                                       for name in labels) + "   (123)")
-    for name in labels:
+    for name, _ in FLOORS:
+        f = runs[name]
+        lines.append(f"  {name:<18} deadline misses: {f['misses']:.0f} of {f['cycles']:.0f} cycles ({f['late_pct']:.2f} %): "
+                     "the machine's own, with no FMU and no detection")
+    for name in labels[len(FLOORS):]:
         f = runs[name]
         if f["refused"]:
             lines.append(f"  {name:<18} not permitted here (SCHED_FIFO needs root or CAP_SYS_NICE)")

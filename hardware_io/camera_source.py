@@ -47,6 +47,10 @@ class CameraSource:
             self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER)
             self.assembler = CameraFrameAssembler()
             self.last_subscribe = -1e9
+            # one receive buffer for every datagram: the assembler copies each payload once,
+            # from here into its frame (no Python object per fragment)
+            self._datagram = bytearray(1 << 16)
+            self._datagram_view = memoryview(self._datagram)
         elif self.kind == "dir":
             self.files = self._frame_files(path)
             self.period = 1.0 / rate
@@ -137,15 +141,16 @@ class CameraSource:
                 except OSError:
                     pass
                 self.last_subscribe = now
+            view = self._datagram_view
             while True:
                 try:
-                    data, sender = self.socket.recvfrom(65536)
+                    size, sender = self.socket.recvfrom_into(self._datagram)
                 except (BlockingIOError, ConnectionRefusedError):
                     break
                 if sender[:2] != self.peer:  # only the rig's camera stream makes frames
                     self.foreign += 1
                     continue
-                frame = self.assembler.feed(data)
+                frame = self.assembler.feed(view[:size])
                 if frame is not None:
                     frames.append((frame.frame_number, frame.image))
         elif self.kind == "opencv":

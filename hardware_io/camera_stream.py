@@ -54,7 +54,7 @@ class CameraFrame(NamedTuple):
 
 
 def parse_camera_fragment(datagram: bytes) -> CameraFragment:
-    """Check and decode one camera datagram.
+    """Check and decode one camera datagram (bytes or any bytes-like object).
 
     Raises
     ------
@@ -62,17 +62,23 @@ def parse_camera_fragment(datagram: bytes) -> CameraFragment:
         Wrong magic, version or pixel format, or a header that does not fit together
         (index >= count, payload outside the image, empty payload).
     """
-    datagram = bytes(datagram)
-    if len(datagram) <= CAMERA_HEADER_SIZE:
-        raise ValueError(f"camera datagram of {len(datagram)} bytes, header alone is {CAMERA_HEADER_SIZE}")
-    magic, version, fmt, number, stamp, width, height, index, count, offset = _CAMERA_HEADER.unpack_from(datagram)
+    fragment = _fragment_view(memoryview(datagram).cast("B"))
+    return fragment._replace(payload=bytes(fragment.payload))
+
+
+def _fragment_view(view: memoryview) -> CameraFragment:
+    """:func:`parse_camera_fragment` with the payload as a view into ``view`` (no copy): the
+    assembler copies it once, straight into the frame's buffer."""
+    if len(view) <= CAMERA_HEADER_SIZE:
+        raise ValueError(f"camera datagram of {len(view)} bytes, header alone is {CAMERA_HEADER_SIZE}")
+    magic, version, fmt, number, stamp, width, height, index, count, offset = _CAMERA_HEADER.unpack_from(view)
     if magic != CAMERA_MAGIC:
         raise ValueError(f"camera magic {magic!r}, expected {CAMERA_MAGIC!r}")
     if version != CAMERA_VERSION:
         raise ValueError(f"camera stream version {version}, expected {CAMERA_VERSION}")
     if fmt != CAMERA_FORMAT_GREY8:
         raise ValueError(f"pixel format {fmt}, expected {CAMERA_FORMAT_GREY8} (8-bit grey)")
-    payload = datagram[CAMERA_HEADER_SIZE:]
+    payload = view[CAMERA_HEADER_SIZE:]
     if width == 0 or height == 0 or count == 0 or index >= count:
         raise ValueError(f"bad camera header: {width}x{height}, fragment {index} of {count}")
     if offset + len(payload) > width * height:
@@ -208,12 +214,14 @@ class CameraFrameAssembler:
         return len(old)
 
     def feed(self, datagram: bytes, now: float | None = None) -> CameraFrame | None:
-        """Add one datagram; return the frame it completes, if any. Never raises on bad data."""
+        """Add one datagram (bytes-like; a view into a receive buffer may be reused once
+        this returns: the payload is copied into the frame's buffer); return the frame it
+        completes, if any. Never raises on bad data."""
         now = self.clock() if now is None else now
         self.expire(now)
         try:
-            fragment = parse_camera_fragment(datagram)
-        except ValueError:
+            fragment = _fragment_view(memoryview(datagram).cast("B"))
+        except (ValueError, TypeError):
             self.invalid_datagrams += 1
             return None
         number = fragment.frame_number
