@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ip3d.paths import RESULTS_DIR, SYSTEMS_BUILD_DIR, WORK_ROOT
+from ip3d.paths import CALIBRATION_FILE, RESULTS_DIR, SYSTEMS_BUILD_DIR, WORK_ROOT
 
 
 def add_commands(commands) -> None:
@@ -82,8 +82,8 @@ def add_commands(commands) -> None:
     calibrate.add_argument("--camera-wait-s", type=float, default=10.0, metavar="SECONDS",
                            help="with --camera: give up when the frames have not come within this time [s] "
                                 "(default 10)")
-    calibrate.add_argument("--out", type=Path, default=Path("calibration.json"), metavar="FILE",
-                           help="calibration JSON to write (default calibration.json)")
+    calibrate.add_argument("--out", type=Path, default=CALIBRATION_FILE, metavar="FILE",
+                           help=f"calibration JSON to write (default {CALIBRATION_FILE})")
     calibrate.add_argument("--overlay", type=Path, default=None, metavar="FILE",
                            help="also write a PNG of the detected centres with their grid indices (row, column)")
     calibrate.add_argument("--pitch", type=float, default=0.025, metavar="METRES",

@@ -1,17 +1,60 @@
 """Plots of co-simulated runs, controllers overlaid."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_runs"]
+__all__ = ["plot_runs", "comparison_title"]
+
+
+def _scenario_text(scenario) -> str:
+    """What a scenario does: its start and its setpoint steps, e.g. ``start psi 3, theta 3 deg,
+    x 5, y 5 cm; x_ref 5 cm at 4 s``."""
+    initial = scenario.initial
+    start = (f"start psi {math.degrees(initial['psi']):g}, theta {math.degrees(initial['theta']):g} deg, "
+             f"x {initial['x'] * 100:g}, y {initial['y'] * 100:g} cm")
+    steps = [f"{name} {value * 100:g} cm at {time:g} s" for time, values in scenario.setpoints
+             for name, value in values.items()]
+    return "; ".join([start, *steps])
+
+
+def comparison_title(scenarios: dict, outcomes: dict | None = None) -> str:
+    """The title of the comparison plot: the scenarios compared and what they do.
+
+    Parameters
+    ----------
+    scenarios : dict
+        Label -> :class:`cosim.scenario.Scenario` of each run plotted.
+    outcomes : dict, optional
+        Label -> outcome; one that is not ``ok`` is named after the label.
+
+    Returns
+    -------
+    str
+        Two lines: the labels with their scenario files (``LQR (lqr.toml) and MRAC
+        (mrac.toml, fell): co-simulated FMUs``), then the start and setpoint steps, once
+        when the scenarios share them, else per label.
+    """
+    outcomes = outcomes or {}
+    names = []
+    for label, scenario in scenarios.items():
+        notes = [Path(scenario.path).name] + ([outcomes[label]] if outcomes.get(label, "ok") != "ok" else [])
+        names.append(f"{label} ({', '.join(notes)})")
+    texts = {label: _scenario_text(scenario) for label, scenario in scenarios.items()}
+    if len(set(texts.values())) == 1:
+        what = next(iter(texts.values()))
+    else:
+        what = " | ".join(f"{label}: {text}" for label, text in texts.items())
+    return f"{' and '.join(names)}: co-simulated FMUs\n{what}"
 
 
 def plot_runs(runs: dict, path: Path, title: str) -> Path:
     """Angles, cart positions (with setpoints), voltages and the top view of sphere and cart.
 
-    ``runs`` maps a label to a :class:`cosim.master.Result` of a scenario.
+    ``runs`` maps a label to a :class:`cosim.master.Result` of a scenario; ``title`` names
+    them (:func:`comparison_title`).
     """
     import matplotlib
 

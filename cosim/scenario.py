@@ -12,6 +12,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ip3d.paths import SCENARIO_DIR  # re-exported (in __all__): cosim.scenario.SCENARIO_DIR is used widely
+
 from .blocks import FallMonitor, FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
 from .master import Connection, RecordTooLarge, Result, System, check_record_size, simulate
 from .ssp import SspError, read_ssp
@@ -20,7 +22,6 @@ from .vision.calibration import CalibrationError
 __all__ = ["ScenarioError", "Scenario", "Sensor", "Limits", "load_scenario", "parse_scenario", "build_system",
            "assemble_system", "run_scenario", "SCENARIO_DIR"]
 
-SCENARIO_DIR = Path(__file__).with_name("scenarios")
 DEG = math.pi / 180
 CAMERA_SIGNALS = {"psi": "psi_m", "theta": "theta_m"}
 ENCODER_SIGNALS = {"x": "x_m", "y": "y_m"}

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .master import SimulationError, SimulationInterrupted
 from .metrics import scenario_summary
-from .plots import plot_runs
+from .plots import comparison_title, plot_runs
 from .results import CsvStream, write_json
 from .scenario import SCENARIO_DIR, Scenario, ScenarioError, build_system, load_scenario, run_scenario
 
@@ -156,9 +156,10 @@ def run_prepared(scenarios: list[Scenario], prepared: list[tuple], out_dir: Path
             ssp.cleanup()
     write_json(out_dir / "summary.json", summary)
     if runs:
-        title = " and ".join(f"{label} ({summary[label]['outcome']})" if summary[label]["outcome"] != "ok" else label
-                             for label in runs)
-        plot_runs(runs, out_dir / "comparison.png", f"{title}: co-simulated FMUs")
+        by_label = {scenario.label: scenario for scenario in scenarios}
+        title = comparison_title({label: by_label[label] for label in runs},
+                                 {label: summary[label]["outcome"] for label in runs})
+        plot_runs(runs, out_dir / "comparison.png", title)
     _print_table(summary, echo)
     echo(f"  wrote {out_dir / 'summary.json'}" + (", comparison.png" if runs else "") + " and a CSV per scenario run")
     failed = {label: entry["outcome"] for label, entry in summary.items() if entry["outcome"] != "ok"}

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ip3d.paths import CALIBRATION_FILE
+
 from . import protocol as P
 from .camera_source import CameraSource
 from .log import CycleLog
@@ -77,7 +79,7 @@ class BridgeConfig:
     fmu: Path | None
     rig: str
     camera: str | None
-    calibration: Path | None = None
+    calibration: Path | None = CALIBRATION_FILE  # where ip3d calibrate writes it
     duration: float | None = None
     log: Path | None = None
     rate: float = 1000.0
@@ -91,7 +93,9 @@ class BridgeConfig:
     camera_timeout_s: float = 0.06
     telemetry_timeout_s: float = 0.1
     watchdog_ms: int = 50
-    rod_length: float = 0.5
+    # the rod, joint to sphere centre [m], for the tilt angles; None: the built Rig FMU's l
+    # (Plant.rod_length); a number states the rig's own rod
+    rod_length: float | None = None
     camera_position: tuple | None = None
     voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
     realtime_priority: int = 0  # SCHED_FIFO priority of the loop (1..99), 0: the normal class
@@ -105,10 +109,11 @@ class BridgeConfig:
         from .options import OptionError, fmu_interface, require_number
         from .transport import parse_url
 
-        if self.v_max is not None:
-            require_number("v_max", self.v_max, 0, low_open=True)
+        for name in ("v_max", "rod_length"):  # None: the models' value, taken below
+            if getattr(self, name) is not None:
+                require_number(name, getattr(self, name), 0, low_open=True)
         for name in ("rate", "tilt_limit_deg", "travel_limit_m", "start_tilt_deg", "start_travel_m",
-                     "camera_timeout_s", "telemetry_timeout_s", "rod_length"):
+                     "camera_timeout_s", "telemetry_timeout_s"):
             require_number(name, getattr(self, name), 0, low_open=True)
         require_number("watchdog_ms", self.watchdog_ms, 1, 65535, integer=True)  # a u16 on the wire; 0 is no watchdog
         if 1e3 / self.rate >= self.watchdog_ms:
@@ -128,13 +133,7 @@ class BridgeConfig:
         if "V_max" in self.parameters:  # one source: the loop's clamp sets the FMU's V_max too
             raise OptionError("--set V_max: the controller's limit is --v-max")
         if self.v_max is None and self.voltage_steps:  # open loop: the models' limit, the Rig FMU's V_max
-            from fmus.build import FMU_DIR
-
-            rig_fmu = FMU_DIR / "Rig.fmu"
-            if not rig_fmu.is_file():
-                raise OptionError(f"--v-max: no controller FMU in open loop and no {rig_fmu} to take the models' "
-                                  "drive limit from: give --v-max (or ip3d build Rig)")
-            self.v_max = _drive_limit(fmu_interface(rig_fmu, "--v-max (default)", what="Rig FMU"), rig_fmu)
+            self.v_max = _model_default("V_max", "--v-max", "drive limit")
         for t, vx, vy in self.voltage_steps:
             if not (math.isfinite(t) and t >= 0 and math.isfinite(vx) and math.isfinite(vy)):
                 raise OptionError(f"--voltage-steps {t:g}:{vx:g}:{vy:g}: the time must be >= 0 and every value "
@@ -155,21 +154,44 @@ class BridgeConfig:
                                         variables=tuple(self.parameters), what="controller FMU")
             if self.v_max is None:
                 self.v_max = _drive_limit(description, self.fmu)
+            if self.rod_length is None:  # the controller FMU has no rod: the plant model's
+                self.rod_length = _model_default("l", "--rod-length", "rod length")
             _load_calibration(self.calibration)
 
 
 def _drive_limit(description, fmu) -> float:
     """The controller FMU's V_max default [V] (OptionError unless positive and finite)."""
+    return _start_value(description, fmu, "V_max", "--v-max")
+
+
+def _start_value(description, fmu, name: str, option: str) -> float:
+    """The FMU's default of parameter ``name`` (OptionError unless positive and finite,
+    naming ``option``, the setting to give instead)."""
     from .options import OptionError
 
-    start = next((v.start for v in description.modelVariables if v.name == "V_max"), None)
+    start = next((v.start for v in description.modelVariables if v.name == name), None)
     try:
-        limit = float(start)
+        value = float(start)
     except (TypeError, ValueError):
-        limit = math.nan
-    if not (math.isfinite(limit) and limit > 0):
-        raise OptionError(f"{fmu}: no positive V_max default to clamp at ({start!r}); give --v-max")
-    return limit
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise OptionError(f"{fmu}: no positive {name} default ({start!r}); give {option}")
+    return value
+
+
+def _model_default(name: str, option: str, what: str) -> float:
+    """The models' value of the Rig's parameter ``name`` (``l``, ``V_max``), from the built
+    Rig FMU: the default of a setting the run needs but no FMU it runs carries."""
+    from fmus.build import FMU_DIR
+
+    from .options import OptionError, fmu_interface
+
+    rig_fmu = FMU_DIR / "Rig.fmu"
+    if not rig_fmu.is_file():
+        raise OptionError(f"{option}: no {rig_fmu} to take the models' {what} from: give {option} "
+                          "(or ip3d build Rig)")
+    return _start_value(fmu_interface(rig_fmu, f"{option} (default)", variables=(name,), what="Rig FMU"),
+                        rig_fmu, name, option)
 
 
 # the controller FMU's interface the loop feeds and reads (the co-simulation's controllers)
@@ -726,10 +748,11 @@ class Bridge:
     def _controller(self, psi, x, theta, y):
         """The controller FMU, started at the first measurement; returns step(t, dt, ...)."""
         from cosim.blocks import FmuBlock
+        from cosim.interfaces import observer_start
 
         path = Path(self.config.fmu)
         block = FmuBlock("controller", path, self.config.parameters)
-        start = {"psi_hat_0": psi, "x_hat_0": x, "theta_hat_0": theta, "y_hat_0": y}
+        start = observer_start({"psi": psi, "x": x, "theta": theta, "y": y})
         block.parameters.update({k: v for k, v in start.items() if k in block.variables})
         if "V_max" in block.variables:
             block.parameters["V_max"] = self.config.v_max

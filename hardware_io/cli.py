@@ -2,8 +2,10 @@
 commands (registered by ``ip3d/cli.py``).
 
 Every option is checked before anything is opened (exit 2 with ``error: ...``); a run that
-fails is exit 1 with its reason. The defaults of the options are those of
-:class:`~hardware_io.bridge.BridgeConfig` and :class:`~hardware_io.virtual_rig.RigConfig`.
+fails is exit 1 with its reason. The defaults of the options are the fields' of
+:class:`~hardware_io.bridge.BridgeConfig` and :class:`~hardware_io.virtual_rig.RigConfig`
+(:func:`~hardware_io.options.add_config_option`), and a parsed command line becomes a config
+field by field (:func:`~hardware_io.options.config_from_args`).
 """
 from __future__ import annotations
 
@@ -13,14 +15,11 @@ from pathlib import Path
 from . import bridge, virtual_rig
 from .bridge import BridgeConfig, BridgeStop
 from .console import add_verbosity_options, configure_logging
-from .options import OptionError, parse_settings, parse_window
+from .options import OptionError, add_config_option, config_from_args, parse_settings, parse_window
 from .transport import LinkError
 from .virtual_rig import INJECTABLE_FAULTS, RigConfig, VirtualRig
 
 __all__ = ["add_commands", "run_bridge", "run_rig"]
-
-# where ``ip3d calibrate`` writes its result by default: the bridge reads it from there
-DEFAULT_CALIBRATION = Path("calibration.json")
 
 
 def add_commands(commands) -> None:
@@ -34,29 +33,29 @@ def add_commands(commands) -> None:
 def _add_rig(commands) -> None:
     rig = commands.add_parser("rig", help="run the virtual rig (plant FMU in real time, protocol over UDP and a pty)",
                               description=virtual_rig.__doc__.split("\n\n")[0] + " Prints where it listens.")
-    rig.add_argument("--plant", type=Path, default=None, help="plant FMU (default: build/fmus/Rig.fmu; Cart.fmu: the rod removed)")
+    add_config_option(rig, RigConfig, "plant", type=Path, help="plant FMU (default: build/fmus/Rig.fmu; Cart.fmu: the rod removed)")
     rig.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="plant parameter in its own unit, e.g. psi_0=0.02 [rad]; repeatable (default: the FMU's values)")
-    rig.add_argument("--udp-port", type=int, default=RigConfig.udp_port, help="UDP port of the protocol (0: one the system picks, see --ready-file)")
-    rig.add_argument("--camera-port", type=int, default=RigConfig.camera_port, help="UDP port of the camera stream (0: one the system picks)")
-    rig.add_argument("--no-serial", action="store_true", help="do not open a pseudo-terminal (the serial line; default: opened)")
-    rig.add_argument("--calibration-sheet", action="store_true",
-                     help="the camera sees the calibration sheet at the sphere's height instead of the rod "
-                          "(then: ip3d calibrate --camera udp://127.0.0.1:9101)")
-    rig.add_argument("--no-camera", action="store_true", help="do not stream camera frames (default: streamed)")
-    rig.add_argument("--duration", type=float, default=RigConfig.duration, help="stop after this many seconds of real time [s] (default: until Ctrl-C or SIGTERM)")
-    rig.add_argument("--max-voltage", type=float, default=RigConfig.max_voltage,
-                     help="the drives' limit [V], positive (default: the plant FMU's V_max, 24 V in the models)")
-    rig.add_argument("--counts-per-m", type=float, default=RigConfig.counts_per_m, help="encoder resolution [counts/m]")
-    rig.add_argument("--drop-rate", type=float, default=RigConfig.drop_rate, help=f"fault injection: share of outgoing packets dropped [0..1] (default: {RigConfig.drop_rate:g})")
-    rig.add_argument("--corrupt-rate", type=float, default=RigConfig.corrupt_rate, help=f"fault injection: share of outgoing packets corrupted [0..1] (default: {RigConfig.corrupt_rate:g})")
-    rig.add_argument("--camera-pause", default=None, metavar="START,DURATION", help="fault injection: no camera frames from START for DURATION [s] (START after the first ENABLE; default: none)")
-    rig.add_argument("--silence", default=None, metavar="START,DURATION", help="fault injection: a disconnect from START for DURATION [s] (START after the first ENABLE; default: none)")
+    add_config_option(rig, RigConfig, "udp_port", type=int, help="UDP port of the protocol (0: one the system picks, see --ready-file)")
+    add_config_option(rig, RigConfig, "camera_port", type=int, help="UDP port of the camera stream (0: one the system picks)")
+    add_config_option(rig, RigConfig, "serial", "--no-serial", action="store_false", help="do not open a pseudo-terminal (the serial line; default: opened)")
+    add_config_option(rig, RigConfig, "calibration_sheet", action="store_true",
+                      help="the camera sees the calibration sheet at the sphere's height instead of the rod "
+                           "(then: ip3d calibrate --camera udp://127.0.0.1:9101)")
+    add_config_option(rig, RigConfig, "camera", "--no-camera", action="store_false", help="do not stream camera frames (default: streamed)")
+    add_config_option(rig, RigConfig, "duration", type=float, help="stop after this many seconds of real time [s] (default: until Ctrl-C or SIGTERM)")
+    add_config_option(rig, RigConfig, "max_voltage", type=float,
+                      help="the drives' limit [V], positive (default: the plant FMU's V_max, 24 V in the models)")
+    add_config_option(rig, RigConfig, "counts_per_m", type=float, help="encoder resolution [counts/m]")
+    add_config_option(rig, RigConfig, "drop_rate", type=float, help="fault injection: share of outgoing packets dropped [0..1]")
+    add_config_option(rig, RigConfig, "corrupt_rate", type=float, help="fault injection: share of outgoing packets corrupted [0..1]")
+    add_config_option(rig, RigConfig, "camera_pause", metavar="START,DURATION", help="fault injection: no camera frames from START for DURATION [s] (START after the first ENABLE; default: none)")
+    add_config_option(rig, RigConfig, "silence", metavar="START,DURATION", help="fault injection: a disconnect from START for DURATION [s] (START after the first ENABLE; default: none)")
     rig.add_argument("--fault", action="append", default=[], metavar="NAME,START,DURATION",
                      help="fault injection: a persisting fault cause (" + ", ".join(INJECTABLE_FAULTS)
                      + ") from START for DURATION [s] after the first ENABLE; repeatable (default: none)")
-    rig.add_argument("--travel-limit-m", type=float, default=RigConfig.travel_limit_m, help="the limit switches close at +-this [m]")
-    rig.add_argument("--ready-file", type=Path, default=RigConfig.ready_file, help="write the endpoints as JSON when ready (default: none)")
-    rig.add_argument("--seed", type=int, default=RigConfig.seed, help=f"seed of the camera's sensor noise (default: {RigConfig.seed})")
+    add_config_option(rig, RigConfig, "travel_limit_m", type=float, help="the limit switches close at +-this [m]")
+    add_config_option(rig, RigConfig, "ready_file", type=Path, help="write the endpoints as JSON when ready (default: none)")
+    add_config_option(rig, RigConfig, "seed", type=int, help="seed of the camera's sensor noise")
     add_verbosity_options(rig)
     rig.set_defaults(run=run_rig)
 
@@ -72,15 +71,10 @@ def _fault(text: str) -> tuple[str, float, float]:
 def run_rig(args) -> int:
     """``ip3d rig``: 0 when stopped, 2 for an option refused, 1 when the rig could not run."""
     try:  # every option is checked before anything is opened: exit 2
-        config = RigConfig(plant=args.plant, parameters=parse_settings(args.set), udp_port=args.udp_port,
-                           camera_port=args.camera_port, serial=not args.no_serial, counts_per_m=args.counts_per_m,
-                           max_voltage=args.max_voltage, duration=args.duration, camera=not args.no_camera,
-                           calibration_sheet=args.calibration_sheet,
-                           seed=args.seed, drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate,
-                           camera_pause=parse_window(args.camera_pause, "--camera-pause") if args.camera_pause else None,
-                           silence=parse_window(args.silence, "--silence") if args.silence else None,
-                           ready_file=args.ready_file, faults=[_fault(text) for text in args.fault],
-                           travel_limit_m=args.travel_limit_m)
+        config = config_from_args(
+            RigConfig, args, parameters=parse_settings(args.set), faults=[_fault(text) for text in args.fault],
+            camera_pause=parse_window(args.camera_pause, "--camera-pause") if args.camera_pause else None,
+            silence=parse_window(args.silence, "--silence") if args.silence else None)
         rig = VirtualRig(config)
         configure_logging(virtual_rig.LOG.name, args)
     except OptionError as error:
@@ -106,38 +100,38 @@ def _add_bridge(commands) -> None:
     parser.add_argument("--camera", default=None,
                         help="camera: udp://HOST:PORT (virtual rig), a directory of PNG/PGM frames, a video file or "
                              "a V4L2 device /dev/videoN (closed loop; default: none)")
-    parser.add_argument("--calibration", type=Path, default=DEFAULT_CALIBRATION,
-                        help="the camera calibration JSON of ip3d calibrate")
-    parser.add_argument("--duration", type=float, default=BridgeConfig.duration,
-                        help="run time [s] (default: until Ctrl-C)")
-    parser.add_argument("--log", type=Path, default=BridgeConfig.log, help="CSV log of every cycle (default: none)")
-    parser.add_argument("--rate", type=float, default=BridgeConfig.rate, help="control rate [Hz]")
-    parser.add_argument("--v-max", type=float, default=BridgeConfig.v_max,
-                        help="voltage clamp [V] (default: the controller FMU's V_max, 24 V in the models; "
-                             "in open loop the Rig FMU's)")
-    parser.add_argument("--tilt-limit-deg", type=float, default=BridgeConfig.tilt_limit_deg,
-                        help="stop when |psi| or |theta| exceeds this [deg]")
-    parser.add_argument("--travel-limit-m", type=float, default=BridgeConfig.travel_limit_m,
-                        help="stop when |x| or |y| exceeds this [m]")
-    parser.add_argument("--camera-timeout-s", type=float, default=BridgeConfig.camera_timeout_s,
-                        help="stop when no usable camera frame came for this long [s]")
-    parser.add_argument("--telemetry-timeout-s", type=float, default=BridgeConfig.telemetry_timeout_s,
-                        help="stop when no telemetry came for this long [s]")
-    parser.add_argument("--watchdog-ms", type=int, default=BridgeConfig.watchdog_ms,
-                        help="the rig's watchdog: drives off when no command came for this long [ms]")
+    add_config_option(parser, BridgeConfig, "calibration", type=Path, help="the camera calibration JSON of ip3d calibrate")
+    add_config_option(parser, BridgeConfig, "duration", type=float, help="run time [s] (default: until Ctrl-C)")
+    add_config_option(parser, BridgeConfig, "log", type=Path, help="CSV log of every cycle (default: none)")
+    add_config_option(parser, BridgeConfig, "rate", type=float, help="control rate [Hz]")
+    add_config_option(parser, BridgeConfig, "v_max", type=float,
+                      help="voltage clamp [V] (default: the controller FMU's V_max, 24 V in the models; "
+                           "in open loop the Rig FMU's)")
+    add_config_option(parser, BridgeConfig, "tilt_limit_deg", type=float,
+                      help="stop when |psi| or |theta| exceeds this [deg]")
+    add_config_option(parser, BridgeConfig, "travel_limit_m", type=float, help="stop when |x| or |y| exceeds this [m]")
+    add_config_option(parser, BridgeConfig, "camera_timeout_s", type=float,
+                      help="stop when no usable camera frame came for this long [s]")
+    add_config_option(parser, BridgeConfig, "telemetry_timeout_s", type=float,
+                      help="stop when no telemetry came for this long [s]")
+    add_config_option(parser, BridgeConfig, "watchdog_ms", type=int,
+                      help="the rig's watchdog: drives off when no command came for this long [ms]")
+    add_config_option(parser, BridgeConfig, "rod_length", type=float,
+                      help="the rig's rod, joint to sphere centre [m], for the tilt angles from the camera "
+                           "(default: the Rig FMU's l, 0.5 m in the models; state it when the rig's rod differs)")
     parser.add_argument("--camera-position", default=None, metavar="X,Y,H",
                         help="camera centre [m] (H: height above the sphere plane) for the parallax correction "
                              "(default: none, no correction)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="controller FMU parameter in its own unit, e.g. --set 'K[1,1]=-900' (V_max is --v-max); "
                              "repeatable (default: the FMU's values)")
-    parser.add_argument("--vision", choices=("loop", "process"), default=BridgeConfig.vision,
-                        help="where the camera frames are received and measured: loop: in the control loop (in the "
-                             "slack before a cycle when the measurement fits there); process: in a process of their "
-                             "own (only on an otherwise idle machine or with --realtime-priority; see docs/bridge.md)")
-    parser.add_argument("--realtime-priority", type=int, default=BridgeConfig.realtime_priority, metavar="N",
-                        help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
-                             "CAP_SYS_NICE); 0: the normal class")
+    add_config_option(parser, BridgeConfig, "vision", choices=("loop", "process"),
+                      help="where the camera frames are received and measured: loop: in the control loop (in the "
+                           "slack before a cycle when the measurement fits there); process: in a process of their "
+                           "own (only on an otherwise idle machine or with --realtime-priority; see docs/bridge.md)")
+    add_config_option(parser, BridgeConfig, "realtime_priority", type=int, metavar="N",
+                      help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
+                           "CAP_SYS_NICE); 0: the normal class")
     parser.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
                              "instead of a controller, for identification (default: none, closed loop)")
@@ -170,13 +164,9 @@ def _camera_position(text: str | None) -> tuple | None:
 def run_bridge(args) -> int:
     """``ip3d bridge``: 0 for a requested stop, 2 for an option refused, 1 for a run that failed."""
     try:  # every option is checked before connecting: exit 2
-        config = BridgeConfig(fmu=args.fmu, parameters=parse_settings(args.set), rig=args.rig, camera=args.camera,
-                              calibration=args.calibration, duration=args.duration, log=args.log, rate=args.rate,
-                              v_max=args.v_max, tilt_limit_deg=args.tilt_limit_deg, travel_limit_m=args.travel_limit_m,
-                              camera_timeout_s=args.camera_timeout_s, telemetry_timeout_s=args.telemetry_timeout_s,
-                              watchdog_ms=args.watchdog_ms, camera_position=_camera_position(args.camera_position),
-                              voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [],
-                              vision=args.vision, realtime_priority=args.realtime_priority)
+        config = config_from_args(BridgeConfig, args, parameters=parse_settings(args.set),
+                                  camera_position=_camera_position(args.camera_position),
+                                  voltage_steps=_steps(args.voltage_steps) if args.voltage_steps else [])
         config.check()
         configure_logging(bridge.LOG.name, args)
         return bridge.Bridge(config).run()

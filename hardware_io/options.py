@@ -5,11 +5,12 @@ option; both commands turn that into exit status 2 before they open anything.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 __all__ = ["OptionError", "option_name", "parse_settings", "parse_window", "require_number", "require_port",
-           "fmu_interface"]
+           "fmu_interface", "config_default", "add_config_option", "config_from_args"]
 
 
 class OptionError(ValueError):
@@ -19,6 +20,45 @@ class OptionError(ValueError):
 def option_name(field: str) -> str:
     """The command-line option of a config field: ``v_max`` -> ``--v-max``."""
     return "--" + field.replace("_", "-")
+
+
+def config_default(config_class, name: str):
+    """The default of field ``name`` of a config dataclass (its ``default_factory`` called).
+
+    The one source of an option's default: :func:`add_config_option` gives it to argparse,
+    so the command line and a config made in code start from the same value.
+    """
+    for item in dataclasses.fields(config_class):
+        if item.name == name:
+            if item.default is not dataclasses.MISSING:
+                return item.default
+            if item.default_factory is not dataclasses.MISSING:
+                return item.default_factory()
+            raise TypeError(f"{config_class.__name__}.{name} has no default (a required option)")
+    raise TypeError(f"{config_class.__name__} has no field {name!r}")
+
+
+def add_config_option(parser, config_class, name: str, *flags: str, **kwargs):
+    """The option of the config field ``name``, its default the field's (:func:`config_default`).
+
+    ``flags`` default to ``--name`` (:func:`option_name`); give them for another spelling
+    (``"--no-serial", action="store_false"`` for ``serial``). ``kwargs`` as for
+    ``add_argument``, without ``default``.
+    """
+    if "default" in kwargs:
+        raise TypeError(f"{option_name(name)}: the default of a config option is its field's "
+                        f"({config_class.__name__}.{name})")
+    return parser.add_argument(*(flags or (option_name(name),)), dest=name,
+                               default=config_default(config_class, name), **kwargs)
+
+
+def config_from_args(config_class, args, **converted):
+    """A ``config_class`` from parsed options: every field that has an option of its name
+    (its ``dest``) takes the parsed value; ``converted`` gives the fields whose options the
+    command parses itself (``--set``, windows, lists)."""
+    values = {item.name: getattr(args, item.name) for item in dataclasses.fields(config_class)
+              if hasattr(args, item.name)}
+    return config_class(**{**values, **converted})
 
 
 def require_number(field: str, value, low: float | None = None, high: float | None = None,

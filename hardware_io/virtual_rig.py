@@ -648,6 +648,12 @@ def check_plant(path: Path, parameters: dict) -> float:
     return limit
 
 
+def plant_rod_length(plant) -> float:
+    """The rod length [m] of a plant block: its ``l`` as set (``--set l=...``), else the FMU's
+    default (``Plant.rod_length``)."""
+    return float(plant.parameters.get("l", plant.variables["l"].start))
+
+
 class _CameraStream:
     """Renders the sphere where the plant is, at the camera's frame rate, and sends it."""
 
@@ -655,7 +661,9 @@ class _CameraStream:
         from cosim.vision.render import Scene
 
         self.camera, self.plant, self.seed = camera, plant, seed
-        self.scene = Scene()
+        # the plant's rod (its l, as set) puts the upright sphere at the origin (camera.py's
+        # frame); a plant without a rod (Cart.fmu) only shows the calibration sheet
+        self.scene = Scene(rod_length=plant_rod_length(plant)) if "l" in plant.variables else Scene()
         self.period = 1.0 / camera.frame_rate
         self.next = 0.0
         self.number = 0

@@ -11,7 +11,7 @@ from pathlib import Path
 from ip3d import work_root
 
 __all__ = ["SOURCE_ROOT", "WORK_ROOT", "PACKAGE_DIR", "CATALOG", "BUILD_DIR", "FMU_DIR", "SYSTEMS_BUILD_DIR",
-           "RESULTS_DIR"]
+           "RESULTS_DIR", "CALIBRATION_FILE"]
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent  # the checkout, or site-packages (modelica/ is shipped)
 WORK_ROOT = work_root()
@@ -21,3 +21,5 @@ BUILD_DIR = WORK_ROOT / "build"
 FMU_DIR = BUILD_DIR / "fmus"
 SYSTEMS_BUILD_DIR = BUILD_DIR / "systems"  # the packed .ssp files (their .ssd sources: cosim/systems/)
 RESULTS_DIR = WORK_ROOT / "results"
+# the camera calibration: ip3d calibrate writes it, ip3d bridge reads it (relative: the current directory)
+CALIBRATION_FILE = Path("calibration.json")

@@ -8,6 +8,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 
 from cosim.design import design_from_fmu
+from cosim.interfaces import observer_start
 from cosim.modelica_design import DESIGN_FILE, design_package_text, write_design
 from fmus.build import FMU_DIR, PACKAGE_DIR
 from tests.conftest import edit
@@ -68,7 +69,7 @@ def cosimulate(rig_path, controller_path, workdir, controller_parameters=None, d
         first = dict(zip(measured, rig.get(*measured)))
         controller.fmu.setupExperiment(startTime=0.0)
         # start the observer at the first measurement, rates zero (as ClosedLoop* do)
-        controller.set(**{f"{n}_hat_0": first[n] for n in ("psi", "x", "theta", "y")},
+        controller.set(**observer_start(first),
                        **(controller_parameters or {}))
         controller.fmu.enterInitializationMode()
         controller.fmu.exitInitializationMode()

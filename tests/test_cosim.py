@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.blocks import FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
+from cosim.interfaces import observer_start
 from cosim.master import AlgebraicLoopError, Connection, SimulationError, System, evaluation_order, simulate
 from cosim.scenario import ScenarioError, build_system, load_scenario, run_scenario
 from cosim.ssp import SspError, read_ssp
@@ -115,7 +116,7 @@ def test_cosimulation_converges_to_the_monolithic_closed_loop(fmu_paths, control
     from fmpy import simulate_fmu
 
     start = {"psi_0": 3 * DEG, "theta_0": 3 * DEG, "x_0": 0.05, "y_0": 0.05}
-    observer = {"psi_hat_0": 3 * DEG, "x_hat_0": 0.05, "theta_hat_0": 3 * DEG, "y_hat_0": 0.05}
+    observer = observer_start({"psi": 3 * DEG, "x": 0.05, "theta": 3 * DEG, "y": 0.05})
     outputs = ("psi", "x", "theta", "y")
 
     def cosim(h):

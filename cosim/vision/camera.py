@@ -5,7 +5,13 @@ calibration sheet, which lies at the height of the upright sphere (so the sphere
 upright rod over the centred cart is at the origin). Image: U to the right, V down, in
 pixels, origin at the centre of the top-left pixel.
 
-All camera figures not given by the paper are [assumptions] with the defaults below.
+All camera figures not given by the paper are [assumptions] with the defaults below. This
+camera model is the one source of them on the Python side: the scenarios' ``[sensor]``
+defaults (:class:`cosim.scenario.Sensor`), the virtual rig and the bridge's camera sources
+take them from here. The frame rate is also the Modelica package's ``Plant.camera_rate``
+(the sampled controllers' default): no FMU of a co-simulated loop or of the bridge carries
+a camera, so Python cannot read it from one; ``tests/test_one_source.py`` checks that the
+two agree.
 """
 from __future__ import annotations
 
@@ -14,7 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Camera", "rotation"]
+__all__ = ["Camera", "rotation", "HEIGHT_M"]
+
+HEIGHT_M = 1.2  # [m] the camera centre above the sphere plane, over the table's centre [assumption]
 
 
 def rotation(yaw_deg: float = 0.0, tilt_x_deg: float = 0.0, tilt_y_deg: float = 0.0) -> np.ndarray:
@@ -45,13 +53,14 @@ class Camera:
     cx, cy : float or None
         Principal point [px] (default: the image centre).
     position : array_like, shape (3,)
-        Camera centre in the world frame [m] [assumption: 1.2 m above the sphere plane].
+        Camera centre in the world frame [m] [assumption: ``HEIGHT_M``, 1.2 m, above the
+        sphere plane].
     R : ndarray, shape (3, 3)
         World-to-camera rotation (:func:`rotation`).
     k1 : float
         Radial distortion coefficient on normalized coordinates (0: none).
     frame_rate : float
-        Frames per second (123, paper).
+        Frames per second (123, paper; ``Plant.camera_rate`` of the Modelica package).
     noise_std : float
         Standard deviation of the sensor noise [grey levels] [assumption: 2].
     exposure_s : float
@@ -63,7 +72,7 @@ class Camera:
     focal_px: float = 700.0
     cx: float | None = None
     cy: float | None = None
-    position: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.2]))
+    position: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, HEIGHT_M]))
     R: np.ndarray = field(default_factory=rotation)
     k1: float = 0.0
     frame_rate: float = 123.0

@@ -1,6 +1,6 @@
 within InvertedPendulum3D.Controllers;
 block RigSampling "What the rig's computer sees and sends: camera frames with latency, encoders and drives at the control rate"
-  parameter Real camera_rate(unit = "Hz", min = 0) = 123 "Camera frame rate";
+  parameter Real camera_rate(unit = "Hz", min = 0) = Plant.camera_rate "Camera frame rate (default: Plant.camera_rate)";
   parameter Units.Time camera_latency(min = 0) = 0 "From a frame to its angles, at most one frame period";
   parameter Units.Time control_period(min = 0) = 0.001 "Period of the control law, the encoders and the drives";
   Interfaces.RealInput psi(unit = "rad") "Tilt psi of the rod (what the camera sees)";

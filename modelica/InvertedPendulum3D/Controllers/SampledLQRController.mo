@@ -1,6 +1,6 @@
 within InvertedPendulum3D.Controllers;
 block SampledLQRController "LQRController as the rig runs it: camera frames at camera_rate with latency, the control law at 1/control_period"
-  parameter Real camera_rate(unit = "Hz", min = 0) = 123 "Camera frame rate";
+  parameter Real camera_rate(unit = "Hz", min = 0) = Plant.camera_rate "Camera frame rate (default: Plant.camera_rate)";
   parameter Units.Time camera_latency(min = 0) = 0 "From a frame to its angles, at most one frame period";
   parameter Units.Time control_period(min = 0) = 0.001 "Period of the control law, the encoders and the drives";
   parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";

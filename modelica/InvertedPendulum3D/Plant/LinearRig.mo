@@ -1,6 +1,6 @@
 within InvertedPendulum3D.Plant;
 model LinearRig "Linear model of the rig about the upright equilibrium (paper section 4), same interface as Rig"
-  parameter Units.Length l = 0.5 "Rod length, joint to sphere centre";
+  parameter Units.Length l = Plant.rod_length "Rod length, joint to sphere centre (default: Plant.rod_length)";
   parameter Units.Acceleration g = 9.81 "Gravitational acceleration [assumption]";
   parameter Units.DampingCoefficient a_x = 14.0056 "Velocity pole of the x axis";
   parameter Units.VoltageGain b_x = 0.3375 "Voltage gain of the x axis";

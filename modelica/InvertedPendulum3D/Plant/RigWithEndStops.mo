@@ -1,6 +1,6 @@
 within InvertedPendulum3D.Plant;
 model RigWithEndStops "The rig with the xy-table's limit switches at the ends of travel, as events"
-  parameter Units.Length l = 0.5 "Rod length, joint to sphere centre";
+  parameter Units.Length l = Plant.rod_length "Rod length, joint to sphere centre (default: Plant.rod_length)";
   parameter Units.Acceleration g = 9.81 "Gravitational acceleration [assumption]";
   parameter Units.DampingCoefficient a_x = 14.0056 "Velocity pole of the x axis";
   parameter Units.VoltageGain b_x = 0.3375 "Voltage gain of the x axis";
