@@ -3,13 +3,15 @@
 For each scenario ``cosim/scenarios/NAME.toml`` the reference is a pair of files in
 ``tests/references/``:
 
-``NAME.csv``
+``NAME.csv`` and ``NAME.units.json``
     The kept signals (:data:`SIGNALS`) at every :data:`DECIMATION`-th communication point
     (every 10 ms at the 1 ms step; about 64 kB for 8 s at 7 significant digits, where
-    every 5 ms would exceed 100 kB), a header line ``name [unit]``.
+    every 5 ms would exceed 100 kB), in the results' CSV dialect (:mod:`cosim.results`:
+    the header names the signals, their units are in the units file).
 ``NAME.json``
     The scenario's name, label, duration and step, the tube parameters the reference is
-    checked with and the summary figures (:func:`summary`) of the run it was made from.
+    checked with and the summary figures (:func:`cosim.metrics.scenario_summary`, as
+    ``ip3d simulate`` gives them) of the run it was made from.
 
 The references are taken with the camera as the ideal sampled sensor (123 frames/s, the
 scenario's latency, no rendering): the step responses of the controllers are what is
@@ -53,7 +55,6 @@ prints how the summary figures moved.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
@@ -62,16 +63,19 @@ from pathlib import Path
 
 import numpy as np
 
-from ip3d.paths import SOURCE_ROOT
+from ip3d.paths import SCENARIO_DIR, SOURCE_ROOT
+
+from .metrics import scenario_summary
+from .results import ResultsError, read_results, units_path, write_csv, write_json
 
 __all__ = ["SIGNALS", "DECIMATION", "DEFAULT_TUBE", "REFERENCE_DIR", "Tube", "Violation", "Report", "Reference",
-           "tube", "compare", "summary", "reference_from_result", "write_reference", "read_reference",
+           "tube", "compare", "reference_from_result", "write_reference", "read_reference",
            "check_result", "main"]
 
 SIGNALS = ("rig.psi", "rig.theta", "rig.x", "rig.y", "controller.Vx", "controller.Vy")
 DECIMATION = 10  # keep every 10th communication point (10 ms at the 1 ms step)
 REFERENCE_DIR = SOURCE_ROOT / "tests" / "references"
-SCENARIO_DIR = Path(__file__).with_name("scenarios")
+DIGITS = 7  # significant digits of the stored signals (the tube is 1e-3 of each signal's range)
 
 
 @dataclass(frozen=True)
@@ -223,33 +227,6 @@ def compare(reference: Reference, time, columns: dict, tube_: Tube | None = None
     return report
 
 
-def summary(time, columns: dict) -> dict:
-    """Summary figures of a closed-loop run (full resolution).
-
-    Parameters
-    ----------
-    time : array_like
-    columns : dict
-        At least :data:`SIGNALS`; ``setpoints.x_ref`` / ``setpoints.y_ref`` if the run has
-        setpoints (else 0).
-
-    Returns
-    -------
-    dict
-        ``peak_tilt_deg`` (largest |psi| or |theta|), ``peak_voltage_V`` (largest |Vx| or
-        |Vy|), ``final_x_offset_mm`` and ``final_y_offset_mm`` (cart minus setpoint at the end).
-    """
-    angles = np.concatenate([columns["rig.psi"], columns["rig.theta"]])
-    volts = np.concatenate([columns["controller.Vx"], columns["controller.Vy"]])
-    figures = {"peak_tilt_deg": float(np.degrees(np.max(np.abs(angles)))),
-               "peak_voltage_V": float(np.max(np.abs(volts)))}
-    for axis in ("x", "y"):
-        setpoint = columns.get(f"setpoints.{axis}_ref")
-        target = float(setpoint[-1]) if setpoint is not None else 0.0
-        figures[f"final_{axis}_offset_mm"] = 1e3 * (float(columns[f"rig.{axis}"][-1]) - target)
-    return figures
-
-
 def reference_from_result(result, scenario, decimation: int = DECIMATION, tube_: Tube = DEFAULT_TUBE) -> Reference:
     """The reference of a run: the kept signals at every ``decimation``-th point, and its meta data.
 
@@ -261,41 +238,41 @@ def reference_from_result(result, scenario, decimation: int = DECIMATION, tube_:
     keep = slice(None, None, decimation)
     meta = {"scenario": scenario.path.stem, "label": scenario.label, "duration_s": scenario.duration,
             "step_s": scenario.step, "decimation": decimation, "signals": list(SIGNALS), "tube": tube_.to_json(),
-            "summary": summary(result.time, result.columns)}
+            "summary": scenario_summary(result, scenario.setpoints)}
     return Reference(np.asarray(result.time[keep]), {n: np.asarray(result.columns[n][keep]) for n in SIGNALS},
                      {n: result.units.get(n, "") for n in SIGNALS}, meta)
 
 
-def write_reference(reference: Reference, directory: Path = REFERENCE_DIR, name: str | None = None) -> tuple[Path, Path]:
-    """Write ``NAME.csv`` (7 significant digits) and ``NAME.json``; returns their paths."""
+def write_reference(reference: Reference, directory: Path = REFERENCE_DIR, name: str | None = None) -> tuple[Path, ...]:
+    """Write ``NAME.csv`` (:data:`DIGITS` significant digits), its units file and
+    ``NAME.json``; returns their paths."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     name = name or reference.meta["scenario"]
-    csv_path, json_path = directory / f"{name}.csv", directory / f"{name}.json"
-    names = list(reference.columns)
-    with csv_path.open("w", newline="") as handle:
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(["time [s]"] + [f"{n} [{reference.units[n]}]" if reference.units.get(n) else n for n in names])
-        for k, t in enumerate(reference.time):
-            writer.writerow([f"{t:.6g}"] + [f"{reference.columns[n][k]:.7g}" for n in names])
-    json_path.write_text(json.dumps(reference.meta, indent=2) + "\n")
-    return csv_path, json_path
+    csv_path = write_csv(directory / f"{name}.csv", {"time": reference.time, **reference.columns},
+                         {"time": "s", **reference.units}, digits=DIGITS)
+    json_path = write_json(directory / f"{name}.json", reference.meta)
+    return csv_path, units_path(csv_path), json_path
 
 
 def read_reference(name: str, directory: Path = REFERENCE_DIR) -> Reference:
-    """Read ``NAME.csv`` and ``NAME.json`` from ``directory`` (``FileNotFoundError`` if absent)."""
+    """Read ``NAME.csv`` (with its units) and ``NAME.json`` from ``directory``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No ``NAME.csv`` or ``NAME.json``.
+    cosim.results.ResultsError
+        A CSV that is not a whole reference (cut short, a cell not a number...).
+    """
     directory = Path(directory)
-    with (directory / f"{name}.csv").open(newline="") as handle:
-        rows = list(csv.reader(handle))
-    header, data = rows[0], np.array(rows[1:], dtype=float)
-    names, units = [], {}
-    for column in header:
-        label, _, unit = column.partition(" [")
-        names.append(label)
-        units[label] = unit.rstrip("]")
+    csv_path = directory / f"{name}.csv"
+    if not csv_path.exists():
+        raise FileNotFoundError(2, "no such file", str(csv_path))
+    table = read_results(csv_path, what="a reference", complete=True)
     meta = json.loads((directory / f"{name}.json").read_text())
-    columns = {n: data[:, j] for j, n in enumerate(names) if n != "time"}
-    return Reference(data[:, 0], columns, {n: units[n] for n in columns}, meta)
+    columns = {n: values for n, values in table.columns.items() if n != "time"}
+    return Reference(table.columns["time"], columns, {n: table.units[n] for n in columns}, meta)
 
 
 def check_result(result, name: str, directory: Path = REFERENCE_DIR) -> Report:
@@ -315,13 +292,21 @@ def _prepare(echo=lambda *_: None) -> None:
 
 
 def _movement_table(old: dict | None, new: dict) -> list[str]:
-    lines = [f"    {'figure':<20} {'old':>12} {'new':>12} {'change':>12}"]
-    for key, value in new.items():
-        before = (old or {}).get(key)
-        if before is None:
-            lines.append(f"    {key:<20} {'-':>12} {value:>12.6g} {'(new)':>12}")
+    """Old and new summary figures side by side (``None``: a figure that was NaN)."""
+    def cell(value):
+        return f"{'-' if value is None else format(value, '.6g'):>12}"
+
+    old = old or {}
+    lines = [f"    {'figure':<28} {'old':>12} {'new':>12} {'change':>12}"]
+    for key in [*new, *(k for k in old if k not in new)]:
+        before, value = old.get(key), new.get(key)
+        if key not in old:
+            change = "(new)"
+        elif key not in new:
+            change = "(gone)"
         else:
-            lines.append(f"    {key:<20} {before:>12.6g} {value:>12.6g} {value - before:>+12.3g}")
+            change = "-" if before is None or value is None else format(value - before, "+.3g")
+        lines.append(f"    {key:<28} {cell(before)} {cell(value)} {change:>12}")
     return lines
 
 
@@ -372,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.update:
             try:
                 previous = read_reference(name, args.dir)
-            except (FileNotFoundError, ValueError, KeyError):
+            except (FileNotFoundError, ValueError, KeyError):  # ResultsError is a ValueError
                 previous = None
             reference = reference_from_result(result, scenario)
             paths = write_reference(reference, args.dir, name)
@@ -388,6 +373,10 @@ def main(argv: list[str] | None = None) -> int:
             report = check_result(result, name, args.dir)
         except FileNotFoundError as error:
             print(f"{name}: no reference ({error.filename}); run make update-references", file=sys.stderr)
+            failed = True
+            continue
+        except ResultsError as error:
+            print(f"{name}: error: {error}", file=sys.stderr)
             failed = True
             continue
         worst = max(report.usage.values(), default=0.0)

@@ -161,7 +161,8 @@ def run_prepared(scenarios: list[Scenario], prepared: list[tuple], out_dir: Path
                                  {label: summary[label]["outcome"] for label in runs})
         plot_runs(runs, out_dir / "comparison.png", title)
     _print_table(summary, echo)
-    echo(f"  wrote {out_dir / 'summary.json'}" + (", comparison.png" if runs else "") + " and a CSV per scenario run")
+    echo(f"  wrote {out_dir / 'summary.json'}" + (", comparison.png" if runs else "")
+         + " and a CSV per scenario run (its units in NAME.units.json)")
     failed = {label: entry["outcome"] for label, entry in summary.items() if entry["outcome"] != "ok"}
     if failed:
         raise ScenariosFailed(failed)

@@ -10,13 +10,14 @@ from pathlib import Path
 
 from ip3d import work_root
 
-__all__ = ["SOURCE_ROOT", "WORK_ROOT", "PACKAGE_DIR", "CATALOG", "BUILD_DIR", "FMU_DIR", "SYSTEMS_BUILD_DIR",
-           "RESULTS_DIR", "CALIBRATION_FILE"]
+__all__ = ["SOURCE_ROOT", "WORK_ROOT", "PACKAGE_DIR", "CATALOG", "SCENARIO_DIR", "BUILD_DIR", "FMU_DIR",
+           "SYSTEMS_BUILD_DIR", "RESULTS_DIR", "CALIBRATION_FILE"]
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent  # the checkout, or site-packages (modelica/ is shipped)
 WORK_ROOT = work_root()
 PACKAGE_DIR = SOURCE_ROOT / "modelica" / "InvertedPendulum3D"
 CATALOG = SOURCE_ROOT / "modelica" / "fmus.toml"
+SCENARIO_DIR = SOURCE_ROOT / "cosim" / "scenarios"  # the default scenarios of ip3d simulate (*.toml)
 BUILD_DIR = WORK_ROOT / "build"
 FMU_DIR = BUILD_DIR / "fmus"
 SYSTEMS_BUILD_DIR = BUILD_DIR / "systems"  # the packed .ssp files (their .ssd sources: cosim/systems/)

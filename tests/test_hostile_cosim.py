@@ -218,7 +218,7 @@ def test_a_rod_that_falls_is_reported_as_fell(capsys, tmp_path, systems, private
     rows = csv_rows(results / "s.csv")
     assert rows[-1, 0] == pytest.approx(entry["simulated_s"])
     header = (results / "s.csv").read_text().splitlines()[0].split(",")
-    tilt = np.degrees(np.abs(rows[:, [header.index("rig.psi [rad]"), header.index("rig.theta [rad]")]]))
+    tilt = np.degrees(np.abs(rows[:, [header.index("rig.psi"), header.index("rig.theta")]]))
     assert tilt.max(axis=1)[-1] > limit and np.all(tilt.max(axis=1)[:-1] <= limit)  # stopped at the crossing
     assert entry["peak_tilt_deg"] == pytest.approx(tilt.max(), rel=1e-6)
     assert list(private_tmp.iterdir()) == []

@@ -8,6 +8,7 @@ written with the bridge's own log writer and columns.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import struct
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 from cosim.files import OutputError, atomic_write
+from cosim.results import units_path
 from cosim.vision.images import MAX_PIXELS, ImageError
 from hardware_io.bridge import LOG_COLUMNS
 from hardware_io.log import CycleLog
@@ -85,39 +87,58 @@ def test_missing_file_is_named_once(tmp_path, capsys, command):
 
 
 def hostile_logs(tmp_path):
-    """(file, message after 'error: FILE: ') of logs that are not usable by either command."""
+    """(file, (file named, message after 'error: FILE NAMED: ')) of logs (a CSV and its units
+    file) that are not usable by either command."""
     good = write_log(tmp_path / "good.csv").read_bytes()
-    lines = good.split(b"\r\n")
+    lines = good.split(b"\n")
+    header = lines[0]
+    units = dict(LOG_COLUMNS)
     cases = {}
 
-    def make(name, content: bytes, message):
+    def make(name, content: bytes, message, units=units, named=None):
         (tmp_path / name).write_bytes(content)
-        cases[name] = message
+        sidecar = units_path(tmp_path / name)
+        if units is not None:
+            sidecar.write_bytes(units if isinstance(units, bytes) else json.dumps(units).encode())
+        cases[name] = (sidecar if named == "units" else tmp_path / name, message)
 
-    make("latin1.csv", good.replace(b"time [s]", b"t\xe9mps [s]"), "line 1 is not UTF-8 text (byte 0xe9), not a bridge log")
+    def renamed(old: bytes, new: bytes) -> bytes:
+        """The log with a column renamed in its header."""
+        cells = header.split(b",")
+        return b"\n".join([b",".join(new if cell == old else cell for cell in cells)] + lines[1:])
+
+    make("latin1.csv", renamed(b"time", b"t\xe9mps"), "line 1 is not UTF-8 text (byte 0xe9), not a bridge log")
     make("utf16.csv", good.decode().encode("utf-16"), "line 1 is not UTF-8 text (byte 0xff), not a bridge log")
     make("binary.csv", b"\x89PNG\r\n\x1a\n" + bytes(range(256)), "line 1 is not UTF-8 text (byte 0x89), not a bridge log")
-    make("nul.csv", b"\r\n".join(lines[:3] + [b"\0\0\0\0"] + lines[4:]), "line 4 holds a NUL byte (binary data), not a bridge log")
+    make("nul.csv", b"\n".join(lines[:3] + [b"\0\0\0\0"] + lines[4:]), "line 4 holds a NUL byte (binary data), not a bridge log")
     make("empty.csv", b"", "empty file, not a bridge log")
     make("blank.csv", b"\n \n", "line 1 is empty: no header, not a bridge log")
-    make("header_only.csv", lines[0] + b"\r\n", "no cycles in the log (only its header): nothing for {command}")
-    make("torn_header.csv", lines[0][:20], "the header has no line end: no complete line, not a bridge log")
-    make("no_time.csv", good.replace(b"time [s]", b"clock [s]"), "line 1: no 'time' column in the header, not a bridge log")
-    make("no_x.csv", good.replace(b"x_m [m]", b"x_mm [mm]"), "no column 'x_m' in the header ({command} needs")
-    make("mm.csv", good.replace(b"x_m [m]", b"x_m [mm]"), "line 1: column 'x_m' has [mm], expected [m]")
-    make("no_unit.csv", good.replace(b"x_m [m]", b"x_m"), "line 1: column 'x_m' has no unit, expected [m]")
-    make("twice.csv", good.replace(b"y_m [m]", b"x_m [m]"), "line 1: column 'x_m' appears twice in the header")
+    make("header_only.csv", header + b"\n", "no cycles in the log (only its header): nothing for {command}")
+    make("torn_header.csv", header[:20], "the header has no line end: no complete line, not a bridge log")
+    make("no_time.csv", renamed(b"time", b"clock"), "line 1: no 'time' column in the header, not a bridge log")
+    make("no_x.csv", renamed(b"x_m", b"x_mm"), "no column 'x_m' in the header ({command} needs",
+         units={("x_mm" if name == "x_m" else name): unit for name, unit in units.items()})
+    make("mm.csv", good, "column 'x_m' has [mm], expected [m]", units={**units, "x_m": "mm"}, named="units")
+    make("no_unit.csv", good, "column 'x_m' has no unit, expected [m]", units={**units, "x_m": ""}, named="units")
+    make("twice.csv", renamed(b"y_m", b"x_m"), "line 1: column 'x_m' appears twice in the header")
+    make("no_units_file.csv", good, f"no units file {tmp_path / 'no_units_file.units.json'} beside it", units=None)
+    make("units_not_json.csv", good, "line 1: not JSON (", units=b"time: s\n", named="units")
+    make("units_list.csv", good, "expected a JSON object of column -> unit, got list", units=b"[]", named="units")
+    make("unit_number.csv", good, "the unit of 'x_m' is 1, not a string", units={**units, "x_m": 1}, named="units")
+    make("units_short.csv", good, "no unit for the column 'rig_seq' of",
+         units={name: unit for name, unit in units.items() if name != "rig_seq"}, named="units")
+    make("units_extra.csv", good, "unit for 'z_m', not column of", units={**units, "z_m": "m"}, named="units")
     cells = lines[6].split(b",")
-    make("text_cell.csv", b"\r\n".join(lines[:6] + [b",".join([cells[0], b"five", *cells[2:]])] + lines[7:]),
+    make("text_cell.csv", b"\n".join(lines[:6] + [b",".join([cells[0], b"five", *cells[2:]])] + lines[7:]),
          "line 7, column 'cycle': 'five' is not a number")
-    make("fields.csv", b"\r\n".join(lines[:8] + [lines[8] + b",7"] + lines[9:]),
+    make("fields.csv", b"\n".join(lines[:8] + [lines[8] + b",7"] + lines[9:]),
          f"line 9 has {len(LOG_COLUMNS) + 1} fields, the header {len(LOG_COLUMNS)}")
-    make("gap.csv", b"\r\n".join(lines[:9] + [b""] + lines[9:]), "line 10 is empty")
-    make("quote.csv", b"\r\n".join(lines[:9] + [b'"0.1,2'] + lines[9:]),
+    make("gap.csv", b"\n".join(lines[:9] + [b""] + lines[9:]), "line 10 is empty")
+    make("quote.csv", b"\n".join(lines[:9] + [b'"0.1,2'] + lines[9:]),
          "line 10 has 1 field, the header 23 (a quoted field runs from there to line")
-    make("long_field.csv", b"\r\n".join(lines[:9] + [b"9" * 200000] + lines[9:]),
+    make("long_field.csv", b"\n".join(lines[:9] + [b"9" * 200000] + lines[9:]),
          "line 10: field larger than field limit (131072), not a bridge log")
-    make("long_line.csv", b"\r\n".join(lines[:9] + [b"9," * 600000] + lines[9:]),
+    make("long_line.csv", b"\n".join(lines[:9] + [b"9," * 600000] + lines[9:]),
          "line 10 is longer than 1048576 bytes, not a bridge log")
     return cases
 
@@ -127,13 +148,13 @@ def test_unusable_logs_are_refused_with_file_and_line(tmp_path, capsys, command)
     (tmp_path / "a_directory.csv").mkdir()
     os.mkfifo(tmp_path / "a_pipe.csv")  # reading it would wait for a writer for ever
     cases = hostile_logs(tmp_path)
-    cases["a_directory.csv"] = "is a directory, not a bridge log"
-    cases["a_pipe.csv"] = "not a regular file, not a bridge log"
-    for name, message in cases.items():
+    cases["a_directory.csv"] = (tmp_path / "a_directory.csv", "is a directory, not a bridge log")
+    cases["a_pipe.csv"] = (tmp_path / "a_pipe.csv", "not a regular file, not a bridge log")
+    for name, (named, message) in cases.items():
         status, out, err = run(capsys, command, tmp_path / name)
         line = single_error(err)
         assert status == 2, (name, err)
-        assert line.startswith(f"error: {tmp_path / name}: {message.format(command=command)}"), (name, line)
+        assert line.startswith(f"error: {named}: {message.format(command=command)}"), (name, line)
         assert not out and not (tmp_path / name).with_suffix(".png").exists()
 
 

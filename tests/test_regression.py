@@ -8,6 +8,7 @@ from fmpy import read_model_description
 
 from cosim import references
 from cosim.master import simulate
+from cosim.metrics import scenario_summary
 from cosim.references import Reference, Tube, compare, load_reference_scenario, read_reference, tube
 from cosim.scenario import SCENARIO_DIR, build_system
 from fmus.build import FMU_DIR
@@ -80,7 +81,8 @@ def test_summary_figures_match_reference(systems):
     for name in SCENARIOS:
         result = run(name)
         stored = read_reference(name).meta["summary"]
-        for key, value in references.summary(result.time, result.columns).items():
+        setpoints = load_reference_scenario(SCENARIO_DIR / f"{name}.toml").setpoints
+        for key, value in scenario_summary(result, setpoints).items():
             assert value == pytest.approx(stored[key], rel=1e-3, abs=1e-3), key
 
 
