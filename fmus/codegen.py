@@ -20,7 +20,7 @@ from .symbolic import SymbolicModel
 __all__ = ["casadi_functions", "write_sources", "SHELL_DIR", "SHELL_SOURCES"]
 
 SHELL_DIR = Path(__file__).with_name("shell")
-SHELL_SOURCES = ("fmi2_shell.c", "ip3d_model.h")
+SHELL_SOURCES = ("fmi2_shell.c", "integrators.c", "integrators.h", "ip3d_model.h")
 PREFIX = "ip3d_eq_"
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from fmus.build import c_compiler, fmi_include
-from fmus.codegen import SHELL_DIR
+from fmus.codegen import SHELL_DIR, SHELL_SOURCES
 
 C_DIR = Path(__file__).parent / "c"
 
@@ -127,7 +127,8 @@ def compile_model(name: str, binary: Path, extra_flags: tuple[str, ...] = ()) ->
     binary.parent.mkdir(parents=True, exist_ok=True)
     command = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", "-Wall", "-Wextra",
                "-Werror", *extra_flags, "-I", str(fmi_include()), "-I", str(SHELL_DIR), "-I", str(C_DIR),
-               str(SHELL_DIR / "fmi2_shell.c"), str(C_DIR / f"model_{name}.c"), "-o", str(binary), "-lm"]
+               *[str(SHELL_DIR / n) for n in SHELL_SOURCES if n.endswith(".c")], str(C_DIR / f"model_{name}.c"),
+               "-o", str(binary), "-lm"]
     completed = subprocess.run(command, capture_output=True, text=True)
     assert completed.returncode == 0, f"{' '.join(command)}\n{completed.stderr}"
 

@@ -31,9 +31,11 @@
  *   indicator within one integrator step are not seen (after an event the first step is
  *   small: Hairer's starting step estimate).
  *
- * Co-Simulation integrator. Dormand-Prince 5(4) with error control, relative tolerance
- * from fmi2SetupExperiment (else the model's default), absolute tolerance ABS_TOL_FACTOR
- * times the relative one. solver.fixed_step = h > 0 selects classical Runge-Kutta 4 with
+ * Co-Simulation integrator (the methods and their constants in integrators.c; this file
+ * drives them through events and asserts). Dormand-Prince 5(4) with error control,
+ * relative tolerance from fmi2SetupExperiment (else the model's default), absolute
+ * tolerance ABS_TOL_FACTOR times the relative one. solver.fixed_step = h > 0 selects
+ * classical Runge-Kutta 4 with
  * equal steps of at most about h: each stretch between events of length L takes
  * n = ceil(L/h - FIXED_STEP_SLACK) steps (at least one) of L/n. fmi2DoStep refuses (before
  * any work, changing nothing) an h below FIXED_STEP_MIN_RELATIVE * max(1, |t|) (the time
@@ -54,6 +56,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "integrators.h"
 #include "ip3d_model.h"
 
 #define M (&ip3d_model)
@@ -66,12 +69,9 @@
 #define MAX_EVENTS_PER_DOSTEP 100000  /* more means chattering (or a Zeno model) */
 #define FIXED_STEP_MAX_COUNT 1e9      /* RK4 steps per fmi2DoStep */
 #define FIXED_STEP_MIN_RELATIVE 1e-12 /* smallest fixed step relative to max(1, |t|) */
-#define FIXED_STEP_SLACK 1e-9         /* L/h = 10 + 1e-10 is 10 steps, not 11 */
-#define ABS_TOL_FACTOR 1e-2           /* absolute tolerance / relative: states of order 0.01 to 1 */
-#define STEP_SAFETY 0.9               /* step size controller: h * SAFETY * err^(-1/5) */
-#define STEP_GROWTH_MAX 5.0
-#define STEP_SHRINK_MIN 0.2
 #define STEP_MIN_RELATIVE 1e-14       /* smaller adaptive steps are a failure */
+#define STOP_SNAP_RELATIVE 1e-12      /* a step ending this close before the stop time goes to it */
+#define COMMUNICATION_POINT_TOLERANCE 1e-9 /* relative: currentCommunicationPoint vs the FMU's time */
 #define MAX_STEPS_PER_DOSTEP 1000000
 #define NEWTON_MAX_ITERATIONS 100     /* of the initialization system */
 #define NEWTON_MAX_HALVINGS 30        /* step halvings while the residual does not decrease */
@@ -202,8 +202,9 @@ typedef struct {
     /* event scratch */
     double *z, *d_new, *x_new;
     unsigned char *sign_a, *sign_b;
-    /* integrator scratch */
-    double *xtmp, *xhi, *k[7];
+    /* integrator scratch: a step's result, the bracket's right end; the methods' own */
+    double *xtmp, *xhi;
+    ip3d_integrator integrator;
     unsigned char *rollback; /* the FMU state at the start of fmi2DoStep */
     /* CasADi work memory, sized for the largest function */
     const double **arg;
@@ -397,6 +398,9 @@ static int eval_ode(instance *c, double t, const double *x, double *dx) {
     res[0] = dx;
     return eval_model(c, &M->ode, t, x, NULL, res, 1);
 }
+
+/* eval_ode as the integrators' derivative callback. */
+static int ode_rhs(void *context, double t, const double *x, double *dx) { return eval_ode((instance *)context, t, x, dx); }
 
 static void invalidate(instance *c) {
     c->values_current = 0;
@@ -810,7 +814,8 @@ static void free_instance(instance *c) {
     release(c, c->sign_b);
     release(c, c->xtmp);
     release(c, c->xhi);
-    for (i = 0; i < 7; i++) release(c, c->k[i]);
+    for (i = 0; i < DP_STAGES; i++) release(c, c->integrator.k[i]);
+    release(c, c->integrator.x_trial);
     release(c, c->rollback);
     release(c, (void *)c->arg);
     release(c, c->res);
@@ -901,10 +906,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->rollback = (unsigned char *)allocate(c, snapshot_size(), 1);
     ok = c->instance_name && c->values && c->jacobian && c->jacobian_nz && c->assert_values && c->assert_warned && c->z && c->d_new && c->x_new && c->sign_a && c->sign_b &&
          c->xtmp && c->xhi && c->rollback;
-    for (i = 0; i < 7; i++) {
-        c->k[i] = (double *)allocate(c, (size_t)n_x, sizeof(double));
-        ok = ok && c->k[i];
+    for (i = 0; i < DP_STAGES; i++) {
+        c->integrator.k[i] = (double *)allocate(c, (size_t)n_x, sizeof(double));
+        ok = ok && c->integrator.k[i];
     }
+    c->integrator.x_trial = (double *)allocate(c, (size_t)n_x, sizeof(double));
+    ok = ok && c->integrator.x_trial;
+    c->integrator.n = n_x;
+    c->integrator.rhs = ode_rhs;
+    c->integrator.context = c;
     c->arg = (const double **)allocate(c, (size_t)ws.n_arg, sizeof(double *));
     c->res = (double **)allocate(c, (size_t)ws.n_res, sizeof(double *));
     c->iw = (ip3d_int *)allocate(c, (size_t)ws.n_iw, sizeof(ip3d_int));
@@ -998,8 +1008,7 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 }
 
 /* ---- get and set ---- */
-/* Whether a variable of this kind can be set in the current state (the state table has
- * already admitted the call). */
+/* Whether the initial equations determine p[index] (a parameter with fixed = false). */
 static int solved_parameter(int index) {
     int i;
     for (i = 0; i < M->n_init_parameters; i++)
@@ -1007,14 +1016,21 @@ static int solved_parameter(int index) {
     return 0;
 }
 
+/* The states in which a variable of each kind may be set (FMI 2.0, section 3.2.3; 0:
+ * never). A state only when its start is exact, a parameter only when the initial
+ * equations do not determine it. */
+static const int SETTABLE[N_KINDS] = {
+    [K_PARAMETER] = S_BEFORE_INIT, [K_STATE] = S_BEFORE_INIT, [K_INPUT] = S_ANY, [K_SHELL] = S_BEFORE_INIT,
+};
+
+/* Whether variable `index` of kind k can be set in the current state (ALLOWED has already
+ * admitted the call). */
 static int settable(const instance *c, kind k, int index) {
-    int before_init = (c->state & S_BEFORE_INIT) != 0;
+    if (k == N_KINDS || !(c->state & SETTABLE[k])) return 0;
     switch (k) {
-    case K_INPUT: return 1;
-    case K_PARAMETER: return before_init && !solved_parameter(index);
-    case K_SHELL: return before_init;
-    case K_STATE: return before_init && M->state_start_exact[index];
-    default: return 0;
+    case K_PARAMETER: return !solved_parameter(index);
+    case K_STATE: return M->state_start_exact[index];
+    default: return 1;
     }
 }
 
@@ -1065,7 +1081,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         if (k == K_PARAMETER && solved_parameter((int)vr[i] - vr_offset(K_PARAMETER)))
             return fail(c, "fmi2SetReal: %s is determined by the initial equations (fixed = false): it cannot be set",
                         real_name(vr[i]));
-        if (!settable(c, k, (int)vr[i] - vr_offset(k == K_PARAMETER ? K_PARAMETER : K_STATE)))
+        if (!settable(c, k, (int)vr[i] - vr_offset(k)))
             return fail(c, "fmi2SetReal: %s cannot be set in %s", real_name(vr[i]), state_name(c->state));
         if (k == K_SHELL) {
             if (value[i] < 0)
@@ -1152,7 +1168,7 @@ static fmi2Status set_discrete(instance *c, function_id f, discrete_type type, c
     for (i = 0; i < nvr; i++) {
         const ip3d_discrete_ref *r = known_discrete_ref(c, f, type, vr[i]);
         if (r == NULL) return fmi2Error;
-        if (!settable(c, area_kind(r->area), 0))
+        if (!settable(c, area_kind(r->area), r->index))
             return fail(c, "%s: %s cannot be set in %s", ALLOWED[f].name, r->name, state_name(c->state));
         if (type == T_BOOLEAN && value[i] != fmi2True && value[i] != fmi2False)
             return fail(c, "%s: value %d of %s is neither fmi2True (1) nor fmi2False (0)", ALLOWED[f].name, value[i], r->name);
@@ -1496,85 +1512,7 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nomi
     return fmi2OK;
 }
 
-/* ---- Co-Simulation: the embedded integrators ---- */
-/* Dormand-Prince 5(4) tableau. */
-static const double DP_C[7] = {0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1};
-static const double DP_A[7][6] = {
-    {0, 0, 0, 0, 0, 0},
-    {1.0 / 5, 0, 0, 0, 0, 0},
-    {3.0 / 40, 9.0 / 40, 0, 0, 0, 0},
-    {44.0 / 45, -56.0 / 15, 32.0 / 9, 0, 0, 0},
-    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729, 0, 0},
-    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656, 0},
-    {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
-/* fifth-order weights minus the embedded fourth-order ones */
-static const double DP_E[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
-
-/* One Dormand-Prince step of size h from (t, x), with k[0] = f(t, x) given: the
- * fifth-order result into out, f there into k[6] (FSAL), the scaled error norm into *err.
- * Nonzero when an evaluation failed. */
-static int dp_step(instance *c, double t, const double *x, double h, double *out, double *err) {
-    int n = M->n_states, i, s, j;
-    double rtol = c->tolerance, atol = rtol * ABS_TOL_FACTOR;
-    for (s = 1; s < 7; s++) {
-        for (i = 0; i < n; i++) {
-            double acc = x[i];
-            for (j = 0; j < s; j++) acc += h * DP_A[s][j] * c->k[j][i];
-            out[i] = acc;
-        }
-        if (eval_ode(c, t + DP_C[s] * h, out, c->k[s])) return 1;
-    }
-    *err = 0.0;
-    for (i = 0; i < n; i++) {
-        double e = 0.0, scale;
-        for (s = 0; s < 7; s++) e += DP_E[s] * c->k[s][i];
-        scale = atol + rtol * fmax(fabs(x[i]), fabs(out[i]));
-        *err = fmax(*err, fabs(h * e) / scale);
-    }
-    if (!isfinite(*err)) *err = 1e10;
-    return 0;
-}
-
-/* One classical Runge-Kutta 4 step of size h from (t, x) into out (k[0..3] as scratch). */
-static int rk4_step(instance *c, double t, const double *x, double h, double *out) {
-    int n = M->n_states, i;
-    int failed = eval_ode(c, t, x, c->k[0]);
-    for (i = 0; i < n; i++) out[i] = x[i] + 0.5 * h * c->k[0][i];
-    failed = failed || eval_ode(c, t + 0.5 * h, out, c->k[1]);
-    for (i = 0; i < n; i++) out[i] = x[i] + 0.5 * h * c->k[1][i];
-    failed = failed || eval_ode(c, t + 0.5 * h, out, c->k[2]);
-    for (i = 0; i < n; i++) out[i] = x[i] + h * c->k[2][i];
-    failed = failed || eval_ode(c, t + h, out, c->k[3]);
-    for (i = 0; i < n; i++) out[i] = x[i] + h / 6.0 * (c->k[0][i] + 2 * c->k[1][i] + 2 * c->k[2][i] + c->k[3][i]);
-    return failed;
-}
-
-/* The first step of the adaptive integrator from (t, x) with k[0] = f(t, x): Hairer,
- * Norsett and Wanner, Solving ODEs I, section II.4 (for order 5), at most span. */
-static double starting_step(instance *c, double t, const double *x, double span) {
-    int n = M->n_states, i;
-    double rtol = c->tolerance, atol = rtol * ABS_TOL_FACTOR, d0 = 0, d1 = 0, d2 = 0, h0, h1;
-    if (n == 0) return span;
-    for (i = 0; i < n; i++) {
-        double scale = atol + rtol * fabs(x[i]);
-        d0 += (x[i] / scale) * (x[i] / scale);
-        d1 += (c->k[0][i] / scale) * (c->k[0][i] / scale);
-    }
-    d0 = sqrt(d0 / n);
-    d1 = sqrt(d1 / n);
-    h0 = fmin(span, d0 < 1e-5 || d1 < 1e-5 ? 1e-6 : 0.01 * d0 / d1);
-    for (i = 0; i < n; i++) c->xtmp[i] = x[i] + h0 * c->k[0][i];
-    if (eval_ode(c, t + h0, c->xtmp, c->k[1])) return h0;
-    for (i = 0; i < n; i++) {
-        double scale = atol + rtol * fabs(x[i]), diff = (c->k[1][i] - c->k[0][i]) / scale;
-        d2 += diff * diff;
-    }
-    d2 = sqrt(d2 / n) / h0;
-    if (!isfinite(d2)) return h0;
-    h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 1.0 / 5);
-    return fmin(fmin(100 * h0, h1), span);
-}
-
+/* ---- Co-Simulation: driving the integrators (integrators.c) through events ---- */
 /* A sign change of the indicators over the step (ta, xa) -> (tb, xb): brackets the first
  * crossing by bisection (each trial reached by one step of the same method from ta; for
  * Dormand-Prince k[0] must still be f(ta, xa)), leaves x and time at the bracket's right
@@ -1587,7 +1525,8 @@ static fmi2Status locate_state_event(instance *c, int adaptive, double ta, const
         double mid = lo + 0.5 * (hi - lo);
         int failed;
         if (!(mid > lo && mid < hi)) break;
-        failed = adaptive ? dp_step(c, ta, xa, mid - ta, c->xtmp, &err) : rk4_step(c, ta, xa, mid - ta, c->xtmp);
+        failed = adaptive ? ip3d_dp_step(&c->integrator, c->tolerance, ta, xa, mid - ta, c->xtmp, &err)
+                          : ip3d_rk4_step(&c->integrator, ta, xa, mid - ta, c->xtmp);
         if (failed) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %.17g", mid);
         if (indicator_signs(c, F_DO_STEP, mid, c->xtmp, c->sign_b) != fmi2OK) return fmi2Error;
         if (memcmp(c->sign_a, c->sign_b, (size_t)M->n_event_indicators) != 0) {
@@ -1616,17 +1555,17 @@ static fmi2Status signs_changed(instance *c, double tb, const double *xb, int *c
 static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_event) {
     int n = M->n_states, steps = 0, changed;
     double *x = c->x, t = c->time, h = c->step_size, err;
-    if (eval_ode(c, t, x, c->k[0])) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
-    if (!all_finite(c->k[0], n)) return fail(c, "fmi2DoStep: derivatives are not finite at t = %g", t);
-    if (!(h > 0)) h = starting_step(c, t, x, t_stop - t);
+    if (eval_ode(c, t, x, c->integrator.k[0])) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
+    if (!all_finite(c->integrator.k[0], n)) return fail(c, "fmi2DoStep: derivatives are not finite at t = %g", t);
+    if (!(h > 0)) h = ip3d_dp_starting_step(&c->integrator, c->tolerance, t, x, t_stop - t);
     while (t < t_stop) {
         double h_try = h;
         int last = 0;
-        if (t + h_try >= t_stop - 1e-12 * fabs(t_stop)) {
+        if (t + h_try >= t_stop - STOP_SNAP_RELATIVE * fabs(t_stop)) {
             h_try = t_stop - t;
             last = 1;
         }
-        if (dp_step(c, t, x, h_try, c->xtmp, &err)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
+        if (ip3d_dp_step(&c->integrator, c->tolerance, t, x, h_try, c->xtmp, &err)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
         if (err <= 1.0) {
             double tb = last ? t_stop : t + h_try;
             if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
@@ -1636,16 +1575,11 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
             }
             if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
             memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
-            memcpy(c->k[0], c->k[6], sizeof(double) * (size_t)n);
+            ip3d_dp_accept(&c->integrator);
             memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
             t = tb;
         }
-        {
-            double factor = err > 0 ? STEP_SAFETY * pow(err, -0.2) : STEP_GROWTH_MAX;
-            factor = fmin(STEP_GROWTH_MAX, fmax(STEP_SHRINK_MIN, factor));
-            if (!last || err > 1.0) h = h_try * factor;
-            else h = fmax(h, h_try * factor); /* a step shortened to hit t_stop says little */
-        }
+        h = ip3d_dp_next_step(h, h_try, err, last);
         if (h < STEP_MIN_RELATIVE * fmax(1.0, fabs(t)))
             return fail(c, "fmi2DoStep: step size %g too small at t = %.17g (tolerance %g)", h, t, c->tolerance);
         if (++steps > MAX_STEPS_PER_DOSTEP)
@@ -1656,22 +1590,15 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
     return fmi2OK;
 }
 
-/* The number of RK4 steps for a stretch of length span (checked: at most about
- * FIXED_STEP_MAX_COUNT). */
-static long long fixed_step_count(double span, double step) {
-    double count = ceil(span / step - FIXED_STEP_SLACK);
-    return count < 1 ? 1 : (long long)count;
-}
-
 /* Runge-Kutta 4 from the current time to t_stop in equal steps, or to the first state event. */
 static fmi2Status integrate_fixed(instance *c, double t_stop, double step, int *state_event) {
     int n = M->n_states, changed;
     double *x = c->x, t0 = c->time, h;
-    long long k, count = fixed_step_count(t_stop - t0, step);
+    long long k, count = ip3d_rk4_step_count(t_stop - t0, step); /* fmi2DoStep checked: at most about FIXED_STEP_MAX_COUNT */
     h = (t_stop - t0) / (double)count;
     for (k = 0; k < count; k++) {
         double ta = t0 + (double)k * h, tb = k + 1 == count ? t_stop : t0 + (double)(k + 1) * h;
-        if (rk4_step(c, ta, x, h, c->xtmp)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", ta);
+        if (ip3d_rk4_step(&c->integrator, ta, x, h, c->xtmp)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", ta);
         if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
         if (changed) {
             *state_event = 1;
@@ -1728,7 +1655,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     if (!(communicationStepSize > 0) || !isfinite(communicationStepSize))
         return fail(c, "fmi2DoStep: communicationStepSize must be > 0, got %g", communicationStepSize);
     if (!isfinite(currentCommunicationPoint) ||
-        fabs(currentCommunicationPoint - c->time) > 1e-9 * fmax(1.0, fabs(c->time)))
+        fabs(currentCommunicationPoint - c->time) > COMMUNICATION_POINT_TOLERANCE * fmax(1.0, fabs(c->time)))
         return fail(c, "fmi2DoStep: currentCommunicationPoint %.17g differs from the FMU's time %.17g",
                     currentCommunicationPoint, c->time);
     t_end = currentCommunicationPoint + communicationStepSize;
