@@ -14,9 +14,9 @@ The dialect
 ``NAME.units.json``
     Beside it (:func:`units_path`), written before the first row: a JSON object mapping
     every column, in order, to its unit (``""`` for none): ``{"time": "s", "rig.psi":
-    "rad", ...}``. A second header row of units would make both readers above take every
-    column as text, and units inside the names (``rig.psi [rad]``, the old header) would
-    make the names differ from the variables'.
+    "rad", ...}``. A second header row of units would make FMPy's reader fail and pandas
+    read every column as text; units inside the names (``rig.psi [rad]``, the old header)
+    made the names differ from the variables'.
 
 Rows are written whole (one system call per block of rows), so a crash cannot tear a line
 on its own; a last line without its line end (a power cut, a full disk) is dropped when
