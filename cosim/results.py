@@ -144,9 +144,14 @@ class CsvStream:
                              f"({', '.join(self.columns)})")
         number, cells = self._number, []
         for name, value in zip(self.columns, values):
-            if value is None:
+            kind = type(value)  # the bridge's types first: this runs every cycle
+            if kind is float:
+                cells.append(number % value)
+            elif kind is int:
+                cells.append(str(value))
+            elif value is None:
                 cells.append("nan")
-            elif isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+            elif isinstance(value, np.integer):
                 cells.append(str(int(value)))
             elif isinstance(value, (float, bool, np.floating)):
                 cells.append(number % value)
