@@ -35,11 +35,31 @@ def settling_time(time, signal, target=0.0, band=0.02):
 
 
 def scenario_summary(result, setpoint_steps=()) -> dict:
-    """Figures of a co-simulated scenario (``result``: a :class:`cosim.master.Result`).
+    """Figures of a co-simulated scenario: the one run summary, of ``ip3d simulate``'s
+    ``summary.json`` and of the references' ``NAME.json`` (:mod:`cosim.references`).
 
     The start transient is measured up to the first setpoint step; after it, the 2 %
     settling time and the overshoot of the stepped cart axis, relative to the step size.
     A run that ended early (it fell, it failed) gives the figures of the part it ran.
+
+    Parameters
+    ----------
+    result : cosim.master.Result
+        At least ``rig.psi``, ``rig.theta``, ``rig.x``, ``rig.y``, ``controller.Vx``,
+        ``controller.Vy``; ``setpoints.x_ref`` / ``setpoints.y_ref`` if the run has
+        setpoints (else 0), the ``camera.*`` truth signals of the vision sensor if any.
+    setpoint_steps : sequence of (float, dict)
+        The scenario's setpoint steps (time [s], changed setpoints).
+
+    Returns
+    -------
+    dict
+        ``peak_tilt_deg``, ``settling_time_tilt_s``, ``settling_time_cart_s``,
+        ``peak_voltage_V``, ``final_cart_offset_mm`` (distance of the cart from its
+        setpoint at the end); with a step ``step_settling_time_s`` and
+        ``step_overshoot_pct``; with the vision sensor ``vision_angle_error_rms_deg``,
+        ``vision_angle_error_max_deg`` and ``vision_lost_fraction``. NaN for a signal
+        that has not settled; empty for a run without a communication point.
     """
     t = result.time
     if len(t) == 0:  # a run that failed before its first communication point
