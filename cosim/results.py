@@ -106,25 +106,27 @@ class CsvStream:
         Raises
         ------
         OSError
-            The CSV cannot be created.
-        cosim.files.OutputError
-            The units file cannot be written.
+            The CSV or its units file cannot be written, or ``path`` is there and is not
+            a regular file (a device or a pipe has no place for the units beside it).
         """
-        from .files import atomic_write
+        from .files import OutputError, atomic_write
 
         names = list(names)
         _check_names(self.path, names)
+        if self.path.exists() and not self.path.is_file():
+            raise OSError(f"{self.path} is not a regular file")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.units_path.unlink(missing_ok=True)  # an older run's units never pose as this one's
         self._file = open(self.path, "wb", buffering=0)
         self.columns = names
         self._format = ",".join([self._number] * len(names)) + "\n"
-        try:
+        try:  # replaces an older run's units file, which would pose as this one's
             with atomic_write(self.units_path, "units file") as partial:
                 partial.write_text(json.dumps({n: str(units.get(n) or "") for n in names}, indent=1) + "\n")
             self._write_all(",".join(names) + "\n")
-        except BaseException:  # no CSV without its units
+        except BaseException as error:  # no CSV without its units
             self.discard()
+            if isinstance(error, OutputError):
+                raise OSError(str(error)) from None
             raise
 
     def write(self, rows: np.ndarray) -> None:
@@ -190,8 +192,9 @@ class CsvStream:
         """Close and remove the file and its units file (a run that produced no row)."""
         self._pending, self._pending_rows = [], 0
         self.close()
-        self.path.unlink(missing_ok=True)
-        self.units_path.unlink(missing_ok=True)
+        for path in (self.path, self.units_path):
+            if path.is_file():  # not what stood in the way (a directory named so)
+                path.unlink()
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray], units: dict[str, str], digits: int = 9) -> Path:

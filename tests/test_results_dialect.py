@@ -177,3 +177,12 @@ def test_the_scenarios_have_one_location():
 
     assert scenario.SCENARIO_DIR is paths.SCENARIO_DIR and references.SCENARIO_DIR is paths.SCENARIO_DIR
     assert sorted(p.stem for p in paths.SCENARIO_DIR.glob("*.toml")) == ["lqr", "mrac"]
+
+
+def test_a_units_file_that_cannot_be_written_leaves_no_csv(tmp_path):
+    (tmp_path / "run.units.json").mkdir()  # in the way of the units file
+    with pytest.raises(OSError, match=r"run\.units\.json: is a directory"):
+        CsvStream(tmp_path / "run.csv").open(["time"], {"time": "s"})
+    assert not (tmp_path / "run.csv").exists()
+    with pytest.raises(OSError, match="is not a regular file"):
+        CsvStream(tmp_path / "run.units.json").open(["time"], {"time": "s"})
