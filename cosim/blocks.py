@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BlockError", "RunStopped", "Block", "FmuBlock", "SampledSensor", "SetpointSchedule", "PulseDisturbance",
-           "FallMonitor"]
+__all__ = ["BlockError", "RunStopped", "Block", "FmuBlock", "SampleHold", "SampledSensor", "SetpointSchedule",
+           "PulseDisturbance", "FallMonitor"]
 
 
 class BlockError(RuntimeError):
@@ -81,6 +81,12 @@ class Block:
 
 class FmuBlock(Block):
     """An FMU instantiated for Co-Simulation with FMPy.
+
+    The runtime layer of every FMU we run: the co-simulation master, ``ip3d sweep``, the
+    linearization (:mod:`cosim.linearize`), the bridge's controller and the virtual rig's
+    plant. Each instance has its own FMI callbacks, whose logger keeps the FMU's last
+    messages; every failing FMI call raises :class:`BlockError` through :meth:`failure`,
+    with those messages as its detail.
 
     Parameters
     ----------
@@ -148,24 +154,51 @@ class FmuBlock(Block):
                 return f"{name} = {value:g} is {text} {float(limit):g} ({self.path.name}, modelDescription.xml)"
         return None
 
+    # ---- errors ----
+    def failure(self, call: str, t: float, fallback: str) -> BlockError:
+        """The :class:`BlockError` of a failed FMI ``call`` at ``t`` [s].
+
+        Its detail is what the FMU logged (its last 20 messages), else ``fallback`` (what
+        FMPy or the caller knows: "fmi2DoStep failed with status 3 (error)").
+        """
+        return BlockError(self.name, call, t, "; ".join(self._messages) or fallback)
+
+    def _call(self, call: str, t: float, function, *args, **kwargs):
+        """``function(*args, **kwargs)``; an exception becomes :meth:`failure` of ``call``."""
+        try:
+            return function(*args, **kwargs)
+        except Exception as error:  # FMPy raises a bare Exception (or FMICallException) on an error status
+            raise self.failure(call, t, str(error)) from None
+
     # ---- life cycle ----
-    def start(self, t0: float) -> None:
-        md = self.model_description
-        if md.coSimulation is None:
-            raise BlockError(self.name, "load", t0, f"{self.path.name} has no Co-Simulation interface")
+    def check_start_values(self, t0: float) -> None:
+        """Raise :class:`BlockError` if a value of ``parameters`` cannot be a start value."""
         problems = [p for p in (self.start_value_problem(n, v) for n, v in self.parameters.items()) if p]
         if problems:
             raise BlockError(self.name, "fmi2SetReal (parameters)", t0, "; ".join(problems))
+
+    def start(self, t0: float) -> None:
+        if self.model_description.coSimulation is None:
+            raise BlockError(self.name, "load", t0, f"{self.path.name} has no Co-Simulation interface")
+        self.check_start_values(t0)
         try:
-            self._start(t0)
+            self._instantiate(t0)
+            self.initialize(t0)
         except BaseException:  # a half-started FMU: free what exists, remove its folder
             self.stop()
             raise
 
-    def _start(self, t0: float) -> None:
-        from fmpy import calloc, extract, free
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, \
-            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    def _instantiate(self, t0: float) -> None:
+        """Extract the FMU, load its library and ``fmi2Instantiate`` it with this block's callbacks.
+
+        Not ``fmpy.instantiate_fmu``: given a logger, it registers the callbacks with FMPy's
+        native logger proxy, which has one target for the whole process (the last FMU
+        instantiated would receive every FMU's messages, or a freed one: DEVELOPERS.md);
+        without one it uses FMPy's default callbacks, which print the messages instead of
+        keeping them for the error.
+        """
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Slave
 
         md = self.model_description
         self._workdir = tempfile.mkdtemp(prefix=f"ip3d-{self.name}-")
@@ -173,32 +206,25 @@ class FmuBlock(Block):
             unzipdir = extract(str(self.path), self._workdir)
         except Exception as error:
             raise BlockError(self.name, "extract", t0, f"{self.path.name}: {error}") from None
-
-        messages = self._messages
-
-        def logger(environment, instance, status, category, message):
-            # the shell passes the text as the format, its '%' doubled (fmi2_shell.c)
-            text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-            messages.append(text.replace("%%", "%"))
-
-        callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(logger)  # referenced here: ctypes does not keep it
-        callbacks.logger = self._logger
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._callbacks = callbacks  # keep alive as long as the FMU
         cwd = os.getcwd()
         try:
             fmu = self._call("load", t0, FMU2Slave, guid=md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
         finally:  # FMPy changes into the library's folder and stays there when loading fails
             os.chdir(cwd)
+        self._callbacks = _logging_callbacks(self._messages)  # kept alive as long as the instance
         try:
-            fmu.instantiate(callbacks=callbacks)
-        except Exception as error:
+            self._call("fmi2Instantiate", t0, fmu.instantiate, callbacks=self._callbacks)
+        except BlockError:
             fmu.freeLibrary()
-            raise BlockError(self.name, "fmi2Instantiate", t0, "; ".join(self._messages) or str(error)) from None
+            raise
         self._fmu = fmu
+
+    def initialize(self, t0: float) -> None:
+        """Set up the experiment at ``t0``, set ``parameters`` and initialize.
+
+        After ``fmi2Instantiate`` (:meth:`start`) or ``fmi2Reset`` (a reused instance).
+        """
         self._call("fmi2SetupExperiment", t0, self._fmu.setupExperiment, tolerance=self.tolerance, startTime=t0)
         if self.parameters:
             refs = [self.variables[n].valueReference for n in self.parameters]
@@ -219,13 +245,6 @@ class FmuBlock(Block):
             self._workdir = None
 
     # ---- stepping ----
-    def _call(self, call: str, t: float, function, *args, **kwargs):
-        try:
-            return function(*args, **kwargs)
-        except Exception as error:
-            detail = "; ".join(self._messages) or str(error)
-            raise BlockError(self.name, call, t, detail) from None
-
     def set_inputs(self, t: float, inputs: dict) -> None:
         if not inputs:
             return
@@ -246,10 +265,7 @@ class FmuBlock(Block):
 
         def set_values(t, values):
             buffer[:] = values
-            try:
-                self._fmu.fmi2SetReal(self._fmu.component, refs, n, buffer)
-            except Exception as error:
-                raise BlockError(self.name, "fmi2SetReal", t, "; ".join(self._messages) or str(error)) from None
+            self._call("fmi2SetReal", t, self._fmu.fmi2SetReal, self._fmu.component, refs, n, buffer)
         return set_values
 
     def bind_outputs(self):
@@ -260,26 +276,110 @@ class FmuBlock(Block):
         buffer = (fmi2Real * n)()
 
         def get_values(t):
-            try:
-                self._fmu.fmi2GetReal(self._fmu.component, refs, n, buffer)
-            except Exception as error:
-                raise BlockError(self.name, "fmi2GetReal", t, "; ".join(self._messages) or str(error)) from None
+            self._call("fmi2GetReal", t, self._fmu.fmi2GetReal, self._fmu.component, refs, n, buffer)
             return buffer
         return get_values
 
     def step(self, t: float, h: float) -> None:
-        try:
-            self._fmu.fmi2DoStep(self._fmu.component, t, h, 1)
-        except Exception as error:
-            raise BlockError(self.name, "fmi2DoStep", t, "; ".join(self._messages) or str(error)) from None
+        self._call("fmi2DoStep", t, self._fmu.fmi2DoStep, self._fmu.component, t, h, 1)
+
+    # ---- linearization ----
+    def jacobian(self, t: float, unknowns: list[str], knowns: list[str]) -> np.ndarray:
+        """d unknowns / d knowns at the current point, by ``fmi2GetDirectionalDerivative``.
+
+        One call per known (a column, seed 1); e.g. unknowns the state derivatives, knowns
+        the states and inputs give the A and B of the linearization (:mod:`cosim.linearize`).
+        """
+        unknown_refs = [self.variables[n].valueReference for n in unknowns]
+        columns = [self._call("fmi2GetDirectionalDerivative", t, self._fmu.getDirectionalDerivative, unknown_refs,
+                              [self.variables[n].valueReference], [1.0]) for n in knowns]
+        return np.column_stack(columns) if columns else np.zeros((len(unknowns), 0))
+
+
+def _logging_callbacks(messages: deque):
+    """FMI 2.0 callbacks whose logger appends each message's text to ``messages``.
+
+    Called directly by the FMU, not through FMPy's logger proxy: the message arrives as
+    the format string, which the shell passes with its '%' doubled (fmi2_shell.c).
+    """
+    from fmpy import calloc, free
+    from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, \
+        fmi2CallbackLoggerTYPE
+
+    def logger(environment, instance, status, category, message):
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        messages.append(text.replace("%%", "%"))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)  # the structure keeps the thunk alive
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return callbacks
+
+
+class SampleHold:
+    """The sample-and-hold schedule with latency of the sampled sensors (camera, encoders).
+
+    Tick rule (the one of :class:`SampledSensor` and the vision sensor): sample k is taken
+    at the first communication point t >= t0 + k * period, with the inputs set at t, and
+    released at the first communication point t >= its sample time + ``latency``; the
+    output holds the newest released sample. The first sample, taken at t0, is released at
+    once: it is the start-up reading held until the first release. "t >= T" is taken
+    within :attr:`tick` (1e-9 of the period): the sample times are computed as
+    t0 + k * period and the master's times as t0 + k * step, whose rounding must not move
+    a sample that falls on a communication point to the next one.
+
+    Parameters
+    ----------
+    period : float
+        Sampling period [s], > 0.
+    latency : float
+        Delay from sampling to release [s], >= 0.
+    name : str
+        The block's name, for the error messages.
+    """
+
+    def __init__(self, period: float, latency: float, name: str = "sample-and-hold"):
+        if not period > 0 or not math.isfinite(period):
+            raise ValueError(f"{name}: period must be finite and > 0, got {period}")
+        if not latency >= 0 or not math.isfinite(latency):
+            raise ValueError(f"{name}: latency must be finite and >= 0, got {latency}")
+        self.period, self.latency = float(period), float(latency)
+        self.tick = 1e-9 * self.period
+        self.start(0.0)
+
+    def start(self, t0: float) -> None:
+        """Begin the schedule at ``t0`` [s]: no sample taken, none released."""
+        self._t0, self._taken = float(t0), 0
+        self._queue: deque[tuple[float, float, object]] = deque()  # (release time, sample time, value)
+        self._released_any = False
+
+    def update(self, t: float, take) -> list[tuple[float, object]]:
+        """Take the samples due at ``t`` and return the ones released at ``t``.
+
+        ``take(sample_time)`` measures one sample (with the inputs of now, ``t``) and is
+        called once per sample due, in order. Returns ``(sample_time, value)`` of each
+        sample released at ``t``, oldest first (empty: hold the previous one).
+        """
+        while t >= self._t0 + self._taken * self.period - self.tick:
+            sampled = self._t0 + self._taken * self.period
+            self._queue.append((sampled + self.latency, sampled, take(sampled)))
+            self._taken += 1
+        released = []
+        while self._queue and (not self._released_any or self._queue[0][0] <= t + self.tick):
+            _, sampled, value = self._queue.popleft()
+            released.append((sampled, value))
+            self._released_any = True
+        return released
 
 
 class SampledSensor(Block):
     """Sample-and-hold measurement with latency, noise and quantization (a camera, encoders).
 
-    Each input gives the output that ``signals`` names (input -> output). The inputs are sampled at ``t0 + k * period``; a sample becomes the output
-    ``latency`` seconds later and is held until the next one. Before the first sample is
-    released the output is the first sample (the rig's start-up reading).
+    Each input gives the output that ``signals`` names (input -> output). The inputs are
+    sampled at ``t0 + k * period``; a sample becomes the output ``latency`` seconds later
+    and is held until the next one. Before the first sample is released the output is the
+    first sample (the rig's start-up reading). The schedule is :class:`SampleHold`'s.
 
     Parameters
     ----------
@@ -302,12 +402,9 @@ class SampledSensor(Block):
 
     def __init__(self, name: str, signals: dict, period: float, latency: float = 0.0, noise: dict | None = None,
                  quantum: dict | None = None, seed: int = 0, units: dict | None = None):
-        if not period > 0:
-            raise ValueError(f"{name}: period must be > 0, got {period}")
-        if latency < 0:
-            raise ValueError(f"{name}: latency must be >= 0, got {latency}")
+        self.hold = SampleHold(period, latency, name)
         self.name, self.signals = name, dict(signals)
-        self.period, self.latency = float(period), float(latency)
+        self.period, self.latency = self.hold.period, self.hold.latency
         self.noise = {k: float(v) for k, v in (noise or {}).items()}
         self.quantum = {k: float(v) for k, v in (quantum or {}).items()}
         for key in list(self.noise) + list(self.quantum):
@@ -325,16 +422,14 @@ class SampledSensor(Block):
 
     def start(self, t0: float) -> None:
         self._rng = np.random.default_rng(self.seed)
-        self._next_sample = t0
-        self._queue: deque[tuple[float, dict]] = deque()
+        self.hold.start(t0)
         self._held: dict | None = None
         self._inputs: dict = {}
-        self._tick = 1e-9 * self.period
 
-    def _measure(self, inputs: dict) -> dict:
+    def _measure(self, sample_time: float) -> dict:
         out = {}
         for inp, name in self.signals.items():
-            value = inputs[inp]
+            value = self._inputs[inp]
             if self.noise.get(inp):
                 value += self._rng.normal(0.0, self.noise[inp])
             q = self.quantum.get(inp)
@@ -349,21 +444,13 @@ class SampledSensor(Block):
             raise BlockError(self.name, "set_inputs", t, f"unconnected inputs {missing}")
         self._inputs = dict(inputs)
 
-    def _sample_if_due(self, t: float) -> None:
-        while t >= self._next_sample - self._tick:
-            self._queue.append((self._next_sample + self.latency, self._measure(self._inputs)))
-            self._next_sample += self.period
-            if self._held is None:
-                self._held = self._queue[0][1]
-
     def get_outputs(self, t: float) -> dict:
         if not self._inputs:
             raise BlockError(self.name, "get_outputs", t, "no sample yet: the inputs were never set")
-        self._sample_if_due(t)
-        while self._queue and self._queue[0][0] <= t + self._tick:
-            self._held = self._queue.popleft()[1]
+        released = self.hold.update(t, self._measure)
+        if released:
+            self._held = released[-1][1]  # the newest released sample, held until the next
         return dict(self._held)
-
 
 
 class SetpointSchedule(Block):

@@ -13,12 +13,13 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
+from .linearize import STATE_ORDER
+
 __all__ = ["DesignError", "Design", "PlaneMRAC", "load_weights", "design", "itae_model",
            "controllable_canonical", "design_from_fmu", "MEASURED", "PLANES"]
 
 DEFAULTS = Path(__file__).with_name("design_defaults.toml")
 MEASURED = ("psi", "x", "theta", "y")
-STATE_ORDER = ("psi", "psi_dot", "x", "x_dot", "theta", "theta_dot", "y", "y_dot")
 # plane name -> (state indices in STATE_ORDER, input index); outputs of a plane: angle, position
 PLANES = {"x": ((0, 1, 2, 3), 0), "y": ((4, 5, 6, 7), 1)}
 ITAE4 = (1.0, 2.1, 3.4, 2.7, 1.0)  # s^4 + 2.1 wn s^3 + 3.4 wn^2 s^2 + 2.7 wn^3 s + wn^4

@@ -1,18 +1,20 @@
 """Linearization of a plant FMU through its directional derivatives.
 
 The A and B matrices of the controller design come from here, that is from the Modelica
-model through the FMU, never typed in.
+model through the FMU, never typed in. The FMU runs on the one runtime layer of the
+project (:class:`cosim.blocks.FmuBlock`).
 """
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .blocks import FmuBlock
+
 __all__ = ["STATE_ORDER", "INPUTS", "linearize_fmu"]
 
+# the state vector X of the design (paper section 4), as the plant's output names
 STATE_ORDER = ("psi", "psi_dot", "x", "x_dot", "theta", "theta_dot", "y", "y_dot")
 INPUTS = ("Vx", "Vy")
 
@@ -40,12 +42,17 @@ def linearize_fmu(path: Path, outputs=STATE_ORDER, inputs=INPUTS, parameters: di
     -------
     A : ndarray, shape (n, n)
     B : ndarray, shape (n, m)
-    """
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
 
-    md = read_model_description(str(path))
-    variables = {v.name: v for v in md.modelVariables}
+    Raises
+    ------
+    ValueError
+        For an output that is not a copy of one state, a missing output or input, or an
+        unknown parameter.
+    cosim.blocks.BlockError
+        When an FMI call fails (with the FMU's message).
+    """
+    block = FmuBlock("linearize", path, parameters)
+    md = block.model_description
     state_of = {}
     for unknown in md.outputs:
         if unknown.variable.name in outputs:
@@ -53,33 +60,14 @@ def linearize_fmu(path: Path, outputs=STATE_ORDER, inputs=INPUTS, parameters: di
             if len(dependencies) != 1 or dependencies[0] not in [d.variable.derivative for d in md.derivatives]:
                 raise ValueError(f"{path}: output {unknown.variable.name} is not a copy of one state")
             state_of[unknown.variable.name] = dependencies[0]
-    missing = [n for n in outputs if n not in state_of] + [n for n in inputs if n not in variables]
+    missing = [n for n in outputs if n not in state_of] + [n for n in inputs if n not in block.variables]
     if missing:
         raise ValueError(f"{path}: no such output or input: {', '.join(missing)}")
-    derivative_of = {d.variable.derivative.name: d.variable for d in md.derivatives}
-    states = [state_of[n] for n in outputs]
-    unknowns = [derivative_of[s.name].valueReference for s in states]
-    knowns = [s.valueReference for s in states]
-    input_refs = [variables[n].valueReference for n in inputs]
-    workdir = tempfile.mkdtemp(prefix="ip3d-linearize-")
+    derivative_of = {d.variable.derivative.name: d.variable.name for d in md.derivatives}
+    states = [state_of[n].name for n in outputs]
+    derivatives = [derivative_of[s] for s in states]
+    block.start(0.0)
     try:
-        unzipdir = extract(str(path), workdir)
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="linearize")
-        fmu.instantiate()
-        try:
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-            for name, value in (parameters or {}).items():
-                if name not in variables:
-                    raise ValueError(f"{path}: no parameter {name!r}")
-                fmu.setReal([variables[name].valueReference], [float(value)])
-            fmu.exitInitializationMode()
-            A = np.column_stack([fmu.getDirectionalDerivative(unknowns, [k], [1.0]) for k in knowns])
-            B = np.column_stack([fmu.getDirectionalDerivative(unknowns, [u], [1.0]) for u in input_refs])
-            fmu.terminate()
-        finally:
-            fmu.freeInstance()
+        return block.jacobian(0.0, derivatives, states), block.jacobian(0.0, derivatives, list(inputs))
     finally:
-        shutil.rmtree(workdir, ignore_errors=True)
-    return A, B
+        block.stop()

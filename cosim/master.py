@@ -1,14 +1,17 @@
 """The co-simulation master: blocks, connections, a fixed communication step.
 
-Each macro step at t_k: the blocks set their inputs and give their outputs in an order
-derived from the connections and each block's direct feedthrough (a block whose outputs
-depend at once on an input comes after the block feeding that input; otherwise sources
-come first where the connection graph allows), so every output is the value at t_k;
-inputs whose source came later in the order (the feedback edges) are set again with the
-values at t_k; the values are recorded; then every block steps from t_k to t_k + h with its
-inputs held (zero-order hold). A cycle of direct feedthrough is an algebraic loop: :class:`AlgebraicLoopError`
-names its ports. A failing block stops the run with :class:`SimulationError`, which keeps
-the results up to the failure.
+Each macro step at t_k: in an order derived from the connections and each block's direct
+feedthrough (a block whose outputs depend at once on an input comes after the block
+feeding that input; otherwise sources come first where the connection graph allows),
+each block is given its connected inputs that some output depends on at once and then
+gives its outputs, so every output is the value at t_k; once every output at t_k is
+known, each block is given its other connected inputs (those without direct feedthrough,
+e.g. the rig's voltages, the controller's measurements: :class:`PlanStep` ``now`` and
+``later``). Every input is set once per communication point, with its source's value at
+t_k. The values are recorded; then every block steps from t_k to t_k + h with its inputs
+held (zero-order hold). A cycle of direct feedthrough is an algebraic loop:
+:class:`AlgebraicLoopError` names its ports. A failing block (:class:`~cosim.blocks.BlockError`)
+stops the run with :class:`SimulationError`, which keeps the results up to the failure.
 """
 from __future__ import annotations
 

@@ -173,8 +173,7 @@ def simulate_compiled(system: System, duration: float, step: float = 1e-3, start
             raise error
         if status:
             block = system.blocks[plan[failed.value].name]
-            error = BlockError(block.name, CALLS[status], float(times[at.value]),
-                               "; ".join(block._messages) or f"{CALLS[status]} returned an error status")
+            error = block.failure(CALLS[status], float(times[at.value]), f"{CALLS[status]} returned an error status")
             raise SimulationError(error, partial(n, outcome="failed", reason=str(error)))
     finally:
         for name in started:

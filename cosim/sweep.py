@@ -31,7 +31,7 @@ import time as wallclock
 from dataclasses import dataclass
 from pathlib import Path
 
-from .blocks import BlockError, FmuBlock
+from .blocks import FmuBlock
 from .sweep_file import Run, Sweep, SweepError, expand, run_keys
 from .scenario import ScenarioError, assemble_system, parse_scenario, resolve_system
 
@@ -69,19 +69,10 @@ class ReusedFmuBlock(FmuBlock):
         if self._fmu is None:
             return super().start(t0)
         self._messages.clear()  # a run's error text must not carry an earlier run's messages
-        problems = [p for p in (self.start_value_problem(n, v) for n, v in self.parameters.items()) if p]
-        if problems:
-            raise BlockError(self.name, "fmi2SetReal (parameters)", t0, "; ".join(problems))
+        self.check_start_values(t0)
         try:
             self._call("fmi2Reset", t0, self._fmu.reset)
-            # the same calls as FmuBlock._start after fmi2Instantiate
-            self._call("fmi2SetupExperiment", t0, self._fmu.setupExperiment, tolerance=self.tolerance, startTime=t0)
-            if self.parameters:
-                refs = [self.variables[n].valueReference for n in self.parameters]
-                self._call("fmi2SetReal (parameters)", t0, self._fmu.setReal, refs,
-                           [float(v) for v in self.parameters.values()])
-            self._call("fmi2EnterInitializationMode", t0, self._fmu.enterInitializationMode)
-            self._call("fmi2ExitInitializationMode", t0, self._fmu.exitInitializationMode)
+            self.initialize(t0)  # the same calls as FmuBlock.start after fmi2Instantiate
         except BaseException:
             self.release()
             raise

@@ -1,14 +1,18 @@
 """The vision sensor as a co-simulation block: render, detect, map, angles.
 
 At every camera frame (123 frames/s, sampled at the first communication point at or after
-the frame time) the block renders the sphere where the plant says it is, detects it,
-maps the image point to the calibration plane with the calibration and computes psi and
-theta with the cart position. The measurement is released one frame later by default
-(latency [assumption]) and held until the next one. When the sphere is not found, or the
-angles are undefined, the last good value is held and ``vision_ok`` is 0 for that frame.
+the frame time: the tick rule of :class:`~cosim.blocks.SampleHold`) the block renders the
+sphere where the plant says it is, detects it, maps the image point to the calibration
+plane with the calibration and computes psi and theta with the cart position. The
+measurement is released one frame later by default (latency [assumption]) and held until
+the next one. When the sphere is not found, or the angles are undefined, the last good
+value is held and ``vision_ok`` is 0 for that frame.
 With ``lost_timeout`` set, the block ends the run (:class:`~cosim.blocks.RunStopped`,
 outcome ``"lost tracking"``) once the newest good measurement it has released was exposed
-longer ago than that, as the bridge stops the motors after its camera timeout.
+longer ago than that, as the bridge stops the motors after its camera timeout. A frame
+that fails (rendering, detection, calibration or angles raise) is a
+:class:`~cosim.blocks.BlockError` naming the frame and the time, so the master keeps the
+run up to it.
 
 Inputs: the sphere centre ``X_B``, ``Y_B`` [m] and height above the joint ``Z_B`` [m], the
 cart position ``x``, ``y`` [m] (the plant's outputs), and the true ``psi``, ``theta``
@@ -18,11 +22,10 @@ true angles of the released frame).
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
-from ..blocks import Block, BlockError, RunStopped
+from ..blocks import Block, BlockError, RunStopped, SampleHold
 from .angles import tilt_angles
 from .camera import Camera
 from .detect import SphereDetector
@@ -59,10 +62,9 @@ class VisionSensor(Block):
                  lost_timeout: float | None = None):
         self.name, self.camera, self.calibration = name, camera, calibration
         self.l = float(rod_length)
-        self.period = 1.0 / camera.frame_rate
-        self.latency = self.period if latency is None else float(latency)
-        if self.latency < 0:
-            raise ValueError(f"{name}: latency must be >= 0, got {self.latency}")
+        period = 1.0 / camera.frame_rate
+        self.hold = SampleHold(period, period if latency is None else latency, name)
+        self.period, self.latency = self.hold.period, self.hold.latency
         self.scene = scene or Scene(rod_length=rod_length)
         self.parallax = parallax_correction
         self.seed, self.draw_rod = seed, draw_rod
@@ -81,19 +83,27 @@ class VisionSensor(Block):
 
     def start(self, t0: float) -> None:
         self._detector = SphereDetector(expected_radius_px=self._radius_px)
-        self._next_frame = t0
-        self._queue: deque = deque()
+        self.hold.start(t0)
         self._held = None
         self._inputs = {}
         self._previous = None
-        self._tick = 1e-9
         self.frames = self.lost_frames = 0
         self._good_exposure = t0  # exposure time of the newest good frame released (the start-up reading)
 
     def set_inputs(self, t: float, inputs: dict) -> None:
         self._inputs = dict(inputs)
 
-    def _frame(self, t):
+    def _frame(self, t: float, exposure: float):
+        """The frame exposed at ``exposure`` [s], taken at ``t`` [s]: the measured (psi, theta,
+        u, v) or None (lost), and the true (psi, theta); a failure is a BlockError."""
+        number = self.frames  # counted from 0
+        try:
+            return self._measure_frame(t)
+        except Exception as error:  # a failure, not a lost sphere: the run ends here, its results kept
+            raise BlockError(self.name, f"frame {number} (exposed at t = {exposure:.6g} s)", t,
+                             f"{type(error).__name__}: {error}") from error
+
+    def _measure_frame(self, t):
         i = self._inputs
         centre = np.array([i["X_B"], i["Y_B"], i["Z_B"] - self.l])
         centres = centre
@@ -123,12 +133,7 @@ class VisionSensor(Block):
     def get_outputs(self, t: float) -> dict:
         if not self._inputs:
             raise BlockError(self.name, "get_outputs", t, "outputs asked before any input was set")
-        while t >= self._next_frame - self._tick:
-            measured, truth = self._frame(t)
-            self._queue.append((self._next_frame + self.latency, measured, truth, self._next_frame))
-            self._next_frame += self.period
-        while self._queue and (self._held is None or self._queue[0][0] <= t + self._tick):
-            release, measured, truth, exposure = self._queue.popleft()
+        for exposure, (measured, truth) in self.hold.update(t, lambda exposure: self._frame(t, exposure)):
             if measured is not None:
                 self._good_exposure = exposure
                 self._held = {"psi_m": measured[0], "theta_m": measured[1], "vision_ok": 1.0,
@@ -142,7 +147,7 @@ class VisionSensor(Block):
             else:  # hold the last good value, flagged
                 self._held = {**self._held, "vision_ok": 0.0}
         age = t - self._good_exposure
-        if self.lost_timeout is not None and age > self.lost_timeout + self._tick:
+        if self.lost_timeout is not None and age > self.lost_timeout + self.hold.tick:
             raise RunStopped(self.name, t, "lost tracking",
                              f"lost tracking at t = {t:.3f} s: no sphere found for {age * 1e3:.1f} ms (the newest good "
                              f"frame was exposed at t = {self._good_exposure:.3f} s), longer than the timeout of "
