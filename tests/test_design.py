@@ -41,13 +41,72 @@ def test_lqr_stabilizes_and_observer_is_faster(result):
     assert np.abs(result.K[1, :4]).max() < 1e-12 * np.abs(result.K).max()
 
 
-def test_lqr_gain_is_optimal_for_the_riccati_equation(result):
-    import scipy.linalg
-
+def _lqr_problems(result):
+    """name -> (A, B, Q, R, the designed gain) of every LQR problem the design solves."""
     weights = load_weights()
-    Q, R = np.diag(weights["lqr"]["Q"]), np.diag(weights["lqr"]["R"])
-    X = scipy.linalg.solve_continuous_are(result.A, result.B, Q, R)
-    np.testing.assert_allclose(result.K, np.linalg.solve(R, result.B.T @ X), rtol=1e-9)
+    problems = {
+        "lqr": (result.A, result.B, np.diag(weights["lqr"]["Q"]), np.diag(weights["lqr"]["R"]), result.K),
+        # the observer is the dual problem: L' is the LQR gain of (A', C')
+        "observer": (result.A.T, result.C.T, np.diag(weights["observer"]["Q"]), np.diag(weights["observer"]["R"]),
+                     result.L.T),
+    }
+    for plane, m in result.mrac.items():
+        problems[f"mrac.{plane}"] = (m.Ap, m.Bp, np.diag(weights["mrac"]["Q0"]),
+                                     np.atleast_2d(weights["mrac"]["R0"]), m.K0)
+    return problems
+
+
+def _closed_loop_cost(A, B, Q, R, K):
+    """S with x0' S x0 the cost of u = -K x from x0: (A-BK)'S + S(A-BK) + Q + K'RK = 0,
+    solved as one linear system in vec(S) (numpy only, no Riccati or Lyapunov solver)."""
+    n = A.shape[0]
+    closed = A - B @ K
+    identity = np.eye(n)
+    operator = np.kron(identity, closed.T) + np.kron(closed.T, identity)
+    rhs = -(Q + K.T @ R @ K).reshape(-1, order="F")
+    return np.linalg.solve(operator, rhs).reshape(n, n, order="F")
+
+
+def _hamiltonian_riccati(A, B, Q, R):
+    """The stabilizing Riccati solution from the stable eigenvectors [U1; U2] of the
+    Hamiltonian [[A, -B R^-1 B'], [-Q, -A']]: P = U2 U1^-1 (numpy's eig, not a CARE solver)."""
+    n = A.shape[0]
+    hamiltonian = np.block([[A, -B @ np.linalg.solve(R, B.T)], [-Q, -A.T]])
+    values, vectors = np.linalg.eig(hamiltonian)
+    stable = vectors[:, values.real < 0]
+    assert stable.shape[1] == n  # no eigenvalue on the imaginary axis
+    P = stable[n:] @ np.linalg.inv(stable[:n])
+    assert np.abs(P.imag).max() < 1e-9 * np.abs(P).max()
+    return P.real
+
+
+@pytest.mark.parametrize("problem", ["lqr", "observer", "mrac.x", "mrac.y"])
+def test_lqr_gains_solve_the_riccati_equation_and_are_optimal(result, problem):
+    A, B, Q, R, K = _lqr_problems(result)[problem]
+    assert np.linalg.eigvals(A - B @ K).real.max() < 0  # the closed loop is stable
+    # the cost matrix of the designed gain is the Riccati solution: its residual
+    # A'P + PA - P B R^-1 B' P + Q vanishes (relative to the size of its terms; measured
+    # below 2e-14; 1e-4 for the gain 1.01 K), P is symmetric positive definite, K = R^-1 B'P
+    P = _closed_loop_cost(A, B, Q, R, K)
+    residual = A.T @ P + P @ A - P @ B @ np.linalg.solve(R, B.T) @ P + Q
+    assert np.abs(residual).max() < 1e-9 * np.abs(A.T @ P).max()
+    assert np.abs(P - P.T).max() < 1e-9 * np.abs(P).max()
+    assert np.linalg.eigvalsh((P + P.T) / 2).min() > 0
+    np.testing.assert_allclose(K, np.linalg.solve(R, B.T @ P), rtol=0, atol=1e-9 * np.abs(K).max())
+    # and it is the stabilizing solution the Hamiltonian's stable subspace gives
+    np.testing.assert_allclose(P, _hamiltonian_riccati(A, B, Q, R), rtol=0, atol=1e-9 * np.abs(P).max())
+    # optimality itself: any gain nearby costs more (trace S: the cost summed over unit
+    # initial states), and the cost is stationary at K: the changes for K +- D agree, their
+    # difference (odd in D, third order at the optimum) a small part of their sum (measured
+    # at most 0.005; 0.5 to 50 for the gain 1.01 K)
+    cost = np.trace(P)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        direction = rng.standard_normal(K.shape) * np.abs(K).max() * 1e-4
+        up = np.trace(_closed_loop_cost(A, B, Q, R, K + direction)) - cost
+        down = np.trace(_closed_loop_cost(A, B, Q, R, K - direction)) - cost
+        assert up > 0 and down > 0
+        assert abs(up - down) < 0.05 * (up + down)
 
 
 @pytest.mark.parametrize("plane", ["x", "y"])
