@@ -23,10 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from ip3d.paths import FMU_DIR, SOURCE_ROOT
+
 __all__ = ["run_bridge", "run_both", "format_part"]
-
-ROOT = Path(__file__).resolve().parent.parent
-
 
 TARGETS = {"late_pct": 0.5, "p99": 1.20, "latency_p50": 0.8, "latency_p99": 1.5, "hog_late_pct": 2.0}
 """Issue 12's targets for the default options (late cycles and period on an idle machine;
@@ -42,7 +41,7 @@ def virtual_rig(folder: Path, seconds: float, hog: bool = False):
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
     rig = subprocess.Popen([sys.executable, "-m", "ip3d.cli", "rig", "--udp-port", "0", "--camera-port", "0",
                             "--no-serial", "--set", "psi_0=0.02", "--ready-file", str(ready), "--duration",
-                            str(seconds + 30)], cwd=ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
+                            str(seconds + 30)], cwd=SOURCE_ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 30
         while not ready.exists():
@@ -81,10 +80,10 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
         calibrate(render_calibration_sheet(Camera(), rng=np.random.default_rng(1))).save(folder / "calibration.json")
         with virtual_rig(folder, seconds, hog) as (endpoints, rig_log):
             out = subprocess.run([sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
-                                  endpoints["camera"], "--fmu", str(ROOT / "build" / "fmus" / f"{fmu}.fmu"),
+                                  endpoints["camera"], "--fmu", str(FMU_DIR / f"{fmu}.fmu"),
                                   "--calibration", str(folder / "calibration.json"), "--duration", str(seconds),
                                   "--vision", vision, "--realtime-priority", str(priority)],
-                                 cwd=ROOT, capture_output=True, text=True, timeout=seconds + 60).stdout
+                                 cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=seconds + 60).stdout
         rig_out = rig_log.read_text()
     figures = {"output": out, "rig_output": rig_out}
     for key, pattern in (("cycles", r"(\d+) cycles"), ("p50", r"period p50 ([\d.]+) ms"), ("p99", r"p99 ([\d.]+) ms, max"),
@@ -113,7 +112,7 @@ def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = 
             else:
                 command = [sys.executable, "-m", "benchmarks.bare_loop", endpoints["camera"], str(seconds),
                            str(slice_us)]
-            completed = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=seconds + 60)
+            completed = subprocess.run(command, cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=seconds + 60)
         rig_out = rig_log.read_text()
     if completed.returncode != 0:
         raise RuntimeError(f"the bare {language} loop failed: {completed.stderr.strip()}")

@@ -8,12 +8,13 @@ import sys
 import time
 from pathlib import Path
 
+from ip3d.paths import SOURCE_ROOT
+
 from . import c_driver, fmu_calls
 
 __all__ = ["PREVIOUS_PIPELINE", "measure", "format_part"]
 
-ROOT = Path(__file__).resolve().parent.parent
-FEATURES = ROOT / "tests" / "modelica" / "Features"
+FEATURES = SOURCE_ROOT / "tests" / "modelica" / "Features"
 PREVIOUS_PIPELINE = "cda6728"
 """The last revision whose compiler read rumoca's printed Base Modelica (before issue 10)."""
 BALL_STOP = 3.0
@@ -47,7 +48,7 @@ def _time_ball(fmu: Path, fmi_type: str, repeats: int) -> float:
 def _previous_rig(work: Path, echo) -> Path | None:
     """Rig.fmu built by the pipeline of PREVIOUS_PIPELINE (a git worktree), or None."""
     tree = work / "previous"
-    added = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), PREVIOUS_PIPELINE],
+    added = subprocess.run(["git", "-C", str(SOURCE_ROOT), "worktree", "add", "--detach", str(tree), PREVIOUS_PIPELINE],
                            capture_output=True, text=True)
     if added.returncode != 0:
         echo(f"   (no previous pipeline: {added.stderr.strip().splitlines()[-1:]})")
@@ -61,7 +62,7 @@ def _previous_rig(work: Path, echo) -> Path | None:
             return None
         return work / "previous_fmus" / "Rig.fmu"
     finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
+        subprocess.run(["git", "-C", str(SOURCE_ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
 
 
 def measure(work: Path, rig_fmu: Path, builds: dict | None, steps: int, step: float, repeats: int,
