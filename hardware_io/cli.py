@@ -46,8 +46,8 @@ def _add_rig(commands) -> None:
     add_config_option(rig, RigConfig, "max_voltage", type=float,
                       help="the drives' limit [V], positive (default: the plant FMU's V_max, 24 V in the models)")
     add_config_option(rig, RigConfig, "counts_per_m", type=float, help="encoder resolution [counts/m]")
-    add_config_option(rig, RigConfig, "drop_rate", type=float, help="fault injection: share of outgoing packets dropped [0..1]")
-    add_config_option(rig, RigConfig, "corrupt_rate", type=float, help="fault injection: share of outgoing packets corrupted [0..1]")
+    add_config_option(rig, RigConfig, "drop_rate", type=float, help="fault injection: share of outgoing packets dropped [0..1] (default: %(default)g)")
+    add_config_option(rig, RigConfig, "corrupt_rate", type=float, help="fault injection: share of outgoing packets corrupted [0..1] (default: %(default)g)")
     add_config_option(rig, RigConfig, "camera_pause", metavar="START,DURATION", help="fault injection: no camera frames from START for DURATION [s] (START after the first ENABLE; default: none)")
     add_config_option(rig, RigConfig, "silence", metavar="START,DURATION", help="fault injection: a disconnect from START for DURATION [s] (START after the first ENABLE; default: none)")
     rig.add_argument("--fault", action="append", default=[], metavar="NAME,START,DURATION",
@@ -55,7 +55,7 @@ def _add_rig(commands) -> None:
                      + ") from START for DURATION [s] after the first ENABLE; repeatable (default: none)")
     add_config_option(rig, RigConfig, "travel_limit_m", type=float, help="the limit switches close at +-this [m]")
     add_config_option(rig, RigConfig, "ready_file", type=Path, help="write the endpoints as JSON when ready (default: none)")
-    add_config_option(rig, RigConfig, "seed", type=int, help="seed of the camera's sensor noise")
+    add_config_option(rig, RigConfig, "seed", type=int, help="seed of the camera's sensor noise (default: %(default)s)")
     add_verbosity_options(rig)
     rig.set_defaults(run=run_rig)
 
@@ -118,7 +118,7 @@ def _add_bridge(commands) -> None:
                       help="the rig's watchdog: drives off when no command came for this long [ms]")
     add_config_option(parser, BridgeConfig, "rod_length", type=float,
                       help="the rig's rod, joint to sphere centre [m], for the tilt angles from the camera "
-                           "(default: the Rig FMU's l, 0.5 m in the models; state it when the rig's rod differs)")
+                           "(default: the Rig FMU's l, the models' Plant.rod_length; state it when the rig's rod differs)")
     parser.add_argument("--camera-position", default=None, metavar="X,Y,H",
                         help="camera centre [m] (H: height above the sphere plane) for the parallax correction "
                              "(default: none, no correction)")
@@ -131,7 +131,7 @@ def _add_bridge(commands) -> None:
                            "own (only on an otherwise idle machine or with --realtime-priority; see docs/bridge.md)")
     add_config_option(parser, BridgeConfig, "realtime_priority", type=int, metavar="N",
                       help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
-                           "CAP_SYS_NICE); 0: the normal class")
+                           "CAP_SYS_NICE); 0: the normal class (default: %(default)s)")
     parser.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
                              "instead of a controller, for identification (default: none, closed loop)")
