@@ -11,6 +11,9 @@ these calls::
     block.stop()
 
 A failing FMU call raises :class:`BlockError` naming the block, the call and the time.
+This module is the runtime layer of the project: :class:`FmuBlock` runs every FMU (the
+master, the sweeps, the linearization, the bridge and the virtual rig), and
+:class:`SampleHold` is the one sample-and-hold schedule of the sampled sensors.
 """
 from __future__ import annotations
 

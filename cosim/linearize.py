@@ -8,8 +8,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from .blocks import FmuBlock
 
 __all__ = ["STATE_ORDER", "INPUTS", "linearize_fmu"]

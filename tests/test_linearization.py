@@ -39,7 +39,7 @@ def test_linearization_follows_parameters(fmu_paths, tmp_path):
     """The Jacobian is symbolic in the parameters, not frozen at their defaults."""
     values = {"l": 0.8, "a_x": 10.0, "b_y": 0.4}
     A, B = linearize(fmu_paths["Rig"], tmp_path)
-    A2, B2 = linearize(fmu_paths["Rig"], tmp_path, values)  # set in Initialization Mode
+    A2, B2 = linearize(fmu_paths["Rig"], tmp_path, values)  # set before initialization
     A_ref, B_ref = paper_matrices(l=0.8, a_x=10.0, b_y=0.4)
     np.testing.assert_allclose(A2, A_ref, atol=1e-9)
     np.testing.assert_allclose(B2, B_ref, atol=1e-9)
