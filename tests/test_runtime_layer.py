@@ -26,10 +26,15 @@ def exact_first_point_at_or_after(time: Fraction, step: Fraction) -> int:
     return math.ceil(time / step)
 
 
+# 10/s, 50/s and 125/s at 1 ms put sample and release times on points that rounding alone
+# would move to the next point (checked: with a tick of 0 they fail)
 @pytest.mark.parametrize("rate, latency, step", [(123, Fraction(1, 123), Fraction(1, 1000)),
                                                  (123, Fraction(813, 100000), Fraction(1, 1000)),
                                                  (100, Fraction(0), Fraction(1, 2000)),
-                                                 (1000, Fraction(0), Fraction(1, 1000))])
+                                                 (1000, Fraction(0), Fraction(1, 1000)),
+                                                 (10, Fraction(0), Fraction(1, 1000)),
+                                                 (50, Fraction(1, 50), Fraction(1, 1000)),
+                                                 (125, Fraction(3, 1000), Fraction(1, 1000))])
 def test_samples_are_taken_and_released_at_the_first_point_at_or_after_their_time(rate, latency, step):
     hold = SampleHold(1.0 / rate, float(latency))
     hold.start(0.0)
