@@ -27,6 +27,7 @@ from ip3d.paths import CALIBRATION_FILE
 from . import protocol as P
 from .camera_source import CameraSource
 from .log import CycleLog
+from .pacing import SLICE_RANGE_US, set_time_slice
 from .pacing import reschedule
 from .transport import LinkError, open_link
 from .vision_process import VisionProcess
@@ -99,6 +100,9 @@ class BridgeConfig:
     camera_position: tuple | None = None
     voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
     realtime_priority: int = 0  # SCHED_FIFO priority of the loop (1..99), 0: the normal class
+    # the fair scheduler's time slice of the loop [us] (Linux >= 6.12; no privilege needed; 0: the
+    # kernel's default): a short one lets the loop preempt a long burst of another process when it wakes
+    time_slice_us: int = 100
     vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
 
@@ -120,6 +124,11 @@ class BridgeConfig:
             raise OptionError(f"--rate {self.rate:g} sends a command every {1e3 / self.rate:g} ms: the rig's watchdog "
                               f"(--watchdog-ms {self.watchdog_ms}) would stop every run")
         require_number("realtime_priority", self.realtime_priority, 0, 99, integer=True)
+        slice_us = self.time_slice_us
+        if isinstance(slice_us, bool) or not isinstance(slice_us, int) or not (
+                slice_us == 0 or SLICE_RANGE_US[0] <= slice_us <= SLICE_RANGE_US[1]):
+            raise OptionError(f"--time-slice-us must be 0 (the kernel's default) or an integer in "
+                              f"{SLICE_RANGE_US[0]}..{SLICE_RANGE_US[1]}, got {slice_us!r}")
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
         if self.vision not in ("loop", "process"):
@@ -288,6 +297,7 @@ class Bridge:
         self.stop_requested = None  # the name of the signal that asked to stop
         self._previous_handlers: dict = {}  # the signal handlers before the run's own
         self._previous_scheduling = None  # (policy, param) before --realtime-priority
+        self._slice_set = False  # the loop's time slice was set (--time-slice-us), to give back at the end
         self.seq = 0
         self.tracker = P.SequenceTracker()
         self.nonce = None  # of the HELLO sent last
@@ -592,6 +602,9 @@ class Bridge:
         """ENABLE (state ENABLED), then wait for the telemetry to show the drives enabled (or a NACK)."""
         self.state = BridgeState.ENABLED  # from here on, every way out sends 0 V and DISABLE
         _steady_state()  # before ENABLE: its full collection takes tens of milliseconds
+        if self.config.time_slice_us and not self.config.realtime_priority:
+            self.echo(f"bridge: {set_time_slice(self.config.time_slice_us)}", logging.DEBUG)
+            self._slice_set = True
         self.enable_refused = None
         self.send(P.Enable(watchdog_ms=self.config.watchdog_ms))
         deadline = self.clock() + ENABLE_TIMEOUT_S
@@ -685,6 +698,9 @@ class Bridge:
         if self.state in (BridgeState.ENABLED, BridgeState.RUNNING):
             _steady_state(False)
             self._safe_stop()
+        if self._slice_set:  # the caller's own slice back (run() as a library)
+            set_time_slice(None)
+            self._slice_set = False
         if self.controller_block is not None:
             self.controller_block.stop()
         if self.camera is not None:

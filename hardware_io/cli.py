@@ -132,6 +132,10 @@ def _add_bridge(commands) -> None:
     add_config_option(parser, BridgeConfig, "realtime_priority", type=int, metavar="N",
                       help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
                            "CAP_SYS_NICE); 0: the normal class (default: %(default)s)")
+    add_config_option(parser, BridgeConfig, "time_slice_us", type=int, metavar="US",
+                      help="the scheduler's time slice of the control loop [us] (100..100000, Linux 6.12 and "
+                           "later, no privilege needed; a short one wakes the loop on time beside busy "
+                           "processes; 0: the kernel's default; default: %(default)s; see docs/bridge.md)")
     parser.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
                              "instead of a controller, for identification (default: none, closed loop)")
