@@ -27,7 +27,7 @@ from ip3d.paths import CALIBRATION_FILE
 from . import protocol as P
 from .camera_source import CameraSource
 from .log import CycleLog
-from .pacing import SLICE_RANGE_US, set_time_slice
+from .pacing import set_time_slice
 from .pacing import reschedule
 from .transport import LinkError, open_link
 from .vision_process import VisionProcess
@@ -110,7 +110,7 @@ class BridgeConfig:
         """Refuse what the run cannot use, before anything is opened (OptionError names
         the option): numbers out of range or not finite, a bad rig URL or camera source,
         a controller FMU without the controller's interface, a bad calibration file."""
-        from .options import OptionError, fmu_interface, require_number
+        from .options import OptionError, fmu_interface, require_number, require_time_slice
         from .transport import parse_url
 
         for name in ("v_max", "rod_length"):  # None: the models' value, taken below
@@ -124,11 +124,7 @@ class BridgeConfig:
             raise OptionError(f"--rate {self.rate:g} sends a command every {1e3 / self.rate:g} ms: the rig's watchdog "
                               f"(--watchdog-ms {self.watchdog_ms}) would stop every run")
         require_number("realtime_priority", self.realtime_priority, 0, 99, integer=True)
-        slice_us = self.time_slice_us
-        if isinstance(slice_us, bool) or not isinstance(slice_us, int) or not (
-                slice_us == 0 or SLICE_RANGE_US[0] <= slice_us <= SLICE_RANGE_US[1]):
-            raise OptionError(f"--time-slice-us must be 0 (the kernel's default) or an integer in "
-                              f"{SLICE_RANGE_US[0]}..{SLICE_RANGE_US[1]}, got {slice_us!r}")
+        require_time_slice("time_slice_us", self.time_slice_us)
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
         if self.vision not in ("loop", "process"):

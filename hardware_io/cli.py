@@ -46,6 +46,9 @@ def _add_rig(commands) -> None:
     add_config_option(rig, RigConfig, "max_voltage", type=float,
                       help="the drives' limit [V], positive (default: the plant FMU's V_max, 24 V in the models)")
     add_config_option(rig, RigConfig, "counts_per_m", type=float, help="encoder resolution [counts/m]")
+    add_config_option(rig, RigConfig, "time_slice_us", type=int, metavar="US",
+                      help="the scheduler's time slice of the rig's loop [us] (as ip3d bridge's; 0: the kernel's "
+                           "default; default: %(default)s)")
     add_config_option(rig, RigConfig, "drop_rate", type=float, help="fault injection: share of outgoing packets dropped [0..1] (default: %(default)g)")
     add_config_option(rig, RigConfig, "corrupt_rate", type=float, help="fault injection: share of outgoing packets corrupted [0..1] (default: %(default)g)")
     add_config_option(rig, RigConfig, "camera_pause", metavar="START,DURATION", help="fault injection: no camera frames from START for DURATION [s] (START after the first ENABLE; default: none)")

@@ -94,6 +94,19 @@ def require_number(field: str, value, low: float | None = None, high: float | No
     return value
 
 
+def require_time_slice(field: str, value) -> int:
+    """``value`` if it is 0 (the kernel's default slice) or an integer number of
+    microseconds the kernel accepts (:data:`hardware_io.pacing.SLICE_RANGE_US`), else
+    OptionError naming the option."""
+    from .pacing import SLICE_RANGE_US
+
+    low, high = SLICE_RANGE_US
+    if isinstance(value, bool) or not isinstance(value, int) or not (value == 0 or low <= value <= high):
+        raise OptionError(f"{option_name(field)} must be 0 (the kernel's default) or an integer in {low}..{high}, "
+                          f"got {value!r}")
+    return value
+
+
 def require_port(field: str, value) -> int:
     """A UDP port: 1..65535, or 0 for one the system chooses."""
     return require_number(field, value, 0, 65535, integer=True)

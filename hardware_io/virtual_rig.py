@@ -31,7 +31,7 @@ import numpy as np
 
 from . import protocol as P
 from .camera_stream import split_camera_frame
-from .pacing import reschedule
+from .pacing import reschedule, set_time_slice
 
 LOG = logging.getLogger("ip3d.rig")
 
@@ -65,13 +65,16 @@ class RigConfig:
     faults: list = field(default_factory=list)
     travel_limit_m: float = 0.3  # the limit switches close at +-this on both axes [m]
     ready_file: Path | None = None  # JSON with the ports and the pty path, written when serving
+    # the fair scheduler's time slice of the rig's loop [us] (as the bridge's; 0: the kernel's default)
+    time_slice_us: int = 100
 
     def check(self) -> None:
         """Refuse values the rig cannot work with (OptionError names the option)."""
-        from .options import OptionError, require_number, require_port
+        from .options import OptionError, require_number, require_port, require_time_slice
 
         for name in ("udp_port", "camera_port"):
             require_port(name, getattr(self, name))
+        require_time_slice("time_slice_us", self.time_slice_us)
         if self.calibration_sheet and not self.camera:
             raise OptionError("--calibration-sheet shows the sheet to the camera: it cannot go with --no-camera")
         if self.udp_port and self.udp_port == self.camera_port:
@@ -520,6 +523,8 @@ class VirtualRig:
     def serve(self) -> int:
         """Open, announce, run in real time until SIGTERM/SIGINT or ``duration``, close. Returns 0."""
         self._announce(self.open())
+        if self.config.time_slice_us:  # the process ends with the rig: nothing to give back
+            LOG.debug(f"virtual rig: {set_time_slice(self.config.time_slice_us)}")
         stop = threading.Event()
         for number in (signal.SIGTERM, signal.SIGINT):
             signal.signal(number, lambda *_: stop.set())

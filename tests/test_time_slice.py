@@ -8,6 +8,7 @@ import threading
 import pytest
 
 from hardware_io.bridge import BridgeConfig
+from hardware_io.virtual_rig import RigConfig
 from hardware_io.options import OptionError
 from hardware_io.pacing import set_time_slice
 
@@ -66,3 +67,10 @@ def test_zero_and_the_default_pass_the_check():
     for value in (0, 100, 100_000):
         BridgeConfig(fmu=None, rig="udp://127.0.0.1:9100", camera=None, time_slice_us=value,
                      voltage_steps=[(0.0, 0.0, 0.0)], v_max=1.0).check()
+
+
+def test_the_rig_checks_its_slice_with_the_same_rule():
+    assert RigConfig.time_slice_us == 100
+    with pytest.raises(OptionError, match="--time-slice-us must be 0"):
+        RigConfig(time_slice_us=50).check()
+    RigConfig(time_slice_us=0).check()
