@@ -33,15 +33,16 @@ TARGETS = {"late_pct": 0.5, "p99": 1.20, "latency_p50": 0.8, "latency_p99": 1.5,
 
 
 @contextlib.contextmanager
-def virtual_rig(folder: Path, seconds: float, hog: bool = False):
-    """A fresh virtual rig (and a CPU hog beside it if ``hog``) for a run of ``seconds``;
-    yields its endpoints (``udp``, ``camera`` URLs) and the path of its output."""
+def virtual_rig(folder: Path, seconds: float, hog: bool = False, slice_us: int = 100):
+    """A fresh virtual rig (and a CPU hog beside it if ``hog``) for a run of ``seconds``,
+    its loop with a scheduler time slice of ``slice_us`` (0: the kernel's default); yields
+    its endpoints (``udp``, ``camera`` URLs) and the path of its output."""
     ready, rig_log = folder / "ready.json", folder / "rig.log"
     ready.unlink(missing_ok=True)
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
     rig = subprocess.Popen([sys.executable, "-m", "ip3d.cli", "rig", "--udp-port", "0", "--camera-port", "0",
                             "--no-serial", "--set", "psi_0=0.02", "--ready-file", str(ready), "--duration",
-                            str(seconds + 30)], cwd=SOURCE_ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
+                            str(seconds + 30), "--time-slice-us", str(slice_us)], cwd=SOURCE_ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 30
         while not ready.exists():
@@ -64,10 +65,11 @@ def _rig_rates(figures: dict, rig_out: str) -> None:
 
 
 def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "loop", priority: int = 0,
-               hog: bool = False) -> dict:
+               hog: bool = False, slice_us: int = 100) -> dict:
     """One bridge run against a fresh virtual rig; the figures it and the rig printed.
 
-    ``hog``: a CPU-bound process (a busy loop) runs beside them for the whole run.
+    ``hog``: a CPU-bound process (a busy loop) runs beside them for the whole run;
+    ``slice_us``: both loops' ``--time-slice-us`` (0: the kernel's default slices).
     """
     import numpy as np
 
@@ -78,11 +80,12 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bridge-") as folder:
         folder = Path(folder)
         calibrate(render_calibration_sheet(Camera(), rng=np.random.default_rng(1))).save(folder / "calibration.json")
-        with virtual_rig(folder, seconds, hog) as (endpoints, rig_log):
+        with virtual_rig(folder, seconds, hog, slice_us) as (endpoints, rig_log):
             out = subprocess.run([sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
                                   endpoints["camera"], "--fmu", str(FMU_DIR / f"{fmu}.fmu"),
                                   "--calibration", str(folder / "calibration.json"), "--duration", str(seconds),
-                                  "--vision", vision, "--realtime-priority", str(priority)],
+                                  "--vision", vision, "--realtime-priority", str(priority),
+                                  "--time-slice-us", str(slice_us)],
                                  cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=seconds + 60).stdout
         rig_out = rig_log.read_text()
     figures = {"output": out, "rig_output": rig_out}
@@ -101,11 +104,12 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     return figures
 
 
-def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, slice_us: int = 0) -> dict:
+def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, slice_us: int = 100) -> dict:
     """The bare receiving loop (``bare_loop.py`` or ``c/bare_loop.c``, compiled to ``exe``)
-    against a fresh virtual rig: the machine's own floor under the bridge's figures."""
+    against a fresh virtual rig, both with the time slice ``slice_us``: the machine's own
+    floor under the bridge's figures."""
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bare-") as folder:
-        with virtual_rig(Path(folder), seconds) as (endpoints, rig_log):
+        with virtual_rig(Path(folder), seconds, slice_us=slice_us) as (endpoints, rig_log):
             if language == "c":
                 host, port = endpoints["camera"].removeprefix("udp://").rsplit(":", 1)
                 command = [str(exe), host, port, str(seconds), str(slice_us)]
@@ -137,11 +141,14 @@ def compile_bare_loop(out_dir: Path) -> Path:
     return exe
 
 
-PLACEMENTS = (("loop", "loop", 0, False), ("loop, 1 CPU hog", "loop", 0, True), ("process", "process", 0, False),
-              ("process, FIFO 50", "process", 50, False))
-"""(label, --vision, --realtime-priority, a CPU hog beside the run); the first is the default."""
-FLOORS = (("bare loop, C", "c"), ("bare loop, Python", "python"))
-"""The loops that only receive the camera stream while they wait (the machine's floor)."""
+PLACEMENTS = (("loop", "loop", 0, False, 100), ("loop, no slice", "loop", 0, False, 0),
+              ("loop, 1 CPU hog", "loop", 0, True, 100), ("process", "process", 0, False, 100),
+              ("process, FIFO 50", "process", 50, False, 100))
+"""(label, --vision, --realtime-priority, a CPU hog beside the run, --time-slice-us of the
+bridge and the rig); the first is the default, the second the default before the slice."""
+FLOORS = (("bare C", "c", 100), ("bare C, no slice", "c", 0), ("bare Python", "python", 100))
+"""(label, language, time slice): the loops that only receive the camera stream while they
+wait (the machine's floor)."""
 
 
 def run_both(seconds: float = 5.0) -> dict:
@@ -150,21 +157,21 @@ def run_both(seconds: float = 5.0) -> dict:
     loop in SCHED_FIFO (needs root: shown as refused otherwise), one after the other."""
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bare-") as folder:
         exe = compile_bare_loop(Path(folder))
-        runs = {label: run_bare(seconds, language, exe) for label, language in FLOORS}
-    runs.update({label: run_bridge(seconds, vision=vision, priority=priority, hog=hog)
-                 for label, vision, priority, hog in PLACEMENTS})
+        runs = {label: run_bare(seconds, language, exe, slice_us) for label, language, slice_us in FLOORS}
+    runs.update({label: run_bridge(seconds, vision=vision, priority=priority, hog=hog, slice_us=slice_us)
+                 for label, vision, priority, hog, slice_us in PLACEMENTS})
     return runs
 
 
 def format_part(runs: dict, seconds: float) -> list[str]:
-    labels = [label for label, _ in FLOORS] + [label for label, *_ in PLACEMENTS]
+    labels = [label for label, *_ in FLOORS] + [label for label, *_ in PLACEMENTS]
 
     def cell(f, key):
-        return f"{f[key]:18.3f}" if f[key] == f[key] else f"{'-':>18}"
+        return f"{f[key]:17.3f}" if f[key] == f[key] else f"{'-':>17}"
 
     lines = [f"7. Bridge real-time loop: LQRController against the virtual rig, {seconds:g} s at 1 kHz, "
              "separate processes, camera frames over UDP; where the vision work runs",
-             f"  {'ms':<32}" + "".join(f"{label:>18}" for label in labels) + "   target (default, idle machine)"]
+             f"  {'ms':<32}" + "".join(f"{label:>17}" for label in labels) + "   target (default, idle machine)"]
     for label, key, target in (("loop period p50", "p50", ""), ("loop period p99", "p99", f"<= {TARGETS['p99']:g}"),
                                ("loop period max", "max", ""),
                                ("sensor-to-command latency p50", "latency_p50", f"<= {TARGETS['latency_p50']:g}"),
@@ -177,7 +184,7 @@ def format_part(runs: dict, seconds: float) -> list[str]:
                                                                   for name in labels) + "   (1000: the rig keeps up)")
     lines.append(f"  {'rig: camera frames sent [1/s]':<32}" + "".join(cell(runs[name], "rig_frame_rate")
                                                                       for name in labels) + "   (123)")
-    for name, _ in FLOORS:
+    for name, *_ in FLOORS:
         f = runs[name]
         lines.append(f"  {name:<18} deadline misses: {f['misses']:.0f} of {f['cycles']:.0f} cycles ({f['late_pct']:.2f} %): "
                      "the machine's own, with no FMU and no detection")
