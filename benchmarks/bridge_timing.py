@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from hardware_io.bridge import BridgeConfig
+
 from ip3d.paths import FMU_DIR, SOURCE_ROOT
 
 __all__ = ["run_bridge", "run_both", "format_part"]
@@ -33,7 +35,7 @@ TARGETS = {"late_pct": 0.5, "p99": 1.20, "latency_p50": 0.8, "latency_p99": 1.5,
 
 
 @contextlib.contextmanager
-def virtual_rig(folder: Path, seconds: float, hog: bool = False, slice_us: int = 100):
+def virtual_rig(folder: Path, seconds: float, hog: bool = False, slice_us: int = 0):
     """A fresh virtual rig (and a CPU hog beside it if ``hog``) for a run of ``seconds``,
     its loop with a scheduler time slice of ``slice_us`` (0: the kernel's default); yields
     its endpoints (``udp``, ``camera`` URLs) and the path of its output."""
@@ -65,7 +67,7 @@ def _rig_rates(figures: dict, rig_out: str) -> None:
 
 
 def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "loop", priority: int = 0,
-               hog: bool = False, slice_us: int = 100) -> dict:
+               hog: bool = False, slice_us: int = 0) -> dict:
     """One bridge run against a fresh virtual rig; the figures it and the rig printed.
 
     ``hog``: a CPU-bound process (a busy loop) runs beside them for the whole run;
@@ -104,7 +106,7 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     return figures
 
 
-def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, slice_us: int = 100) -> dict:
+def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, slice_us: int = 0) -> dict:
     """The bare receiving loop (``bare_loop.py`` or ``c/bare_loop.c``, compiled to ``exe``)
     against a fresh virtual rig, both with the time slice ``slice_us``: the machine's own
     floor under the bridge's figures."""
@@ -141,12 +143,18 @@ def compile_bare_loop(out_dir: Path) -> Path:
     return exe
 
 
-PLACEMENTS = (("loop", "loop", 0, False, 100), ("loop, no slice", "loop", 0, False, 0),
-              ("loop, 1 CPU hog", "loop", 0, True, 100), ("process", "process", 0, False, 100),
-              ("process, FIFO 50", "process", 50, False, 100))
+DEFAULT_SLICE_US = BridgeConfig.time_slice_us
+"""The ``--time-slice-us`` default of the bridge (and the rig's, RigConfig's)."""
+OTHER_SLICE_US = 100
+"""The short slice measured beside the default."""
+PLACEMENTS = (("loop", "loop", 0, False, DEFAULT_SLICE_US), ("loop, slice", "loop", 0, False, OTHER_SLICE_US),
+              ("loop, 1 CPU hog", "loop", 0, True, DEFAULT_SLICE_US),
+              ("hog, slice", "loop", 0, True, OTHER_SLICE_US),
+              ("process", "process", 0, False, DEFAULT_SLICE_US), ("process, FIFO 50", "process", 50, False, 0))
 """(label, --vision, --realtime-priority, a CPU hog beside the run, --time-slice-us of the
-bridge and the rig); the first is the default, the second the default before the slice."""
-FLOORS = (("bare C", "c", 100), ("bare C, no slice", "c", 0), ("bare Python", "python", 100))
+bridge and the rig); the first and the third are the default options."""
+FLOORS = (("bare C", "c", DEFAULT_SLICE_US), ("bare C, slice", "c", OTHER_SLICE_US),
+          ("bare Python", "python", DEFAULT_SLICE_US))
 """(label, language, time slice): the loops that only receive the camera stream while they
 wait (the machine's floor)."""
 

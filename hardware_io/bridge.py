@@ -102,7 +102,7 @@ class BridgeConfig:
     realtime_priority: int = 0  # SCHED_FIFO priority of the loop (1..99), 0: the normal class
     # the fair scheduler's time slice of the loop [us] (Linux >= 6.12; no privilege needed; 0: the
     # kernel's default): a short one lets the loop preempt a long burst of another process when it wakes
-    time_slice_us: int = 100
+    time_slice_us: int = 0
     vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
 

@@ -66,7 +66,7 @@ class RigConfig:
     travel_limit_m: float = 0.3  # the limit switches close at +-this on both axes [m]
     ready_file: Path | None = None  # JSON with the ports and the pty path, written when serving
     # the fair scheduler's time slice of the rig's loop [us] (as the bridge's; 0: the kernel's default)
-    time_slice_us: int = 100
+    time_slice_us: int = 0
 
     def check(self) -> None:
         """Refuse values the rig cannot work with (OptionError names the option)."""

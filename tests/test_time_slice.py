@@ -63,14 +63,18 @@ def test_out_of_range_slices_are_refused(value):
 
 
 def test_zero_and_the_default_pass_the_check():
-    assert BridgeConfig.time_slice_us == 100
+    assert BridgeConfig.time_slice_us == 0
     for value in (0, 100, 100_000):
         BridgeConfig(fmu=None, rig="udp://127.0.0.1:9100", camera=None, time_slice_us=value,
                      voltage_steps=[(0.0, 0.0, 0.0)], v_max=1.0).check()
 
 
 def test_the_rig_checks_its_slice_with_the_same_rule():
-    assert RigConfig.time_slice_us == 100
+    assert RigConfig.time_slice_us == 0
     with pytest.raises(OptionError, match="--time-slice-us must be 0"):
         RigConfig(time_slice_us=50).check()
-    RigConfig(time_slice_us=0).check()
+    RigConfig(time_slice_us=100).check()
+
+
+def test_the_rig_and_the_bridge_have_one_default():
+    assert BridgeConfig.time_slice_us == RigConfig.time_slice_us
