@@ -117,14 +117,15 @@ class SphereDetector:
         patch = image[v0:v1, u0:u1]
         if patch.dtype != np.uint8:  # OpenCV's kernels below take 8-bit frames; others as float
             patch = patch.astype(np.float32)
-        border = np.concatenate([patch[0], patch[-1], patch[1:-1, 0], patch[1:-1, -1]])
-        background = _median(border)
-        peak = float(patch.max())
+        rows, cols = patch.shape
+        background, peak = _kernel("_levels_kernel")(patch, np.empty(2 * (rows + cols), dtype=patch.dtype))
         if peak - background < 40:
             return Detection(False, mode=mode, reason=f"no bright object in the window (max {peak:.0f}, "
                                                       f"background {background:.0f})")
         level = threshold if threshold is not None else background + 0.5 * (peak - background)
-        count, labels, best, area, (x0, y0, w, h) = _components(patch > level)
+        labels = np.empty((rows, cols), dtype=np.int32)
+        count, best, area, x0, y0, w, h = _kernel("_components_kernel")(patch, float(level), labels,
+                                                                         np.empty(rows * cols, dtype=np.int64))
         if count == 0:
             return Detection(False, mode=mode, reason="nothing above the threshold")
         expected = np.pi * self.radius ** 2
@@ -142,11 +143,14 @@ class SphereDetector:
         # coverage weights over the blob and a two-pixel rim
         region = _dilate(blob)
         reference = _percentile10(box[blob])  # the dimmest (edge-shaded) interior level
-        weights = np.clip((box - background) / max(reference - background, 1.0), 0.0, 1.0) * region
+        # np.minimum / np.maximum: np.clip's values at a fraction of its call overhead
+        weights = np.minimum(np.maximum((box - background) / max(reference - background, 1.0), 0.0), 1.0) * region
         total = float(weights.sum())
         u = u0 + c0 + float(weights.sum(axis=0) @ np.arange(c1 - c0)) / total
         v = v0 + r0 + float(weights.sum(axis=1) @ np.arange(r1 - r0)) / total
-        occluded = _occlusion_fit(blob)
+        # the usual round blob is recognized by the kernel; any other the numpy version decides
+        occluded = None if _kernel("_round_outline_kernel")(blob, OUTLINE_TOLERANCE_PX, OUTLINE_SHARE) == 1 \
+            else _occlusion_fit(blob)
         if occluded is not None:  # part of the outline is not on the circle: fit the arc instead
             return Detection(True, u0 + c0 + occluded[0], v0 + r0 + occluded[1], total, mode,
                              "partly occluded: arc fit")
@@ -162,10 +166,10 @@ _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=np.uint8)
 
 def _median(values: np.ndarray) -> float:
     """The median, as ``np.median`` gives it (the mean of the two middle values of an even
-    count); of 8-bit values from their histogram (no sort)."""
+    count); of many 8-bit values from their histogram (no sort)."""
     flat = values.ravel()
     n = len(flat)
-    if flat.dtype == np.uint8:
+    if flat.dtype == np.uint8 and n > 4096:  # fewer: the partition below is quicker
         cumulative = np.cumsum(np.bincount(flat, minlength=256))
         low, high = np.searchsorted(cumulative, [(n - 1) // 2 + 1, n // 2 + 1])
         return (float(low) + float(high)) / 2
@@ -189,9 +193,12 @@ def _components(mask: np.ndarray):
     order of the equally large."""
     import cv2
 
-    count, labels = cv2.connectedComponents(mask.view(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    pixels = mask.view(np.uint8)
+    count, labels = cv2.connectedComponents(pixels, connectivity=4, ltype=cv2.CV_32S)
     if count < 2:
         return 0, labels, 0, 0, (0, 0, 0, 0)
+    if count == 2:  # one blob (the usual case): it is the whole mask (OpenCV's statistics cost more than this)
+        return 1, labels, 1, int(cv2.countNonZero(pixels)), tuple(int(k) for k in cv2.boundingRect(pixels))
     areas = np.bincount(labels.ravel(), minlength=count)[1:]
     best = int(np.argmax(areas)) + 1
     blob = labels == best
@@ -218,7 +225,8 @@ def _fit_circle(points):
     """Least-squares circle (centre u, v and radius) through points (n, 2): the algebraic
     fit ``x^2 + y^2 = 2 a x + 2 b y + c``, solved about the points' mean, where its normal
     equations split into a 2 x 2 system and ``c`` (LinAlgError if they are singular)."""
-    mean = points.mean(axis=0)
+    n = len(points)
+    mean = points.sum(axis=0) / n  # points.mean(axis=0) without its call overhead: the same sum and division
     x, y = (points - mean).T
     z = x * x + y * y
     sxx, sxy, syy = float(x @ x), float(x @ y), float(y @ y)
@@ -227,18 +235,28 @@ def _fit_circle(points):
         raise np.linalg.LinAlgError("the points lie on a line")
     zx, zy = float(z @ x) / 2, float(z @ y) / 2
     a, b = (syy * zx - sxy * zy) / det, (sxx * zy - sxy * zx) / det
-    c = float(z.mean())
+    c = float(z.sum() / n)
     return a + mean[0], b + mean[1], math.sqrt(max(c + a * a + b * b, 0.0))
 
 
-def _occlusion_fit(blob, tolerance_px: float = 1.0, inlier_share: float = 0.85, seed: int = 0):
+OUTLINE_TOLERANCE_PX = 1.0
+"""Distance [px] of an outline pixel from the fitted circle within which it is on it."""
+OUTLINE_SHARE = 0.85
+"""Share of the outline pixels on the circle above which the outline is round (not occluded)."""
+
+
+def _occlusion_fit(blob, tolerance_px: float = OUTLINE_TOLERANCE_PX, inlier_share: float = OUTLINE_SHARE,
+                   seed: int = 0):
     """For a blob whose outline is partly not circular (an occluded sphere): the centre of
     the circle through its circular part (RANSAC on the outline pixels), else None."""
-    outline = blob & ~_erode(blob)
-    ys, xs = np.nonzero(outline)
-    points = np.column_stack([xs, ys]).astype(float)
-    if len(points) < 12:
+    import cv2
+
+    # the outline: the blob less its erosion; its pixels (x, y) in raster order, as np.nonzero gives them
+    outline = cv2.subtract(blob.view(np.uint8), _erode(blob).view(np.uint8))
+    found = cv2.findNonZero(outline)
+    if found is None or len(found) < 12:
         return None
+    points = found.reshape(-1, 2).astype(float)
     cu, cv, r = _fit_circle(points)
     residual = np.abs(np.hypot(points[:, 0] - cu, points[:, 1] - cv) - r)
     if np.mean(residual <= tolerance_px) >= inlier_share:
@@ -263,3 +281,127 @@ def _occlusion_fit(blob, tolerance_px: float = 1.0, inlier_share: float = 0.85, 
 def detect_sphere(image: np.ndarray, expected_radius_px: float = 12.0) -> Detection:
     """One full-frame detection (no tracking history)."""
     return SphereDetector(expected_radius_px).detect(image)
+
+
+# ---- compiled kernels (numba) of the window's first steps and of the roundness test ----
+# A tracking window is 81 x 81 pixels: numpy and OpenCV calls cost more than their work
+# there. The kernels give the same values as the calls they replace (the median and maximum
+# exactly, the components in OpenCV's order: tests/test_vision_speed_paths.py); compiled on
+# first use and cached beside this file (numba's cache).
+
+def _levels_kernel(patch, border):
+    """The median of the window's border (as np.median) and the window's maximum;
+    ``border`` is scratch of 2 (rows + cols) - 4 values."""
+    rows, cols = patch.shape
+    n = 0
+    for j in range(cols):
+        border[n], border[n + 1] = patch[0, j], patch[rows - 1, j]
+        n += 2
+    for i in range(1, rows - 1):
+        border[n], border[n + 1] = patch[i, 0], patch[i, cols - 1]
+        n += 2
+    ordered = np.sort(border[:n])
+    peak = patch[0, 0]
+    for i in range(rows):
+        for j in range(cols):
+            if patch[i, j] > peak:
+                peak = patch[i, j]
+    return (float(ordered[(n - 1) // 2]) + float(ordered[n // 2])) / 2, float(peak)
+
+
+def _components_kernel(patch, level, labels, queue):
+    """The 4-connected components of ``patch > level`` into ``labels`` (0 background,
+    1.. in the raster order of their first pixels, as OpenCV numbers them): their count,
+    the largest's label (the first of the equally large), area and box (x, y, width,
+    height); ``queue`` is scratch of one int per pixel."""
+    rows, cols = patch.shape
+    labels[:, :] = 0
+    count, best, best_area = 0, 0, 0
+    bx0 = by0 = bx1 = by1 = 0
+    for i0 in range(rows):
+        for j0 in range(cols):
+            if labels[i0, j0] != 0 or not patch[i0, j0] > level:
+                continue
+            count += 1
+            labels[i0, j0] = count
+            queue[0] = i0 * cols + j0
+            head, tail = 0, 1
+            x0, x1, y0, y1 = j0, j0, i0, i0
+            while head < tail:
+                i, j = divmod(queue[head], cols)
+                head += 1
+                x0, x1, y1 = min(x0, j), max(x1, j), max(y1, i)
+                for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                    ni, nj = i + di, j + dj
+                    if 0 <= ni < rows and 0 <= nj < cols and labels[ni, nj] == 0 and patch[ni, nj] > level:
+                        labels[ni, nj] = count
+                        queue[tail] = ni * cols + nj
+                        tail += 1
+            if tail > best_area:
+                best, best_area, bx0, by0, bx1, by1 = count, tail, x0, y0, x1, y1
+    return count, best, best_area, bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1
+
+
+def _round_outline_kernel(blob, tolerance, share):
+    """Whether the blob's outline is round as :func:`_occlusion_fit` decides it (at least
+    ``share`` of its pixels within ``tolerance`` of their fitted circle): 1 round, 0 not,
+    -1 too close to call at rounding level (a residual within 1e-6 px of the tolerance, or
+    a poorly conditioned fit), for the numpy version to decide."""
+    rows, cols = blob.shape
+    n, sx, sy = 0, 0.0, 0.0
+    for i in range(rows):
+        for j in range(cols):
+            if blob[i, j] and not (0 < i < rows - 1 and 0 < j < cols - 1 and blob[i - 1, j] and blob[i + 1, j]
+                                   and blob[i, j - 1] and blob[i, j + 1]):
+                n += 1
+                sx += j
+                sy += i
+    if n < 12:
+        return 1  # too few outline pixels to judge: the weighted centroid
+    mx, my = sx / n, sy / n
+    sxx = sxy = syy = zx = zy = sz = 0.0
+    for i in range(rows):
+        for j in range(cols):
+            if blob[i, j] and not (0 < i < rows - 1 and 0 < j < cols - 1 and blob[i - 1, j] and blob[i + 1, j]
+                                   and blob[i, j - 1] and blob[i, j + 1]):
+                x, y = j - mx, i - my
+                z = x * x + y * y
+                sxx += x * x
+                sxy += x * y
+                syy += y * y
+                zx += z * x
+                zy += z * y
+                sz += z
+    det = sxx * syy - sxy * sxy
+    if not det > 1e-6 * sxx * syy:
+        return -1
+    zx, zy = zx / 2, zy / 2
+    a, b = (syy * zx - sxy * zy) / det, (sxx * zy - sxy * zx) / det
+    cu, cv = a + mx, b + my
+    r = math.sqrt(max(sz / n + a * a + b * b, 0.0))
+    inliers, closest = 0, np.inf
+    for i in range(rows):
+        for j in range(cols):
+            if blob[i, j] and not (0 < i < rows - 1 and 0 < j < cols - 1 and blob[i - 1, j] and blob[i + 1, j]
+                                   and blob[i, j - 1] and blob[i, j + 1]):
+                residual = abs(math.hypot(j - cu, i - cv) - r)
+                closest = min(closest, abs(residual - tolerance))
+                if residual <= tolerance:
+                    inliers += 1
+    if closest < 1e-6:
+        return -1
+    return 1 if inliers / n >= share else 0
+
+
+_KERNELS: dict = {}
+
+
+def _kernel(name: str):
+    """The compiled kernel ``name`` (numba, imported on first use: ``import numba`` costs
+    about 0.5 s, which a process that detects nothing should not pay)."""
+    kernel = _KERNELS.get(name)
+    if kernel is None:
+        import numba
+
+        kernel = _KERNELS[name] = numba.njit(cache=True)(globals()[name])
+    return kernel

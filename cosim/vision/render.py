@@ -47,9 +47,9 @@ def _downsample(samples, rows, cols):
     return samples.reshape(rows, s, cols, s).mean(axis=(1, 3))
 
 
-def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1):
+def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1, glint: bool = True):
     """Fraction of each pixel of the window covered by the sphere, its mean shading cosine
-    and its mean glint (``cos**40``), each (rows, cols).
+    and its mean glint (``cos**40``; None unless ``glint``), each (rows, cols).
 
     Exact where it matters: the pixels that the silhouette crosses (an edge band a little
     wider than a pixel) are supersampled ``SUPERSAMPLING`` x ``SUPERSAMPLING`` with a ray
@@ -57,7 +57,6 @@ def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1):
     The pixels inside the band are covered whole and shaded from their centre ray; the
     ones outside are not covered.
     """
-    centre = np.asarray(centre, dtype=float)
     oc = centre - camera.position
     distance2 = float(oc @ oc)
     # a pixel's corners are 0.71 px from its centre, at most 0.71 / f rad (off axis
@@ -65,27 +64,36 @@ def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1):
     # band of 1 px is safe (with distortion, which can widen a pixel's rays: 2.5 px)
     band = (2.5 if camera.k1 else 1.0) * math.sqrt(distance2) / camera.focal_px
     rays = _Rays(camera, oc)
-    us = np.arange(u0, u1, dtype=float)
-    vs = np.arange(v0, v1, dtype=float)
-    along, dz = rays.along(us[None, :], vs[:, None])
-    miss = np.sqrt(np.maximum(distance2 - along ** 2, 0.0))
+    if not camera.k1:  # the compiled kernel: the expressions below, pixel by pixel
+        shape = (v1 - v0, u1 - u0)
+        coverage, lit = np.empty(shape), np.empty(shape)
+        shine = np.empty(shape if glint else (0, 0))
+        _kernel("_coverage_kernel")(u0, v0, coverage, lit, shine, rays.pixels.norm, rays.pixels.dz, rays.pixels.basis,
+                                    rays.oa, rays.ob, rays.occ, distance2, float(radius), float(radius) ** 2, band,
+                                    float(camera.position[2]), float(centre[2]), _SAMPLES_U, _SAMPLES_V)
+        return coverage, lit, (shine if glint else None)
+    along, dz = rays.window(u0, u1, v0, v1)
+    excess = distance2 - along ** 2  # squared distance of the centre from each pixel's centre ray
+    miss = np.sqrt(np.maximum(excess, 0.0))
     inside = miss <= radius - band
-    up = _up(camera, along, dz, distance2, centre, radius)
+    up = _up(camera, along, dz, excess, centre, radius)
     coverage = inside.astype(float)
     lit = np.where(inside, up, 0.0)
-    glint = np.where(inside, up ** 40, 0.0)
+    shine = np.where(inside, up ** 40, 0.0) if glint else None
     rows, cols = np.nonzero(np.abs(miss - radius) < band)
     if len(rows):
         n = SUPERSAMPLING ** 2
-        su = (us[cols][:, None] + _SAMPLES_U[None, :]).ravel()  # the edge pixels' samples, flat
-        sv = (vs[rows][:, None] + _SAMPLES_V[None, :]).ravel()
+        su = ((cols + u0).astype(float)[:, None] + _SAMPLES_U[None, :]).ravel()  # the edge pixels' samples, flat
+        sv = ((rows + v0).astype(float)[:, None] + _SAMPLES_V[None, :]).ravel()
         along_s, dz_s = rays.along(su, sv)
-        hit = distance2 - along_s ** 2 <= radius ** 2
-        up_s = np.where(hit, _up(camera, along_s, dz_s, distance2, centre, radius), 0.0)
+        excess_s = distance2 - along_s ** 2
+        hit = excess_s <= radius ** 2
+        up_s = np.where(hit, _up(camera, along_s, dz_s, excess_s, centre, radius), 0.0)
         coverage[rows, cols] = hit.reshape(-1, n).sum(axis=1) / n
         lit[rows, cols] = up_s.reshape(-1, n).sum(axis=1) / n
-        glint[rows, cols] = (up_s ** 40).reshape(-1, n).sum(axis=1) / n
-    return coverage, lit, glint
+        if glint:
+            shine[rows, cols] = (up_s ** 40).reshape(-1, n).sum(axis=1) / n
+    return coverage, lit, shine
 
 
 _OFFSETS = (np.arange(SUPERSAMPLING) + 0.5) / SUPERSAMPLING - 0.5
@@ -99,13 +107,15 @@ class _Rays:
     Without distortion the unnormalized ray through pixel (u, v) is linear in (u, v),
     ``w = u a + v b + c`` (the rows of ``K^-T R``), so the distance along it to the point
     nearest the centre and its vertical component are linear forms over the root of a
-    quadratic one: no (..., 3) arrays. With distortion, :meth:`Camera.rays`.
+    quadratic one: no (..., 3) arrays; the norms and vertical components of the pixel
+    centres' rays are tabulated once per camera. With distortion, :meth:`Camera.rays`.
     """
 
     def __init__(self, camera: Camera, oc):
         self.camera, self.oc = camera, oc
         if not camera.k1:
-            self.a, self.b, self.c = np.linalg.inv(camera.K).T @ camera.R
+            self.pixels = _pixel_rays(camera)
+            self.a, self.b, self.c = self.pixels.basis
             self.oa, self.ob, self.occ = float(self.a @ oc), float(self.b @ oc), float(self.c @ oc)
 
     def along(self, u, v):
@@ -113,19 +123,61 @@ class _Rays:
         if self.camera.k1:
             d = self.camera.rays(*np.broadcast_arrays(u, v))
             return d @ self.oc, d[..., 2]
-        a, b, c = self.a, self.b, self.c
-        wz = u * a[2] + v * b[2] + c[2]
-        norm = np.sqrt((u * a[0] + v * b[0] + c[0]) ** 2 + (u * a[1] + v * b[1] + c[1]) ** 2 + wz * wz)
+        wz, norm = _ray_norm(self.a, self.b, self.c, u, v)
         return (u * self.oa + v * self.ob + self.occ) / norm, wz / norm
 
+    def window(self, u0, u1, v0, v1):
+        """:meth:`along` of the pixel centres of the window [u0, u1) x [v0, v1), (rows, cols)."""
+        u = np.arange(u0, u1, dtype=float)[None, :]
+        v = np.arange(v0, v1, dtype=float)[:, None]
+        if self.camera.k1:
+            return self.along(u, v)
+        norm = self.pixels.norm[v0:v1, u0:u1]
+        return (u * self.oa + v * self.ob + self.occ) / norm, self.pixels.dz[v0:v1, u0:u1]
 
-def _up(camera, along, dz, distance2, centre, radius):
+
+def _ray_norm(a, b, c, u, v):
+    """``w_z`` and ``|w|`` of the rays ``w = u a + v b + c`` (broadcast)."""
+    wz = u * a[2] + v * b[2] + c[2]
+    return wz, np.sqrt((u * a[0] + v * b[0] + c[0]) ** 2 + (u * a[1] + v * b[1] + c[1]) ** 2 + wz * wz)
+
+
+@dataclass
+class _PixelRays:
+    basis: np.ndarray  # the rows a, b, c of K^-T R (3, 3)
+    norm: np.ndarray  # |w| of each pixel centre's ray (height, width)
+    dz: np.ndarray  # the vertical component of its unit ray (height, width)
+
+
+_PIXEL_RAYS: dict = {}
+
+
+def _pixel_rays(camera: Camera) -> _PixelRays:
+    """The ray basis and the pixel centres' ray tables of an undistorted camera, computed
+    once per camera set-up (7.7 MB at 800 x 600) with the expressions of :meth:`_Rays.along`."""
+    key = (camera.width, camera.height, camera.focal_px, camera.cx, camera.cy, camera.R.tobytes())
+    pixels = _PIXEL_RAYS.get(key)
+    if pixels is None:
+        if len(_PIXEL_RAYS) >= 4:  # a few cameras at a time: bound the memory
+            _PIXEL_RAYS.clear()
+        basis = np.linalg.inv(camera.K).T @ camera.R
+        wz, norm = _ray_norm(*basis, np.arange(camera.width, dtype=float)[None, :],
+                             np.arange(camera.height, dtype=float)[:, None])
+        pixels = _PIXEL_RAYS[key] = _PixelRays(basis, norm, wz / norm)
+    return pixels
+
+
+def _up(camera, along, dz, excess, centre, radius):
     """The vertical component of the sphere's surface normal where the rays first hit it
-    (clipped to [0, 1]; meaningless for a ray that misses)."""
-    depth = along - np.sqrt(np.clip(radius ** 2 - (distance2 - along ** 2), 0, None))
-    return np.clip((camera.position[2] + dz * depth - centre[2]) / radius, 0.0, 1.0)
+    (clipped to [0, 1]; meaningless for a ray that misses); ``excess`` is
+    ``|oc|^2 - along^2``, the squared distance of the centre from the ray."""
+    # np.maximum / np.minimum: np.clip's values at a fraction of its call overhead
+    depth = along - np.sqrt(np.maximum(radius ** 2 - excess, 0.0))
+    return np.minimum(np.maximum((camera.position[2] + dz * depth - centre[2]) / radius, 0.0), 1.0)
 
 
+_NO_NOISE = np.zeros((0, 0), dtype=np.float32)
+"""The noise field of a noise-free frame (for the compiled kernel)."""
 _NOISE_SPARE = 64
 """Rows a bank field is longer than the frame: the room of the frame's random offset."""
 _NOISE_BANKS: dict = {}
@@ -169,7 +221,7 @@ def _background(camera: Camera, scene: Scene, rng):
             _BACKGROUNDS.clear()
         levels = _BACKGROUNDS[key] = np.clip(np.rint(scene.background + camera.noise_std * bank), 0, 255
                                              ).astype(np.uint8)
-    k, start = (int(n) for n in rng.integers(0, (16, _NOISE_SPARE * shape[1])))
+    k, start = int(rng.integers(16)), int(rng.integers(_NOISE_SPARE * shape[1]))  # as integers(0, (16, n)) draws them
     stretch = slice(start, start + shape[0] * shape[1])
     return levels[k, stretch].reshape(shape).copy(), bank[k, stretch].reshape(shape)
 
@@ -201,17 +253,25 @@ def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = No
     if boxes:
         u0, v0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
         u1, v1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
-        window = image[v0:v1, u0:u1].astype(np.float32)
-        layer, covered = 0.0, 0.0
-        for centre in centres:
-            coverage, lit, glint = _sphere_coverage(camera, centre, scene.sphere_radius, u0, u1, v0, v1)
-            shade = scene.sphere * (0.85 + 0.15 * np.where(coverage > 0, lit / np.maximum(coverage, 1e-9), 0))
-            layer = layer + (shade * coverage + scene.glare * glint) / len(centres)
-            covered = covered + coverage / len(centres)
-        window = window * (1 - covered) + layer
-        if noise is not None:  # the sphere's pixels: the same noise field as the background
-            window += covered * camera.noise_std * noise[v0:v1, u0:u1]
-        image[v0:v1, u0:u1] = np.clip(np.rint(window), 0, 255).astype(np.uint8)
+        if len(centres) == 1:  # the sum below with one term, without its exact no-ops (+ 0, / 1, + 0 x glint)
+            coverage, lit, glint = _sphere_coverage(camera, centres[0], scene.sphere_radius, u0, u1, v0, v1,
+                                                    glint=bool(scene.glare))
+            # where nothing is covered nothing is lit either: lit / 1e-9 = 0 there
+            layer = scene.sphere * (0.85 + 0.15 * (lit / np.maximum(coverage, 1e-9))) * coverage
+            if glint is not None:
+                layer += scene.glare * glint
+            covered = coverage
+        else:
+            layer, covered = 0.0, 0.0
+            for centre in centres:
+                coverage, lit, glint = _sphere_coverage(camera, centre, scene.sphere_radius, u0, u1, v0, v1)
+                shade = scene.sphere * (0.85 + 0.15 * (lit / np.maximum(coverage, 1e-9)))
+                layer = layer + (shade * coverage + scene.glare * glint) / len(centres)
+                covered = covered + coverage / len(centres)
+        # window (float32) * (1 - covered) + layer, and the sphere's pixels get the same noise
+        # field as the background: + covered * noise_std * noise, rounded
+        _kernel("_composite_kernel")(image, u0, v0, covered, layer, _NO_NOISE if noise is None else noise,
+                                     float(camera.noise_std))
     if scene.light_gradient:
         gain = 1 + scene.light_gradient * (np.arange(camera.width)[None, :] / camera.width - 0.5)
         image = np.clip(np.rint(image * gain), 0, 255).astype(np.uint8)
@@ -223,15 +283,21 @@ def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = No
 
 def _sphere_box(camera, centre, radius, margin=2):
     """Pixel window [u0, u1) x [v0, v1) holding the sphere's image, or None if outside."""
-    pc = camera.to_camera(centre)
-    if pc[2] <= radius:
+    if camera.to_camera(centre)[2] <= radius:
         return None
     # bound the silhouette by projecting points on a box around the sphere
-    uv = camera.project(np.asarray(centre) + _BOX_CORNERS * (radius * 1.05))
-    u0, v0 = np.floor(uv.min(axis=0)).astype(int) - margin
-    u1, v1 = np.ceil(uv.max(axis=0)).astype(int) + margin + 1
-    u0, v0 = max(u0, 0), max(v0, 0)
-    u1, v1 = min(u1, camera.width), min(v1, camera.height)
+    corners = centre + _BOX_CORNERS * (radius * 1.05)
+    if camera.k1:
+        uv = camera.project(corners)
+        us, vs = uv[:, 0], uv[:, 1]
+    else:  # camera.project's expressions, without its generality
+        pc = (corners - camera.position) @ camera.R.T
+        us = camera.focal_px * (pc[:, 0] / pc[:, 2]) + camera.cx
+        vs = camera.focal_px * (pc[:, 1] / pc[:, 2]) + camera.cy
+    u0 = max(math.floor(us.min()) - margin, 0)
+    v0 = max(math.floor(vs.min()) - margin, 0)
+    u1 = min(math.ceil(us.max()) + margin + 1, camera.width)
+    v1 = min(math.ceil(vs.max()) + margin + 1, camera.height)
     if u0 >= u1 or v0 >= v1:
         return None
     return u0, u1, v0, v1
@@ -241,12 +307,14 @@ _BOX_CORNERS = np.array([[dx, dy, dz] for dx in (-1, 1) for dy in (-1, 1) for dz
 
 
 def _draw_cart_and_rod(image, camera, sphere, cart, scene):
-    joint = np.array([cart[0], cart[1], -scene.rod_length])
     # cart: a square at the joint's height; rod: a thick line from the joint to the sphere
-    h = scene.cart_half_size
-    points = np.array([[cart[0] + sx * h, cart[1] + sy * h, joint[2]] for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-                      + [joint, sphere])
+    h, z = scene.cart_half_size, -scene.rod_length
+    x, y = float(cart[0]), float(cart[1])
+    points = np.array([[x - h, y - h, z], [x + h, y - h, z], [x + h, y + h, z], [x - h, y + h, z], [x, y, z],
+                       sphere])
     uv = camera.project(points)  # one projection for the six points
+    if not np.isfinite(uv).all():
+        return  # a point at the camera's plane or behind it: nothing to draw
     _fill_polygon(image, uv[:4], scene.cart)
     width = max(1.0, camera.focal_px * scene.rod_radius / camera.to_camera(sphere)[2])
     _draw_segment(image, uv[4], uv[5], width, scene.rod)
@@ -255,38 +323,14 @@ def _draw_cart_and_rod(image, camera, sphere, cart, scene):
 def _fill_polygon(image, corners, level):
     """Set the pixels whose centres lie inside the convex polygon ``corners`` (n, 2) [px]
     or on its edges, row by row: on row v each edge bounds u from one side."""
-    u0, v0 = np.maximum(np.floor(corners.min(axis=0)).astype(int), 0)
-    u1, v1 = np.minimum(np.ceil(corners.max(axis=0)).astype(int) + 1, [image.shape[1], image.shape[0]])
-    if u0 >= u1 or v0 >= v1:
-        return
-    a, b = corners, np.roll(corners, -1, axis=0)
-    orientation = np.sign(np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]))
-    if orientation == 0:
-        return  # a degenerate polygon covers no pixel centre
-    # edge k: orientation * ((bx - ax) (v - ay) - (by - ay) (u - ax)) >= 0, i.e. e u <= c
-    v = np.arange(v0, v1, dtype=float)
-    e = orientation * (b[:, 1] - a[:, 1])[:, None]
-    c = orientation * ((b[:, 0] - a[:, 0])[:, None] * (v[None, :] - a[:, 1:2]) + (b[:, 1] - a[:, 1])[:, None] * a[:, 0:1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = c / e
-    low = np.max(np.where(e < 0, bound, -np.inf), axis=0)
-    high = np.min(np.where(e > 0, bound, np.inf), axis=0)
-    empty = np.any((e == 0) & (c < 0), axis=0)
-    u = np.arange(u0, u1, dtype=float)
-    inside = (u[None, :] >= low[:, None]) & (u[None, :] <= high[:, None]) & ~empty[:, None]
-    image[v0:v1, u0:u1][inside] = level
+    _kernel("_polygon_kernel")(image, np.ascontiguousarray(corners, dtype=float), np.uint8(level))
 
 
 def _draw_segment(image, a, b, width, level):
-    u0, v0 = np.maximum(np.floor(np.minimum(a, b) - width).astype(int), 0)
-    u1, v1 = np.minimum(np.ceil(np.maximum(a, b) + width).astype(int) + 1, [image.shape[1], image.shape[0]])
-    if u0 >= u1 or v0 >= v1:
-        return
-    du = np.arange(u0, u1, dtype=float)[None, :] - a[0]  # pixel centres relative to a, broadcast
-    dv = np.arange(v0, v1, dtype=float)[:, None] - a[1]
+    """Set the pixels whose centres lie within ``width / 2`` of the segment from ``a`` to ``b`` [px]."""
     d = b - a
-    t = np.clip((du * d[0] + dv * d[1]) / max(d @ d, 1e-12), 0, 1)  # the nearest point of the segment
-    image[v0:v1, u0:u1][(du - t * d[0]) ** 2 + (dv - t * d[1]) ** 2 <= (width / 2) ** 2] = level
+    _kernel("_segment_kernel")(image, float(a[0]), float(a[1]), float(b[0]), float(b[1]), max(float(d @ d), 1e-12),
+                               float(width), np.uint8(level))
 
 
 def render_calibration_sheet(camera: Camera, pitch: float = 0.025, circle_radius: float = 0.006,
@@ -313,3 +357,147 @@ def render_calibration_sheet(camera: Camera, pitch: float = 0.025, circle_radius
     if rng is not None and camera.noise_std:
         image += rng.standard_normal(image.shape, dtype=np.float32) * camera.noise_std
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+# ---- compiled kernels (numba): the numpy expressions above, pixel by pixel, in the same order ----
+# A frame's few thousand array elements cost numpy a call per operation (a few microseconds
+# each); the kernels run the same IEEE operations in one pass, so the pixels are the same
+# (tests/test_vision_speed_paths.py holds frames of the numpy renderer they replaced). Each
+# is compiled on first use and cached beside this file (numba's cache).
+
+def _coverage_kernel(u0, v0, coverage, lit, shine, norm, dz, basis, oa, ob, occ, distance2, radius, radius2, band,
+                     height, centre_z, samples_u, samples_v):
+    """:func:`_sphere_coverage` of an undistorted camera into ``coverage``, ``lit`` and
+    ``shine`` (rows, cols; ``shine`` with no rows: no glint)."""
+    rows, cols = coverage.shape
+    inner = radius - band
+    glint = shine.shape[0] > 0
+    # the 16 samples' sums in the order of numpy's sum over a row of 16: eight partial sums
+    # (sample k and k + 8), then pairs of pairs; the same rounding
+    lit8 = np.empty(8)
+    shine8 = np.empty(8)
+    for i in range(rows):
+        v = float(v0 + i)
+        for j in range(cols):
+            u = float(u0 + j)
+            along = (u * oa + v * ob + occ) / norm[v0 + i, u0 + j]
+            excess = distance2 - along * along
+            miss = math.sqrt(max(excess, 0.0))
+            if miss <= inner:
+                depth = along - math.sqrt(max(radius2 - excess, 0.0))
+                up = min(max((height + dz[v0 + i, u0 + j] * depth - centre_z) / radius, 0.0), 1.0)
+                coverage[i, j], lit[i, j] = 1.0, up
+                if glint:
+                    shine[i, j] = up ** 40.0
+            elif abs(miss - radius) < band:  # the edge band: 16 rays per pixel
+                hits = 0
+                for k in range(16):
+                    su, sv = u + samples_u[k], v + samples_v[k]
+                    wz = su * basis[0, 2] + sv * basis[1, 2] + basis[2, 2]
+                    wx = su * basis[0, 0] + sv * basis[1, 0] + basis[2, 0]
+                    wy = su * basis[0, 1] + sv * basis[1, 1] + basis[2, 1]
+                    n = math.sqrt(wx * wx + wy * wy + wz * wz)
+                    along_s = (su * oa + sv * ob + occ) / n
+                    excess_s = distance2 - along_s * along_s
+                    up_s = 0.0
+                    if excess_s <= radius2:
+                        hits += 1
+                        depth = along_s - math.sqrt(max(radius2 - excess_s, 0.0))
+                        up_s = min(max((height + (wz / n) * depth - centre_z) / radius, 0.0), 1.0)
+                    shine_s = up_s ** 40.0 if glint else 0.0
+                    if k < 8:
+                        lit8[k], shine8[k] = up_s, shine_s
+                    else:
+                        lit8[k - 8] += up_s
+                        shine8[k - 8] += shine_s
+                coverage[i, j] = hits / 16
+                lit[i, j] = ((lit8[0] + lit8[1]) + (lit8[2] + lit8[3]) + ((lit8[4] + lit8[5]) + (lit8[6] + lit8[7]))) / 16
+                if glint:
+                    shine[i, j] = ((shine8[0] + shine8[1]) + (shine8[2] + shine8[3])
+                                   + ((shine8[4] + shine8[5]) + (shine8[6] + shine8[7]))) / 16
+            else:
+                coverage[i, j], lit[i, j] = 0.0, 0.0
+                if glint:
+                    shine[i, j] = 0.0
+
+
+def _composite_kernel(image, u0, v0, covered, layer, noise, noise_std):
+    """``window * (1 - covered) + layer (+ covered * noise_std * noise)``, rounded into
+    ``image`` (the window at u0, v0; ``noise`` with no rows: none)."""
+    rows, cols = covered.shape
+    noisy = noise.shape[0] > 0
+    for i in range(rows):
+        for j in range(cols):
+            c = covered[i, j]
+            x = np.float64(np.float32(image[v0 + i, u0 + j])) * (1 - c) + layer[i, j]
+            if noisy:
+                x += c * noise_std * np.float64(noise[v0 + i, u0 + j])
+            image[v0 + i, u0 + j] = np.uint8(min(max(np.rint(x), 0.0), 255.0))
+
+
+def _polygon_kernel(image, corners, level):
+    """:func:`_fill_polygon`: the pixel centres on the inner side of every edge (a, b),
+    ``orientation ((bx - ax) (v - ay) - (by - ay) (u - ax)) >= 0``, i.e. ``e u <= c``."""
+    n = corners.shape[0]
+    height, width = image.shape
+    u0 = max(math.floor(corners[:, 0].min()), 0)
+    v0 = max(math.floor(corners[:, 1].min()), 0)
+    u1 = min(math.ceil(corners[:, 0].max()) + 1, width)
+    v1 = min(math.ceil(corners[:, 1].max()) + 1, height)
+    twice_area = 0.0
+    for k in range(n):
+        ax, ay, bx, by = corners[k, 0], corners[k, 1], corners[(k + 1) % n, 0], corners[(k + 1) % n, 1]
+        twice_area += ax * by - bx * ay
+    if twice_area == 0:
+        return  # a degenerate polygon covers no pixel centre
+    orientation = 1.0 if twice_area > 0 else -1.0
+    for v_index in range(v0, v1):
+        v = float(v_index)
+        low, high = -np.inf, np.inf
+        for k in range(n):
+            ax, ay, bx, by = corners[k, 0], corners[k, 1], corners[(k + 1) % n, 0], corners[(k + 1) % n, 1]
+            e = orientation * (by - ay)
+            c = orientation * ((bx - ax) * (v - ay) + (by - ay) * ax)
+            if e < 0:
+                low = max(low, c / e)
+            elif e > 0:
+                high = min(high, c / e)
+            elif c < 0:
+                high = -np.inf  # parallel to the row and outside it: the row is empty
+        for u_index in range(u0, u1):
+            u = float(u_index)
+            if u >= low and u <= high:
+                image[v_index, u_index] = level
+
+
+def _segment_kernel(image, au, av, bu, bv, length2, width, level):
+    """:func:`_draw_segment`: in the segment's box grown by ``width``, the pixel centres
+    whose nearest point of the segment (parameter t in [0, 1]) is within ``width / 2``;
+    ``length2`` is the squared length (at least 1e-12)."""
+    height, image_width = image.shape
+    u0, v0 = max(math.floor(min(au, bu) - width), 0), max(math.floor(min(av, bv) - width), 0)
+    u1 = min(math.ceil(max(au, bu) + width) + 1, image_width)
+    v1 = min(math.ceil(max(av, bv) + width) + 1, height)
+    du_ab, dv_ab = bu - au, bv - av
+    half_width2 = (width / 2) ** 2
+    for v_index in range(v0, v1):
+        dv = float(v_index) - av
+        for u_index in range(u0, u1):
+            du = float(u_index) - au
+            t = min(max((du * du_ab + dv * dv_ab) / length2, 0.0), 1.0)
+            if (du - t * du_ab) ** 2 + (dv - t * dv_ab) ** 2 <= half_width2:
+                image[v_index, u_index] = level
+
+
+_KERNELS: dict = {}
+
+
+def _kernel(name: str):
+    """The compiled kernel ``name`` (numba, imported on first use: ``import numba`` costs
+    about 0.5 s, which a process that renders no frame should not pay)."""
+    kernel = _KERNELS.get(name)
+    if kernel is None:
+        import numba
+
+        kernel = _KERNELS[name] = numba.njit(cache=True)(globals()[name])
+    return kernel
