@@ -41,7 +41,7 @@ def _angles(dx, dy, l):
     return (math.asin(s_psi), theta), "ok"
 
 
-def tilt_angles(X_B: float, Y_B: float, X_M: float, Y_M: float, l: float = 0.5, camera_position=None,
+def tilt_angles(X_B: float, Y_B: float, X_M: float, Y_M: float, l: float, camera_position=None,
                 iterations: int = 4) -> Tilt:
     """psi and theta from the sphere's plane position (X_B, Y_B) and the cart's (X_M, Y_M).
 
@@ -52,7 +52,7 @@ def tilt_angles(X_B: float, Y_B: float, X_M: float, Y_M: float, l: float = 0.5, 
     X_M, Y_M : float
         Cart (joint) position [m] (from the encoders).
     l : float
-        Rod length [m].
+        Rod length [m] (the plant's ``l``; no default here: the model's is ``Plant.rod_length``).
     camera_position : sequence of 3 floats, optional
         Camera centre (x, y, height above the calibration plane) [m]; corrects the parallax
         of the lowered sphere when given.
