@@ -15,9 +15,11 @@ from pathlib import Path
 from ip3d.paths import SCENARIO_DIR  # re-exported (in __all__): cosim.scenario.SCENARIO_DIR is used widely
 
 from .blocks import FallMonitor, FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
+from .interfaces import MEASURED_STATES, RIG_START, observer_start
 from .master import Connection, RecordTooLarge, Result, System, check_record_size, simulate
 from .ssp import SspError, read_ssp
 from .vision.calibration import CalibrationError
+from .vision.camera import HEIGHT_M, Camera
 
 __all__ = ["ScenarioError", "Scenario", "Sensor", "Limits", "load_scenario", "parse_scenario", "build_system",
            "assemble_system", "run_scenario", "SCENARIO_DIR"]
@@ -41,7 +43,8 @@ class Sensor:
     """
 
     kind: str = "ideal"
-    camera_rate_hz: float = 123.0
+    # the camera's defaults are the camera model's (cosim/vision/camera.py)
+    camera_rate_hz: float = Camera.frame_rate
     camera_latency_s: float = 0.0
     angle_noise_deg: float = 0.0
     angle_quantum_deg: float = 0.0
@@ -49,12 +52,12 @@ class Sensor:
     position_noise_m: float = 0.0
     seed: int = 0
     # vision camera [assumptions]
-    camera_height_m: float = 1.2
+    camera_height_m: float = HEIGHT_M
     camera_yaw_deg: float = 0.0
     camera_tilt_deg: float = 0.0
-    focal_px: float = 700.0
-    pixel_noise: float = 2.0
-    exposure_s: float = 0.0
+    focal_px: float = Camera.focal_px
+    pixel_noise: float = Camera.noise_std
+    exposure_s: float = Camera.exposure_s
     parallax_correction: bool = True
 
     @property
@@ -302,9 +305,8 @@ def assemble_system(scenario: Scenario, ssp, make_fmu_block=FmuBlock) -> System:
         raise ScenarioError(f"{scenario.path} [parameters.{unknown[0]}]: system {ssp.name} has no component "
                             f"{unknown[0]!r} (its components: {', '.join(sorted(ssp.components))})")
     init = scenario.initial
-    starts = {"rig": {"psi_0": init["psi"], "theta_0": init["theta"], "x_0": init["x"], "y_0": init["y"]},
-              "controller": {"psi_hat_0": init["psi"], "x_hat_0": init["x"],
-                             "theta_hat_0": init["theta"], "y_hat_0": init["y"]}}
+    starts = {"rig": {RIG_START[state]: init[state] for state in MEASURED_STATES},
+              "controller": observer_start(init)}
     blocks = {}
     for name, component in ssp.components.items():
         try:
@@ -410,9 +412,14 @@ _CALIBRATIONS: dict = {}
 
 def _vision_block(scenario: Scenario, rig: FmuBlock):
     """The vision sensor of a scenario, calibrated like a rig: from a rendered sheet."""
-    from .vision.camera import Camera, rotation
+    from .vision.camera import rotation
     from .vision.sensor import VisionSensor
 
+    if "l" not in rig.variables:
+        raise ScenarioError(f"{scenario.path} [sensor]: kind = \"vision\" needs the rod length, the rig's parameter "
+                            f"l, but {rig.path.name} has none")
+    # the rig's rod as the scenario sets it, else the model's (Plant.rod_length)
+    rod_length = float(scenario.parameters.get("rig", {}).get("l", rig.variables["l"].start))
     sensor = scenario.sensor
     camera = Camera(focal_px=sensor.focal_px, position=[0.0, 0.0, sensor.camera_height_m],
                     R=rotation(sensor.camera_yaw_deg, sensor.camera_tilt_deg, 0.0), frame_rate=sensor.camera_rate_hz,
@@ -425,8 +432,6 @@ def _vision_block(scenario: Scenario, rig: FmuBlock):
         from .vision.render import render_calibration_sheet
 
         _CALIBRATIONS[key] = calibrate(render_calibration_sheet(camera, rng=np.random.default_rng(7)))
-    rod_length = float(rig.variables["l"].start) if "l" in rig.variables else 0.5
-    rod_length = float(scenario.parameters.get("rig", {}).get("l", rod_length))
     return VisionSensor("camera", camera, _CALIBRATIONS[key], rod_length=rod_length, latency=sensor.camera_latency_s,
                         parallax_correction=sensor.parallax_correction, seed=sensor.seed,
                         lost_timeout=scenario.limits.lost_tracking_s)
