@@ -7,8 +7,7 @@ from pathlib import Path
 import pytest
 
 from fmus.build import PACKAGE_DIR, build_fmus
-
-ROOT = Path(__file__).resolve().parent.parent
+from ip3d.paths import SOURCE_ROOT as ROOT  # the checkout, for every test (README, docs, sources)
 
 
 _LOGGER_THUNK = []  # a logger callback that lives as long as the process

@@ -11,14 +11,12 @@ import io
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 import ip3d
 from ip3d.cli import make_parser, main
-
-ROOT = Path(__file__).resolve().parent.parent
+from tests.conftest import ROOT
 
 
 def run(capsys, *argv) -> tuple[int, str, str]:

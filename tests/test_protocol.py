@@ -9,7 +9,6 @@ import re
 import shutil
 import struct
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,8 +21,8 @@ from hardware_io.protocol import (
     encode, pack_frame, parse_frame,
 )
 from hardware_io.protocol_doc import format_examples
+from tests.conftest import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "protocol.md"
 
 

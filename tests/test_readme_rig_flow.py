@@ -15,9 +15,9 @@ import os
 import re
 import socket
 import subprocess
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from tests.conftest import ROOT
+
 RELAXED = " --watchdog-ms 250 --camera-timeout-s 0.25 --telemetry-timeout-s 0.3"
 
 

@@ -17,8 +17,8 @@ import pytest
 pq = pytest.importorskip("pyarrow.parquet")
 
 from ip3d.cli import main  # noqa: E402
+from tests.conftest import ROOT  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 LQR = ROOT / "cosim" / "scenarios" / "lqr.toml"
 # 12 points x 2 controllers = 24 short runs: a 2-D grid, Latin hypercube samples, a run
