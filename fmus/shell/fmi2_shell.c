@@ -1565,7 +1565,8 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
             h_try = t_stop - t;
             last = 1;
         }
-        if (ip3d_dp_step(&c->integrator, c->tolerance, t, x, h_try, c->xtmp, &err)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
+        if (ip3d_dp_step(&c->integrator, c->tolerance, t, x, h_try, c->xtmp, &err))
+            return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
         if (err <= 1.0) {
             double tb = last ? t_stop : t + h_try;
             if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
@@ -1594,7 +1595,7 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
 static fmi2Status integrate_fixed(instance *c, double t_stop, double step, int *state_event) {
     int n = M->n_states, changed;
     double *x = c->x, t0 = c->time, h;
-    long long k, count = ip3d_rk4_step_count(t_stop - t0, step); /* fmi2DoStep checked: at most about FIXED_STEP_MAX_COUNT */
+    long long k, count = ip3d_rk4_step_count(t_stop - t0, step); /* at most about FIXED_STEP_MAX_COUNT (fmi2DoStep) */
     h = (t_stop - t0) / (double)count;
     for (k = 0; k < count; k++) {
         double ta = t0 + (double)k * h, tb = k + 1 == count ? t_stop : t0 + (double)(k + 1) * h;

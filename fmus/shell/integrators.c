@@ -14,12 +14,12 @@
                                the step shrunk by STEP_SHRINK_MIN */
 
 /* The starting step's choices (Hairer, Norsett and Wanner, Solving ODEs I, section II.4). */
-#define START_NORM_SMALL 1e-5     /* below this |x| or |f| norm, h0 = START_STEP_SMALL */
-#define START_STEP_SMALL 1e-6     /* [s] */
-#define START_FRACTION 0.01       /* h0 = START_FRACTION * |x| / |f|; h1 from START_FRACTION / max(|f|, |f'|) */
+#define START_NORM_SMALL 1e-5        /* a scaled norm of x or f below this: h0 = START_STEP_SMALL */
+#define START_STEP_SMALL 1e-6        /* [s] */
+#define START_FRACTION 0.01          /* h0 = this * |x| / |f|; h1 = (this / max(|f|, |f'|))^(1/5) */
 #define START_DERIVATIVES_ZERO 1e-15 /* max(|f|, |f'|) below this: h1 = max(START_STEP_SMALL, h0 * START_H0_SHRINK) */
 #define START_H0_SHRINK 1e-3
-#define START_GROWTH_MAX 100      /* the starting step is at most this times h0 */
+#define START_GROWTH_MAX 100         /* the starting step is at most this times h0 */
 
 /* The tableau: nodes c, stage coefficients a (row s for stage s; the last row holds the
  * fifth-order weights, so that the last stage is f at the step's end) and the fifth-order
@@ -33,7 +33,8 @@ static const double DP_A[DP_STAGES][DP_STAGES - 1] = {
     {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729, 0, 0},
     {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656, 0},
     {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
-static const double DP_E[DP_STAGES] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
+static const double DP_E[DP_STAGES] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920,
+                                       -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
 
 int ip3d_dp_step(ip3d_integrator *g, double rtol, double t, const double *x, double h, double *out, double *err) {
     int n = g->n, i, s, j;
