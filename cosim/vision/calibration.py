@@ -86,6 +86,10 @@ class Calibration:
     def to_world(self, u, v) -> tuple[np.ndarray, np.ndarray]:
         """World coordinates (X, Y) [m] in the sheet plane of image points (u, v) [px]
         (arrays of any matching shape)."""
+        if isinstance(u, float) and isinstance(v, float):  # one point (a camera frame's): scalar arithmetic,
+            d = self.D_U * u + self.D_V * v + 1.0  # the same operations, without the arrays' overhead
+            return (np.float64((self.N_XU * u + self.N_XV * v + self.N_X) / d),
+                    np.float64((self.N_YU * u + self.N_YV * v + self.N_Y) / d))
         u = np.asarray(u, dtype=float)
         v = np.asarray(v, dtype=float)
         d = self.D_U * u + self.D_V * v + 1.0

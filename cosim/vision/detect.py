@@ -91,13 +91,12 @@ class SphereDetector:
         coarse = image[s // 2::s, s // 2::s]
         if coarse.size == 0:
             return Detection(False, mode="full", reason="frame too small")
-        median, peak = _median(coarse), float(image.max())
+        # the scan lines' median and brightest pixel (the candidate, the first in raster order), the frame's maximum
+        median, brightest, row, col, peak = _kernel("_scan_kernel")(image, s, image.dtype == np.uint8)
         if peak - median < 40:
             return Detection(False, mode="full", reason=f"no bright object (max {peak:.0f}, background {median:.0f})")
         threshold = self.threshold if self.threshold is not None else median + 0.5 * (peak - median)
-        # the candidate: the brightest scan-line pixel (the first in raster order)
-        row, col = np.unravel_index(int(np.argmax(coarse)), coarse.shape)
-        if not coarse[row, col] > threshold:
+        if not brightest > threshold:
             return Detection(False, mode="full", reason="no pixel above the threshold on the scan lines")
         centre = (int(col) * s + s // 2, int(row) * s + s // 2)
         return self._search(image, self._window(image, centre, int(3 * self.radius) + s), "full", threshold)
@@ -164,19 +163,6 @@ _DIAMOND = np.array([[abs(i) + abs(j) <= RIM for j in range(-RIM, RIM + 1)] for 
 _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=np.uint8)
 
 
-def _median(values: np.ndarray) -> float:
-    """The median, as ``np.median`` gives it (the mean of the two middle values of an even
-    count); of many 8-bit values from their histogram (no sort)."""
-    flat = values.ravel()
-    n = len(flat)
-    if flat.dtype == np.uint8 and n > 4096:  # fewer: the partition below is quicker
-        cumulative = np.cumsum(np.bincount(flat, minlength=256))
-        low, high = np.searchsorted(cumulative, [(n - 1) // 2 + 1, n // 2 + 1])
-        return (float(low) + float(high)) / 2
-    middle = np.partition(flat, [(n - 1) // 2, n // 2])
-    return (float(middle[(n - 1) // 2]) + float(middle[n // 2])) / 2
-
-
 def _percentile10(values: np.ndarray) -> float:
     """The 10th percentile with linear interpolation, as ``np.percentile(values, 10)``."""
     n = len(values)
@@ -185,26 +171,6 @@ def _percentile10(values: np.ndarray) -> float:
     high = min(low + 1, n - 1)
     part = np.partition(values, [low, high])
     return float(part[low] + (position - low) * (float(part[high]) - float(part[low])))
-
-
-def _components(mask: np.ndarray):
-    """4-connected components of a boolean mask: count, labels (0 background, 1..count) and
-    the largest's label, area and box (x, y, width, height) [px]; the first in raster
-    order of the equally large."""
-    import cv2
-
-    pixels = mask.view(np.uint8)
-    count, labels = cv2.connectedComponents(pixels, connectivity=4, ltype=cv2.CV_32S)
-    if count < 2:
-        return 0, labels, 0, 0, (0, 0, 0, 0)
-    if count == 2:  # one blob (the usual case): it is the whole mask (OpenCV's statistics cost more than this)
-        return 1, labels, 1, int(cv2.countNonZero(pixels)), tuple(int(k) for k in cv2.boundingRect(pixels))
-    areas = np.bincount(labels.ravel(), minlength=count)[1:]
-    best = int(np.argmax(areas)) + 1
-    blob = labels == best
-    rows, cols = np.flatnonzero(blob.any(axis=1)), np.flatnonzero(blob.any(axis=0))
-    box = (int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1))
-    return count - 1, labels, best, int(areas[best - 1]), box
 
 
 def _dilate(blob: np.ndarray) -> np.ndarray:
@@ -307,6 +273,47 @@ def _levels_kernel(patch, border):
             if patch[i, j] > peak:
                 peak = patch[i, j]
     return (float(ordered[(n - 1) // 2]) + float(ordered[n // 2])) / 2, float(peak)
+
+
+def _scan_kernel(image, step, eight_bit):
+    """The full search's scan of a frame, the scan lines being every ``step``-th row and
+    column from ``step // 2``: their median (as np.median; of 8-bit values from their
+    histogram, of others by sorting), their brightest pixel's value, row and column (the
+    first in raster order, as np.argmax; in scan-line units), and the frame's maximum."""
+    rows, cols = image.shape
+    count = ((rows - step // 2 + step - 1) // step) * ((cols - step // 2 + step - 1) // step)
+    histogram = np.zeros(256 if eight_bit else 0, dtype=np.int64)
+    values = np.empty(0 if eight_bit else count, dtype=np.float64)
+    n, brightest, best_row, best_col = 0, image[step // 2, step // 2], 0, 0
+    for i, r in enumerate(range(step // 2, rows, step)):
+        for j, c in enumerate(range(step // 2, cols, step)):
+            value = image[r, c]
+            if eight_bit:
+                histogram[int(value)] += 1
+            else:
+                values[n] = value
+            n += 1
+            if value > brightest:
+                brightest, best_row, best_col = value, i, j
+    peak = image[0, 0]
+    for r in range(rows):
+        for c in range(cols):
+            peak = max(peak, image[r, c])
+    if eight_bit:  # the two middle order statistics from the cumulative histogram
+        low = high = -1
+        cumulative = 0
+        for level in range(256):
+            cumulative += histogram[level]
+            if low < 0 and cumulative >= (n - 1) // 2 + 1:
+                low = level
+            if cumulative >= n // 2 + 1:
+                high = level
+                break
+        median = (float(low) + float(high)) / 2
+    else:
+        ordered = np.sort(values)
+        median = (float(ordered[(n - 1) // 2]) + float(ordered[n // 2])) / 2
+    return median, float(brightest), best_row, best_col, float(peak)
 
 
 def _components_kernel(patch, level, labels, queue):
