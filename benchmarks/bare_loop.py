@@ -1,6 +1,6 @@
 """The floor of the bridge's timing, in Python: a 1 kHz loop that only receives the camera.
 
-``python -m benchmarks.bare_loop CAMERA_URL SECONDS [SLICE_US]`` runs the bridge's own pacing and
+``python -m benchmarks.bare_loop CAMERA_URL SECONDS [FIFO_PRIORITY]`` runs the bridge's own pacing and
 frame reception (:class:`hardware_io.camera_source.CameraSource`, waiting on its socket
 until the next deadline, as ``Bridge.wait`` does) with no FMU, no detection and no rig
 protocol, and prints the same figures as ``c/bare_loop.c``. Part 7 of ``make bench`` runs
@@ -19,15 +19,15 @@ CYCLE_S = 1e-3  # [s] the bridge's default rate
 MISS_FACTOR = 1.5  # a period longer than this many cycles is a deadline miss, as the bridge counts them
 
 
-def run(camera: str, seconds: float, slice_us: int = 0) -> str:
-    """The loop for ``seconds`` (with a scheduler time slice of ``slice_us`` if > 0, as
-    the bridge's ``--time-slice-us``); returns the line that ``c/bare_loop.c`` prints."""
+def run(camera: str, seconds: float, fifo_priority: int = 0) -> str:
+    """The loop for ``seconds`` (in SCHED_FIFO at ``fifo_priority`` if > 0, as the bridge's
+    ``--realtime-priority``); returns the line that ``c/bare_loop.c`` prints."""
     from hardware_io.bridge import _steady_state
     from hardware_io.camera_source import CameraSource
-    from hardware_io.pacing import set_time_slice
+    from hardware_io.pacing import enter_realtime
 
-    if slice_us > 0:
-        set_time_slice(slice_us)
+    if fifo_priority > 0:
+        enter_realtime(fifo_priority)
 
     source = CameraSource(camera)
     clock = time.perf_counter
@@ -62,5 +62,5 @@ def run(camera: str, seconds: float, slice_us: int = 0) -> str:
 
 if __name__ == "__main__":
     if len(sys.argv) not in (3, 4):
-        sys.exit("usage: python -m benchmarks.bare_loop CAMERA_URL SECONDS [SLICE_US]")
+        sys.exit("usage: python -m benchmarks.bare_loop CAMERA_URL SECONDS [FIFO_PRIORITY]")
     print(run(sys.argv[1], float(sys.argv[2]), int(sys.argv[3]) if len(sys.argv) == 4 else 0))

@@ -23,8 +23,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from hardware_io.bridge import BridgeConfig
-
 from ip3d.paths import FMU_DIR, SOURCE_ROOT
 
 __all__ = ["run_bridge", "run_both", "format_part"]
@@ -35,16 +33,16 @@ TARGETS = {"late_pct": 0.5, "p99": 1.20, "latency_p50": 0.8, "latency_p99": 1.5,
 
 
 @contextlib.contextmanager
-def virtual_rig(folder: Path, seconds: float, hog: bool = False, slice_us: int = 0):
+def virtual_rig(folder: Path, seconds: float, hog: bool = False, priority="auto"):
     """A fresh virtual rig (and a CPU hog beside it if ``hog``) for a run of ``seconds``,
-    its loop with a scheduler time slice of ``slice_us`` (0: the kernel's default); yields
-    its endpoints (``udp``, ``camera`` URLs) and the path of its output."""
+    its loop at ``--realtime-priority priority``; yields its endpoints (``udp``, ``camera``
+    URLs) and the path of its output."""
     ready, rig_log = folder / "ready.json", folder / "rig.log"
     ready.unlink(missing_ok=True)
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None
     rig = subprocess.Popen([sys.executable, "-m", "ip3d.cli", "rig", "--udp-port", "0", "--camera-port", "0",
                             "--no-serial", "--set", "psi_0=0.02", "--ready-file", str(ready), "--duration",
-                            str(seconds + 30), "--time-slice-us", str(slice_us)], cwd=SOURCE_ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
+                            str(seconds + 30), "--realtime-priority", str(priority)], cwd=SOURCE_ROOT, stdout=rig_log.open("w"), stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 30
         while not ready.exists():
@@ -66,12 +64,13 @@ def _rig_rates(figures: dict, rig_out: str) -> None:
         (float(match.group(1)), float(match.group(2))) if match else (float("nan"), float("nan")))
 
 
-def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "loop", priority: int = 0,
-               hog: bool = False, slice_us: int = 0) -> dict:
+def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "loop", priority="auto",
+               hog: bool = False) -> dict:
     """One bridge run against a fresh virtual rig; the figures it and the rig printed.
 
     ``hog``: a CPU-bound process (a busy loop) runs beside them for the whole run;
-    ``slice_us``: both loops' ``--time-slice-us`` (0: the kernel's default slices).
+    ``priority``: the ``--realtime-priority`` of both (the default ``auto``: SCHED_FIFO where
+    permitted; 0: the normal class, as for a user without the permission).
     """
     import numpy as np
 
@@ -82,12 +81,11 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bridge-") as folder:
         folder = Path(folder)
         calibrate(render_calibration_sheet(Camera(), rng=np.random.default_rng(1))).save(folder / "calibration.json")
-        with virtual_rig(folder, seconds, hog, slice_us) as (endpoints, rig_log):
+        with virtual_rig(folder, seconds, hog, priority) as (endpoints, rig_log):
             out = subprocess.run([sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
                                   endpoints["camera"], "--fmu", str(FMU_DIR / f"{fmu}.fmu"),
                                   "--calibration", str(folder / "calibration.json"), "--duration", str(seconds),
-                                  "--vision", vision, "--realtime-priority", str(priority),
-                                  "--time-slice-us", str(slice_us)],
+                                  "--vision", vision, "--realtime-priority", str(priority)],
                                  cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=seconds + 60).stdout
         rig_out = rig_log.read_text()
     figures = {"output": out, "rig_output": rig_out}
@@ -102,22 +100,23 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     figures["telemetry_rate"] = figures["telemetry"] / seconds
     figures["late_pct"] = 100 * figures["misses"] / figures["cycles"] if figures["cycles"] else float("nan")
     figures["ok"] = "end of the run" in out
-    figures["refused"] = "not permitted" in out
+    figures["refused"] = "not permitted" in out and priority != "auto"
+    figures["fifo"] = "SCHED_FIFO at priority" in out
     return figures
 
 
-def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, slice_us: int = 0) -> dict:
+def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, fifo_priority: int = 0) -> dict:
     """The bare receiving loop (``bare_loop.py`` or ``c/bare_loop.c``, compiled to ``exe``)
-    against a fresh virtual rig, both with the time slice ``slice_us``: the machine's own
-    floor under the bridge's figures."""
+    against a fresh virtual rig (its default options), the loop in SCHED_FIFO at
+    ``fifo_priority`` if > 0: the machine's own floor under the bridge's figures."""
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bare-") as folder:
-        with virtual_rig(Path(folder), seconds, slice_us=slice_us) as (endpoints, rig_log):
+        with virtual_rig(Path(folder), seconds) as (endpoints, rig_log):
             if language == "c":
                 host, port = endpoints["camera"].removeprefix("udp://").rsplit(":", 1)
-                command = [str(exe), host, port, str(seconds), str(slice_us)]
+                command = [str(exe), host, port, str(seconds), str(fifo_priority)]
             else:
                 command = [sys.executable, "-m", "benchmarks.bare_loop", endpoints["camera"], str(seconds),
-                           str(slice_us)]
+                           str(fifo_priority)]
             completed = subprocess.run(command, cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=seconds + 60)
         rig_out = rig_log.read_text()
     if completed.returncode != 0:
@@ -143,31 +142,26 @@ def compile_bare_loop(out_dir: Path) -> Path:
     return exe
 
 
-DEFAULT_SLICE_US = BridgeConfig.time_slice_us
-"""The ``--time-slice-us`` default of the bridge (and the rig's, RigConfig's)."""
-OTHER_SLICE_US = 100
-"""The short slice measured beside the default."""
-PLACEMENTS = (("loop", "loop", 0, False, DEFAULT_SLICE_US), ("loop, slice", "loop", 0, False, OTHER_SLICE_US),
-              ("loop, 1 CPU hog", "loop", 0, True, DEFAULT_SLICE_US),
-              ("hog, slice", "loop", 0, True, OTHER_SLICE_US),
-              ("process", "process", 0, False, DEFAULT_SLICE_US), ("process, FIFO 50", "process", 50, False, 0))
-"""(label, --vision, --realtime-priority, a CPU hog beside the run, --time-slice-us of the
-bridge and the rig); the first and the third are the default options."""
-FLOORS = (("bare C", "c", DEFAULT_SLICE_US), ("bare C, slice", "c", OTHER_SLICE_US),
-          ("bare Python", "python", DEFAULT_SLICE_US))
-"""(label, language, time slice): the loops that only receive the camera stream while they
-wait (the machine's floor)."""
+PLACEMENTS = (("loop", "loop", "auto", False), ("loop, normal", "loop", 0, False),
+              ("loop, 1 CPU hog", "loop", "auto", True), ("hog, normal", "loop", 0, True),
+              ("process", "process", "auto", False), ("process, normal", "process", 0, False))
+"""(label, --vision, --realtime-priority of the bridge and the rig, a CPU hog beside the run);
+"loop" and "loop, 1 CPU hog" are the default options; "normal" is what a user without the
+permission for SCHED_FIFO gets."""
+FLOORS = (("bare C", "c", 0), ("bare C, FIFO", "c", 50), ("bare Python", "python", 0))
+"""(label, language, SCHED_FIFO priority or 0): the loops that only receive the camera stream
+while they wait (the machine's floor)."""
 
 
 def run_both(seconds: float = 5.0) -> dict:
-    """The two bare loops (the floor), then the default (the vision work in the loop) alone
-    and with one CPU hog beside it, in its own process, and in its own process with the
-    loop in SCHED_FIFO (needs root: shown as refused otherwise), one after the other."""
+    """The bare loops (the floor), then :data:`PLACEMENTS`: the default options (the vision
+    work in the loop, SCHED_FIFO where permitted) alone and with one CPU hog beside it, the
+    vision work in a process of its own, each also in the normal class; one after the other."""
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bare-") as folder:
         exe = compile_bare_loop(Path(folder))
-        runs = {label: run_bare(seconds, language, exe, slice_us) for label, language, slice_us in FLOORS}
-    runs.update({label: run_bridge(seconds, vision=vision, priority=priority, hog=hog, slice_us=slice_us)
-                 for label, vision, priority, hog, slice_us in PLACEMENTS})
+        runs = {label: run_bare(seconds, language, exe, priority) for label, language, priority in FLOORS}
+    runs.update({label: run_bridge(seconds, vision=vision, priority=priority, hog=hog)
+                 for label, vision, priority, hog in PLACEMENTS})
     return runs
 
 
@@ -201,12 +195,13 @@ def format_part(runs: dict, seconds: float) -> list[str]:
         if f["refused"]:
             lines.append(f"  {name:<18} not permitted here (SCHED_FIFO needs root or CAP_SYS_NICE)")
             continue
+        scheduling = "SCHED_FIFO" if f.get("fifo") else "normal class"
         verdict = ""
         if name in ("loop", "loop, 1 CPU hog"):
             limit = TARGETS["late_pct" if name == "loop" else "hog_late_pct"]
             verdict = f"; late-cycle target {'met' if f['late_pct'] <= limit and f['ok'] else 'NOT met'}"
-        lines.append(f"  {name:<18} deadline misses (period > 1.5 ms): {f['misses']:.0f} of {f['cycles']:.0f} cycles "
-                     f"({f['late_pct']:.2f} %); rod kept up: {'yes' if f['ok'] else 'NO'}{verdict}")
+        lines.append(f"  {name:<18} {scheduling}: deadline misses (period > 1.5 ms): {f['misses']:.0f} of "
+                     f"{f['cycles']:.0f} cycles ({f['late_pct']:.2f} %); rod kept up: {'yes' if f['ok'] else 'NO'}{verdict}")
     lines.append(f"  (the targets hold for an idle machine; machine load when this part ran: {os.getloadavg()[0]:.2f})"
                  if hasattr(os, "getloadavg") else "")
     return lines + [""]

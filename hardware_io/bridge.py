@@ -27,7 +27,7 @@ from ip3d.paths import CALIBRATION_FILE
 from . import protocol as P
 from .camera_source import CameraSource
 from .log import CycleLog
-from .pacing import set_time_slice
+from .pacing import AUTO_PRIORITY, RT_TIME_LIMIT_S, enter_realtime, leave_realtime, realtime_allowed
 from .pacing import reschedule
 from .transport import LinkError, open_link
 from .vision_process import VisionProcess
@@ -99,10 +99,10 @@ class BridgeConfig:
     rod_length: float | None = None
     camera_position: tuple | None = None
     voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
-    realtime_priority: int = 0  # SCHED_FIFO priority of the loop (1..99), 0: the normal class
-    # the fair scheduler's time slice of the loop [us] (Linux >= 6.12; no privilege needed; 0: the
-    # kernel's default): a short one lets the loop preempt a long burst of another process when it wakes
-    time_slice_us: int = 0
+    # SCHED_FIFO priority of the loop while the drives are enabled (1..99, refused if not permitted);
+    # "auto": pacing.AUTO_PRIORITY if permitted (root, CAP_SYS_NICE or an rtprio limit), else the
+    # normal class, said at the start; 0: the normal class
+    realtime_priority: int | str = "auto"
     vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
 
@@ -110,7 +110,7 @@ class BridgeConfig:
         """Refuse what the run cannot use, before anything is opened (OptionError names
         the option): numbers out of range or not finite, a bad rig URL or camera source,
         a controller FMU without the controller's interface, a bad calibration file."""
-        from .options import OptionError, fmu_interface, require_number, require_time_slice
+        from .options import OptionError, fmu_interface, require_number, require_realtime_priority
         from .transport import parse_url
 
         for name in ("v_max", "rod_length"):  # None: the models' value, taken below
@@ -123,8 +123,7 @@ class BridgeConfig:
         if 1e3 / self.rate >= self.watchdog_ms:
             raise OptionError(f"--rate {self.rate:g} sends a command every {1e3 / self.rate:g} ms: the rig's watchdog "
                               f"(--watchdog-ms {self.watchdog_ms}) would stop every run")
-        require_number("realtime_priority", self.realtime_priority, 0, 99, integer=True)
-        require_time_slice("time_slice_us", self.time_slice_us)
+        require_realtime_priority("realtime_priority", self.realtime_priority)
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
         if self.vision not in ("loop", "process"):
@@ -292,8 +291,8 @@ class Bridge:
         self.controller_block = None  # the controller FMU (cosim.blocks.FmuBlock) once started
         self.stop_requested = None  # the name of the signal that asked to stop
         self._previous_handlers: dict = {}  # the signal handlers before the run's own
-        self._previous_scheduling = None  # (policy, param) before --realtime-priority
-        self._slice_set = False  # the loop's time slice was set (--time-slice-us), to give back at the end
+        self._previous_scheduling = None  # what pacing.enter_realtime changed, to give back at the stop
+        self.realtime = 0  # the SCHED_FIFO priority the loop takes when the drives are enabled (0: none)
         self.seq = 0
         self.tracker = P.SequenceTracker()
         self.nonce = None  # of the HELLO sent last
@@ -478,7 +477,7 @@ class Bridge:
 
     def _run(self, log) -> int:
         """The steps after the checks; every way out after :meth:`connect` goes through :meth:`stop`."""
-        self._raise_priority()
+        self._plan_realtime()
         self.connect()
         reason, ok = "", False
         try:
@@ -500,19 +499,26 @@ class Bridge:
         self._print_timing()
         return 0 if ok else 1
 
-    def _raise_priority(self) -> None:
-        """``--realtime-priority``: the loop in SCHED_FIFO (the previous class is restored at the end)."""
-        priority = self.config.realtime_priority
-        if not priority:
+    def _plan_realtime(self) -> None:
+        """``--realtime-priority``: the SCHED_FIFO priority the loop will run at (``realtime``),
+        tried now so that a refusal stops the run before anything is opened; the loop enters
+        it at :meth:`enable` and leaves it at :meth:`stop`."""
+        requested = self.config.realtime_priority
+        if requested == "auto":
+            self.realtime = realtime_allowed(AUTO_PRIORITY)
+            if self.realtime:
+                self.echo(f"bridge: control loop in SCHED_FIFO at priority {self.realtime} (auto)")
+            else:
+                self.echo("bridge: control loop in the normal scheduling class: SCHED_FIFO is not permitted "
+                          "here (root, CAP_SYS_NICE or an rtprio limit; see docs/bridge.md), so cycles will be "
+                          "late while other processes keep the CPU busy")
             return
-        previous = (os.sched_getscheduler(0), os.sched_getparam(0))
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except PermissionError:
-            raise BridgeStop(f"--realtime-priority {priority}: not permitted (needs root or "
-                             "CAP_SYS_NICE, or an rtprio limit: ulimit -r)") from None
-        self._previous_scheduling = previous
-        self.echo(f"bridge: control loop in SCHED_FIFO at priority {priority}")
+        if requested and realtime_allowed(requested) != requested:
+            raise BridgeStop(f"--realtime-priority {requested}: not permitted (needs root or "
+                             "CAP_SYS_NICE, or an rtprio limit: ulimit -r)")
+        self.realtime = requested
+        if requested:
+            self.echo(f"bridge: control loop in SCHED_FIFO at priority {requested}")
 
     def connect(self) -> None:
         """Open the link to the rig and the camera (state CONNECTED); on a failure close what
@@ -521,7 +527,7 @@ class Bridge:
         try:
             self.link = open_link(cfg.rig)
             if cfg.camera and cfg.vision == "process":
-                idle = not cfg.realtime_priority
+                idle = not self.realtime
                 self.echo("bridge: starting the vision process" + (
                     " (idle class: it needs an otherwise idle machine)" if idle else " (normal class)"))
                 self.camera = VisionProcess(cfg.camera, cfg.calibration, idle=idle)
@@ -540,14 +546,21 @@ class Bridge:
         self.state = BridgeState.CONNECTED
 
     def _catch_stop_signals(self) -> None:
-        """SIGINT and SIGTERM ask the loop to stop (``stop_requested``); :meth:`stop` puts the
-        previous handlers back."""
+        """SIGINT and SIGTERM ask the loop to stop (``stop_requested``); SIGXCPU (the loop in
+        SCHED_FIFO stopped sleeping, RLIMIT_RTTIME) stops it where it is; :meth:`stop` puts
+        the previous handlers back."""
         def on_signal(number, _frame):
             self.stop_requested = signal.Signals(number).name
 
-        for number in (signal.SIGINT, signal.SIGTERM):
+        def on_cpu_limit(_number, _frame):
+            raise BridgeStop(f"the control loop ran {RT_TIME_LIMIT_S * 1e3:.0f} ms in SCHED_FIFO without "
+                             "sleeping (RLIMIT_RTTIME): a loop that does not sleep would keep a core from "
+                             "everything else")
+
+        for number, handler in ((signal.SIGINT, on_signal), (signal.SIGTERM, on_signal),
+                                (signal.SIGXCPU, on_cpu_limit)):
             self._previous_handlers[number] = signal.getsignal(number)
-            signal.signal(number, on_signal)
+            signal.signal(number, handler)
 
     def handshake(self) -> None:
         """HELLO until the rig answers (state SESSION), at most :data:`HELLO_ATTEMPTS` times."""
@@ -598,9 +611,8 @@ class Bridge:
         """ENABLE (state ENABLED), then wait for the telemetry to show the drives enabled (or a NACK)."""
         self.state = BridgeState.ENABLED  # from here on, every way out sends 0 V and DISABLE
         _steady_state()  # before ENABLE: its full collection takes tens of milliseconds
-        if self.config.time_slice_us and not self.config.realtime_priority:
-            self.echo(f"bridge: {set_time_slice(self.config.time_slice_us)}", logging.DEBUG)
-            self._slice_set = True
+        if self.realtime:  # after the start-up work: RLIMIT_RTTIME counts CPU time without sleeping
+            self._previous_scheduling = enter_realtime(self.realtime)
         self.enable_refused = None
         self.send(P.Enable(watchdog_ms=self.config.watchdog_ms))
         deadline = self.clock() + ENABLE_TIMEOUT_S
@@ -694,9 +706,6 @@ class Bridge:
         if self.state in (BridgeState.ENABLED, BridgeState.RUNNING):
             _steady_state(False)
             self._safe_stop()
-        if self._slice_set:  # the caller's own slice back (run() as a library)
-            set_time_slice(None)
-            self._slice_set = False
         if self.controller_block is not None:
             self.controller_block.stop()
         if self.camera is not None:
@@ -717,7 +726,7 @@ class Bridge:
 
     def _restore_scheduling(self) -> None:
         if self._previous_scheduling is not None:  # the caller's own class back (run() as a library)
-            os.sched_setscheduler(0, *self._previous_scheduling)
+            leave_realtime(self._previous_scheduling)
             self._previous_scheduling = None
 
     def _safe_stop(self) -> None:

@@ -15,7 +15,9 @@ from pathlib import Path
 from . import bridge, virtual_rig
 from .bridge import BridgeConfig, BridgeStop
 from .console import add_verbosity_options, configure_logging
-from .options import OptionError, add_config_option, config_from_args, parse_settings, parse_window
+from .options import (OptionError, add_config_option, config_from_args, parse_realtime_priority, parse_settings,
+                      parse_window)
+from .pacing import AUTO_PRIORITY
 from .transport import LinkError
 from .virtual_rig import INJECTABLE_FAULTS, RigConfig, VirtualRig
 
@@ -46,9 +48,9 @@ def _add_rig(commands) -> None:
     add_config_option(rig, RigConfig, "max_voltage", type=float,
                       help="the drives' limit [V], positive (default: the plant FMU's V_max, 24 V in the models)")
     add_config_option(rig, RigConfig, "counts_per_m", type=float, help="encoder resolution [counts/m]")
-    add_config_option(rig, RigConfig, "time_slice_us", type=int, metavar="US",
-                      help="the scheduler's time slice of the rig's loop [us] (as ip3d bridge's; 0: the kernel's "
-                           "default; default: %(default)s)")
+    add_config_option(rig, RigConfig, "realtime_priority", type=parse_realtime_priority, metavar="N|auto",
+                      help="run the rig's loop in SCHED_FIFO at priority N (1..99) as ip3d bridge does; auto: if "
+                           "permitted; 0: the normal class (default: %(default)s)")
     add_config_option(rig, RigConfig, "drop_rate", type=float, help="fault injection: share of outgoing packets dropped [0..1] (default: %(default)g)")
     add_config_option(rig, RigConfig, "corrupt_rate", type=float, help="fault injection: share of outgoing packets corrupted [0..1] (default: %(default)g)")
     add_config_option(rig, RigConfig, "camera_pause", metavar="START,DURATION", help="fault injection: no camera frames from START for DURATION [s] (START after the first ENABLE; default: none)")
@@ -132,13 +134,11 @@ def _add_bridge(commands) -> None:
                       help="where the camera frames are received and measured: loop: in the control loop (in the "
                            "slack before a cycle when the measurement fits there); process: in a process of their "
                            "own (only on an otherwise idle machine or with --realtime-priority; see docs/bridge.md)")
-    add_config_option(parser, BridgeConfig, "realtime_priority", type=int, metavar="N",
-                      help="run the control loop in SCHED_FIFO at priority N (1..99; needs root or "
-                           "CAP_SYS_NICE); 0: the normal class (default: %(default)s)")
-    add_config_option(parser, BridgeConfig, "time_slice_us", type=int, metavar="US",
-                      help="the scheduler's time slice of the control loop [us] (100..100000, Linux 6.12 and "
-                           "later, no privilege needed; a short one wakes the loop on time beside busy "
-                           "processes; 0: the kernel's default; default: %(default)s; see docs/bridge.md)")
+    add_config_option(parser, BridgeConfig, "realtime_priority", type=parse_realtime_priority, metavar="N|auto",
+                      help="run the control loop in SCHED_FIFO at priority N (1..99; needs root, CAP_SYS_NICE or "
+                           f"an rtprio limit, else refused); auto: at {AUTO_PRIORITY} if permitted, else in the "
+                           "normal class (said at the start); 0: the normal class (default: %(default)s; see "
+                           "docs/bridge.md)")
     parser.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
                              "instead of a controller, for identification (default: none, closed loop)")

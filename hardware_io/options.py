@@ -94,17 +94,24 @@ def require_number(field: str, value, low: float | None = None, high: float | No
     return value
 
 
-def require_time_slice(field: str, value) -> int:
-    """``value`` if it is 0 (the kernel's default slice) or an integer number of
-    microseconds the kernel accepts (:data:`hardware_io.pacing.SLICE_RANGE_US`), else
-    OptionError naming the option."""
-    from .pacing import SLICE_RANGE_US
+def parse_realtime_priority(text: str):
+    """``--realtime-priority``'s argument: ``auto`` or an integer (checked by the config)."""
+    import argparse
 
-    low, high = SLICE_RANGE_US
-    if isinstance(value, bool) or not isinstance(value, int) or not (value == 0 or low <= value <= high):
-        raise OptionError(f"{option_name(field)} must be 0 (the kernel's default) or an integer in {low}..{high}, "
-                          f"got {value!r}")
-    return value
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected auto or an integer 0..99, got {text!r}") from None
+
+
+def require_realtime_priority(field: str, value):
+    """``value`` if it is ``"auto"`` or an integer 0..99 (a SCHED_FIFO priority, 0: the
+    normal class), else OptionError naming the option."""
+    if value == "auto":
+        return value
+    return require_number(field, value, 0, 99, integer=True)
 
 
 def require_port(field: str, value) -> int:

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import protocol as P
 from .camera_stream import split_camera_frame
-from .pacing import reschedule, set_time_slice
+from .pacing import AUTO_PRIORITY, enter_realtime, leave_realtime, realtime_allowed, reschedule
 
 LOG = logging.getLogger("ip3d.rig")
 
@@ -65,16 +65,17 @@ class RigConfig:
     faults: list = field(default_factory=list)
     travel_limit_m: float = 0.3  # the limit switches close at +-this on both axes [m]
     ready_file: Path | None = None  # JSON with the ports and the pty path, written when serving
-    # the fair scheduler's time slice of the rig's loop [us] (as the bridge's; 0: the kernel's default)
-    time_slice_us: int = 0
+    # SCHED_FIFO priority of the served rig's loop, as the bridge's (it stands in for real-time
+    # hardware: a starved rig would show as a late bridge); "auto": if permitted; 0: the normal class
+    realtime_priority: int | str = "auto"
 
     def check(self) -> None:
         """Refuse values the rig cannot work with (OptionError names the option)."""
-        from .options import OptionError, require_number, require_port, require_time_slice
+        from .options import OptionError, require_number, require_port, require_realtime_priority
 
         for name in ("udp_port", "camera_port"):
             require_port(name, getattr(self, name))
-        require_time_slice("time_slice_us", self.time_slice_us)
+        require_realtime_priority("realtime_priority", self.realtime_priority)
         if self.calibration_sheet and not self.camera:
             raise OptionError("--calibration-sheet shows the sheet to the camera: it cannot go with --no-camera")
         if self.udp_port and self.udp_port == self.camera_port:
@@ -523,17 +524,41 @@ class VirtualRig:
     def serve(self) -> int:
         """Open, announce, run in real time until SIGTERM/SIGINT or ``duration``, close. Returns 0."""
         self._announce(self.open())
-        if self.config.time_slice_us:  # the process ends with the rig: nothing to give back
-            LOG.debug(f"virtual rig: {set_time_slice(self.config.time_slice_us)}")
         stop = threading.Event()
         for number in (signal.SIGTERM, signal.SIGINT):
             signal.signal(number, lambda *_: stop.set())
+        previous = self._enter_realtime()
         try:
             self.run(stop.is_set)
         finally:
+            if previous is not None:
+                leave_realtime(previous)
             self.close()
             self._print_counts()
         return 0
+
+    def _enter_realtime(self):
+        """The served loop into SCHED_FIFO (``realtime_priority``); returns what to give back
+        (None: the normal class). An explicit priority that is not permitted is a warning
+        here, not a stop: the rig is a test stand-in. SIGXCPU (the loop stopped sleeping)
+        drops it back to the normal class, with a warning."""
+        requested = self.config.realtime_priority
+        priority = realtime_allowed(AUTO_PRIORITY if requested == "auto" else requested)
+        if not priority:
+            if requested not in ("auto", 0):
+                LOG.warning(f"virtual rig: --realtime-priority {requested}: not permitted; the loop runs in the "
+                            "normal class")
+            return None
+        previous = enter_realtime(priority)
+
+        def on_cpu_limit(_number, _frame):
+            leave_realtime(previous)
+            LOG.warning("virtual rig: the loop ran too long in SCHED_FIFO without sleeping (RLIMIT_RTTIME); "
+                        "it continues in the normal class")
+
+        signal.signal(signal.SIGXCPU, on_cpu_limit)
+        LOG.debug(f"virtual rig: loop in SCHED_FIFO at priority {priority}")
+        return previous
 
     def _announce(self, ready: dict) -> None:
         """Say where the rig listens, and write ``--ready-file``."""

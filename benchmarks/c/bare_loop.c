@@ -3,9 +3,9 @@
  * its next deadline. No FMU, no detection, no rig protocol: what it misses, the scheduler
  * and the network stack of the machine miss, and no bridge in any language can do better.
  *
- * usage: bare_loop HOST PORT SECONDS [SLICE_US]
- * SLICE_US: the fair scheduler's time slice asked for (sched_setattr, Linux >= 6.12), as the
- * bridge's --time-slice-us; 0 or absent: the kernel's default
+ * usage: bare_loop HOST PORT SECONDS [FIFO_PRIORITY]
+ * FIFO_PRIORITY: the loop in SCHED_FIFO at this priority, as the bridge's --realtime-priority;
+ * 0 or absent: the normal class
  * prints one line: cycles=N misses=M p50_ms=.. p99_ms=.. max_ms=.. datagrams=D bytes=B
  * (a miss is a period longer than 1.5 times the nominal, as the bridge counts them)
  */
@@ -18,9 +18,7 @@
 #include <string.h>
 #include <sys/prctl.h>
 #include <sys/socket.h>
-#include <sys/syscall.h>
-#include <unistd.h>
-#include <stdint.h>
+#include <sched.h>
 #include <time.h>
 
 #define CYCLE_NS 1000000LL            /* the bridge's default rate, 1 kHz */
@@ -42,7 +40,7 @@ static int compare(const void *a, const void *b) {
 
 int main(int argc, char **argv) {
     if (argc != 4 && argc != 5) {
-        fprintf(stderr, "usage: bare_loop HOST PORT SECONDS [SLICE_US]\n");
+        fprintf(stderr, "usage: bare_loop HOST PORT SECONDS [FIFO_PRIORITY]\n");
         return 2;
     }
     struct sockaddr_in peer = {0};
@@ -62,13 +60,10 @@ int main(int argc, char **argv) {
     int size = RECEIVE_BUFFER;
     setsockopt(sock, SOL_SOCKET, SO_RCVBUF, &size, sizeof size);
     prctl(PR_SET_TIMERSLACK, TIMER_SLACK_NS, 0, 0, 0);
-    if (argc == 5 && atoi(argv[4]) > 0) { /* struct sched_attr, SCHED_ATTR_SIZE_VER0 */
-        struct { uint32_t size, policy; uint64_t flags; int32_t nice; uint32_t priority;
-                 uint64_t runtime, deadline, period; } attr = {0};
-        attr.size = sizeof attr;
-        attr.runtime = (uint64_t)atoi(argv[4]) * 1000;
-        if (syscall(SYS_sched_setattr, 0, &attr, 0) != 0) {
-            perror("bare_loop: sched_setattr");
+    if (argc == 5 && atoi(argv[4]) > 0) {
+        struct sched_param param = {.sched_priority = atoi(argv[4])};
+        if (sched_setscheduler(0, SCHED_FIFO, &param) != 0) {
+            perror("bare_loop: sched_setscheduler");
             return 1;
         }
     }
