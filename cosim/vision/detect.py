@@ -137,11 +137,12 @@ class SphereDetector:
         # the blob's box and a rim of RIM pixels: all the rest of the window weighs nothing
         r0, r1 = max(y0 - RIM, 0), min(y0 + h + RIM, patch.shape[0])
         c0, c1 = max(x0 - RIM, 0), min(x0 + w + RIM, patch.shape[1])
-        blob = labels[r0:r1, c0:c1] == best
+        # the blob, its rim (RIM 4-neighbour steps) and the dimmest (edge-shaded) interior
+        # level: the 10th percentile of the blob's values, as np.percentile(values, 10)
+        blob, region, reference = _kernel("_blob_kernel")(patch[r0:r1, c0:c1], labels[r0:r1, c0:c1], best, RIM,
+                                                          patch.dtype == np.uint8)
         box = patch[r0:r1, c0:c1].astype(np.float32)
-        # coverage weights over the blob and a two-pixel rim
-        region = _dilate(blob)
-        reference = _percentile10(box[blob])  # the dimmest (edge-shaded) interior level
+        # coverage weights over the blob and its rim
         # np.minimum / np.maximum: np.clip's values at a fraction of its call overhead
         weights = np.minimum(np.maximum((box - background) / max(reference - background, 1.0), 0.0), 1.0) * region
         total = float(weights.sum())
@@ -158,26 +159,7 @@ class SphereDetector:
 
 RIM = 2
 """Pixels around the blob that weigh their coverage (the anti-aliased edge)."""
-_DIAMOND = np.array([[abs(i) + abs(j) <= RIM for j in range(-RIM, RIM + 1)] for i in range(-RIM, RIM + 1)],
-                    dtype=np.uint8)  # RIM steps of the 4-neighbour cross: scipy's binary_dilation(iterations=RIM)
 _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=np.uint8)
-
-
-def _percentile10(values: np.ndarray) -> float:
-    """The 10th percentile with linear interpolation, as ``np.percentile(values, 10)``."""
-    n = len(values)
-    position = 0.1 * (n - 1)
-    low = int(position)
-    high = min(low + 1, n - 1)
-    part = np.partition(values, [low, high])
-    return float(part[low] + (position - low) * (float(part[high]) - float(part[low])))
-
-
-def _dilate(blob: np.ndarray) -> np.ndarray:
-    """``blob`` grown by ``RIM`` 4-neighbour steps (zeros outside)."""
-    import cv2
-
-    return cv2.dilate(blob.view(np.uint8), _DIAMOND, borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
 
 
 def _erode(blob: np.ndarray) -> np.ndarray:
@@ -314,6 +296,52 @@ def _scan_kernel(image, step, eight_bit):
         ordered = np.sort(values)
         median = (float(ordered[(n - 1) // 2]) + float(ordered[n // 2])) / 2
     return median, float(brightest), best_row, best_col, float(peak)
+
+
+def _blob_kernel(patch, labels, best, rim, eight_bit):
+    """The blob (``labels == best``), the blob grown by ``rim`` 4-neighbour steps (a
+    diamond; nothing outside the box) and the 10th percentile of the blob's values with
+    linear interpolation, as ``np.percentile(values, 10)`` of the float32 values (of 8-bit
+    values from their histogram, of others by sorting)."""
+    rows, cols = patch.shape
+    blob = np.zeros((rows, cols), dtype=np.bool_)
+    region = np.zeros((rows, cols), dtype=np.bool_)
+    histogram = np.zeros(256 if eight_bit else 0, dtype=np.int64)
+    values = np.empty(0 if eight_bit else rows * cols, dtype=np.float32)
+    n = 0
+    for i in range(rows):
+        for j in range(cols):
+            if labels[i, j] == best:
+                blob[i, j] = True
+                if eight_bit:
+                    histogram[int(patch[i, j])] += 1
+                else:
+                    values[n] = np.float32(patch[i, j])
+                n += 1
+                for di in range(-rim, rim + 1):
+                    reach = rim - abs(di)
+                    for dj in range(-reach, reach + 1):
+                        if 0 <= i + di < rows and 0 <= j + dj < cols:
+                            region[i + di, j + dj] = True
+    position = 0.1 * (n - 1)
+    low = int(position)
+    high = min(low + 1, n - 1)
+    if eight_bit:  # the low-th and high-th smallest from the cumulative histogram
+        a = b = -1.0
+        cumulative = 0
+        for level in range(256):
+            cumulative += histogram[level]
+            if a < 0 and cumulative > low:
+                a = float(level)
+            if cumulative > high:
+                b = float(level)
+                break
+    else:
+        ordered = np.sort(values[:n])
+        a, b = float(ordered[low]), float(ordered[high])
+    # part[low] + (position - low) * (part[high] - part[low]) with part[low] a float32, as numpy computes it
+    reference = float(np.float32(a) + np.float32((position - low) * (b - a)))
+    return blob, region, reference
 
 
 def _components_kernel(patch, level, labels, queue):
