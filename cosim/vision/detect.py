@@ -141,10 +141,10 @@ class SphereDetector:
         # level: the 10th percentile of the blob's values, as np.percentile(values, 10)
         blob, region, reference = _kernel("_blob_kernel")(patch[r0:r1, c0:c1], labels[r0:r1, c0:c1], best, RIM,
                                                           patch.dtype == np.uint8)
-        box = patch[r0:r1, c0:c1].astype(np.float32)
-        # coverage weights over the blob and its rim
-        # np.minimum / np.maximum: np.clip's values at a fraction of its call overhead
-        weights = np.minimum(np.maximum((box - background) / max(reference - background, 1.0), 0.0), 1.0) * region
+        # coverage weights over the blob and its rim (float32):
+        # clip((box - background) / max(reference - background, 1), 0, 1) * region
+        weights = _kernel("_weights_kernel")(patch[r0:r1, c0:c1], region, background,
+                                             max(reference - background, 1.0))
         total = float(weights.sum())
         u = u0 + c0 + float(weights.sum(axis=0) @ np.arange(c1 - c0)) / total
         v = v0 + r0 + float(weights.sum(axis=1) @ np.arange(r1 - r0)) / total
@@ -342,6 +342,19 @@ def _blob_kernel(patch, labels, best, rim, eight_bit):
     # part[low] + (position - low) * (part[high] - part[low]) with part[low] a float32, as numpy computes it
     reference = float(np.float32(a) + np.float32((position - low) * (b - a)))
     return blob, region, reference
+
+
+def _weights_kernel(box, region, background, scale):
+    """``clip((box - background) / scale, 0, 1) * region`` in float32 as numpy computes it
+    from a float32 box (the Python floats taken as float32)."""
+    rows, cols = box.shape
+    weights = np.zeros((rows, cols), dtype=np.float32)
+    offset, divisor = np.float32(background), np.float32(scale)
+    for i in range(rows):
+        for j in range(cols):
+            if region[i, j]:
+                weights[i, j] = min(max((np.float32(box[i, j]) - offset) / divisor, np.float32(0.0)), np.float32(1.0))
+    return weights
 
 
 def _components_kernel(patch, level, labels, queue):
