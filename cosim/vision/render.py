@@ -282,22 +282,23 @@ def render_sphere_frame(camera: Camera, sphere_centres, scene: Scene | None = No
 
 
 def _sphere_box(camera, centre, radius, margin=2):
-    """Pixel window [u0, u1) x [v0, v1) holding the sphere's image, or None if outside."""
-    if camera.to_camera(centre)[2] <= radius:
-        return None
-    # bound the silhouette by projecting points on a box around the sphere
-    corners = centre + _BOX_CORNERS * (radius * 1.05)
+    """Pixel window [u0, u1) x [v0, v1) holding the sphere's image, or None if outside.
+
+    The window is the projection of a box around the sphere (1.05 times its radius) and
+    ``margin`` pixels, so it holds the silhouette and its edge band with room to spare:
+    the pixels it adds or drops at a rounding-level change are not covered, and a frame
+    does not depend on how exactly it is computed."""
     if camera.k1:
-        uv = camera.project(corners)
-        us, vs = uv[:, 0], uv[:, 1]
-    else:  # camera.project's expressions, without its generality
-        pc = (corners - camera.position) @ camera.R.T
-        us = camera.focal_px * (pc[:, 0] / pc[:, 2]) + camera.cx
-        vs = camera.focal_px * (pc[:, 1] / pc[:, 2]) + camera.cy
-    u0 = max(math.floor(us.min()) - margin, 0)
-    v0 = max(math.floor(vs.min()) - margin, 0)
-    u1 = min(math.ceil(us.max()) + margin + 1, camera.width)
-    v1 = min(math.ceil(vs.max()) + margin + 1, camera.height)
+        if camera.to_camera(centre)[2] <= radius:
+            return None
+        uv = camera.project(centre + _BOX_CORNERS * (radius * 1.05))
+        u0, v0 = max(math.floor(uv[:, 0].min()) - margin, 0), max(math.floor(uv[:, 1].min()) - margin, 0)
+        u1 = min(math.ceil(uv[:, 0].max()) + margin + 1, camera.width)
+        v1 = min(math.ceil(uv[:, 1].max()) + margin + 1, camera.height)
+    else:
+        u0, u1, v0, v1 = _kernel("_box_kernel")(centre, camera.position, camera.R, float(camera.focal_px),
+                                                float(camera.cx), float(camera.cy), float(radius), margin,
+                                                camera.width, camera.height)
     if u0 >= u1 or v0 >= v1:
         return None
     return u0, u1, v0, v1
@@ -364,6 +365,34 @@ def render_calibration_sheet(camera: Camera, pitch: float = 0.025, circle_radius
 # each); the kernels run the same IEEE operations in one pass, so the pixels are the same
 # (tests/test_vision_speed_paths.py holds frames of the numpy renderer they replaced). Each
 # is compiled on first use and cached beside this file (numba's cache).
+
+def _box_kernel(centre, position, R, focal, cx, cy, radius, margin, width, height):
+    """:func:`_sphere_box` of an undistorted camera: the bounds of the projected corners of
+    the box around the sphere; an empty window (0, 0, 0, 0) when the sphere is not in
+    front of the camera."""
+    depth = 0.0
+    for k in range(3):
+        depth += R[2, k] * (centre[k] - position[k])
+    if depth <= radius:
+        return 0, 0, 0, 0
+    u_low = v_low = np.inf
+    u_high = v_high = -np.inf
+    half = radius * 1.05
+    for corner in range(8):
+        point = (centre[0] + (half if corner & 4 else -half) - position[0],
+                 centre[1] + (half if corner & 2 else -half) - position[1],
+                 centre[2] + (half if corner & 1 else -half) - position[2])
+        x = R[0, 0] * point[0] + R[0, 1] * point[1] + R[0, 2] * point[2]
+        y = R[1, 0] * point[0] + R[1, 1] * point[1] + R[1, 2] * point[2]
+        z = R[2, 0] * point[0] + R[2, 1] * point[1] + R[2, 2] * point[2]
+        if not z > 0:  # the sphere reaches the camera's plane: the whole frame holds it
+            return 0, width, 0, height
+        u, v = focal * (x / z) + cx, focal * (y / z) + cy
+        u_low, u_high = min(u_low, u), max(u_high, u)
+        v_low, v_high = min(v_low, v), max(v_high, v)
+    return (max(math.floor(u_low) - margin, 0), min(math.ceil(u_high) + margin + 1, width),
+            max(math.floor(v_low) - margin, 0), min(math.ceil(v_high) + margin + 1, height))
+
 
 def _coverage_kernel(u0, v0, coverage, lit, shine, norm, dz, basis, oa, ob, occ, distance2, radius, radius2, band,
                      height, centre_z, samples_u, samples_v):
