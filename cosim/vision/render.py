@@ -64,7 +64,7 @@ def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1, glint: bool
     # band of 1 px is safe (with distortion, which can widen a pixel's rays: 2.5 px)
     band = (2.5 if camera.k1 else 1.0) * math.sqrt(distance2) / camera.focal_px
     rays = _Rays(camera, oc)
-    if not camera.k1:  # the compiled kernel: the expressions below, pixel by pixel
+    if not camera.k1 and SUPERSAMPLING == 4:  # the compiled kernel (16 rays a pixel): the expressions below
         shape = (v1 - v0, u1 - u0)
         coverage, lit = np.empty(shape), np.empty(shape)
         shine = np.empty(shape if glint else (0, 0))
@@ -72,7 +72,7 @@ def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1, glint: bool
                                     rays.oa, rays.ob, rays.occ, distance2, float(radius), float(radius) ** 2, band,
                                     float(camera.position[2]), float(centre[2]), _SAMPLES_U, _SAMPLES_V)
         return coverage, lit, (shine if glint else None)
-    along, dz = rays.window(u0, u1, v0, v1)
+    along, dz = rays.along(np.arange(u0, u1, dtype=float)[None, :], np.arange(v0, v1, dtype=float)[:, None])
     excess = distance2 - along ** 2  # squared distance of the centre from each pixel's centre ray
     miss = np.sqrt(np.maximum(excess, 0.0))
     inside = miss <= radius - band
@@ -125,15 +125,6 @@ class _Rays:
             return d @ self.oc, d[..., 2]
         wz, norm = _ray_norm(self.a, self.b, self.c, u, v)
         return (u * self.oa + v * self.ob + self.occ) / norm, wz / norm
-
-    def window(self, u0, u1, v0, v1):
-        """:meth:`along` of the pixel centres of the window [u0, u1) x [v0, v1), (rows, cols)."""
-        u = np.arange(u0, u1, dtype=float)[None, :]
-        v = np.arange(v0, v1, dtype=float)[:, None]
-        if self.camera.k1:
-            return self.along(u, v)
-        norm = self.pixels.norm[v0:v1, u0:u1]
-        return (u * self.oa + v * self.ob + self.occ) / norm, self.pixels.dz[v0:v1, u0:u1]
 
 
 def _ray_norm(a, b, c, u, v):
