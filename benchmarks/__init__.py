@@ -15,7 +15,8 @@
    its speed against FMPy's SSP master (``fmpy.ssp.simulate_ssp``) on ``LQRLoop.ssp``;
 6. the vision pipeline (``cosim.vision``): sphere detection at 800x600 in tracking and
    full-search mode against the camera's 123 frames/s, rendering a frame, calibration, and
-   the LQR scenario with the vision sensor against the ideal sampled one.
+   the LQR scenario with the vision sensor against the ideal sampled one, and the same
+   figures with the renderer and detector from before issue 12, side by side.
 
 The figures are measurements only; nothing here passes or fails on timing.
 """

@@ -156,6 +156,8 @@ def measure(args, work: Path) -> dict:
     results["vision"]["loop"] = vision.time_sensor_in_loop(systems, args.repeats)
     progress("   accuracy: detection without noise, angles over a tilt sweep")
     results["vision"]["accuracy"] = vision.accuracy()
+    progress(f"   the renderer and detector of {vision.PREVIOUS_VISION} (before issue 12), side by side x {args.repeats}")
+    results["vision"]["previous"] = vision.time_previous(work, systems, args.repeats)
     progress("7. bridge: ip3d rig and ip3d bridge (LQR) for 5 s of real time")
     results["bridge"] = bridge_timing.run_both(5.0)
     progress("8. ip3d sweep on local Dask clusters, and the master against libcosim")

@@ -9,19 +9,29 @@ Four measurements, each the best of a few repeats with garbage collection off (a
 * rendering one frame of sphere, rod and cart with noise, as the vision sensor does once
   per camera frame;
 * calibration (``calibrate``) on a rendered sheet, and its parts;
-* the LQR scenario with ``sensor.kind = "vision"`` against ``sensor.kind = "ideal"``.
+* the LQR scenario with ``sensor.kind = "vision"`` against ``sensor.kind = "ideal"``;
+* parts a, b and d again with the renderer and detector of ``PREVIOUS_VISION`` (before
+  issue 12), side by side in the same run (``time_previous``).
+
+``python -m benchmarks.vision --previous DIR --systems DIR --repeats N`` is the subprocess
+of ``time_previous``: it imports ``DIR/render.py`` and ``DIR/detect.py`` as
+``cosim.vision.render`` and ``cosim.vision.detect`` and prints parts a, b and d as JSON.
 """
 from __future__ import annotations
 
+import argparse
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from .fmu_calls import _timed
 
-__all__ = ["time_detection", "time_rendering", "time_calibration", "time_sensor_in_loop", "accuracy", "format_part",
-           "TARGETS"]
+__all__ = ["time_detection", "time_rendering", "time_calibration", "time_sensor_in_loop", "time_previous", "accuracy",
+           "format_part", "TARGETS", "PREVIOUS_VISION"]
 
 TARGETS = {"tracking_ms": 0.10, "full_ms": 0.40, "render_ms": 0.30, "real_time": 20.0,
            "detection_px": 0.05, "calibration_mm": 0.2, "angle_deg": 0.1}
@@ -42,6 +52,9 @@ CALIBRATIONS = 5
 """Calls per repeat of ``calibrate`` and of each of its parts."""
 SCENARIO = "lqr"
 """The scenario of part d, ``cosim/scenarios/<name>.toml``."""
+PREVIOUS_VISION = "f92a75d"
+"""The revision issue 12 was filed against: its ``render.py`` and ``detect.py`` are timed
+beside today's (the rest of the code, the camera and the sensor block are today's)."""
 
 
 def _camera():
@@ -92,6 +105,7 @@ def time_detection(repeats: int) -> dict:
         frames = [render_sphere_frame(camera, centre, rng=np.random.default_rng(k)) for k in range(FRAMES)]
         truth = camera.sphere_image_centre(np.asarray(centre), radius)
         detector = SphereDetector(expected_radius_px=_radius_px(camera))
+        detector.detect(frames[0])  # compiled code loaded (or compiled) before the clock
         times, errors = {"tracking": [], "full": []}, []
         for _ in range(repeats):
             for mode in ("tracking", "full"):
@@ -210,6 +224,63 @@ def time_sensor_in_loop(systems_dir: Path, repeats: int) -> dict:
             "vision_ok": float(np.mean(results["vision"]["camera.vision_ok"]))}
 
 
+def time_previous(work: Path, systems_dir: Path, repeats: int, revision: str = PREVIOUS_VISION) -> dict:
+    """Parts a, b and d with ``render.py`` and ``detect.py`` of ``revision`` (from git), in
+    a subprocess (``python -m benchmarks.vision --previous``).
+
+    Returns
+    -------
+    dict
+        ``revision``, and ``detection``, ``rendering``, ``loop`` as :func:`time_detection`,
+        :func:`time_rendering`, :func:`time_sensor_in_loop` give them; or ``revision`` and
+        ``error`` (why not: no git history, the revision missing, the run failed).
+    """
+    from ip3d.paths import SOURCE_ROOT
+
+    folder = work / f"vision-{revision}"
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("render", "detect"):
+        shown = subprocess.run(["git", "-C", str(SOURCE_ROOT), "show", f"{revision}:cosim/vision/{name}.py"],
+                               capture_output=True, text=True)
+        if shown.returncode != 0:
+            return {"revision": revision, "error": (shown.stderr.strip().splitlines() or ["git failed"])[-1]}
+        (folder / f"{name}.py").write_text(shown.stdout)
+    run = subprocess.run([sys.executable, "-m", "benchmarks.vision", "--previous", str(folder), "--systems",
+                          str(systems_dir), "--repeats", str(repeats)], cwd=str(SOURCE_ROOT), capture_output=True,
+                         text=True)
+    if run.returncode != 0:
+        return {"revision": revision, "error": (run.stderr.strip().splitlines() or ["failed"])[-1]}
+    return {"revision": revision, **json.loads(run.stdout.strip().splitlines()[-1])}
+
+
+def _install_previous(folder: Path) -> None:
+    """Import ``folder/render.py`` and ``folder/detect.py`` as ``cosim.vision.render`` and
+    ``cosim.vision.detect``, before anything imports those (the sensor block then uses them)."""
+    import importlib.util
+
+    import cosim.vision  # noqa: F401  (the package of the relative imports)
+
+    for name in ("render", "detect"):
+        spec = importlib.util.spec_from_file_location(f"cosim.vision.{name}", folder / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module
+        spec.loader.exec_module(module)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.vision",
+                                     description="parts a, b and d with another render.py and detect.py, as JSON")
+    parser.add_argument("--previous", type=Path, required=True, help="folder holding render.py and detect.py")
+    parser.add_argument("--systems", type=Path, required=True, help="folder of the packed .ssp systems")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    _install_previous(args.previous)
+    results = {"detection": time_detection(args.repeats), "rendering": time_rendering(args.repeats),
+               "loop": time_sensor_in_loop(args.systems, args.repeats)}
+    print(json.dumps(results, default=float))
+    return 0
+
+
 def accuracy() -> dict:
     """The accuracy the tests bound, measured as they measure it.
 
@@ -326,4 +397,29 @@ def format_part(results: dict, repeats: int) -> list[str]:
                   f"{_met(c['rms_mm'], TARGETS['calibration_mm'])}",
                   f"  {'angle error, 7 x 7 tilts to 15 deg with noise, RMS [deg]':<56} {a['angle_deg']:8.4f}   "
                   f"{_met(a['angle_deg'], TARGETS['angle_deg'])}"]
+    p = results.get("previous")
+    if p is not None:
+        before = " (before issue 12)" if p["revision"] == PREVIOUS_VISION else ""
+        lines += ["", f"  f. Side by side with the renderer and detector of {p['revision']}{before}, "
+                      "measured in this run as a to d"]
+        if "error" in p:
+            lines.append(f"  (not measured: {p['error']})")
+        else:
+            pd, pl = p["detection"], p["loop"]
+            rows = [("tracking, mean [ms/frame]", d["tracking_s"] * 1e3, pd["tracking_s"] * 1e3, "tracking_ms", True),
+                    ("full search, mean [ms/frame]", d["full_s"] * 1e3, pd["full_s"] * 1e3, "full_ms", True),
+                    ("rendering [ms/frame]", r["render_s"] * 1e3, p["rendering"]["render_s"] * 1e3, "render_ms", True),
+                    (f"{o['label']} scenario, vision sensor [x real time]", o["duration"] / o["vision_s"],
+                     pl["duration"] / pl["vision_s"], "real_time", False),
+                    ("  the same, ideal sensor [x real time]", o["duration"] / o["ideal_s"],
+                     pl["duration"] / pl["ideal_s"], None, False)]
+            lines.append(f"  {'':<48} {'now':>9} {p['revision']:>9} {'speed-up':>9}")
+            for label, now, before, target, time_like in rows:
+                gain = before / now if time_like else now / before
+                met = "" if target is None else "   " + _met(now, TARGETS[target], time_like)
+                lines.append(f"  {label:<48} {now:9.3f} {before:9.3f} {gain:8.1f}x{met}")
     return lines
+
+
+if __name__ == "__main__":
+    sys.exit(_main())

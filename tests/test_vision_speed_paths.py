@@ -146,7 +146,8 @@ def detections(frames):
 
 def test_the_renderer_gives_the_numpy_renderers_pixels(frames):
     assert [name for name, _ in frames] == list(FRAME_DIGESTS)
-    changed = [name for name, frame in frames if hashlib.sha256(frame.tobytes()).hexdigest()[:16] != FRAME_DIGESTS[name]]
+    changed = [name for name, frame in frames
+               if hashlib.sha256(frame.tobytes()).hexdigest()[:16] != FRAME_DIGESTS[name]]
     assert not changed, f"frames that differ from the numpy renderer's: {changed}"
 
 

@@ -451,5 +451,6 @@ def _kernel(name: str):
     if kernel is None:
         import numba
 
-        kernel = _KERNELS[name] = numba.njit(cache=True)(globals()[name])
+        # error_model="numpy": a division by zero gives inf or nan, as numpy's, not an exception
+        kernel = _KERNELS[name] = numba.njit(cache=True, error_model="numpy")(globals()[name])
     return kernel

@@ -299,30 +299,18 @@ _BOX_CORNERS = np.array([[dx, dy, dz] for dx in (-1, 1) for dy in (-1, 1) for dz
 
 
 def _draw_cart_and_rod(image, camera, sphere, cart, scene):
-    # cart: a square at the joint's height; rod: a thick line from the joint to the sphere
+    """Draw the cart, a square at the joint's height, and the rod, a thick line from the
+    joint to the sphere: the pixels whose centres lie in the cart's projected square (or
+    on its edges), then those within half the rod's width of its projected axis."""
     h, z = scene.cart_half_size, -scene.rod_length
     x, y = float(cart[0]), float(cart[1])
     points = np.array([[x - h, y - h, z], [x + h, y - h, z], [x + h, y + h, z], [x - h, y + h, z], [x, y, z],
                        sphere])
-    uv = camera.project(points)  # one projection for the six points
-    if not np.isfinite(uv).all():
-        return  # a point at the camera's plane or behind it: nothing to draw
-    _fill_polygon(image, uv[:4], scene.cart)
     width = max(1.0, camera.focal_px * scene.rod_radius / camera.to_camera(sphere)[2])
-    _draw_segment(image, uv[4], uv[5], width, scene.rod)
-
-
-def _fill_polygon(image, corners, level):
-    """Set the pixels whose centres lie inside the convex polygon ``corners`` (n, 2) [px]
-    or on its edges, row by row: on row v each edge bounds u from one side."""
-    _kernel("_polygon_kernel")(image, np.ascontiguousarray(corners, dtype=float), np.uint8(level))
-
-
-def _draw_segment(image, a, b, width, level):
-    """Set the pixels whose centres lie within ``width / 2`` of the segment from ``a`` to ``b`` [px]."""
-    d = b - a
-    _kernel("_segment_kernel")(image, float(a[0]), float(a[1]), float(b[0]), float(b[1]), max(float(d @ d), 1e-12),
-                               float(width), np.uint8(level))
+    # the projection of the six points: Camera.project's, the last step (x / z) in the kernel
+    placed = camera.project(points) if camera.k1 else (points - camera.position) @ camera.R.T
+    _kernel("_cart_and_rod_kernel")(image, placed, bool(camera.k1), float(camera.focal_px), float(camera.cx),
+                                    float(camera.cy), float(width), np.uint8(scene.cart), np.uint8(scene.rod))
 
 
 def render_calibration_sheet(camera: Camera, pitch: float = 0.025, circle_radius: float = 0.006,
@@ -431,7 +419,8 @@ def _coverage_kernel(u0, v0, coverage, lit, shine, norm, dz, basis, oa, ob, occ,
                         lit8[k - 8] += up_s
                         shine8[k - 8] += shine_s
                 coverage[i, j] = hits / 16
-                lit[i, j] = ((lit8[0] + lit8[1]) + (lit8[2] + lit8[3]) + ((lit8[4] + lit8[5]) + (lit8[6] + lit8[7]))) / 16
+                lit[i, j] = ((lit8[0] + lit8[1]) + (lit8[2] + lit8[3])
+                             + ((lit8[4] + lit8[5]) + (lit8[6] + lit8[7]))) / 16
                 if glint:
                     shine[i, j] = ((shine8[0] + shine8[1]) + (shine8[2] + shine8[3])
                                    + ((shine8[4] + shine8[5]) + (shine8[6] + shine8[7]))) / 16
@@ -455,50 +444,57 @@ def _composite_kernel(image, u0, v0, covered, layer, noise, noise_std):
             image[v0 + i, u0 + j] = np.uint8(min(max(np.rint(x), 0.0), 255.0))
 
 
-def _polygon_kernel(image, corners, level):
-    """:func:`_fill_polygon`: the pixel centres on the inner side of every edge (a, b),
-    ``orientation ((bx - ax) (v - ay) - (by - ay) (u - ax)) >= 0``, i.e. ``e u <= c``."""
-    n = corners.shape[0]
-    height, width = image.shape
-    u0 = max(math.floor(corners[:, 0].min()), 0)
-    v0 = max(math.floor(corners[:, 1].min()), 0)
-    u1 = min(math.ceil(corners[:, 0].max()) + 1, width)
-    v1 = min(math.ceil(corners[:, 1].max()) + 1, height)
-    twice_area = 0.0
-    for k in range(n):
-        ax, ay, bx, by = corners[k, 0], corners[k, 1], corners[(k + 1) % n, 0], corners[(k + 1) % n, 1]
-        twice_area += ax * by - bx * ay
-    if twice_area == 0:
-        return  # a degenerate polygon covers no pixel centre
-    orientation = 1.0 if twice_area > 0 else -1.0
-    for v_index in range(v0, v1):
-        v = float(v_index)
-        low, high = -np.inf, np.inf
-        for k in range(n):
-            ax, ay, bx, by = corners[k, 0], corners[k, 1], corners[(k + 1) % n, 0], corners[(k + 1) % n, 1]
-            e = orientation * (by - ay)
-            c = orientation * ((bx - ax) * (v - ay) + (by - ay) * ax)
-            if e < 0:
-                low = max(low, c / e)
-            elif e > 0:
-                high = min(high, c / e)
-            elif c < 0:
-                high = -np.inf  # parallel to the row and outside it: the row is empty
-        for u_index in range(u0, u1):
-            u = float(u_index)
-            if u >= low and u <= high:
-                image[v_index, u_index] = level
-
-
-def _segment_kernel(image, au, av, bu, bv, length2, width, level):
-    """:func:`_draw_segment`: in the segment's box grown by ``width``, the pixel centres
-    whose nearest point of the segment (parameter t in [0, 1]) is within ``width / 2``;
-    ``length2`` is the squared length (at least 1e-12)."""
+def _cart_and_rod_kernel(image, placed, projected, focal, cx, cy, width, cart_level, rod_level):
+    """:func:`_draw_cart_and_rod`'s pixels. ``placed`` (6, 2 or 3): the cart's four corners,
+    the joint and the sphere, in image coordinates (``projected``) or in camera coordinates
+    (then projected here as :meth:`Camera.project` does); nothing is drawn if a point is
+    at the camera's plane or behind it."""
     height, image_width = image.shape
+    uv = np.empty((6, 2))
+    for k in range(6):
+        if projected:
+            uv[k, 0], uv[k, 1] = placed[k, 0], placed[k, 1]
+        else:
+            uv[k, 0] = focal * (placed[k, 0] / placed[k, 2]) + cx
+            uv[k, 1] = focal * (placed[k, 1] / placed[k, 2]) + cy
+        if not (np.isfinite(uv[k, 0]) and np.isfinite(uv[k, 1])):
+            return
+    # the cart: the pixel centres on the inner side of every edge (a, b),
+    # orientation ((bx - ax) (v - ay) - (by - ay) (u - ax)) >= 0, i.e. e u <= c, row by row
+    u0 = max(math.floor(uv[:4, 0].min()), 0)
+    v0 = max(math.floor(uv[:4, 1].min()), 0)
+    u1 = min(math.ceil(uv[:4, 0].max()) + 1, image_width)
+    v1 = min(math.ceil(uv[:4, 1].max()) + 1, height)
+    twice_area = 0.0
+    for k in range(4):
+        twice_area += uv[k, 0] * uv[(k + 1) % 4, 1] - uv[(k + 1) % 4, 0] * uv[k, 1]
+    if twice_area != 0:  # a degenerate polygon covers no pixel centre
+        orientation = 1.0 if twice_area > 0 else -1.0
+        for v_index in range(v0, v1):
+            v = float(v_index)
+            low, high = -np.inf, np.inf
+            for k in range(4):
+                ax, ay, bx, by = uv[k, 0], uv[k, 1], uv[(k + 1) % 4, 0], uv[(k + 1) % 4, 1]
+                e = orientation * (by - ay)
+                c = orientation * ((bx - ax) * (v - ay) + (by - ay) * ax)
+                if e < 0:
+                    low = max(low, c / e)
+                elif e > 0:
+                    high = min(high, c / e)
+                elif c < 0:
+                    high = -np.inf  # parallel to the row and outside it: the row is empty
+            for u_index in range(u0, u1):
+                u = float(u_index)
+                if u >= low and u <= high:
+                    image[v_index, u_index] = cart_level
+    # the rod: in the segment's box grown by the width, the pixel centres whose nearest
+    # point of the segment (parameter t in [0, 1]) is within half the width
+    au, av, bu, bv = uv[4, 0], uv[4, 1], uv[5, 0], uv[5, 1]
     u0, v0 = max(math.floor(min(au, bu) - width), 0), max(math.floor(min(av, bv) - width), 0)
     u1 = min(math.ceil(max(au, bu) + width) + 1, image_width)
     v1 = min(math.ceil(max(av, bv) + width) + 1, height)
     du_ab, dv_ab = bu - au, bv - av
+    length2 = max(du_ab * du_ab + dv_ab * dv_ab, 1e-12)
     half_width2 = (width / 2) ** 2
     for v_index in range(v0, v1):
         dv = float(v_index) - av
@@ -506,7 +502,7 @@ def _segment_kernel(image, au, av, bu, bv, length2, width, level):
             du = float(u_index) - au
             t = min(max((du * du_ab + dv * dv_ab) / length2, 0.0), 1.0)
             if (du - t * du_ab) ** 2 + (dv - t * dv_ab) ** 2 <= half_width2:
-                image[v_index, u_index] = level
+                image[v_index, u_index] = rod_level
 
 
 _KERNELS: dict = {}
@@ -519,5 +515,6 @@ def _kernel(name: str):
     if kernel is None:
         import numba
 
-        kernel = _KERNELS[name] = numba.njit(cache=True)(globals()[name])
+        # error_model="numpy": a division by zero gives inf or nan, as numpy's, not an exception
+        kernel = _KERNELS[name] = numba.njit(cache=True, error_model="numpy")(globals()[name])
     return kernel
