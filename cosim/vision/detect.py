@@ -58,6 +58,9 @@ class SphereDetector:
         Half-size of the tracking window [px] around the last position.
     scan_step : int
         Spacing of the scan lines of the full search [px].
+
+    The first detector of a process loads the compiled kernels (compiles them, the first
+    time in a checkout): a detection in a real-time loop never pays for that.
     """
 
     def __init__(self, expected_radius_px: float = 12.0, threshold: float | None = None,
@@ -69,6 +72,7 @@ class SphereDetector:
         self.track_window = int(np.ceil(track_window_px))
         self.scan_step = max(1, int(min(scan_step, self.radius)))
         self.last: tuple[float, float] | None = None
+        _warm_up()
 
     def reset(self) -> None:
         self.last = None
@@ -442,6 +446,21 @@ def _round_outline_kernel(blob, tolerance, share):
 
 
 _KERNELS: dict = {}
+_WARM: list = []
+
+
+def _warm_up() -> None:
+    """Run every kernel of an 8-bit frame once per process (a full search and tracking on
+    a small synthetic frame), so that numba loads or compiles them now."""
+    if _WARM:
+        return
+    _WARM.append(True)
+    v, u = np.mgrid[0:96, 0:128]
+    frame = np.where((u - 60.3) ** 2 + (v - 47.6) ** 2 <= 100, 200, 20).astype(np.uint8)
+    frame[40:50, 64:80] = 20  # partly hidden: the arc fit's path too
+    detector = SphereDetector(expected_radius_px=10.0)
+    detector.detect(frame)
+    detector.detect(frame)
 
 
 def _kernel(name: str):
