@@ -185,7 +185,7 @@ def test_the_components_kernel_numbers_and_measures_as_opencv():
             patch = np.zeros((rows, cols), np.uint8)
             patch[1::4, 1::4] = 255
         labels = np.empty((rows, cols), dtype=np.int32)
-        count, best, area, x, y, w, h = kernel(patch, level, labels, np.empty(rows * cols, dtype=np.int64))
+        count, best, area, x, y, w, h = kernel(patch, level, labels, np.empty((rows * cols, 2), dtype=np.int64))
         n, reference = cv2.connectedComponents((patch > level).view(np.uint8), connectivity=4, ltype=cv2.CV_32S)
         assert count == n - 1
         assert np.array_equal(labels, reference)

@@ -128,7 +128,7 @@ class SphereDetector:
         level = threshold if threshold is not None else background + 0.5 * (peak - background)
         labels = np.empty((rows, cols), dtype=np.int32)
         count, best, area, x0, y0, w, h = _kernel("_components_kernel")(patch, float(level), labels,
-                                                                         np.empty(rows * cols, dtype=np.int64))
+                                                                         np.empty((rows * cols, 2), dtype=np.int64))
         if count == 0:
             return Detection(False, mode=mode, reason="nothing above the threshold")
         expected = np.pi * self.radius ** 2
@@ -316,12 +316,18 @@ def _blob_kernel(patch, labels, best, rim, eight_bit):
     for i in range(rows):
         for j in range(cols):
             if labels[i, j] == best:
-                blob[i, j] = True
+                blob[i, j] = region[i, j] = True
                 if eight_bit:
                     histogram[int(patch[i, j])] += 1
                 else:
                     values[n] = np.float32(patch[i, j])
                 n += 1
+    # a pixel within rim steps of the blob is within rim steps of an outline pixel (the
+    # nearest blob pixel has a neighbour outside the blob): grow the outline only
+    for i in range(rows):
+        for j in range(cols):
+            if blob[i, j] and not (0 < i < rows - 1 and 0 < j < cols - 1 and blob[i - 1, j] and blob[i + 1, j]
+                                   and blob[i, j - 1] and blob[i, j + 1]):
                 for di in range(-rim, rim + 1):
                     reach = rim - abs(di)
                     for dj in range(-reach, reach + 1):
@@ -365,7 +371,7 @@ def _components_kernel(patch, level, labels, queue):
     """The 4-connected components of ``patch > level`` into ``labels`` (0 background,
     1.. in the raster order of their first pixels, as OpenCV numbers them): their count,
     the largest's label (the first of the equally large), area and box (x, y, width,
-    height); ``queue`` is scratch of one int per pixel."""
+    height); ``queue`` is scratch of a (row, column) pair per pixel."""
     rows, cols = patch.shape
     labels[:, :] = 0
     count, best, best_area = 0, 0, 0
@@ -376,18 +382,18 @@ def _components_kernel(patch, level, labels, queue):
                 continue
             count += 1
             labels[i0, j0] = count
-            queue[0] = i0 * cols + j0
+            queue[0, 0], queue[0, 1] = i0, j0
             head, tail = 0, 1
             x0, x1, y0, y1 = j0, j0, i0, i0
             while head < tail:
-                i, j = divmod(queue[head], cols)
+                i, j = queue[head, 0], queue[head, 1]
                 head += 1
                 x0, x1, y1 = min(x0, j), max(x1, j), max(y1, i)
                 for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
                     ni, nj = i + di, j + dj
                     if 0 <= ni < rows and 0 <= nj < cols and labels[ni, nj] == 0 and patch[ni, nj] > level:
                         labels[ni, nj] = count
-                        queue[tail] = ni * cols + nj
+                        queue[tail, 0], queue[tail, 1] = ni, nj
                         tail += 1
             if tail > best_area:
                 best, best_area, bx0, by0, bx1, by1 = count, tail, x0, y0, x1, y1
