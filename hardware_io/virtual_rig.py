@@ -601,10 +601,12 @@ class VirtualRig:
     def _print_counts(self) -> None:
         span = self.telemetry_span[1] - self.telemetry_span[0]
         if span > 0:  # what the rig itself achieved while it had a session: not the bridge's figures
-            frames = self.renderer.number if self.renderer is not None else 0
-            LOG.info(f"virtual rig: sent {self.telemetry_sent} telemetry packets and {frames} camera frames in "
-                     f"{span:.1f} s of sessions ({(self.telemetry_sent - 1) / span:.0f} and {frames / span:.1f} "
-                     "per second)")
+            # the camera streams to a subscriber with or without a session: its rate over its own span
+            camera = self.renderer
+            frames, frame_span = (camera.sent, camera.sent_span[1] - camera.sent_span[0]) if camera else (0, 0.0)
+            frame_rate = (frames - 1) / frame_span if frame_span > 0 else 0.0
+            LOG.info(f"virtual rig: sent {self.telemetry_sent} telemetry packets in {span:.1f} s of sessions and "
+                     f"{frames} camera frames ({(self.telemetry_sent - 1) / span:.0f} and {frame_rate:.1f} per second)")
         dropped = {k: n for k, n in self.outcomes.items() if k != "applied" and n}
         if dropped:
             LOG.info(f"virtual rig: received {sum(self.outcomes.values())} frames, {self.outcomes['applied']} applied; "
@@ -694,9 +696,13 @@ class _CameraStream:
         # the plant's rod (its l, as set) puts the upright sphere at the origin (camera.py's
         # frame); a plant without a rod (Cart.fmu) only shows the calibration sheet
         self.scene = Scene(rod_length=plant_rod_length(plant)) if "l" in plant.variables else Scene()
-        self.period = 1.0 / camera.frame_rate
-        self.next = 0.0
-        self.number = 0
+        from cosim.blocks import SampleHold
+
+        # the camera's exposures, at t0 + k / frame_rate (the co-simulation's sampling rule)
+        self.schedule = SampleHold(1.0 / camera.frame_rate, 0.0, "camera")
+        self.number = 0  # the next frame's number: +1 per exposure, also one the rig was too late to render
+        self.sent = 0  # frames rendered and sent
+        self.sent_span = (0.0, 0.0)  # rig times [s] of the first and the last frame sent
 
     def render(self, t):
         from cosim.vision.render import render_sphere_frame
@@ -712,9 +718,14 @@ class _CameraStream:
         self.render(0.0)
 
     def maybe_send(self, t, sock, peer) -> None:
-        if t + 1e-9 < self.next:
+        """Render and send the frame of an exposure due at ``t`` [s]. Exposures the rig was
+        too late for (a stall of its loop) are not rendered late with the plant of now: their
+        frame numbers are skipped, so the receiver sees the gap, as from a camera that
+        dropped frames."""
+        due = self.schedule.update(t, lambda exposure: exposure)
+        if not due:
             return
-        self.next += self.period
+        self.number += len(due) - 1
         image = self.render(t)
         for datagram in split_camera_frame(self.number, int(t * 1e6), image):
             try:
@@ -722,6 +733,8 @@ class _CameraStream:
             except OSError:
                 break
         self.number += 1
+        self.sent += 1
+        self.sent_span = (self.sent_span[0] if self.sent > 1 else t, t)
 
 
 class _SheetStream(_CameraStream):
