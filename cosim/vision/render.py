@@ -68,7 +68,7 @@ def _sphere_coverage(camera: Camera, centre, radius, u0, u1, v0, v1, glint: bool
         shape = (v1 - v0, u1 - u0)
         coverage, lit = np.empty(shape), np.empty(shape)
         shine = np.empty(shape if glint else (0, 0))
-        _kernel("_coverage_kernel")(u0, v0, coverage, lit, shine, rays.pixels.norm, rays.pixels.dz, rays.pixels.basis,
+        _kernel("_coverage_kernel")(u0, v0, coverage, lit, shine, rays.basis,
                                     rays.oa, rays.ob, rays.occ, distance2, float(radius), float(radius) ** 2, band,
                                     float(camera.position[2]), float(centre[2]), _SAMPLES_U, _SAMPLES_V)
         return coverage, lit, (shine if glint else None)
@@ -107,15 +107,14 @@ class _Rays:
     Without distortion the unnormalized ray through pixel (u, v) is linear in (u, v),
     ``w = u a + v b + c`` (the rows of ``K^-T R``), so the distance along it to the point
     nearest the centre and its vertical component are linear forms over the root of a
-    quadratic one: no (..., 3) arrays; the norms and vertical components of the pixel
-    centres' rays are tabulated once per camera. With distortion, :meth:`Camera.rays`.
+    quadratic one: no (..., 3) arrays. With distortion, :meth:`Camera.rays`.
     """
 
     def __init__(self, camera: Camera, oc):
         self.camera, self.oc = camera, oc
         if not camera.k1:
-            self.pixels = _pixel_rays(camera)
-            self.a, self.b, self.c = self.pixels.basis
+            self.basis = _ray_basis(camera)
+            self.a, self.b, self.c = self.basis
             self.oa, self.ob, self.occ = float(self.a @ oc), float(self.b @ oc), float(self.c @ oc)
 
     def along(self, u, v):
@@ -133,29 +132,18 @@ def _ray_norm(a, b, c, u, v):
     return wz, np.sqrt((u * a[0] + v * b[0] + c[0]) ** 2 + (u * a[1] + v * b[1] + c[1]) ** 2 + wz * wz)
 
 
-@dataclass
-class _PixelRays:
-    basis: np.ndarray  # the rows a, b, c of K^-T R (3, 3)
-    norm: np.ndarray  # |w| of each pixel centre's ray (height, width)
-    dz: np.ndarray  # the vertical component of its unit ray (height, width)
+_RAY_BASES: dict = {}
 
 
-_PIXEL_RAYS: dict = {}
-
-
-def _pixel_rays(camera: Camera) -> _PixelRays:
-    """The ray basis and the pixel centres' ray tables of an undistorted camera, computed
-    once per camera set-up (7.7 MB at 800 x 600) with the expressions of :meth:`_Rays.along`."""
-    key = (camera.width, camera.height, camera.focal_px, camera.cx, camera.cy, camera.R.tobytes())
-    pixels = _PIXEL_RAYS.get(key)
-    if pixels is None:
-        if len(_PIXEL_RAYS) >= 4:  # a few cameras at a time: bound the memory
-            _PIXEL_RAYS.clear()
-        basis = np.linalg.inv(camera.K).T @ camera.R
-        wz, norm = _ray_norm(*basis, np.arange(camera.width, dtype=float)[None, :],
-                             np.arange(camera.height, dtype=float)[:, None])
-        pixels = _PIXEL_RAYS[key] = _PixelRays(basis, norm, wz / norm)
-    return pixels
+def _ray_basis(camera: Camera) -> np.ndarray:
+    """The rows a, b, c of ``K^-T R`` (3, 3), computed once per camera set-up."""
+    key = (camera.focal_px, camera.cx, camera.cy, camera.R.tobytes())
+    basis = _RAY_BASES.get(key)
+    if basis is None:
+        if len(_RAY_BASES) >= 16:  # a few cameras at a time: bound the memory
+            _RAY_BASES.clear()
+        basis = _RAY_BASES[key] = np.linalg.inv(camera.K).T @ camera.R
+    return basis
 
 
 def _up(camera, along, dz, excess, centre, radius):
@@ -373,8 +361,8 @@ def _box_kernel(centre, position, R, focal, cx, cy, radius, margin, width, heigh
             max(math.floor(v_low) - margin, 0), min(math.ceil(v_high) + margin + 1, height))
 
 
-def _coverage_kernel(u0, v0, coverage, lit, shine, norm, dz, basis, oa, ob, occ, distance2, radius, radius2, band,
-                     height, centre_z, samples_u, samples_v):
+def _coverage_kernel(u0, v0, coverage, lit, shine, basis, oa, ob, occ, distance2, radius, radius2, band, height,
+                     centre_z, samples_u, samples_v):
     """:func:`_sphere_coverage` of an undistorted camera into ``coverage``, ``lit`` and
     ``shine`` (rows, cols; ``shine`` with no rows: no glint)."""
     rows, cols = coverage.shape
@@ -388,12 +376,18 @@ def _coverage_kernel(u0, v0, coverage, lit, shine, norm, dz, basis, oa, ob, occ,
         v = float(v0 + i)
         for j in range(cols):
             u = float(u0 + j)
-            along = (u * oa + v * ob + occ) / norm[v0 + i, u0 + j]
+            # the pixel centre's ray, as _ray_norm computes it (in the kernel rather than from a
+            # table: a table's window would be a cache miss per row in every frame)
+            wz = u * basis[0, 2] + v * basis[1, 2] + basis[2, 2]
+            wx = u * basis[0, 0] + v * basis[1, 0] + basis[2, 0]
+            wy = u * basis[0, 1] + v * basis[1, 1] + basis[2, 1]
+            n = math.sqrt(wx * wx + wy * wy + wz * wz)
+            along = (u * oa + v * ob + occ) / n
             excess = distance2 - along * along
             miss = math.sqrt(max(excess, 0.0))
             if miss <= inner:
                 depth = along - math.sqrt(max(radius2 - excess, 0.0))
-                up = min(max((height + dz[v0 + i, u0 + j] * depth - centre_z) / radius, 0.0), 1.0)
+                up = min(max((height + (wz / n) * depth - centre_z) / radius, 0.0), 1.0)
                 coverage[i, j], lit[i, j] = 1.0, up
                 if glint:
                     shine[i, j] = up ** 40.0
