@@ -105,15 +105,17 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     return figures
 
 
-def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, fifo_priority: int = 0) -> dict:
+def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, fifo_priority: int = 0,
+             low_latency: bool = False) -> dict:
     """The bare receiving loop (``bare_loop.py`` or ``c/bare_loop.c``, compiled to ``exe``)
     against a fresh virtual rig (its default options), the loop in SCHED_FIFO at
-    ``fifo_priority`` if > 0: the machine's own floor under the bridge's figures."""
+    ``fifo_priority`` if > 0 and (C only) holding /dev/cpu_dma_latency at 0 if ``low_latency``:
+    the machine's own floor under the bridge's figures."""
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bare-") as folder:
         with virtual_rig(Path(folder), seconds) as (endpoints, rig_log):
             if language == "c":
                 host, port = endpoints["camera"].removeprefix("udp://").rsplit(":", 1)
-                command = [str(exe), host, port, str(seconds), str(fifo_priority)]
+                command = [str(exe), host, port, str(seconds), str(fifo_priority), str(int(low_latency))]
             else:
                 command = [sys.executable, "-m", "benchmarks.bare_loop", endpoints["camera"], str(seconds),
                            str(fifo_priority)]
@@ -148,9 +150,10 @@ PLACEMENTS = (("loop", "loop", "auto", False), ("loop, normal", "loop", 0, False
 """(label, --vision, --realtime-priority of the bridge and the rig, a CPU hog beside the run);
 "loop" and "loop, 1 CPU hog" are the default options; "normal" is what a user without the
 permission for SCHED_FIFO gets."""
-FLOORS = (("bare C", "c", 0), ("bare C, FIFO", "c", 50), ("bare Python", "python", 0))
-"""(label, language, SCHED_FIFO priority or 0): the loops that only receive the camera stream
-while they wait (the machine's floor)."""
+FLOORS = (("bare C", "c", 0, False), ("bare C, FIFO", "c", 50, False), ("bare C, FIFO+QoS", "c", 50, True),
+          ("bare Python", "python", 0, False))
+"""(label, language, SCHED_FIFO priority or 0, /dev/cpu_dma_latency held at 0): the loops that
+only receive the camera stream while they wait (the machine's floor)."""
 
 
 def run_both(seconds: float = 5.0) -> dict:
@@ -159,7 +162,7 @@ def run_both(seconds: float = 5.0) -> dict:
     vision work in a process of its own, each also in the normal class; one after the other."""
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bare-") as folder:
         exe = compile_bare_loop(Path(folder))
-        runs = {label: run_bare(seconds, language, exe, priority) for label, language, priority in FLOORS}
+        runs = {label: run_bare(seconds, language, exe, priority, qos) for label, language, priority, qos in FLOORS}
     runs.update({label: run_bridge(seconds, vision=vision, priority=priority, hog=hog)
                  for label, vision, priority, hog in PLACEMENTS})
     return runs

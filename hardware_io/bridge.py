@@ -27,7 +27,8 @@ from ip3d.paths import CALIBRATION_FILE
 from . import protocol as P
 from .camera_source import CameraSource
 from .log import CycleLog
-from .pacing import AUTO_PRIORITY, RT_TIME_LIMIT_S, enter_realtime, leave_realtime, realtime_allowed
+from .pacing import (AUTO_PRIORITY, CPU_LATENCY_DEVICE, RT_TIME_LIMIT_S, enter_realtime, hold_cpu_wakeup_latency,
+                     leave_realtime, realtime_allowed, release_cpu_wakeup_latency)
 from .pacing import reschedule
 from .transport import LinkError, open_link
 from .vision_process import VisionProcess
@@ -293,6 +294,7 @@ class Bridge:
         self._previous_handlers: dict = {}  # the signal handlers before the run's own
         self._previous_scheduling = None  # what pacing.enter_realtime changed, to give back at the stop
         self.realtime = 0  # the SCHED_FIFO priority the loop takes when the drives are enabled (0: none)
+        self._wakeup_request = None  # the open PM QoS request of the CPUs' wake-up latency while enabled
         self.seq = 0
         self.tracker = P.SequenceTracker()
         self.nonce = None  # of the HELLO sent last
@@ -613,6 +615,10 @@ class Bridge:
         _steady_state()  # before ENABLE: its full collection takes tens of milliseconds
         if self.realtime:  # after the start-up work: RLIMIT_RTTIME counts CPU time without sleeping
             self._previous_scheduling = enter_realtime(self.realtime)
+        self._wakeup_request = hold_cpu_wakeup_latency()
+        self.echo(f"bridge: CPU wake-up latency held at 0 ({CPU_LATENCY_DEVICE})" if self._wakeup_request is not None
+                  else f"bridge: {CPU_LATENCY_DEVICE} is not writable here: idle CPUs may wake the loop late "
+                       "(docs/bridge.md, Timing)", logging.DEBUG)
         self.enable_refused = None
         self.send(P.Enable(watchdog_ms=self.config.watchdog_ms))
         deadline = self.clock() + ENABLE_TIMEOUT_S
@@ -728,6 +734,8 @@ class Bridge:
         if self._previous_scheduling is not None:  # the caller's own class back (run() as a library)
             leave_realtime(self._previous_scheduling)
             self._previous_scheduling = None
+        release_cpu_wakeup_latency(self._wakeup_request)
+        self._wakeup_request = None
 
     def _safe_stop(self) -> None:
         for _ in range(SAFE_STOP_REPEATS):

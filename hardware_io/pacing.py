@@ -3,7 +3,7 @@ loop that fell behind, and the real-time scheduling class both loops run in when
 from __future__ import annotations
 
 __all__ = ["CATCH_UP_LIMIT_S", "reschedule", "AUTO_PRIORITY", "RT_TIME_LIMIT_S", "realtime_allowed", "enter_realtime",
-           "leave_realtime"]
+           "leave_realtime", "CPU_LATENCY_DEVICE", "hold_cpu_wakeup_latency", "release_cpu_wakeup_latency"]
 
 CATCH_UP_LIMIT_S = 0.05  # [s] further behind the schedule than this, it starts again from now: a burst of
 #                          short cycles to catch up would bunch the commands rather than put them on time
@@ -74,3 +74,36 @@ def leave_realtime(previous) -> None:
 
     os.sched_setscheduler(0, previous[0], previous[1])
     resource.setrlimit(resource.RLIMIT_RTTIME, previous[2])
+
+
+# ---- the CPUs' wake-up latency (PM QoS) ----
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+"""Linux's PM QoS request for the CPUs' wake-up latency: while a process holds it open with
+0 written, no CPU enters an idle state it cannot leave at once (in a virtual machine: the
+guest polls instead of halting the virtual CPU, whose wake-up by the host took milliseconds
+here). Root-only unless a udev rule gives it to a group (docs/bridge.md)."""
+
+
+def hold_cpu_wakeup_latency():
+    """Ask for zero CPU wake-up latency for as long as the returned file stays open (close
+    it to release the request); None where that is not permitted or not possible."""
+    import os
+
+    try:
+        fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
+    except OSError:
+        return None
+    try:
+        os.write(fd, (0).to_bytes(4, "little"))  # the request: a signed 32-bit count of microseconds
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def release_cpu_wakeup_latency(fd) -> None:
+    """Release :func:`hold_cpu_wakeup_latency`'s request (``fd`` may be None)."""
+    import os
+
+    if fd is not None:
+        os.close(fd)

@@ -31,7 +31,8 @@ import numpy as np
 
 from . import protocol as P
 from .camera_stream import split_camera_frame
-from .pacing import AUTO_PRIORITY, enter_realtime, leave_realtime, realtime_allowed, reschedule
+from .pacing import (AUTO_PRIORITY, enter_realtime, hold_cpu_wakeup_latency, leave_realtime, realtime_allowed,
+                     release_cpu_wakeup_latency, reschedule)
 
 LOG = logging.getLogger("ip3d.rig")
 
@@ -528,9 +529,11 @@ class VirtualRig:
         for number in (signal.SIGTERM, signal.SIGINT):
             signal.signal(number, lambda *_: stop.set())
         previous = self._enter_realtime()
+        wakeup_request = hold_cpu_wakeup_latency()  # as the bridge: idle CPUs that wake late would stall the rig
         try:
             self.run(stop.is_set)
         finally:
+            release_cpu_wakeup_latency(wakeup_request)
             if previous is not None:
                 leave_realtime(previous)
             self.close()

@@ -3,9 +3,9 @@
  * its next deadline. No FMU, no detection, no rig protocol: what it misses, the scheduler
  * and the network stack of the machine miss, and no bridge in any language can do better.
  *
- * usage: bare_loop HOST PORT SECONDS [FIFO_PRIORITY]
+ * usage: bare_loop HOST PORT SECONDS [FIFO_PRIORITY [LOW_LATENCY]]
  * FIFO_PRIORITY: the loop in SCHED_FIFO at this priority, as the bridge's --realtime-priority;
- * 0 or absent: the normal class
+ * 0 or absent: the normal class. LOW_LATENCY 1: hold /dev/cpu_dma_latency at 0, as the bridge
  * prints one line: cycles=N misses=M p50_ms=.. p99_ms=.. max_ms=.. datagrams=D bytes=B
  * (a miss is a period longer than 1.5 times the nominal, as the bridge counts them)
  */
@@ -18,7 +18,9 @@
 #include <string.h>
 #include <sys/prctl.h>
 #include <sys/socket.h>
+#include <fcntl.h>
 #include <sched.h>
+#include <unistd.h>
 #include <time.h>
 
 #define CYCLE_NS 1000000LL            /* the bridge's default rate, 1 kHz */
@@ -39,8 +41,8 @@ static int compare(const void *a, const void *b) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 4 && argc != 5) {
-        fprintf(stderr, "usage: bare_loop HOST PORT SECONDS [FIFO_PRIORITY]\n");
+    if (argc < 4 || argc > 6) {
+        fprintf(stderr, "usage: bare_loop HOST PORT SECONDS [FIFO_PRIORITY [LOW_LATENCY]]\n");
         return 2;
     }
     struct sockaddr_in peer = {0};
@@ -60,7 +62,14 @@ int main(int argc, char **argv) {
     int size = RECEIVE_BUFFER;
     setsockopt(sock, SOL_SOCKET, SO_RCVBUF, &size, sizeof size);
     prctl(PR_SET_TIMERSLACK, TIMER_SLACK_NS, 0, 0, 0);
-    if (argc == 5 && atoi(argv[4]) > 0) {
+    if (argc == 6 && atoi(argv[5]) == 1) { /* the PM QoS request lasts as long as the file is open */
+        int latency = 0, qos = open("/dev/cpu_dma_latency", O_WRONLY);
+        if (qos < 0 || write(qos, &latency, sizeof latency) != sizeof latency) {
+            perror("bare_loop: /dev/cpu_dma_latency");
+            return 1;
+        }
+    }
+    if (argc >= 5 && atoi(argv[4]) > 0) {
         struct sched_param param = {.sched_priority = atoi(argv[4])};
         if (sched_setscheduler(0, SCHED_FIFO, &param) != 0) {
             perror("bare_loop: sched_setscheduler");
