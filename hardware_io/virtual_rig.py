@@ -115,8 +115,9 @@ STALL_S = 0.02  # [s] a cycle this late means the process did not run (the machi
 MAX_CLOCK_STEP_S = 0.02  # [s] the most the rig's clock advances in one cycle: after a stall of this process it
 #                          catches up over a few cycles, so that the stall does not count against the
 #                          bridge's commands (a real rig's firmware does not stall with the PC)
-FALLEN_THETA_RAD = 1.4  # [rad] the rod lies on the table (80 deg): the plant is held before the model's
-#                         singularity at 90 deg
+FALLEN_TILT_RAD = 1.4  # [rad] the rod lies on the table (80 deg from the vertical, in any direction): the
+#                        plant is held from then on (before the model's singularity at theta = 90 deg; a
+#                        rod fallen along psi would otherwise swing round, frictionless, and stand up again)
 CAMERA_SEND_BUFFER = 4 << 20  # [bytes] a frame is 480 kB in 8 datagrams: room for a few in the kernel's buffer
 MAX_DATAGRAM = 65536  # [bytes] read at once: more than any UDP datagram (or a serial burst within a cycle)
 MAX_VOLTAGE_LIMIT = 1000.0  # [V] the largest --max-voltage taken (a plausible drive) [assumption]
@@ -173,6 +174,8 @@ class VirtualRig:
         self.max_voltage = plant_limit if config.max_voltage is None else config.max_voltage  # [V]
         self.plant = FmuBlock("plant", plant, {"V_max": self.max_voltage, **config.parameters})
         self.has_rod = "psi" in self.plant.outputs
+        # [m] for the fall in any direction; a rod plant without l falls by theta alone
+        self.rod_length = plant_rod_length(self.plant) if self.has_rod and "l" in self.plant.variables else math.nan
         # the rig's limits as HELLO_REPLY reports them (its watchdog range: the protocol's defaults)
         self.limits = P.HelloReply(version=P.PROTOCOL_VERSION, nonce=0, counts_per_m_x=config.counts_per_m,
                                    counts_per_m_y=config.counts_per_m, max_voltage=self.max_voltage,
@@ -502,9 +505,13 @@ class VirtualRig:
         self.time = now
         if self.has_rod:
             out = self.plant.get_outputs(self.plant_time)
-            if abs(out["theta"]) > FALLEN_THETA_RAD:
+            # the sphere's height over the joint is l cos(tilt), whichever way the rod tilts
+            tilt = (math.acos(max(-1.0, min(1.0, out["Z_B"] / self.rod_length))) if self.rod_length > 0
+                    else abs(out["theta"]))
+            if abs(out["theta"]) > FALLEN_TILT_RAD or tilt > FALLEN_TILT_RAD:
                 self.phase = RigPhase.FALLEN
-                LOG.warning(f"virtual rig: the rod fell (theta = {math.degrees(out['theta']):.0f} deg) at t = "
+                LOG.warning(f"virtual rig: the rod fell ({math.degrees(tilt):.0f} deg from the vertical: psi = "
+                            f"{math.degrees(out['psi']):.0f}, theta = {math.degrees(out['theta']):.0f} deg) at t = "
                             f"{self.time:.3f} s; holding the plant")
                 return False
         if not silent:
