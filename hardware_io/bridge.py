@@ -102,7 +102,8 @@ class BridgeConfig:
     voltage_steps: list = field(default_factory=list)  # (time, vx, vy): open loop, no controller
     # SCHED_FIFO priority of the loop while the drives are enabled (1..99, refused if not permitted);
     # "auto": pacing.AUTO_PRIORITY if permitted (root, CAP_SYS_NICE or an rtprio limit), else the
-    # normal class, said at the start; 0: the normal class
+    # normal class, said at the start; either way the CPUs' wake-up latency is held at 0 where
+    # permitted (pacing.hold_cpu_wakeup_latency); 0: the normal class and no latency request
     realtime_priority: int | str = "auto"
     vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
@@ -615,10 +616,12 @@ class Bridge:
         _steady_state()  # before ENABLE: its full collection takes tens of milliseconds
         if self.realtime:  # after the start-up work: RLIMIT_RTTIME counts CPU time without sleeping
             self._previous_scheduling = enter_realtime(self.realtime)
-        self._wakeup_request = hold_cpu_wakeup_latency()
-        self.echo(f"bridge: CPU wake-up latency held at 0 ({CPU_LATENCY_DEVICE})" if self._wakeup_request is not None
-                  else f"bridge: {CPU_LATENCY_DEVICE} is not writable here: idle CPUs may wake the loop late "
-                       "(docs/bridge.md, Timing)", logging.DEBUG)
+        # with the real-time class goes the latency request; --realtime-priority 0: neither
+        self._wakeup_request = hold_cpu_wakeup_latency() if self.config.realtime_priority != 0 else None
+        if self.config.realtime_priority != 0:
+            self.echo(f"bridge: CPU wake-up latency held at 0 ({CPU_LATENCY_DEVICE})" if self._wakeup_request is not None
+                      else f"bridge: {CPU_LATENCY_DEVICE} is not writable here: idle CPUs may wake the loop late "
+                           "(docs/bridge.md, Timing)", logging.DEBUG)
         self.enable_refused = None
         self.send(P.Enable(watchdog_ms=self.config.watchdog_ms))
         deadline = self.clock() + ENABLE_TIMEOUT_S

@@ -137,8 +137,9 @@ def _add_bridge(commands) -> None:
     add_config_option(parser, BridgeConfig, "realtime_priority", type=parse_realtime_priority, metavar="N|auto",
                       help="run the control loop in SCHED_FIFO at priority N (1..99; needs root, CAP_SYS_NICE or "
                            f"an rtprio limit, else refused); auto: at {AUTO_PRIORITY} if permitted, else in the "
-                           "normal class (said at the start); 0: the normal class (default: %(default)s; see "
-                           "docs/bridge.md)")
+                           "normal class (said at the start); with both, the CPUs' wake-up latency is held at 0 "
+                           "where /dev/cpu_dma_latency is writable; 0: the normal class and no latency request "
+                           "(default: %(default)s; see docs/bridge.md)")
     parser.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
                              "instead of a controller, for identification (default: none, closed loop)")

@@ -536,7 +536,8 @@ class VirtualRig:
         for number in (signal.SIGTERM, signal.SIGINT):
             signal.signal(number, lambda *_: stop.set())
         previous = self._enter_realtime()
-        wakeup_request = hold_cpu_wakeup_latency()  # as the bridge: idle CPUs that wake late would stall the rig
+        # as the bridge (not with --realtime-priority 0): idle CPUs that wake late would stall the rig
+        wakeup_request = hold_cpu_wakeup_latency() if self.config.realtime_priority != 0 else None
         try:
             self.run(stop.is_set)
         finally:

@@ -126,3 +126,20 @@ def test_bad_priorities_are_refused_by_both_configs(value):
 
 def test_the_rig_and_the_bridge_have_one_default():
     assert BridgeConfig.realtime_priority == RigConfig.realtime_priority == "auto"
+
+
+def _cpu_latency_now() -> int:
+    with open(pacing.CPU_LATENCY_DEVICE, "rb") as device:  # the aggregated request of every holder
+        return int.from_bytes(device.read(4), "little", signed=True)
+
+
+@pytest.mark.skipif(not (ROOT and os.path.exists(pacing.CPU_LATENCY_DEVICE)), reason="needs root and PM QoS")
+def test_the_wakeup_latency_request_holds_while_open_and_is_refused_to_others():
+    def work():
+        before = _cpu_latency_now()
+        request = pacing.hold_cpu_wakeup_latency()
+        held = _cpu_latency_now()
+        pacing.release_cpu_wakeup_latency(request)
+        return request is not None, held, _cpu_latency_now() == before
+    assert _in_child(work) == "(True, 0, True)"
+    assert _in_child(_as_nobody(pacing.hold_cpu_wakeup_latency)) == "None"
