@@ -138,8 +138,8 @@ def test_design_values_are_the_parameter_defaults(fmu_paths):
 def test_a_changed_plant_changes_the_written_design(package_copy, tmp_path):
     before = (package_copy / DESIGN_FILE).read_text()
     assert not write_design(package_copy, tmp_path, echo=lambda *_: None)  # current: untouched
-    edit(package_copy / "Plant" / "Rig.mo", 'b_x = 0.3375 "Voltage gain of the x axis"',
-         'b_x = 0.5 "Voltage gain of the x axis"')
+    edit(package_copy / "Plant" / "Rig.mo", 'b_x = Plant.cart_gain_x "Voltage gain of the x axis',
+         'b_x = 0.5 "Voltage gain of the x axis')
     assert write_design(package_copy, tmp_path, echo=lambda *_: None)
     after = (package_copy / DESIGN_FILE).read_text()
     # B[2,1] = -b_x / l: -0.675 before, -1.0 after

@@ -46,8 +46,8 @@ def test_make_fmus_runs_the_design_between_the_rig_and_the_controllers():
 
 def test_a_controller_build_refuses_a_design_older_than_the_rig(package_copy, tmp_path):
     out = tmp_path / "fmus"
-    edit(package_copy / "Plant" / "Rig.mo", 'b_x = 0.3375 "Voltage gain of the x axis"',
-         'b_x = 0.5 "Voltage gain of the x axis"')
+    edit(package_copy / "Plant" / "Rig.mo", 'b_x = Plant.cart_gain_x "Voltage gain of the x axis',
+         'b_x = 0.5 "Voltage gain of the x axis')
     with pytest.raises(BuildError) as refused:
         build_fmus(["LQRController"], package_dir=package_copy, out_dir=out, **QUIET)
     message = str(refused.value)

@@ -17,8 +17,8 @@ def steady_cart_speed(path, volts=2.0):
 def test_edited_parameter_default_and_equation_reach_the_fmu(fmu_paths, package_copy, tmp_path):
     spec = load_catalog()["Rig"]
     # one parameter default (in Rig) and one equation (in Cart): the x drive gives twice the force
-    edit(package_copy / "Plant" / "Rig.mo", 'a_x = 14.0056 "Velocity pole of the x axis"',
-         'a_x = 20.0 "Velocity pole of the x axis"')
+    edit(package_copy / "Plant" / "Rig.mo", 'a_x = Plant.cart_pole_x "Velocity pole of the x axis',
+         'a_x = 20.0 "Velocity pole of the x axis')
     edit(package_copy / "Plant" / "Cart.mo", "x_ddot = -a_x*x_dot + b_x*Vx_applied;",
          "x_ddot = -a_x*x_dot + 2*b_x*Vx_applied;")
     rebuilt = build_fmu(spec, package_dir=package_copy, out_dir=tmp_path / "fmus")

@@ -1,9 +1,9 @@
 within InvertedPendulum3D.Plant;
 model Cart "Identified two-axis cart: first-order velocity response to the drive voltage (paper section 3)"
-  parameter Units.DampingCoefficient a_x = 14.0056 "Velocity pole of the x axis, x'' = -a_x x' + b_x Vx";
-  parameter Units.VoltageGain b_x = 0.3375 "Voltage gain of the x axis";
-  parameter Units.DampingCoefficient a_y = 25.0 "Velocity pole of the y axis, y'' = -a_y y' + b_y Vy";
-  parameter Units.VoltageGain b_y = 0.5975 "Voltage gain of the y axis";
+  parameter Units.DampingCoefficient a_x = Plant.cart_pole_x "Velocity pole of the x axis, x'' = -a_x x' + b_x Vx (default: Plant.cart_pole_x)";
+  parameter Units.VoltageGain b_x = Plant.cart_gain_x "Voltage gain of the x axis (default: Plant.cart_gain_x)";
+  parameter Units.DampingCoefficient a_y = Plant.cart_pole_y "Velocity pole of the y axis, y'' = -a_y y' + b_y Vy (default: Plant.cart_pole_y)";
+  parameter Units.VoltageGain b_y = Plant.cart_gain_y "Voltage gain of the y axis (default: Plant.cart_gain_y)";
   parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   parameter Units.Position x_0 = 0 "Initial cart position along x";
   parameter Units.Position y_0 = 0 "Initial cart position along y";

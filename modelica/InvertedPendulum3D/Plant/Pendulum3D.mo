@@ -1,7 +1,7 @@
 within InvertedPendulum3D.Plant;
 model Pendulum3D "Nonlinear rod with a sphere on a two-axis joint, driven by the cart accelerations (paper section 2)"
   parameter Units.Length l = Plant.rod_length "Rod length, joint to sphere centre (default: Plant.rod_length)";
-  parameter Units.Acceleration g = 9.81 "Gravitational acceleration [assumption]";
+  parameter Units.Acceleration g = Plant.gravity "Gravitational acceleration (default: Plant.gravity)";
   parameter Units.Angle psi_0 = 0 "Initial tilt psi (rotation about the y axis, xz plane)";
   parameter Units.Angle theta_0 = 0 "Initial tilt theta (towards the y axis, yz plane)";
 

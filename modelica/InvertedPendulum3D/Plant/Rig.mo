@@ -1,11 +1,11 @@
 within InvertedPendulum3D.Plant;
 model Rig "The rig: identified cart carrying the nonlinear rod; voltages in, the paper's eight states out"
   parameter Units.Length l = Plant.rod_length "Rod length, joint to sphere centre (default: Plant.rod_length)";
-  parameter Units.Acceleration g = 9.81 "Gravitational acceleration [assumption]";
-  parameter Units.DampingCoefficient a_x = 14.0056 "Velocity pole of the x axis";
-  parameter Units.VoltageGain b_x = 0.3375 "Voltage gain of the x axis";
-  parameter Units.DampingCoefficient a_y = 25.0 "Velocity pole of the y axis";
-  parameter Units.VoltageGain b_y = 0.5975 "Voltage gain of the y axis";
+  parameter Units.Acceleration g = Plant.gravity "Gravitational acceleration (default: Plant.gravity)";
+  parameter Units.DampingCoefficient a_x = Plant.cart_pole_x "Velocity pole of the x axis (default: Plant.cart_pole_x)";
+  parameter Units.VoltageGain b_x = Plant.cart_gain_x "Voltage gain of the x axis (default: Plant.cart_gain_x)";
+  parameter Units.DampingCoefficient a_y = Plant.cart_pole_y "Velocity pole of the y axis (default: Plant.cart_pole_y)";
+  parameter Units.VoltageGain b_y = Plant.cart_gain_y "Voltage gain of the y axis (default: Plant.cart_gain_y)";
   parameter Units.Voltage V_max(min = 0) = Plant.drive_limit "Saturation of the motor drives (default: Plant.drive_limit)";
   parameter Units.Angle psi_0 = 0 "Initial tilt psi";
   parameter Units.Angle theta_0 = 0 "Initial tilt theta";

@@ -6,6 +6,16 @@ package Plant "The rig: nonlinear rod, identified cart, their composition and th
     "Length of the rig's rod, joint to sphere centre (paper): the default l of every plant";
   constant Real camera_rate(unit = "Hz") = 123
     "Frame rate of the rig's camera (paper): the default camera_rate of the sampled controllers";
+  constant Units.Acceleration gravity = 9.81
+    "Gravitational acceleration [assumption]: the default g of every plant";
+  constant Units.DampingCoefficient cart_pole_x = 14.0056
+    "Identified velocity pole of the cart's x axis, x'' = -a_x x' + b_x Vx (paper section 3): the default a_x of every plant";
+  constant Units.VoltageGain cart_gain_x = 0.3375
+    "Identified voltage gain of the cart's x axis (paper section 3): the default b_x of every plant";
+  constant Units.DampingCoefficient cart_pole_y = 25.0
+    "Identified velocity pole of the cart's y axis (paper section 3): the default a_y of every plant";
+  constant Units.VoltageGain cart_gain_y = 0.5975
+    "Identified voltage gain of the cart's y axis (paper section 3): the default b_y of every plant";
   annotation(Documentation(info="<html>
 <p><code>Pendulum3D</code> is the nonlinear rod of paper section 2, driven by the cart
 accelerations. <code>Cart</code> is the identified two-axis table of section 3.
