@@ -127,7 +127,7 @@ def test_angle_error_over_a_tilt_sweep_at_nominal_noise(camera, calibration):
 def test_vision_sensor_holds_and_flags_when_the_sphere_is_lost(camera, calibration):
     from cosim.vision.sensor import VisionSensor
 
-    sensor = VisionSensor("camera", camera, calibration, latency=0.0, seed=1)
+    sensor = VisionSensor("camera", camera, calibration, rod_length=L, latency=0.0, seed=1)
     sensor.start(0.0)
     t, h = 0.0, 1e-3
     inputs = dict(zip(("X_B", "Y_B", "Z_B"), sphere_position(2 * DEG, -1 * DEG)), x=0.0, y=0.0, psi=2 * DEG,

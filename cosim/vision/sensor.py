@@ -44,7 +44,7 @@ class VisionSensor(Block):
     calibration : object with ``to_world(u, v) -> (X, Y)``
         The inverted pinhole model (:class:`cosim.vision.calibration.Calibration`).
     rod_length : float
-        l [m].
+        l [m], the plant's (no default of its own: the models' is ``Plant.rod_length``).
     latency : float or None
         Delay from exposure to output [s] (default one frame).
     scene : Scene, optional
@@ -57,7 +57,7 @@ class VisionSensor(Block):
         newest good frame); beyond it the run stops as ``"lost tracking"``. None: never.
     """
 
-    def __init__(self, name: str, camera: Camera, calibration, rod_length: float = 0.5, latency: float | None = None,
+    def __init__(self, name: str, camera: Camera, calibration, rod_length: float, latency: float | None = None,
                  scene: Scene | None = None, parallax_correction: bool = True, seed: int = 0, draw_rod: bool = True,
                  lost_timeout: float | None = None):
         self.name, self.camera, self.calibration = name, camera, calibration
