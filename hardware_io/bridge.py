@@ -616,9 +616,8 @@ class Bridge:
         _steady_state()  # before ENABLE: its full collection takes tens of milliseconds
         if self.realtime:  # after the start-up work: RLIMIT_RTTIME counts CPU time without sleeping
             self._previous_scheduling = enter_realtime(self.realtime)
-        # with the real-time class goes the latency request; --realtime-priority 0: neither
-        self._wakeup_request = hold_cpu_wakeup_latency() if self.config.realtime_priority != 0 else None
-        if self.config.realtime_priority != 0:
+        if self.config.realtime_priority != 0:  # with the real-time class goes the latency request
+            self._wakeup_request = hold_cpu_wakeup_latency()
             self.echo(f"bridge: CPU wake-up latency held at 0 ({CPU_LATENCY_DEVICE})" if self._wakeup_request is not None
                       else f"bridge: {CPU_LATENCY_DEVICE} is not writable here: idle CPUs may wake the loop late "
                            "(docs/bridge.md, Timing)", logging.DEBUG)

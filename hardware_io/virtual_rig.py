@@ -505,10 +505,11 @@ class VirtualRig:
         self.time = now
         if self.has_rod:
             out = self.plant.get_outputs(self.plant_time)
-            # the sphere's height over the joint is l cos(tilt), whichever way the rod tilts
+            # the sphere's height over the joint is l cos(tilt), whichever way the rod tilts (so
+            # the tilt is at least |theta|); a plant without l: theta alone
             tilt = (math.acos(max(-1.0, min(1.0, out["Z_B"] / self.rod_length))) if self.rod_length > 0
                     else abs(out["theta"]))
-            if abs(out["theta"]) > FALLEN_TILT_RAD or tilt > FALLEN_TILT_RAD:
+            if tilt > FALLEN_TILT_RAD:
                 self.phase = RigPhase.FALLEN
                 LOG.warning(f"virtual rig: the rod fell ({math.degrees(tilt):.0f} deg from the vertical: psi = "
                             f"{math.degrees(out['psi']):.0f}, theta = {math.degrees(out['theta']):.0f} deg) at t = "
