@@ -35,8 +35,9 @@ fmus: $(STAMP)
 simulate: fmus
 	$(BIN)/ip3d simulate
 
+# on every core (pytest-xdist), a test file to a worker (its module fixtures built once)
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

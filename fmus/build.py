@@ -6,6 +6,7 @@ itself changed: the key of a build is a hash of both, stored beside the FMU.
 """
 from __future__ import annotations
 
+import fcntl
 import functools
 import hashlib
 import os
@@ -151,8 +152,17 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
 
     ``echo`` (a print-like callable) hears about the long stages of a large model.
     """
-    started = time.perf_counter()
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # one build of an FMU at a time (two terminals, parallel test workers): the second waits
+    # here, then finds the FMU up to date instead of rebuilding it over the first one's files
+    with open(out_dir / f".{spec.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _build_fmu_locked(spec, package_dir, out_dir, force, echo)
+
+
+def _build_fmu_locked(spec: FmuSpec, package_dir: Path, out_dir: Path, force: bool, echo) -> BuildResult:
+    started = time.perf_counter()
     fmu_path = out_dir / f"{spec.name}.fmu"
     key_path = out_dir / f".{spec.name}.key"
     source = frontend.flatten(package_dir, spec.model_class)
