@@ -14,6 +14,7 @@ import gc
 import logging
 import math
 import os
+import secrets
 import select
 import signal
 import time
@@ -30,6 +31,7 @@ from .log import CycleLog
 from .pacing import (AUTO_PRIORITY, CPU_LATENCY_DEVICE, RT_TIME_LIMIT_S, enter_realtime, hold_cpu_wakeup_latency,
                      leave_realtime, realtime_allowed, release_cpu_wakeup_latency)
 from .pacing import reschedule
+from .signing import Signer, Verifier
 from .transport import LinkError, open_link
 from .vision_process import VisionProcess
 
@@ -62,8 +64,15 @@ def _type_name(message_type: int) -> str:
 def _nack_text(nack, causes_suffix: str = "") -> str:
     """'REASON' and, for FAULT_ACTIVE, the fault causes it names."""
     causes = (f" ({', '.join(P.describe_faults(nack.detail))}{causes_suffix})"
-              if nack.reason == P.NackReason.FAULT_ACTIVE else "")
+              if nack.reason == P.NackReason.FAULT_ACTIVE else
+              f" (the rig is in the session of {_holder(nack)})"
+              if nack.reason in (P.NackReason.NO_SESSION, P.NackReason.SESSION_BUSY) and nack.detail else "")
     return f"{_reason_name(nack.reason)}{causes}"
+
+
+def _holder(nack) -> str:
+    """Who holds the rig, as a NACK SESSION_BUSY or NO_SESSION names it (its detail)."""
+    return f"the peer at UDP port {nack.detail}" if nack.detail else "another peer"
 
 
 class BridgeStop(Exception):
@@ -107,6 +116,18 @@ class BridgeConfig:
     realtime_priority: int | str = "auto"
     vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
+    # the rig's pre-shared key (ip3d rig-key): every frame signed and checked (docs/protocol.md 17); None: no key
+    key_file: Path | None = None
+
+    def key(self) -> bytes | None:
+        """The key of ``key_file`` (None without one); OptionError names --key-file."""
+        from .options import OptionError
+        from .signing import KeyFileError, read_key_file
+
+        try:
+            return read_key_file(self.key_file) if self.key_file is not None else None
+        except KeyFileError as error:
+            raise OptionError(f"--key-file {error}") from None
 
     def check(self) -> None:
         """Refuse what the run cannot use, before anything is opened (OptionError names
@@ -163,6 +184,7 @@ class BridgeConfig:
             if self.rod_length is None:  # the controller FMU has no rod: the plant model's
                 self.rod_length = _model_default("l", "--rod-length", "rod length")
             _load_calibration(self.calibration)
+        self.key()
 
 
 def _drive_limit(description, fmu) -> float:
@@ -259,6 +281,9 @@ DEADLINE_MISS_FACTOR = 1.5  # a cycle longer than this many periods is a deadlin
 MIN_CONTROLLER_STEP = 0.1  # [periods] the controller's step when a cycle ran past the next deadline (> 0:
 #                            an FMU refuses a zero step)
 SAFE_STOP_REPEATS = 3  # 0 V and DISABLE are sent this often: a packet may be lost; the watchdog is the backstop
+SAFE_STOP_CONFIRM_S = 0.5  # [s] for a telemetry showing the drives disabled after the DISABLE: the next one (1 ms)
+#                            does; the rest is room for a loaded PC. Without it the bridge does not claim 0 V
+SAFE_STOP_RESEND_S = 0.02  # [s] DISABLE is sent again this often while no telemetry confirms it
 VISION_COST_START_S = 3e-4  # [s] a measurement's cost until the run has measured some (a typical 800x600 frame)
 VISION_COST_WINDOW = 32  # measurements whose median is the cost: one that was preempted does not count
 VISION_SLACK_MARGIN_S = 1e-4  # [s] kept free before a deadline when a frame is measured in the slack
@@ -297,6 +322,9 @@ class Bridge:
         self.realtime = 0  # the SCHED_FIFO priority the loop takes when the drives are enabled (0: none)
         self._wakeup_request = None  # the open PM QoS request of the CPUs' wake-up latency while enabled
         self.seq = 0
+        self.signer = None  # signs every frame sent when the run has a key (signing.Signer)
+        self.verifier = Verifier(None)  # checks every frame received (with run()'s key; without one: refuses signed ones)
+        self.auth_problem = None  # why a frame of the rig failed authentication during the handshake
         self.tracker = P.SequenceTracker()
         self.nonce = None  # of the HELLO sent last
         self.reply = None
@@ -312,6 +340,10 @@ class Bridge:
         self.controller_time = 0.0  # [s] the controller FMU's time: how far it has stepped
         self.nacks: dict = {}  # (reason, rejected type) -> count
         self.enable_refused = None
+        self.busy = None  # the NACK SESSION_BUSY of our last HELLO: another peer's session is live
+        self.session_lost = None  # a NACK NO_SESSION of one of our commands: the rig no longer takes them
+        self.disable_seq = None  # the seq of the first DISABLE of the stop (what confirming telemetry includes)
+        self.confirmed_off = False  # a telemetry after that DISABLE showed the drives disabled
         self.unmeasured = None  # (image, arrival [s from the start]): the newest frame not yet measured
         self.frames_skipped = 0  # frames a newer one replaced before they were measured
         self.vision_cost = VISION_COST_START_S  # [s] a measurement's cost, learnt as the run goes
@@ -327,17 +359,26 @@ class Bridge:
 
     # ---- link ----
     def send(self, message) -> None:
-        self.link.send(P.encode(message, self.seq))
+        self.link.send(P.encode(message, self.seq, signer=self.signer))
         self.seq = (self.seq + 1) & 0xFFFF
 
     def receive(self, timeout: float, now: float) -> None:
         for frame in self.link.receive(timeout):
             message = frame.message
+            problem = self.verifier.check(frame.signature)
+            if problem is not None:  # dropped, counted (docs/protocol.md 17); explained if no session comes
+                if self.reply is None:
+                    self.auth_problem = problem
+                continue
             if self.reply is None:  # until the reply to our HELLO, everything else is stale
                 if isinstance(message, P.HelloReply) and message.nonce == self.nonce:
                     self._connected(message, frame.seq)
                 elif isinstance(message, P.Nack) and message.rejected_type == P.MsgType.HELLO:
                     self._refused(message)
+                    self.busy = message if message.reason == P.NackReason.SESSION_BUSY else None
+                    if message.reason == P.NackReason.AUTH_FAILED:
+                        self.auth_problem = {P.AUTH_UNSIGNED: "rig_keyed", P.AUTH_UNEXPECTED: "rig_unkeyed",
+                                             P.AUTH_OLD: "rig_old", P.AUTH_BAD_TAG: "rig_tag"}.get(message.detail)
                     if message.reason == P.NackReason.VERSION_MISMATCH:  # final (docs/protocol.md 6.1)
                         raise BridgeStop(f"the rig speaks protocol versions {message.detail & 0xFF}.."
                                          f"{message.detail >> 8}, this bridge {P.PROTOCOL_VERSION}")
@@ -348,7 +389,12 @@ class Bridge:
                 self.telemetry = message
                 self.telemetry_time = now
                 self.telemetry_seq = frame.seq
+                if (self.disable_seq is not None and not message.status & P.STATUS_ENABLED
+                        and (message.last_seq - self.disable_seq) & 0xFFFF < 0x8000):
+                    self.confirmed_off = True
             elif isinstance(message, P.Nack):
+                if message.reason == P.NackReason.NO_SESSION and message.rejected_type != P.MsgType.DISABLE:
+                    self.session_lost = message
                 self._refused(message)
 
     def _connected(self, reply, seq: int) -> None:
@@ -466,6 +512,9 @@ class Bridge:
 
         cfg = self.config
         cfg.check()
+        key = cfg.key()
+        self.signer = Signer(key) if key is not None else None
+        self.verifier = Verifier(key)
         self.start = self.clock()
         try:  # before the link: a log that cannot be written is refused before connecting
             log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
@@ -483,6 +532,7 @@ class Bridge:
         self._plan_realtime()
         self.connect()
         reason, ok = "", False
+        enabled = False  # whether the drives may have been enabled by this run (ENABLE sent)
         try:
             self._catch_stop_signals()
             self.handshake()
@@ -496,8 +546,11 @@ class Bridge:
         except Exception as error:  # the controller FMU or anything else: stop safely, say what
             reason = f"{type(error).__name__}: {error}"
         finally:
+            enabled = self.state in (BridgeState.ENABLED, BridgeState.RUNNING)
             self.stop()
-        self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled", logging.INFO if ok else logging.WARNING)
+        confirmed = self._drives_text(enabled)
+        self.echo(f"bridge: stopped: {reason}; {confirmed}",
+                  logging.INFO if ok and (self.confirmed_off or not enabled) else logging.WARNING)
         self._print_link_counts()
         self._print_timing()
         return 0 if ok else 1
@@ -569,7 +622,7 @@ class Bridge:
         """HELLO until the rig answers (state SESSION), at most :data:`HELLO_ATTEMPTS` times."""
         clock = self.clock
         for attempt in range(HELLO_ATTEMPTS):
-            self.nonce = attempt + 1
+            self.nonce = secrets.randbits(32)  # random (docs/protocol.md 6.1): an old reply cannot answer it
             self.send(P.Hello(nonce=self.nonce))
             deadline = clock() + HELLO_REPLY_TIMEOUT_S
             while clock() < deadline and self.reply is None:
@@ -579,9 +632,33 @@ class Bridge:
                     raise BridgeStop(f"the rig speaks protocol version {self.reply.version}, this bridge "
                                      f"{P.PROTOCOL_VERSION}")
                 self.echo(f"bridge: connected to '{self.reply.firmware_id}' (protocol {self.reply.version}, "
-                          f"{self.reply.counts_per_m_x:g} counts/m, max {self.reply.max_voltage:g} V)")
+                          f"{self.reply.counts_per_m_x:g} counts/m, max {self.reply.max_voltage:g} V)"
+                          + (", frames signed" if self.signer is not None else ""))
                 return
+            if self.auth_problem is not None:  # a key mismatch does not go away with another HELLO
+                raise BridgeStop(self._auth_text())
+        if self.busy is not None:
+            raise BridgeStop(f"the rig at {self.config.rig} is in the session of another peer ({_holder(self.busy)}) "
+                             "whose commands keep arriving: it takes a new session once that peer has been silent "
+                             f"for its watchdog ({HELLO_ATTEMPTS} HELLO refused with SESSION_BUSY)")
         raise BridgeStop(f"no answer from the rig at {self.config.rig} ({HELLO_ATTEMPTS} HELLO sent)")
+
+    def _auth_text(self) -> str:
+        """Why the handshake failed authentication (docs/protocol.md 17), as the frames showed it."""
+        key = f"--key-file {self.config.key_file}"
+        return {
+            "tag": f"key mismatch: the rig's frames do not verify with {key} (the rig has another key)",
+            "rig_tag": f"key mismatch: the rig refused this bridge's HELLO, signed with {key} (the rig has another key)",
+            "old": "the rig's frames carry timestamps not newer than ones taken before (replayed frames?)",
+            "unsigned": f"the rig does not sign its frames: it has no key, but {key} was given "
+                        "(start the rig with the same key file)",
+            "rig_unkeyed": f"the rig has no key and refused this bridge's signed HELLO ({key} given; start the rig "
+                           "with the same key file)",
+            "unexpected": "the rig signs its frames and this bridge has no key: give --key-file with the rig's key",
+            "rig_keyed": "the rig refused this bridge's unsigned HELLO: the rig has a key; give --key-file with it",
+            "rig_old": "the rig refused this bridge's HELLO as replayed: its newest timestamp is ahead of this PC's "
+                       "clock (another PC's clock runs ahead; docs/protocol.md section 17)",
+        }[self.auth_problem]
 
     def wait_for_start(self):
         """Telemetry and (closed loop) a first measurement of the rod within
@@ -728,7 +805,11 @@ class Bridge:
     def _print_link_counts(self) -> None:
         d, q = self.link.decoder, self.tracker
         self.echo(f"bridge: link: {d.frames} frames, {d.crc_errors} CRC errors, {d.malformed} malformed, "
-                  f"{q.lost} lost by sequence" + (f", {self.link.foreign} datagrams from other hosts ignored"
+                  f"{q.lost} lost by sequence" + "".join(
+                      f", {n} {what}" for n, what in (
+                          (self.verifier.bad_tags, "with a bad tag"), (self.verifier.replayed, "replayed (old timestamp)"),
+                          (self.verifier.unsigned, "unsigned"), (self.verifier.unexpected, "signed without a key"))
+                      if n) + (f", {self.link.foreign} datagrams from other hosts ignored"
                                                    if self.link.foreign else "") + "".join(
                       f", {n} NACK {_reason_name(r)} of {_type_name(m)}" for (r, m), n in self.nacks.items()))
 
@@ -740,18 +821,50 @@ class Bridge:
         self._wakeup_request = None
 
     def _safe_stop(self) -> None:
-        for _ in range(SAFE_STOP_REPEATS):
-            try:
+        """0 V and DISABLE, then the telemetry that shows the drives disabled (``confirmed_off``),
+        DISABLE again meanwhile, for at most :data:`SAFE_STOP_CONFIRM_S`."""
+        try:
+            for _ in range(SAFE_STOP_REPEATS):
                 self.send(P.SetVoltages(0.0, 0.0))
+                if self.disable_seq is None:
+                    self.disable_seq = self.seq
                 self.send(P.Disable())
-            except LinkError:
-                break
+            deadline = self.clock() + SAFE_STOP_CONFIRM_S
+            resend = self.clock() + SAFE_STOP_RESEND_S
+            while not self.confirmed_off and self.clock() < deadline:
+                self.receive(WAIT_POLL_S, self.clock() - self.start)
+                if self.clock() >= resend and not self.confirmed_off:
+                    self.send(P.Disable())
+                    resend = self.clock() + SAFE_STOP_RESEND_S
+        except (LinkError, BridgeStop):
+            pass  # nothing more to do than what is said: not confirmed
+
+    def _drives_text(self, enabled: bool) -> str:
+        """What the bridge knows of the drives after its stop (docs/bridge.md, Faults): never
+        more than the rig's telemetry showed."""
+        if enabled and self.confirmed_off:
+            return "motors at 0 V and disabled (the rig's telemetry confirms it)"
+        if not enabled:
+            if self.telemetry is not None and not self.telemetry.status & P.STATUS_ENABLED:
+                return "motors at 0 V and disabled (never enabled by this bridge)"
+            return "this bridge never enabled the drives"
+        holder = (f"; the rig is in the session of {_holder(self.session_lost)}"
+                  if self.session_lost is not None and self.session_lost.detail else "")
+        watchdog = self.config.watchdog_ms
+        return (f"0 V and DISABLE sent, but no telemetry confirmed them within {SAFE_STOP_CONFIRM_S:g} s: the drives "
+                f"are no longer under this bridge's control{holder}; what stops them is the rig's own watchdog "
+                f"({watchdog} ms after the last command it took) and its e-stop")
 
     def _check(self, t: float) -> None:
         cfg = self.config
+        if self.session_lost is not None:
+            raise BridgeStop(f"the rig no longer takes this bridge's commands at t = {t:.3f} s (NACK NO_SESSION of "
+                             f"{_type_name(self.session_lost.rejected_type)}): its session ended"
+                             + (f"; the rig is in the session of {_holder(self.session_lost)}"
+                                if self.session_lost.detail else ""))
         if t - self.telemetry_time > cfg.telemetry_timeout_s and t > cfg.telemetry_timeout_s:
             raise BridgeStop(f"no telemetry for {(t - self.telemetry_time) * 1e3:.0f} ms at t = {t:.3f} s "
-                             "(rig disconnected?); the rig's watchdog stops the motors")
+                             "(the rig disconnected, reset, or its session went to another peer)")
         tel = self.telemetry
         if tel.status & P.STATUS_WATCHDOG:
             raise BridgeStop(f"the rig's watchdog tripped at t = {t:.3f} s (commands late or lost)")

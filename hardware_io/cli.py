@@ -21,12 +21,13 @@ from .pacing import AUTO_PRIORITY
 from .transport import LinkError
 from .virtual_rig import INJECTABLE_FAULTS, RigConfig, VirtualRig
 
-__all__ = ["add_commands", "run_bridge", "run_rig"]
+__all__ = ["add_commands", "run_bridge", "run_rig", "run_rig_key"]
 
 
 def add_commands(commands) -> None:
     """The hardware subcommands on ``commands`` (an argparse sub-parsers object)."""
     _add_rig(commands)
+    _add_rig_key(commands)
     _add_bridge(commands)
     _add_log_commands(commands)
 
@@ -61,6 +62,9 @@ def _add_rig(commands) -> None:
     add_config_option(rig, RigConfig, "travel_limit_m", type=float, help="the limit switches close at +-this [m]")
     add_config_option(rig, RigConfig, "ready_file", type=Path, help="write the endpoints as JSON when ready (default: none)")
     add_config_option(rig, RigConfig, "seed", type=int, help="seed of the camera's sensor noise (default: %(default)s)")
+    add_config_option(rig, RigConfig, "key_file", type=Path,
+                      help="the rig's key (ip3d rig-key FILE): every frame signed and checked, unsigned or "
+                           "forged ones refused (docs/protocol.md section 17; default: none, unsigned frames)")
     add_verbosity_options(rig)
     rig.set_defaults(run=run_rig)
 
@@ -92,6 +96,31 @@ def run_rig(args) -> int:
     except (OSError, ValueError, BlockError) as error:  # a port in use, the plant refusing a parameter
         print(f"error: virtual rig: {error}", file=sys.stderr)
         return 1
+
+
+# ---- ip3d rig-key ----
+def _add_rig_key(commands) -> None:
+    parser = commands.add_parser("rig-key", help="make a rig's key file (for --key-file of ip3d rig and ip3d bridge)",
+                                 description="Write a new random 256-bit key to FILE, readable by its owner only "
+                                             "(mode 0600). An existing file is never replaced. Give the same file "
+                                             "to the rig and to every PC that may drive it (docs/protocol.md "
+                                             "section 17).")
+    parser.add_argument("file", type=Path, help="the key file to create")
+    parser.set_defaults(run=run_rig_key)
+
+
+def run_rig_key(args) -> int:
+    """``ip3d rig-key FILE``: 0 when written, 2 when refused (the file exists, or cannot be made)."""
+    from .signing import KeyFileError, make_key_file
+
+    try:
+        make_key_file(args.file)
+    except KeyFileError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(f"key written: {args.file} (mode 0600); start the rig and the bridge with --key-file {args.file}",
+          file=sys.stderr)
+    return 0
 
 
 # ---- ip3d bridge ----
@@ -143,6 +172,9 @@ def _add_bridge(commands) -> None:
     parser.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
                              "instead of a controller, for identification (default: none, closed loop)")
+    add_config_option(parser, BridgeConfig, "key_file", type=Path,
+                      help="the rig's key (the file the rig was started with): every frame signed and checked "
+                           "(docs/protocol.md section 17; default: none, unsigned frames)")
     add_verbosity_options(parser)
     parser.set_defaults(run=run_bridge)
 

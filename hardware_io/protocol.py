@@ -30,10 +30,12 @@ import binascii
 import enum
 import math
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, ClassVar, NamedTuple, Union
 
 import numpy as np
+
+from .signing import SIGNATURE_SIZE, TIMESTAMP_SIZE, Signature
 
 __all__ = [
     "PROTOCOL_VERSION", "HEADER_SIZE", "CRC_SIZE", "MAX_PAYLOAD", "MAX_FRAME", "MAX_ENCODED_FRAME",
@@ -150,6 +152,17 @@ class NackReason(enum.IntEnum):
     WRONG_STATE = 7        # ZERO_ENCODERS while enabled
     FAULT_ACTIVE = 8       # ENABLE while a fault cause persists; detail: those fault bits
     STALE_SEQUENCE = 9     # duplicate or older sequence number; detail: the last accepted seq
+    SESSION_BUSY = 10      # a HELLO while another peer's session is live; detail: that peer's UDP port (0: serial)
+    AUTH_FAILED = 11       # the frame failed authentication; detail: an AUTH_* code
+
+
+# NACK AUTH_FAILED details (docs/protocol.md section 17)
+AUTH_UNSIGNED = 1    # the rig has a key, the frame was not signed
+AUTH_BAD_TAG = 2     # the tag does not verify with the rig's key (another key, or forged)
+AUTH_OLD = 3         # the timestamp is not newer than the newest the rig took (a replay)
+AUTH_UNEXPECTED = 4  # the frame was signed, but the rig has no key
+AUTH_PROBLEMS = {"unsigned": AUTH_UNSIGNED, "tag": AUTH_BAD_TAG, "old": AUTH_OLD, "unexpected": AUTH_UNEXPECTED}
+__all__ += ["AUTH_UNSIGNED", "AUTH_BAD_TAG", "AUTH_OLD", "AUTH_UNEXPECTED", "AUTH_PROBLEMS"]
 
 
 # --------------------------------------------------------------------------------------
@@ -236,11 +249,15 @@ class FrameError(ValueError):
     ``"payload"`` (wrong payload size for the type) or ``"overflow"`` (no delimiter within
     :data:`MAX_ENCODED_FRAME` bytes). ``header`` is the :class:`Header` when the CRC was
     good (so the receiver can NACK the sequence number), else None; ``carried`` is then the
-    payload size the frame carried [bytes] (the size less header and CRC).
+    payload size the frame carried [bytes] (the size less header and CRC). ``signature``:
+    the frame's trailer when it had one (:mod:`hardware_io.signing`), so that the receiver
+    can authenticate a frame it NACKs.
     """
 
-    def __init__(self, reason: str, detail: str, header: "Header | None" = None, carried: int | None = None):
+    def __init__(self, reason: str, detail: str, header: "Header | None" = None, carried: int | None = None,
+                 signature=None):
         self.reason, self.detail, self.header, self.carried = reason, detail, header, carried
+        self.signature = signature
         super().__init__(f"{reason}: {detail}")
 
 
@@ -445,9 +462,10 @@ class SetVoltages(_Message):
 
 @dataclass(frozen=True)
 class Telemetry(_Message):
-    """Rig -> PC, every telemetry period. Payload (38 bytes): time_us u64, counts_x i32,
+    """Rig -> PC, every telemetry period. Payload (42 bytes): time_us u64, counts_x i32,
     counts_y i32, voltage_x f32, voltage_y f32, last_seq u16, status u16, faults u16,
-    rx_crc_errors u16, rx_malformed u16, rx_lost u16, rx_stale u16.
+    rx_crc_errors u16, rx_malformed u16, rx_lost u16, rx_stale u16, rx_auth_errors u16,
+    rx_replayed u16.
 
     Parameters
     ----------
@@ -465,6 +483,9 @@ class Telemetry(_Message):
         Receive counters of this session (u16, wrapping: larger counts are sent modulo
         65536): frames dropped for their CRC, malformed frames, frames missing from the
         PC's sequence, duplicate or older frames.
+    rx_auth_errors, rx_replayed : int
+        Frames dropped by the authentication (docs/protocol.md section 17), u16 wrapping:
+        tag wrong, unsigned with a key or signed without one; timestamp not newer.
     """
 
     time_us: int
@@ -479,9 +500,11 @@ class Telemetry(_Message):
     rx_malformed: int = 0
     rx_lost: int = 0
     rx_stale: int = 0
+    rx_auth_errors: int = 0
+    rx_replayed: int = 0
 
     TYPE: ClassVar[MsgType] = MsgType.TELEMETRY
-    _FORMAT: ClassVar[struct.Struct] = struct.Struct("<QiiffHHHHHHH")
+    _FORMAT: ClassVar[struct.Struct] = struct.Struct("<QiiffHHHHHHHHH")
 
     def _pack(self) -> bytes:
         return self._FORMAT.pack(
@@ -490,7 +513,7 @@ class Telemetry(_Message):
             _f32("voltage_y", self.voltage_y), check_uint("last_seq", self.last_seq, 16),
             check_uint("status", self.status, 16), check_uint("faults", self.faults, 16),
             *(check_uint(name, getattr(self, name), 64) & 0xFFFF
-              for name in ("rx_crc_errors", "rx_malformed", "rx_lost", "rx_stale")))
+              for name in ("rx_crc_errors", "rx_malformed", "rx_lost", "rx_stale", "rx_auth_errors", "rx_replayed")))
 
 
 @dataclass(frozen=True)
@@ -546,19 +569,22 @@ def unpack_header(raw: bytes) -> Header:
 
 @dataclass(frozen=True)
 class Frame:
-    """A received frame: its sequence number, the message and the header's version byte."""
+    """A received frame: its sequence number, the message and the header's version byte;
+    ``signature``: its trailer (:class:`hardware_io.signing.Signature`) if it was signed."""
 
     seq: int
     message: Message
     version: int = PROTOCOL_VERSION
+    signature: object = field(default=None, compare=False, repr=False)
 
 
 # --------------------------------------------------------------------------------------
 # Encoding and decoding
 # --------------------------------------------------------------------------------------
 
-def pack_frame(message: Message, seq: int, version: int = PROTOCOL_VERSION) -> bytes:
-    """The frame before COBS: header, payload and CRC (little-endian).
+def pack_frame(message: Message, seq: int, version: int = PROTOCOL_VERSION, signer=None, timestamp=None) -> bytes:
+    """The frame before COBS: header, payload, (signed: the trailer of ``signer``, a
+    :class:`hardware_io.signing.Signer`, with ``timestamp`` if given) and CRC (little-endian).
 
     Raises
     ------
@@ -571,10 +597,12 @@ def pack_frame(message: Message, seq: int, version: int = PROTOCOL_VERSION) -> b
     if len(payload) > MAX_PAYLOAD:  # pragma: no cover - no message is that long
         raise ValueError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
     body = _HEADER.pack(check_uint("version", version, 8), message.TYPE, check_uint("seq", seq, 16), len(payload)) + payload
+    if signer is not None:
+        body += signer.trailer(body, timestamp)
     return body + struct.pack("<H", crc16(body))
 
 
-def encode(message: Message, seq: int, version: int = PROTOCOL_VERSION) -> bytes:
+def encode(message: Message, seq: int, version: int = PROTOCOL_VERSION, signer=None) -> bytes:
     """The bytes to send for ``message``: COBS of :func:`pack_frame` and the 0x00 delimiter.
 
     The same bytes go into a serial stream or, as one datagram, over UDP.
@@ -588,12 +616,14 @@ def encode(message: Message, seq: int, version: int = PROTOCOL_VERSION) -> bytes
     version : int
         The header's version byte (the session's version; a HELLO may carry the PC's
         max version, which the rig ignores).
+    signer : hardware_io.signing.Signer, optional
+        Signs the frame (docs/protocol.md section 17); None: unsigned.
 
     Returns
     -------
     bytes
     """
-    return cobs_encode(pack_frame(message, seq, version)) + b"\x00"
+    return cobs_encode(pack_frame(message, seq, version, signer)) + b"\x00"
 
 
 def parse_frame(raw: bytes) -> Frame:
@@ -616,19 +646,26 @@ def parse_frame(raw: bytes) -> Frame:
         raise FrameError("crc", f"CRC 0x{crc:04x}, computed 0x{computed:04x}")
     header = unpack_header(raw)
     carried = n - HEADER_SIZE - CRC_SIZE
+    signature = None
+    if header.length == carried - SIGNATURE_SIZE:  # signed (docs/protocol.md section 17): a trailer follows
+        end = HEADER_SIZE + header.length
+        stamp = raw[end:end + TIMESTAMP_SIZE]
+        signature = Signature(int.from_bytes(stamp, "little"), raw[end + TIMESTAMP_SIZE:-CRC_SIZE],
+                              raw[:end + TIMESTAMP_SIZE])
+        carried = header.length
     if header.length != carried:
         raise FrameError("length", f"length field {header.length}, frame carries {carried}", header, carried)
     cls = _CLASSES.get(header.msg_type)
     if cls is None:
-        raise FrameError("type", f"unknown message type 0x{header.msg_type:02x}", header, carried)
+        raise FrameError("type", f"unknown message type 0x{header.msg_type:02x}", header, carried, signature)
     if header.version != PROTOCOL_VERSION and cls.TYPE not in FROZEN_TYPES:
         raise FrameError("version", f"{cls.TYPE.name} of protocol version {header.version}, "
-                         f"this side speaks {PROTOCOL_VERSION}", header, carried)
+                         f"this side speaks {PROTOCOL_VERSION}", header, carried, signature)
     try:
-        message = cls._unpack(raw[HEADER_SIZE:-CRC_SIZE])
+        message = cls._unpack(raw[HEADER_SIZE:HEADER_SIZE + header.length])
     except FrameError as error:
-        raise FrameError(error.reason, error.detail, header, carried) from None
-    return Frame(header.seq, message, header.version)
+        raise FrameError(error.reason, error.detail, header, carried, signature) from None
+    return Frame(header.seq, message, header.version, signature)
 
 
 def payload_size(msg_type: int) -> int:

@@ -17,7 +17,10 @@ from .protocol import (
     unpack_header,
 )
 
-__all__ = ["format_examples"]
+__all__ = ["format_examples", "format_signing_vectors", "SIGNING_KEY", "SIGNING_TIMESTAMP"]
+
+SIGNING_KEY = bytes(range(32))  # the test vectors' key: 00 01 .. 1f (never a rig's key)
+SIGNING_TIMESTAMP = 0x0123456789AB  # the first test vector's timestamp [10 us since 2015-01-01]
 
 def _hex(data: bytes, indent: str = "    ", per_line: int = 16) -> str:
     return "\n".join(indent + " ".join(f"{b:02x}" for b in data[i:i + per_line])
@@ -89,5 +92,58 @@ def format_examples() -> str:
     return "\n".join(parts)
 
 
+def _signing_examples() -> list[tuple[str, Message, int]]:
+    return [
+        ("signed HELLO (PC -> rig)", Hello(1, 1, 0x12345678), 0),
+        ("signed SET_VOLTAGES vx = 1.5 V, vy = -2.25 V (PC -> rig)", SetVoltages(1.5, -2.25), 3),
+        ("signed NACK AUTH_FAILED: an unsigned SET_VOLTAGES seq 9 (rig -> PC)",
+         Nack(NackReason.AUTH_FAILED, MsgType.SET_VOLTAGES, 9, detail=1), 4),
+    ]
+
+
+def format_signing_vectors() -> str:
+    """The test vectors of docs/protocol.md section 17 (between its ``signing`` markers):
+    key 00..1f, timestamps from :data:`SIGNING_TIMESTAMP` on, one per frame."""
+    import hashlib
+    import hmac
+
+    from .signing import TAG_SIZE, TIMESTAMP_SIZE, Signer
+
+    signer = Signer(SIGNING_KEY)
+    parts = [f"key (32 bytes):\n\n{_hex(SIGNING_KEY)}\n"]
+    for k, (title, message, seq) in enumerate(_signing_examples()):
+        timestamp = SIGNING_TIMESTAMP + k
+        raw = pack_frame(message, seq, PROTOCOL_VERSION, signer, timestamp)
+        wire = encode_raw(raw)
+        end = len(raw) - CRC_SIZE - TAG_SIZE
+        signed = raw[:end]
+        full = hmac.new(SIGNING_KEY, signed, hashlib.sha256).digest()
+        length = unpack_header(raw).length
+        fields = ", ".join(f"{name}={_field_text(name, value)}" for name, value in vars(message).items())
+        parts.append(
+            f"#### {title}\n\n"
+            f"`{type(message).__name__}({fields})`, seq {seq}, timestamp 0x{timestamp:012x}\n\n"
+            f"HMAC-SHA256 input (header, payload, timestamp; {len(signed)} bytes):\n\n{_hex(signed)}\n\n"
+            f"HMAC-SHA256:\n\n{_hex(full)}\n\n"
+            f"frame before COBS ({len(raw)} bytes; the tag is the HMAC's first {TAG_SIZE} bytes, the CRC "
+            f"0x{crc16(raw[:-CRC_SIZE]):04x} covers everything before it):\n\n"
+            f"{_labelled('header', raw[:HEADER_SIZE])}\n"
+            f"{_labelled('payload', raw[HEADER_SIZE:HEADER_SIZE + length])}\n"
+            f"{_labelled('time', raw[HEADER_SIZE + length:HEADER_SIZE + length + TIMESTAMP_SIZE])}\n"
+            f"{_labelled('tag', raw[end:end + TAG_SIZE])}\n"
+            f"{_labelled('crc', raw[-CRC_SIZE:])}\n\n"
+            f"on the wire ({len(wire)} bytes):\n\n{_hex(wire)}\n")
+    return "\n".join(parts)
+
+
+def encode_raw(raw: bytes) -> bytes:
+    """The wire bytes of a frame before COBS: COBS and the 0x00 delimiter."""
+    from .protocol import cobs_encode
+
+    return cobs_encode(raw) + b"\x00"
+
+
 if __name__ == "__main__":
-    print(format_examples())
+    import sys
+
+    print(format_signing_vectors() if sys.argv[1:] == ["signing"] else format_examples())

@@ -66,6 +66,8 @@ class RigConfig:
     faults: list = field(default_factory=list)
     travel_limit_m: float = 0.3  # the limit switches close at +-this on both axes [m]
     ready_file: Path | None = None  # JSON with the ports and the pty path, written when serving
+    # the rig's pre-shared key (ip3d rig-key): every frame signed and checked (docs/protocol.md 17); None: no key
+    key_file: Path | None = None
     # SCHED_FIFO priority of the served rig's loop, as the bridge's (it stands in for real-time
     # hardware: a starved rig would show as a late bridge); "auto": if permitted; 0: the normal class
     realtime_priority: int | str = "auto"
@@ -106,6 +108,17 @@ class RigConfig:
                 raise OptionError(f"--set {name}={value!r}: the value must be finite")
         if "V_max" in self.parameters:  # one source: the drives' limit is --max-voltage
             raise OptionError("--set V_max: the drives' limit is --max-voltage")
+        self.key()
+
+    def key(self) -> bytes | None:
+        """The key of ``key_file`` (None without one); OptionError names --key-file."""
+        from .options import OptionError
+        from .signing import KeyFileError, read_key_file
+
+        try:
+            return read_key_file(self.key_file) if self.key_file is not None else None
+        except KeyFileError as error:
+            raise OptionError(f"--key-file {error}") from None
 
 
 MAX_STEP_S = 0.02  # [s] the longest control cycle taken: a real rig's is 1 ms; 50 Hz is still a rig
@@ -138,7 +151,7 @@ _LIVE = P.STATUS_LIMIT_X | P.STATUS_LIMIT_Y | P.STATUS_DRIVE_FAULT | P.STATUS_ES
 SERIAL_PEER = ("serial", None)  # the pseudo-terminal: one line, one peer
 # what became of each received frame (VirtualRig.outcomes): applied, or why it was dropped
 OUTCOMES = ("applied", "crc", "malformed", "stale", "foreign", "no_session", "bad_value", "not_enabled",
-            "wrong_state", "fault_active", "version_mismatch")
+            "wrong_state", "fault_active", "version_mismatch", "busy", "unauthenticated", "replayed")
 
 
 class RigPhase(enum.Enum):
@@ -190,6 +203,9 @@ class VirtualRig:
         self.switches = 0  # the limit switches pressed (STATUS_LIMIT_* bits)
         self.persisting = 0  # fault causes present now (FAULT_* bits): ENABLE is refused
         self.last_command = 0.0
+        # the rig time [s] of the newest frame of the session's peer that passed the sequence
+        # check: while it is within the watchdog, nobody else's HELLO takes the session
+        self.last_heard = -math.inf
         self.last_seq = 0
         self.offset_counts = (0, 0)
         self.seq_out = 0
@@ -205,9 +221,19 @@ class VirtualRig:
         self.telemetry_sent = 0  # TELEMETRY packets sent (while running, not after a fall)
         self.telemetry_span = [0.0, 0.0]  # perf_counter() [s] of the first and the last telemetry sent
         self.rng = random.Random(config.seed)
+        # signed frames (docs/protocol.md 17): the newest PC timestamp is kept across sessions (a
+        # recorded session replayed later is refused); at the start, nothing older than the window
+        from .signing import REPLAY_WINDOW, Signer, Verifier, timestamp_now
+
+        key = config.key()
+        self.signer = Signer(key) if key is not None else None
+        self.verifier = Verifier(key, newest=max(0, timestamp_now() - REPLAY_WINDOW))
+        self.rx_auth_errors = self.rx_replayed = 0  # this session's (TELEMETRY)
+        self._auth_told: set = set()  # (peer, problem) said once each
         self.peer = None  # the session's peer, ("udp", address) or SERIAL_PEER; None: no session
         self.camera_peer = None
         self._last_nack: dict = {}
+        self._busy_told: set = set()  # the peers told this session that it is held (said once each)
         self.phase = RigPhase.HELD
         self.released_at = None  # the rig's time of the first ENABLE
         self.stalls, self.longest_stall, self.longest_stall_at = 0, 0.0, 0.0  # cycles this process did not run for > STALL_S
@@ -220,7 +246,7 @@ class VirtualRig:
 
     # ---- protocol handling (docs/protocol.md section 9.2) ----
     def _send(self, message, peer) -> None:
-        data = P.encode(message, self.seq_out)
+        data = P.encode(message, self.seq_out, signer=self.signer)
         self.seq_out = (self.seq_out + 1) & 0xFFFF
         if self.rng.random() < self.config.drop_rate:
             return
@@ -288,10 +314,13 @@ class VirtualRig:
             self.rx_malformed += 1
             self._nack(P.NackReason.BAD_LENGTH, msg_type, seq, peer, now, detail=error.carried)
             return "malformed"
+        problem = self.verifier.check(result.signature)  # 4a: authentication (docs/protocol.md 17)
+        if problem is not None:
+            return self._unauthenticated(problem, msg_type, seq, peer, now)
         if msg_type == P.MsgType.HELLO:  # 5
             return self._hello(message, seq, peer, now)
         if self.peer is None or peer != self.peer:  # 6: only the session's peer commands the rig
-            self._nack(P.NackReason.NO_SESSION, msg_type, seq, peer, now)
+            self._nack(P.NackReason.NO_SESSION, msg_type, seq, peer, now, detail=self._holder_port())
             return "no_session" if self.peer is None else "foreign"
         if version != P.PROTOCOL_VERSION:  # 7
             self.rx_malformed += 1
@@ -302,6 +331,7 @@ class VirtualRig:
             self.rx_stale += 1
             self._nack(P.NackReason.STALE_SEQUENCE, msg_type, seq, peer, now, detail=self.tracker.last)
             return "stale"
+        self.last_heard = now  # the owner is alive: its session is held (docs/protocol.md 6.2)
         if (error is not None and error.reason == "type") or msg_type & 0x80:  # 9: unknown, or rig -> PC
             self.rx_malformed += 1
             self._nack(P.NackReason.UNKNOWN_TYPE, msg_type, seq, peer, now)
@@ -312,8 +342,44 @@ class VirtualRig:
             return "malformed"
         return self._apply(message, seq, peer, now)  # 11 .. 13
 
+    def _unauthenticated(self, problem: str, msg_type: int, seq: int, peer, now: float) -> str:
+        """Step 4a failed: count, NACK AUTH_FAILED (its detail says why), say it once per
+        peer and problem; the frame has no effect (a DISABLE has had its own at step 3)."""
+        if problem == "old":
+            self.rx_replayed += 1
+        else:
+            self.rx_auth_errors += 1
+        if (peer, problem) not in self._auth_told:
+            self._auth_told.add((peer, problem))
+            why = {"unsigned": "unsigned, and this rig has a key (--key-file)",
+                   "tag": "signed with another key than this rig's (a key mismatch, or forged)",
+                   "old": "replayed (its timestamp is not newer than the newest taken)",
+                   "unexpected": "signed, and this rig has no key (start it with --key-file)"}[problem]
+            LOG.warning(f"virtual rig: frames from {_peer_text(peer)} refused: {why}")
+        self._nack(P.NackReason.AUTH_FAILED, msg_type, seq, peer, now, detail=P.AUTH_PROBLEMS[problem])
+        return "replayed" if problem == "old" else "unauthenticated"
+
+    def _holder_port(self) -> int:
+        """The NACK detail naming who holds the session: its peer's UDP port (0: none, or the serial line)."""
+        return self.peer[1][1] if self.peer is not None and self.peer[0] == "udp" else 0
+
+    def held(self, now: float) -> bool:
+        """Whether the session is held: its peer's frames keep arriving within the watchdog
+        (docs/protocol.md 6.2). Once the peer has been silent for longer, the watchdog has
+        stopped the drives, and a HELLO of another peer may open a new session."""
+        return self.peer is not None and (now - self.last_heard) * 1e3 <= self.watchdog_ms
+
     def _hello(self, message, seq, peer, now) -> str:
-        """Step 5: every HELLO ends the session (0 V, disabled), then opens one if it can."""
+        """Step 5: a HELLO of another peer while the session is held is refused (NACK
+        SESSION_BUSY, no effect at all); else every HELLO ends the session (0 V, disabled),
+        then opens one if it can."""
+        if peer != self.peer and self.held(now):
+            if peer not in self._busy_told:  # said once per peer and session: a flood of HELLOs is no flood of lines
+                self._busy_told.add(peer)
+                LOG.warning(f"virtual rig: HELLO from {_peer_text(peer)} refused: the session of {_peer_text(self.peer)} "
+                            f"is live (its commands arrive within the {self.watchdog_ms} ms watchdog)")
+            self._nack(P.NackReason.SESSION_BUSY, P.MsgType.HELLO, seq, peer, now, detail=self._holder_port())
+            return "busy"
         self._drives_off()
         self.peer = None
         if message is None:  # a HELLO of the wrong payload size
@@ -328,11 +394,14 @@ class VirtualRig:
                        detail=P.PROTOCOL_VERSION | P.PROTOCOL_VERSION << 8)
             return "version_mismatch"
         self.peer = peer  # the session belongs to whoever said HELLO; telemetry goes there only
+        self.last_heard = now
+        self.watchdog_ms = P.DEFAULT_WATCHDOG_MS  # until the session's ENABLE sets its own
+        self._busy_told = set()
         LOG.debug(f"virtual rig: a session opened by {peer} at t = {now:.3f} s")
         self.tracker.reset()
         self.tracker.update(seq)  # the HELLO's number is the baseline
         self.last_seq = seq
-        self.rx_crc_errors = self.rx_malformed = self.rx_stale = 0
+        self.rx_crc_errors = self.rx_malformed = self.rx_stale = self.rx_auth_errors = self.rx_replayed = 0
         self.seq_out = 0
         self._send(dataclasses.replace(self.limits, nonce=message.nonce), peer)
         return "applied"
@@ -391,7 +460,8 @@ class VirtualRig:
                            counts_y=round(y * c) - self.offset_counts[1], voltage_x=self.applied[0],
                            voltage_y=self.applied[1], last_seq=self.last_seq, status=status, faults=self.faults,
                            rx_crc_errors=self.rx_crc_errors & wrap, rx_malformed=self.rx_malformed & wrap,
-                           rx_lost=self.tracker.lost & wrap, rx_stale=self.rx_stale & wrap)
+                           rx_lost=self.tracker.lost & wrap, rx_stale=self.rx_stale & wrap,
+                           rx_auth_errors=self.rx_auth_errors & wrap, rx_replayed=self.rx_replayed & wrap)
 
     # ---- the rig's inputs: limit switches, drive fault lines, e-stop, supply ----
     def read_inputs(self, now: float, since: float) -> None:
@@ -665,6 +735,11 @@ class VirtualRig:
                 self.camera_peer = address
         except (BlockingIOError, ConnectionRefusedError):
             pass
+
+
+def _peer_text(peer) -> str:
+    """A peer as a person reads it: ``127.0.0.1:50123`` or ``the serial line``."""
+    return f"{peer[1][0]}:{peer[1][1]}" if peer[0] == "udp" else "the serial line"
 
 
 def check_plant(path: Path, parameters: dict) -> float:

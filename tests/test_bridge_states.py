@@ -50,4 +50,8 @@ def test_telemetry_that_stops_right_after_enable_stops_the_bridge(fmu_paths):
     text = "\n".join(lines)
     assert released and "bridge: running at 1000 Hz" in text, text
     assert code == 1 and "no telemetry for" in text and "end of the run" not in text, text
-    assert "motors at 0 V and disabled" in text and bridge.state is BridgeState.STOPPED
+    # the rig is silent: the bridge cannot know the drives are off, and does not say so (issue 19)
+    assert "motors at 0 V" not in text and bridge.state is BridgeState.STOPPED
+    assert ("0 V and DISABLE sent, but no telemetry confirmed them within 0.5 s: the drives are no longer under "
+            "this bridge's control; what stops them is the rig's own watchdog (250 ms after the last command it "
+            "took) and its e-stop") in text

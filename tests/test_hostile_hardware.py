@@ -330,14 +330,21 @@ def test_a_stray_peer_neither_takes_the_telemetry_nor_commands_the_drives(rig):
     assert max(abs(v) for pair in rig.history for v in pair) == 1.0
     to_stranger = stranger.messages()
     assert not any(isinstance(m, P.Telemetry) for m in to_stranger)
-    assert (P.NackReason.NO_SESSION, 500, 0) in nacks(to_stranger)
+    # NO_SESSION names who holds the rig: the owner's port
+    assert (P.NackReason.NO_SESSION, 500, owner.socket.getsockname()[1]) in nacks(to_stranger)
     assert sum(isinstance(m, P.Telemetry) for m in owner.messages()) == 5
     assert rig.outcomes["foreign"] == 2 and rig.outcomes["malformed"] == 1
-    # any host may stop the rig; a HELLO takes the session over (docs/protocol.md 6.2)
+    # any host may stop the rig; a HELLO takes the session over only once its owner has been
+    # silent for longer than its watchdog (docs/protocol.md 6.2; tests/test_rig_sessions.py)
     stranger.command(P.Disable(), 502)
     cycles(rig)
     assert not rig.enabled and rig.applied == (0.0, 0.0)
     stranger.command(P.Hello(nonce=3), 503)
+    cycles(rig, 2)
+    assert rig.peer == ("udp", owner.socket.getsockname()) and rig.outcomes["busy"] == 1
+    cycles(rig, 1000)  # the owner's watchdog (1000 ms) of silence
+    stranger.messages()
+    stranger.command(P.Hello(nonce=3), 504)
     cycles(rig, 2)
     assert rig.peer == ("udp", stranger.socket.getsockname())
     assert any(isinstance(m, P.Telemetry) for m in stranger.messages())

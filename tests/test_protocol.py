@@ -188,10 +188,10 @@ def test_known_vectors_byte_exact():
     assert pack_frame(Disable(), 65535) == frame(1, 0x03, 65535, b"")
     assert pack_frame(ZeroEncoders(), 1) == frame(1, 0x05, 1, b"")
     assert pack_frame(Nack(NackReason.NOT_ENABLED, MsgType.SET_VOLTAGES, 5), 18) == frame(1, 0x83, 18, h("06 04 05 00 00 00"))
-    telemetry = Telemetry(1234567, 2500, -1000, 1.5, -2.25, 3, 0x0401, 0x0004, 1, 2, 3, 4)
+    telemetry = Telemetry(1234567, 2500, -1000, 1.5, -2.25, 3, 0x0401, 0x0004, 1, 2, 3, 4, 5, 6)
     assert pack_frame(telemetry, 17) == frame(1, 0x82, 17, h(
         "87 d6 12 00 00 00 00 00  c4 09 00 00  18 fc ff ff  00 00 c0 3f  00 00 10 c0"
-        "03 00  01 04  04 00  01 00  02 00  03 00  04 00"))
+        "03 00  01 04  04 00  01 00  02 00  03 00  04 00  05 00  06 00"))
     reply = HelloReply(1, 0x12345678, 50000.0, 50000.0, 12.0, 1000, 5, 1000, "ip3d")
     assert pack_frame(reply, 0) == frame(1, 0x81, 0, h(
         "01 00 78 56 34 12  00 50 43 47  00 50 43 47  00 00 40 41  e8 03 00 00  05 00  e8 03") + b"ip3d")

@@ -1,0 +1,203 @@
+"""Rig sessions nobody else can take (issue 19): while a bridge commands the rig, another
+peer's HELLO is refused and nothing that peer sends reaches the drives.
+
+The drives' voltages are read from the virtual rig itself, every cycle (``RecordingRig``:
+what the drives applied), not from anybody's printout.
+"""
+from __future__ import annotations
+
+import contextlib
+import socket
+from collections import Counter
+import threading
+import time
+
+import pytest
+
+from hardware_io import protocol as P
+from hardware_io.bridge import Bridge, BridgeConfig
+from hardware_io.virtual_rig import RigConfig
+from tests.test_hardware import calibration  # noqa: F401 (a fixture)
+from tests.test_hostile_hardware import FMUS, Peer, RecordingRig, cycles, nacks, session
+
+STRAY = (24.0, 24.0)  # what the stray peer asks for [V]
+
+
+class PeerRecordingRig(RecordingRig):
+    """The virtual rig, keeping every cycle's drive voltages and whose session it was."""
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.peers: list = []
+        self.by_sender: dict = {}  # peer -> Counter of what became of its frames
+
+    def _receive_result(self, result, peer, now):
+        outcome = super()._receive_result(result, peer, now)
+        self.by_sender.setdefault(peer, Counter())[outcome] += 1
+        return outcome
+
+    def drive_voltages(self):
+        self.peers.append(self.peer)
+        return super().drive_voltages()
+
+
+@contextlib.contextmanager
+def closed_loop_rig():
+    """The virtual rig with the rod and its camera, in real time in a thread; yields (rig, endpoints)."""
+    config = RigConfig(plant=FMUS / "Rig.fmu", parameters={"psi_0": 0.02, "theta_0": -0.01}, udp_port=0,
+                       camera_port=0, serial=False, realtime_priority=0)
+    rig = PeerRecordingRig(config)
+    endpoints = rig.open()
+    stop = threading.Event()
+    thread = threading.Thread(target=rig.run, args=(stop.is_set,), daemon=True)
+    thread.start()
+    try:
+        yield rig, endpoints
+    finally:
+        stop.set()
+        thread.join(10)
+        rig.close()
+
+
+def stray_peer(url: str, stop: threading.Event, sent: list, got: list) -> None:
+    """HELLO, then ENABLE + SET_VOLTAGES(24, 24) every 10 ms until ``stop``: what a second
+    host on the rig's network does to take it."""
+    host, port = url[len("udp://"):].rsplit(":", 1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    seq = 7000
+    try:
+        while not stop.is_set():
+            for message in ((P.Hello(nonce=seq),) if seq == 7000 else ()) + (P.Enable(1000), P.SetVoltages(*STRAY)):
+                sock.sendto(P.encode(message, seq), (host, int(port)))
+                sent.append(message)
+                seq += 1
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    frame = P.decode_datagram(sock.recv(65536))
+                    got.append(frame.message if frame else None)
+            time.sleep(0.01)
+    finally:
+        sock.close()
+
+
+def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(calibration):  # noqa: F811
+    lines = []
+    with closed_loop_rig() as (rig, endpoints):
+        config = BridgeConfig(fmu=FMUS / "LQRController.fmu", rig=endpoints["udp"], camera=endpoints["camera"],
+                              calibration=calibration, duration=2.0, watchdog_ms=500, camera_timeout_s=0.5,
+                              telemetry_timeout_s=0.5, realtime_priority=0)  # margins: a loaded machine
+        bridge = Bridge(config, echo=lines.append)
+        stop, sent, got = threading.Event(), [], []
+        stray = threading.Thread(target=stray_peer, args=(endpoints["udp"], stop, sent, got), daemon=True)
+
+        ports = []
+
+        def start_stray_when_running():
+            while bridge.state.name not in ("RUNNING", "STOPPED"):
+                time.sleep(0.005)
+            if bridge.state.name == "RUNNING":
+                ports.append(bridge.link.socket.getsockname()[1])
+                stray.start()
+
+        starter = threading.Thread(target=start_stray_when_running, daemon=True)
+        starter.start()
+        code = bridge.run()
+        stop.set()
+        starter.join(5)
+        stray.join(5)
+        time.sleep(0.6)  # longer than the bridge's watchdog: the drives stay off after its stop
+        history, peers, by_sender = list(rig.history), list(rig.peers), dict(rig.by_sender)
+    text = "\n".join(lines)
+    assert ports and len(sent) > 20, text  # the stray peer ran while the bridge did
+    bridge = ("udp", ("127.0.0.1", ports[0]))
+    bridge_port = ports[0]
+    # what the drives applied, cycle by cycle: voltages only while the session was the
+    # bridge's, and none of the stray peer's frames was applied
+    owners = {peer for peer, volts in zip(peers, history) if volts != (0.0, 0.0)}
+    assert owners == {bridge}, (owners, text)
+    stray_outcomes = sum((c for p, c in by_sender.items() if p != bridge), Counter())
+    assert stray_outcomes["busy"] >= 1 and set(stray_outcomes) <= {"busy", "foreign"}, stray_outcomes
+    assert sum(stray_outcomes.values()) == len(sent)  # every stray frame arrived, and was refused
+    assert by_sender[bridge]["applied"] > 500, by_sender
+    # the stray peer was told why, and who holds the rig (the bridge's port)
+    refusals = nacks([m for m in got if m is not None])
+    assert (P.NackReason.SESSION_BUSY, 7000, bridge_port) in refusals, refusals
+    assert not any(isinstance(m, (P.Telemetry, P.HelloReply)) for m in got)
+    assert code == 0 and "end of the run (2 s)" in text, text  # the bridge kept its rig to the end
+    assert history[-1] == (0.0, 0.0)
+
+
+# ---- the rule, cycle by cycle -------------------------------------------------------
+
+def test_a_hello_of_another_peer_has_no_effect_while_the_owner_is_alive(rig):
+    owner = session(rig, watchdog_ms=100)
+    owner.command(P.SetVoltages(1.0, -1.0), 102)
+    cycles(rig)
+    stranger = Peer(rig.address)
+    stranger.command(P.Hello(nonce=5), 900)
+    stranger.command(P.Enable(1000), 901)
+    stranger.command(P.SetVoltages(*STRAY), 902)
+    cycles(rig)
+    assert rig.enabled and rig.applied == (1.0, -1.0) and rig.peer == ("udp", owner.socket.getsockname())
+    owner_port = owner.socket.getsockname()[1]
+    assert nacks(stranger.messages()) == [(P.NackReason.SESSION_BUSY, 900, owner_port),
+                                          (P.NackReason.NO_SESSION, 901, owner_port)]  # one per reason per 10 ms
+    assert rig.outcomes["busy"] == 1 and rig.outcomes["foreign"] == 2
+    # a disabled session is held too while its owner is heard: a stray DISABLE, then a HELLO
+    stranger.command(P.Disable(), 903)
+    cycles(rig)
+    assert not rig.enabled  # anybody may stop the rig
+    stranger.command(P.Hello(nonce=6), 904)
+    cycles(rig)
+    assert rig.peer == ("udp", owner.socket.getsockname())
+    stranger.close()
+    owner.close()
+
+
+def test_a_new_peer_takes_the_rig_after_the_owner_fell_silent_past_its_watchdog(rig):
+    owner = session(rig, watchdog_ms=100)
+    owner.command(P.SetVoltages(2.0, 0.0), 102)
+    cycles(rig)
+    successor = Peer(rig.address)  # a restarted bridge on the same host: a new port
+    for k in range(99):  # 100 ms of silence of the owner: still held
+        successor.command(P.Hello(nonce=k), 2000 + k)
+        cycles(rig)
+        assert rig.peer == ("udp", owner.socket.getsockname()), k
+    assert not any(isinstance(m, P.HelloReply) for m in successor.messages())
+    cycles(rig, 2)  # past the watchdog: it tripped, the drives are at 0 V
+    assert not rig.enabled and rig.applied == (0.0, 0.0) and rig.status & P.STATUS_WATCHDOG
+    successor.command(P.Hello(nonce=77), 3000)
+    cycles(rig)
+    assert rig.peer == ("udp", successor.socket.getsockname())
+    assert any(isinstance(m, P.HelloReply) and m.nonce == 77 for m in successor.messages())
+    owner.command(P.SetVoltages(5.0, 5.0), 103)  # the old owner, back: no longer its rig
+    cycles(rig)
+    assert rig.applied == (0.0, 0.0)
+    assert (P.NackReason.NO_SESSION, 103, successor.socket.getsockname()[1]) in nacks(owner.messages())
+    successor.close()
+    owner.close()
+
+
+def test_the_owner_may_say_hello_again(rig):
+    owner = session(rig)
+    owner.command(P.SetVoltages(2.0, 0.0), 102)
+    cycles(rig)
+    owner.command(P.Hello(nonce=42), 103)
+    cycles(rig)
+    assert rig.peer == ("udp", owner.socket.getsockname()) and not rig.enabled and rig.applied == (0.0, 0.0)
+    assert any(isinstance(m, P.HelloReply) and m.nonce == 42 for m in owner.messages())
+    owner.close()
+
+
+@pytest.fixture()
+def rig(fmu_paths):
+    from tests.test_hostile_hardware import make_rig
+
+    rig = make_rig()
+    endpoints = rig.open()
+    host, port = endpoints["udp"][len("udp://"):].rsplit(":", 1)
+    rig.address = (host, int(port))
+    yield rig
+    rig.close()
