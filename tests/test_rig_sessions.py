@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import socket
+import subprocess
 from collections import Counter
 import threading
 import time
@@ -15,9 +16,9 @@ import time
 import pytest
 
 from hardware_io import protocol as P
-from hardware_io.bridge import Bridge, BridgeConfig
 from hardware_io.virtual_rig import RigConfig
-from tests.test_hardware import calibration  # noqa: F401 (a fixture)
+from tests.conftest import ROOT
+from tests.test_hardware import IP3D, MARGINS, calibration  # noqa: F401 (a fixture)
 from tests.test_hostile_hardware import FMUS, Peer, RecordingRig, cycles, nacks, session
 
 STRAY = (24.0, 24.0)  # what the stray peer asks for [V]
@@ -42,10 +43,10 @@ class PeerRecordingRig(RecordingRig):
 
 
 @contextlib.contextmanager
-def closed_loop_rig():
+def closed_loop_rig(key_file=None):
     """The virtual rig with the rod and its camera, in real time in a thread; yields (rig, endpoints)."""
     config = RigConfig(plant=FMUS / "Rig.fmu", parameters={"psi_0": 0.02, "theta_0": -0.01}, udp_port=0,
-                       camera_port=0, serial=False, realtime_priority=0)
+                       camera_port=0, serial=False, realtime_priority=0, key_file=key_file)
     rig = PeerRecordingRig(config)
     endpoints = rig.open()
     stop = threading.Event()
@@ -59,9 +60,9 @@ def closed_loop_rig():
         rig.close()
 
 
-def stray_peer(url: str, stop: threading.Event, sent: list, got: list) -> None:
+def stray_peer(url: str, stop: threading.Event, sent: list, got: list, signer=None) -> None:
     """HELLO, then ENABLE + SET_VOLTAGES(24, 24) every 10 ms until ``stop``: what a second
-    host on the rig's network does to take it."""
+    host on the rig's network does to take it (``signer``: signing with its own key)."""
     host, port = url[len("udp://"):].rsplit(":", 1)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
@@ -70,7 +71,7 @@ def stray_peer(url: str, stop: threading.Event, sent: list, got: list) -> None:
     try:
         while not stop.is_set():
             for message in ((P.Hello(nonce=seq),) if seq == 7000 else ()) + (P.Enable(1000), P.SetVoltages(*STRAY)):
-                sock.sendto(P.encode(message, seq), (host, int(port)))
+                sock.sendto(P.encode(message, seq, signer=signer), (host, int(port)))
                 sent.append(message)
                 seq += 1
             with contextlib.suppress(BlockingIOError):
@@ -82,50 +83,58 @@ def stray_peer(url: str, stop: threading.Event, sent: list, got: list) -> None:
         sock.close()
 
 
-def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(calibration):  # noqa: F811
-    lines = []
-    with closed_loop_rig() as (rig, endpoints):
-        config = BridgeConfig(fmu=FMUS / "LQRController.fmu", rig=endpoints["udp"], camera=endpoints["camera"],
-                              calibration=calibration, duration=2.0, watchdog_ms=500, camera_timeout_s=0.5,
-                              telemetry_timeout_s=0.5, realtime_priority=0)  # margins: a loaded machine
-        bridge = Bridge(config, echo=lines.append)
+@pytest.mark.parametrize("keyed", [False, True], ids=["no key", "key"])
+def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(calibration, tmp_path, keyed):  # noqa: F811
+    """The bridge (``ip3d bridge``, closed loop) in a process of its own; the rig and the
+    stray peer in this one, the rig's drives read every cycle."""
+    from hardware_io.signing import KEY_SIZE, Signer, make_key_file
+
+    key_file = tmp_path / "rig.key" if keyed else None
+    if keyed:
+        make_key_file(key_file)
+    with closed_loop_rig(key_file) as (rig, endpoints):
+        command = [*IP3D, "bridge", "--rig", endpoints["udp"], "--camera", endpoints["camera"],
+                   "--fmu", str(FMUS / "LQRController.fmu"), "--calibration", str(calibration), "--duration", "3",
+                   *MARGINS, *(["--key-file", str(key_file)] if keyed else [])]
+        process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         stop, sent, got = threading.Event(), [], []
-        stray = threading.Thread(target=stray_peer, args=(endpoints["udp"], stop, sent, got), daemon=True)
-
-        ports = []
-
-        def start_stray_when_running():
-            while bridge.state.name not in ("RUNNING", "STOPPED"):
-                time.sleep(0.005)
-            if bridge.state.name == "RUNNING":
-                ports.append(bridge.link.socket.getsockname()[1])
-                stray.start()
-
-        starter = threading.Thread(target=start_stray_when_running, daemon=True)
-        starter.start()
-        code = bridge.run()
-        stop.set()
-        starter.join(5)
+        # with a key, the stray peer signs with a key of its own (it cannot know the rig's)
+        stray = threading.Thread(target=stray_peer, daemon=True, args=(
+            endpoints["udp"], stop, sent, got, Signer(bytes(range(KEY_SIZE))) if keyed else None))
+        try:
+            deadline = time.monotonic() + 60
+            while not rig.enabled:  # the bridge's ENABLE: its loop starts
+                assert process.poll() is None and time.monotonic() < deadline, process.communicate()[0]
+                time.sleep(0.002)
+            bridge = rig.peer
+            stray.start()
+            output, _ = process.communicate(timeout=60)
+        finally:
+            stop.set()
+            if process.poll() is None:
+                process.kill()
+                process.wait()
         stray.join(5)
         time.sleep(0.6)  # longer than the bridge's watchdog: the drives stay off after its stop
         history, peers, by_sender = list(rig.history), list(rig.peers), dict(rig.by_sender)
-    text = "\n".join(lines)
-    assert ports and len(sent) > 20, text  # the stray peer ran while the bridge did
-    bridge = ("udp", ("127.0.0.1", ports[0]))
-    bridge_port = ports[0]
+    assert len(sent) > 20, output  # the stray peer ran while the bridge did
     # what the drives applied, cycle by cycle: voltages only while the session was the
     # bridge's, and none of the stray peer's frames was applied
     owners = {peer for peer, volts in zip(peers, history) if volts != (0.0, 0.0)}
-    assert owners == {bridge}, (owners, text)
+    assert owners == {bridge}, (owners, output)
     stray_outcomes = sum((c for p, c in by_sender.items() if p != bridge), Counter())
-    assert stray_outcomes["busy"] >= 1 and set(stray_outcomes) <= {"busy", "foreign"}, stray_outcomes
+    expected = {"unauthenticated"} if keyed else {"busy", "foreign"}
+    assert set(stray_outcomes) == expected, stray_outcomes
     assert sum(stray_outcomes.values()) == len(sent)  # every stray frame arrived, and was refused
-    assert by_sender[bridge]["applied"] > 500, by_sender
-    # the stray peer was told why, and who holds the rig (the bridge's port)
+    assert by_sender[bridge]["applied"] > 1000, by_sender
     refusals = nacks([m for m in got if m is not None])
-    assert (P.NackReason.SESSION_BUSY, 7000, bridge_port) in refusals, refusals
+    if keyed:
+        assert (P.NackReason.AUTH_FAILED, 7000, P.AUTH_BAD_TAG) in refusals, refusals
+    else:  # the stray peer is told why, and who holds the rig (the bridge's port)
+        assert (P.NackReason.SESSION_BUSY, 7000, bridge[1][1]) in refusals, refusals
     assert not any(isinstance(m, (P.Telemetry, P.HelloReply)) for m in got)
-    assert code == 0 and "end of the run (2 s)" in text, text  # the bridge kept its rig to the end
+    assert process.returncode == 0 and "end of the run (3 s)" in output, output  # the bridge kept its rig
+    assert "motors at 0 V and disabled (the rig's telemetry confirms it)" in output
     assert history[-1] == (0.0, 0.0)
 
 
