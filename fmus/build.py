@@ -21,7 +21,7 @@ from pathlib import Path
 from ip3d.paths import CATALOG, FMU_DIR, PACKAGE_DIR, SOURCE_ROOT
 from ip3d.paths import WORK_ROOT as ROOT
 
-from . import codegen, frontend, rumoca_ir, symbolic
+from . import aliases, codegen, frontend, rumoca_ir, symbolic
 from .flat import FlatModelError
 from .model_description import Experiment, model_description
 
@@ -161,7 +161,8 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
         return BuildResult(spec.name, fmu_path, False, time.perf_counter() - started)
     try:
         where = frontend.class_location(Path(package_dir).resolve(), spec.model_class)
-        model = symbolic.build_symbolic(rumoca_ir.read_flat_ir(source, where))
+        flat = rumoca_ir.read_flat_ir(source, where)
+        model = symbolic.build_symbolic(aliases.merge_aliased_states(flat, aliases.parameter_value(flat)))
     except FlatModelError as error:
         raise frontend.ModelicaError(f"{spec.name} ({spec.model_class}): {error.message}"
                                      + (f" (in: {error.text})" if error.text else ""),

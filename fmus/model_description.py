@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from .symbolic import SymbolicModel
-from .units import base_units
+from .units import UnitError, base_units
 
 __all__ = ["Experiment", "model_description", "SHELL_VARIABLES", "DISPLAY_UNITS"]
 
@@ -98,12 +98,16 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
     units = sorted({v.unit for v in scalars if v.unit} | {s["unit"] for s in SHELL_VARIABLES})
     unit_defs = ET.SubElement(root, "UnitDefinitions")
     for unit in units:
-        factor, exponents = base_units(unit)
-        attributes = {k: str(v) for k, v in exponents.items()}
-        if factor != 1.0:
-            attributes["factor"] = _fmt(factor)
         element = ET.SubElement(unit_defs, "Unit", {"name": unit})
-        ET.SubElement(element, "BaseUnit", attributes)
+        try:
+            factor, exponents = base_units(unit)
+        except UnitError:  # (degC, a unit with an offset, or one we do not know): named, not converted
+            factor, exponents = None, None
+        if exponents is not None:
+            attributes = {k: str(v) for k, v in exponents.items()}
+            if factor != 1.0:
+                attributes["factor"] = _fmt(factor)
+            ET.SubElement(element, "BaseUnit", attributes)
         if unit in DISPLAY_UNITS:
             shown, scale = DISPLAY_UNITS[unit]
             ET.SubElement(element, "DisplayUnit", {"name": shown, "factor": _fmt(scale)})

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from .flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
                    WhenClause)
+from .connectors import connector_refusal, equation_origin
 from .frontend import FlatSource
 
 __all__ = ["read_flat_ir"]
@@ -165,6 +166,9 @@ class _Reader:
 
     def residual_equation(self, entry) -> Equation:
         self.enter(entry.get("span"))
+        origin = equation_origin(entry)
+        if origin:  # rumoca's span of a generated equation is the connect(); say what it means
+            self.text = f"{origin}; {self.text}" if self.text else origin
         kind, body = _tag(entry["residual"])
         if kind == "Binary" and body["op"] == "Sub":
             return Equation(self.expr(body["lhs"]), self.expr(body["rhs"]), self.where, self.text)
@@ -242,8 +246,9 @@ class _Reader:
             self.fail(f"variability {variability_kind!r} of {name} is not supported")
         if causality_kind not in _CAUSALITY:
             self.fail(f"causality {causality_kind!r} of {name} is not supported")
-        if body.get("flow") or body.get("stream"):
-            self.fail(f"flow and stream variables are not supported ({name})")
+        refusal = connector_refusal(name, body)
+        if refusal:
+            self.fail(refusal)
         type_name = self.source.ir.get("variable_type_names", {}).get(name, "Real")
         if type_name not in ("Real", "Integer", "Boolean"):
             full = enum_types.get(type_name)

@@ -1332,7 +1332,8 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None):
     incidence = ca.jacobian(residuals, unknowns).sparsity()
     if ca.sprank(incidence) < n:
         unmatched = _structural_report(incidence, origins, names)
-        raise ModelStructureError("structurally singular model: " + unmatched)
+        raise ModelStructureError("structurally singular model (or a high-index DAE, which needs index "
+                                  "reduction: not supported): " + unmatched)
     _, rowperm, colperm, rowblock, colblock, _, _ = incidence.btf()
     blocks = [(rowperm[rowblock[b]:rowblock[b + 1]], colperm[colblock[b]:colblock[b + 1]])
               for b in range(len(rowblock) - 1)]

@@ -27,6 +27,12 @@ _SYMBOLS = {
     "V": _u(kg=1, m=2, s=-3, A=-1), "N": _u(kg=1, m=1, s=-2), "W": _u(kg=1, m=2, s=-3),
     "J": _u(kg=1, m=2, s=-2), "Hz": _u(s=-1), "Pa": _u(kg=1, m=-1, s=-2), "Ohm": _u(kg=1, m=2, s=-3, A=-2),
     "C": _u(s=1, A=1), "deg": _u(math.pi / 180, rad=1), "min": _u(60.0, s=1), "h": _u(3600.0, s=1),
+    # the other SI derived units the Modelica Standard Library uses
+    "F": _u(kg=-1, m=-2, s=4, A=2), "H": _u(kg=1, m=2, s=-2, A=-2), "S": _u(kg=-1, m=-2, s=3, A=2),
+    "Wb": _u(kg=1, m=2, s=-2, A=-1), "T": _u(kg=1, s=-2, A=-1), "lm": _u(cd=1), "lx": _u(cd=1, m=-2),
+    "Bq": _u(s=-1), "Gy": _u(m=2, s=-2), "Sv": _u(m=2, s=-2), "kat": _u(mol=1, s=-1),
+    "bar": _u(1e5, kg=1, m=-1, s=-2), "l": _u(1e-3, m=3), "rev": _u(2 * math.pi, rad=1),
+    "d": _u(86400.0, s=1), "var": _u(kg=1, m=2, s=-3), "VA": _u(kg=1, m=2, s=-3),
 }
 _PREFIXES = {"k": 1e3, "M": 1e6, "c": 1e-2, "m": 1e-3, "u": 1e-6, "n": 1e-9, "d": 1e-1}
 
