@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all simulate test fmus bench update-references clean distclean venv
+.PHONY: all simulate test fmus bench update-references clean distclean venv browser
 
 all: simulate
 
@@ -35,10 +35,18 @@ fmus: $(STAMP)
 simulate: fmus
 	$(BIN)/ip3d simulate
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -q
 
-bench: $(STAMP)
+# The live view's browser test (tests/test_live_view_browser.py) drives Debian's chromium
+# through Playwright, which then downloads no browser; installed here only when missing.
+browser:
+	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+		{ echo "installing chromium (Debian) for the live view's browser test"; \
+		  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } ; } || \
+		{ echo "error: the browser test needs chromium: sudo apt-get install chromium"; exit 1; }
+
+bench: $(STAMP) browser
 	$(BIN)/python -m benchmarks
 
 # Regenerate the golden trajectories in tests/references (on purpose: prints how the summary figures moved).

@@ -107,6 +107,7 @@ class BridgeConfig:
     realtime_priority: int | str = "auto"
     vision: str = "loop"  # "loop": camera and detection in the loop; "process": beside it (docs/bridge.md)
     parameters: dict = field(default_factory=dict)  # controller FMU parameters
+    view: str | None = None  # [HOST:]PORT of the live view in the browser (hardware_io.view); None: none
 
     def check(self) -> None:
         """Refuse what the run cannot use, before anything is opened (OptionError names
@@ -128,6 +129,10 @@ class BridgeConfig:
         require_realtime_priority("realtime_priority", self.realtime_priority)
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
+        if self.view is not None:
+            from .view import parse_address
+
+            parse_address(self.view)
         if self.vision not in ("loop", "process"):
             raise OptionError(f"--vision must be loop or process, got {self.vision!r}")
         if self.camera_position is not None:
@@ -203,6 +208,7 @@ def _model_default(name: str, option: str, what: str) -> float:
 # the controller FMU's interface the loop feeds and reads (the co-simulation's controllers)
 CONTROLLER_INPUTS = ("psi_m", "x_m", "theta_m", "y_m", "x_ref", "y_ref")
 CONTROLLER_OUTPUTS = ("Vx", "Vy", "psi_hat", "theta_hat", "x_hat", "y_hat")
+SETPOINT = (0.0, 0.0)  # [m] x_ref, y_ref given to the controller: the table's centre
 
 
 def _load_calibration(path):
@@ -283,6 +289,7 @@ class Bridge:
         """``echo``: a callable taking each message line instead of the ``ip3d.bridge`` logger."""
         self.config = config
         self._echo = echo
+        self.view = None  # the live view's channel (hardware_io.view.ViewChannel) with --view
         self.state = BridgeState.IDLE
         self.clock = time.perf_counter  # [s]; the same clock as the vision process's times
         self.start = 0.0  # clock() at the start of run(): every time of the run counts from it
@@ -318,8 +325,20 @@ class Bridge:
         self._vision_costs = collections.deque(maxlen=VISION_COST_WINDOW)  # [s] the last measurements' costs
         self.frames_in_slack = self.frames_in_cycle = 0  # frames measured while waiting, in a cycle
 
+    @property
+    def state(self) -> BridgeState:
+        return self._state
+
+    @state.setter
+    def state(self, state: BridgeState) -> None:
+        self._state = state
+        if self.view is not None:
+            self.view.set_state(state.value)
+
     def echo(self, line: str, level: int = logging.INFO) -> None:
         """Say ``line`` (to ``echo`` if one was given, else to the ``ip3d.bridge`` logger)."""
+        if self.view is not None:
+            self.view.say(line)
         if self._echo is not None:
             self._echo(line)
         else:
@@ -414,7 +433,12 @@ class Bridge:
         image, arrival = self.unmeasured
         self.unmeasured = None
         began = self.clock()
+        searched = self.detector.last  # the tracking window's centre (None: a full search)
         found = self.detector.detect(image)
+        if self.view is not None and self.view.wants_frame(arrival):
+            from .view.bridge_view import search_window
+
+            self.view.offer_frame(arrival, image, found.found, found.u, found.v, search_window(self.detector, searched))
         if found.found:
             X, Y = self.calibration.to_world(found.u, found.v)
             self._measure(float(X), float(Y), arrival)
@@ -467,16 +491,26 @@ class Bridge:
         cfg = self.config
         cfg.check()
         self.start = self.clock()
-        try:  # before the link: a log that cannot be written is refused before connecting
-            log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
-        except OSError as error:
-            raise OptionError(f"--log {cfg.log}: cannot write it ({error.strerror or error})") from None
+        live = None
+        if cfg.view is not None:  # before the log and the link: a port in use is refused before either
+            from .view.bridge_view import open_view
+
+            live = open_view(self)
         try:
-            return self._run(log)
+            try:  # before the link: a log that cannot be written is refused before connecting
+                log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
+            except OSError as error:
+                raise OptionError(f"--log {cfg.log}: cannot write it ({error.strerror or error})") from None
+            try:
+                return self._run(log)
+            finally:
+                if log is not None:
+                    log.close()
+                    self.echo(f"bridge: log written: {cfg.log} ({log.rows} rows)")
         finally:
-            if log is not None:
-                log.close()
-                self.echo(f"bridge: log written: {cfg.log} ({log.rows} rows)")
+            if live is not None:
+                self.view = None
+                live.close()
 
     def _run(self, log) -> int:
         """The steps after the checks; every way out after :meth:`connect` goes through :meth:`stop`."""
@@ -497,6 +531,8 @@ class Bridge:
             reason = f"{type(error).__name__}: {error}"
         finally:
             self.stop()
+        if self.view is not None:
+            self.view.set_state(self.state.value, reason, ok)
         self.echo(f"bridge: stopped: {reason}; motors at 0 V and disabled", logging.INFO if ok else logging.WARNING)
         self._print_link_counts()
         self._print_timing()
@@ -667,12 +703,16 @@ class Bridge:
             period = now - last
             last = now
             miss = self._count_cycle(cycle, period, latency, dt)
-            if log is not None:
+            if log is not None or self.view is not None:
                 tel = self.telemetry
-                log.write([t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
-                           t - seen if controller is not None else math.nan, *estimates, vx, vy,
-                           tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6,
-                           self.telemetry_seq])
+                row = [t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
+                       t - seen if controller is not None else math.nan, *estimates, vx, vy,
+                       tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6,
+                       self.telemetry_seq]
+                if log is not None:
+                    log.write(row)
+                if self.view is not None and self.view.publish(row):  # never waits (a copy into memory)
+                    self.stop_requested = "the view's Stop button"
             cycle += 1
             next_deadline += dt
             if next_deadline > clock():
@@ -794,7 +834,7 @@ class Bridge:
         index = {n: block.outputs.index(n) for n in ("Vx", "Vy", "psi_hat", "theta_hat", "x_hat", "y_hat")}
 
         def step(t, dt, psi, x, theta, y):
-            set_inputs(t, [psi, x, theta, y, 0.0, 0.0])
+            set_inputs(t, [psi, x, theta, y, *SETPOINT])
             out = get(t)
             values = (out[index["Vx"]], out[index["Vy"]],
                       (out[index["psi_hat"]], out[index["theta_hat"]], out[index["x_hat"]], out[index["y_hat"]]))

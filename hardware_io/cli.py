@@ -59,6 +59,10 @@ def _add_rig(commands) -> None:
                      help="fault injection: a persisting fault cause (" + ", ".join(INJECTABLE_FAULTS)
                      + ") from START for DURATION [s] after the first ENABLE; repeatable (default: none)")
     add_config_option(rig, RigConfig, "travel_limit_m", type=float, help="the limit switches close at +-this [m]")
+    add_config_option(rig, RigConfig, "view", metavar="[HOST:]PORT",
+                      help="serve a live view of the rig to a browser at http://HOST:PORT/ (HOST default 127.0.0.1; "
+                           "port 0: a free one): the plant's true state, the voltages applied, the rendered frames "
+                           "(default: none)")
     add_config_option(rig, RigConfig, "ready_file", type=Path, help="write the endpoints as JSON when ready (default: none)")
     add_config_option(rig, RigConfig, "seed", type=int, help="seed of the camera's sensor noise (default: %(default)s)")
     add_verbosity_options(rig)
@@ -89,6 +93,9 @@ def run_rig(args) -> int:
 
     try:
         return rig.serve()
+    except OptionError as error:  # --view's address refused (in use): before the rig served
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     except (OSError, ValueError, BlockError) as error:  # a port in use, the plant refusing a parameter
         print(f"error: virtual rig: {error}", file=sys.stderr)
         return 1
@@ -140,6 +147,10 @@ def _add_bridge(commands) -> None:
                            "normal class (said at the start); with both, the CPUs' wake-up latency is held at 0 "
                            "where /dev/cpu_dma_latency is writable; 0: the normal class and no latency request "
                            "(default: %(default)s; see docs/bridge.md)")
+    add_config_option(parser, BridgeConfig, "view", metavar="[HOST:]PORT",
+                      help="serve a live view of the run to a browser at http://HOST:PORT/ (HOST default "
+                           "127.0.0.1: this machine only; port 0: a free one, said at the start): plots, the "
+                           "camera frame, the loop's figures and a Stop button (default: none; docs/bridge.md)")
     parser.add_argument("--voltage-steps", default=None, metavar="T:VX:VY,...",
                         help="open loop: apply these voltage steps (T [s] from the start of the run, VX, VY [V]) "
                              "instead of a controller, for identification (default: none, closed loop)")
@@ -191,9 +202,14 @@ def _add_log_commands(commands) -> None:
     from .identify import run_identify
     from .plot import run_plot_log
 
-    plot = commands.add_parser("plot-log", help="plot a bridge log")
-    plot.add_argument("log", type=Path, help="a CSV log of ip3d bridge --log")
-    plot.add_argument("--out", type=Path, default=None, help="PNG to write (default: LOG with .png)")
+    plot = commands.add_parser("plot-log", help="plot a bridge log (or, with --html, any run's CSV)")
+    plot.add_argument("log", type=Path, help="a CSV log of ip3d bridge --log (with --html also a simulation's CSV "
+                                             "of ip3d simulate)")
+    plot.add_argument("--out", type=Path, default=None,
+                      help="PNG to write (with --html: the HTML file; default: LOG with .png or .html)")
+    plot.add_argument("--html", action="store_true",
+                      help="write one self-contained HTML file with a zoomable plot of every signal instead "
+                           "(opens in a browser without a network)")
     plot.set_defaults(run=run_plot_log)
 
     identify = commands.add_parser("identify", help="fit the cart model (a, b per axis) from a log of voltage steps")

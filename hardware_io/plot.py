@@ -1,4 +1,5 @@
-"""``ip3d plot-log``: a bridge run on one page (angles, cart, voltages, loop timing)."""
+"""``ip3d plot-log``: a bridge run on one page (angles, cart, voltages, loop timing); with
+``--html`` any run's CSV as zoomable plots of every signal (:mod:`hardware_io.view.html_report`)."""
 from __future__ import annotations
 
 import sys
@@ -94,10 +95,13 @@ def run_plot_log(args) -> int:
 
     from .log import LogError, read_log
 
-    out = args.out or args.log.with_suffix(".png")
+    suffix = ".html" if getattr(args, "html", False) else ".png"
+    out = args.out or args.log.with_suffix(suffix)
     if same_file(out, args.log):
         print(f"error: the plot {out} would overwrite the log itself; give --out", file=sys.stderr)
         return 2
+    if suffix == ".html":
+        return _run_plot_html(args.log, out, bool(args.out))
     try:
         check_output(out, "plot", suffix=".png")
         log = read_log(args.log)
@@ -113,4 +117,30 @@ def run_plot_log(args) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 1
     print(f"wrote {out}")
+    return 0
+
+
+def _run_plot_html(log: Path, out: Path, out_given: bool) -> int:
+    """``ip3d plot-log LOG --html``: every column of a results CSV (a bridge log, a
+    simulation's) in one HTML file; exit statuses as :func:`run_plot_log`."""
+    from cosim.files import OutputError, check_output
+    from cosim.results import ResultsError, read_results
+
+    from .view.html_report import write_html
+
+    try:
+        check_output(out, "HTML plot", suffix=".html")
+        table = read_results(log, what="a run's CSV (a bridge log or a simulation's)")
+    except (OutputError, ResultsError) as error:
+        print(f"error: {'--out ' if out_given and isinstance(error, OutputError) else ''}{error}", file=sys.stderr)
+        return 2
+    if not len(table.columns["time"]):
+        print(f"error: {log}: no rows (only its header): nothing to plot", file=sys.stderr)
+        return 2
+    try:
+        thinned = write_html(table.columns, table.units, out, str(log))
+    except OutputError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    print(f"wrote {out}" + (f" (min and max of every {thinned} samples)" if thinned > 1 else ""))
     return 0

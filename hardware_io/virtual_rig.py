@@ -69,10 +69,16 @@ class RigConfig:
     # SCHED_FIFO priority of the served rig's loop, as the bridge's (it stands in for real-time
     # hardware: a starved rig would show as a late bridge); "auto": if permitted; 0: the normal class
     realtime_priority: int | str = "auto"
+    view: str | None = None  # [HOST:]PORT of the live view in the browser (hardware_io.view); None: none
 
     def check(self) -> None:
         """Refuse values the rig cannot work with (OptionError names the option)."""
         from .options import OptionError, require_number, require_port, require_realtime_priority
+
+        if self.view is not None:
+            from .view import parse_address
+
+            parse_address(self.view)
 
         for name in ("udp_port", "camera_port"):
             require_port(name, getattr(self, name))
@@ -217,6 +223,7 @@ class VirtualRig:
         self.pty_master = self.pty_slave = None
         self.time = 0.0  # the rig's clock (telemetry timestamps)
         self.plant_time = 0.0  # the plant's, which starts when the rod is released
+        self.view = None  # the live view (hardware_io.view.rig_view) with --view
 
     # ---- protocol handling (docs/protocol.md section 9.2) ----
     def _send(self, message, peer) -> None:
@@ -532,7 +539,17 @@ class VirtualRig:
 
     def serve(self) -> int:
         """Open, announce, run in real time until SIGTERM/SIGINT or ``duration``, close. Returns 0."""
-        self._announce(self.open())
+        ready = self.open()
+        if self.config.view is not None:
+            from .view.rig_view import open_view
+
+            try:
+                self.view = open_view(self)
+            except BaseException:
+                self.close()
+                raise
+            ready["view"] = self.view.live.url
+        self._announce(ready)
         stop = threading.Event()
         for number in (signal.SIGTERM, signal.SIGINT):
             signal.signal(number, lambda *_: stop.set())
@@ -547,6 +564,11 @@ class VirtualRig:
                 leave_realtime(previous)
             self.close()
             self._print_counts()
+            if self.view is not None:
+                from .view.rig_view import close_view
+
+                close_view(self.view)
+                self.view = None
         return 0
 
     def _enter_realtime(self):
@@ -582,6 +604,8 @@ class VirtualRig:
     def run(self, stopped) -> None:
         """The real-time loop of an opened rig, until ``stopped()`` is true or ``duration``
         has passed (also in a thread: it installs no signal handlers)."""
+        from .view.rig_view import publish_cycle
+
         cfg = self.config
         start = time.perf_counter()
         next_tick = start
@@ -596,7 +620,10 @@ class VirtualRig:
                     self.longest_stall, self.longest_stall_at = wall - last_wall, last_wall
             last_wall = wall
             # the rig's clock (plant, watchdog, fault windows, telemetry) follows real time
-            if not self.cycle(min(max(wall - self.time, 0.0), MAX_CLOCK_STEP_S)):
+            running = self.cycle(min(max(wall - self.time, 0.0), MAX_CLOCK_STEP_S))
+            if self.view is not None:  # a copy into shared memory: never waits
+                publish_cycle(self.view, self, wall)
+            if not running:
                 self._hold_fallen(stopped, start)
                 break
             next_tick += cfg.step
@@ -715,6 +742,7 @@ class _CameraStream:
         self.number = 0  # the next frame's number: +1 per exposure, also one the rig was too late to render
         self.sent = 0  # frames rendered and sent
         self.sent_span = (0.0, 0.0)  # rig times [s] of the first and the last frame sent
+        self.last_image = None  # the newest frame rendered
 
     def render(self, t):
         from cosim.vision.render import render_sphere_frame
@@ -738,7 +766,7 @@ class _CameraStream:
         if not due:
             return
         self.number += len(due) - 1
-        image = self.render(t)
+        image = self.last_image = self.render(t)  # kept for the live view
         for datagram in split_camera_frame(self.number, int(t * 1e6), image):
             try:
                 sock.sendto(datagram, peer)

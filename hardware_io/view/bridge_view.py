@@ -1,0 +1,37 @@
+"""``ip3d bridge --view``: the bridge's live view (its layout, the server, the search window)."""
+from __future__ import annotations
+
+from . import LiveView
+from .layout import bridge_layout
+
+__all__ = ["open_view", "search_window"]
+
+
+def open_view(bridge) -> LiveView:
+    """Start the live view of ``bridge`` (a :class:`hardware_io.bridge.Bridge` whose config
+    has ``view``): the server listens and ``bridge.view`` is its channel. Says the address."""
+    from ..bridge import LOG_COLUMNS, SETPOINT, _load_calibration
+
+    cfg = bridge.config
+    calibration, frames = None, ""
+    if cfg.camera is None:
+        frames = "none in open loop"
+    else:
+        calibration = _load_calibration(cfg.calibration)
+        if cfg.vision == "process":
+            frames = "not shown with --vision process (the frames are measured in the vision process)"
+    live = LiveView(cfg.view, bridge_layout(list(LOG_COLUMNS), SETPOINT, calibration.to_image if calibration else None, frames))
+    bridge.view = live.channel
+    bridge.view.set_state(bridge.state.value)
+    bridge.echo(f"bridge: live view at {live.url}")
+    return live
+
+
+def search_window(detector, centre) -> tuple | None:
+    """The window (u0, u1, v0, v1) [px] the sphere detector searched when tracking from
+    ``centre`` (its ``last`` before the detection; None: a full search of the frame)."""
+    if centre is None:
+        return None
+    u, v = int(centre[0]), int(centre[1])  # as the detector places it
+    half = detector.track_window
+    return (u - half, u + half + 1, v - half, v + half + 1)
