@@ -128,6 +128,7 @@ class BridgeConfig:
             return read_key_file(self.key_file) if self.key_file is not None else None
         except KeyFileError as error:
             raise OptionError(f"--key-file {error}") from None
+    view: str | None = None  # [HOST:]PORT of the live view in the browser (hardware_io.view); None: none
 
     def check(self) -> None:
         """Refuse what the run cannot use, before anything is opened (OptionError names
@@ -149,6 +150,10 @@ class BridgeConfig:
         require_realtime_priority("realtime_priority", self.realtime_priority)
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
+        if self.view is not None:
+            from .view import parse_address
+
+            parse_address(self.view)
         if self.vision not in ("loop", "process"):
             raise OptionError(f"--vision must be loop or process, got {self.vision!r}")
         if self.camera_position is not None:
@@ -225,6 +230,7 @@ def _model_default(name: str, option: str, what: str) -> float:
 # the controller FMU's interface the loop feeds and reads (the co-simulation's controllers)
 CONTROLLER_INPUTS = ("psi_m", "x_m", "theta_m", "y_m", "x_ref", "y_ref")
 CONTROLLER_OUTPUTS = ("Vx", "Vy", "psi_hat", "theta_hat", "x_hat", "y_hat")
+SETPOINT = (0.0, 0.0)  # [m] x_ref, y_ref given to the controller: the table's centre
 
 
 def _load_calibration(path):
@@ -308,6 +314,7 @@ class Bridge:
         """``echo``: a callable taking each message line instead of the ``ip3d.bridge`` logger."""
         self.config = config
         self._echo = echo
+        self.view = None  # the live view's channel (hardware_io.view.ViewChannel) with --view
         self.state = BridgeState.IDLE
         self.clock = time.perf_counter  # [s]; the same clock as the vision process's times
         self.start = 0.0  # clock() at the start of run(): every time of the run counts from it
@@ -350,8 +357,20 @@ class Bridge:
         self._vision_costs = collections.deque(maxlen=VISION_COST_WINDOW)  # [s] the last measurements' costs
         self.frames_in_slack = self.frames_in_cycle = 0  # frames measured while waiting, in a cycle
 
+    @property
+    def state(self) -> BridgeState:
+        return self._state
+
+    @state.setter
+    def state(self, state: BridgeState) -> None:
+        self._state = state
+        if self.view is not None:
+            self.view.set_state(state.value)
+
     def echo(self, line: str, level: int = logging.INFO) -> None:
         """Say ``line`` (to ``echo`` if one was given, else to the ``ip3d.bridge`` logger)."""
+        if self.view is not None:
+            self.view.say(line)
         if self._echo is not None:
             self._echo(line)
         else:
@@ -460,7 +479,12 @@ class Bridge:
         image, arrival = self.unmeasured
         self.unmeasured = None
         began = self.clock()
+        searched = self.detector.last  # the tracking window's centre (None: a full search)
         found = self.detector.detect(image)
+        if self.view is not None and self.view.wants_frame(arrival):
+            from .view.bridge_view import search_window
+
+            self.view.offer_frame(arrival, image, found.found, found.u, found.v, search_window(self.detector, searched))
         if found.found:
             X, Y = self.calibration.to_world(found.u, found.v)
             self._measure(float(X), float(Y), arrival)
@@ -516,16 +540,26 @@ class Bridge:
         self.signer = Signer(key) if key is not None else None
         self.verifier = Verifier(key)
         self.start = self.clock()
-        try:  # before the link: a log that cannot be written is refused before connecting
-            log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
-        except OSError as error:
-            raise OptionError(f"--log {cfg.log}: cannot write it ({error.strerror or error})") from None
+        live = None
+        if cfg.view is not None:  # before the log and the link: a port in use is refused before either
+            from .view.bridge_view import open_view
+
+            live = open_view(self)
         try:
-            return self._run(log)
+            try:  # before the link: a log that cannot be written is refused before connecting
+                log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None
+            except OSError as error:
+                raise OptionError(f"--log {cfg.log}: cannot write it ({error.strerror or error})") from None
+            try:
+                return self._run(log)
+            finally:
+                if log is not None:
+                    log.close()
+                    self.echo(f"bridge: log written: {cfg.log} ({log.rows} rows)")
         finally:
-            if log is not None:
-                log.close()
-                self.echo(f"bridge: log written: {cfg.log} ({log.rows} rows)")
+            if live is not None:
+                self.view = None
+                live.close()
 
     def _run(self, log) -> int:
         """The steps after the checks; every way out after :meth:`connect` goes through :meth:`stop`."""
@@ -548,6 +582,8 @@ class Bridge:
         finally:
             enabled = self.state in (BridgeState.ENABLED, BridgeState.RUNNING)
             self.stop()
+        if self.view is not None:
+            self.view.set_state(self.state.value, reason, ok)
         confirmed = self._drives_text(enabled)
         self.echo(f"bridge: stopped: {reason}; {confirmed}",
                   logging.INFO if ok and (self.confirmed_off or not enabled) else logging.WARNING)
@@ -744,12 +780,16 @@ class Bridge:
             period = now - last
             last = now
             miss = self._count_cycle(cycle, period, latency, dt)
-            if log is not None:
+            if log is not None or self.view is not None:
                 tel = self.telemetry
-                log.write([t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
-                           t - seen if controller is not None else math.nan, *estimates, vx, vy,
-                           tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6,
-                           self.telemetry_seq])
+                row = [t, cycle, period, miss, psi, theta, x, y, float(controller is not None),
+                       t - seen if controller is not None else math.nan, *estimates, vx, vy,
+                       tel.voltage_x, tel.voltage_y, tel.status, tel.faults, latency, tel.time_us * 1e-6,
+                       self.telemetry_seq]
+                if log is not None:
+                    log.write(row)
+                if self.view is not None and self.view.publish(row):  # never waits (a copy into memory)
+                    self.stop_requested = "the view's Stop button"
             cycle += 1
             next_deadline += dt
             if next_deadline > clock():
@@ -907,7 +947,7 @@ class Bridge:
         index = {n: block.outputs.index(n) for n in ("Vx", "Vy", "psi_hat", "theta_hat", "x_hat", "y_hat")}
 
         def step(t, dt, psi, x, theta, y):
-            set_inputs(t, [psi, x, theta, y, 0.0, 0.0])
+            set_inputs(t, [psi, x, theta, y, *SETPOINT])
             out = get(t)
             values = (out[index["Vx"]], out[index["Vy"]],
                       (out[index["psi_hat"]], out[index["theta_hat"]], out[index["x_hat"]], out[index["y_hat"]]))
