@@ -17,7 +17,7 @@ $(STAMP): requirements.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
-	$(BIN)/python -m cosim.vision.warm_up   # numba compiles the vision kernels once, into its cache
+	$(BIN)/python -m ip3d.cosim.vision.warm_up   # numba compiles the vision kernels once, into its cache
 	@touch $@
 
 venv: $(STAMP)
@@ -29,7 +29,7 @@ fmus: $(STAMP)
 	$(BIN)/ip3d build Rig
 	$(BIN)/ip3d design --write-modelica
 	$(BIN)/ip3d build
-	$(BIN)/python -m cosim.ssp
+	$(BIN)/python -m ip3d.cosim.ssp
 
 # after the FMU stages, so that an edited model gets its design before the controllers build
 simulate: fmus
@@ -52,7 +52,7 @@ bench: $(STAMP) browser
 
 # Regenerate the golden trajectories in tests/references (on purpose: prints how the summary figures moved).
 update-references: $(STAMP)
-	$(BIN)/python -m cosim.references --update
+	$(BIN)/python -m ip3d.cosim.references --update
 
 clean:
 	rm -rf build results .pytest_cache

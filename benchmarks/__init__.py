@@ -10,10 +10,10 @@
 3. the cost of one Model Exchange derivative evaluation
    (``fmi2SetContinuousStates`` + ``fmi2GetDerivatives``), from Python and from C;
 4. the real-time factor of the Rig at 1 ms steps;
-5. the co-simulation master (``cosim.master``): the real-time factor of the default
+5. the co-simulation master (``ip3d.cosim.master``): the real-time factor of the default
    scenarios, its own cost per macro step against a plain loop of the same FMPy calls, and
    its speed against FMPy's SSP master (``fmpy.ssp.simulate_ssp``) on ``LQRLoop.ssp``;
-6. the vision pipeline (``cosim.vision``): sphere detection at 800x600 in tracking and
+6. the vision pipeline (``ip3d.cosim.vision``): sphere detection at 800x600 in tracking and
    full-search mode against the camera's 123 frames/s, rendering a frame, calibration, and
    the LQR scenario with the vision sensor against the ideal sampled one, and the same
    figures with the renderer and detector from before issue 12, side by side.

@@ -108,7 +108,7 @@ def measure(args, work: Path) -> dict:
         ``loop``: see ``vision``).
     """
     from fmpy import read_model_description
-    from fmus.build import FMU_DIR
+    from ip3d.fmus.build import FMU_DIR
 
     results = {"builds": None}
     if args.no_build:

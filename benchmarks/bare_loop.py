@@ -1,7 +1,7 @@
 """The floor of the bridge's timing, in Python: a 1 kHz loop that only receives the camera.
 
 ``python -m benchmarks.bare_loop CAMERA_URL SECONDS [FIFO_PRIORITY]`` runs the bridge's own pacing and
-frame reception (:class:`hardware_io.camera_source.CameraSource`, waiting on its socket
+frame reception (:class:`ip3d.hardware_io.camera_source.CameraSource`, waiting on its socket
 until the next deadline, as ``Bridge.wait`` does) with no FMU, no detection and no rig
 protocol, and prints the same figures as ``c/bare_loop.c``. Part 7 of ``make bench`` runs
 both against the virtual rig next to the bridge: what the bare loops miss is the machine's
@@ -22,9 +22,9 @@ MISS_FACTOR = 1.5  # a period longer than this many cycles is a deadline miss, a
 def run(camera: str, seconds: float, fifo_priority: int = 0) -> str:
     """The loop for ``seconds`` (in SCHED_FIFO at ``fifo_priority`` if > 0, as the bridge's
     ``--realtime-priority``); returns the line that ``c/bare_loop.c`` prints."""
-    from hardware_io.bridge import _steady_state
-    from hardware_io.camera_source import CameraSource
-    from hardware_io.pacing import enter_realtime
+    from ip3d.hardware_io.bridge import _steady_state
+    from ip3d.hardware_io.camera_source import CameraSource
+    from ip3d.hardware_io.pacing import enter_realtime
 
     if fifo_priority > 0:
         enter_realtime(fifo_priority)

@@ -74,9 +74,9 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     """
     import numpy as np
 
-    from cosim.vision.calibration import calibrate
-    from cosim.vision.camera import Camera
-    from cosim.vision.render import render_calibration_sheet
+    from ip3d.cosim.vision.calibration import calibrate
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.cosim.vision.render import render_calibration_sheet
 
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-bridge-") as folder:
         folder = Path(folder)
@@ -134,7 +134,7 @@ def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = 
 
 def compile_bare_loop(out_dir: Path) -> Path:
     """``c/bare_loop.c`` compiled with ``cc -O2`` into ``out_dir``."""
-    from fmus.build import c_compiler
+    from ip3d.fmus.build import c_compiler
 
     exe = Path(out_dir) / "bare_loop"
     command = [c_compiler(), "-O2", "-Wall", str(Path(__file__).parent / "c" / "bare_loop.c"), "-o", str(exe)]

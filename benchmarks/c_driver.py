@@ -5,7 +5,7 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fmus.build import c_compiler as compiler, fmi_include
+from ip3d.fmus.build import c_compiler as compiler, fmi_include
 
 from .fmu_calls import Unpacked, value_references
 

@@ -1,9 +1,9 @@
-"""Cost of the co-simulation master (``cosim.master``) around the FMPy calls it makes.
+"""Cost of the co-simulation master (``ip3d.cosim.master``) around the FMPy calls it makes.
 
 Three measurements, each the best of a few repeats with garbage collection off (as in
 ``fmu_calls``):
 
-* the default scenarios (``cosim/scenarios/*.toml``) through ``cosim.scenario``;
+* the default scenarios (``cosim/scenarios/*.toml``) through ``ip3d.cosim.scenario``;
 * the master's own cost per macro step: ``simulate`` against a plain loop of the FMPy
   calls that it makes for the LQR loop without sensor blocks, on the same FMU instances
   set up the same way (``FmuBlock.start``), so both do the same FMU work;
@@ -28,7 +28,7 @@ BARE_ORDER = ["setpoints", "rig", "controller"]
 
 def pack_systems(fmu_dir: Path, out_dir: Path, echo=print) -> Path:
     """Pack ``cosim/systems/*.ssd`` with the FMUs of ``fmu_dir`` into ``out_dir``; returns it."""
-    from cosim.ssp import SspError, build_systems
+    from ip3d.cosim.ssp import SspError, build_systems
 
     try:
         build_systems(fmu_dir, out_dir, echo=echo)
@@ -38,7 +38,7 @@ def pack_systems(fmu_dir: Path, out_dir: Path, echo=print) -> Path:
 
 
 def _scenario(name: str, systems_dir: Path, sensors: bool = True):
-    from cosim.scenario import SCENARIO_DIR, load_scenario
+    from ip3d.cosim.scenario import SCENARIO_DIR, load_scenario
 
     scenario = load_scenario(SCENARIO_DIR / f"{name}.toml", systems_dir)
     if not sensors:
@@ -55,8 +55,8 @@ def time_scenarios(systems_dir: Path, repeats: int) -> list[dict]:
         One per scenario: ``label``, ``system``, ``duration`` [s], ``steps``, ``blocks``,
         ``build_s`` and ``simulate_s`` (best seconds).
     """
-    from cosim.master import simulate
-    from cosim.scenario import build_system
+    from ip3d.cosim.master import simulate
+    from ip3d.cosim.scenario import build_system
 
     rows = []
     for name in SCENARIOS:
@@ -187,8 +187,8 @@ def time_overhead(systems_dir: Path, repeats: int) -> dict:
         ``raw``), ``start_s`` (best seconds), ``master_final``, ``bare_final`` and
         ``raw_final`` (the rig's outputs at the end time).
     """
-    from cosim.master import evaluation_order, simulate
-    from cosim.scenario import build_system
+    from ip3d.cosim.master import evaluation_order, simulate
+    from ip3d.cosim.scenario import build_system
 
     scenario = _scenario("lqr", systems_dir, sensors=False)
     steps = int(round(scenario.duration / scenario.step))
@@ -216,9 +216,9 @@ def time_overhead(systems_dir: Path, repeats: int) -> dict:
 
 def _ours_on_ssp(path: Path, duration: float, step: float):
     """Our master on an ``.ssp`` as it stands: its components, parameters and connections."""
-    from cosim.blocks import FmuBlock
-    from cosim.master import Connection, System, simulate
-    from cosim.ssp import read_ssp
+    from ip3d.cosim.blocks import FmuBlock
+    from ip3d.cosim.master import Connection, System, simulate
+    from ip3d.cosim.ssp import read_ssp
 
     ssp = read_ssp(path)
     try:
@@ -233,7 +233,7 @@ def _parameter_set(path: Path):
     """The ``.ssd``'s inline parameters as an FMPy parameter set (``simulate_ssp`` ignores them)."""
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
-    from cosim.ssp import read_ssp
+    from ip3d.cosim.ssp import read_ssp
 
     ssp = read_ssp(path)
     ssp.cleanup()
@@ -271,8 +271,8 @@ def time_against_fmpy(systems_dir: Path, repeats: int) -> dict:
 
 def format_part(results: dict, repeats: int) -> list[str]:
     """The lines of part 5 of the table (``results``: ``scenarios``, ``overhead``, ``fmpy``)."""
-    lines = [f"5. Co-simulation: cosim.master with FMU blocks through FMPy (best of {repeats}, garbage collection off)",
-             "  a. Default scenarios through cosim.scenario (build_system, then simulate)",
+    lines = [f"5. Co-simulation: ip3d.cosim.master with FMU blocks through FMPy (best of {repeats}, garbage collection off)",
+             "  a. Default scenarios through ip3d.cosim.scenario (build_system, then simulate)",
              f"  {'scenario':<8} {'system':<10} {'blocks':>6} {'sim [s]':>8} {'steps':>6} {'build [ms]':>11} "
              f"{'run [s]':>8} {'us/step':>8} {'real-time':>10}"]
     for row in results["scenarios"]:

@@ -22,7 +22,7 @@ def time_builds(out_dir: Path, echo=print) -> dict[str, float]:
     dict
         Build time [s] by FMU name, in catalog order; the FMUs are ``out_dir/<name>.fmu``.
     """
-    from fmus.build import build_fmu, load_catalog
+    from ip3d.fmus.build import build_fmu, load_catalog
 
     seconds = {}
     for name, spec in load_catalog().items():

@@ -54,7 +54,7 @@ def _previous_rig(work: Path, echo) -> Path | None:
         echo(f"   (no previous pipeline: {added.stderr.strip().splitlines()[-1:]})")
         return None
     try:
-        code = ("from pathlib import Path; from fmus.build import build_fmus; "
+        code = ("from pathlib import Path; from ip3d.fmus.build import build_fmus; "
                 f"build_fmus(['Rig'], force=True, out_dir=Path({str(work / 'previous_fmus')!r}), echo=lambda *a: None)")
         built = subprocess.run([sys.executable, "-c", code], cwd=tree, capture_output=True, text=True)
         if built.returncode != 0:
@@ -75,7 +75,7 @@ def measure(work: Path, rig_fmu: Path, builds: dict | None, steps: int, step: fl
         ``events``, ``cs_s``, ``me_s`` (best wall time of the ball's run), ``largest_build_s``,
         ``rig_now_ns``, ``rig_before_ns`` (C DoStep cost, None without the old pipeline).
     """
-    from fmus.build import build_class
+    from ip3d.fmus.build import build_class
 
     ball = build_class("Features.BouncingBall", FEATURES, work / "hybrid", force=True).path
     results = {"events": _events_of_ball(BALL_STOP)}

@@ -29,7 +29,7 @@ DURATION = 8.0
 
 def _sweep_file(folder: Path, systems_dir: Path) -> Path:
     """A sweep of ``RUNS`` start tilts (all balanced) of the LQR scenario, ideal sensor."""
-    from cosim.scenario import SCENARIO_DIR
+    from ip3d.cosim.scenario import SCENARIO_DIR
 
     tilts = ", ".join(f"{1.0 + 2.5 * k / (RUNS - 1):.6f}" for k in range(RUNS))
     path = folder / "bench.toml"
@@ -52,8 +52,8 @@ def time_sweeps(systems_dir: Path, worker_counts=(1, 2)) -> list[dict]:
     """
     import pyarrow.parquet as pq
 
-    from cosim.sweep import check_sweep, run_sweep
-    from cosim.sweep_file import load_sweep
+    from ip3d.cosim.sweeps.sweep import check_sweep, run_sweep
+    from ip3d.cosim.sweeps.file import load_sweep
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-sweep-") as tmp:
@@ -70,7 +70,7 @@ def time_sweeps(systems_dir: Path, worker_counts=(1, 2)) -> list[dict]:
 
 def time_bare_run(systems_dir: Path, repeats: int) -> dict:
     """A run of the benchmark scenario three ways in this process, interleaved (best of ``repeats``):
-    as a sweep worker runs it (``cosim.sweep.run_one``: parse, assemble, FMU reset, simulate,
+    as a sweep worker runs it (``ip3d.cosim.sweeps.sweep.run_one``: parse, assemble, FMU reset, simulate,
     figures), as ``ip3d simulate`` does (``build_system`` + ``simulate``), and ``simulate`` alone.
 
     Returns
@@ -80,10 +80,10 @@ def time_bare_run(systems_dir: Path, repeats: int) -> dict:
     """
     import hashlib
 
-    from cosim.master import simulate
-    from cosim.scenario import build_system, parse_scenario
-    from cosim.sweep import _WorkerSystem, check_sweep, run_one
-    from cosim.sweep_file import load_sweep
+    from ip3d.cosim.master import simulate
+    from ip3d.cosim.scenario import build_system, parse_scenario
+    from ip3d.cosim.sweeps.sweep import _WorkerSystem, check_sweep, run_one
+    from ip3d.cosim.sweeps.file import load_sweep
 
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-sweep-") as tmp:
         checked = check_sweep(load_sweep(_sweep_file(Path(tmp), systems_dir)))
@@ -127,10 +127,10 @@ def time_steps(systems_dir: Path, repeats: int) -> dict:
     """
     from fmpy.ssp.simulation import simulate_ssp
 
-    from cosim.master import Connection, System, simulate
-    from cosim.ssp import read_ssp
-    from cosim.stepper import simulate_compiled
-    from cosim.sweep import BlockCache, ReusedFmuBlock
+    from ip3d.cosim.master import Connection, System, simulate
+    from ip3d.cosim.ssp import read_ssp
+    from ip3d.cosim.stepper import simulate_compiled
+    from ip3d.cosim.sweeps.sweep import BlockCache, ReusedFmuBlock
 
     from .cosim_master import _parameter_set
 
@@ -233,11 +233,11 @@ def format_part(results: dict, repeats: int) -> list[str]:
                      f"({one['compute_s'] / one['runs'] / bare['sweep_s'] - 1:+.1%} over the in-process sweep run)")
     lines += ["", f"  LQRLoop.ssp as loaded, {steps['steps']} steps of 1 ms (best of {repeats})",
               f"  {'master':<62} {'us/step':>8} {'real-time':>10}"]
-    entries = [("ours: cosim.master, FMU instances reused (reset + init + run)", steps["ours_s"]),
+    entries = [("ours: ip3d.cosim.master, FMU instances reused (reset + init + run)", steps["ours_s"]),
                ("FMPy: fmpy.ssp.simulate_ssp, end to end", steps["fmpy_s"])]
     if steps["libcosim_s"] is not None:
         entries.append(("libcosim (libcosimpy), default thread pool: simulate_until", steps["libcosim_s"]))
-    entries.append((f"compiled stepping loop (cosim.stepper), reused instances", steps["compiled_s"]))
+    entries.append((f"compiled stepping loop (ip3d.cosim.stepper), reused instances", steps["compiled_s"]))
     for label, seconds in entries:
         lines.append(f"  {label:<62} {seconds * 1e6:8.2f} {1e-3 / seconds:9.0f}x")
     lines.append(f"  (compiled loop against our master: {steps['compiled_check']}; target <= 2 us/step)")

@@ -1,4 +1,4 @@
-"""Cost of the vision pipeline (``cosim.vision``) against the camera's frame rate.
+"""Cost of the vision pipeline (``ip3d.cosim.vision``) against the camera's frame rate.
 
 Four measurements, each the best of a few repeats with garbage collection off (as in
 ``fmu_calls``); the frames and the calibration sheet are rendered outside the clock:
@@ -15,7 +15,7 @@ Four measurements, each the best of a few repeats with garbage collection off (a
 
 ``python -m benchmarks.vision --previous DIR --systems DIR --repeats N`` is the subprocess
 of ``time_previous``: it imports ``DIR/render.py`` and ``DIR/detect.py`` as
-``cosim.vision.render`` and ``cosim.vision.detect`` and prints parts a, b and d as JSON.
+``ip3d.cosim.vision.render`` and ``ip3d.cosim.vision.detect`` and prints parts a, b and d as JSON.
 """
 from __future__ import annotations
 
@@ -58,14 +58,14 @@ beside today's (the rest of the code, the camera and the sensor block are today'
 
 
 def _camera():
-    from cosim.vision.camera import Camera
+    from ip3d.cosim.vision.camera import Camera
 
     return Camera()
 
 
 def _radius_px(camera) -> float:
     """The sphere's image radius [px] directly below the camera, as ``VisionSensor`` sets it."""
-    from cosim.vision.render import Scene
+    from ip3d.cosim.vision.render import Scene
 
     return camera.focal_px * Scene().sphere_radius / camera.position[2]
 
@@ -95,8 +95,8 @@ def time_detection(repeats: int) -> dict:
         detection from the exact silhouette centre), ``tracking_s`` and ``full_s`` (the mean
         over the positions).
     """
-    from cosim.vision.detect import SphereDetector
-    from cosim.vision.render import Scene, render_sphere_frame
+    from ip3d.cosim.vision.detect import SphereDetector
+    from ip3d.cosim.vision.render import Scene, render_sphere_frame
 
     camera = _camera()
     radius = Scene().sphere_radius
@@ -138,7 +138,7 @@ def time_rendering(repeats: int) -> dict:
     dict
         ``frames`` (per repeat), ``render_s`` (best seconds per frame).
     """
-    from cosim.vision.render import Scene, render_sphere_frame
+    from ip3d.cosim.vision.render import Scene, render_sphere_frame
 
     camera, scene = _camera(), Scene()
     lean = scene.rod_length * math.sin(TILT)
@@ -167,8 +167,8 @@ def time_calibration(repeats: int) -> dict:
         ``calibrate_s``, ``find_circles_s``, ``order_grid_s``, ``fit_s``, ``sheet_s`` (best
         seconds per call), ``rms_mm``, ``max_mm`` (the fit's residuals in the sheet plane).
     """
-    from cosim.vision.calibration import calibrate, find_circles, fit, grid_world, order_grid
-    from cosim.vision.render import render_calibration_sheet
+    from ip3d.cosim.vision.calibration import calibrate, find_circles, fit, grid_world, order_grid
+    from ip3d.cosim.vision.render import render_calibration_sheet
 
     camera = _camera()
     sheet = []
@@ -201,7 +201,7 @@ def time_sensor_in_loop(systems_dir: Path, repeats: int) -> dict:
         the run), ``vision_s``, ``ideal_s`` (best wall seconds), ``vision_ok`` (share of the
         vision run's steps with a fresh, good measurement held).
     """
-    from cosim.scenario import SCENARIO_DIR, build_system, load_scenario, run_scenario
+    from ip3d.cosim.scenario import SCENARIO_DIR, build_system, load_scenario, run_scenario
 
     scenarios = {}
     for kind in ("vision", "ideal"):
@@ -254,14 +254,14 @@ def time_previous(work: Path, systems_dir: Path, repeats: int, revision: str = P
 
 
 def _install_previous(folder: Path) -> None:
-    """Import ``folder/render.py`` and ``folder/detect.py`` as ``cosim.vision.render`` and
-    ``cosim.vision.detect``, before anything imports those (the sensor block then uses them)."""
+    """Import ``folder/render.py`` and ``folder/detect.py`` as ``ip3d.cosim.vision.render`` and
+    ``ip3d.cosim.vision.detect``, before anything imports those (the sensor block then uses them)."""
     import importlib.util
 
-    import cosim.vision  # noqa: F401  (the package of the relative imports)
+    import ip3d.cosim.vision  # noqa: F401  (the package of the relative imports)
 
     for name in ("render", "detect"):
-        spec = importlib.util.spec_from_file_location(f"cosim.vision.{name}", folder / f"{name}.py")
+        spec = importlib.util.spec_from_file_location(f"ip3d.cosim.vision.{name}", folder / f"{name}.py")
         module = importlib.util.module_from_spec(spec)
         sys.modules[spec.name] = module
         spec.loader.exec_module(module)
@@ -293,11 +293,11 @@ def accuracy() -> dict:
         (render with noise, detect, calibration, parallax-corrected angles) over a 7 x 7
         sweep of tilts up to 15 degrees with the cart at random.
     """
-    from cosim.vision.angles import tilt_angles
-    from cosim.vision.calibration import calibrate
-    from cosim.vision.camera import Camera
-    from cosim.vision.detect import SphereDetector, detect_sphere
-    from cosim.vision.render import Scene, render_calibration_sheet, render_sphere_frame
+    from ip3d.cosim.vision.angles import tilt_angles
+    from ip3d.cosim.vision.calibration import calibrate
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.cosim.vision.detect import SphereDetector, detect_sphere
+    from ip3d.cosim.vision.render import Scene, render_calibration_sheet, render_sphere_frame
 
     quiet = Camera(noise_std=0.0)
     rng = np.random.default_rng(0)
@@ -339,7 +339,7 @@ def format_part(results: dict, repeats: int) -> list[str]:
     d = results["detection"]
     rate = d["frame_rate"]
     head = f"{'ms/frame':>9} {'frames/s':>9} {'x camera':>9}"
-    lines = [f"6. Vision: cosim.vision at {d['width']}x{d['height']} against the camera's {rate:g} frames/s "
+    lines = [f"6. Vision: ip3d.cosim.vision at {d['width']}x{d['height']} against the camera's {rate:g} frames/s "
              f"(best of {repeats}, garbage collection off)",
              f"  a. Sphere detection (SphereDetector, radius {d['rows'][0]['radius_px']:.1f} px), "
              f"{d['detections']} detections per position and mode, noisy frames rendered before the clock",

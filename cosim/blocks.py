@@ -86,7 +86,7 @@ class FmuBlock(Block):
     """An FMU instantiated for Co-Simulation with FMPy.
 
     The runtime layer of every FMU we run: the co-simulation master, ``ip3d sweep``, the
-    linearization (:mod:`cosim.linearize`), the bridge's controller and the virtual rig's
+    linearization (:mod:`ip3d.cosim.design.linearize`), the bridge's controller and the virtual rig's
     plant. Each instance has its own FMI callbacks, whose logger keeps the FMU's last
     messages; every failing FMI call raises :class:`BlockError` through :meth:`failure`,
     with those messages as its detail.
@@ -291,7 +291,7 @@ class FmuBlock(Block):
         """d unknowns / d knowns at the current point, by ``fmi2GetDirectionalDerivative``.
 
         One call per known (a column, seed 1); e.g. unknowns the state derivatives, knowns
-        the states and inputs give the A and B of the linearization (:mod:`cosim.linearize`).
+        the states and inputs give the A and B of the linearization (:mod:`ip3d.cosim.design.linearize`).
         """
         unknown_refs = [self.variables[n].valueReference for n in unknowns]
         columns = [self._call("fmi2GetDirectionalDerivative", t, self._fmu.getDirectionalDerivative, unknown_refs,

@@ -49,7 +49,7 @@ def add_commands(commands) -> None:
                                              "the LQR gain, the observer gain and the MRAC design per plane.")
     design.add_argument("--json", action="store_true", help="print the whole design as one JSON object")
     design.add_argument("--config", type=Path, default=None,
-                        help="TOML file of design weights (see cosim/design_defaults.toml)")
+                        help="TOML file of design weights (see cosim/design/design_defaults.toml)")
     design.add_argument("--report", nargs="?", type=Path, const=WORK_ROOT / "docs" / "reproduction.md", default=None,
                         metavar="FILE", help="write the reproduction report (default docs/reproduction.md)")
     design.add_argument("--write-modelica", action="store_true",
@@ -96,14 +96,14 @@ def add_commands(commands) -> None:
 def run_simulate(args) -> int:
     """Check the scenarios and the output folder, build, run; 0 if every scenario ended
     ``ok``, 1 if one did not (or a build failed), 2 for a refused input, 130 on Ctrl-C."""
-    from fmus import build
-    from fmus.frontend import ModelicaError
+    from ip3d.fmus import build
+    from ip3d.fmus.frontend import ModelicaError
 
-    from . import open_loop
-    from .master import SimulationInterrupted
-    from .scenario import ScenarioError
-    from .simulate import ScenariosFailed, default_scenarios, load_scenarios, prepare, run_prepared
-    from .ssp import SspError, build_systems
+    from ip3d.cosim import open_loop
+    from ip3d.cosim.master import SimulationInterrupted
+    from ip3d.cosim.scenario import ScenarioError
+    from ip3d.cosim.simulate import ScenariosFailed, default_scenarios, load_scenarios, prepare, run_prepared
+    from ip3d.cosim.ssp import SspError, build_systems
 
     try:  # refused before any work: the files, then the output folder
         scenarios = load_scenarios(args.scenarios or default_scenarios())
@@ -171,11 +171,11 @@ def _camera_options_problem(args) -> str | None:
 
 
 def _grab_frames(source: str, count: int, wait_s: float) -> list:
-    """``count`` frames from a camera source (hardware_io.camera_source), within ``wait_s`` [s]."""
+    """``count`` frames from a camera source (ip3d.hardware_io.camera_source), within ``wait_s`` [s]."""
     import time
 
-    from hardware_io.camera_source import CameraSource
-    from hardware_io.transport import LinkError
+    from ip3d.hardware_io.camera_source import CameraSource
+    from ip3d.hardware_io.transport import LinkError
 
     camera = CameraSource(source)
     frames = []
@@ -211,12 +211,12 @@ def _output_folder_problem(path: Path) -> str | None:
 def run_sweep(args) -> int:
     """Check the sweep (file, options, every run), build, run; 0 if every run ran (a fall is a
     finding), 1 if a run failed or the cluster could not be reached, 2 for a refused input, 130 on Ctrl-C."""
-    from fmus import build
-    from fmus.frontend import ModelicaError
+    from ip3d.fmus import build
+    from ip3d.fmus.frontend import ModelicaError
 
-    from .ssp import SspError, build_systems
-    from .sweep import SweepInterrupted, check_sweep, export_scenarios, run_sweep as run
-    from .sweep_file import SweepError, load_sweep
+    from ip3d.cosim.ssp import SspError, build_systems
+    from ip3d.cosim.sweeps.sweep import SweepInterrupted, check_sweep, export_scenarios, run_sweep as run
+    from ip3d.cosim.sweeps.file import SweepError, load_sweep
 
     if args.workers is not None and args.workers < 1:
         print(f"error: --workers must be >= 1, got {args.workers}", file=sys.stderr)
@@ -275,7 +275,7 @@ def run_sweep(args) -> int:
     print(f"wrote {summary['path']}: {summary['total']} runs ({summary['run']} run now, {summary['skipped']} before), "
           f"{summary['not_ok']} not ok now")
     if not args.no_plots:
-        from .sweep_plots import write_plots
+        from ip3d.cosim.sweeps.plots import write_plots
 
         for path in write_plots(summary["path"]):
             print(f"wrote {path}")
@@ -304,8 +304,8 @@ def _sigterm_as_interrupt():
 
 
 def run_sweep_plot(args) -> int:
-    from .sweep_file import SweepError
-    from .sweep_plots import write_plots
+    from ip3d.cosim.sweeps.file import SweepError
+    from ip3d.cosim.sweeps.plots import write_plots
 
     if not args.folder.is_dir():
         print(f"error: {args.folder}: not a folder", file=sys.stderr)
@@ -329,11 +329,11 @@ def run_design(args) -> int:
 
     import numpy as np
 
-    from fmus import build
-    from fmus.frontend import ModelicaError
+    from ip3d.fmus import build
+    from ip3d.fmus.frontend import ModelicaError
 
-    from .design import DesignError, design_from_fmu, load_weights
-    from .files import OutputError, check_output
+    from ip3d.cosim.design.controllers import DesignError, design_from_fmu, load_weights
+    from ip3d.cosim.files import OutputError, check_output
 
     try:  # refused before any work: a missing or wrong weights file, a report that could not be written
         weights = load_weights(args.config)
@@ -346,7 +346,7 @@ def run_design(args) -> int:
         print(f"error: --report {error}", file=sys.stderr)
         return 2
     if args.write_modelica:
-        from .modelica_design import DESIGN_FILE, write_design
+        from ip3d.cosim.design.modelica_design import DESIGN_FILE, write_design
 
         try:
             changed = write_design(build.PACKAGE_DIR, build.FMU_DIR, echo=_message, config=args.config)
@@ -367,7 +367,7 @@ def run_design(args) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 1
     if args.report:
-        from .report import write_report
+        from ip3d.cosim.design.report import write_report
 
         print(f"wrote {write_report(result, args.report, rig.path)}", file=sys.stderr)
     if args.json:
@@ -389,10 +389,10 @@ def run_design(args) -> int:
 
 
 def run_calibrate(args) -> int:
-    from .files import OutputError, check_output, same_file
-    from .vision.calibration import (CalibrationError, average_frames, calibrate, check_pitch, render_example,
+    from ip3d.cosim.files import OutputError, check_output, same_file
+    from ip3d.cosim.vision.calibration import (CalibrationError, average_frames, calibrate, check_pitch, render_example,
                                      write_overlay)
-    from .vision.images import ImageError, read_grey
+    from ip3d.cosim.vision.images import ImageError, read_grey
 
     if args.render_example is not None:
         if args.image is not None or args.camera is not None:
@@ -436,8 +436,8 @@ def run_calibrate(args) -> int:
         print(f"error: --out and --overlay are the same file ({args.out})", file=sys.stderr)
         return 2
     if args.camera is not None:
-        from hardware_io.camera_source import CameraSource
-        from hardware_io.transport import LinkError
+        from ip3d.hardware_io.camera_source import CameraSource
+        from ip3d.hardware_io.transport import LinkError
 
         try:
             CameraSource.check(args.camera)

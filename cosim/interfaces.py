@@ -2,7 +2,7 @@
 
 A run starts the rig at its initial state and the controller's observer at the first
 measurement (rates zero, as the Modelica ``Examples.ClosedLoop*`` bind it): the scenarios
-(:mod:`cosim.scenario`) and the bridge (:mod:`hardware_io.bridge`) take the names from here.
+(:mod:`ip3d.cosim.scenario`) and the bridge (:mod:`ip3d.hardware_io.bridge`) take the names from here.
 The ``.ssd`` systems of ``cosim/systems`` are hand-written data that bind the same
 parameters; ``tests/test_one_source.py`` checks that they use these names, and that the
 FMUs declare them.

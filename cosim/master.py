@@ -10,7 +10,7 @@ e.g. the rig's voltages, the controller's measurements: :class:`PlanStep` ``now`
 ``later``). Every input is set once per communication point, with its source's value at
 t_k. The values are recorded; then every block steps from t_k to t_k + h with its inputs
 held (zero-order hold). A cycle of direct feedthrough is an algebraic loop:
-:class:`AlgebraicLoopError` names its ports. A failing block (:class:`~cosim.blocks.BlockError`)
+:class:`AlgebraicLoopError` names its ports. A failing block (:class:`~ip3d.cosim.blocks.BlockError`)
 stops the run with :class:`SimulationError`, which keeps the results up to the failure.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .blocks import BlockError, RunStopped
+from ip3d.cosim.blocks import BlockError, RunStopped
 
 __all__ = ["Connection", "System", "Result", "AlgebraicLoopError", "SimulationError", "SimulationInterrupted",
            "RecordTooLarge", "MAX_RECORD_BYTES", "SINK_ROWS", "PlanStep", "evaluation_order", "connection_plan",
@@ -289,7 +289,7 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
     progress : bool or str
         Show a progress bar (labelled with the string) for runs longer than a second.
     sink : object, optional
-        Receives the rows while the run goes on (a :class:`cosim.results.CsvStream`):
+        Receives the rows while the run goes on (a :class:`ip3d.cosim.results.CsvStream`):
         ``open(names, units)`` before the first block starts (``time`` first, then every
         port), ``write(rows)`` every :data:`SINK_ROWS` points and at the end, however the
         run ends. The caller closes it.
@@ -298,7 +298,7 @@ def simulate(system: System, duration: float, step: float = 1e-3, start_time: fl
     -------
     Result
         Every port of every block at each communication point, with units. A run that a
-        block ended on purpose (:class:`~cosim.blocks.RunStopped`, e.g. the rod fell) is
+        block ended on purpose (:class:`~ip3d.cosim.blocks.RunStopped`, e.g. the rod fell) is
         returned up to that point, ``complete`` False and its ``outcome`` and ``reason`` set.
 
     Raises

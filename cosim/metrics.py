@@ -36,7 +36,7 @@ def settling_time(time, signal, target=0.0, band=0.02):
 
 def scenario_summary(result, setpoint_steps=()) -> dict:
     """Figures of a co-simulated scenario: the one run summary, of ``ip3d simulate``'s
-    ``summary.json`` and of the references' ``NAME.json`` (:mod:`cosim.references`).
+    ``summary.json`` and of the references' ``NAME.json`` (:mod:`ip3d.cosim.references`).
 
     The start transient is measured up to the first setpoint step; after it, the 2 %
     settling time and the overshoot of the stepped cart axis, relative to the step size.
@@ -44,7 +44,7 @@ def scenario_summary(result, setpoint_steps=()) -> dict:
 
     Parameters
     ----------
-    result : cosim.master.Result
+    result : ip3d.cosim.master.Result
         At least ``rig.psi``, ``rig.theta``, ``rig.x``, ``rig.y``, ``controller.Vx``,
         ``controller.Vy``; ``setpoints.x_ref`` / ``setpoints.y_ref`` if the run has
         setpoints (else 0), the ``camera.*`` truth signals of the vision sensor if any.

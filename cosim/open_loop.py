@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import write_csv, write_json
+from ip3d.cosim.results import write_csv, write_json
 
 __all__ = ["simulate_open_loop", "plot_open_loop"]
 

@@ -26,7 +26,7 @@ def comparison_title(scenarios: dict, outcomes: dict | None = None) -> str:
     Parameters
     ----------
     scenarios : dict
-        Label -> :class:`cosim.scenario.Scenario` of each run plotted.
+        Label -> :class:`ip3d.cosim.scenario.Scenario` of each run plotted.
     outcomes : dict, optional
         Label -> outcome; one that is not ``ok`` is named after the label.
 
@@ -53,7 +53,7 @@ def comparison_title(scenarios: dict, outcomes: dict | None = None) -> str:
 def plot_runs(runs: dict, path: Path, title: str) -> Path:
     """Angles, cart positions (with setpoints), voltages and the top view of sphere and cart.
 
-    ``runs`` maps a label to a :class:`cosim.master.Result` of a scenario; ``title`` names
+    ``runs`` maps a label to a :class:`ip3d.cosim.master.Result` of a scenario; ``title`` names
     them (:func:`comparison_title`).
     """
     import matplotlib

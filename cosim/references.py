@@ -6,11 +6,11 @@ For each scenario ``cosim/scenarios/NAME.toml`` the reference is a pair of files
 ``NAME.csv`` and ``NAME.units.json``
     The kept signals (:data:`SIGNALS`) at every :data:`DECIMATION`-th communication point
     (every 10 ms at the 1 ms step; about 64 kB for 8 s at 7 significant digits, where
-    every 5 ms would exceed 100 kB), in the results' CSV dialect (:mod:`cosim.results`:
+    every 5 ms would exceed 100 kB), in the results' CSV dialect (:mod:`ip3d.cosim.results`:
     the header names the signals, their units are in the units file).
 ``NAME.json``
     The scenario's name, label, duration and step, the tube parameters the reference is
-    checked with and the summary figures (:func:`cosim.metrics.scenario_summary`, as
+    checked with and the summary figures (:func:`ip3d.cosim.metrics.scenario_summary`, as
     ``ip3d simulate`` gives them) of the run it was made from.
 
 The references are taken with the camera as the ideal sampled sensor (123 frames/s, the
@@ -48,7 +48,7 @@ The defaults (:data:`DEFAULT_TUBE`) and why:
     A floor for signals that stay near zero (far below the camera's resolution, an
     encoder count and the drives' resolution), so that round-off alone cannot fail them.
 
-``python -m cosim.references`` checks the current runs against the references (exit 1 on
+``python -m ip3d.cosim.references`` checks the current runs against the references (exit 1 on
 a violation); ``--update`` (``make update-references``) regenerates them on purpose and
 prints how the summary figures moved.
 """
@@ -65,8 +65,8 @@ import numpy as np
 
 from ip3d.paths import SCENARIO_DIR, SOURCE_ROOT
 
-from .metrics import scenario_summary
-from .results import ResultsError, read_results, units_path, write_csv, write_json
+from ip3d.cosim.metrics import scenario_summary
+from ip3d.cosim.results import ResultsError, read_results, units_path, write_csv, write_json
 
 __all__ = ["SIGNALS", "DECIMATION", "DEFAULT_TUBE", "REFERENCE_DIR", "Tube", "Violation", "Report", "Reference",
            "tube", "compare", "reference_from_result", "write_reference", "read_reference",
@@ -232,8 +232,8 @@ def reference_from_result(result, scenario, decimation: int = DECIMATION, tube_:
 
     Parameters
     ----------
-    result : cosim.master.Result
-    scenario : cosim.scenario.Scenario
+    result : ip3d.cosim.master.Result
+    scenario : ip3d.cosim.scenario.Scenario
     """
     keep = slice(None, None, decimation)
     meta = {"scenario": scenario.path.stem, "label": scenario.label, "duration_s": scenario.duration,
@@ -262,7 +262,7 @@ def read_reference(name: str, directory: Path = REFERENCE_DIR) -> Reference:
     ------
     FileNotFoundError
         No ``NAME.csv`` or ``NAME.json``.
-    cosim.results.ResultsError
+    ip3d.cosim.results.ResultsError
         A CSV that is not a whole reference (cut short, a cell not a number...).
     """
     directory = Path(directory)
@@ -276,16 +276,16 @@ def read_reference(name: str, directory: Path = REFERENCE_DIR) -> Reference:
 
 
 def check_result(result, name: str, directory: Path = REFERENCE_DIR) -> Report:
-    """Compare a :class:`~cosim.master.Result` with the stored reference ``name``."""
+    """Compare a :class:`~ip3d.cosim.master.Result` with the stored reference ``name``."""
     return compare(read_reference(name, directory), result.time, result.columns)
 
 
 def _prepare(echo=lambda *_: None) -> None:
     """Build (or find up to date) the FMUs and the SSP system files."""
-    from fmus.build import FMU_DIR, build_fmus
+    from ip3d.fmus.build import FMU_DIR, build_fmus
     from ip3d.paths import SYSTEMS_BUILD_DIR
 
-    from .ssp import build_systems
+    from ip3d.cosim.ssp import build_systems
 
     build_fmus(echo=echo)
     build_systems(FMU_DIR, SYSTEMS_BUILD_DIR, echo=echo)
@@ -313,7 +313,7 @@ def _movement_table(old: dict | None, new: dict) -> list[str]:
 def load_reference_scenario(path: Path):
     """The scenario at ``path`` as references are taken: a vision camera becomes the ideal
     sampled camera with the same rate and latency (see the module docstring)."""
-    from .scenario import load_scenario
+    from ip3d.cosim.scenario import load_scenario
 
     scenario = load_scenario(path)
     if scenario.sensor.kind == "vision":
@@ -322,11 +322,11 @@ def load_reference_scenario(path: Path):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m cosim.references [--update] [--scenario NAME]``; returns the exit status."""
-    from .master import SimulationError
-    from .scenario import ScenarioError, run_scenario
+    """``python -m ip3d.cosim.references [--update] [--scenario NAME]``; returns the exit status."""
+    from ip3d.cosim.master import SimulationError
+    from ip3d.cosim.scenario import ScenarioError, run_scenario
 
-    parser = argparse.ArgumentParser(prog="python -m cosim.references",
+    parser = argparse.ArgumentParser(prog="python -m ip3d.cosim.references",
                                      description="Check the default scenarios against their golden trajectories "
                                                  "(tolerance tubes), or regenerate them with --update.")
     parser.add_argument("--update", action="store_true", help="regenerate the references, print how the summaries moved")

@@ -109,7 +109,7 @@ class CsvStream:
             The CSV or its units file cannot be written, or ``path`` is there and is not
             a regular file (a device or a pipe has no place for the units beside it).
         """
-        from .files import OutputError, atomic_write
+        from ip3d.cosim.files import OutputError, atomic_write
 
         names = list(names)
         _check_names(self.path, names)

@@ -12,14 +12,14 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ip3d.paths import SCENARIO_DIR  # re-exported (in __all__): cosim.scenario.SCENARIO_DIR is used widely
+from ip3d.paths import SCENARIO_DIR  # re-exported (in __all__): ip3d.cosim.scenario.SCENARIO_DIR is used widely
 
-from .blocks import FallMonitor, FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
-from .interfaces import MEASURED_STATES, RIG_START, observer_start
-from .master import Connection, RecordTooLarge, Result, System, check_record_size, simulate
-from .ssp import SspError, read_ssp
-from .vision.calibration import CalibrationError
-from .vision.camera import HEIGHT_M, Camera
+from ip3d.cosim.blocks import FallMonitor, FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
+from ip3d.cosim.interfaces import MEASURED_STATES, RIG_START, observer_start
+from ip3d.cosim.master import Connection, RecordTooLarge, Result, System, check_record_size, simulate
+from ip3d.cosim.ssp import SspError, read_ssp
+from ip3d.cosim.vision.calibration import CalibrationError
+from ip3d.cosim.vision.camera import HEIGHT_M, Camera
 
 __all__ = ["ScenarioError", "Scenario", "Sensor", "Limits", "load_scenario", "parse_scenario", "build_system",
            "assemble_system", "run_scenario", "SCENARIO_DIR"]
@@ -39,7 +39,7 @@ class Sensor:
 
     ``kind``: ``"ideal"`` samples the plant's angles at the camera rate (with optional
     noise and quantization), ``"vision"`` renders frames and measures them with the vision
-    pipeline (:mod:`cosim.vision`), ``"direct"`` inserts no sensor blocks.
+    pipeline (:mod:`ip3d.cosim.vision`), ``"direct"`` inserts no sensor blocks.
     """
 
     kind: str = "ideal"
@@ -279,7 +279,7 @@ def build_system(scenario: Scenario) -> tuple[System, object]:
     Checks everything a run needs before it starts: the system's components, the
     scenario's parameters against the FMUs' model descriptions (a parameter, within its
     min and max) and the memory of the run's record. Returns the system and the opened
-    :class:`~cosim.ssp.SspSystem` (call its ``cleanup``); on an error nothing is left behind.
+    :class:`~ip3d.cosim.ssp.SspSystem` (call its ``cleanup``); on an error nothing is left behind.
     """
     try:
         ssp = read_ssp(scenario.system)
@@ -296,7 +296,7 @@ def assemble_system(scenario: Scenario, ssp, make_fmu_block=FmuBlock) -> System:
     """The master's system of a scenario on an opened ``.ssp`` (see :func:`build_system`).
 
     ``make_fmu_block(name, path, parameters)`` gives the block of each FMU component
-    (default: a new :class:`~cosim.blocks.FmuBlock`; ``ip3d sweep`` passes blocks it reuses).
+    (default: a new :class:`~ip3d.cosim.blocks.FmuBlock`; ``ip3d sweep`` passes blocks it reuses).
     """
     if "rig" not in ssp.components or "controller" not in ssp.components:
         raise ScenarioError(f"{scenario.path}: system {ssp.name} needs components 'rig' and 'controller'")
@@ -412,8 +412,8 @@ _CALIBRATIONS: dict = {}
 
 def _vision_block(scenario: Scenario, rig: FmuBlock):
     """The vision sensor of a scenario, calibrated like a rig: from a rendered sheet."""
-    from .vision.camera import rotation
-    from .vision.sensor import VisionSensor
+    from ip3d.cosim.vision.camera import rotation
+    from ip3d.cosim.vision.sensor import VisionSensor
 
     if "l" not in rig.variables:
         raise ScenarioError(f"{scenario.path} [sensor]: kind = \"vision\" needs the rod length, the rig's parameter "
@@ -428,8 +428,8 @@ def _vision_block(scenario: Scenario, rig: FmuBlock):
     if key not in _CALIBRATIONS:  # the calibration of a camera set-up, once per process
         import numpy as np
 
-        from .vision.calibration import calibrate
-        from .vision.render import render_calibration_sheet
+        from ip3d.cosim.vision.calibration import calibrate
+        from ip3d.cosim.vision.render import render_calibration_sheet
 
         _CALIBRATIONS[key] = calibrate(render_calibration_sheet(camera, rng=np.random.default_rng(7)))
     return VisionSensor("camera", camera, _CALIBRATIONS[key], rod_length=rod_length, latency=sensor.camera_latency_s,
@@ -440,11 +440,11 @@ def _vision_block(scenario: Scenario, rig: FmuBlock):
 def run_scenario(scenario: Scenario | Path, progress: bool = False, sink=None, prepared=None) -> Result:
     """Build and simulate a scenario.
 
-    ``sink`` receives the rows as they are computed (see :func:`cosim.master.simulate`);
+    ``sink`` receives the rows as they are computed (see :func:`ip3d.cosim.master.simulate`);
     ``prepared`` is the ``(system, ssp)`` of :func:`build_system` if already built (it is
     cleaned up here). A run that the fall limit or the lost-tracking timeout ended is
-    returned with its ``outcome``; raises :class:`~cosim.master.SimulationError` (a block
-    failed) or :class:`~cosim.master.SimulationInterrupted` (Ctrl-C) with the partial result.
+    returned with its ``outcome``; raises :class:`~ip3d.cosim.master.SimulationError` (a block
+    failed) or :class:`~ip3d.cosim.master.SimulationInterrupted` (Ctrl-C) with the partial result.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)

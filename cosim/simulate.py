@@ -11,11 +11,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .master import SimulationError, SimulationInterrupted
-from .metrics import scenario_summary
-from .plots import comparison_title, plot_runs
-from .results import CsvStream, write_json
-from .scenario import SCENARIO_DIR, Scenario, ScenarioError, build_system, load_scenario, run_scenario
+from ip3d.cosim.master import SimulationError, SimulationInterrupted
+from ip3d.cosim.metrics import scenario_summary
+from ip3d.cosim.plots import comparison_title, plot_runs
+from ip3d.cosim.results import CsvStream, write_json
+from ip3d.cosim.scenario import SCENARIO_DIR, Scenario, ScenarioError, build_system, load_scenario, run_scenario
 
 __all__ = ["default_scenarios", "load_scenarios", "prepare", "run_all", "run_prepared", "TABLE",
            "ScenariosFailed"]
@@ -65,7 +65,7 @@ def load_scenarios(paths: list[Path]) -> list[Scenario]:
 
 
 def prepare(scenarios: list[Scenario]) -> list[tuple]:
-    """``(system, ssp)`` of every scenario (:func:`~cosim.scenario.build_system`): all are
+    """``(system, ssp)`` of every scenario (:func:`~ip3d.cosim.scenario.build_system`): all are
     checked before any runs. On an error the ones built are cleaned up."""
     prepared = []
     try:

@@ -4,7 +4,7 @@ An ``.ssp`` is a zip holding ``SystemStructure.ssd`` and the FMUs it names under
 ``resources/``; other SSP tools (FMPy's ``fmpy.ssp``, OMSimulator, ...) can load it. This
 module reads the subset the project writes: one system of FMU components with Real
 connectors, inline parameter sets, and connections, after validating the ``.ssd`` against
-the SSP 1.0 schema. ``python -m cosim.ssp`` packs the systems (``make fmus`` runs it).
+the SSP 1.0 schema. ``python -m ip3d.cosim.ssp`` packs the systems (``make fmus`` runs it).
 """
 from __future__ import annotations
 

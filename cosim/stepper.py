@@ -1,7 +1,7 @@
 """A compiled stepping loop (``cosim/stepper.c``): the master's loop in C, bit-identical to it.
 
-``simulate_compiled`` runs what :func:`cosim.master.simulate` runs, from the same connection
-plan (:func:`cosim.master.connection_plan`), calling the FMUs' ``fmi2SetReal``,
+``simulate_compiled`` runs what :func:`ip3d.cosim.master.simulate` runs, from the same connection
+plan (:func:`ip3d.cosim.master.connection_plan`), calling the FMUs' ``fmi2SetReal``,
 ``fmi2GetReal`` and ``fmi2DoStep`` directly from C: the results are the Python master's, bit
 for bit. The library is compiled with the C compiler the FMUs are built with, once per
 source version, into ``build/stepper/``.
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .blocks import BlockError, FmuBlock, RunStopped
-from .master import (Result, SimulationError, SimulationInterrupted, System, check_record_size, connection_plan,
+from ip3d.cosim.blocks import BlockError, FmuBlock, RunStopped
+from ip3d.cosim.master import (Result, SimulationError, SimulationInterrupted, System, check_record_size, connection_plan,
                      evaluation_order)
 
 __all__ = ["library", "simulate_compiled"]
@@ -50,7 +50,7 @@ def library(folder: Path | None = None) -> ctypes.CDLL:
     global _LIBRARY
     if _LIBRARY is not None:
         return _LIBRARY
-    from fmus.build import FMU_DIR, BuildError, c_compiler
+    from ip3d.fmus.build import FMU_DIR, BuildError, c_compiler
 
     source = SOURCE.read_bytes()
     folder = Path(folder or FMU_DIR.parent / "stepper")
@@ -113,11 +113,11 @@ def _python_callback(system: System, plan, rows: np.ndarray, times: np.ndarray, 
 
 
 def simulate_compiled(system: System, duration: float, step: float = 1e-3, start_time: float = 0.0) -> Result:
-    """:func:`cosim.master.simulate`, stepped in C (no ``sink``, no progress bar).
+    """:func:`ip3d.cosim.master.simulate`, stepped in C (no ``sink``, no progress bar).
 
-    Returns the same :class:`~cosim.master.Result` (a run a block ended on purpose with its
-    ``outcome``) and raises the same :class:`~cosim.master.SimulationError` (an FMU or block
-    failed) and :class:`~cosim.master.SimulationInterrupted` (Ctrl-C), with the rows so far.
+    Returns the same :class:`~ip3d.cosim.master.Result` (a run a block ended on purpose with its
+    ``outcome``) and raises the same :class:`~ip3d.cosim.master.SimulationError` (an FMU or block
+    failed) and :class:`~ip3d.cosim.master.SimulationInterrupted` (Ctrl-C), with the rows so far.
     """
     order = evaluation_order(system)
     check_record_size(system, duration, step)

@@ -15,7 +15,7 @@ Variables differentiated the same way become related too: ``a.w = der(a.phi)`` a
 ``a.w = b.w``; the rule is applied until nothing changes. This is the part of index
 reduction that connect() needs for rigid couplings and ideal gears; a constraint that is
 not of this form still makes the model structurally singular (refused, naming the
-equations, by :mod:`fmus.symbolic`).
+equations, by :mod:`ip3d.fmus.symbolic`).
 
 A representative keeps the ``start`` of a member with ``fixed = true`` (mapped through the
 relation); two members with ``fixed = true`` must agree, else the model is refused (its
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .flat import Equation, FlatModel, FlatModelError, Statement, WhenClause
+from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Statement, WhenClause
 
 __all__ = ["merge_aliased_states"]
 

@@ -22,9 +22,9 @@ from pathlib import Path
 from ip3d.paths import CATALOG, FMU_DIR, PACKAGE_DIR, SOURCE_ROOT
 from ip3d.paths import WORK_ROOT as ROOT
 
-from . import aliases, codegen, frontend, rumoca_ir, symbolic
-from .flat import FlatModelError
-from .model_description import Experiment, model_description
+from ip3d.fmus import aliases, codegen, frontend, rumoca_ir, symbolic
+from ip3d.fmus.flat import FlatModelError
+from ip3d.fmus.model_description import Experiment, model_description
 
 __all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "load_catalog",
            "check_generated", "generated_from_lines",

@@ -22,7 +22,7 @@ def add_commands(commands) -> None:
 
 def _refusal(args) -> str | None:
     """Why the arguments cannot be built, checked before any work (exit 2), or None."""
-    from . import build
+    from ip3d.fmus import build
 
     if args.model_class and args.names:
         return "give either FMU names of the catalog or --class, not both"
@@ -47,8 +47,8 @@ def _refusal(args) -> str | None:
 
 def run_build(args) -> int:
     """Build; 0 when every FMU is built or up to date, 1 when a build failed, 2 for refused arguments."""
-    from . import build
-    from .frontend import ModelicaError
+    from ip3d.fmus import build
+    from ip3d.fmus.frontend import ModelicaError
 
     problem = _refusal(args)
     if problem:

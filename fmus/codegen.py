@@ -15,7 +15,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .symbolic import SymbolicModel
+from ip3d.fmus.symbolic import SymbolicModel
 
 __all__ = ["casadi_functions", "write_sources", "SHELL_DIR", "SHELL_SOURCES"]
 

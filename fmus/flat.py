@@ -1,6 +1,6 @@
 """The flat model the back end compiles: variables, equations, when clauses, asserts.
 
-:mod:`fmus.rumoca_ir` fills it from rumoca's flat IR; :mod:`fmus.symbolic` turns it into
+:mod:`ip3d.fmus.rumoca_ir` fills it from rumoca's flat IR; :mod:`ip3d.fmus.symbolic` turns it into
 CasADi expressions. Expressions are small tuples whose first item names their kind:
 
     ("num", float) ("bool", bool) ("str", text) ("enum", type, ordinal) ("time",)
@@ -13,14 +13,14 @@ CasADi expressions. Expressions are small tuples whose first item names their ki
     ("array", items)  ("hcat", items)  ("vcat", items)   {..}, [a, b], [a; b]
     ("range", start, step, stop)  ("tuple", items)
 
-Every equation, statement and variable carries the :class:`~fmus.frontend.SourceLocation`
+Every equation, statement and variable carries the :class:`~ip3d.fmus.frontend.SourceLocation`
 of the ``.mo`` text it came from, and that text, for messages.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .frontend import SourceLocation
+from ip3d.fmus.frontend import SourceLocation
 
 __all__ = ["Expr", "FlatModelError", "Variable", "Equation", "Statement", "WhenClause",
            "Assertion", "Function", "FlatModel"]

@@ -1,9 +1,9 @@
 """Modelica front end: the rumoca compiler flattens a model to its structured flat IR.
 
 The seam between the front end and the rest of the pipeline is rumoca's flat IR
-(``Model.to_dict("flat")``), read by :mod:`fmus.rumoca_ir`: it holds every equation,
+(``Model.to_dict("flat")``), read by :mod:`ip3d.fmus.rumoca_ir`: it holds every equation,
 ``when`` clause, algorithm and source span, where the printed Base Modelica text leaves
-events and algorithms out. rumoca runs in a subprocess (``python -m fmus.frontend``) so
+events and algorithms out. rumoca runs in a subprocess (``python -m ip3d.fmus.frontend``) so
 that a crash inside it (it can overflow its stack on very deep expressions) becomes an
 error message instead of taking the build down.
 
@@ -201,7 +201,7 @@ def flatten(package_dir: Path | str, model: str) -> FlatSource:
     package_dir = Path(package_dir).resolve()
     # deep expressions are deep JSON trees: the reader and the back end recurse through them
     sys.setrecursionlimit(max(sys.getrecursionlimit(), RECURSION_LIMIT))
-    command = [sys.executable, "-m", "fmus.frontend", str(package_dir), model]
+    command = [sys.executable, "-m", "ip3d.fmus.frontend", str(package_dir), model]
     try:
         completed = subprocess.run(command, capture_output=True, timeout=FRONTEND_TIMEOUT,
                                    cwd=Path(__file__).resolve().parent.parent)
@@ -366,7 +366,7 @@ def _explain(text: str, package_dir: Path, model: str) -> ModelicaError:
 
 
 def _worker(argv: list[str]) -> int:
-    """``python -m fmus.frontend PACKAGE_DIR CLASS``: the flat IR as JSON on stdout."""
+    """``python -m ip3d.fmus.frontend PACKAGE_DIR CLASS``: the flat IR as JSON on stdout."""
     sys.setrecursionlimit(RECURSION_LIMIT)
     package_dir, model = Path(argv[0]), argv[1]
     try:

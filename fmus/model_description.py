@@ -1,4 +1,4 @@
-"""The FMI 2.0 ``modelDescription.xml`` of a :class:`~fmus.symbolic.SymbolicModel`.
+"""The FMI 2.0 ``modelDescription.xml`` of a :class:`~ip3d.fmus.symbolic.SymbolicModel`.
 
 Value references follow the shell's layout (``fmus/shell/ip3d_model.h``): parameters,
 calculated parameters, states, derivatives, inputs, algebraics, then the shell's solver
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .symbolic import SymbolicModel
-from .units import UnitError, base_units
+from ip3d.fmus.symbolic import SymbolicModel
+from ip3d.fmus.units import UnitError, base_units
 
 __all__ = ["Experiment", "model_description", "SHELL_VARIABLES", "DISPLAY_UNITS"]
 

@@ -1,17 +1,17 @@
 """Reader of rumoca's flat IR (``Model.to_dict("flat")``, rumoca 0.10) into a FlatModel.
 
 The IR is a tree of tagged dictionaries (``{"Binary": {...}}``, ``{"VarRef": {...}}``).
-Every tag this reader knows becomes an expression tuple of :mod:`fmus.flat`; any other
-tag, field or form is a :class:`~fmus.flat.FlatModelError` naming it with the file and
+Every tag this reader knows becomes an expression tuple of :mod:`ip3d.fmus.flat`; any other
+tag, field or form is a :class:`~ip3d.fmus.flat.FlatModelError` naming it with the file and
 line of the ``.mo`` source it came from -- never skipped. That is what keeps a model the
 back end does not understand from becoming a wrong FMU.
 """
 from __future__ import annotations
 
-from .flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
+from ip3d.fmus.flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
                    WhenClause)
-from .connectors import connector_refusal, equation_origin
-from .frontend import FlatSource
+from ip3d.fmus.connectors import connector_refusal, equation_origin
+from ip3d.fmus.frontend import FlatSource
 
 __all__ = ["read_flat_ir"]
 
@@ -293,7 +293,7 @@ _KNOWN_KEYS = {
 
 
 def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
-    """The :class:`~fmus.flat.FlatModel` of a flattened class.
+    """The :class:`~ip3d.fmus.flat.FlatModel` of a flattened class.
 
     Raises
     ------

@@ -1,4 +1,4 @@
-"""Back end: a :class:`~fmus.flat.FlatModel` becomes CasADi expressions.
+"""Back end: a :class:`~ip3d.fmus.flat.FlatModel` becomes CasADi expressions.
 
 Continuous part. The equations that do not define a discrete variable are residuals
 ``lhs - rhs = 0`` in the unknowns (state derivatives and Real algebraic variables). They are
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .flat import Equation, FlatModel, FlatModelError, Variable
+from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Variable
 
 __all__ = ["ModelStructureError", "ScalarVariable", "SymbolicModel", "build_symbolic"]
 

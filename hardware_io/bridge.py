@@ -25,15 +25,15 @@ import numpy as np
 
 from ip3d.paths import CALIBRATION_FILE
 
-from . import protocol as P
-from .camera_source import CameraSource
-from .log import CycleLog
-from .pacing import (AUTO_PRIORITY, CPU_LATENCY_DEVICE, RT_TIME_LIMIT_S, enter_realtime, hold_cpu_wakeup_latency,
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.camera_source import CameraSource
+from ip3d.hardware_io.log import CycleLog
+from ip3d.hardware_io.pacing import (AUTO_PRIORITY, CPU_LATENCY_DEVICE, RT_TIME_LIMIT_S, enter_realtime, hold_cpu_wakeup_latency,
                      leave_realtime, realtime_allowed, release_cpu_wakeup_latency)
-from .pacing import reschedule
-from .signing import Signer, Verifier
-from .transport import LinkError, open_link
-from .vision_process import VisionProcess
+from ip3d.hardware_io.pacing import reschedule
+from ip3d.hardware_io.signing import Signer, Verifier
+from ip3d.hardware_io.transport import LinkError, open_link
+from ip3d.hardware_io.vision_process import VisionProcess
 
 __all__ = ["BridgeConfig", "Bridge", "BridgeState", "BridgeStop", "drive_voltage"]
 
@@ -121,21 +121,21 @@ class BridgeConfig:
 
     def key(self) -> bytes | None:
         """The key of ``key_file`` (None without one); OptionError names --key-file."""
-        from .options import OptionError
-        from .signing import KeyFileError, read_key_file
+        from ip3d.hardware_io.options import OptionError
+        from ip3d.hardware_io.signing import KeyFileError, read_key_file
 
         try:
             return read_key_file(self.key_file) if self.key_file is not None else None
         except KeyFileError as error:
             raise OptionError(f"--key-file {error}") from None
-    view: str | None = None  # [HOST:]PORT of the live view in the browser (hardware_io.view); None: none
+    view: str | None = None  # [HOST:]PORT of the live view in the browser (ip3d.hardware_io.view); None: none
 
     def check(self) -> None:
         """Refuse what the run cannot use, before anything is opened (OptionError names
         the option): numbers out of range or not finite, a bad rig URL or camera source,
         a controller FMU without the controller's interface, a bad calibration file."""
-        from .options import OptionError, fmu_interface, require_number, require_realtime_priority
-        from .transport import parse_url
+        from ip3d.hardware_io.options import OptionError, fmu_interface, require_number, require_realtime_priority
+        from ip3d.hardware_io.transport import parse_url
 
         for name in ("v_max", "rod_length"):  # None: the models' value, taken below
             if getattr(self, name) is not None:
@@ -151,7 +151,7 @@ class BridgeConfig:
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
         if self.view is not None:
-            from .view import parse_address
+            from ip3d.hardware_io.view import parse_address
 
             parse_address(self.view)
         if self.vision not in ("loop", "process"):
@@ -200,7 +200,7 @@ def _drive_limit(description, fmu) -> float:
 def _start_value(description, fmu, name: str, option: str) -> float:
     """The FMU's default of parameter ``name`` (OptionError unless positive and finite,
     naming ``option``, the setting to give instead)."""
-    from .options import OptionError
+    from ip3d.hardware_io.options import OptionError
 
     start = next((v.start for v in description.modelVariables if v.name == name), None)
     try:
@@ -215,9 +215,9 @@ def _start_value(description, fmu, name: str, option: str) -> float:
 def _model_default(name: str, option: str, what: str) -> float:
     """The models' value of the Rig's parameter ``name`` (``l``, ``V_max``), from the built
     Rig FMU: the default of a setting the run needs but no FMU it runs carries."""
-    from fmus.build import FMU_DIR
+    from ip3d.fmus.build import FMU_DIR
 
-    from .options import OptionError, fmu_interface
+    from ip3d.hardware_io.options import OptionError, fmu_interface
 
     rig_fmu = FMU_DIR / "Rig.fmu"
     if not rig_fmu.is_file():
@@ -235,9 +235,9 @@ SETPOINT = (0.0, 0.0)  # [m] x_ref, y_ref given to the controller: the table's c
 
 def _load_calibration(path):
     """The camera calibration (OptionError naming the file and what is wrong)."""
-    from cosim.vision.calibration import Calibration, CalibrationError
+    from ip3d.cosim.vision.calibration import Calibration, CalibrationError
 
-    from .options import OptionError
+    from ip3d.hardware_io.options import OptionError
 
     if path is None:
         raise OptionError("--calibration: a calibration file is needed with --camera (run ip3d calibrate IMAGE)")
@@ -249,7 +249,7 @@ def _load_calibration(path):
 
 def check_camera_source(source: str) -> None:
     """Refuse a camera source that cannot be one (OptionError); devices are tried at open."""
-    from .options import OptionError
+    from ip3d.hardware_io.options import OptionError
 
     try:
         CameraSource.check(source)
@@ -314,7 +314,7 @@ class Bridge:
         """``echo``: a callable taking each message line instead of the ``ip3d.bridge`` logger."""
         self.config = config
         self._echo = echo
-        self.view = None  # the live view's channel (hardware_io.view.ViewChannel) with --view
+        self.view = None  # the live view's channel (ip3d.hardware_io.view.ViewChannel) with --view
         self.state = BridgeState.IDLE
         self.clock = time.perf_counter  # [s]; the same clock as the vision process's times
         self.start = 0.0  # clock() at the start of run(): every time of the run counts from it
@@ -322,7 +322,7 @@ class Bridge:
         self.camera = None  # CameraSource (vision in the loop), VisionProcess (beside it), None (open loop)
         self.calibration = None  # with the vision in the loop: the camera calibration ...
         self.detector = None  # ... and the sphere detector
-        self.controller_block = None  # the controller FMU (cosim.blocks.FmuBlock) once started
+        self.controller_block = None  # the controller FMU (ip3d.cosim.blocks.FmuBlock) once started
         self.stop_requested = None  # the name of the signal that asked to stop
         self._previous_handlers: dict = {}  # the signal handlers before the run's own
         self._previous_scheduling = None  # what pacing.enter_realtime changed, to give back at the stop
@@ -482,7 +482,7 @@ class Bridge:
         searched = self.detector.last  # the tracking window's centre (None: a full search)
         found = self.detector.detect(image)
         if self.view is not None and self.view.wants_frame(arrival):
-            from .view.bridge_view import search_window
+            from ip3d.hardware_io.view.bridge_view import search_window
 
             self.view.offer_frame(arrival, image, found.found, found.u, found.v, search_window(self.detector, searched))
         if found.found:
@@ -513,7 +513,7 @@ class Bridge:
                     self.frames_in_slack += 1
 
     def _measure(self, X: float, Y: float, seen: float) -> None:
-        from cosim.vision.angles import tilt_angles
+        from ip3d.cosim.vision.angles import tilt_angles
 
         if self.telemetry is None:
             return
@@ -532,7 +532,7 @@ class Bridge:
         OptionError
             A config value or file the run cannot use (before anything is opened).
         """
-        from .options import OptionError
+        from ip3d.hardware_io.options import OptionError
 
         cfg = self.config
         cfg.check()
@@ -542,7 +542,7 @@ class Bridge:
         self.start = self.clock()
         live = None
         if cfg.view is not None:  # before the log and the link: a port in use is refused before either
-            from .view.bridge_view import open_view
+            from ip3d.hardware_io.view.bridge_view import open_view
 
             live = open_view(self)
         try:
@@ -624,7 +624,7 @@ class Bridge:
                     " (idle class: it needs an otherwise idle machine)" if idle else " (normal class)"))
                 self.camera = VisionProcess(cfg.camera, cfg.calibration, idle=idle)
             elif cfg.camera:
-                from cosim.vision.detect import SphereDetector
+                from ip3d.cosim.vision.detect import SphereDetector
 
                 self.calibration = _load_calibration(cfg.calibration)
                 self.detector = SphereDetector()
@@ -931,8 +931,8 @@ class Bridge:
 
     def _controller(self, psi, x, theta, y):
         """The controller FMU, started at the first measurement; returns step(t, dt, ...)."""
-        from cosim.blocks import FmuBlock
-        from cosim.interfaces import observer_start
+        from ip3d.cosim.blocks import FmuBlock
+        from ip3d.cosim.interfaces import observer_start
 
         path = Path(self.config.fmu)
         block = FmuBlock("controller", path, self.config.parameters)

@@ -9,10 +9,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from cosim.vision.camera import Camera
+from ip3d.cosim.vision.camera import Camera
 
-from .camera_stream import CameraFrameAssembler
-from .transport import LinkError
+from ip3d.hardware_io.camera_stream import CameraFrameAssembler
+from ip3d.hardware_io.transport import LinkError
 
 __all__ = ["CameraSource"]
 
@@ -36,7 +36,7 @@ class CameraSource:
         if self.kind == "udp":
             import socket
 
-            from .transport import parse_url, resolve_udp
+            from ip3d.hardware_io.transport import parse_url, resolve_udp
 
             url = parse_url(source)
             self.peer = resolve_udp(source, url.host, url.port)
@@ -66,7 +66,7 @@ class CameraSource:
         tried when opened."""
         path = Path(source)
         if source.startswith("udp://"):
-            from .transport import parse_url
+            from ip3d.hardware_io.transport import parse_url
 
             parse_url(source)
             return "udp"
@@ -157,7 +157,7 @@ class CameraSource:
             while self.queue:
                 frames.append(self.queue.popleft())
         else:
-            from cosim.vision.images import read_grey
+            from ip3d.cosim.vision.images import read_grey
 
             if self.started is None:
                 self.started = now

@@ -15,7 +15,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from .protocol import check_uint
+from ip3d.hardware_io.protocol import check_uint
 
 __all__ = [
     "CAMERA_MAGIC", "CAMERA_VERSION", "CAMERA_FORMAT_GREY8", "CAMERA_HEADER_SIZE", "CAMERA_MAX_PAYLOAD",

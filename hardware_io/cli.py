@@ -3,23 +3,23 @@ commands (registered by ``ip3d/cli.py``).
 
 Every option is checked before anything is opened (exit 2 with ``error: ...``); a run that
 fails is exit 1 with its reason. The defaults of the options are the fields' of
-:class:`~hardware_io.bridge.BridgeConfig` and :class:`~hardware_io.virtual_rig.RigConfig`
-(:func:`~hardware_io.options.add_config_option`), and a parsed command line becomes a config
-field by field (:func:`~hardware_io.options.config_from_args`).
+:class:`~ip3d.hardware_io.bridge.BridgeConfig` and :class:`~ip3d.hardware_io.virtual_rig.RigConfig`
+(:func:`~ip3d.hardware_io.options.add_config_option`), and a parsed command line becomes a config
+field by field (:func:`~ip3d.hardware_io.options.config_from_args`).
 """
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
-from . import bridge, virtual_rig
-from .bridge import BridgeConfig, BridgeStop
-from .console import add_verbosity_options, configure_logging
-from .options import (OptionError, add_config_option, config_from_args, parse_realtime_priority, parse_settings,
+from ip3d.hardware_io import bridge, virtual_rig
+from ip3d.hardware_io.bridge import BridgeConfig, BridgeStop
+from ip3d.hardware_io.console import add_verbosity_options, configure_logging
+from ip3d.hardware_io.options import (OptionError, add_config_option, config_from_args, parse_realtime_priority, parse_settings,
                       parse_window)
-from .pacing import AUTO_PRIORITY
-from .transport import LinkError
-from .virtual_rig import INJECTABLE_FAULTS, RigConfig, VirtualRig
+from ip3d.hardware_io.pacing import AUTO_PRIORITY
+from ip3d.hardware_io.transport import LinkError
+from ip3d.hardware_io.virtual_rig import INJECTABLE_FAULTS, RigConfig, VirtualRig
 
 __all__ = ["add_commands", "run_bridge", "run_rig", "run_rig_key"]
 
@@ -93,7 +93,7 @@ def run_rig(args) -> int:
     except OptionError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    from cosim.blocks import BlockError
+    from ip3d.cosim.blocks import BlockError
 
     try:
         return rig.serve()
@@ -118,7 +118,7 @@ def _add_rig_key(commands) -> None:
 
 def run_rig_key(args) -> int:
     """``ip3d rig-key FILE``: 0 when written, 2 when refused (the file exists, or cannot be made)."""
-    from .signing import KeyFileError, make_key_file
+    from ip3d.hardware_io.signing import KeyFileError, make_key_file
 
     try:
         make_key_file(args.file)
@@ -231,8 +231,8 @@ def run_bridge(args) -> int:
 
 # ---- ip3d plot-log, ip3d identify ----
 def _add_log_commands(commands) -> None:
-    from .identify import run_identify
-    from .plot import run_plot_log
+    from ip3d.hardware_io.identify import run_identify
+    from ip3d.hardware_io.plot import run_plot_log
 
     plot = commands.add_parser("plot-log", help="plot a bridge log (or, with --html, any run's CSV)")
     plot.add_argument("log", type=Path, help="a CSV log of ip3d bridge --log (with --html also a simulation's CSV "

@@ -29,7 +29,7 @@ def configure_logging(name: str, args) -> logging.Logger:
     """The logger ``name`` writing to standard output at the level ``args`` asks for.
 
     The handler is this logger's own (not the root's), so that a library user of
-    :class:`~hardware_io.bridge.Bridge` keeps their logging set-up; calling it again
+    :class:`~ip3d.hardware_io.bridge.Bridge` keeps their logging set-up; calling it again
     replaces the handler rather than doubling the lines.
     """
     logger = logging.getLogger(name)

@@ -152,11 +152,11 @@ def identify_log(log: dict) -> dict:
     known: where the voltage changed across them, the voltage over that interval is
     unknown and the fit restarts after it (see `fit_axis`).
 
-    Raises :class:`hardware_io.log.LogError` for a log that cannot give a fit (columns
+    Raises :class:`ip3d.hardware_io.log.LogError` for a log that cannot give a fit (columns
     missing, no rows, too few samples, no step, time going back) and :class:`IdentifyError`
     for a fit that failed; both name the file (``log.path`` of a log read by `read_log`).
     """
-    from .log import LogError, require
+    from ip3d.hardware_io.log import LogError, require
 
     path = getattr(log, "path", "the log")
     columns = [*AXES["x"], *AXES["y"]]
@@ -211,7 +211,7 @@ def _check_sequence_numbers(seq: np.ndarray, lines: np.ndarray, path) -> None:
     """Refuse a logged rig_seq that is not a telemetry frame's 16-bit sequence number; -1
     (the bridge's value before the first telemetry) and empty cells are allowed: then the
     rig's timestamps order the samples."""
-    from .log import LogError
+    from ip3d.hardware_io.log import LogError
 
     bad = np.flatnonzero(np.isfinite(seq) & (seq != -1) & ((seq < 0) | (seq > 65535) | (seq != np.round(seq))))
     if len(bad):
@@ -221,7 +221,7 @@ def _check_sequence_numbers(seq: np.ndarray, lines: np.ndarray, path) -> None:
 
 def _check_time_order(log: dict, name: str, path) -> None:
     """Refuse samples out of time order (the exact discretization needs dt > 0)."""
-    from .log import LogError
+    from ip3d.hardware_io.log import LogError
 
     finite = np.flatnonzero(np.isfinite(log["time"]))
     t = log["time"][finite]
@@ -236,7 +236,7 @@ def _check_time_order(log: dict, name: str, path) -> None:
 def run_identify(args) -> int:
     """The ``ip3d identify LOG`` command: exit 2 for a log that cannot give a fit, 1 for a
     fit that failed, 0 with the fits printed."""
-    from .log import LogError, read_log
+    from ip3d.hardware_io.log import LogError, read_log
 
     try:
         fits = identify_log(read_log(args.log))

@@ -1,7 +1,7 @@
 """The bridge's cycle log: one CSV row per control cycle, streamed to disk.
 
-The log is a CSV of the project's one dialect (:mod:`cosim.results`): a header of the
-column names (:data:`hardware_io.bridge.LOG_COLUMNS`), their units in ``NAME.units.json``
+The log is a CSV of the project's one dialect (:mod:`ip3d.cosim.results`): a header of the
+column names (:data:`ip3d.hardware_io.bridge.LOG_COLUMNS`), their units in ``NAME.units.json``
 beside it, so that pandas and FMPy read it as it is. Rows are flushed every
 ``flush_every`` cycles (default 10, i.e. 10 ms at 1 kHz), each flush whole, so a crash
 loses at most the last few cycles; a torn last line is skipped when reading. Older logs
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.results import CsvStream, ResultsError, read_results
+from ip3d.cosim.results import CsvStream, ResultsError, read_results
 
 __all__ = ["CycleLog", "LogData", "LogError", "read_log", "require"]
 
@@ -23,7 +23,7 @@ class LogError(ValueError):
 
 
 class CycleLog:
-    """Writer of cycle records with fixed columns (a :class:`cosim.results.CsvStream`).
+    """Writer of cycle records with fixed columns (a :class:`ip3d.cosim.results.CsvStream`).
 
     Parameters
     ----------
@@ -71,7 +71,7 @@ class LogData(dict):
 def read_log(path: Path) -> LogData:
     """Columns of a cycle log as float arrays (``units`` maps names to units).
 
-    Read by :func:`cosim.results.read_results`: a last line without its line end (torn by
+    Read by :func:`ip3d.cosim.results.read_results`: a last line without its line end (torn by
     a crash) is dropped; anything else that is not a log is a :class:`LogError` naming the
     file and the line (and column). Empty cells are NaN. A header-only log gives arrays
     of length 0 (`require` refuses it).
@@ -89,7 +89,7 @@ def read_log(path: Path) -> LogData:
 def require(log: LogData, columns, purpose: str) -> None:
     """Refuse a log without the rows or ``columns`` (names, each in the unit the bridge
     logs it in: ``LOG_COLUMNS``) that ``purpose`` needs, naming the file and the column."""
-    from .bridge import LOG_COLUMNS
+    from ip3d.hardware_io.bridge import LOG_COLUMNS
 
     units = log.get("units") or {name: LOG_COLUMNS.get(name) for name in log}  # a log made in Python
     path = getattr(log, "path", "the log")

@@ -1,5 +1,5 @@
 """``ip3d plot-log``: a bridge run on one page (angles, cart, voltages, loop timing); with
-``--html`` any run's CSV as zoomable plots of every signal (:mod:`hardware_io.view.html_report`)."""
+``--html`` any run's CSV as zoomable plots of every signal (:mod:`ip3d.hardware_io.view.html_report`)."""
 from __future__ import annotations
 
 import sys
@@ -19,17 +19,17 @@ DRAWABLE = 1e300
 
 
 def plot_log(log: dict, path: Path, title: str = "") -> Path:
-    """Plot a log read by :func:`hardware_io.log.read_log` to the PNG ``path`` (whole or not
-    at all). A log without the columns plotted is refused (:class:`hardware_io.log.LogError`);
+    """Plot a log read by :func:`ip3d.hardware_io.log.read_log` to the PNG ``path`` (whole or not
+    at all). A log without the columns plotted is refused (:class:`ip3d.hardware_io.log.LogError`);
     a trace without any value says so in its legend, and so do values too large to draw."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from cosim.files import atomic_write
+    from ip3d.cosim.files import atomic_write
 
-    from .log import LogError, require
+    from ip3d.hardware_io.log import LogError, require
 
     optional = [name for group in OPTIONAL if any(name in log for name in group) for name in group]
     require(log, [*COLUMNS, *optional], "plot-log")
@@ -91,9 +91,9 @@ def _trace(ax, t, values, scale: float, style: str, label: str) -> None:
 def run_plot_log(args) -> int:
     """The ``ip3d plot-log LOG [--out PNG]`` command: exit 2 for an unusable log or output,
     1 when the plot cannot be written, 0 when it was."""
-    from cosim.files import OutputError, check_output, same_file
+    from ip3d.cosim.files import OutputError, check_output, same_file
 
-    from .log import LogError, read_log
+    from ip3d.hardware_io.log import LogError, read_log
 
     suffix = ".html" if getattr(args, "html", False) else ".png"
     out = args.out or args.log.with_suffix(suffix)
@@ -123,10 +123,10 @@ def run_plot_log(args) -> int:
 def _run_plot_html(log: Path, out: Path, out_given: bool) -> int:
     """``ip3d plot-log LOG --html``: every column of a results CSV (a bridge log, a
     simulation's) in one HTML file; exit statuses as :func:`run_plot_log`."""
-    from cosim.files import OutputError, check_output
-    from cosim.results import ResultsError, read_results
+    from ip3d.cosim.files import OutputError, check_output
+    from ip3d.cosim.results import ResultsError, read_results
 
-    from .view.html_report import write_html
+    from ip3d.hardware_io.view.html_report import write_html
 
     try:
         check_output(out, "HTML plot", suffix=".html")

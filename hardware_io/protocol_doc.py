@@ -1,7 +1,7 @@
 """The examples section of ``docs/protocol.md``: every message type and a camera fragment,
 as the code encodes them (header, payload, CRC and the bytes on the wire).
 
-``python -m hardware_io.protocol_doc`` prints the section; ``tests/test_protocol.py``
+``python -m ip3d.hardware_io.protocol_doc`` prints the section; ``tests/test_protocol.py``
 checks that the document holds exactly this text between its ``examples`` markers.
 """
 from __future__ import annotations
@@ -10,8 +10,8 @@ import enum
 
 import numpy as np
 
-from .camera_stream import CAMERA_HEADER_SIZE, split_camera_frame
-from .protocol import (
+from ip3d.hardware_io.camera_stream import CAMERA_HEADER_SIZE, split_camera_frame
+from ip3d.hardware_io.protocol import (
     CRC_SIZE, HEADER_SIZE, PROTOCOL_VERSION, STATUS_ENABLED, STATUS_ZEROED, Disable, Enable, Hello, HelloReply,
     Message, MsgType, Nack, NackReason, SetVoltages, Telemetry, ZeroEncoders, crc16, encode, pack_frame,
     unpack_header,
@@ -107,7 +107,7 @@ def format_signing_vectors() -> str:
     import hashlib
     import hmac
 
-    from .signing import TAG_SIZE, TIMESTAMP_SIZE, Signer
+    from ip3d.hardware_io.signing import TAG_SIZE, TIMESTAMP_SIZE, Signer
 
     signer = Signer(SIGNING_KEY)
     parts = [f"key (32 bytes):\n\n{_hex(SIGNING_KEY)}\n"]
@@ -138,7 +138,7 @@ def format_signing_vectors() -> str:
 
 def encode_raw(raw: bytes) -> bytes:
     """The wire bytes of a frame before COBS: COBS and the 0x00 delimiter."""
-    from .protocol import cobs_encode
+    from ip3d.hardware_io.protocol import cobs_encode
 
     return cobs_encode(raw) + b"\x00"
 

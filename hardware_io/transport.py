@@ -1,5 +1,5 @@
 """Links to the rig: a serial line (pyserial) or UDP, both carrying the frames of
-:mod:`hardware_io.protocol` (COBS-framed, 0x00-delimited).
+:mod:`ip3d.hardware_io.protocol` (COBS-framed, 0x00-delimited).
 
 URLs: ``serial:///dev/ttyUSB0?baud=115200`` and ``udp://HOST:PORT`` (the rig's address;
 the PC binds an ephemeral port and takes datagrams from that address only). The virtual
@@ -13,7 +13,7 @@ import socket
 import urllib.parse
 from dataclasses import dataclass
 
-from . import protocol as P
+from ip3d.hardware_io import protocol as P
 
 __all__ = ["LinkError", "Link", "UdpLink", "SerialLink", "open_link", "parse_url", "resolve_udp"]
 

@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import protocol as P
-from .camera_stream import split_camera_frame
-from .pacing import (AUTO_PRIORITY, enter_realtime, hold_cpu_wakeup_latency, leave_realtime, realtime_allowed,
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.camera_stream import split_camera_frame
+from ip3d.hardware_io.pacing import (AUTO_PRIORITY, enter_realtime, hold_cpu_wakeup_latency, leave_realtime, realtime_allowed,
                      release_cpu_wakeup_latency, reschedule)
 
 LOG = logging.getLogger("ip3d.rig")
@@ -71,14 +71,14 @@ class RigConfig:
     # SCHED_FIFO priority of the served rig's loop, as the bridge's (it stands in for real-time
     # hardware: a starved rig would show as a late bridge); "auto": if permitted; 0: the normal class
     realtime_priority: int | str = "auto"
-    view: str | None = None  # [HOST:]PORT of the live view in the browser (hardware_io.view); None: none
+    view: str | None = None  # [HOST:]PORT of the live view in the browser (ip3d.hardware_io.view); None: none
 
     def check(self) -> None:
         """Refuse values the rig cannot work with (OptionError names the option)."""
-        from .options import OptionError, require_number, require_port, require_realtime_priority
+        from ip3d.hardware_io.options import OptionError, require_number, require_port, require_realtime_priority
 
         if self.view is not None:
-            from .view import parse_address
+            from ip3d.hardware_io.view import parse_address
 
             parse_address(self.view)
 
@@ -118,8 +118,8 @@ class RigConfig:
 
     def key(self) -> bytes | None:
         """The key of ``key_file`` (None without one); OptionError names --key-file."""
-        from .options import OptionError
-        from .signing import KeyFileError, read_key_file
+        from ip3d.hardware_io.options import OptionError
+        from ip3d.hardware_io.signing import KeyFileError, read_key_file
 
         try:
             return read_key_file(self.key_file) if self.key_file is not None else None
@@ -183,8 +183,8 @@ class VirtualRig:
     """
 
     def __init__(self, config: RigConfig):
-        from cosim.blocks import FmuBlock
-        from fmus.build import FMU_DIR
+        from ip3d.cosim.blocks import FmuBlock
+        from ip3d.fmus.build import FMU_DIR
 
         config.check()
         self.config = config
@@ -229,7 +229,7 @@ class VirtualRig:
         self.rng = random.Random(config.seed)
         # signed frames (docs/protocol.md 17): the newest PC timestamp is kept across sessions (a
         # recorded session replayed later is refused); at the start, nothing older than the window
-        from .signing import REPLAY_WINDOW, Signer, Verifier, timestamp_now
+        from ip3d.hardware_io.signing import REPLAY_WINDOW, Signer, Verifier, timestamp_now
 
         key = config.key()
         self.signer = Signer(key) if key is not None else None
@@ -249,7 +249,7 @@ class VirtualRig:
         self.pty_master = self.pty_slave = None
         self.time = 0.0  # the rig's clock (telemetry timestamps)
         self.plant_time = 0.0  # the plant's, which starts when the rod is released
-        self.view = None  # the live view (hardware_io.view.rig_view) with --view
+        self.view = None  # the live view (ip3d.hardware_io.view.rig_view) with --view
 
     # ---- protocol handling (docs/protocol.md section 9.2) ----
     def _send(self, message, peer) -> None:
@@ -532,7 +532,7 @@ class VirtualRig:
             os.set_blocking(self.pty_master, False)
         self.plant.start(0.0)
         if cfg.camera and (self.has_rod or cfg.calibration_sheet):
-            from cosim.vision.camera import Camera
+            from ip3d.cosim.vision.camera import Camera
 
             stream = _SheetStream if cfg.calibration_sheet else _CameraStream
             self.renderer = stream(Camera(), self.plant, cfg.seed)
@@ -611,7 +611,7 @@ class VirtualRig:
         """Open, announce, run in real time until SIGTERM/SIGINT or ``duration``, close. Returns 0."""
         ready = self.open()
         if self.config.view is not None:
-            from .view.rig_view import open_view
+            from ip3d.hardware_io.view.rig_view import open_view
 
             try:
                 self.view = open_view(self)
@@ -635,7 +635,7 @@ class VirtualRig:
             self.close()
             self._print_counts()
             if self.view is not None:
-                from .view.rig_view import close_view
+                from ip3d.hardware_io.view.rig_view import close_view
 
                 close_view(self.view)
                 self.view = None
@@ -674,7 +674,7 @@ class VirtualRig:
     def run(self, stopped) -> None:
         """The real-time loop of an opened rig, until ``stopped()`` is true or ``duration``
         has passed (also in a thread: it installs no signal handlers)."""
-        from .view.rig_view import publish_cycle
+        from ip3d.hardware_io.view.rig_view import publish_cycle
 
         cfg = self.config
         start = time.perf_counter()
@@ -775,13 +775,13 @@ def check_plant(path: Path, parameters: dict) -> float:
     with a rod (output psi), also theta and the sphere's position for the camera.
 
     Returns the plant's drive limit, its V_max default [V] (positive and finite, or refused)."""
-    from .options import fmu_interface
+    from ip3d.hardware_io.options import fmu_interface
 
     description = fmu_interface(path, "--plant", inputs=("Vx", "Vy"), outputs=("x", "y"),
                                 variables=("V_max", *parameters), what="plant FMU")
     if any(v.name == "psi" and v.causality == "output" for v in description.modelVariables):
         fmu_interface(path, "--plant", outputs=("theta", "X_B", "Y_B", "Z_B"), what="plant FMU with a rod")
-    from .options import OptionError
+    from ip3d.hardware_io.options import OptionError
 
     start = next(v.start for v in description.modelVariables if v.name == "V_max")
     try:
@@ -804,13 +804,13 @@ class _CameraStream:
     """Renders the sphere where the plant is, at the camera's frame rate, and sends it."""
 
     def __init__(self, camera, plant, seed):
-        from cosim.vision.render import Scene
+        from ip3d.cosim.vision.render import Scene
 
         self.camera, self.plant, self.seed = camera, plant, seed
         # the plant's rod (its l, as set) puts the upright sphere at the origin (camera.py's
         # frame); a plant without a rod (Cart.fmu) only shows the calibration sheet
         self.scene = Scene(rod_length=plant_rod_length(plant)) if "l" in plant.variables else Scene()
-        from cosim.blocks import SampleHold
+        from ip3d.cosim.blocks import SampleHold
 
         # the camera's exposures, at t0 + k / frame_rate (the co-simulation's sampling rule)
         self.schedule = SampleHold(1.0 / camera.frame_rate, 0.0, "camera")
@@ -820,7 +820,7 @@ class _CameraStream:
         self.last_image = None  # the newest frame rendered
 
     def render(self, t):
-        from cosim.vision.render import render_sphere_frame
+        from ip3d.cosim.vision.render import render_sphere_frame
 
         out = self.plant.get_outputs(t)
         centre = np.array([out["X_B"], out["Y_B"], out["Z_B"] - self.scene.rod_length])
@@ -870,7 +870,7 @@ class _SheetStream(_CameraStream):
         return self.frames[self.number % len(self.frames)]
 
     def warm_up(self) -> None:
-        from cosim.vision.render import render_calibration_sheet
+        from ip3d.cosim.vision.render import render_calibration_sheet
 
         self.frames = [render_calibration_sheet(self.camera, rng=np.random.default_rng([self.seed, k]))
                        for k in range(self.BANK)]

@@ -18,8 +18,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .camera_source import FRAME_RATE
-from .transport import LinkError
+from ip3d.hardware_io.camera_source import FRAME_RATE
+from ip3d.hardware_io.transport import LinkError
 
 __all__ = ["SphereSighting", "VisionProcess"]
 
@@ -56,10 +56,10 @@ def _serve(source: str, calibration: str, connection, rate: float, idle: bool) -
     except (AttributeError, OSError):
         pass
     try:
-        from cosim.vision.calibration import Calibration
-        from cosim.vision.detect import SphereDetector
+        from ip3d.cosim.vision.calibration import Calibration
+        from ip3d.cosim.vision.detect import SphereDetector
 
-        from .camera_source import CameraSource
+        from ip3d.hardware_io.camera_source import CameraSource
 
         camera = CameraSource(source, rate)
         mapping = Calibration.from_json(calibration)

@@ -6,6 +6,19 @@
 __version__ = "0.1.0"
 
 
+def _checkout_subpackages():
+    """In a checkout, ip3d.fmus, ip3d.cosim, ... are the folders beside ip3d/ (installed from a
+    wheel they are inside it: pyproject.toml's package-dir)."""
+    import os
+
+    checkout = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if os.path.isfile(os.path.join(checkout, "pyproject.toml")) and checkout not in __path__:
+        __path__.append(checkout)
+
+
+_checkout_subpackages()
+
+
 def work_root():
     """Where ``build/`` and ``results/`` go (a :class:`pathlib.Path`).
 

@@ -12,10 +12,10 @@ import argparse
 import os
 import sys
 
-from . import __version__
+from ip3d import __version__
 
 # (module, function adding its subcommands) in data-flow order.
-_REGISTRARS = ("fmus.cli", "cosim.cli", "hardware_io.cli")
+_REGISTRARS = ("ip3d.fmus.cli", "ip3d.cosim.cli", "ip3d.hardware_io.cli")
 
 # Set to see the traceback of an unexpected error (a bug) instead of its one-line message.
 TRACEBACK_VARIABLE = "IP3D_TRACEBACK"

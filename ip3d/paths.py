@@ -1,7 +1,7 @@
 """Every place the project reads from or writes to, in one module.
 
-Sources (the Modelica package, the catalog) live beside the code: the checkout, or
-site-packages for an installed ip3d. What the project makes (``build/``, ``results/``) goes
+Sources (the Modelica package, the catalog) live beside the code: the checkout, or the
+installed ``ip3d`` package (``site-packages/ip3d/modelica``, ...). What the project makes (``build/``, ``results/``) goes
 to :func:`ip3d.work_root`: the checkout, or the current directory of an installed ip3d.
 """
 from __future__ import annotations
@@ -13,7 +13,9 @@ from ip3d import work_root
 __all__ = ["SOURCE_ROOT", "WORK_ROOT", "PACKAGE_DIR", "CATALOG", "SCENARIO_DIR", "BUILD_DIR", "FMU_DIR",
            "SYSTEMS_BUILD_DIR", "RESULTS_DIR", "CALIBRATION_FILE"]
 
-SOURCE_ROOT = Path(__file__).resolve().parent.parent  # the checkout, or site-packages (modelica/ is shipped)
+# the folder holding modelica/, fmus/, cosim/, hardware_io/: the checkout, or the installed ip3d/
+SOURCE_ROOT = next(p for p in (Path(__file__).resolve().parent.parent, Path(__file__).resolve().parent)
+                   if (p / "modelica").is_dir() and (p / "cosim").is_dir())
 WORK_ROOT = work_root()
 PACKAGE_DIR = SOURCE_ROOT / "modelica" / "InvertedPendulum3D"
 CATALOG = SOURCE_ROOT / "modelica" / "fmus.toml"

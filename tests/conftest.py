@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus.build import PACKAGE_DIR, build_fmus
+from ip3d.fmus.build import PACKAGE_DIR, build_fmus
 from ip3d.paths import SOURCE_ROOT as ROOT  # the checkout, for every test (README, docs, sources)
 
 
@@ -44,8 +44,8 @@ def fmu_paths() -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def systems(fmu_paths) -> dict[str, Path]:
     """The SSP system files (build/systems/*.ssp), packed from the built FMUs."""
-    from cosim.ssp import build_systems
-    from fmus.build import FMU_DIR
+    from ip3d.cosim.ssp import build_systems
+    from ip3d.fmus.build import FMU_DIR
 
     return build_systems(FMU_DIR, FMU_DIR.parent / "systems", echo=lambda *_: None)
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from fmus.build import c_compiler, fmi_include
-from fmus.codegen import SHELL_DIR, SHELL_SOURCES
+from ip3d.fmus.build import c_compiler, fmi_include
+from ip3d.fmus.codegen import SHELL_DIR, SHELL_SOURCES
 
 C_DIR = Path(__file__).parent / "c"
 

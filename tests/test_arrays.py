@@ -6,8 +6,8 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from fmus.build import FmuSpec, build_fmu
-from fmus.model_description import Experiment
+from ip3d.fmus.build import FmuSpec, build_fmu
+from ip3d.fmus.model_description import Experiment
 
 PACKAGE = '''within;
 package ArrayDemo "Arrays through the pipeline"

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from fmus.build import BuildError, build_fmu, load_catalog
-from fmus.frontend import ModelicaError, flatten
+from ip3d.fmus.build import BuildError, build_fmu, load_catalog
+from ip3d.fmus.frontend import ModelicaError, flatten
 from tests.conftest import ROOT, edit
 
 RIG = "InvertedPendulum3D.Plant.Rig"
@@ -91,7 +91,7 @@ def test_nonlinear_algebraic_loop_in_a_plant_is_solved(package_copy, tmp_path):
 
 
 def test_unknown_fmu_name_and_bad_catalog(tmp_path):
-    from fmus.build import build_fmus
+    from ip3d.fmus.build import build_fmus
 
     with pytest.raises(BuildError, match="unknown FMU Nope"):
         build_fmus(["Nope"])

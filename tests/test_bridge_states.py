@@ -1,12 +1,12 @@
-"""The bridge's steps and named timeouts (hardware_io.bridge): what each step does when the
+"""The bridge's steps and named timeouts (ip3d.hardware_io.bridge): what each step does when the
 rig does not answer or goes silent, and the state a run ends in."""
 from __future__ import annotations
 
 import socket
 import time
 
-from hardware_io import protocol as P
-from hardware_io.bridge import HELLO_ATTEMPTS, Bridge, BridgeConfig, BridgeState
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.bridge import HELLO_ATTEMPTS, Bridge, BridgeConfig, BridgeState
 from tests.test_hostile_hardware import running_rig
 
 

@@ -10,11 +10,11 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.vision.calibration import (PARAMETERS, Calibration, CalibrationError, calibrate, find_circles,
+from ip3d.cosim.vision.calibration import (PARAMETERS, Calibration, CalibrationError, calibrate, find_circles,
                                       grid_world, order_grid)
-from cosim.vision.camera import Camera, rotation
-from cosim.vision.images import ImageError, read_grey, write_png
-from cosim.vision.render import render_calibration_sheet
+from ip3d.cosim.vision.camera import Camera, rotation
+from ip3d.cosim.vision.images import ImageError, read_grey, write_png
+from ip3d.cosim.vision.render import render_calibration_sheet
 
 # (yaw, tilt_x, tilt_y) [deg], position [m]
 CAMERAS = {

@@ -93,12 +93,12 @@ def test_no_or_an_unknown_subcommand_is_a_usage_error(capsys):
 
 
 def test_an_unexpected_error_is_one_line_with_status_1(capsys, monkeypatch):
-    import cosim.cli
+    import ip3d.cosim.cli
 
     def broken(args):
         raise RuntimeError("something nobody expected")
 
-    monkeypatch.setattr(cosim.cli, "run_sweep_plot", broken)
+    monkeypatch.setattr(ip3d.cosim.cli, "run_sweep_plot", broken)
     status, out, err = run(capsys, "sweep-plot", ".")
     assert status == 1
     assert err == ("error: ip3d sweep-plot: unexpected RuntimeError: something nobody expected (this is a bug; "
@@ -142,7 +142,7 @@ def test_design_json_is_the_only_thing_on_stdout(fmu_paths):
 
 
 def test_the_progress_bar_is_quiet_when_stderr_is_not_a_terminal(monkeypatch):
-    from cosim import master
+    from ip3d.cosim import master
 
     monkeypatch.setattr(master.wallclock, "perf_counter", iter(range(0, 1000, 5)).__next__)
     redirected = io.StringIO()

@@ -11,8 +11,8 @@ import pytest
 from fmpy import simulate_fmu
 from scipy.linalg import expm
 
-from fmus.build import BuildError, build_class
-from fmus.frontend import ModelicaError
+from ip3d.fmus.build import BuildError, build_class
+from ip3d.fmus.frontend import ModelicaError
 
 CONNECTORS = Path(__file__).parent / "modelica" / "Connectors"
 BOTH = ["CoSimulation", "ModelExchange"]

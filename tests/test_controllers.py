@@ -7,10 +7,10 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.design import design_from_fmu
-from cosim.interfaces import observer_start
-from cosim.modelica_design import DESIGN_FILE, design_package_text, write_design
-from fmus.build import FMU_DIR, PACKAGE_DIR
+from ip3d.cosim.design.controllers import design_from_fmu
+from ip3d.cosim.interfaces import observer_start
+from ip3d.cosim.design.modelica_design import DESIGN_FILE, design_package_text, write_design
+from ip3d.fmus.build import FMU_DIR, PACKAGE_DIR
 from tests.conftest import edit
 
 DEG = np.pi / 180

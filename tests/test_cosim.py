@@ -7,12 +7,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim.blocks import FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
-from cosim.interfaces import observer_start
-from cosim.master import AlgebraicLoopError, Connection, SimulationError, System, evaluation_order, simulate
-from cosim.scenario import ScenarioError, build_system, load_scenario, run_scenario
-from cosim.ssp import SspError, read_ssp
-from fmus.build import FMU_DIR
+from ip3d.cosim.blocks import FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
+from ip3d.cosim.interfaces import observer_start
+from ip3d.cosim.master import AlgebraicLoopError, Connection, SimulationError, System, evaluation_order, simulate
+from ip3d.cosim.scenario import ScenarioError, build_system, load_scenario, run_scenario
+from ip3d.cosim.ssp import SspError, read_ssp
+from ip3d.fmus.build import FMU_DIR
 
 DEG = math.pi / 180
 SCENARIOS = FMU_DIR.parent.parent / "cosim" / "scenarios"

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.design import DesignError, design, design_from_fmu, load_weights
+from ip3d.cosim.design.controllers import DesignError, design, design_from_fmu, load_weights
 from tests.conftest import ROOT
 from tests.test_linearization import paper_matrices
 
@@ -216,7 +216,7 @@ def test_cli_prints_the_json_design_and_reads_a_config(fmu_paths, tmp_path):
 
 
 def test_reproduction_report_is_written_with_every_check_agreeing(result, fmu_paths, tmp_path):
-    from cosim.report import write_report
+    from ip3d.cosim.design.report import write_report
 
     path = write_report(result, tmp_path / "reproduction.md", fmu_paths["Rig"])
     text = path.read_text()

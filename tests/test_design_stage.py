@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from cosim.modelica_design import DESIGN_FILE, WRITE_COMMAND, write_design
-from fmus.build import CATALOG, BuildError, build_fmus, load_catalog
+from ip3d.cosim.design.modelica_design import DESIGN_FILE, WRITE_COMMAND, write_design
+from ip3d.fmus.build import CATALOG, BuildError, build_fmus, load_catalog
 from tests.conftest import ROOT, edit
 
 QUIET = {"echo": lambda *_: None}
@@ -116,8 +116,8 @@ def test_every_v_max_of_the_package_defaults_to_the_one_drive_limit():
 
 
 def test_the_fmus_the_bridge_and_the_virtual_rig_share_the_drive_limit(fmu_paths):
-    from hardware_io.bridge import BridgeConfig
-    from hardware_io.virtual_rig import RigConfig, VirtualRig
+    from ip3d.hardware_io.bridge import BridgeConfig
+    from ip3d.hardware_io.virtual_rig import RigConfig, VirtualRig
 
     limits = {name: _v_max_default(fmu_paths[name]) for name in ("Rig", "Cart", "LQRController", "MRACController")}
     assert set(limits.values()) == {24.0}, limits
@@ -130,7 +130,7 @@ def test_the_fmus_the_bridge_and_the_virtual_rig_share_the_drive_limit(fmu_paths
         finally:
             rig.close()
     open_loop = BridgeConfig(fmu=None, rig="udp://127.0.0.1:9", camera=None, voltage_steps=[(0.0, 30.0, 0.0)])
-    from hardware_io.options import OptionError
+    from ip3d.hardware_io.options import OptionError
 
     with pytest.raises(OptionError, match="beyond --v-max 24 V"):  # the Rig FMU's limit, before connecting
         open_loop.check()

@@ -21,6 +21,7 @@ def _modules_with_examples() -> list[str]:
         for path in sorted((SOURCE_ROOT / package).rglob("*.py")):
             if ">>>" in path.read_text(encoding="utf-8"):
                 parts = path.relative_to(SOURCE_ROOT).with_suffix("").parts
+                parts = parts if package == "ip3d" else ("ip3d", *parts)  # installed as ip3d.*
                 modules.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
     return modules
 
@@ -29,7 +30,7 @@ MODULES = _modules_with_examples()
 
 
 def test_the_product_code_has_examples():
-    assert "fmus.units" in MODULES  # the search finds them (an empty list would test nothing)
+    assert "ip3d.fmus.units" in MODULES  # the search finds them (an empty list would test nothing)
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -7,8 +7,8 @@ import zipfile
 import pytest
 
 import ip3d
-from fmus.build import PACKAGE_DIR, load_catalog
-from fmus.frontend import experiment_annotation
+from ip3d.fmus.build import PACKAGE_DIR, load_catalog
+from ip3d.fmus.frontend import experiment_annotation
 
 
 def _description(path) -> ET.Element:

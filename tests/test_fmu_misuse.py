@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 import shell_models
-from fmus.build import c_compiler, fmi_include
+from ip3d.fmus.build import c_compiler, fmi_include
 
 HARNESS = Path(__file__).parent / "c" / "fmu_misuse.c"
 
@@ -66,7 +66,7 @@ def rig(tmp_path_factory):
     """The Rig FMU extracted, with what the harness needs to know about it."""
     from fmpy import read_model_description
 
-    from fmus.build import build_fmus
+    from ip3d.fmus.build import build_fmus
 
     (result,) = build_fmus(["Rig"], echo=lambda *args: None)
     root = tmp_path_factory.mktemp("rig_fmu")
@@ -280,7 +280,7 @@ def test_directional_derivative_of_state_output():
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from fmus.build import build_fmus
+    from ip3d.fmus.build import build_fmus
 
     import tempfile
 

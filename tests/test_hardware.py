@@ -11,9 +11,9 @@ import time
 import numpy as np
 import pytest
 
-from hardware_io import protocol as P
-from hardware_io.identify import identify_log
-from hardware_io.log import read_log
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.identify import identify_log
+from ip3d.hardware_io.log import read_log
 from tests.conftest import ROOT
 
 IP3D = [sys.executable, "-m", "ip3d.cli"]
@@ -25,10 +25,10 @@ def calibration(tmp_path_factory, fmu_paths):
     """The calibration of the virtual rig's camera, made as a rig owner makes it."""
     folder = tmp_path_factory.mktemp("calibration")
     sheet = folder / "sheet.png"
-    from cosim.vision.calibration import calibrate
-    from cosim.vision.camera import Camera
-    from cosim.vision.images import write_png
-    from cosim.vision.render import render_calibration_sheet
+    from ip3d.cosim.vision.calibration import calibrate
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.cosim.vision.images import write_png
+    from ip3d.cosim.vision.render import render_calibration_sheet
 
     write_png(sheet, render_calibration_sheet(Camera(), rng=np.random.default_rng(11)))
     calibrate(sheet).save(folder / "calibration.json")
@@ -309,9 +309,9 @@ def test_realtime_priority_runs_the_loop_in_sched_fifo_or_says_why_not(tmp_path,
 
 
 def test_plot_log(tmp_path):
-    from hardware_io.log import CycleLog
+    from ip3d.hardware_io.log import CycleLog
 
-    from hardware_io.bridge import LOG_COLUMNS
+    from ip3d.hardware_io.bridge import LOG_COLUMNS
 
     log = CycleLog(tmp_path / "run.csv", LOG_COLUMNS)
     for k in range(100):
@@ -331,12 +331,12 @@ def test_plot_log(tmp_path):
 def test_camera_sources_video_directory_and_errors(tmp_path):
     import cv2
 
-    from cosim.vision.camera import Camera
-    from cosim.vision.detect import detect_sphere
-    from cosim.vision.images import write_png
-    from cosim.vision.render import render_sphere_frame
-    from hardware_io.camera_source import CameraSource
-    from hardware_io.transport import LinkError
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.cosim.vision.detect import detect_sphere
+    from ip3d.cosim.vision.images import write_png
+    from ip3d.cosim.vision.render import render_sphere_frame
+    from ip3d.hardware_io.camera_source import CameraSource
+    from ip3d.hardware_io.transport import LinkError
 
     camera = Camera()
     centres = [[0.01 * k, -0.005 * k, 0.0] for k in range(8)]
@@ -369,11 +369,11 @@ def test_camera_sources_video_directory_and_errors(tmp_path):
 
 
 def test_vision_process_measures_frames_and_reports_a_bad_source(tmp_path, calibration):
-    from cosim.vision.camera import Camera
-    from cosim.vision.images import write_png
-    from cosim.vision.render import render_sphere_frame
-    from hardware_io.transport import LinkError
-    from hardware_io.vision_process import VisionProcess
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.cosim.vision.images import write_png
+    from ip3d.cosim.vision.render import render_sphere_frame
+    from ip3d.hardware_io.transport import LinkError
+    from ip3d.hardware_io.vision_process import VisionProcess
 
     camera = Camera()
     centres = [[0.02 * k - 0.05, 0.01 * k, 0.0] for k in range(6)]
@@ -400,8 +400,8 @@ def test_vision_process_measures_frames_and_reports_a_bad_source(tmp_path, calib
 
 
 def test_virtual_rig_follows_the_rig_side_protocol_rules(tmp_path):
-    from hardware_io import protocol as P
-    from hardware_io.transport import open_link
+    from ip3d.hardware_io import protocol as P
+    from ip3d.hardware_io.transport import open_link
 
     rig = Rig(tmp_path, "--no-camera")
     link = open_link(rig.endpoints["udp"])

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import pytest
 
-from fmus.build import build_class
-from fmus.frontend import ModelicaError
+from ip3d.fmus.build import build_class
+from ip3d.fmus.frontend import ModelicaError
 
 
 def package_with(tmp_path, name, text: bytes):

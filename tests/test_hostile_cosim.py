@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.blocks import Block, PulseDisturbance, SetpointSchedule
-from cosim.master import MAX_RECORD_BYTES, SINK_ROWS, Connection, RecordTooLarge, SimulationInterrupted, System, \
+from ip3d.cosim.blocks import Block, PulseDisturbance, SetpointSchedule
+from ip3d.cosim.master import MAX_RECORD_BYTES, SINK_ROWS, Connection, RecordTooLarge, SimulationInterrupted, System, \
     simulate
-from cosim.results import CsvStream
+from ip3d.cosim.results import CsvStream
 from ip3d.cli import main
 
 SHORT = 'system = "LQRLoop"\nduration = 0.3\n[sensor]\nkind = "ideal"\n'

@@ -17,11 +17,11 @@ import zlib
 import numpy as np
 import pytest
 
-from cosim.files import OutputError, atomic_write
-from cosim.results import units_path
-from cosim.vision.images import MAX_PIXELS, ImageError
-from hardware_io.bridge import LOG_COLUMNS
-from hardware_io.log import CycleLog
+from ip3d.cosim.files import OutputError, atomic_write
+from ip3d.cosim.results import units_path
+from ip3d.cosim.vision.images import MAX_PIXELS, ImageError
+from ip3d.hardware_io.bridge import LOG_COLUMNS
+from ip3d.hardware_io.log import CycleLog
 from ip3d.cli import main
 
 A, B = 20.0, 0.5  # the synthetic cart [1/s], [m/(s2.V)]
@@ -173,7 +173,7 @@ def test_plot_traces_say_what_they_cannot_show():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hardware_io.plot import _trace
+    from ip3d.hardware_io.plot import _trace
 
     figure, axes = plt.subplots()
     t = np.arange(10.0)
@@ -285,7 +285,7 @@ def test_torn_last_line_is_dropped_even_when_it_looks_complete(tmp_path, capsys)
     log = write_log(tmp_path / "run.csv")
     with log.open("a") as handle:
         handle.write(",".join(["9"] * len(LOG_COLUMNS)))
-    from hardware_io.log import read_log
+    from ip3d.hardware_io.log import read_log
 
     data = read_log(log)
     assert len(data["time"]) == 400 and data["time"][-1] == pytest.approx(0.399)
@@ -345,7 +345,7 @@ def test_an_image_too_large_is_refused_from_its_header(tmp_path, capsys):
 
 
 def test_an_image_at_the_limit_is_read(tmp_path):
-    from cosim.vision.images import read_grey
+    from ip3d.cosim.vision.images import read_grey
 
     width = 8000
     image = uniform_png(tmp_path / "big.png", width, MAX_PIXELS // width)

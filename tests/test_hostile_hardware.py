@@ -21,10 +21,10 @@ from collections import Counter
 
 import pytest
 
-from hardware_io import protocol as P
-from hardware_io.camera_stream import split_camera_frame
-from hardware_io.bridge import Bridge, BridgeConfig, BridgeStop, drive_voltage
-from hardware_io.virtual_rig import RigConfig, VirtualRig
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.camera_stream import split_camera_frame
+from ip3d.hardware_io.bridge import Bridge, BridgeConfig, BridgeStop, drive_voltage
+from ip3d.hardware_io.virtual_rig import RigConfig, VirtualRig
 from ip3d.cli import main
 from tests.conftest import ROOT
 from tests.test_hardware import IP3D, START, calibration  # noqa: F401 (a fixture)
@@ -232,7 +232,7 @@ class NanController(Bridge):
 
 
 def test_a_nan_from_the_controller_fmu_stops_the_closed_loop(tmp_path, calibration):  # noqa: F811
-    from hardware_io.log import read_log
+    from ip3d.hardware_io.log import read_log
 
     lines = []
     with rig_process(tmp_path, *START) as (endpoints, output):
@@ -585,7 +585,7 @@ def test_bridge_refuses_a_watchdog_the_rig_does_not_offer(fmu_paths, capsys):
 # ---- the PC side: the link and the camera take only the rig's datagrams, each on its own ----
 
 def test_the_bridge_link_takes_datagrams_from_the_rig_only_each_on_its_own():
-    from hardware_io.transport import open_link
+    from ip3d.hardware_io.transport import open_link
 
     fake_rig = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     fake_rig.bind(("127.0.0.1", 0))
@@ -610,7 +610,7 @@ def test_the_bridge_link_takes_datagrams_from_the_rig_only_each_on_its_own():
 def test_the_camera_stream_takes_fragments_from_the_rig_only():
     import numpy as np
 
-    from hardware_io.camera_source import CameraSource
+    from ip3d.hardware_io.camera_source import CameraSource
 
     fake_camera = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     fake_camera.bind(("127.0.0.1", 0))

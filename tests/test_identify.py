@@ -8,7 +8,7 @@ numbers were used.
 import numpy as np
 import pytest
 
-from hardware_io.identify import identify_log
+from ip3d.hardware_io.identify import identify_log
 
 A, B = 22.0, 0.55
 COUNTS_PER_M = 20000.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.linearize import linearize_fmu
+from ip3d.cosim.design.linearize import linearize_fmu
 
 
 def paper_matrices(l=0.5, g=9.81, a_x=14.0056, b_x=0.3375, a_y=25.0, b_y=0.5975):

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from cosim.metrics import scenario_summary, settling_time
+from ip3d.cosim.metrics import scenario_summary, settling_time
 
 
 def test_settling_time_of_a_first_order_decay():
@@ -21,7 +21,7 @@ def test_settling_time_is_nan_when_not_settled_and_start_when_always_inside():
 
 
 def test_scenario_summary_of_a_synthetic_step():
-    from cosim.master import Result
+    from ip3d.cosim.master import Result
 
     t = np.linspace(0, 4, 4001)
     step = (t >= 2).astype(float) * 0.05

@@ -12,8 +12,8 @@ import pytest
 from fmpy import simulate_fmu
 from scipy.integrate import solve_ivp
 
-from fmus.build import build_class
-from fmus.frontend import ModelicaError
+from ip3d.fmus.build import build_class
+from ip3d.fmus.frontend import ModelicaError
 from tests.conftest import initialized_model_exchange, one_model_package
 
 FEATURES = Path(__file__).parent / "modelica" / "Features"

@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from cosim.interfaces import MEASURED_STATES, OBSERVER_START, RIG_START, observer_start
+from ip3d.cosim.interfaces import MEASURED_STATES, OBSERVER_START, RIG_START, observer_start
 from tests.conftest import ROOT, edit
 
 PACKAGE = ROOT / "modelica" / "InvertedPendulum3D"
@@ -31,8 +31,8 @@ def _subparser(command: str):
 # ---- configs and their command lines ----
 @pytest.mark.parametrize("command, config_class", [("rig", "RigConfig"), ("bridge", "BridgeConfig")])
 def test_every_config_option_defaults_to_its_field(command, config_class):
-    from hardware_io import bridge, virtual_rig
-    from hardware_io.options import config_default
+    from ip3d.hardware_io import bridge, virtual_rig
+    from ip3d.hardware_io.options import config_default
 
     config_class = getattr(virtual_rig if command == "rig" else bridge, config_class)
     fields = dataclasses.fields(config_class)
@@ -48,8 +48,8 @@ def test_every_config_option_defaults_to_its_field(command, config_class):
 
 
 def test_ip3d_rig_without_options_runs_the_default_rig_config(monkeypatch):
-    from hardware_io import cli
-    from hardware_io.virtual_rig import RigConfig
+    from ip3d.hardware_io import cli
+    from ip3d.hardware_io.virtual_rig import RigConfig
     from ip3d.cli import main
 
     seen = []
@@ -69,8 +69,8 @@ def test_ip3d_rig_without_options_runs_the_default_rig_config(monkeypatch):
 
 
 def test_ip3d_bridge_runs_the_config_of_its_defaults(monkeypatch, fmu_paths):
-    from hardware_io import bridge
-    from hardware_io.bridge import BridgeConfig
+    from ip3d.hardware_io import bridge
+    from ip3d.hardware_io.bridge import BridgeConfig
     from ip3d.cli import main
     from ip3d.paths import CALIBRATION_FILE
 
@@ -94,8 +94,8 @@ def test_ip3d_bridge_runs_the_config_of_its_defaults(monkeypatch, fmu_paths):
 def test_a_config_option_takes_no_default_of_its_own():
     import argparse
 
-    from hardware_io.options import add_config_option
-    from hardware_io.virtual_rig import RigConfig
+    from ip3d.hardware_io.options import add_config_option
+    from ip3d.hardware_io.virtual_rig import RigConfig
 
     with pytest.raises(TypeError, match="its field's"):
         add_config_option(argparse.ArgumentParser(), RigConfig, "seed", type=int, default=3)
@@ -103,9 +103,9 @@ def test_a_config_option_takes_no_default_of_its_own():
 
 # ---- the camera ----
 def test_the_camera_rate_is_the_camera_models_and_the_packages(fmu_paths):
-    from cosim.scenario import Sensor
-    from cosim.vision.camera import Camera
-    from hardware_io.camera_source import FRAME_RATE
+    from ip3d.cosim.scenario import Sensor
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.hardware_io.camera_source import FRAME_RATE
 
     assert Sensor().camera_rate_hz == FRAME_RATE == Camera().frame_rate
     for name in ("ClosedLoopLQRSampled", "ClosedLoopMRACSampled"):  # the package's Plant.camera_rate
@@ -118,8 +118,8 @@ def test_the_camera_rate_is_the_camera_models_and_the_packages(fmu_paths):
 def test_the_camera_height_and_optics_are_the_camera_models():
     import tomllib
 
-    from cosim.scenario import Sensor
-    from cosim.vision.camera import HEIGHT_M, Camera
+    from ip3d.cosim.scenario import Sensor
+    from ip3d.cosim.vision.camera import HEIGHT_M, Camera
 
     camera, sensor = Camera(), Sensor()
     assert sensor.camera_height_m == camera.position[2] == HEIGHT_M
@@ -145,7 +145,7 @@ def edited_rig(tmp_path_factory):
     Plant.camera_rate 100 Hz: the FMUs of a changed source."""
     import shutil
 
-    from fmus.build import build_class, build_fmus
+    from ip3d.fmus.build import build_class, build_fmus
 
     root = tmp_path_factory.mktemp("edited")
     package = root / "InvertedPendulum3D"
@@ -165,11 +165,11 @@ def test_a_changed_package_constant_reaches_the_fmus(edited_rig):
 
 
 def test_the_bridge_takes_the_rod_length_from_the_rig_fmu(edited_rig, fmu_paths, tmp_path, monkeypatch):
-    import fmus.build
-    from cosim.vision.calibration import calibrate
-    from cosim.vision.camera import Camera
-    from cosim.vision.render import render_calibration_sheet
-    from hardware_io.bridge import BridgeConfig
+    import ip3d.fmus.build
+    from ip3d.cosim.vision.calibration import calibrate
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.cosim.vision.render import render_calibration_sheet
+    from ip3d.hardware_io.bridge import BridgeConfig
 
     calibration = calibrate(render_calibration_sheet(Camera(), rng=np.random.default_rng(3))).save(
         tmp_path / "calibration.json")
@@ -182,14 +182,14 @@ def test_the_bridge_takes_the_rod_length_from_the_rig_fmu(edited_rig, fmu_paths,
 
     assert closed_loop() == _start(fmu_paths["Rig"], "l") == 0.5
     assert closed_loop(rod_length=0.45) == 0.45  # the rig's own rod, stated
-    monkeypatch.setattr(fmus.build, "FMU_DIR", edited_rig[0].parent)  # the models changed: the default follows
+    monkeypatch.setattr(ip3d.fmus.build, "FMU_DIR", edited_rig[0].parent)  # the models changed: the default follows
     assert closed_loop() == 0.6
 
 
 def test_the_virtual_rig_renders_the_sphere_where_its_plants_rod_puts_it(fmu_paths):
     """The upright sphere lies in the plane z = 0 of the camera model whatever the rod: with
     l = 0.6 m and the cart 10 cm along x, it is seen where the camera projects (0.1, 0, 0)."""
-    from hardware_io.virtual_rig import RigConfig, VirtualRig
+    from ip3d.hardware_io.virtual_rig import RigConfig, VirtualRig
 
     for length in (None, 0.6):
         parameters = {"x_0": 0.1, **({"l": length} if length else {})}
@@ -210,7 +210,7 @@ def test_the_virtual_rig_renders_the_sphere_where_its_plants_rod_puts_it(fmu_pat
 
 
 def test_a_vision_scenario_measures_with_the_rigs_rod(systems, tmp_path):
-    from cosim.scenario import build_system, load_scenario
+    from ip3d.cosim.scenario import build_system, load_scenario
 
     lengths = {}
     for name, extra in (("model", ""), ("stated", "\n[parameters.rig]\nl = 0.6\n")):
@@ -243,7 +243,7 @@ def test_the_start_names_are_the_fmus_parameters(fmu_paths):
 def test_the_hand_written_systems_bind_the_defined_starts(system):
     """The .ssd files are data: they start the rig and the observer with the names defined
     in cosim/interfaces.py, the observer at the rig's start."""
-    from cosim.ssp import SYSTEMS_DIR, parse_ssd
+    from ip3d.cosim.ssp import SYSTEMS_DIR, parse_ssd
 
     path = SYSTEMS_DIR / f"{system}.ssd"
     _, components, _, _ = parse_ssd(path.read_bytes(), str(path))
@@ -253,7 +253,7 @@ def test_the_hand_written_systems_bind_the_defined_starts(system):
 
 
 def test_the_scenarios_start_the_observer_with_the_defined_names(systems, tmp_path):
-    from cosim.scenario import build_system, load_scenario
+    from ip3d.cosim.scenario import build_system, load_scenario
 
     path = tmp_path / "start.toml"
     path.write_text(f'system = "{systems["LQRLoop"]}"\nduration = 0.01\n[initial]\npsi_deg = 2.0\nx = 0.03\n'
@@ -270,8 +270,8 @@ def test_the_scenarios_start_the_observer_with_the_defined_names(systems, tmp_pa
 
 # ---- the comparison plot ----
 def test_the_comparison_title_names_the_scenarios_compared(tmp_path):
-    from cosim.plots import comparison_title
-    from cosim.scenario import load_scenario
+    from ip3d.cosim.plots import comparison_title
+    from ip3d.cosim.scenario import load_scenario
 
     first = tmp_path / "first.toml"
     first.write_text('label = "A"\nsystem = "LQRLoop"\nduration = 1.0\n[initial]\npsi_deg = 2.0\n'

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cosim import paper_values as paper
-from cosim.design import design, itae_model
-from cosim.report import analytic_matrices, closed_form_terms_check, corrected_P_terms, write_report
+from ip3d.cosim import paper_values as paper
+from ip3d.cosim.design.controllers import design, itae_model
+from ip3d.cosim.design.report import analytic_matrices, closed_form_terms_check, corrected_P_terms, write_report
 from tests.conftest import ROOT
 
 

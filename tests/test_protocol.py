@@ -1,6 +1,6 @@
-"""The rig wire protocol (hardware_io.protocol, docs/protocol.md): framing, messages,
-the decoder under corruption, sequence numbers, the camera stream (hardware_io.camera_stream)
-and the generated examples of docs/protocol.md (hardware_io.protocol_doc)."""
+"""The rig wire protocol (ip3d.hardware_io.protocol, docs/protocol.md): framing, messages,
+the decoder under corruption, sequence numbers, the camera stream (ip3d.hardware_io.camera_stream)
+and the generated examples of docs/protocol.md (ip3d.hardware_io.protocol_doc)."""
 from __future__ import annotations
 
 import math
@@ -13,14 +13,14 @@ import subprocess
 import numpy as np
 import pytest
 
-from hardware_io import protocol as P
-from hardware_io.camera_stream import CameraFrameAssembler, parse_camera_fragment, split_camera_frame
-from hardware_io.protocol import (
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.camera_stream import CameraFrameAssembler, parse_camera_fragment, split_camera_frame
+from ip3d.hardware_io.protocol import (
     CobsError, Disable, Enable, Frame, FrameDecoder, Hello, HelloReply, MsgType, Nack, NackReason, SeqEvent,
     SequenceTracker, SetVoltages, Telemetry, ZeroEncoders, cobs_decode, cobs_encode, crc16, decode_datagram,
     encode, pack_frame, parse_frame,
 )
-from hardware_io.protocol_doc import format_examples
+from ip3d.hardware_io.protocol_doc import format_examples
 from tests.conftest import ROOT
 
 DOC = ROOT / "docs" / "protocol.md"
@@ -205,7 +205,7 @@ def test_docs_examples_match_the_code():
     text = DOC.read_text()
     section = re.search(r"<!-- examples:begin -->\n(.*)<!-- examples:end -->", text, re.S)
     assert section, "docs/protocol.md has lost its examples markers"
-    assert section.group(1) == format_examples(), "regenerate with: python -m hardware_io.protocol_doc"
+    assert section.group(1) == format_examples(), "regenerate with: python -m ip3d.hardware_io.protocol_doc"
 
 
 def test_docs_tables_match_the_constants():

@@ -95,8 +95,8 @@ def _sheet_frames(count: int):
     """Rendered frames of the sheet seen by the default camera (rendered once per count)."""
     import numpy as np
 
-    from cosim.vision.camera import Camera
-    from cosim.vision.render import render_calibration_sheet
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.cosim.vision.render import render_calibration_sheet
 
     clean = render_calibration_sheet(Camera()).astype(float)  # one render; each frame its own sensor noise
     noise = Camera().noise_std
@@ -113,7 +113,7 @@ def _calibrate(capsys, *argv):
 
 
 def test_calibrate_from_a_directory_of_frames_averages_them(capsys, tmp_path):
-    from cosim.vision.images import write_png
+    from ip3d.cosim.vision.images import write_png
 
     frames = tmp_path / "frames"
     frames.mkdir()

@@ -1,4 +1,4 @@
-"""The real-time class of the bridge's and the rig's loops (hardware_io.pacing, --realtime-priority)."""
+"""The real-time class of the bridge's and the rig's loops (ip3d.hardware_io.pacing, --realtime-priority)."""
 from __future__ import annotations
 
 import os
@@ -8,10 +8,10 @@ import time
 
 import pytest
 
-from hardware_io import pacing
-from hardware_io.bridge import Bridge, BridgeConfig, BridgeStop
-from hardware_io.options import OptionError
-from hardware_io.virtual_rig import RigConfig
+from ip3d.hardware_io import pacing
+from ip3d.hardware_io.bridge import Bridge, BridgeConfig, BridgeStop
+from ip3d.hardware_io.options import OptionError
+from ip3d.hardware_io.virtual_rig import RigConfig
 
 LINUX = hasattr(os, "sched_setscheduler")
 ROOT = LINUX and os.geteuid() == 0
@@ -93,7 +93,7 @@ def test_a_loop_that_stops_sleeping_in_fifo_gets_sigxcpu():
 
 
 def _plan(monkeypatch, requested, allowed):
-    import hardware_io.bridge as bridge
+    import ip3d.hardware_io.bridge as bridge
 
     monkeypatch.setattr(bridge, "realtime_allowed", lambda priority: min(priority, allowed))
     said = []

@@ -1,17 +1,17 @@
 """Golden trajectories: the default scenarios stay inside their tolerance tubes under solver
-noise, and leave them for a gain changed by 5 % (``cosim.references``)."""
+noise, and leave them for a gain changed by 5 % (``ip3d.cosim.references``)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from cosim import references
-from cosim.master import simulate
-from cosim.metrics import scenario_summary
-from cosim.references import Reference, Tube, compare, load_reference_scenario, read_reference, tube
-from cosim.scenario import SCENARIO_DIR, build_system
-from fmus.build import FMU_DIR
+from ip3d.cosim import references
+from ip3d.cosim.master import simulate
+from ip3d.cosim.metrics import scenario_summary
+from ip3d.cosim.references import Reference, Tube, compare, load_reference_scenario, read_reference, tube
+from ip3d.cosim.scenario import SCENARIO_DIR, build_system
+from ip3d.fmus.build import FMU_DIR
 
 SCENARIOS = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 CONTROLLER_FMU = {"lqr": "LQRController", "mrac": "MRACController"}

@@ -1,4 +1,4 @@
-"""The one CSV dialect of results, references and the bridge log (``cosim.results``): FMPy
+"""The one CSV dialect of results, references and the bridge log (``ip3d.cosim.results``): FMPy
 and pandas read it as it is, with the variable names; the units are in ``NAME.units.json``;
 older ``name [unit]`` files are still read; a streamed file is readable while it is written."""
 from __future__ import annotations
@@ -11,12 +11,12 @@ import pandas
 import pytest
 from fmpy.util import read_csv as fmpy_read_csv
 
-from cosim import references
-from cosim.blocks import PulseDisturbance
-from cosim.master import System, simulate
-from cosim.results import CsvStream, ResultsError, read_results, units_path, write_csv
-from hardware_io.bridge import LOG_COLUMNS
-from hardware_io.log import CycleLog, LogError, read_log, require
+from ip3d.cosim import references
+from ip3d.cosim.blocks import PulseDisturbance
+from ip3d.cosim.master import System, simulate
+from ip3d.cosim.results import CsvStream, ResultsError, read_results, units_path, write_csv
+from ip3d.hardware_io.bridge import LOG_COLUMNS
+from ip3d.hardware_io.log import CycleLog, LogError, read_log, require
 
 NAMES = ["time", "observer.X_hat[1]", "rig.psi", "camera.vision_ok"]
 UNITS = {"time": "s", "observer.X_hat[1]": "rad", "rig.psi": "rad"}
@@ -172,7 +172,7 @@ def test_the_bridge_log_is_the_same_dialect(tmp_path):
 
 
 def test_the_scenarios_have_one_location():
-    from cosim import scenario
+    from ip3d.cosim import scenario
     from ip3d import paths
 
     assert scenario.SCENARIO_DIR is paths.SCENARIO_DIR and references.SCENARIO_DIR is paths.SCENARIO_DIR

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.vision.camera import Camera
-from hardware_io.camera_stream import parse_camera_fragment
-from hardware_io.virtual_rig import _CameraStream
+from ip3d.cosim.vision.camera import Camera
+from ip3d.hardware_io.camera_stream import parse_camera_fragment
+from ip3d.hardware_io.virtual_rig import _CameraStream
 
 
 class _Plant:

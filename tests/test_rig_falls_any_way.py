@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from hardware_io import protocol as P
-from hardware_io.virtual_rig import FALLEN_TILT_RAD, RigConfig, RigPhase, VirtualRig
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.virtual_rig import FALLEN_TILT_RAD, RigConfig, RigPhase, VirtualRig
 from tests.test_hostile_hardware import Peer
 
 

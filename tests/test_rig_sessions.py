@@ -15,8 +15,8 @@ import time
 
 import pytest
 
-from hardware_io import protocol as P
-from hardware_io.virtual_rig import RigConfig
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.virtual_rig import RigConfig
 from tests.conftest import ROOT
 from tests.test_hardware import IP3D, MARGINS, calibration  # noqa: F401 (a fixture)
 from tests.test_hostile_hardware import FMUS, Peer, RecordingRig, cycles, nacks, session
@@ -87,7 +87,7 @@ def stray_peer(url: str, stop: threading.Event, sent: list, got: list, signer=No
 def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(calibration, tmp_path, keyed):  # noqa: F811
     """The bridge (``ip3d bridge``, closed loop) in a process of its own; the rig and the
     stray peer in this one, the rig's drives read every cycle."""
-    from hardware_io.signing import KEY_SIZE, Signer, make_key_file
+    from ip3d.hardware_io.signing import KEY_SIZE, Signer, make_key_file
 
     key_file = tmp_path / "rig.key" if keyed else None
     if keyed:

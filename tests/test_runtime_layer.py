@@ -9,11 +9,11 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from cosim.blocks import BlockError, FmuBlock, SampledSensor, SampleHold, SetpointSchedule
-from cosim.linearize import linearize_fmu
-from cosim.master import Connection, SimulationError, System, simulate
-from cosim.results import CsvStream
-from cosim.vision.camera import Camera
+from ip3d.cosim.blocks import BlockError, FmuBlock, SampledSensor, SampleHold, SetpointSchedule
+from ip3d.cosim.design.linearize import linearize_fmu
+from ip3d.cosim.master import Connection, SimulationError, System, simulate
+from ip3d.cosim.results import CsvStream
+from ip3d.cosim.vision.camera import Camera
 from tests.test_hostile_cosim import csv_rows, simulate_cli, strict_json, write
 
 ROD = 0.5  # [m] the vision sensor's default rod length
@@ -87,7 +87,7 @@ def _vision_system(sensor, extra=None):
 
 
 def test_the_vision_sensor_and_the_sampled_sensor_share_one_schedule():
-    from cosim.vision.sensor import VisionSensor
+    from ip3d.cosim.vision.sensor import VisionSensor
 
     camera = Camera()
     latency = 0.00813
@@ -106,7 +106,7 @@ def test_the_vision_sensor_and_the_sampled_sensor_share_one_schedule():
 # ---- a vision failure is a BlockError: the run so far is kept ----
 
 def test_a_vision_failure_mid_run_keeps_the_streamed_rows_and_names_block_frame_and_time(tmp_path):
-    from cosim.vision.sensor import VisionSensor
+    from ip3d.cosim.vision.sensor import VisionSensor
 
     sensor = VisionSensor("camera", Camera(), _Upright(fail_at_call=20), rod_length=ROD, seed=1)
     stream = CsvStream(tmp_path / "run.csv")
@@ -125,7 +125,7 @@ def test_a_vision_failure_mid_run_keeps_the_streamed_rows_and_names_block_frame_
 
 
 def test_ip3d_simulate_keeps_the_csv_of_a_vision_failure_and_says_where(capsys, tmp_path, systems, monkeypatch):
-    import cosim.vision.sensor as sensor_module
+    import ip3d.cosim.vision.sensor as sensor_module
 
     original, calls = sensor_module.tilt_angles, [0]
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from cosim.scenario import load_scenario, run_scenario
+from ip3d.cosim.scenario import load_scenario, run_scenario
 from tests.conftest import ROOT
 
 SCENARIOS = ROOT / "cosim" / "scenarios"
@@ -31,14 +31,14 @@ def test_monolithic_sampled_loop_agrees_with_the_cosimulation(fmu_paths, systems
     assert time == STEP_TIME
     scenario.setpoints = [(STEP_TIME + scenario.step, values)]
     cosim = run_scenario(scenario)
-    assert cosim.outcome == "complete"
+    assert ip3d.cosim.outcome == "complete"
 
     x_ref = np.array([(0.0, 0.0, 0.0), (STEP_TIME, 0.0, 0.0), (STEP_TIME, values["x_ref"], 0.0), (10.0, values["x_ref"], 0.0)],
                      dtype=[("time", float), ("x_ref", float), ("y_ref", float)])
     mono = simulate_fmu(str(fmu_paths[fmu]), stop_time=6.0, output_interval=scenario.step, input=x_ref,
                         start_values={"camera_latency": LATENCY},  # V_max: the models' default on both sides
                         relative_tolerance=1e-8)
-    assert np.allclose(mono["time"], cosim.time, atol=1e-9)
+    assert np.allclose(mono["time"], ip3d.cosim.time, atol=1e-9)
     for cosim_name, mono_name, tolerance in (("rig.psi", "psi", 2e-6), ("rig.theta", "theta", 2e-6),
                                             ("rig.x", "x", 2e-6), ("rig.y", "y", 2e-6)):
         difference = np.abs(cosim[cosim_name] - mono[mono_name]).max()

@@ -7,7 +7,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi1 import FMICallException
 
-from fmus.build import build_class
+from ip3d.fmus.build import build_class
 from tests.conftest import one_model_package
 
 # k (fixed = false) is the first Real parameter, value reference 0: before the table the

@@ -10,10 +10,10 @@ import stat
 
 import pytest
 
-from hardware_io import protocol as P
-from hardware_io.bridge import Bridge, BridgeConfig
-from hardware_io.protocol_doc import SIGNING_KEY, SIGNING_TIMESTAMP, format_signing_vectors
-from hardware_io.signing import (KEY_SIZE, TAG_SIZE, KeyFileError, Signer, Verifier, make_key_file, read_key_file)
+from ip3d.hardware_io import protocol as P
+from ip3d.hardware_io.bridge import Bridge, BridgeConfig
+from ip3d.hardware_io.protocol_doc import SIGNING_KEY, SIGNING_TIMESTAMP, format_signing_vectors
+from ip3d.hardware_io.signing import (KEY_SIZE, TAG_SIZE, KeyFileError, Signer, Verifier, make_key_file, read_key_file)
 from ip3d.cli import main
 from tests.conftest import ROOT
 from tests.test_hostile_hardware import Peer, cycles, make_rig, nacks, running_rig
@@ -24,7 +24,7 @@ DOC = ROOT / "docs" / "protocol.md"
 def test_the_documented_test_vectors_are_what_the_code_sends():
     section = re.search(r"<!-- signing:begin -->\n(.*)<!-- signing:end -->", DOC.read_text(), re.S)
     assert section and section.group(1) == format_signing_vectors(), \
-        "regenerate with: python -m hardware_io.protocol_doc signing"
+        "regenerate with: python -m ip3d.hardware_io.protocol_doc signing"
 
 
 def _hex_block(text: str, label: str) -> bytes:

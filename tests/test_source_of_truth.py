@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 from fmpy import read_model_description, simulate_fmu
 
-from fmus.build import build_fmu, load_catalog
+from ip3d.fmus.build import build_fmu, load_catalog
 from tests.conftest import edit
 
 

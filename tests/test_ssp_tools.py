@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.blocks import FmuBlock
-from cosim.master import Connection, System, simulate
-from cosim.ssp import NS, SYSTEMS_DIR, SspError, parse_ssd, read_ssp
+from ip3d.cosim.blocks import FmuBlock
+from ip3d.cosim.master import Connection, System, simulate
+from ip3d.cosim.ssp import NS, SYSTEMS_DIR, SspError, parse_ssd, read_ssp
 
 STEP_NS = 1_000_000  # libcosim's time is integer nanoseconds: 1 ms
 DURATION_S = 5.0

@@ -182,7 +182,7 @@ def test_local_cluster_real_cluster_and_simulate_give_the_same_results(sweep_fil
     simulate = ip3d("simulate", *sorted((tmp_path / "scenarios").glob("*.toml")), "--out", tmp_path / "simulate")
     assert simulate.returncode == 1  # the failed and fallen runs
     summary = json.loads((tmp_path / "simulate" / "summary.json").read_text())
-    from cosim.sweep import FIGURES
+    from ip3d.cosim.sweeps.sweep import FIGURES
 
     for row in rows:
         entry = summary[f"{row['study']}-{row['controller']}-{row['index']}"]
@@ -319,7 +319,7 @@ def test_bad_options_are_refused(capsys, tmp_path, sweep_file):
 
 
 def test_latin_hypercube_samples_each_stratum_once():
-    from cosim.sweep_file import _points, Study, RandomAxis
+    from ip3d.cosim.sweeps.file import _points, Study, RandomAxis
 
     study = Study("s", random=[RandomAxis("a", ["initial.x"], "uniform", 0.0, 1.0),
                               RandomAxis("b", ["initial.y"], "uniform", -1.0, 1.0)], samples=10, seed=3, method="latin")
@@ -332,9 +332,9 @@ def test_latin_hypercube_samples_each_stratum_once():
 # ---- the compiled stepping loop ----------------------------------------------------------------------
 def _both_masters(scenario):
     """The Python master's and the compiled loop's result of a scenario (an exception is a result)."""
-    from cosim.master import SimulationError, simulate
-    from cosim.scenario import build_system
-    from cosim.stepper import simulate_compiled
+    from ip3d.cosim.master import SimulationError, simulate
+    from ip3d.cosim.scenario import build_system
+    from ip3d.cosim.stepper import simulate_compiled
 
     results = []
     for master in (simulate, simulate_compiled):
@@ -359,7 +359,7 @@ def _identical(a, b) -> bool:
 @pytest.mark.parametrize("name", ["lqr", "mrac"])
 @pytest.mark.parametrize("kind, duration", [("ideal", 8.0), ("direct", 8.0), ("vision", 0.5)])
 def test_compiled_loop_is_bit_identical_to_the_python_master(systems, name, kind, duration):
-    from cosim.scenario import SCENARIO_DIR, load_scenario
+    from ip3d.cosim.scenario import SCENARIO_DIR, load_scenario
 
     scenario = load_scenario(SCENARIO_DIR / f"{name}.toml")
     scenario.sensor.kind, scenario.duration = kind, duration
@@ -369,7 +369,7 @@ def test_compiled_loop_is_bit_identical_to_the_python_master(systems, name, kind
 
 
 def test_compiled_loop_ends_runs_as_the_python_master_does(systems):
-    from cosim.scenario import SCENARIO_DIR, load_scenario
+    from ip3d.cosim.scenario import SCENARIO_DIR, load_scenario
 
     fell = load_scenario(SCENARIO_DIR / "lqr.toml")
     fell.sensor.kind = "ideal"

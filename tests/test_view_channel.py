@@ -11,10 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from hardware_io.options import OptionError
-from hardware_io.view import parse_address
-from hardware_io.view.channel import ViewChannel, ViewReader
-from hardware_io.view.server import HISTOGRAM_BIN_S, Histogram, Hub
+from ip3d.hardware_io.options import OptionError
+from ip3d.hardware_io.view import parse_address
+from ip3d.hardware_io.view.channel import ViewChannel, ViewReader
+from ip3d.hardware_io.view.server import HISTOGRAM_BIN_S, Histogram, Hub
 from tests.conftest import ROOT
 
 COLUMNS = ["time", "period", "deadline_miss", "sensor_to_command", "psi_m"]
@@ -137,7 +137,7 @@ def test_a_port_in_use_is_refused_before_the_bridge_connects(tmp_path):
 
 
 def test_plot_log_html_is_one_self_contained_file_of_every_signal(tmp_path):
-    from cosim.results import write_csv
+    from ip3d.cosim.results import write_csv
 
     t = np.arange(0, 2, 1e-3)
     columns = {"time": t, "psi": 0.01 * np.sin(t), "x": np.where(t > 1, np.nan, t), "Vx": np.cos(t)}
@@ -156,7 +156,7 @@ def test_plot_log_html_is_one_self_contained_file_of_every_signal(tmp_path):
 
 
 def test_plot_log_html_thins_a_long_run_to_its_extremes(tmp_path):
-    from hardware_io.view.html_report import MAX_POINTS, write_html
+    from ip3d.hardware_io.view.html_report import MAX_POINTS, write_html
 
     n = 3 * MAX_POINTS
     values = np.zeros(n)

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from cosim.vision.angles import tilt_angles
-from cosim.vision.camera import Camera
-from cosim.vision.detect import SphereDetector, detect_sphere
-from cosim.vision.render import Scene, render_calibration_sheet, render_sphere_frame
+from ip3d.cosim.vision.angles import tilt_angles
+from ip3d.cosim.vision.camera import Camera
+from ip3d.cosim.vision.detect import SphereDetector, detect_sphere
+from ip3d.cosim.vision.render import Scene, render_calibration_sheet, render_sphere_frame
 
 DEG = math.pi / 180
 L = 0.5
@@ -22,7 +22,7 @@ def camera():
 
 @pytest.fixture(scope="module")
 def calibration(camera):
-    from cosim.vision.calibration import calibrate
+    from ip3d.cosim.vision.calibration import calibrate
 
     return calibrate(render_calibration_sheet(camera, rng=np.random.default_rng(3)))
 
@@ -125,7 +125,7 @@ def test_angle_error_over_a_tilt_sweep_at_nominal_noise(camera, calibration):
 
 
 def test_vision_sensor_holds_and_flags_when_the_sphere_is_lost(camera, calibration):
-    from cosim.vision.sensor import VisionSensor
+    from ip3d.cosim.vision.sensor import VisionSensor
 
     sensor = VisionSensor("camera", camera, calibration, rod_length=L, latency=0.0, seed=1)
     sensor.start(0.0)

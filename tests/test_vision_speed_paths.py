@@ -13,10 +13,10 @@ import json
 import numpy as np
 import pytest
 
-from cosim.vision import detect as detect_module
-from cosim.vision.camera import Camera, rotation
-from cosim.vision.detect import SphereDetector, _occlusion_fit
-from cosim.vision.render import Scene, render_sphere_frame
+from ip3d.cosim.vision import detect as detect_module
+from ip3d.cosim.vision.camera import Camera, rotation
+from ip3d.cosim.vision.detect import SphereDetector, _occlusion_fit
+from ip3d.cosim.vision.render import Scene, render_sphere_frame
 
 RADIUS_PX = 700 * 0.02 / 1.2
 """The default camera's sphere image radius [px], as the vision sensor sets it."""

@@ -62,9 +62,11 @@ def test_the_wheel_holds_every_module_and_data_file(wheel):
                              check=True).stdout.split()
     assert any(name.startswith("cosim/vision/") for name in tracked)
     names = set(zipfile.ZipFile(wheel).namelist())
-    missing = [name for name in tracked if name not in names]
+    # one top-level import name: cosim/x.py of the checkout is ip3d/cosim/x.py in the wheel
+    missing = [name for name in tracked if (name if name.startswith("ip3d/") else f"ip3d/{name}") not in names]
     assert not missing, f"not in the wheel: {missing}"
-    assert not [n for n in names if n.startswith(("tests/", "benchmarks/", "build/"))]
+    outside = {n.split("/")[0] for n in names} - {"ip3d"} - {n.split("/")[0] for n in names if ".dist-info/" in n}
+    assert not outside, f"top-level names besides ip3d in the wheel: {sorted(outside)}"
 
 
 def test_the_declared_dependencies_are_the_locked_ones():
@@ -92,7 +94,9 @@ def test_the_installed_ip3d_builds_and_simulates_outside_the_checkout(installed,
     # checkout's pipeline changed meanwhile); one FMU is then rebuilt for real
     shutil.copytree(next(iter(fmu_paths.values())).parent, tmp_path / "build" / "fmus")
     env = _clean_env()
-    where = subprocess.run([str(bin_ / "python"), "-c", "import fmus, cosim.vision, ip3d; print(fmus.__file__)"],
+    where = subprocess.run([str(bin_ / "python"), "-c", "import importlib.util, ip3d.fmus, ip3d.cosim.vision; "
+                            "assert [n for n in ('fmus', 'cosim', 'hardware_io', 'modelica') if importlib.util.find_spec(n)] == []; "
+                            "print(ip3d.fmus.__file__)"],
                            cwd=tmp_path, capture_output=True, text=True, env=env, timeout=120)
     assert where.returncode == 0, where.stderr
     assert Path(where.stdout.strip()).is_relative_to(installed), where.stdout  # not this checkout

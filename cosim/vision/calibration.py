@@ -114,9 +114,9 @@ class Calibration:
         return data
 
     def save(self, path) -> Path:
-        """Write the JSON file (whole or not at all; :class:`cosim.files.OutputError` when it
+        """Write the JSON file (whole or not at all; :class:`ip3d.cosim.files.OutputError` when it
         cannot be written)."""
-        from ..files import atomic_write
+        from ip3d.cosim.files import atomic_write
 
         path = Path(path)
         with atomic_write(path, "calibration") as partial:
@@ -468,7 +468,7 @@ def calibrate(image, pitch: float = 0.025, name: str | None = None) -> Calibrati
     ``image`` field (default: the path, if one was given)."""
     check_pitch(pitch)
     if isinstance(image, (str, Path)):
-        from .images import read_grey
+        from ip3d.cosim.vision.images import read_grey
 
         name = str(image) if name is None else name
         image = read_grey(image)
@@ -505,13 +505,13 @@ def average_frames(frames) -> np.ndarray:
 def write_overlay(path, image, calibration: Calibration) -> Path:
     """A PNG of the sheet's part of the image with the detected centres, their grid indices
     (row, column) and the world axes X and Y from the centre circle (whole or not at all;
-    :class:`cosim.files.OutputError` when it cannot be written)."""
+    :class:`ip3d.cosim.files.OutputError` when it cannot be written)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..files import atomic_write
+    from ip3d.cosim.files import atomic_write
 
     path = Path(path)
     image = np.asarray(image)
@@ -559,7 +559,7 @@ def write_overlay(path, image, calibration: Calibration) -> Path:
 def example_camera():
     """The camera of :func:`render_example`: the default camera turned by 12 degrees, tilted
     by 3 and -2 degrees and a little off the z axis, with sensor noise."""
-    from .camera import Camera, rotation
+    from ip3d.cosim.vision.camera import Camera, rotation
 
     return Camera(R=rotation(12.0, 3.0, -2.0), position=np.array([0.01, -0.015, 1.2]))
 
@@ -567,8 +567,8 @@ def example_camera():
 def render_example(path, seed: int = 7) -> Path:
     """Write a rendered image of the calibration sheet (as a camera of the rig would see it)
     to ``path`` as PNG, to try ``ip3d calibrate`` without a rig."""
-    from .images import write_png
-    from .render import render_calibration_sheet
+    from ip3d.cosim.vision.images import write_png
+    from ip3d.cosim.vision.render import render_calibration_sheet
 
     image = render_calibration_sheet(example_camera(), rng=np.random.default_rng(seed))
     return write_png(path, image)

@@ -7,7 +7,7 @@ pixels, origin at the centre of the top-left pixel.
 
 All camera figures not given by the paper are [assumptions] with the defaults below. This
 camera model is the one source of them on the Python side: the scenarios' ``[sensor]``
-defaults (:class:`cosim.scenario.Sensor`), the virtual rig and the bridge's camera sources
+defaults (:class:`ip3d.cosim.scenario.Sensor`), the virtual rig and the bridge's camera sources
 take them from here. The frame rate is also the Modelica package's ``Plant.camera_rate``
 (the sampled controllers' default): no FMU of a co-simulated loop or of the bridge carries
 a camera, so Python cannot read it from one; ``tests/test_one_source.py`` checks that the

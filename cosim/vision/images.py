@@ -106,11 +106,11 @@ def _to_grey(image) -> np.ndarray:
 
 def write_png(path, array) -> Path:
     """Write a uint8 array (height, width) grey or (height, width, 3) RGB as a PNG file
-    (whole or not at all: :func:`cosim.files.atomic_write`, which raises
-    :class:`cosim.files.OutputError` when the file cannot be written)."""
+    (whole or not at all: :func:`ip3d.cosim.files.atomic_write`, which raises
+    :class:`ip3d.cosim.files.OutputError` when the file cannot be written)."""
     from PIL import Image
 
-    from ..files import atomic_write
+    from ip3d.cosim.files import atomic_write
 
     path = Path(path)
     array = np.asarray(array)

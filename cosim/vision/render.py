@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import Camera
+from ip3d.cosim.vision.camera import Camera
 
 __all__ = ["Scene", "render_sphere_frame", "render_calibration_sheet", "SUPERSAMPLING"]
 

@@ -1,17 +1,17 @@
 """The vision sensor as a co-simulation block: render, detect, map, angles.
 
 At every camera frame (123 frames/s, sampled at the first communication point at or after
-the frame time: the tick rule of :class:`~cosim.blocks.SampleHold`) the block renders the
+the frame time: the tick rule of :class:`~ip3d.cosim.blocks.SampleHold`) the block renders the
 sphere where the plant says it is, detects it, maps the image point to the calibration
 plane with the calibration and computes psi and theta with the cart position. The
 measurement is released one frame later by default (latency [assumption]) and held until
 the next one. When the sphere is not found, or the angles are undefined, the last good
 value is held and ``vision_ok`` is 0 for that frame.
-With ``lost_timeout`` set, the block ends the run (:class:`~cosim.blocks.RunStopped`,
+With ``lost_timeout`` set, the block ends the run (:class:`~ip3d.cosim.blocks.RunStopped`,
 outcome ``"lost tracking"``) once the newest good measurement it has released was exposed
 longer ago than that, as the bridge stops the motors after its camera timeout. A frame
 that fails (rendering, detection, calibration or angles raise) is a
-:class:`~cosim.blocks.BlockError` naming the frame and the time, so the master keeps the
+:class:`~ip3d.cosim.blocks.BlockError` naming the frame and the time, so the master keeps the
 run up to it.
 
 Inputs: the sphere centre ``X_B``, ``Y_B`` [m] and height above the joint ``Z_B`` [m], the
@@ -25,11 +25,11 @@ import math
 
 import numpy as np
 
-from ..blocks import Block, BlockError, RunStopped, SampleHold
-from .angles import tilt_angles
-from .camera import Camera
-from .detect import SphereDetector
-from .render import Scene, render_sphere_frame
+from ip3d.cosim.blocks import Block, BlockError, RunStopped, SampleHold
+from ip3d.cosim.vision.angles import tilt_angles
+from ip3d.cosim.vision.camera import Camera
+from ip3d.cosim.vision.detect import SphereDetector
+from ip3d.cosim.vision.render import Scene, render_sphere_frame
 
 __all__ = ["VisionSensor"]
 
@@ -42,7 +42,7 @@ class VisionSensor(Block):
     name : str
     camera : Camera
     calibration : object with ``to_world(u, v) -> (X, Y)``
-        The inverted pinhole model (:class:`cosim.vision.calibration.Calibration`).
+        The inverted pinhole model (:class:`ip3d.cosim.vision.calibration.Calibration`).
     rod_length : float
         l [m], the plant's (no default of its own: the models' is ``Plant.rod_length``).
     latency : float or None

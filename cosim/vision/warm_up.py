@@ -1,4 +1,4 @@
-"""``python -m cosim.vision.warm_up``: compile the vision kernels once, into numba's cache.
+"""``python -m ip3d.cosim.vision.warm_up``: compile the vision kernels once, into numba's cache.
 
 The renderer and the detector compile their numba kernels on first use and cache them
 beside their source files (``cosim/vision/__pycache__``); the first use in a fresh clone
@@ -16,9 +16,9 @@ import numpy as np
 
 def warm_up() -> float:
     """Render and detect once through every compiled path; returns the seconds it took."""
-    from .camera import Camera
-    from .detect import SphereDetector
-    from .render import Scene, render_calibration_sheet, render_sphere_frame
+    from ip3d.cosim.vision.camera import Camera
+    from ip3d.cosim.vision.detect import SphereDetector
+    from ip3d.cosim.vision.render import Scene, render_calibration_sheet, render_sphere_frame
 
     began = time.perf_counter()
     camera = Camera()

@@ -1,8 +1,8 @@
 """The live view of a run in the browser (``ip3d bridge --view``, ``ip3d rig --view``).
 
-The loop writes into a :class:`~hardware_io.view.channel.ViewChannel` (shared memory, never
-waiting); :class:`LiveView` starts the server process (:mod:`hardware_io.view.server`) that
-reads it and serves the page (:mod:`hardware_io.view.page`'s files, plotted with the
+The loop writes into a :class:`~ip3d.hardware_io.view.channel.ViewChannel` (shared memory, never
+waiting); :class:`LiveView` starts the server process (:mod:`ip3d.hardware_io.view.server`) that
+reads it and serves the page (:mod:`ip3d.hardware_io.view.page`'s files, plotted with the
 vendored uPlot). See docs/bridge.md, "Live view".
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import socket
 import subprocess
 import sys
 
-from .channel import ViewChannel
+from ip3d.hardware_io.view.channel import ViewChannel
 
 __all__ = ["LiveView", "ViewChannel", "parse_address", "DEFAULT_HOST"]
 
@@ -28,7 +28,7 @@ def parse_address(text: str, option: str = "--view") -> tuple[str, int]:
     >>> parse_address("0.0.0.0:8080")
     ('0.0.0.0', 8080)
     """
-    from ..options import OptionError
+    from ip3d.hardware_io.options import OptionError
 
     host, _, port = str(text).rpartition(":")
     host = host.strip("[]") or DEFAULT_HOST
@@ -46,11 +46,11 @@ class LiveView:
 
     The listening socket is bound here, so a port in use is an :class:`OptionError` (naming
     ``option``) before the run opens anything, and port 0 gets a free port (``url``).
-    ``layout``: the page's plots and the record's ``columns`` (:mod:`hardware_io.view.layout`).
+    ``layout``: the page's plots and the record's ``columns`` (:mod:`ip3d.hardware_io.view.layout`).
     """
 
     def __init__(self, address: str, layout: dict, option: str = "--view"):
-        from ..options import OptionError
+        from ip3d.hardware_io.options import OptionError
 
         host, port = parse_address(address, option)
         try:
@@ -70,7 +70,7 @@ class LiveView:
         self.channel = ViewChannel(layout["columns"])
         try:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "hardware_io.view.server", str(self.channel.fd), str(listening.fileno()),
+                [sys.executable, "-m", "ip3d.hardware_io.view.server", str(self.channel.fd), str(listening.fileno()),
                  json.dumps(layout)], pass_fds=(self.channel.fd, listening.fileno()), stdin=subprocess.DEVNULL)
         except OSError:
             self.channel.close()

@@ -1,16 +1,16 @@
 """``ip3d bridge --view``: the bridge's live view (its layout, the server, the search window)."""
 from __future__ import annotations
 
-from . import LiveView
-from .layout import bridge_layout
+from ip3d.hardware_io.view import LiveView
+from ip3d.hardware_io.view.layout import bridge_layout
 
 __all__ = ["open_view", "search_window"]
 
 
 def open_view(bridge) -> LiveView:
-    """Start the live view of ``bridge`` (a :class:`hardware_io.bridge.Bridge` whose config
+    """Start the live view of ``bridge`` (a :class:`ip3d.hardware_io.bridge.Bridge` whose config
     has ``view``): the server listens and ``bridge.view`` is its channel. Says the address."""
-    from ..bridge import LOG_COLUMNS, SETPOINT, _load_calibration
+    from ip3d.hardware_io.bridge import LOG_COLUMNS, SETPOINT, _load_calibration
 
     cfg = bridge.config
     calibration, frames = None, ""

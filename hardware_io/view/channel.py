@@ -2,7 +2,7 @@
 
 The control loop (or the virtual rig's) writes each cycle's record into a ring of float64
 rows, now and then a camera frame with its detection, its state and its messages; the view
-server (:mod:`hardware_io.view.server`, a process of its own) reads them and serves the
+server (:mod:`ip3d.hardware_io.view.server`, a process of its own) reads them and serves the
 browser. Nothing the loop does waits on the server: a write is a copy into memory and
 a counter increment; no lock, no socket, no system call. The reader tells a record the
 writer overwrote while it read (it was too far behind) by the counter, and a torn frame

@@ -63,12 +63,12 @@ def _script_safe(text: str) -> str:
 
 
 def write_html(columns: dict, units: dict, path, title: str) -> int:
-    """Write the HTML file ``path`` (whole or not at all, :func:`cosim.files.atomic_write`)
+    """Write the HTML file ``path`` (whole or not at all, :func:`ip3d.cosim.files.atomic_write`)
     with one plot per column of ``columns`` (name -> array, ``time`` [s] first) in its unit
     of ``units``; returns the thinning factor (1: every sample is in the file)."""
-    from cosim.files import atomic_write
+    from ip3d.cosim.files import atomic_write
 
-    from .server import resource
+    from ip3d.hardware_io.view.server import resource
 
     shown, k = _thinned(columns)
     signals = [name for name in shown if name != "time"]

@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from . import LiveView
-from .layout import rig_layout
+from ip3d.hardware_io.view import LiveView
+from ip3d.hardware_io.view.layout import rig_layout
 
 __all__ = ["RIG_COLUMNS", "open_view", "publish_cycle"]
 
@@ -33,9 +33,9 @@ class RigView:
 
 
 def open_view(rig) -> RigView:
-    """Start the live view of ``rig`` (an opened :class:`hardware_io.virtual_rig.VirtualRig`
+    """Start the live view of ``rig`` (an opened :class:`ip3d.hardware_io.virtual_rig.VirtualRig`
     whose config has ``view``); says the address."""
-    from ..virtual_rig import LOG
+    from ip3d.hardware_io.virtual_rig import LOG
 
     camera = getattr(rig.renderer, "camera", None)
     frames = "" if rig.renderer is not None and rig.has_rod and not rig.config.calibration_sheet else (

@@ -1,7 +1,7 @@
-"""The view server: a process of its own that reads a :class:`~hardware_io.view.channel.ViewChannel`
+"""The view server: a process of its own that reads a :class:`~ip3d.hardware_io.view.channel.ViewChannel`
 and serves the page, its scripts and a WebSocket stream to browsers (ASGI on uvicorn).
 
-Run by :class:`hardware_io.view.ViewServer` as ``python -m hardware_io.view.server CHANNEL_FD
+Run by :class:`ip3d.hardware_io.view.ViewServer` as ``python -m ip3d.hardware_io.view.server CHANNEL_FD
 SOCKET_FD LAYOUT_JSON``; it inherits the channel's memory and the listening socket, so the
 address is known (and a port in use refused) before it starts. It runs at a lower priority
 than the loop (nice), and whatever a browser does (slow, gone, many of them) stays in
@@ -9,7 +9,7 @@ this process.
 
 The stream (one WebSocket per page, ``/stream``), JSON text messages:
 
-- ``layout``: once, the plots and the record's columns (:mod:`hardware_io.view.layout`);
+- ``layout``: once, the plots and the record's columns (:mod:`ip3d.hardware_io.view.layout`);
 - ``records``: the new records, thinned to :data:`PLOT_RATE_HZ` (columns of the layout), and
   the figures of every record since the start (``stats``);
 - ``state``: the run's state, its stop reason and messages;
@@ -30,7 +30,7 @@ from importlib import resources
 
 import numpy as np
 
-from .channel import ViewReader
+from ip3d.hardware_io.view.channel import ViewReader
 
 __all__ = ["Hub", "make_app", "main", "PLOT_RATE_HZ", "POLL_HZ"]
 
@@ -53,7 +53,7 @@ STATIC = {  # path -> (package resource, content type)
 
 def resource(name: str) -> bytes:
     """A file of the view's package data (the page, the vendored uPlot)."""
-    return resources.files("hardware_io.view").joinpath(name).read_bytes()
+    return resources.files("ip3d.hardware_io.view").joinpath(name).read_bytes()
 
 
 class Histogram:

@@ -31,7 +31,7 @@ protected
   Boolean old_arrives "The frame in flight is released at this tick";
 equation
   // Everything happens on the ticks of the control clock, as in the co-simulation, whose
-  // camera block is polled at each communication point (cosim.blocks.SampledSensor).
+  // camera block is polled at each communication point (ip3d.cosim.blocks.SampledSensor).
   when {initial(), sample(0, control_period)} then
     frame_due = time >= pre(next_frame) - 1e-9*frame_period;
     next_frame = if frame_due then pre(next_frame) + frame_period else pre(next_frame);

@@ -1,5 +1,5 @@
 within;
-package Connectors "Acausal component models: electric pins and translational/rotational flanges with flow variables (tests of fmus.connectors)"
+package Connectors "Acausal component models: electric pins and translational/rotational flanges with flow variables (tests of ip3d.fmus.connectors)"
   connector Pin "Electric pin"
     Real v(unit = "V") "Potential";
     flow Real i(unit = "A") "Current into the pin";

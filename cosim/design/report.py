@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from . import paper_values as paper
-from .design import PLANES, STATE_ORDER, Design, itae_model, lqr
+from ip3d.cosim import paper_values as paper
+from ip3d.cosim.design.controllers import PLANES, STATE_ORDER, Design, itae_model, lqr
 
 __all__ = ["write_report", "analytic_matrices", "paper_side_by_side", "closed_form_terms_check"]
 
@@ -98,7 +98,7 @@ def write_report(result: Design, path: Path, fmu: Path) -> Path:
            "## Inputs",
            "",
            "Plant: l = 0.5 m, g = 9.81 m/s2 [assumption], a_x = 14.0056 1/s, b_x = 0.3375, "
-           "a_y = 25.0 1/s, b_y = 0.5975 m/(s2 V). Weights (cosim/design_defaults.toml or --config):",
+           "a_y = 25.0 1/s, b_y = 0.5975 m/(s2 V). Weights (cosim/design/design_defaults.toml or --config):",
            "", "```", *(f"{section}: {values}" for section, values in result.weights.items()), "```", "",
            "## Section 4: linear model",
            "",
@@ -182,7 +182,7 @@ def write_report(result: Design, path: Path, fmu: Path) -> Path:
             "- The design uses the numerical Lyapunov solution; the paper's closed form of P (eq. 18) is only "
             "checked against it (section \"The paper side by side\"), never used.",
             "- The q values of the Lyapunov equation are not given by the paper; q = [1, 1, 1, 1] is our "
-            "documented assumption (cosim/design_defaults.toml).", ""]
+            "documented assumption (cosim/design/design_defaults.toml).", ""]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(out))
@@ -331,7 +331,7 @@ def paper_side_by_side(result: Design) -> list[str]:
     rows.append(("gamma (eq. 15)", "1e3", paper.GAMMA, x.gamma, "exact"))
     out = ["## The paper side by side", "",
            "Every number the paper prints as a result (`../shared/spec/paper-values.md`, transcribed in "
-           "`cosim/paper_values.py`) against ours (xz plane unless said; the paper prints no yz MRAC numbers "
+           "`cosim/design/paper_values.py`) against ours (xz plane unless said; the paper prints no yz MRAC numbers "
            "and no observer gain). They are compared only, never fed into the design. Difference = "
            "(ours - paper) / |paper|; symbolic entries evaluated with g = 9.81, l = 0.5.", "",
            "| quantity | entry | paper | ours | difference | explanation |", "|---|---|---|---|---|---|",

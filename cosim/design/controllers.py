@@ -1,7 +1,7 @@
 """Controller design from the model: LQR, full-order observer, MRAC (paper sections 4-6).
 
-A and B come from the Rig FMU's directional derivatives (:mod:`cosim.linearize`); the
-weights from ``cosim/design_defaults.toml`` or a user TOML file. Everything is returned
+A and B come from the Rig FMU's directional derivatives (:mod:`ip3d.cosim.design.linearize`); the
+weights from ``cosim/design/design_defaults.toml`` or a user TOML file. Everything is returned
 as one :class:`Design` that ``ip3d design --json`` prints.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from .linearize import STATE_ORDER
+from ip3d.cosim.design.linearize import STATE_ORDER
 
 __all__ = ["DesignError", "Design", "PlaneMRAC", "load_weights", "design", "itae_model",
            "controllable_canonical", "design_from_fmu", "MEASURED", "PLANES"]
@@ -223,7 +223,7 @@ def design(A, B, weights: dict | None = None) -> Design:
 
 def design_from_fmu(fmu: Path, weights: dict | None = None) -> Design:
     """Linearize the Rig FMU at the upright equilibrium and design from it."""
-    from .linearize import linearize_fmu
+    from ip3d.cosim.design.linearize import linearize_fmu
 
     A, B = linearize_fmu(fmu)
     return design(A, B, weights)

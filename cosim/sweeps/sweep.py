@@ -7,7 +7,7 @@ several runs. A worker keeps one instance of each FMU per system and reuses it: 
 runs it is reset (``fmi2Terminate``, ``fmi2Reset``) and initialized with the run's start
 values, never extracted or instantiated again; what travels is plain data (scenario
 dicts, bytes), never an object holding a ctypes pointer. Each run is simulated on the
-system ``ip3d simulate`` builds by the compiled stepping loop (:mod:`cosim.stepper`, which
+system ``ip3d simulate`` builds by the compiled stepping loop (:mod:`ip3d.cosim.stepper`, which
 makes the Python master's calls in the same order), so its figures are those of
 ``ip3d simulate`` for the same scenario, bit for bit.
 
@@ -31,14 +31,14 @@ import time as wallclock
 from dataclasses import dataclass
 from pathlib import Path
 
-from .blocks import FmuBlock
-from .sweep_file import Run, Sweep, SweepError, expand, run_keys
-from .scenario import ScenarioError, assemble_system, parse_scenario, resolve_system
+from ip3d.cosim.blocks import FmuBlock
+from ip3d.cosim.sweeps.file import Run, Sweep, SweepError, expand, run_keys
+from ip3d.cosim.scenario import ScenarioError, assemble_system, parse_scenario, resolve_system
 
 __all__ = ["SweepError", "SweepInterrupted", "ReusedFmuBlock", "CheckedSweep", "check_sweep", "run_batch",
            "ResultStore", "run_sweep", "FIGURES", "RESULT_COLUMNS"]
 
-# per-run figures: the summary of ``ip3d simulate`` (cosim.simulate.TABLE) and the sweep's own
+# per-run figures: the summary of ``ip3d simulate`` (ip3d.cosim.simulate.TABLE) and the sweep's own
 FIGURES = ["simulated_s", "peak_tilt_deg", "settling_time_tilt_s", "settling_time_cart_s", "step_settling_time_s",
            "step_overshoot_pct", "peak_voltage_V", "final_cart_offset_mm", "vision_angle_error_rms_deg",
            "vision_angle_error_max_deg", "vision_lost_fraction", "time_to_fall_s", "rms_effort_V"]
@@ -57,7 +57,7 @@ class SweepInterrupted(KeyboardInterrupt):
 
 # ---- FMU instances kept across runs ----------------------------------------------------------------
 class ReusedFmuBlock(FmuBlock):
-    """An :class:`~cosim.blocks.FmuBlock` whose instance outlives a run.
+    """An :class:`~ip3d.cosim.blocks.FmuBlock` whose instance outlives a run.
 
     The first ``start`` extracts, loads and instantiates the FMU; ``stop`` only terminates
     it; the next ``start`` resets it (``fmi2Reset``: every variable back to its start value)
@@ -133,7 +133,7 @@ def check_sweep(sweep: Sweep, systems_dir: Path | None = None) -> CheckedSweep:
     Raises :class:`SweepError` naming the sweep file, the study, the run's fields and what
     is wrong with them.
     """
-    from .ssp import SspError, read_ssp
+    from ip3d.cosim.ssp import SspError, read_ssp
 
     runs = expand(sweep)
     systems, guids, opened = {}, {}, {}
@@ -171,7 +171,7 @@ class _WorkerSystem:
     """A system on a worker: its ``.ssp`` written and opened once, its FMU blocks reused."""
 
     def __init__(self, name: str, digest: str, content: bytes):
-        from .ssp import read_ssp
+        from ip3d.cosim.ssp import read_ssp
 
         self.folder = Path(tempfile.mkdtemp(prefix="ip3d-sweep-worker-"))
         path = self.folder / name
@@ -220,7 +220,7 @@ def figures(scenario, result) -> dict:
     """A run's row of results: the ``ip3d simulate`` summary, ``balanced``, time to fall, RMS effort."""
     import numpy as np
 
-    from .simulate import _entry
+    from ip3d.cosim.simulate import _entry
 
     entry = _entry(scenario, result, None)
     row = {"status": entry["outcome"], "reason": entry["reason"], "balanced": result.outcome == "complete"}
@@ -233,12 +233,12 @@ def figures(scenario, result) -> dict:
 
 
 def _master():
-    """The compiled stepping loop (:mod:`cosim.stepper`, bit-identical to the Python master), or
+    """The compiled stepping loop (:mod:`ip3d.cosim.stepper`, bit-identical to the Python master), or
     the Python master on a worker that cannot compile it (the same results, slower)."""
-    from fmus.build import BuildError
+    from ip3d.fmus.build import BuildError
 
-    from .master import simulate
-    from .stepper import library, simulate_compiled
+    from ip3d.cosim.master import simulate
+    from ip3d.cosim.stepper import library, simulate_compiled
 
     try:
         library()
@@ -249,7 +249,7 @@ def _master():
 
 def run_one(spec: dict, system: _WorkerSystem, base: Path) -> dict:
     """Simulate one run (a :meth:`Run.spec`) on a worker's system; every failure is its row."""
-    from .master import SimulationError, SimulationInterrupted
+    from ip3d.cosim.master import SimulationError, SimulationInterrupted
 
     started = wallclock.perf_counter()
     row = {"key": spec["key"], "study": spec["study"], "controller": spec["controller"], "index": spec["index"],
@@ -577,7 +577,7 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
 
 def export_scenarios(checked: CheckedSweep, folder: Path) -> list[Path]:
     """Write each run's scenario as a TOML file (``ip3d simulate`` runs one as the sweep ran it)."""
-    from .sweep_file import scenario_toml
+    from ip3d.cosim.sweeps.file import scenario_toml
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

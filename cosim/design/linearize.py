@@ -2,13 +2,13 @@
 
 The A and B matrices of the controller design come from here, that is from the Modelica
 model through the FMU, never typed in. The FMU runs on the one runtime layer of the
-project (:class:`cosim.blocks.FmuBlock`).
+project (:class:`ip3d.cosim.blocks.FmuBlock`).
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from .blocks import FmuBlock
+from ip3d.cosim.blocks import FmuBlock
 
 __all__ = ["STATE_ORDER", "INPUTS", "linearize_fmu"]
 
@@ -46,7 +46,7 @@ def linearize_fmu(path: Path, outputs=STATE_ORDER, inputs=INPUTS, parameters: di
     ValueError
         For an output that is not a copy of one state, a missing output or input, or an
         unknown parameter.
-    cosim.blocks.BlockError
+    ip3d.cosim.blocks.BlockError
         When an FMI call fails (with the FMU's message).
     """
     block = FmuBlock("linearize", path, parameters)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .sweep_file import SweepError
+from ip3d.cosim.sweeps.file import SweepError
 
 __all__ = ["read_results", "write_plots"]
 

@@ -1,0 +1,1 @@
+"""Parameter sweeps: sweep files (the ``*.toml`` here), their runs on Dask, their plots."""
