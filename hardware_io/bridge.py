@@ -27,7 +27,7 @@ from ip3d.paths import CALIBRATION_FILE
 
 from ip3d.hardware_io import protocol as P
 from ip3d.hardware_io.camera_source import CameraSource
-from ip3d.hardware_io.log import CycleLog
+from ip3d.hardware_io.log import LOG_COLUMNS, CycleLog
 from ip3d.hardware_io.pacing import (AUTO_PRIORITY, CPU_LATENCY_DEVICE, RT_TIME_LIMIT_S, enter_realtime, hold_cpu_wakeup_latency,
                      leave_realtime, realtime_allowed, release_cpu_wakeup_latency)
 from ip3d.hardware_io.pacing import reschedule
@@ -38,13 +38,6 @@ from ip3d.hardware_io.vision_process import VisionProcess
 __all__ = ["BridgeConfig", "Bridge", "BridgeState", "BridgeStop", "drive_voltage"]
 
 LOG = logging.getLogger("ip3d.bridge")
-
-LOG_COLUMNS = {
-    "time": "s", "cycle": "", "period": "s", "deadline_miss": "", "psi_m": "rad", "theta_m": "rad", "x_m": "m",
-    "y_m": "m", "vision_ok": "", "frame_age": "s", "psi_hat": "rad", "theta_hat": "rad", "x_hat": "m", "y_hat": "m",
-    "Vx_cmd": "V", "Vy_cmd": "V", "Vx_applied": "V", "Vy_applied": "V", "status": "", "faults": "",
-    "sensor_to_command": "s", "rig_time": "s", "rig_seq": "",
-}
 
 
 def _reason_name(reason: int) -> str:

@@ -1,7 +1,7 @@
 """The bridge's cycle log: one CSV row per control cycle, streamed to disk.
 
 The log is a CSV of the project's one dialect (:mod:`ip3d.cosim.results`): a header of the
-column names (:data:`ip3d.hardware_io.bridge.LOG_COLUMNS`), their units in ``NAME.units.json``
+column names (:data:`LOG_COLUMNS`), their units in ``NAME.units.json``
 beside it, so that pandas and FMPy read it as it is. Rows are flushed every
 ``flush_every`` cycles (default 10, i.e. 10 ms at 1 kHz), each flush whole, so a crash
 loses at most the last few cycles; a torn last line is skipped when reading. Older logs
@@ -15,7 +15,15 @@ import numpy as np
 
 from ip3d.cosim.results import CsvStream, ResultsError, read_results
 
-__all__ = ["CycleLog", "LogData", "LogError", "read_log", "require"]
+__all__ = ["LOG_COLUMNS", "CycleLog", "LogData", "LogError", "read_log", "require"]
+
+# the bridge's log: a column per quantity of a control cycle, and its unit
+LOG_COLUMNS = {
+    "time": "s", "cycle": "", "period": "s", "deadline_miss": "", "psi_m": "rad", "theta_m": "rad", "x_m": "m",
+    "y_m": "m", "vision_ok": "", "frame_age": "s", "psi_hat": "rad", "theta_hat": "rad", "x_hat": "m", "y_hat": "m",
+    "Vx_cmd": "V", "Vy_cmd": "V", "Vx_applied": "V", "Vy_applied": "V", "status": "", "faults": "",
+    "sensor_to_command": "s", "rig_time": "s", "rig_seq": "",
+}
 
 
 class LogError(ValueError):
@@ -89,8 +97,6 @@ def read_log(path: Path) -> LogData:
 def require(log: LogData, columns, purpose: str) -> None:
     """Refuse a log without the rows or ``columns`` (names, each in the unit the bridge
     logs it in: ``LOG_COLUMNS``) that ``purpose`` needs, naming the file and the column."""
-    from ip3d.hardware_io.bridge import LOG_COLUMNS
-
     units = log.get("units") or {name: LOG_COLUMNS.get(name) for name in log}  # a log made in Python
     path = getattr(log, "path", "the log")
     for name in columns:

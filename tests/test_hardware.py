@@ -311,7 +311,7 @@ def test_realtime_priority_runs_the_loop_in_sched_fifo_or_says_why_not(tmp_path,
 def test_plot_log(tmp_path):
     from ip3d.hardware_io.log import CycleLog
 
-    from ip3d.hardware_io.bridge import LOG_COLUMNS
+    from ip3d.hardware_io.log import LOG_COLUMNS
 
     log = CycleLog(tmp_path / "run.csv", LOG_COLUMNS)
     for k in range(100):

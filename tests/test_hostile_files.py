@@ -20,7 +20,7 @@ import pytest
 from ip3d.cosim.files import OutputError, atomic_write
 from ip3d.cosim.results import units_path
 from ip3d.cosim.vision.images import MAX_PIXELS, ImageError
-from ip3d.hardware_io.bridge import LOG_COLUMNS
+from ip3d.hardware_io.log import LOG_COLUMNS
 from ip3d.hardware_io.log import CycleLog
 from ip3d.cli import main
 

@@ -15,7 +15,7 @@ from ip3d.cosim import references
 from ip3d.cosim.blocks import PulseDisturbance
 from ip3d.cosim.master import System, simulate
 from ip3d.cosim.results import CsvStream, ResultsError, read_results, units_path, write_csv
-from ip3d.hardware_io.bridge import LOG_COLUMNS
+from ip3d.hardware_io.log import LOG_COLUMNS
 from ip3d.hardware_io.log import CycleLog, LogError, read_log, require
 
 NAMES = ["time", "observer.X_hat[1]", "rig.psi", "camera.vision_ok"]

@@ -10,7 +10,8 @@ __all__ = ["open_view", "search_window"]
 def open_view(bridge) -> LiveView:
     """Start the live view of ``bridge`` (a :class:`ip3d.hardware_io.bridge.Bridge` whose config
     has ``view``): the server listens and ``bridge.view`` is its channel. Says the address."""
-    from ip3d.hardware_io.bridge import LOG_COLUMNS, SETPOINT, _load_calibration
+    from ip3d.hardware_io.bridge import SETPOINT, _load_calibration
+    from ip3d.hardware_io.log import LOG_COLUMNS
 
     cfg = bridge.config
     calibration, frames = None, ""
