@@ -133,6 +133,36 @@ def lqr(A, B, Q, R, where):
     return K
 
 
+def _planewise_lqr(A, B, Q, R, where, state_blocks, input_blocks):
+    """:func:`lqr`, one plane at a time when the problem decouples exactly into the planes.
+
+    When A, B, Q and R have no entry coupling one plane's states or inputs with another's
+    (exact zeros: the Rig's Jacobian holds them exactly), the Riccati solution is block
+    diagonal and so is the gain: solved per plane, its cross-plane entries are exact zeros
+    instead of the solver's rounding noise (1e-11 here, different on every BLAS), which
+    would otherwise be written into Controllers/Design.mo. Any coupling: one solve of the
+    whole problem.
+    """
+    n, m = B.shape
+    plane_of_state = np.empty(n, int)
+    plane_of_input = np.empty(m, int)
+    for plane, (states, inputs) in enumerate(zip(state_blocks, input_blocks)):
+        plane_of_state[list(states)] = plane
+        plane_of_input[list(inputs)] = plane
+    coupled = ((A != 0) & (plane_of_state[:, None] != plane_of_state[None, :])).any() \
+        or ((Q != 0) & (plane_of_state[:, None] != plane_of_state[None, :])).any() \
+        or ((B != 0) & (plane_of_state[:, None] != plane_of_input[None, :])).any() \
+        or ((R != 0) & (plane_of_input[:, None] != plane_of_input[None, :])).any()
+    if coupled:
+        return lqr(A, B, Q, R, where)
+    _check_weights(Q, R, where)  # the whole weights, as the coupled solve checks them
+    K = np.zeros((m, n))
+    for states, inputs in zip(state_blocks, input_blocks):
+        s, u = list(states), list(inputs)
+        K[np.ix_(u, s)] = lqr(A[np.ix_(s, s)], B[np.ix_(s, u)], Q[np.ix_(s, s)], R[np.ix_(u, u)], where)
+    return K
+
+
 def itae_model(wn: float):
     """A_m, B_m of the 4th-order ITAE reference model in companion form."""
     coefficients = np.array(ITAE4[1:]) * wn ** np.arange(1, 5)  # 2.1 wn, 3.4 wn^2, 2.7 wn^3, wn^4
@@ -189,9 +219,11 @@ def design(A, B, weights: dict | None = None) -> Design:
     C = np.zeros((4, 8))
     for row, name in enumerate(MEASURED):
         C[row, STATE_ORDER.index(name)] = 1.0
-    K = lqr(A, B, _matrix(weights["lqr"]["Q"], 8, "lqr.Q"), _matrix(weights["lqr"]["R"], 2, "lqr.R"), "lqr")
-    L = lqr(A.T, C.T, _matrix(weights["observer"]["Q"], 8, "observer.Q"),
-            _matrix(weights["observer"]["R"], 4, "observer.R"), "observer").T
+    K = _planewise_lqr(A, B, _matrix(weights["lqr"]["Q"], 8, "lqr.Q"), _matrix(weights["lqr"]["R"], 2, "lqr.R"),
+                       "lqr", [idx for idx, _ in PLANES.values()], [[u] for _, u in PLANES.values()])
+    L = _planewise_lqr(A.T, C.T, _matrix(weights["observer"]["Q"], 8, "observer.Q"),
+                       _matrix(weights["observer"]["R"], 4, "observer.R"), "observer",
+                       [idx for idx, _ in PLANES.values()], [[0, 1], [2, 3]]).T  # C's rows: psi, x | theta, y
     combined = np.block([[A, -B @ K], [L @ C, A - B @ K - L @ C]])
     poles = {"controller": np.linalg.eigvals(A - B @ K), "observer": np.linalg.eigvals(A - L @ C),
              "combined": np.linalg.eigvals(combined)}

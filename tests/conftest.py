@@ -87,3 +87,53 @@ def initialized_model_exchange(fmu: Path, name: str = "test"):
     instance.enterInitializationMode()
     instance.exitInitializationMode()
     return instance, {v.name: v.valueReference for v in description.modelVariables}
+
+
+def copy_of_the_checkout(target: Path, with_build: bool = True) -> Path:
+    """The checkout's files (tracked and untracked, not ignored) copied to ``target`` as a
+    git repository with one commit, so that ``git status --porcelain`` in it says what a
+    command changed; with the built FMUs and systems (``build/``) and the numba cache of
+    the vision kernels, so that nothing is rebuilt or compiled again (copies keep their
+    modification times: the cache is keyed on them).
+
+    Run ip3d in it with :func:`copy_environment` (its own sources first on the path).
+    """
+    import subprocess
+
+    listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
+                            capture_output=True, check=True).stdout.decode().split("\0")
+    for name in filter(None, listed):
+        source = ROOT / name
+        if source.is_file():  # not a file deleted in the work tree
+            (target / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target / name)
+    for cache in (ROOT / "cosim" / "vision" / "__pycache__").glob("*.nb[ic]"):
+        (target / "cosim" / "vision" / "__pycache__").mkdir(parents=True, exist_ok=True)
+        shutil.copy2(cache, target / "cosim" / "vision" / "__pycache__" / cache.name)
+    if with_build:
+        for folder in ("fmus", "systems"):
+            if (ROOT / "build" / folder).is_dir():
+                shutil.copytree(ROOT / "build" / folder, target / "build" / folder, copy_function=shutil.copy2)
+    git = ["git", "-c", "user.name=test", "-c", "user.email=test@localhost", "-c", "commit.gpgsign=false"]
+    for command in (["init", "-q"], ["add", "-A"], ["commit", "-q", "-m", "copy"]):
+        subprocess.run(git + command, cwd=target, check=True, capture_output=True)
+    return target
+
+
+def copy_environment(copy: Path) -> dict:
+    """The environment that runs ``copy``'s ip3d with the checkout's ``.venv``: the copy's
+    packages ahead of the editable install (which points at the checkout), its bin on PATH."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "IP3D_TRACEBACK")}
+    env["PYTHONPATH"] = str(copy)
+    env["PATH"] = f"{ROOT / '.venv' / 'bin'}{os.pathsep}{env.get('PATH', '')}"
+    return env
+
+
+def git_status(copy: Path) -> str:
+    """``git status --porcelain`` of a copy: empty when nothing tracked changed and nothing new is unignored."""
+    import subprocess
+
+    return subprocess.run(["git", "status", "--porcelain"], cwd=copy, capture_output=True, text=True,
+                          check=True).stdout

@@ -9,7 +9,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from cosim.design import design_from_fmu
 from cosim.interfaces import observer_start
-from cosim.modelica_design import DESIGN_FILE, design_package_text, write_design
+from cosim.modelica_design import DESIGN_FILE, read_design_numbers, same_design, step_of, write_design
 from fmus.build import FMU_DIR, PACKAGE_DIR
 from tests.conftest import edit
 
@@ -130,9 +130,20 @@ def test_design_values_are_the_parameter_defaults(fmu_paths):
     start = {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter"}
     K = np.array([[start[f"K[{i},{j}]"] for j in range(1, 9)] for i in range(1, 3)])
     L = np.array([[start[f"L[{i},{j}]"] for j in range(1, 5)] for i in range(1, 9)])
-    np.testing.assert_allclose(K, result.K, rtol=1e-10, atol=1e-9)
-    np.testing.assert_allclose(L, result.L, rtol=1e-10, atol=1e-9)
-    assert (PACKAGE_DIR / DESIGN_FILE).read_text().endswith(design_package_text(result))  # after the generated-from header
+    text = (PACKAGE_DIR / DESIGN_FILE).read_text()
+    written = read_design_numbers(text)
+    # the FMU's defaults are the file's numbers, exactly: the build compiles the file
+    np.testing.assert_array_equal(K, written["K"])
+    np.testing.assert_array_equal(L, written["L"])
+    # and the file is this design, each number to its written step (1e-9 of its matrix's largest
+    # entry: cosim/modelica_design.py) and the planes' cross entries exactly zero
+    np.testing.assert_allclose(K, result.K, rtol=0, atol=step_of(result.K))
+    np.testing.assert_allclose(L, result.L, rtol=0, atol=step_of(result.L))
+    assert step_of(result.K) <= 1e-9 * np.abs(result.K).max() and step_of(result.L) <= 1e-9 * np.abs(result.L).max()
+    assert not K[0, 4:].any() and not K[1, :4].any() and not L[4:, :2].any() and not L[:4, 2:].any()
+    # the text as the writer writes it, but for a number one step off: a value on a rounding boundary
+    # rounds the other way on another machine's BLAS, and the file is the same design there
+    assert same_design(text, result)
 
 
 def test_a_changed_plant_changes_the_written_design(package_copy, tmp_path):

@@ -9,7 +9,7 @@ import pytest
 
 from cosim.modelica_design import DESIGN_FILE, WRITE_COMMAND, write_design
 from fmus.build import CATALOG, BuildError, build_fmus, load_catalog
-from tests.conftest import ROOT, edit
+from tests.conftest import ROOT, copy_environment, copy_of_the_checkout, edit, git_status
 
 QUIET = {"echo": lambda *_: None}
 
@@ -81,17 +81,95 @@ def test_changed_weights_make_the_design_stale(package_copy, tmp_path):
         build_fmus(["LQRController"], package_dir=package_copy, out_dir=tmp_path, **QUIET)
 
 
-def test_cli_design_stage_reports_up_to_date_and_refuses_a_bad_config(tmp_path):
-    ok = subprocess.run([sys.executable, "-m", "ip3d.cli", "design", "--write-modelica"], cwd=ROOT,
+def test_cli_design_stage_reports_up_to_date_and_refuses_a_bad_config(tmp_path, fmu_paths):
+    copy = copy_of_the_checkout(tmp_path / "repo")  # the command writes Design.mo when it changed: not here
+    env = copy_environment(copy)
+    ok = subprocess.run([sys.executable, "-m", "ip3d.cli", "design", "--write-modelica"], cwd=copy, env=env,
                         capture_output=True, text=True, timeout=300)
     assert ok.returncode == 0, ok.stderr
-    assert "Design.mo: up to date" in ok.stderr and ok.stdout == ""
+    assert f"{copy / 'modelica' / 'InvertedPendulum3D' / DESIGN_FILE}: up to date" in ok.stderr and ok.stdout == ""
+    assert git_status(copy) == ""
     bad = tmp_path / "bad.toml"
     bad.write_text("[lqr]\nS = 1\n")
     refused = subprocess.run([sys.executable, "-m", "ip3d.cli", "design", "--write-modelica", "--config", str(bad)],
-                             cwd=ROOT, capture_output=True, text=True, timeout=300)
+                             cwd=copy, env=env, capture_output=True, text=True, timeout=300)
     assert refused.returncode == 2 and "error:" in refused.stderr and "unknown key lqr.S" in refused.stderr
     assert "Traceback" not in refused.stderr
+
+
+# ---- the written design is the same on every machine (docs/fmus.md, "The design stage") ----
+
+def _noisy_linearization(monkeypatch, relative: float, seed: int):
+    """The Rig's linearization with every entry moved by ``relative`` noise (its zeros stay zero, as
+    the Jacobian's structural zeros are exact on every machine)."""
+    import numpy as np
+
+    import cosim.linearize
+
+    exact = cosim.linearize.linearize_fmu
+    rng = np.random.default_rng(seed)
+
+    def noisy(path, *args, **kwargs):
+        A, B = exact(path, *args, **kwargs)
+        return (A * (1 + relative * rng.standard_normal(A.shape)), B * (1 + relative * rng.standard_normal(B.shape)))
+
+    monkeypatch.setattr(cosim.linearize, "linearize_fmu", noisy)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_noise_in_the_linearization_leaves_the_written_design_byte_identical(package_copy, fmu_paths, monkeypatch, seed):
+    from fmus.build import FMU_DIR
+
+    design_file = package_copy / DESIGN_FILE
+    committed = design_file.read_bytes()
+    assert not write_design(package_copy, FMU_DIR, **QUIET)  # the committed file is current
+    # 1e-13 of every entry of A and B: far above the Jacobian's own noise between machines (an ulp, 1e-16) and
+    # as large as what two BLAS kernels change in the design (5e-14 to 1e-13); the transforms amplify it a
+    # hundredfold (Tinv_y moves by 1.4e-11 of itself, an eighth of its written step)
+    _noisy_linearization(monkeypatch, 1e-13, seed)
+    assert not write_design(package_copy, FMU_DIR, **QUIET)
+    assert design_file.read_bytes() == committed
+
+
+def test_the_written_design_has_exact_zeros_where_the_planes_decouple(package_copy, fmu_paths, monkeypatch):
+    from cosim.modelica_design import read_design_numbers
+
+    numbers = read_design_numbers((package_copy / DESIGN_FILE).read_text())
+    K, L, T = numbers["K"], numbers["L"], numbers["Tinv_x"]
+    assert not K[0, 4:].any() and not K[1, :4].any()  # no Vx from the yz plane, no Vy from the xz plane
+    assert not L[4:, :2].any() and not L[:4, 2:].any()
+    assert (T[1::2, 0::2] == 0).all() and (T[0::2, 1::2] == 0).all()  # positions and velocities apart
+    assert (numbers["Tinv_y"] != 0).sum() == (T != 0).sum() == 6
+
+
+def test_a_design_change_beyond_the_written_step_rewrites_it(package_copy, fmu_paths, monkeypatch):
+    from fmus.build import FMU_DIR
+
+    _noisy_linearization(monkeypatch, 1e-7, 0)  # a change of the model, not noise: the file must follow it
+    assert write_design(package_copy, FMU_DIR, **QUIET)
+
+
+def test_the_written_design_is_the_same_under_two_blas_kernels(fmu_paths, tmp_path):
+    """The design from the Rig FMU under two OpenBLAS kernels: other rounding, the same file."""
+    import json
+
+    script = ("import json, sys; from pathlib import Path; from cosim.design import design_from_fmu; "
+              "from cosim.modelica_design import design_package_text, same_design; "
+              "d = design_from_fmu(sys.argv[1]); print(json.dumps({'K11': float(d.K[0, 0]), "
+              "'p14': float(d.mrac['x'].P[0, 3]), 'text': design_package_text(d), "
+              "'committed': same_design(Path(sys.argv[2]).read_text(), d)}))")
+    runs = {}
+    for kernel in ("Prescott", "Haswell"):
+        env = {**copy_environment(ROOT), "OPENBLAS_CORETYPE": kernel}
+        done = subprocess.run([sys.executable, "-c", script, str(fmu_paths["Rig"]),
+                               str(ROOT / "modelica" / "InvertedPendulum3D" / DESIGN_FILE)],
+                              env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        runs[kernel] = json.loads(done.stdout)
+    assert runs["Prescott"]["text"] == runs["Haswell"]["text"]
+    assert runs["Prescott"]["committed"] and runs["Haswell"]["committed"]  # the committed file is this design
+    # what the kernels changed (for the record; it depends on the machine's CPU: 5e-14 in K, 1.5e-9 in p14 here)
+    print({kernel: (run["K11"], run["p14"]) for kernel, run in runs.items()})
 
 
 # ---- one drive limit: Plant.drive_limit, read from the FMUs by everything that runs them ----
