@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ip3d import progress
 from ip3d.paths import CALIBRATION_FILE, RESULTS_DIR, SYSTEMS_BUILD_DIR, WORK_ROOT
 
 
@@ -114,10 +115,10 @@ def run_simulate(args) -> int:
     if problem:
         print(f"error: --out {args.out}: {problem}", file=sys.stderr)
         return 2
-    print("Building FMUs:", file=sys.stderr)  # messages on stderr; the results (table, files) on stdout
+    progress.say("Building FMUs:")  # messages on stderr; the results (table, files) on stdout
     try:
-        fmus = {r.name: r.path for r in build.build_fmus(echo=_message)}
-        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=_message)
+        fmus = {r.name: r.path for r in build.build_fmus(echo=progress.say, detail=progress.items())}
+        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=progress.say, detail=progress.items())
     except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
@@ -127,9 +128,9 @@ def run_simulate(args) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     try:
-        print("Open loop:", file=sys.stderr)
+        progress.say("Open loop:")
         open_loop.run(fmus["Rig"], args.out)
-        print("Scenarios (co-simulation of the Rig and controller FMUs):", file=sys.stderr)
+        progress.say("Scenarios (co-simulation of the Rig and controller FMUs):")
         run_prepared(scenarios, prepared, args.out)
     except ScenariosFailed as error:
         print(f"error: {error}", file=sys.stderr)
@@ -151,8 +152,8 @@ def run_simulate(args) -> int:
 
 
 def _message(line: str) -> None:
-    """A progress message (stderr: stdout holds the results)."""
-    print(line, file=sys.stderr)
+    """A progress message (stderr: stdout holds the results; -q silences it)."""
+    progress.say(line)
 
 
 def _camera_options_problem(args) -> str | None:
@@ -239,10 +240,10 @@ def run_sweep(args) -> int:
         print(f"error: {'--scenarios' if args.scenarios else '--out'} {args.scenarios or args.out}: {problem}",
               file=sys.stderr)
         return 2
-    print("Building FMUs:", file=sys.stderr)
+    progress.say("Building FMUs:")
     try:
-        build.build_fmus(echo=lambda line: print(line, file=sys.stderr))
-        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=lambda line: print(line, file=sys.stderr))
+        build.build_fmus(echo=progress.say, detail=progress.items())
+        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=progress.say, detail=progress.items())
     except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
@@ -255,12 +256,12 @@ def run_sweep(args) -> int:
         paths = export_scenarios(checked, args.scenarios)
         print(f"wrote {len(paths)} scenario files into {args.scenarios}")
         return 0
-    print(f"Sweep {sweep.name}: {len(checked.runs)} runs ({len(sweep.studies)} studies x "
-          f"{len(sweep.controllers)} controllers)", file=sys.stderr)
+    progress.say(f"Sweep {sweep.name}: {len(checked.runs)} runs ({len(sweep.studies)} studies x "
+                 f"{len(sweep.controllers)} controllers)")
     try:
         with _sigterm_as_interrupt():
             summary = run(checked, args.out, workers=args.workers, scheduler=args.scheduler, force=args.force,
-                          echo=lambda line: print(line, file=sys.stderr))
+                          echo=progress.say)
     except SweepInterrupted as interrupt:
         print(f"interrupted: {interrupt.done} of {interrupt.total} runs done, their rows are in {interrupt.path} "
               "(run the same command again to go on)", file=sys.stderr)
@@ -357,11 +358,11 @@ def run_design(args) -> int:
             print(f"error: cannot write {build.PACKAGE_DIR / DESIGN_FILE}: {error.strerror}", file=sys.stderr)
             return 1
         if not changed:
-            print(f"  {build.PACKAGE_DIR / DESIGN_FILE}: up to date", file=sys.stderr)
+            progress.say(f"  {build.PACKAGE_DIR / DESIGN_FILE}: up to date")
         if not (args.report or args.json):
             return 0
     try:
-        (rig,) = build.build_fmus(["Rig"], echo=_message)
+        (rig,) = build.build_fmus(["Rig"], echo=progress.say, detail=progress.items())
         result = design_from_fmu(rig.path, weights)
     except (ModelicaError, build.BuildError, DesignError) as error:
         print(f"error: {error}", file=sys.stderr)
@@ -369,7 +370,7 @@ def run_design(args) -> int:
     if args.report:
         from .report import write_report
 
-        print(f"wrote {write_report(result, args.report, rig.path)}", file=sys.stderr)
+        write_report(result, args.report, rig.path, echo=progress.say)
     if args.json:
         print(json.dumps(result.to_json(), indent=1))
         return 0

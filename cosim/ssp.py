@@ -210,12 +210,18 @@ def pack_ssp(ssd: Path, fmu_dir: Path, out: Path) -> Path:
     return out
 
 
-def build_systems(fmu_dir: Path, out_dir: Path, echo=print) -> dict[str, Path]:
-    """Pack every ``cosim/systems/*.ssd`` into ``out_dir/<Name>.ssp``."""
+def build_systems(fmu_dir: Path, out_dir: Path, echo=print, detail=None) -> dict[str, Path]:
+    """Pack every ``cosim/systems/*.ssd`` into ``out_dir/<Name>.ssp``.
+
+    ``detail`` (default: ``echo``) is told each system packed; with a ``detail`` of its own,
+    ``echo`` is told their number in one line (they are packed on every run: cheap, routine).
+    """
     built = {}
     for ssd in sorted(SYSTEMS_DIR.glob("*.ssd")):
         built[ssd.stem] = pack_ssp(ssd, fmu_dir, Path(out_dir) / f"{ssd.stem}.ssp")
-        echo(f"  {ssd.stem + '.ssp':<24} packed")
+        (detail or echo)(f"  {ssd.stem + '.ssp':<24} packed")
+    if detail is not None and built:
+        echo(f"  {len(built)} SSP system{'s' if len(built) > 1 else ''} packed ({', '.join(built)})")
     return built
 
 

@@ -220,8 +220,13 @@ def build_class(model_class: str, package_dir: Path = PACKAGE_DIR, out_dir: Path
 
 
 def build_fmus(names: list[str] | None = None, force: bool = False, package_dir: Path = PACKAGE_DIR,
-               out_dir: Path = FMU_DIR, catalog: Path = CATALOG, echo=print) -> list[BuildResult]:
-    """Build the catalog's FMUs (all, or those named), printing each one's build time."""
+               out_dir: Path = FMU_DIR, catalog: Path = CATALOG, echo=print, detail=None) -> list[BuildResult]:
+    """Build the catalog's FMUs (all, or those named), printing each one's build time.
+
+    ``echo`` is told each FMU built; ``detail`` each FMU found up to date (default: ``echo``
+    too). With a ``detail`` of its own, ``echo`` is told their number in one line instead
+    (or the one FMU's line).
+    """
     specs = load_catalog(catalog)
     unknown = [n for n in names or [] if n not in specs]
     if unknown:
@@ -234,9 +239,15 @@ def build_fmus(names: list[str] | None = None, force: bool = False, package_dir:
                 current.add(generated)
         result = build_fmu(specs[name], package_dir, out_dir, force, echo=echo)
         state = "built" if result.rebuilt else "up to date"
-        echo(f"  {name + '.fmu':<24} {state:<11} {result.seconds:6.2f} s")
-        results.append(result)
-    return results
+        line = f"  {name + '.fmu':<24} {state:<11} {result.seconds:6.2f} s"
+        (echo if result.rebuilt or detail is None else detail)(line)
+        results.append((result, line))
+    current = [line for result, line in results if not result.rebuilt]
+    if detail is not None and len(current) == 1:
+        echo(current[0])  # one FMU: its line is the count
+    elif detail is not None and current:
+        echo(f"  {len(current)} FMUs up to date (-v lists them)")
+    return [result for result, _ in results]
 
 
 GENERATED_FROM = "// generated-from: "  # a generated source's record of what it was generated from

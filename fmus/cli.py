@@ -4,6 +4,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ip3d import progress
+
 
 def add_commands(commands) -> None:
     build = commands.add_parser("build", help="build FMUs from the Modelica package (all, or those named)",
@@ -59,13 +61,15 @@ def run_build(args) -> int:
         options["package_dir"] = args.package
     if args.out:
         options["out_dir"] = args.out
-    print("Building FMUs:", file=sys.stderr)
+    progress.say("Building FMUs:")
+    # the FMUs built are the results (stdout); those up to date one line, each with -v; -q: none
+    echo = print if progress.level() >= progress.NORMAL else (lambda line: None)
     try:
         if args.model_class:
-            result = build.build_class(args.model_class, force=args.force, echo=print, **options)
-            print(f"  {result.path}  {'built' if result.rebuilt else 'up to date'}  {result.seconds:.2f} s")
+            result = build.build_class(args.model_class, force=args.force, echo=echo, **options)
+            echo(f"  {result.path}  {'built' if result.rebuilt else 'up to date'}  {result.seconds:.2f} s")
         else:
-            build.build_fmus(args.names or None, force=args.force, **options)
+            build.build_fmus(args.names or None, force=args.force, echo=echo, detail=progress.items(), **options)
     except ModelicaError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

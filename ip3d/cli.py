@@ -12,7 +12,7 @@ import argparse
 import os
 import sys
 
-from . import __version__
+from . import __version__, progress
 
 # (module, function adding its subcommands) in data-flow order.
 _REGISTRARS = ("fmus.cli", "cosim.cli", "hardware_io.cli")
@@ -58,12 +58,20 @@ def make_parser() -> argparse.ArgumentParser:
     commands.required = True
     for module in _REGISTRARS:
         importlib.import_module(module).add_commands(commands)
+    for subcommand in commands.choices.values():  # -q/-v everywhere (rig and bridge have their own, for their logs)
+        if "--verbose" not in subcommand._option_string_actions:
+            progress.add_options(subcommand)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run one subcommand; its exit status (see the module's docstring)."""
-    args = make_parser().parse_args(argv)
+    parser = make_parser()
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # argparse would say it with the top level's usage: say it with the subcommand's
+        subcommands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        subcommands.choices[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
+    progress.set_level(args)
     try:
         return int(args.run(args) or 0)
     except KeyboardInterrupt:

@@ -169,3 +169,45 @@ def test_the_progress_bar_is_quiet_when_stderr_is_not_a_terminal(monkeypatch):
 def test_the_modelica_package_version_is_the_project_version():
     text = (ROOT / "modelica" / "InvertedPendulum3D" / "package.mo").read_text()
     assert f'version = "{ip3d.__version__}"' in text
+
+
+@pytest.mark.parametrize("name", sorted(subcommands()))
+def test_every_subcommand_takes_quiet_and_verbose(name):
+    options = subcommands()[name]._option_string_actions
+    assert {"-q", "--quiet", "-v", "--verbose"} <= set(options), name
+    assert options["-q"].help and options["-v"].help
+
+
+@pytest.mark.parametrize("name", sorted(subcommands()))
+def test_a_subcommand_usage_error_prints_that_subcommands_usage(capsys, name):
+    status, out, err = run(capsys, name, "--bogus")
+    assert status == 2 and out == ""
+    assert err.startswith(f"usage: ip3d {name} "), err
+    assert f"ip3d {name}: error: " in err
+    required = [a for a in _options(subcommands()[name]) if a.required]
+    if not required:  # else argparse first says what is missing (its own usage, too)
+        assert "unrecognized arguments: --bogus" in err
+    status, _, err = run(capsys, "simulate", "--bogus")  # the issue's case
+    assert status == 2 and err.startswith("usage: ip3d simulate ") and "unrecognized arguments: --bogus" in err
+
+
+def test_build_lists_what_it_built_and_counts_what_was_up_to_date(capsys, fmu_paths):
+    names = ["Rig", "Cart"]
+    status, out, err = run(capsys, "build", *names)  # both up to date (the session built them)
+    assert status == 0 and err == "Building FMUs:\n"
+    assert out == "  2 FMUs up to date (-v lists them)\n"
+    status, out, err = run(capsys, "build", "-v", *names)
+    assert status == 0 and err == "Building FMUs:\n"
+    assert [line.split()[:4] for line in out.splitlines()] == [["Rig.fmu", "up", "to", "date"],
+                                                               ["Cart.fmu", "up", "to", "date"]]
+    status, out, err = run(capsys, "build", "-q", *names)
+    assert (status, out, err) == (0, "", "")
+
+
+def test_design_stage_is_silent_with_quiet(fmu_paths, tmp_path):
+    from tests.conftest import copy_environment, copy_of_the_checkout
+
+    copy = copy_of_the_checkout(tmp_path / "repo")
+    quiet = subprocess.run([sys.executable, "-m", "ip3d.cli", "design", "--write-modelica", "-q"], cwd=copy,
+                           env=copy_environment(copy), capture_output=True, text=True, timeout=300)
+    assert (quiet.returncode, quiet.stdout, quiet.stderr) == (0, "", "")
