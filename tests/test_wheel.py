@@ -100,7 +100,7 @@ def test_the_installed_ip3d_builds_and_simulates_outside_the_checkout(installed,
     assert version.stdout.strip().startswith("ip3d ")
     scenario = tmp_path / "short.toml"
     scenario.write_text('label = "LQR short"\nsystem = "LQRLoop"\nduration = 0.3\n[sensor]\nkind = "direct"\n')
-    run = subprocess.run([str(bin_ / "ip3d"), "simulate", str(scenario), "--out", "results"], cwd=tmp_path,
+    run = subprocess.run([str(bin_ / "ip3d"), "simulate", "-v", str(scenario), "--out", "results"], cwd=tmp_path,
                          capture_output=True, text=True, env=env, timeout=600)
     assert run.returncode == 0, run.stdout + run.stderr
     # built (or found up to date: the head start) in the current directory, not in the installation
