@@ -85,6 +85,9 @@ def add_commands(commands) -> None:
                                 "(default 10)")
     calibrate.add_argument("--out", type=Path, default=CALIBRATION_FILE, metavar="FILE",
                            help=f"calibration JSON to write (default {CALIBRATION_FILE})")
+    calibrate.add_argument("--force", action="store_true",
+                           help="replace the calibration --out names when there is one (without it, an existing "
+                                "calibration is kept and the command refused: it may be the rig camera's)")
     calibrate.add_argument("--overlay", type=Path, default=None, metavar="FILE",
                            help="also write a PNG of the detected centres with their grid indices (row, column)")
     calibrate.add_argument("--pitch", type=float, default=0.025, metavar="METRES",
@@ -435,6 +438,10 @@ def run_calibrate(args) -> int:
             return 2
     if args.overlay and same_file(args.out, args.overlay):
         print(f"error: --out and --overlay are the same file ({args.out})", file=sys.stderr)
+        return 2
+    if args.out.is_file() and not args.force:  # a user's calibration (of the rig's camera?) is not replaced by default
+        print(f"error: --out {args.out}: a calibration is there already; give another --out FILE, or --force to "
+              "replace it", file=sys.stderr)
         return 2
     if args.camera is not None:
         from hardware_io.camera_source import CameraSource

@@ -475,8 +475,10 @@ class Bridge:
             return self._run(log)
         finally:
             if log is not None:
-                log.close()
-                self.echo(f"bridge: log written: {cfg.log} ({log.rows} rows)")
+                if log.close():
+                    self.echo(f"bridge: log written: {cfg.log} ({log.rows} rows)")
+                else:  # nothing to replace an earlier log of that name with
+                    self.echo(f"bridge: no cycle ran, no log written ({cfg.log} left as it was)")
 
     def _run(self, log) -> int:
         """The steps after the checks; every way out after :meth:`connect` goes through :meth:`stop`."""
@@ -607,7 +609,11 @@ class Bridge:
         if max(abs(psi), abs(theta)) > math.radians(cfg.start_tilt_deg) or max(abs(x), abs(y)) > cfg.start_travel_m:
             raise BridgeStop(f"not starting: the rod is at psi = {math.degrees(psi):.1f}, theta = "
                              f"{math.degrees(theta):.1f} deg and the cart at ({x * 100:.1f}, {y * 100:.1f}) cm; "
-                             f"start within {cfg.start_tilt_deg:g} deg and {cfg.start_travel_m * 100:g} cm")
+                             f"start within {cfg.start_tilt_deg:g} deg and {cfg.start_travel_m * 100:g} cm"
+                             + (f". A rod standing upright that is measured tilted: the usual cause is a camera "
+                                f"calibration made with another camera or another camera pose ({cfg.calibration}); "
+                                "calibrate again with the camera where it is (ip3d calibrate --camera ...)"
+                                if max(abs(psi), abs(theta)) > math.radians(cfg.start_tilt_deg) else ""))
         return self._controller(psi, x, theta, y)
 
     def enable(self) -> None:

@@ -13,17 +13,28 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.results import CsvStream, ResultsError, read_results
+from cosim.results import CsvStream, ResultsError, read_results, units_path
 
-__all__ = ["CycleLog", "LogData", "LogError", "read_log", "require"]
+__all__ = ["CycleLog", "LogData", "LogError", "partial_path", "read_log", "require"]
 
 
 class LogError(ValueError):
     """A log file that cannot be read (names the file and what is wrong)."""
 
 
+def partial_path(path: Path) -> Path:
+    """Where the log of ``path`` is written while the run goes on: ``run.csv`` -> ``run.partial.csv``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.partial{path.suffix or '.csv'}")
+
+
 class CycleLog:
     """Writer of cycle records with fixed columns (a :class:`cosim.results.CsvStream`).
+
+    The rows go to :func:`partial_path` beside ``path`` (and its units file), renamed over
+    ``path`` by :meth:`close` only when the run logged a row: a run that never got to its
+    first cycle (a start refused) leaves an earlier log of the same name as it was. After
+    a crash the rows are in the partial file, a log like any other.
 
     Parameters
     ----------
@@ -35,10 +46,15 @@ class CycleLog:
     """
 
     def __init__(self, path: Path, columns: dict, flush_every: int = 10):
-        self._stream = CsvStream(path, flush_every=flush_every)
+        path = Path(path)
+        for target in (path, units_path(path)):  # what the rename at the end would replace: refused now
+            if target.exists() and not target.is_file():
+                raise OSError(f"{target} is not a regular file")
+        self._stream = CsvStream(partial_path(path), flush_every=flush_every)
         self._stream.open(list(columns), columns)
-        self.path = self._stream.path
+        self.path = path
         self.columns = list(columns)
+        self.kept = False
 
     @property
     def rows(self) -> int:
@@ -51,8 +67,16 @@ class CycleLog:
     def flush(self) -> None:
         self._stream.flush()  # to the operating system: survives a crash of this process
 
-    def close(self) -> None:
+    def close(self) -> bool:
+        """Close; the log replaces ``path`` when it has a row (True), else it is removed."""
+        if self._stream.rows == 0:
+            self._stream.discard()
+            return False
         self._stream.close()
+        units_path(self._stream.path).replace(units_path(self.path))
+        self._stream.path.replace(self.path)
+        self.kept = True
+        return True
 
 
 class LogData(dict):

@@ -225,3 +225,20 @@ def test_cli_end_to_end(tmp_path):
     bad = ip3d("black.png", "--out", "other.json", cwd=tmp_path)
     assert bad.returncode == 1 and bad.stderr.startswith("error: black.png: blank image")
     assert not (tmp_path / "other.json").exists()
+
+
+def test_an_existing_calibration_is_replaced_only_with_force(tmp_path):
+    """The issue's loss: a calibration of a rendered sheet silently replaced the rig camera's."""
+    made = ip3d("--render-example", "sheet.png", cwd=tmp_path)
+    assert made.returncode == 0, made.stderr
+    rigs = tmp_path / "calibration.json"
+    rigs.write_text('{"made": "from the rig camera"}\n')
+    refused = ip3d("sheet.png", "--overlay", "overlay.png", cwd=tmp_path)
+    assert refused.returncode == 2, refused.stderr
+    assert refused.stderr == ("error: --out calibration.json: a calibration is there already; give another "
+                              "--out FILE, or --force to replace it\n")
+    assert rigs.read_text() == '{"made": "from the rig camera"}\n'
+    assert not (tmp_path / "overlay.png").exists()  # refused before any work
+    replaced = ip3d("sheet.png", "--force", cwd=tmp_path)
+    assert replaced.returncode == 0, replaced.stderr
+    assert json.loads(rigs.read_text())["image"] == "sheet.png"

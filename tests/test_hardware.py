@@ -71,8 +71,9 @@ class Rig:
 MARGINS = ["--watchdog-ms", "250", "--camera-timeout-s", "0.25", "--telemetry-timeout-s", "0.3"]
 
 
-def bridge(rig, tmp_path, *extra, link="udp", fmu="LQRController", duration="10", calibration=None, timeout=60):
-    log = tmp_path / f"bridge-{rig.port}-{time.monotonic_ns()}.csv"
+def bridge(rig, tmp_path, *extra, link="udp", fmu="LQRController", duration="10", calibration=None, timeout=60,
+           log=None):
+    log = log or tmp_path / f"bridge-{rig.port}-{time.monotonic_ns()}.csv"
     command = [*IP3D, "bridge", "--rig", rig.endpoints[link], "--duration", duration, "--log", str(log), *MARGINS,
                *extra]
     if fmu:
@@ -223,12 +224,25 @@ def test_sigterm_sends_zero_and_disable_before_exit(tmp_path, calibration):
 
 
 def test_start_condition_refuses_a_tilted_rod(tmp_path, calibration):
+    from hardware_io.bridge import LOG_COLUMNS
+    from hardware_io.log import CycleLog
+
+    earlier = CycleLog(tmp_path / "run.csv", LOG_COLUMNS)  # an earlier run's log of the same name
+    earlier.write([0.5] * len(LOG_COLUMNS))
+    earlier.close()
+    before = {p.name: p.read_bytes() for p in tmp_path.glob("run*")}
     rig = Rig(tmp_path, "--set", "psi_0=0.2")  # 11 degrees
     try:
-        completed, _ = bridge(rig, tmp_path, calibration=calibration, duration="2")
+        completed, _ = bridge(rig, tmp_path, calibration=calibration, duration="2", log=tmp_path / "run.csv")
     finally:
         rig.stop()
     assert completed.returncode == 1 and "not starting: the rod is at psi = 11" in completed.stdout
+    # the usual cause of an upright rod seen tilted, with the calibration the bridge used
+    assert (f"the usual cause is a camera calibration made with another camera or another camera pose "
+            f"({calibration})") in completed.stdout
+    # the refused run logged no cycle: the earlier log is as it was, and nothing is left beside it
+    assert f"no cycle ran, no log written ({tmp_path / 'run.csv'} left as it was)" in completed.stdout
+    assert {p.name: p.read_bytes() for p in tmp_path.glob("run*")} == before
 
 
 def test_limit_switch_stops_the_run_and_the_cart_can_be_driven_off_it(tmp_path, fmu_paths):

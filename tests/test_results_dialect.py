@@ -186,3 +186,32 @@ def test_a_units_file_that_cannot_be_written_leaves_no_csv(tmp_path):
     assert not (tmp_path / "run.csv").exists()
     with pytest.raises(OSError, match="is not a regular file"):
         CsvStream(tmp_path / "run.units.json").open(["time"], {"time": "s"})
+
+
+def test_a_bridge_log_replaces_an_earlier_one_only_when_it_has_a_row(tmp_path):
+    """A run refused before its first cycle must not leave a header-only log over a good one."""
+    from hardware_io.log import partial_path
+
+    earlier = CycleLog(tmp_path / "run.csv", LOG_COLUMNS)
+    earlier.write([0.5] * len(LOG_COLUMNS))
+    assert earlier.close() and earlier.kept
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert set(before) == {"run.csv", "run.units.json"}
+    refused = CycleLog(tmp_path / "run.csv", LOG_COLUMNS)
+    assert partial_path(tmp_path / "run.csv").is_file()  # the rows go aside while the run goes on
+    assert (tmp_path / "run.csv").read_bytes() == before["run.csv"]
+    assert not refused.close() and not refused.kept
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # untouched, nothing left beside it
+    replacing = CycleLog(tmp_path / "run.csv", LOG_COLUMNS)
+    replacing.write([0.25] * len(LOG_COLUMNS))
+    replacing.write([0.75] * len(LOG_COLUMNS))
+    assert replacing.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.units.json"]
+    assert list(read_log(tmp_path / "run.csv")["time"]) == [0.25, 0.75]
+
+
+def test_a_bridge_log_whose_units_file_is_in_the_way_is_refused_before_the_run(tmp_path):
+    (tmp_path / "run.units.json").mkdir()
+    with pytest.raises(OSError, match=r"run\.units\.json is not a regular file"):
+        CycleLog(tmp_path / "run.csv", LOG_COLUMNS)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.units.json"]
