@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ip3d import progress
 from ip3d.paths import CALIBRATION_FILE, RESULTS_DIR, SYSTEMS_BUILD_DIR, WORK_ROOT
 
 
@@ -84,6 +85,9 @@ def add_commands(commands) -> None:
                                 "(default 10)")
     calibrate.add_argument("--out", type=Path, default=CALIBRATION_FILE, metavar="FILE",
                            help=f"calibration JSON to write (default {CALIBRATION_FILE})")
+    calibrate.add_argument("--force", action="store_true",
+                           help="replace the calibration --out names when there is one (without it, an existing "
+                                "calibration is kept and the command refused: it may be the rig camera's)")
     calibrate.add_argument("--overlay", type=Path, default=None, metavar="FILE",
                            help="also write a PNG of the detected centres with their grid indices (row, column)")
     calibrate.add_argument("--pitch", type=float, default=0.025, metavar="METRES",
@@ -114,10 +118,10 @@ def run_simulate(args) -> int:
     if problem:
         print(f"error: --out {args.out}: {problem}", file=sys.stderr)
         return 2
-    print("Building FMUs:", file=sys.stderr)  # messages on stderr; the results (table, files) on stdout
+    progress.say("Building FMUs:")  # messages on stderr; the results (table, files) on stdout
     try:
-        fmus = {r.name: r.path for r in build.build_fmus(echo=_message)}
-        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=_message)
+        fmus = {r.name: r.path for r in build.build_fmus(echo=progress.say, detail=progress.items())}
+        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=progress.say, detail=progress.items())
     except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
@@ -127,9 +131,9 @@ def run_simulate(args) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     try:
-        print("Open loop:", file=sys.stderr)
+        progress.say("Open loop:")
         open_loop.run(fmus["Rig"], args.out)
-        print("Scenarios (co-simulation of the Rig and controller FMUs):", file=sys.stderr)
+        progress.say("Scenarios (co-simulation of the Rig and controller FMUs):")
         run_prepared(scenarios, prepared, args.out)
     except ScenariosFailed as error:
         print(f"error: {error}", file=sys.stderr)
@@ -151,8 +155,8 @@ def run_simulate(args) -> int:
 
 
 def _message(line: str) -> None:
-    """A progress message (stderr: stdout holds the results)."""
-    print(line, file=sys.stderr)
+    """A progress message (stderr: stdout holds the results; -q silences it)."""
+    progress.say(line)
 
 
 def _camera_options_problem(args) -> str | None:
@@ -239,10 +243,10 @@ def run_sweep(args) -> int:
         print(f"error: {'--scenarios' if args.scenarios else '--out'} {args.scenarios or args.out}: {problem}",
               file=sys.stderr)
         return 2
-    print("Building FMUs:", file=sys.stderr)
+    progress.say("Building FMUs:")
     try:
-        build.build_fmus(echo=lambda line: print(line, file=sys.stderr))
-        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=lambda line: print(line, file=sys.stderr))
+        build.build_fmus(echo=progress.say, detail=progress.items())
+        build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=progress.say, detail=progress.items())
     except (ModelicaError, build.BuildError, SspError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
@@ -255,12 +259,12 @@ def run_sweep(args) -> int:
         paths = export_scenarios(checked, args.scenarios)
         print(f"wrote {len(paths)} scenario files into {args.scenarios}")
         return 0
-    print(f"Sweep {sweep.name}: {len(checked.runs)} runs ({len(sweep.studies)} studies x "
-          f"{len(sweep.controllers)} controllers)", file=sys.stderr)
+    progress.say(f"Sweep {sweep.name}: {len(checked.runs)} runs ({len(sweep.studies)} studies x "
+                 f"{len(sweep.controllers)} controllers)")
     try:
         with _sigterm_as_interrupt():
             summary = run(checked, args.out, workers=args.workers, scheduler=args.scheduler, force=args.force,
-                          echo=lambda line: print(line, file=sys.stderr))
+                          echo=progress.say)
     except SweepInterrupted as interrupt:
         print(f"interrupted: {interrupt.done} of {interrupt.total} runs done, their rows are in {interrupt.path} "
               "(run the same command again to go on)", file=sys.stderr)
@@ -357,11 +361,11 @@ def run_design(args) -> int:
             print(f"error: cannot write {build.PACKAGE_DIR / DESIGN_FILE}: {error.strerror}", file=sys.stderr)
             return 1
         if not changed:
-            print(f"  {build.PACKAGE_DIR / DESIGN_FILE}: up to date", file=sys.stderr)
+            progress.say(f"  {build.PACKAGE_DIR / DESIGN_FILE}: up to date")
         if not (args.report or args.json):
             return 0
     try:
-        (rig,) = build.build_fmus(["Rig"], echo=_message)
+        (rig,) = build.build_fmus(["Rig"], echo=progress.say, detail=progress.items())
         result = design_from_fmu(rig.path, weights)
     except (ModelicaError, build.BuildError, DesignError) as error:
         print(f"error: {error}", file=sys.stderr)
@@ -369,7 +373,7 @@ def run_design(args) -> int:
     if args.report:
         from ip3d.cosim.design.report import write_report
 
-        print(f"wrote {write_report(result, args.report, rig.path)}", file=sys.stderr)
+        write_report(result, args.report, rig.path, echo=progress.say)
     if args.json:
         print(json.dumps(result.to_json(), indent=1))
         return 0
@@ -434,6 +438,10 @@ def run_calibrate(args) -> int:
             return 2
     if args.overlay and same_file(args.out, args.overlay):
         print(f"error: --out and --overlay are the same file ({args.out})", file=sys.stderr)
+        return 2
+    if args.out.is_file() and not args.force:  # a user's calibration (of the rig's camera?) is not replaced by default
+        print(f"error: --out {args.out}: a calibration is there already; give another --out FILE, or --force to "
+              "replace it", file=sys.stderr)
         return 2
     if args.camera is not None:
         from ip3d.hardware_io.camera_source import CameraSource
