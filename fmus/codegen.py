@@ -17,9 +17,20 @@ import casadi as ca
 
 from .symbolic import SymbolicModel
 
-__all__ = ["casadi_functions", "write_sources", "SHELL_DIR", "SHELL_SOURCES"]
+__all__ = ["casadi_functions", "write_sources", "SHELL_DIR", "SHELL_SOURCES", "shell_constant"]
 
 SHELL_DIR = Path(__file__).with_name("shell")
+
+
+def shell_constant(name: str) -> float:
+    """A ``#define NAME value`` of the shell (``fmi2_shell.c``), the one source of its
+    limits, for a check before any work (e.g. ``FIXED_STEP_MAX_COUNT``)."""
+    import re
+
+    match = re.search(rf"^#define {re.escape(name)} +([0-9.eE+-]+)", (SHELL_DIR / "fmi2_shell.c").read_text(), re.M)
+    if match is None:
+        raise LookupError(f"fmi2_shell.c defines no {name}")
+    return float(match.group(1))
 SHELL_SOURCES = ("fmi2_shell.c", "integrators.c", "integrators.h", "ip3d_model.h")
 PREFIX = "ip3d_eq_"
 

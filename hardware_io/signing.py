@@ -107,9 +107,12 @@ class Verifier:
         self.key, self.newest = key, newest
         self.bad_tags = self.replayed = self.unsigned = self.unexpected = 0
 
-    def check(self, signature: Signature | None) -> str | None:
+    def check(self, signature: Signature | None, advance: bool = True) -> str | None:
         """None when the frame may be used; else why not (``"unsigned"``, ``"tag"``,
-        ``"old"``, ``"unexpected"``), counted. An accepted timestamp becomes the newest."""
+        ``"old"``, ``"unexpected"``), counted. An accepted timestamp becomes the newest,
+        unless ``advance`` is false (then :meth:`advance` does it, once the receiver knows
+        the frame is the session's: a rig does not let another key holder's clock, ahead
+        of the owner's, lock the owner out)."""
         if self.key is None:
             if signature is None:
                 return None
@@ -124,8 +127,14 @@ class Verifier:
         if signature.timestamp <= self.newest:
             self.replayed += 1
             return "old"
-        self.newest = signature.timestamp
+        if advance:
+            self.advance(signature)
         return None
+
+    def advance(self, signature: Signature | None) -> None:
+        """Take the timestamp of a frame :meth:`check` accepted as the newest."""
+        if signature is not None and self.key is not None:
+            self.newest = max(self.newest, signature.timestamp)
 
 
 # ---- key files ----

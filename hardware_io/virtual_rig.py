@@ -89,6 +89,7 @@ class RigConfig:
         require_number("counts_per_m", self.counts_per_m, 0, MAX_COUNTS_PER_M, low_open=True)
         require_number("step", self.step, 0, MAX_STEP_S, low_open=True)
         require_number("travel_limit_m", self.travel_limit_m, 0, 10, low_open=True)
+        require_number("seed", self.seed, 0, integer=True)  # numpy's seeds are non-negative
         if self.duration is not None:
             require_number("duration", self.duration, 0, low_open=True)
         for name in ("drop_rate", "corrupt_rate"):
@@ -314,14 +315,16 @@ class VirtualRig:
             self.rx_malformed += 1
             self._nack(P.NackReason.BAD_LENGTH, msg_type, seq, peer, now, detail=error.carried)
             return "malformed"
-        problem = self.verifier.check(result.signature)  # 4a: authentication (docs/protocol.md 17)
+        # 4a: authentication (docs/protocol.md 17); the timestamp counts once the frame is the session's
+        problem = self.verifier.check(result.signature, advance=False)
         if problem is not None:
             return self._unauthenticated(problem, msg_type, seq, peer, now)
         if msg_type == P.MsgType.HELLO:  # 5
-            return self._hello(message, seq, peer, now)
+            return self._hello(message, seq, peer, now, result.signature)
         if self.peer is None or peer != self.peer:  # 6: only the session's peer commands the rig
             self._nack(P.NackReason.NO_SESSION, msg_type, seq, peer, now, detail=self._holder_port())
             return "no_session" if self.peer is None else "foreign"
+        self.verifier.advance(result.signature)
         if version != P.PROTOCOL_VERSION:  # 7
             self.rx_malformed += 1
             self._nack(P.NackReason.VERSION_MISMATCH, msg_type, seq, peer, now,
@@ -369,7 +372,7 @@ class VirtualRig:
         stopped the drives, and a HELLO of another peer may open a new session."""
         return self.peer is not None and (now - self.last_heard) * 1e3 <= self.watchdog_ms
 
-    def _hello(self, message, seq, peer, now) -> str:
+    def _hello(self, message, seq, peer, now, signature=None) -> str:
         """Step 5: a HELLO of another peer while the session is held is refused (NACK
         SESSION_BUSY, no effect at all); else every HELLO ends the session (0 V, disabled),
         then opens one if it can."""
@@ -382,6 +385,7 @@ class VirtualRig:
             return "busy"
         self._drives_off()
         self.peer = None
+        self.verifier.advance(signature)  # a HELLO that ends the session is the next one's
         if message is None:  # a HELLO of the wrong payload size
             self.rx_malformed += 1
             self._nack(P.NackReason.BAD_LENGTH, P.MsgType.HELLO, seq, peer, now, detail=P.payload_size(P.MsgType.HELLO))

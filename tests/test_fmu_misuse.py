@@ -46,6 +46,8 @@ REQUIRED_CHECKS = {
     "me_completed_integrator_step_in_event_mode", "cs_new_discrete_states", "deserialize_other_version",
     "deserialize_nan_t_next", "deserialize_bad_tolerance", "dostep_fixed_step_too_many_steps",
     "fixed_step_refusal_names_variable", "fixed_step_refusal_changes_nothing",
+    "dostep_fixed_step_over_the_work_bound", "fixed_step_bound_named",
+    "free_instance_twice_ignored", "free_instance_unknown_pointer_ignored",
 }
 # Checks only a model with such variables can report.
 MODEL_CHECKS = {
@@ -138,6 +140,10 @@ def test_c_harness(rig, harness):
     completed = subprocess.run([str(harness), str(rig["binary"]), *rig["args"]],
                                capture_output=True, text=True, timeout=60)
     _assert_all_ok(completed)
+    # the second fmi2FreeInstance and the pointer never instantiated: said, ignored (issue 19)
+    refusals = re.findall(r"Rig FMU: fmi2FreeInstance\(0x[0-9a-f]+\): not a live instance \(freed already, or never "
+                          r"made by fmi2Instantiate\): ignored", completed.stderr)
+    assert len(refusals) == 2, completed.stderr[-2000:]
 
 
 def _first(variables, **attributes):

@@ -19,6 +19,7 @@ import threading
 import time
 from collections import Counter
 
+import numpy as np
 import pytest
 
 from hardware_io import protocol as P
@@ -394,9 +395,10 @@ def _fuzz_datagrams(rng: random.Random, peer_seq: int, count: int):
                 size = rng.choice([rng.randint(1, 300), rng.randint(259, 65000)])
                 data = bytes(rng.randrange(256) for _ in range(min(size, 600))) * (size // 600 + 1)
                 items.append((rng.randrange(2), data[:size], garbage_outcome(data[:size])))
-            elif kind == 7:
-                message = rng.choice([P.SetVoltages(24.0, -24.0), P.Enable(1000), P.ZeroEncoders()])
-                items.append((1, P.encode(message, rng.randrange(65536)), "foreign"))
+            elif kind == 7:  # the stranger's commands, and its HELLO: the owner's session is held
+                message = rng.choice([P.SetVoltages(24.0, -24.0), P.Enable(1000), P.ZeroEncoders(), P.Hello(nonce=7)])
+                items.append((1, P.encode(message, rng.randrange(65536)),
+                              "busy" if isinstance(message, P.Hello) else "foreign"))
             else:
                 data = bytes(rng.randrange(1, 256) for _ in range(rng.randint(1, 40)))
                 items.append((1, data, garbage_outcome(data)))
@@ -425,7 +427,8 @@ def test_fuzzed_datagrams_from_two_peers_never_reach_the_drives(rig):
     assert len(telemetry) == len(range(0, len(items), 10))  # one per cycle, to the owner
     assert telemetry[-1].rx_crc_errors == expected["crc"] and telemetry[-1].rx_malformed == expected["malformed"]
     assert telemetry[-1].rx_stale == expected["stale"]
-    assert to_stranger and all(isinstance(m, P.Nack) for m in to_stranger)  # NO_SESSION, nothing else
+    assert expected["busy"] > 10  # the stranger's HELLOs during the enabled session, all refused
+    assert to_stranger and all(isinstance(m, P.Nack) for m in to_stranger)  # NO_SESSION, SESSION_BUSY
     # what reached the drives: the owner's half volts (0 V after each NaN), never the stranger's 24 V
     assert max(abs(v) for pair in rig.history for v in pair) <= 0.5
     # and a DISABLE is obeyed at once, right after more garbage
@@ -441,6 +444,102 @@ def test_fuzzed_datagrams_from_two_peers_never_reach_the_drives(rig):
     assert (last.voltage_x, last.voltage_y) == (0.0, 0.0) and not last.status & P.STATUS_ENABLED
     stranger.close()
     owner.close()
+
+
+def test_fuzzed_signed_frames_forged_replayed_and_a_second_peers_hello_never_reach_the_drives(fmu_paths, tmp_path):
+    """A rig with a key (docs/protocol.md 17), bursts of hostile frames: replays of the
+    owner's recorded frames, forgeries (a signed byte changed, the CRC made good again),
+    frames signed with another key, unsigned ones, and a second peer that has the key and
+    says HELLO, ENABLE, SET_VOLTAGES(24, 24) during the enabled session. After every burst
+    the owner still commands the drives, and its DISABLE is obeyed at once."""
+    import itertools
+
+    from hardware_io.signing import KEY_SIZE, Signer, make_key_file, read_key_file
+
+    path = tmp_path / "rig.key"
+    make_key_file(path)
+    key = read_key_file(path)
+    rig = make_rig(key_file=path)
+    endpoints = rig.open()
+    host, port = endpoints["udp"][len("udp://"):].rsplit(":", 1)
+    clock = itertools.count(time.time(), 1e-3).__next__  # one clock for both key holders: 1 ms per frame signed
+    owner_signer, stranger_signer, wrong = Signer(key, clock), Signer(key, clock), Signer(bytes(KEY_SIZE), clock)
+    owner, stranger = Peer((host, int(port))), Peer((host, int(port)))
+    rng = random.Random(20261223)
+    seq, recorded, expected = 100, [], Counter()
+
+    def signed(message, signer=owner_signer):
+        nonlocal seq
+        seq += 1
+        return P.encode(message, seq, signer=signer)
+
+    def forged(data):
+        raw = bytearray(P.cobs_decode(data[:-1]))
+        raw[rng.randrange(6, len(raw) - 2)] ^= 1 << rng.randrange(8)  # payload, timestamp or tag
+        raw[-2:] = P.crc16(bytes(raw[:-2])).to_bytes(2, "little")
+        return P.cobs_encode(bytes(raw)) + b"\x00"
+
+    try:
+        owner.send(signed(P.Hello(nonce=1)))
+        cycles(rig)
+        owner.send(signed(P.Enable(1000)))
+        cycles(rig)
+        assert rig.enabled and rig.peer == ("udp", owner.socket.getsockname())
+        before = Counter(rig.outcomes)
+        for burst in range(40):
+            volts = (rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))
+            recorded.append(signed(P.SetVoltages(*volts)))
+            owner.send(recorded[-1])
+            expected["applied"] += 1
+            items = []
+            for _ in range(12):
+                kind = rng.randrange(6)
+                if kind == 0:  # a replay of a recorded frame of the owner: its tag is good, its time old
+                    items.append((owner, rng.choice(recorded), "replayed"))
+                elif kind == 1:
+                    items.append((rng.choice((owner, stranger)), forged(signed(P.SetVoltages(24.0, 24.0))),
+                                  "unauthenticated"))
+                elif kind == 2:  # another key
+                    items.append((rng.choice((owner, stranger)), signed(P.SetVoltages(24.0, 24.0), wrong),
+                                  "unauthenticated"))
+                elif kind == 3:  # unsigned
+                    items.append((rng.choice((owner, stranger)), P.encode(P.SetVoltages(24.0, 24.0), seq + 1000),
+                                  "unauthenticated"))
+                elif kind == 4:  # a second peer with the key: its HELLO during the enabled session
+                    items.append((stranger, signed(P.Hello(nonce=burst), stranger_signer), "busy"))
+                else:
+                    message = rng.choice([P.Enable(1000), P.SetVoltages(24.0, 24.0)])
+                    items.append((stranger, signed(message, stranger_signer), "foreign"))
+            for sender, data, outcome in items:
+                sender.send(data)
+                expected[outcome] += 1
+            cycles(rig)
+            assert rig.enabled and rig.peer == ("udp", owner.socket.getsockname()), burst
+            assert rig.applied == tuple(float(np.float32(v)) for v in volts), burst  # the owner's, not 24 V
+            # the owner still commands the drives, and its DISABLE is obeyed at once
+            volts = (rng.uniform(-0.5, 0.5), 0.25)
+            owner.send(signed(P.SetVoltages(*volts)))
+            cycles(rig)
+            assert rig.applied == tuple(float(np.float32(v)) for v in volts), burst
+            owner.send(bytes([0x42]) * 1000)
+            owner.send(signed(P.Disable()))
+            cycles(rig)
+            assert not rig.enabled and rig.applied == (0.0, 0.0), burst
+            owner.send(signed(P.Enable(1000)))
+            cycles(rig)
+            assert rig.enabled, burst
+            expected["applied"] += 3
+            expected["malformed"] += 1
+        received = rig.outcomes - before
+        assert received == expected, (received, expected)
+        assert max(abs(v) for pair in rig.history for v in pair) <= 0.5  # never the 24 V of a forged frame
+        telemetry = [m for m in owner.messages() if isinstance(m, P.Telemetry)]
+        assert telemetry[-1].rx_replayed == expected["replayed"]
+        assert telemetry[-1].rx_auth_errors == expected["unauthenticated"]
+    finally:
+        owner.close()
+        stranger.close()
+        rig.close()
 
 
 # ---- no traceback: rig options ------------------------------------------------------
@@ -461,6 +560,7 @@ def test_fuzzed_datagrams_from_two_peers_never_reach_the_drives(rig):
     (["--fault", "bogus,1,1"], "--fault 'bogus,1,1': the fault is one of estop, drive-x, drive-y, supply"),
     (["--fault", "estop,1"], "--fault estop must be START,DURATION in seconds"),
     (["--travel-limit-m", "0"], "--travel-limit-m must be positive"),
+    (["--seed", "-5"], "--seed must be at least 0 (an integer), got -5"),
     (["--set", "V_max=-5"], "--set V_max: the drives' limit is --max-voltage"),
 ])
 def test_rig_options_are_refused_with_exit_2(capsys, argv, message):

@@ -67,7 +67,9 @@
 #define EVENT_BRACKET 1e-12           /* relative: width to which a state event is located */
 #define MAX_BISECTIONS 200            /* safety bound; 60 halvings reach EVENT_BRACKET */
 #define MAX_EVENTS_PER_DOSTEP 100000  /* more means chattering (or a Zeno model) */
-#define FIXED_STEP_MAX_COUNT 1e9      /* RK4 steps per fmi2DoStep */
+#define FIXED_STEP_MAX_COUNT 1e6      /* RK4 steps per fmi2DoStep: as MAX_STEPS_PER_DOSTEP, a bound on one
+                                         call's work (1e6 steps of the Rig take about 0.6 s), so that an
+                                         importer stays responsive (Ctrl-C) whatever solver.fixed_step is */
 #define FIXED_STEP_MIN_RELATIVE 1e-12 /* smallest fixed step relative to max(1, |t|) */
 #define STEP_MIN_RELATIVE 1e-14       /* smaller adaptive steps are a failure */
 #define STOP_SNAP_RELATIVE 1e-12      /* a step ending this close before the stop time goes to it */
@@ -176,7 +178,8 @@ typedef struct {
     int padding;
 } snapshot_head;
 
-typedef struct {
+typedef struct instance {
+    struct instance *next_live; /* the registry of live instances (fmi2FreeInstance) */
     fmi2String instance_name;
     fmi2Type type;
     fmi2CallbackFunctions callbacks;
@@ -799,6 +802,43 @@ static void grow(work_size *total, const ip3d_function *f) {
 
 static size_t snapshot_size(void) { return sizeof(snapshot_head) + sizeof(double) * (size_t)n_values(); }
 
+/* ---- the live instances ----
+ * fmi2FreeInstance frees only an instance of this list: a second call for the same pointer,
+ * or a pointer that was never an instance, is said on stderr and ignored (the standard leaves
+ * it undefined; a double free would abort the whole importer). The list is guarded by a
+ * spin lock (instances may be made and freed in threads of their own). */
+static instance *live_instances;
+static volatile char live_lock;
+
+static void lock_live(void) {
+    while (__atomic_test_and_set(&live_lock, __ATOMIC_ACQUIRE)) { /* held for a few pointer moves only */ }
+}
+
+static void unlock_live(void) { __atomic_clear(&live_lock, __ATOMIC_RELEASE); }
+
+static void register_live(instance *c) {
+    lock_live();
+    c->next_live = live_instances;
+    live_instances = c;
+    unlock_live();
+}
+
+/* Take c out of the registry: 1 if it was there (a live instance), else 0. */
+static int unregister_live(const instance *c) {
+    instance **p;
+    int found = 0;
+    lock_live();
+    for (p = &live_instances; *p != NULL; p = &(*p)->next_live) {
+        if (*p == c) {
+            *p = c->next_live;
+            found = 1;
+            break;
+        }
+    }
+    unlock_live();
+    return found;
+}
+
 static void free_instance(instance *c) {
     int i;
     if (c == NULL) return;
@@ -926,12 +966,21 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     place_vectors(c);
     reset_values(c);
+    register_live(c);
     log_message(c, fmi2OK, "logEvents", "instantiated %s as %s", M->model_name,
                 fmuType == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
     return c;
 }
 
-void fmi2FreeInstance(fmi2Component comp) { free_instance((instance *)comp); }
+void fmi2FreeInstance(fmi2Component comp) {
+    if (comp == NULL) return;
+    if (!unregister_live((instance *)comp)) { /* no instance of ours to log through: stderr */
+        fprintf(stderr, "%s FMU: fmi2FreeInstance(%p): not a live instance (freed already, or never made by "
+                        "fmi2Instantiate): ignored\n", M->model_name, comp);
+        return;
+    }
+    free_instance((instance *)comp);
+}
 
 fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {

@@ -254,6 +254,16 @@ static void check_null_component(void) {
 
     F.fmi2FreeInstance(NULL);
     report("null_component_free_instance", 1, "");
+    {   /* issue 19: a second fmi2FreeInstance, or a pointer never instantiated, is said and ignored */
+        fmi2Component twice = F.fmi2Instantiate("twice", fmi2CoSimulation, GUID, "", &CALLBACKS, fmi2False, fmi2False);
+        double not_an_instance[64];
+        F.fmi2FreeInstance(twice);
+        F.fmi2FreeInstance(twice);
+        report("free_instance_twice_ignored", twice != NULL, "fmi2Instantiate returned NULL");
+        memset(not_an_instance, 0, sizeof not_an_instance);
+        F.fmi2FreeInstance((fmi2Component)not_an_instance);
+        report("free_instance_unknown_pointer_ignored", 1, "");
+    }
     UNLOGGED("null_component_set_debug_logging", F.fmi2SetDebugLogging(NULL, fmi2True, 1, &category));
     UNLOGGED("null_component_setup_experiment", F.fmi2SetupExperiment(NULL, fmi2False, 0, 0, fmi2False, 0));
     UNLOGGED("null_component_enter_initialization", F.fmi2EnterInitializationMode(NULL));
@@ -1131,6 +1141,10 @@ static void check_fixed_step_refusal(void) {
     CORRECT("fixed_step_refusal_status", F.fmi2GetStatus(c, fmi2DoStepStatus, &status));
     CORRECT("fixed_step_refusal_time", F.fmi2GetRealStatus(c, fmi2LastSuccessfulTime, &t));
     report("fixed_step_refusal_changes_nothing", status == fmi2OK && t == 0.0, "status %s, time %g", status_text(status), t);
+    /* issue 19: 1e-4 s took 1e7 steps (6 s in one call, Ctrl-C unheard); now over the bound of 1e6 */
+    MISUSE("dostep_fixed_step_over_the_work_bound", F.fmi2DoStep(c, 0.0, 1e-4, fmi2True));
+    report("fixed_step_bound_named", strstr(last_message, "solver.fixed_step") != NULL
+           && strstr(last_message, "at most 1000000 per fmi2DoStep") != NULL, "message: %s", last_message);
     CORRECT("dostep_fixed_step_short_step", F.fmi2DoStep(c, 0.0, 1e-8, fmi2True)); /* 1000 steps */
     F.fmi2FreeInstance(c);
 }
