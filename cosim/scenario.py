@@ -241,7 +241,56 @@ def parse_scenario(data: dict, path: Path, systems_dir: Path | None = None) -> S
         if not isinstance(values, dict):
             raise ScenarioError(f"{at}: must be a table of parameter = value, got {values!r}")
         scenario.parameters[component] = {k: _number(values, k, at) for k in values}
+    _check_fixed_steps(scenario, where)
+    _check_setpoints(scenario, where)
     return scenario
+
+
+def _check_fixed_steps(scenario: Scenario, where: str) -> None:
+    """Refuse a ``solver.fixed_step`` the FMUs would refuse at their first fmi2DoStep, or
+    work on for minutes: more RK4 steps per communication step than the shell's bound."""
+    from fmus.codegen import shell_constant
+
+    bound = shell_constant("FIXED_STEP_MAX_COUNT")
+    for component, values in scenario.parameters.items():
+        h = values.get("solver.fixed_step")
+        if h is None or h == 0:
+            continue
+        at = f"{where} [parameters.{component}]: field 'solver.fixed_step'"
+        if h < 0:
+            raise ScenarioError(f"{at} must be >= 0 (0: the adaptive integrator), got {h:g}")
+        if not scenario.step / h <= bound:
+            raise ScenarioError(f"{at} = {h:g} s would take {scenario.step / h:.3g} integrator steps per communication "
+                                f"step ({scenario.step:g} s); an FMU takes at most {bound:.0f} per step (a larger "
+                                "solver.fixed_step, or 0 for the adaptive integrator)")
+
+
+def rig_travel_limit() -> float:
+    """The rig's travel [m], +-this on both axes: the default of ``travel_limit`` in
+    ``Plant/RigWithEndStops.mo`` (where the limit switches close), the one source."""
+    import re
+
+    from ip3d.paths import PACKAGE_DIR
+
+    text = (PACKAGE_DIR / "Plant" / "RigWithEndStops.mo").read_text()
+    match = re.search(r"parameter\s+Units\.Position\s+travel_limit\s*=\s*([0-9.eE+-]+)", text)
+    if match is None:
+        raise LookupError("Plant/RigWithEndStops.mo declares no travel_limit = <number>")
+    return float(match.group(1))
+
+
+def _check_setpoints(scenario: Scenario, where: str) -> None:
+    """Refuse a setpoint (and a start position) beyond the rig's travel: the cart cannot get there."""
+    travel = rig_travel_limit()
+    for k, (_, values) in enumerate(scenario.setpoints):
+        for key, value in values.items():
+            if abs(value) >= travel:
+                raise ScenarioError(f"{where} [[setpoint]] #{k + 1}: field {key!r} = {value:g} m is beyond the rig's "
+                                    f"travel (|{key}| < {travel:g} m, Plant.RigWithEndStops.travel_limit)")
+    for key in ("x", "y"):
+        if abs(scenario.initial[key]) >= travel:
+            raise ScenarioError(f"{where} [initial]: field {key!r} = {scenario.initial[key]:g} m is beyond the rig's "
+                                f"travel (|{key}| < {travel:g} m, Plant.RigWithEndStops.travel_limit)")
 
 
 def _sensor(sensor: dict, at: str) -> Sensor:
