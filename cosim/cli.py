@@ -32,6 +32,8 @@ def add_commands(commands) -> None:
                        help="run on the existing Dask cluster of this scheduler instead")
     sweep.add_argument("--out", type=Path, default=RESULTS_DIR / "sweeps", help="results directory")
     sweep.add_argument("--force", action="store_true", help="run again the runs already in the results")
+    sweep.add_argument("--max-runs", type=int, default=None, metavar="N",
+                       help="refuse a sweep of more runs than this before making any (default: 100000)")
     sweep.add_argument("--no-plots", action="store_true", help="do not write the plots at the end")
     sweep.add_argument("--scenarios", type=Path, default=None, metavar="DIR",
                        help="write each run's scenario as a TOML file into DIR (for ip3d simulate) and exit")
@@ -216,8 +218,12 @@ def run_sweep(args) -> int:
 
     from .ssp import SspError, build_systems
     from .sweep import SweepInterrupted, check_sweep, export_scenarios, run_sweep as run
-    from .sweep_file import SweepError, load_sweep
+    from .sweep import outputs_problem
+    from .sweep_file import MAX_RUNS, SweepError, load_sweep
 
+    if args.max_runs is not None and args.max_runs < 1:
+        print(f"error: --max-runs must be >= 1, got {args.max_runs}", file=sys.stderr)
+        return 2
     if args.workers is not None and args.workers < 1:
         print(f"error: --workers must be >= 1, got {args.workers}", file=sys.stderr)
         return 2
@@ -230,11 +236,12 @@ def run_sweep(args) -> int:
             print(f"error: --scheduler must be an address tcp://HOST:PORT, got {args.scheduler!r}", file=sys.stderr)
             return 2
     try:
-        sweep = load_sweep(args.file)
+        sweep = load_sweep(args.file, args.max_runs or MAX_RUNS)
     except SweepError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    problem = _output_folder_problem(args.scenarios or args.out)
+    problem = _output_folder_problem(args.scenarios or args.out) or (
+        None if args.scenarios else outputs_problem(args.out, sweep.name))
     if problem:
         print(f"error: {'--scenarios' if args.scenarios else '--out'} {args.scenarios or args.out}: {problem}",
               file=sys.stderr)

@@ -35,7 +35,7 @@ from .blocks import FmuBlock
 from .sweep_file import Run, Sweep, SweepError, expand, run_keys
 from .scenario import ScenarioError, assemble_system, parse_scenario, resolve_system
 
-__all__ = ["SweepError", "SweepInterrupted", "ReusedFmuBlock", "CheckedSweep", "check_sweep", "run_batch",
+__all__ = ["SweepError", "SweepInterrupted", "ReusedFmuBlock", "CheckedSweep", "check_sweep", "run_batch", "outputs_problem",
            "ResultStore", "run_sweep", "FIGURES", "RESULT_COLUMNS"]
 
 # per-run figures: the summary of ``ip3d simulate`` (cosim.simulate.TABLE) and the sweep's own
@@ -409,6 +409,19 @@ class ResultStore:
         self._write(self.path, kept)
         shutil.rmtree(self.parts, ignore_errors=True)
         return len(kept), len(dropped), sum(row["status"] == "failed" for row in kept)
+
+
+def outputs_problem(out_dir: Path, name: str) -> str | None:
+    """Why the results of sweep ``name`` cannot go into ``out_dir`` (checked before the runs,
+    which would otherwise all run first), or None: ``<name>.parquet`` and its ``.previous``
+    must be files, ``<name>.parts`` and ``<name>.trajectories`` folders, where they exist."""
+    out_dir = Path(out_dir)
+    for suffix, folder in ((".parquet", False), (".parquet.previous", False), (".parts", True),
+                           (".trajectories", True)):
+        path = out_dir / f"{name}{suffix}"
+        if path.exists() and path.is_dir() != folder:
+            return f"{path} exists and is not a {'folder' if folder else 'file'} (move it away or use another --out)"
+    return None
 
 
 def _arrow_type(values: list):

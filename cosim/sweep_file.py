@@ -20,11 +20,13 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["SweepError", "Axis", "RandomAxis", "Study", "Sweep", "Run", "load_sweep", "expand", "set_field",
+__all__ = ["SweepError", "Axis", "RandomAxis", "Study", "Sweep", "Run", "load_sweep", "expand", "set_field", "MAX_RUNS", "study_runs",
            "scenario_toml", "SWEEP_DIR"]
 
 SWEEP_DIR = Path(__file__).with_name("sweeps")
 METHODS = ("random", "latin")
+MAX_RUNS = 100_000  # runs of one sweep file unless --max-runs says more [assumption]: a few days on 2 cores;
+#                     a grid of 10^9 runs grew memory by 150 MB/s before it started any
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
 # fields a sweep does not vary: the controllers set the system and the label
 FIXED_FIELDS = {"system", "label"}
@@ -182,7 +184,7 @@ def _fields(table: dict, where: str, base_data: dict) -> list[str]:
     return fields
 
 
-def _axis(table: dict, where: str, base_data: dict) -> Axis:
+def _axis(table: dict, where: str, base_data: dict, max_runs: int = MAX_RUNS) -> Axis:
     if not isinstance(table, dict):
         raise SweepError(f"{where}: must be a table (field or fields, and values or range), got {table!r}")
     _only(table, {"name", "field", "fields", "values", "range"}, where)
@@ -212,6 +214,8 @@ def _axis(table: dict, where: str, base_data: dict) -> Axis:
             raise SweepError(f"{at}: missing field '{key}'")
     start, stop = _finite(spec["start"], "start", at), _finite(spec["stop"], "stop", at)
     num = _whole(spec, "num", at, 0, 1)
+    if num > max_runs:  # before its values are made
+        raise SweepError(f"{at}: num = {num} runs exceed the limit of {max_runs} runs (--max-runs raises it)")
     if num > 1 and start == stop:
         raise SweepError(f"{at}: start equals stop with num = {num} (the runs would be the same)")
     values = [start] if num == 1 else [start + (stop - start) * k / (num - 1) for k in range(num)]
@@ -238,7 +242,7 @@ def _random_axis(table: dict, where: str, base_data: dict) -> RandomAxis:
     return RandomAxis(_name(table, where, fields[0]), fields, distribution, a, b)
 
 
-def _study(table: dict, where: str, base_data: dict) -> Study:
+def _study(table: dict, where: str, base_data: dict, max_runs: int = MAX_RUNS) -> Study:
     if not isinstance(table, dict):
         raise SweepError(f"{where}: must be a table, got {table!r}")
     _only(table, STUDY_FIELDS, where)
@@ -249,8 +253,8 @@ def _study(table: dict, where: str, base_data: dict) -> Study:
         entries = table.get(key, [])
         if not isinstance(entries, list):
             raise SweepError(f"{where}: field '{key}' must be an array of tables ([[study.{key}]]), got {entries!r}")
-        make = _axis if key == "grid" else _random_axis
-        axes = [make(entry, f"{where} [[study.{key}]] #{k + 1}", base_data) for k, entry in enumerate(entries)]
+        axes = [_axis(entry, f"{where} [[study.{key}]] #{k + 1}", base_data, max_runs) if key == "grid" else
+                _random_axis(entry, f"{where} [[study.{key}]] #{k + 1}", base_data) for k, entry in enumerate(entries)]
         setattr(study, key, axes)
     study.trajectories = table.get("trajectories", False)
     chosen = study.trajectories
@@ -280,8 +284,14 @@ def _study(table: dict, where: str, base_data: dict) -> Study:
     return study
 
 
-def load_sweep(path: Path) -> Sweep:
-    """Read and check a sweep file and its base scenario's file (not yet against the FMUs)."""
+def study_runs(study: Study) -> int:
+    """The runs of a study for one controller: its grid's points times its samples."""
+    return math.prod(len(axis.values) for axis in study.grid) * (study.samples if study.random else 1)
+
+
+def load_sweep(path: Path, max_runs: int = MAX_RUNS) -> Sweep:
+    """Read and check a sweep file and its base scenario's file (not yet against the FMUs).
+    More than ``max_runs`` runs are refused before any is made (``--max-runs``)."""
     path = Path(path)
     where = str(path)
     text, data = _read_toml(path)
@@ -316,7 +326,14 @@ def load_sweep(path: Path) -> Sweep:
     studies = data.get("study", [{"name": "base"}])
     if not isinstance(studies, list) or not studies:
         raise SweepError(f"{where}: field 'study' must be an array of tables ([[study]])")
-    sweep.studies = [_study(entry, f"{where} [[study]] #{k + 1}", sweep.base_data) for k, entry in enumerate(studies)]
+    sweep.studies = [_study(entry, f"{where} [[study]] #{k + 1}", sweep.base_data, max_runs)
+                     for k, entry in enumerate(studies)]
+    counts = [study_runs(study) for study in sweep.studies]
+    total = sum(counts) * len(sweep.controllers)
+    if total > max_runs:
+        raise SweepError(f"{where}: {total} runs ({' + '.join(map(str, counts))} per controller, "
+                         f"{len(sweep.controllers)} controllers) exceed the limit of {max_runs} runs (--max-runs "
+                         "raises it)")
     names = [s.name for s in sweep.studies]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:

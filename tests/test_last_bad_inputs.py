@@ -41,3 +41,63 @@ def test_the_travel_is_the_models():
 
     text = (PACKAGE_DIR / "Plant" / "RigWithEndStops.mo").read_text()
     assert "parameter Units.Position travel_limit = 0.3 " in text and rig_travel_limit() == 0.3
+
+
+# ---- sweeps: the run count before the grid is made, --out before the runs ------------
+
+def _sweep(tmp_path, *edits):
+    from tests.test_sweep import SWEEP
+
+    text = SWEEP
+    for old, new in edits:
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    path = tmp_path / "small.toml"
+    path.write_text(text)
+    return path
+
+
+def _sweep_refused(capsys, *argv) -> str:
+    code = main(["sweep", *map(str, argv)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err and "Building FMUs" not in err, err
+    return err.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("edits, message", [
+    ([("num = 3 }", "num = 1000000000 }")],
+     r"^error: .*small\.toml \[\[study\]\] #1 'tilt_voltage' \[\[study\.grid\]\] #1 range: num = 1000000000 runs "
+     r"exceed the limit of 100000 runs \(--max-runs raises it\)$"),
+    ([("num = 3 }", "num = 40000 }"), ("values = [12.0, 24.0]", "range = { start = 6.0, stop = 24.0, num = 40000 }")],
+     r"^error: .*small\.toml: 3200000012 runs \(1600000000 \+ 3 \+ 2 \+ 1 per controller, 2 controllers\) exceed the "
+     r"limit of 100000 runs \(--max-runs raises it\)$"),
+    ([("samples = 3", "samples = 1000000000")],
+     r"^error: .*small\.toml: 2000000018 runs \(6 \+ 1000000000 \+ 2 \+ 1 per controller, 2 controllers\) exceed"),
+])
+def test_a_sweep_of_too_many_runs_is_refused_before_its_grid_is_made(capsys, tmp_path, edits, message):
+    assert re.search(message, _sweep_refused(capsys, _sweep(tmp_path, *edits), "--out", tmp_path / "out"))
+
+
+def test_max_runs_raises_the_limit(capsys, tmp_path):
+    from cosim.sweep_file import load_sweep
+
+    path = _sweep(tmp_path)
+    assert "24 runs (6 + 3 + 2 + 1 per controller, 2 controllers) exceed the limit of 23 runs" in _sweep_refused(
+        capsys, path, "--max-runs", "23", "--out", tmp_path / "out")
+    assert "--max-runs must be >= 1, got 0" in _sweep_refused(capsys, path, "--max-runs", "0")
+    assert len(load_sweep(path, max_runs=24).studies) == 4  # at the limit: taken
+
+
+@pytest.mark.parametrize("name, message", [
+    ("small.parquet", "small.parquet exists and is not a file"),
+    ("small.parts", "small.parts exists and is not a folder"),
+])
+def test_a_sweep_whose_out_cannot_take_its_results_is_refused_before_the_runs(capsys, tmp_path, name, message):
+    out = tmp_path / "out"
+    out.mkdir()
+    if name.endswith(".parquet"):
+        (out / name).mkdir()
+    else:
+        (out / name).write_text("")
+    last = _sweep_refused(capsys, _sweep(tmp_path), "--out", out)
+    assert last.startswith(f"error: --out {out}: {out / name}") and message in last and "move it away" in last, last

@@ -63,9 +63,9 @@ std = 0.02
 [[study]]
 name = "edge"
 [[study.grid]]
-fields = ["parameters.rig.solver.fixed_step"]
-name = "fixed_step"
-values = [0.0, 1e-13]
+fields = ["parameters.rig.a_x"]
+name = "a_x"
+values = [14.0056, 1e300]
 
 [[study]]
 name = "start"
@@ -146,8 +146,10 @@ def test_local_cluster_real_cluster_and_simulate_give_the_same_results(sweep_fil
     assert workers <= {"w1", "w2"}
 
     failed = [row for row in rows if row["status"] == "failed"]
-    assert [(row["study"], row["fixed_step"]) for row in failed] == [("edge", 1e-13)] * 2
-    assert all("rig: fmi2DoStep failed at t = 0 s" in row["reason"] and "solver.fixed_step" in row["reason"]
+    # a pole of 1e300/s: the states become non-finite in the first step (a solver.fixed_step the
+    # FMU would refuse is refused before the sweep now: tests/test_last_bad_inputs.py)
+    assert [(row["study"], row["a_x"]) for row in failed] == [("edge", 1e300)] * 2
+    assert all("rig: fmi2DoStep failed at t = 0 s" in row["reason"] and "non-finite" in row["reason"]
                for row in failed)
     fell = [row for row in rows if row["study"] == "start"]
     assert [(row["status"], row["balanced"], row["time_to_fall_s"]) for row in fell] == [("fell", False, 0.0)] * 2
