@@ -8,6 +8,8 @@ back end does not understand from becoming a wrong FMU.
 """
 from __future__ import annotations
 
+import itertools
+
 from .flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
                    WhenClause)
 from .frontend import FlatSource
@@ -56,6 +58,7 @@ class _Reader:
         self.text = ""
         ordinals = source.ir.get("enum_literal_ordinals", {})
         self.enum_literals: dict[str, int] = {k: v for k, v in ordinals.items() if "'" not in k}
+        self.binders: dict[str, int] = {}  # for-equation indices while a template is read
 
     # -- locations ---------------------------------------------------------------------------
     def locate(self, span):
@@ -95,6 +98,8 @@ class _Reader:
             subs = tuple(self.subscript(s) for s in body.get("subscripts", []))
             if name == "time" and not subs:
                 return ("time",)
+            if name in self.binders and not subs:
+                return ("num", float(self.binders[name]))
             if name in self.enum_literals:
                 type_name = name.rsplit(".", 1)[0]
                 return ("enum", type_name, self.enum_literals[name])
@@ -160,8 +165,41 @@ class _Reader:
         if kind == "Expr":
             return self.expr(body["expr"])
         if kind == "Colon":
-            self.fail("':' subscripts are not supported; write the elements or a range")
+            return ("colon",)
         self.fail(f"subscript of kind {kind!r} is not supported")
+
+    def for_equations(self, entries, structured) -> list[Equation]:
+        """The equations, those of ``for`` loops expanded from their templates.
+
+        rumoca 0.10.2 expands ``for i in 1:n loop der(x[i]) = f(i); end for;`` with
+        ``der(x[i]) = 0`` for every i >= 3 (its expanded equations are wrong, its
+        ``structured_equations`` templates right), so the loops' equations are read from
+        the templates here. Array equations (rumoca's own ``__array`` binders) keep the
+        expanded form.
+        """
+        equations = [self.residual_equation(e) for e in entries]
+        for block in structured or []:
+            binders = block["domain"]["binders"]
+            if any(b["display_name"].startswith("__") for b in binders):
+                continue
+            points = list(itertools.product(*[range(b["lower"], b["upper"] + (1 if b["step"] > 0 else -1), b["step"])
+                                              for b in binders]))
+            body = block["template"]["body"]
+            per_point = block["equations_per_point"]
+            first = block["first_equation_index"]
+            if len(body) != per_point or first + len(points) * per_point > len(entries):
+                self.fail("a for-equation's template does not match its expansion (rumoca's flat IR)",
+                          block.get("span"))
+            for k, point in enumerate(points):
+                self.binders = {b["display_name"]: value for b, value in zip(binders, point)}
+                try:
+                    for j, residual in enumerate(body):
+                        index = first + k * per_point + j
+                        equations[index] = self.residual_equation({"residual": residual,
+                                                                   "span": entries[index].get("span")})
+                finally:
+                    self.binders = {}
+        return equations
 
     def residual_equation(self, entry) -> Equation:
         self.enter(entry.get("span"))
@@ -332,8 +370,8 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     variables = {}
     for name, body in ir["variables"].items():
         variables[name] = reader.variable(name, body, enum_types)
-    equations = [reader.residual_equation(e) for e in ir["equations"]]
-    initial = [reader.residual_equation(e) for e in ir.get("initial_equations", [])]
+    equations = reader.for_equations(ir["equations"], ir.get("structured_equations"))
+    initial = reader.for_equations(ir.get("initial_equations", []), ir.get("initial_structured_equations"))
     whens = []
     for chain in ir.get("when_chains", []):
         branches = [reader.when_branch(chain["first"])] + [reader.when_branch(b) for b in chain.get("else_when", [])]

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from . import events
 from .flat import Equation, FlatModel, FlatModelError, Variable
 
 __all__ = ["ModelStructureError", "ScalarVariable", "SymbolicModel", "build_symbolic"]
@@ -165,11 +166,26 @@ _REFUSED = {
     "delay": "delay() needs a history buffer, which the FMU shell does not keep",
     "terminal": "terminal() is not supported",
     "semiLinear": "semiLinear() is not supported",
-    "cat": "cat() is not supported; write the array with {...} or [...]",
     "ndims": "ndims() is not supported",
-    "linspace": "linspace() is not supported",
     "matrix": "matrix() is not supported",
 }
+
+
+# How deep two expressions are compared node by node before they count as different (a
+# deeper pair gets two slots: redundant, never wrong).
+SAME_EXPRESSION_DEPTH = 200
+
+
+def _same_expression(a, b) -> bool:
+    """Whether two SX expressions are the same graph: symbols by identity, numbers by their
+    exact value (never by their printed text, which CasADi rounds to 6 digits)."""
+    return a.shape == b.shape and bool(ca.is_equal(a, b, SAME_EXPRESSION_DEPTH))
+
+
+def _one_based(indices, size):
+    """The first of the 0-based ``indices`` outside 0..size-1 (else the first), 1-based."""
+    outside = [i for i in indices if not 0 <= i < size]
+    return (outside or indices)[0] + 1
 
 
 def _product(a):
@@ -191,14 +207,6 @@ def _scalar_name(name, index):
 
 
 @dataclass
-class _Relation:
-    op: str
-    left: ca.SX
-    right: ca.SX
-    slot: ca.SX  # the held value's symbol (a slot of d)
-
-
-@dataclass
 class _Sample:
     start: ca.SX
     interval: ca.SX
@@ -216,8 +224,7 @@ class _Evaluator:
         self.derivative_symbols = {}  # state name -> SX of der(state)
         self.time = time
         self.continuous_time = ca.SX(0, 1)  # symbols whose change between events needs events
-        self.relations: list[_Relation] = []
-        self._relation_keys = {}
+        self.relations: list[events.Relation] = []
         self.samples: list[_Sample] = []
         self.held_integers: list[tuple] = []  # (d slot, its new value) of floor() & co.
         self.new_slot = None  # callback: name -> fresh d-slot symbol
@@ -300,24 +307,42 @@ class _Evaluator:
         return self.subscripted(value, name, subscripts)
 
     def subscripted(self, value, name, subscripts):
+        """``name[subscripts]``: each subscript a constant Integer, a constant range or
+        ``:``; a scalar subscript drops its dimension (``A[2, 2:3]`` is a vector)."""
         if not subscripts:
             return value
-        indices = []
-        for sub in subscripts:
-            number = self(sub)
-            if ca.symvar(number) or not number.is_scalar():
-                self.fail(f"subscript of {name} must be a constant (or a for-loop index)")
-            indices.append(int(round(float(ca.evalf(number)))) - 1)
+        if len(subscripts) > 2:
+            self.fail(f"{len(subscripts)} subscripts of {name}: arrays of more than two dimensions are not supported")
         rows, cols = value.shape
-        if len(indices) == 1:
-            if not 0 <= indices[0] < rows:
-                self.fail(f"subscript {indices[0] + 1} of {name} is outside 1..{rows}")
-            return value[indices[0]] if value.is_column() else value[indices[0], :].T
-        if len(indices) == 2:
-            if not (0 <= indices[0] < rows and 0 <= indices[1] < cols):
-                self.fail(f"subscript [{indices[0] + 1},{indices[1] + 1}] of {name} is outside its shape {rows}x{cols}")
-            return value[indices[0], indices[1]]
-        self.fail(f"{len(indices)} subscripts of {name}: arrays of more than two dimensions are not supported")
+        sizes = (rows,) if len(subscripts) == 1 else (rows, cols)
+        picks = [self.subscript_indices(sub, name, size) for sub, size in zip(subscripts, sizes)]
+        if len(picks) == 1:
+            (indices, scalar), = picks
+            if any(not 0 <= i < rows for i in indices):
+                self.fail(f"subscript {_one_based(indices, rows)} of {name} is outside 1..{rows}")
+            if value.is_column():
+                return value[indices[0]] if scalar else value[indices]
+            return value[indices[0], :].T if scalar else value[indices, :]
+        (row_indices, row_scalar), (col_indices, col_scalar) = picks
+        if any(not 0 <= i < rows for i in row_indices) or any(not 0 <= j < cols for j in col_indices):
+            self.fail(f"subscript [{_one_based(row_indices, rows)},{_one_based(col_indices, cols)}] of {name} "
+                      f"is outside its shape {rows}x{cols}")
+        selected = value[row_indices, col_indices]
+        if row_scalar and not col_scalar:
+            return selected.T  # a row of a matrix is a vector (a column here)
+        return selected
+
+    def subscript_indices(self, sub, name, size):
+        """0-based indices of one subscript and whether it is a scalar (drops its dimension)."""
+        if sub[0] == "colon":
+            return list(range(size)), False
+        number = self(sub)
+        if ca.symvar(number) or not (number.is_scalar() or number.is_column()):
+            self.fail(f"subscript of {name} must be a constant, a range of constants or ':' (or a for-loop index)")
+        values = np.array(ca.evalf(number)).ravel()
+        if len(values) == 0:
+            self.fail(f"an empty range subscript of {name}")
+        return [int(round(float(v))) - 1 for v in values], number.is_scalar()
 
     def binary(self, op, left_expr, right_expr):
         if op in ("<", "<=", ">", ">="):
@@ -384,12 +409,12 @@ class _Evaluator:
             self.fail(f"relation '{op}' of arrays")
         if self.no_event or self.new_slot is None or not ca.depends_on(ca.vertcat(a, b), self.continuous_time):
             return compare(a, b)
-        key = (op, str(a), str(b))
-        if key not in self._relation_keys:
-            slot = self.new_slot(f"relation({self.text or op})")
-            self._relation_keys[key] = len(self.relations)
-            self.relations.append(_Relation(op, a, b, slot))
-        return self.relations[self._relation_keys[key]].slot
+        for existing in self.relations:
+            if existing.op == op and _same_expression(existing.left, a) and _same_expression(existing.right, b):
+                return existing.slot
+        slot = self.new_slot(f"relation({self.text or op})")
+        self.relations.append(events.Relation(op, a, b, slot))
+        return slot
 
     def call(self, function, args):
         if function == "der":
@@ -451,6 +476,31 @@ class _Evaluator:
                 self.fail(f"{function}() with {len(dims)} sizes")
             rows, cols = (dims + [1])[:2]
             return ca.repmat(fill_value, rows, cols)
+        if function == "linspace":
+            if len(values) != 3:
+                self.fail("linspace(x1, x2, n) takes three arguments")
+            count = self.constant(args[2], "the n of linspace(x1, x2, n)")
+            if count != int(count) or count < 2:
+                self.fail("the n of linspace(x1, x2, n) must be an Integer >= 2")
+            start, stop = values[0], values[1]
+            if not (start.is_scalar() and stop.is_scalar()):
+                self.fail("the x1 and x2 of linspace(x1, x2, n) must be scalars")
+            n = int(count)
+            return ca.vertcat(*[start + (stop - start) * k / (n - 1) for k in range(n)])
+        if function == "cat":
+            if len(values) < 2:
+                self.fail("cat(k, a, b, ...) needs the dimension k and at least one array")
+            dimension = self.constant(args[0], "the dimension k of cat(k, ...)")
+            parts = values[1:]
+            if dimension == 1:
+                if len({p.shape[1] for p in parts}) != 1:
+                    self.fail(f"cat(1, ...) of arrays with different numbers of columns: {[p.shape for p in parts]}")
+                return ca.vertcat(*parts)
+            if dimension == 2:
+                if len({p.shape[0] for p in parts}) != 1:
+                    self.fail(f"cat(2, ...) of arrays with different numbers of rows: {[p.shape for p in parts]}")
+                return ca.horzcat(*parts)
+            self.fail(f"cat({dimension:g}, ...): only dimensions 1 and 2 are supported")
         if function == "identity" and len(values) == 1:
             return ca.SX.eye(int(self.constant(args[0], "the size of identity()")))
         if function == "cross" and len(values) == 2:
@@ -511,7 +561,7 @@ class _Evaluator:
         if self.new_slot is None:
             self.fail("sample() is allowed only in when conditions")
         for existing in self.samples:
-            if ca.is_equal(existing.start, start, 10) and ca.is_equal(existing.interval, interval, 10):
+            if _same_expression(existing.start, start) and _same_expression(existing.interval, interval):
                 return existing.value
         counter = self.new_slot(f"sample({self.text})")
         value = ca.SX.sym(f"sample#{len(self.samples)}")
@@ -915,6 +965,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # -- split the equations: discrete definitions and continuous residuals ---------------------
     discrete_names = {v.name for v in discrete_vars}
+    algebraic_names = {name for name, kind in kinds.items() if kind == "algebraic"}
     definitions = []  # (variable name, subscripts, value expr, equation)
     continuous = []
     # a declaration equation of a variable (Real f = -k*x) is an equation like any other
@@ -922,7 +973,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
                 for v in flat.variables.values()
                 if v.binding is not None and kinds[v.name] not in ("constant", "parameter")]
     for equation in flat.equations + declared:
-        target = _discrete_target(equation, discrete_names, when_targets)
+        target = _discrete_target(equation, discrete_names, when_targets, algebraic_names)
         if target is None:
             continuous.append(equation)
         else:
@@ -1022,10 +1073,19 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         for fire, expression in reversed(branches):
             value = ca.if_else(fire, expression, value)
         slot_values[index] = value
-    # relations: their new value is the relation evaluated now
-    compare = {"<": ca.lt, "<=": ca.le, ">": ca.gt, ">=": ca.ge}
+    # relations: their new value is the relation evaluated now, on its threshold the value of
+    # the side its indicator moves to (fmus/events.py)
+    # (the direction with the values this pass starts from, pre(d): with the values it
+    # computes, a direction that depends on the relation itself would go round in a circle)
+    d_now = ca.vertcat(*d_slots)
+    pre_now = ca.vertcat(*[_pre_of(s) for s in d_slots])
     for relation in evaluator.relations:
-        slot_values[_slot_index(d_slots, relation.slot)] = compare[relation.op](relation.left, relation.right)
+        z = events.indicator(relation.op, relation.left, relation.right)
+        z_now = ca.substitute(z, unknowns, solution)
+        rate = ca.mtimes(ca.jacobian(z_now, vec["state"]), solution[:n_der]) + ca.jacobian(z_now, time)
+        rate = ca.substitute(rate, d_now, pre_now)
+        slot_values[_slot_index(d_slots, relation.slot)] = events.relation_value_at_event(
+            relation, z, rate, _pre_of(relation.slot), evaluator.initial_symbol)
     # sample counters
     tick_values = []
     for sample in evaluator.samples:
@@ -1072,8 +1132,16 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # (z > 0) flips exactly where the relation does: a - b for > (z > 0 is the relation) and
     # <= (its negation), b - a for < and >=; at equality the class is that of the relation's
     # far side, so the event lands where the relation has changed
-    indicators = ca.vertcat(*[continuous_form(r.left - r.right if r.op in (">", "<=") else r.right - r.left)
-                              for r in evaluator.relations]) if evaluator.relations else ca.SX(0, 1)
+    # a relation of time against parameters and discrete values is a time event instead
+    state_indicators, time_relations = [], []
+    for relation in evaluator.relations:
+        z = continuous_form(events.indicator(relation.op, relation.left, relation.right))
+        threshold = events.time_threshold(z, time, ca.vertcat(x, inputs))
+        if threshold is None:
+            state_indicators.append(z)
+        else:
+            time_relations.append(threshold)
+    indicators = ca.vertcat(*state_indicators) if state_indicators else ca.SX(0, 1)
 
     # event update: new slot values in terms of the current ones, resolved in dependency order
     new_values = ca.vertcat(*[slot_values.get(k, d_slots[k]) for k in range(len(d_slots))]) if d_slots else ca.SX(0, 1)
@@ -1103,6 +1171,10 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     for sample in evaluator.samples:
         counter_new = new_values[_slot_index(d_slots, sample.counter)]
         next_times.append(ca.substitute(sample.start + counter_new * sample.interval, vec["calculated_parameter"], calculated))
+    for slope, offset in time_relations:
+        crossing = events.next_time_event(slope, offset, time)
+        crossing = ca.substitute(event_form(crossing), d, new_values) if d_slots else crossing
+        next_times.append(crossing)
     next_event_time = ca.SX(ca.inf)
     for t_next in next_times:
         next_event_time = ca.fmin(next_event_time, t_next)
@@ -1249,14 +1321,33 @@ def _literal_attribute(evaluator, variable, name):
     return float(ca.evalf(value))
 
 
-def _discrete_target(equation: Equation, discrete_names, when_targets):
-    """(name, subscripts, value) when the equation is ``v = expr`` for a discrete ``v``."""
+def _discrete_target(equation: Equation, discrete_names, when_targets, continuous_unknowns):
+    """(name, subscripts, value) when the equation is ``v = expr`` for a discrete ``v``.
+
+    Written ``expr = v``, it defines ``v`` only when ``expr`` has no continuous unknown
+    (no der(), no continuous algebraic variable): ``der(z) = i`` is an equation of der(z)
+    in which the Integer ``i`` is known.
+    """
     lhs, rhs = equation.lhs, equation.rhs
     if lhs[0] == "ref" and lhs[1] in discrete_names:
         return lhs[1], lhs[2], rhs
-    if rhs[0] == "ref" and rhs[1] in discrete_names and not when_targets.get(rhs[1]) and lhs[0] != "ref":
+    if rhs[0] == "ref" and rhs[1] in discrete_names and not when_targets.get(rhs[1]) and lhs[0] != "ref" \
+            and not _mentions_unknown(lhs, continuous_unknowns):
         return rhs[1], rhs[2], lhs
     return None
+
+
+def _mentions_unknown(node, names) -> bool:
+    """Whether an expression tuple has a der() call or a reference to one of ``names``."""
+    if isinstance(node, list):
+        return any(_mentions_unknown(item, names) for item in node)
+    if not isinstance(node, tuple):
+        return False
+    if len(node) >= 2 and node[0] == "call" and node[1] == "der":
+        return True
+    if len(node) >= 2 and node[0] == "ref" and node[1] in names:
+        return True
+    return any(_mentions_unknown(item, names) for item in node)
 
 
 def _assigned_slots(evaluator, variable, subscripts, value):

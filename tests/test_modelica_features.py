@@ -102,10 +102,11 @@ def test_sampled_controller_holds_between_samples(built, fmi_type):
     assert np.abs(result["u"][away] - u[away]).max() < 1e-7
 
 
-# ME with FMPy's fixed-step Euler: with CVODE, the crossing of T < high that follows the
-# switch-off within a microsecond is lost and the relay stays off (docs/fmus.md, open findings).
+# ME with CVODE too: it lands the switch-off exactly on T = high, where T < high takes the
+# value of the side T moves to (fmus/events.py); before that rule the relay stayed off
 @pytest.mark.parametrize("fmi_type, options, margin", [
     ("CoSimulation", {}, 1e-6),
+    ("ModelExchange", {}, 1e-6),
     ("ModelExchange", {"solver": "Euler", "step_size": 1e-4}, 1e-3)])
 def test_relay_with_hysteresis_switches_at_its_thresholds(built, fmi_type, options, margin):
     result = run(built("Relay"), fmi_type, stop_time=5.0, output_interval=1e-3, output=["T", "on"], **options)

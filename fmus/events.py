@@ -1,0 +1,112 @@
+"""Relations at events: their event indicators, their value on a threshold, time events.
+
+A relation ``a op b`` on continuous-time quantities is held in a slot of the discrete
+state ``d`` and changes only at events. Its event indicator is ``a - b`` for ``>`` and
+``<=``, ``b - a`` for ``<`` and ``>=``, so that ``(z > 0)`` is the relation (``>``,
+``<``) or its negation (``>=``, ``<=``).
+
+**On the threshold.** An importer may stop exactly where ``z = 0`` (FMPy's CVODE locates
+``T > 22`` at T = 22.0). The strict relation would keep its old value there, the indicator
+would start the next stretch at 0, and CVODE reports no root for an indicator that only
+leaves 0: the relation would never change again. So at an event (not at the
+initialization), a relation whose indicator is zero (within THRESHOLD_TOLERANCE of its
+operands' size) takes the value of the side its indicator moves to, the sign of dz/dt
+(the rule :mod:`fmus.symbolic` uses for ``floor`` and ``ceil``). The rate is taken with
+the relation held true and held false: where the two disagree (the relation's own value
+decides the direction: sliding, as Coulomb friction at v = 0) or the rate is zero, the
+relation keeps its strict value.
+
+**Time events.** A relation that is affine in ``time`` with a slope and an offset of
+parameters and discrete values only (``time > 0.5``, ``time >= t1 + 0.25`` with a discrete
+``t1``) is no event indicator: it changes at its threshold ``t* = -offset/slope``, which
+the event update gives as the next event time (``nextEventTime`` in Model Exchange), so
+that the importer lands on it exactly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+__all__ = ["Relation", "THRESHOLD_TOLERANCE", "indicator", "next_time_event", "relation_value_at_event",
+           "strict_value", "time_threshold"]
+
+# An indicator counts as zero (on the threshold) within this fraction of max(1, |a|, |b|).
+THRESHOLD_TOLERANCE = 1e-12
+
+_COMPARE = {"<": ca.lt, "<=": ca.le, ">": ca.gt, ">=": ca.ge}
+
+
+@dataclass
+class Relation:
+    """A relation that is held between events: ``left op right``, its slot of d."""
+
+    op: str
+    left: ca.SX
+    right: ca.SX
+    slot: ca.SX
+
+
+def indicator(op: str, left, right):
+    """The event indicator z of ``left op right``: (z > 0) flips exactly where the relation does."""
+    return left - right if op in (">", "<=") else right - left
+
+
+def strict_value(op: str, left, right):
+    """The relation evaluated as written (1 or 0)."""
+    return _COMPARE[op](left, right)
+
+
+def _relation_of_side(op: str, positive):
+    """The relation's value where (z > 0) is ``positive``."""
+    return positive if op in (">", "<") else ca.logic_not(positive)
+
+
+def relation_value_at_event(relation: Relation, z, rate, held, initial_flag):
+    """The relation's new value in an event update.
+
+    Parameters
+    ----------
+    relation : Relation
+        The relation (its operands in the model's current values).
+    z : SX
+        Its indicator, in the same values.
+    rate : SX
+        dz/dt (1/s times the unit of z) at the values the event pass starts from
+        (pre(d)); it may depend on the relation's own held value ``held``.
+    held : SX
+        The symbol of the relation's value at the start of the pass.
+    initial_flag : SX
+        The symbol of ``initial()``: during the initialization the strict value holds.
+    """
+    strict = strict_value(relation.op, relation.left, relation.right)
+    rate_true = ca.substitute(rate, held, ca.SX(1))
+    rate_false = ca.substitute(rate, held, ca.SX(0))
+    up = ca.logic_and(rate_true > 0, rate_false > 0)
+    down = ca.logic_and(rate_true < 0, rate_false < 0)
+    scale = ca.fmax(1, ca.fmax(ca.fabs(relation.left), ca.fabs(relation.right)))
+    on_threshold = ca.logic_and(ca.fabs(z) <= THRESHOLD_TOLERANCE * scale, ca.logic_not(initial_flag))
+    side = ca.if_else(up, _relation_of_side(relation.op, ca.SX(1)),
+                      ca.if_else(down, _relation_of_side(relation.op, ca.SX(0)), strict))
+    return ca.if_else(on_threshold, side, strict)
+
+
+def time_threshold(z, time, others):
+    """``(slope, offset)`` when ``z = slope*time + offset`` with both free of time and of
+    ``others`` (the states and inputs), else None.
+
+    ``z`` must already be in terms of time, states, inputs, parameters and discrete values
+    (the algebraic variables substituted by their solution).
+    """
+    if not ca.depends_on(z, time) or (others.numel() and ca.depends_on(z, others)):
+        return None
+    slope = ca.jacobian(z, time)
+    if ca.depends_on(slope, time):
+        return None
+    return slope, ca.substitute(z, time, ca.SX(0))
+
+
+def next_time_event(slope, offset, time):
+    """The time the relation of :func:`time_threshold` changes next after ``time``, or +inf."""
+    crossing = -offset / ca.if_else(ca.eq(slope, 0), ca.SX(1), slope)
+    return ca.if_else(ca.logic_and(ca.ne(slope, 0), crossing > time), crossing, ca.SX(ca.inf))
