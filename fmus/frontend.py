@@ -361,8 +361,35 @@ def _explain(text: str, package_dir: Path, model: str) -> ModelicaError:
             f"unbalanced model {model}: {equations} equations for {unknowns} unknowns",
             _class_declaration(package_dir, model),
         )
+    if re.search(r"clock (owner|identity)", text):
+        several = _whens_with_several_samples(package_dir)
+        if several:
+            return ModelicaError(
+                "several sample() in one when clause (a vector {sample(...), sample(...)}, sample(...) or "
+                "sample(...), or sample() in an elsewhen) are refused by rumoca 0.10.2's DAE stage "
+                "(\"" + first + "\"): write one when clause per sample(), each assigning its own "
+                "variables, and combine those in equations", several)
     locations = [SourceLocation(Path(f), 1) for f in re.findall(r"^- (/\S+\.mo) ", text, re.M)]
     return ModelicaError(f"{model}: {first}", locations or _class_declaration(package_dir, model))
+
+
+_WHEN_CLAUSE = re.compile(r"\bwhen\b(.*?)\bend\s+when\b", re.S)
+_WHEN_CONDITION = re.compile(r"\b(?:else)?when\b(.*?)\bthen\b", re.S)
+
+
+def _whens_with_several_samples(package_dir: Path) -> list[SourceLocation]:
+    """Where a when clause's conditions (its elsewhen branches included) hold more than one
+    sample() call, in the package's files."""
+    found = []
+    for path in package_files(package_dir):
+        text = "\n".join(line.split("//", 1)[0] for line in path.read_text(errors="replace").splitlines())
+        for clause in _WHEN_CLAUSE.finditer(text):
+            conditions = _WHEN_CONDITION.findall(clause.group(0))
+            if sum(len(re.findall(r"\bsample\s*\(", c)) for c in conditions) > 1:
+                line = text.count("\n", 0, clause.start()) + 1
+                column = clause.start() - (text.rfind("\n", 0, clause.start()) + 1) + 1
+                found.append(SourceLocation(path, line, column))
+    return found
 
 
 def _worker(argv: list[str]) -> int:

@@ -950,6 +950,14 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         evaluator.symbols[variable.name] = matrix
         evaluator.pre_symbols[variable.name] = pre
 
+    # initial equations pre(v) = c of discrete variables: the value of pre(v) at the
+    # initialization, that is v's start in d (the others form the initialization system)
+    initial_equations = _initial_discrete_values(flat, evaluator, d_slots, d_start)
+    for k, scalar in enumerate(groups["discrete_real"]):  # the first slots of d
+        scalar.start = d_start[k]
+    for scalar in non_real:
+        if scalar.area == "discrete":
+            scalar.start = d_start[scalar.index]
     for k, v in enumerate([v for v in non_real if v.area == "parameter"]):
         v.index = len(group_symbols["parameter"]) + k
     for k, v in enumerate([v for v in non_real if v.area == "input"]):
@@ -1216,7 +1224,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # -- the initialization system: initial equations in the states without fixed = true ------
     init_residual, init_jacobian, init_states, init_parameters = _initialization(
-        flat, evaluator, groups, group_symbols, continuous_form)
+        flat, initial_equations, evaluator, groups, group_symbols, continuous_form)
 
     # the update function takes pre(d) as its d argument
     discrete_update = new_values
@@ -1238,7 +1246,32 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     return model
 
 
-def _initialization(flat, evaluator, groups, group_symbols, continuous_form):
+def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> list:
+    """Take the initial equations ``pre(v) = c`` (or ``c = pre(v)``) of discrete variables
+    into the start values ``d_start`` of their slots; the other initial equations.
+
+    ``c`` must be a constant expression (a literal value of the FMU's discrete start)."""
+    rest = []
+    for equation in flat.initial_equations:
+        sides = [(equation.lhs, equation.rhs), (equation.rhs, equation.lhs)]
+        target = next(((pre, value) for pre, value in sides
+                       if pre[0] == "call" and pre[1] == "pre" and len(pre[2]) == 1 and pre[2][0][0] == "ref"
+                       and pre[2][0][1] in evaluator.pre_symbols), None)
+        if target is None:
+            rest.append(equation)
+            continue
+        evaluator.location, evaluator.text = equation.location, equation.text
+        (_, name, subscripts), value_expr = target[0][2][0], target[1]
+        value = evaluator(value_expr)
+        if ca.symvar(value):
+            _fail_at(equation, f"the value of pre({name}) in an initial equation must be a constant "
+                               f"(it is the start of {name} in the FMU)")
+        for slot, number in _assigned_slots(evaluator, flat.variables[name], subscripts, ca.SX(ca.evalf(value))):
+            d_start[_slot_index(d_slots, slot)] = float(number)
+    return rest
+
+
+def _initialization(flat, initial_equations, evaluator, groups, group_symbols, continuous_form):
     """Residuals of the initial equations, their Jacobian in the unknowns, the unknown
     states' and parameters' indices (all empty without initial equations).
 
@@ -1247,7 +1280,7 @@ def _initialization(flat, evaluator, groups, group_symbols, continuous_form):
     and the algebraic variables as the model's equations give them at the start time
     (steady state: ``der(x) = 0``).
     """
-    if not flat.initial_equations:
+    if not initial_equations:
         return ca.SX(0, 1), ca.SX(0, 0), [], []
     states = groups["state"]
     fixed = {}
@@ -1260,14 +1293,14 @@ def _initialization(flat, evaluator, groups, group_symbols, continuous_form):
     residuals = []
     saved_slot, evaluator.new_slot = evaluator.new_slot, None  # relations here need no events
     try:
-        for equation in flat.initial_equations:
+        for equation in initial_equations:
             evaluator.location, evaluator.text = equation.location, equation.text
             residuals.extend(_equation_residuals(evaluator, equation))
     finally:
         evaluator.new_slot = saved_slot
     n_unknowns = len(free) + len(free_parameters)
     if len(residuals) != n_unknowns:
-        where = flat.initial_equations[0]
+        where = initial_equations[0]
         names = ", ".join([states[k].name for k in free] + [groups["parameter"][k].name for k in free_parameters]) or "none"
         _fail_at(where, f"the initialization has {len(residuals)} initial equation(s) for {n_unknowns} unknown(s): "
                         f"the states without fixed = true and the parameters with fixed = false ({names}); "

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from scipy.integrate import solve_ivp
 
 from fmus.build import build_class
@@ -197,7 +197,8 @@ def test_enumeration_is_a_type_definition(built):
 
 
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
-                                  "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth"])
+                                  "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth",
+                                  "Slices", "IntegerInContinuous", "PreInitial"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
 
@@ -317,6 +318,46 @@ def test_array_operators(built, fmi_type):
     assert np.allclose(got("divided", 2), x / a, rtol=1e-7)
 
 
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_slices_linspace_and_cat(built, fmi_type):
+    result = run(built("Slices"), fmi_type, stop_time=1.0, output_interval=0.5)
+    final = {name: result[name][-1] for name in result.dtype.names}
+    got = lambda name, n: np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
+    matrix = lambda name, rows, cols: np.array([[final[f"{name}[{i},{j}]"] for j in range(1, cols + 1)]
+                                                for i in range(1, rows + 1)])
+    A, x = np.array([[1.0, 2, 3], [4, 5, 6]]), np.exp(-1.0)
+    assert np.array_equal(got("row_part", 2), A[1, 1:3])
+    assert np.array_equal(got("column", 2), A[:, 0])
+    assert np.array_equal(matrix("sub_block", 2, 2), A[:, 1:3])
+    assert np.array_equal(got("row", 3), A[0, :])
+    assert np.array_equal(got("spaced", 3), [0, 0.5, 1])
+    assert np.allclose(got("joined", 4), [1, 2, x, 2 * x], rtol=1e-7)
+    assert np.allclose(matrix("wide", 2, 4), np.hstack([A[:, :2], [[x, 0], [0, x]]]), rtol=1e-7)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_integer_variables_in_continuous_equations(built, fmi_type):
+    result = run(built("IntegerInContinuous"), fmi_type, stop_time=2.5, output_interval=0.05,
+                 output=["z", "w", "v", "i", "j", "mode"])
+    t = result["time"]
+    # z = integral of floor(t), w of 2 above t = 1, v of 3 above t = 1.5
+    z = np.where(t < 1, 0, np.where(t < 2, t - 1, 1 + 2 * (t - 2)))
+    assert np.abs(result["z"] - z).max() < 1e-6
+    assert np.abs(result["w"] - 2 * np.maximum(t - 1, 0)).max() < 1e-6
+    assert np.abs(result["v"] - 3 * np.maximum(t - 1.5, 0)).max() < 1e-6
+    assert (result["i"][-1], result["j"][-1], result["mode"][-1]) == (2, 2, 3)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_pre_in_an_initial_equation_is_the_discrete_start(built, fmi_type):
+    result = run(built("PreInitial"), fmi_type, stop_time=2.0, output_interval=0.05, output=["n"])
+    t = result["time"]
+    assert np.array_equal(result["n"][t < 0.99], np.full(np.count_nonzero(t < 0.99), 2))
+    assert result["n"][-1] == 3
+    description = read_model_description(str(built("PreInitial")))
+    assert next(v for v in description.modelVariables if v.name == "n").start == "2"
+
+
 def test_array_of_components_with_declaration_equations(built):
     result = run(built("Masses"), "CoSimulation", stop_time=2.0, output_interval=0.5)
     for name, k in (("x1", 1.0), ("x2", 4.0)):
@@ -337,6 +378,16 @@ REFUSED = {
                                                 "parameter Real k(fixed = false)"),
     "delay": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -delay(x, 0.1);\n",
               "delay() needs a history buffer", "der(x) = -delay(x, 0.1)"),
+    # rumoca's DAE stage refuses them pointing at the class; we name the when clause
+    "several samples in one when": ("  Integer n(start = 0);\nequation\n  when {sample(0.25, 0.5), sample(0, 0.75)} then\n"
+                                    "    n = pre(n) + 1;\n  end when;\n",
+                                    "several sample() in one when clause", "when {sample"),
+    "sample or sample": ("  Integer n(start = 0);\nequation\n  when sample(0.25, 0.5) or sample(0, 0.75) then\n"
+                         "    n = pre(n) + 1;\n  end when;\n",
+                         "write one when clause per sample()", "when sample(0.25, 0.5) or"),
+    "sample in elsewhen": ("  Integer n(start = 0);\nequation\n  when sample(0.25, 0.5) then\n    n = pre(n) + 1;\n"
+                           "  elsewhen sample(0, 0.75) then\n    n = pre(n) + 10;\n  end when;\n",
+                           "several sample() in one when clause", "when sample(0.25, 0.5) then"),
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
