@@ -198,7 +198,7 @@ def test_enumeration_is_a_type_definition(built):
 
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
                                   "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth",
-                                  "Slices", "IntegerInContinuous", "PreInitial"])
+                                  "Slices", "IntegerInContinuous", "PreInitial", "Builtins"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
 
@@ -333,6 +333,31 @@ def test_slices_linspace_and_cat(built, fmi_type):
     assert np.array_equal(got("spaced", 3), [0, 0.5, 1])
     assert np.allclose(got("joined", 4), [1, 2, x, 2 * x], rtol=1e-7)
     assert np.allclose(matrix("wide", 2, 4), np.hstack([A[:, :2], [[x, 0], [0, x]]]), rtol=1e-7)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_builtin_functions(built, fmi_type):
+    result = run(built("Builtins"), fmi_type, stop_time=1.0, output_interval=0.5)
+    final = {name: result[name][-1] for name in result.dtype.names}
+    got = lambda name, n: np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
+    matrix = lambda name, rows, cols: np.array([[final[f"{name}[{i},{j}]"] for j in range(1, cols + 1)]
+                                                for i in range(1, rows + 1)])
+    a, b, M, x = np.array([1.0, 2, 3]), np.array([-1, 0.5, 2]), np.array([[1.0, 2], [3, 4]]), np.exp(-1.0)
+    close = lambda got_value, expected: np.allclose(got_value, expected, rtol=1e-7, atol=1e-9)
+    assert close(got("crossed", 3), np.cross(a, b))
+    assert close(matrix("diagonal_of", 2, 2), np.diag([1, 2]))
+    assert close(matrix("skewed", 3, 3), [[0, -3, 2], [3, 0, -1], [-2, 1, 0]])
+    assert close(matrix("outer_product", 2, 3), np.outer([1, 2], a))
+    assert close(got("filled", 2), [x, x]) and close(got("zeroed", 2), [x, x]) and close(got("oned", 2), [x, x])
+    assert close(matrix("eye", 2, 2), np.eye(2))
+    assert (final["total"], final["prod"], final["rows"], final["largest"]) == (6, 6, 22, 3)
+    assert close(matrix("transposed", 2, 2), M.T)
+    assert close(final["smaller"], min(x, 0.5))
+    assert close(final["elementary"], np.sin(x) + np.cos(x) + np.exp(x) + np.log(x + 1) + np.sqrt(x + 1)
+                 + np.tanh(x) + np.arctan2(x, 2))
+    assert close(final["smoothed"], x ** 2) and close(final["homotopic"], x)
+    assert (final["lower"], final["upper"]) == (np.floor(3 * x), np.ceil(3 * x))
+    assert close(final["magnitude"], x - 1)
 
 
 @pytest.mark.parametrize("fmi_type", BOTH)
