@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from scipy.integrate import solve_ivp
 
 from ip3d.fmus.build import build_class
@@ -102,10 +102,11 @@ def test_sampled_controller_holds_between_samples(built, fmi_type):
     assert np.abs(result["u"][away] - u[away]).max() < 1e-7
 
 
-# ME with FMPy's fixed-step Euler: with CVODE, the crossing of T < high that follows the
-# switch-off within a microsecond is lost and the relay stays off (docs/fmus.md, open findings).
+# ME with CVODE too: it lands the switch-off exactly on T = high, where T < high takes the
+# value of the side T moves to (fmus/events.py); before that rule the relay stayed off
 @pytest.mark.parametrize("fmi_type, options, margin", [
     ("CoSimulation", {}, 1e-6),
+    ("ModelExchange", {}, 1e-6),
     ("ModelExchange", {"solver": "Euler", "step_size": 1e-4}, 1e-3)])
 def test_relay_with_hysteresis_switches_at_its_thresholds(built, fmi_type, options, margin):
     result = run(built("Relay"), fmi_type, stop_time=5.0, output_interval=1e-3, output=["T", "on"], **options)
@@ -196,7 +197,8 @@ def test_enumeration_is_a_type_definition(built):
 
 
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
-                                  "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth"])
+                                  "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth",
+                                  "Slices", "IntegerInContinuous", "PreInitial", "Builtins"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
 
@@ -316,6 +318,71 @@ def test_array_operators(built, fmi_type):
     assert np.allclose(got("divided", 2), x / a, rtol=1e-7)
 
 
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_slices_linspace_and_cat(built, fmi_type):
+    result = run(built("Slices"), fmi_type, stop_time=1.0, output_interval=0.5)
+    final = {name: result[name][-1] for name in result.dtype.names}
+    got = lambda name, n: np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
+    matrix = lambda name, rows, cols: np.array([[final[f"{name}[{i},{j}]"] for j in range(1, cols + 1)]
+                                                for i in range(1, rows + 1)])
+    A, x = np.array([[1.0, 2, 3], [4, 5, 6]]), np.exp(-1.0)
+    assert np.array_equal(got("row_part", 2), A[1, 1:3])
+    assert np.array_equal(got("column", 2), A[:, 0])
+    assert np.array_equal(matrix("sub_block", 2, 2), A[:, 1:3])
+    assert np.array_equal(got("row", 3), A[0, :])
+    assert np.array_equal(got("spaced", 3), [0, 0.5, 1])
+    assert np.allclose(got("joined", 4), [1, 2, x, 2 * x], rtol=1e-7)
+    assert np.allclose(matrix("wide", 2, 4), np.hstack([A[:, :2], [[x, 0], [0, x]]]), rtol=1e-7)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_builtin_functions(built, fmi_type):
+    result = run(built("Builtins"), fmi_type, stop_time=1.0, output_interval=0.5)
+    final = {name: result[name][-1] for name in result.dtype.names}
+    got = lambda name, n: np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
+    matrix = lambda name, rows, cols: np.array([[final[f"{name}[{i},{j}]"] for j in range(1, cols + 1)]
+                                                for i in range(1, rows + 1)])
+    a, b, M, x = np.array([1.0, 2, 3]), np.array([-1, 0.5, 2]), np.array([[1.0, 2], [3, 4]]), np.exp(-1.0)
+    close = lambda got_value, expected: np.allclose(got_value, expected, rtol=1e-7, atol=1e-9)
+    assert close(got("crossed", 3), np.cross(a, b))
+    assert close(matrix("diagonal_of", 2, 2), np.diag([1, 2]))
+    assert close(matrix("skewed", 3, 3), [[0, -3, 2], [3, 0, -1], [-2, 1, 0]])
+    assert close(matrix("outer_product", 2, 3), np.outer([1, 2], a))
+    assert close(got("filled", 2), [x, x]) and close(got("zeroed", 2), [x, x]) and close(got("oned", 2), [x, x])
+    assert close(matrix("eye", 2, 2), np.eye(2))
+    assert (final["total"], final["prod"], final["rows"], final["largest"]) == (6, 6, 22, 3)
+    assert close(matrix("transposed", 2, 2), M.T)
+    assert close(final["smaller"], min(x, 0.5))
+    assert close(final["elementary"], np.sin(x) + np.cos(x) + np.exp(x) + np.log(x + 1) + np.sqrt(x + 1)
+                 + np.tanh(x) + np.arctan2(x, 2))
+    assert close(final["smoothed"], x ** 2) and close(final["homotopic"], x)
+    assert (final["lower"], final["upper"]) == (np.floor(3 * x), np.ceil(3 * x))
+    assert close(final["magnitude"], x - 1)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_integer_variables_in_continuous_equations(built, fmi_type):
+    result = run(built("IntegerInContinuous"), fmi_type, stop_time=2.5, output_interval=0.05,
+                 output=["z", "w", "v", "i", "j", "mode"])
+    t = result["time"]
+    # z = integral of floor(t), w of 2 above t = 1, v of 3 above t = 1.5
+    z = np.where(t < 1, 0, np.where(t < 2, t - 1, 1 + 2 * (t - 2)))
+    assert np.abs(result["z"] - z).max() < 1e-6
+    assert np.abs(result["w"] - 2 * np.maximum(t - 1, 0)).max() < 1e-6
+    assert np.abs(result["v"] - 3 * np.maximum(t - 1.5, 0)).max() < 1e-6
+    assert (result["i"][-1], result["j"][-1], result["mode"][-1]) == (2, 2, 3)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_pre_in_an_initial_equation_is_the_discrete_start(built, fmi_type):
+    result = run(built("PreInitial"), fmi_type, stop_time=2.0, output_interval=0.05, output=["n"])
+    t = result["time"]
+    assert np.array_equal(result["n"][t < 0.99], np.full(np.count_nonzero(t < 0.99), 2))
+    assert result["n"][-1] == 3
+    description = read_model_description(str(built("PreInitial")))
+    assert next(v for v in description.modelVariables if v.name == "n").start == "2"
+
+
 def test_array_of_components_with_declaration_equations(built):
     result = run(built("Masses"), "CoSimulation", stop_time=2.0, output_interval=0.5)
     for name, k in (("x1", 1.0), ("x2", 4.0)):
@@ -336,6 +403,16 @@ REFUSED = {
                                                 "parameter Real k(fixed = false)"),
     "delay": ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -delay(x, 0.1);\n",
               "delay() needs a history buffer", "der(x) = -delay(x, 0.1)"),
+    # rumoca's DAE stage refuses them pointing at the class; we name the when clause
+    "several samples in one when": ("  Integer n(start = 0);\nequation\n  when {sample(0.25, 0.5), sample(0, 0.75)} then\n"
+                                    "    n = pre(n) + 1;\n  end when;\n",
+                                    "several sample() in one when clause", "when {sample"),
+    "sample or sample": ("  Integer n(start = 0);\nequation\n  when sample(0.25, 0.5) or sample(0, 0.75) then\n"
+                         "    n = pre(n) + 1;\n  end when;\n",
+                         "write one when clause per sample()", "when sample(0.25, 0.5) or"),
+    "sample in elsewhen": ("  Integer n(start = 0);\nequation\n  when sample(0.25, 0.5) then\n    n = pre(n) + 1;\n"
+                           "  elsewhen sample(0, 0.75) then\n    n = pre(n) + 10;\n  end when;\n",
+                           "several sample() in one when clause", "when sample(0.25, 0.5) then"),
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
