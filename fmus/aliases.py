@@ -81,12 +81,15 @@ class _Linear:
     def __init__(self, flat: FlatModel, candidates: set[str]):
         self.flat = flat
         self.candidates = candidates
+        self.constant = set()  # candidates that the equations hold constant in time
 
     def fixed_in_time(self, expr) -> bool:
         kind = expr[0]
         if kind in ("num", "bool", "enum"):
             return True
         if kind == "ref":
+            if not expr[2] and expr[1] in self.constant:
+                return True
             variable = self.flat.variables.get(expr[1])
             return variable is not None and variable.variability in ("parameter", "constant") and not expr[2]
         if kind == "neg":
@@ -150,6 +153,17 @@ def _substitute(node, rewrite):
     return node
 
 
+def _replace_refs(node, values):
+    """``node`` with the unsubscripted refs that ``values`` maps replaced by their expressions."""
+    if isinstance(node, tuple):
+        if len(node) == 3 and node[0] == "ref" and not node[2] and node[1] in values:
+            return values[node[1]]
+        return tuple(_replace_refs(item, values) for item in node)
+    if isinstance(node, list):
+        return [_replace_refs(item, values) for item in node]
+    return node
+
+
 def _der_names(flat: FlatModel) -> set[str]:
     found = set()
 
@@ -210,8 +224,28 @@ def merge_aliased_states(flat: FlatModel, evaluate=None) -> FlatModel:
         parent[rx] = (ry, _div(_mul(g, gy), gx), _div(_add(_add(_mul(g, cy), c), _neg(cx)), gx))
         return True
 
+    # declaration equations of variables (Real f = -k*x) are equations like the others
+    equations = list(flat.equations) + [
+        Equation(("ref", v.name, ()), v.binding, v.location, f"{v.name} = ...")
+        for v in flat.variables.values() if v.binding is not None and v.name in candidates]
+    # a x + offset = 0 (offset of parameters and such variables): x is constant in time, and
+    # so is y where a x + b y + offset = 0 with x constant
+    constants = {}  # name -> (its value, the equation)
+    found = True
+    while found:
+        found = False
+        for equation in equations:
+            decomposed = linear(("bin", "-", equation.lhs, equation.rhs))
+            if decomposed is None or len(decomposed[0]) != 1:
+                continue
+            ((term, a),) = decomposed[0].items()
+            if term[0] == "v" and term[1] not in constants:
+                value = _replace_refs(_neg(_div(decomposed[1], a)), {k: v for k, (v, _) in constants.items()})
+                constants[term[1]] = (value, equation)
+                linear.constant.add(term[1])
+                found = True
     forms = []
-    for equation in flat.equations:
+    for equation in equations:
         decomposed = linear(("bin", "-", equation.lhs, equation.rhs))
         if decomposed is not None and len(decomposed[0]) == 2:
             forms.append(decomposed)
@@ -219,14 +253,6 @@ def merge_aliased_states(flat: FlatModel, evaluate=None) -> FlatModel:
         (t1, a1), (t2, a2) = terms.items()
         if t1[0] == "v" and t2[0] == "v":  # a1 x + a2 y + offset = 0
             union(t1[1], t2[1], _neg(_div(a2, a1)), _neg(_div(offset, a1)))
-    # a x + offset = 0: x and everything related to it is constant in time (der() = 0)
-    constants = {}  # name -> its value
-    for equation in flat.equations:
-        decomposed = linear(("bin", "-", equation.lhs, equation.rhs))
-        if decomposed is not None and len(decomposed[0]) == 1:
-            ((term, a),) = decomposed[0].items()
-            if term[0] == "v":
-                constants.setdefault(term[1], (_neg(_div(decomposed[1], a)), equation))
     # x = g der(y) + c: variables that are the same derivative are related
     changed = True
     while changed:

@@ -146,16 +146,17 @@ LARGE_SOURCE = 1_000_000
 
 
 def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FMU_DIR,
-              force: bool = False, echo=None) -> BuildResult:
+              force: bool = False, echo=None, libraries=()) -> BuildResult:
     """Build one FMU (skipped when its key is unchanged, unless ``force``).
 
-    ``echo`` (a print-like callable) hears about the long stages of a large model.
+    ``echo`` (a print-like callable) hears about the long stages of a large model;
+    ``libraries`` are the library roots beside the package (:mod:`fmus.libraries`).
     """
     started = time.perf_counter()
     out_dir = Path(out_dir)
     fmu_path = out_dir / f"{spec.name}.fmu"
     key_path = out_dir / f".{spec.name}.key"
-    source = frontend.flatten(package_dir, spec.model_class)
+    source = frontend.flatten(package_dir, spec.model_class, libraries)
     key = hashlib.sha256((source.key + repr(spec.experiment) + _pipeline_fingerprint()).encode()).hexdigest()
     if not force and fmu_path.is_file() and key_path.is_file() and key_path.read_text() == key:
         return BuildResult(spec.name, fmu_path, False, time.perf_counter() - started)
@@ -204,7 +205,7 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
 
 
 def build_class(model_class: str, package_dir: Path = PACKAGE_DIR, out_dir: Path = FMU_DIR,
-                force: bool = False, echo=None) -> BuildResult:
+                force: bool = False, echo=None, libraries=()) -> BuildResult:
     """Build one class of a package into ``<out_dir>/<last name>.fmu``.
 
     The class's ``experiment`` annotation (StartTime, StopTime, Tolerance, Interval) gives
@@ -217,11 +218,11 @@ def build_class(model_class: str, package_dir: Path = PACKAGE_DIR, out_dir: Path
         raise BuildError(f"--class {model_class}: it must start with the package's name {package_dir.name}")
     experiment = frontend.experiment_annotation(package_dir, model_class)
     spec = FmuSpec(model_class.rsplit(".", 1)[-1], model_class, Experiment(**experiment))
-    return build_fmu(spec, package_dir, out_dir, force, echo=echo)
+    return build_fmu(spec, package_dir, out_dir, force, echo=echo, libraries=libraries)
 
 
 def build_fmus(names: list[str] | None = None, force: bool = False, package_dir: Path = PACKAGE_DIR,
-               out_dir: Path = FMU_DIR, catalog: Path = CATALOG, echo=print) -> list[BuildResult]:
+               out_dir: Path = FMU_DIR, catalog: Path = CATALOG, echo=print, libraries=()) -> list[BuildResult]:
     """Build the catalog's FMUs (all, or those named), printing each one's build time."""
     specs = load_catalog(catalog)
     unknown = [n for n in names or [] if n not in specs]
@@ -231,9 +232,10 @@ def build_fmus(names: list[str] | None = None, force: bool = False, package_dir:
     for name in names or list(specs):
         for generated, command in specs[name].requires.items():
             if generated not in current:
-                check_generated(Path(package_dir), generated, command, needed_by=specs[name].model_class)
+                check_generated(Path(package_dir), generated, command, needed_by=specs[name].model_class,
+                                libraries=libraries)
                 current.add(generated)
-        result = build_fmu(specs[name], package_dir, out_dir, force, echo=echo)
+        result = build_fmu(specs[name], package_dir, out_dir, force, echo=echo, libraries=libraries)
         state = "built" if result.rebuilt else "up to date"
         echo(f"  {name + '.fmu':<24} {state:<11} {result.seconds:6.2f} s")
         results.append(result)
@@ -264,7 +266,7 @@ def generated_from_lines(model_class: str, model_key: str, files=()) -> list[str
     return lines
 
 
-def check_generated(package_dir: Path, generated: str, command: str, needed_by: str) -> None:
+def check_generated(package_dir: Path, generated: str, command: str, needed_by: str, libraries=()) -> None:
     """Refuse to build from a generated source that is missing or older than its inputs.
 
     The file's ``// generated-from:`` lines name the model (by its flat model's key) and the
@@ -283,7 +285,7 @@ def check_generated(package_dir: Path, generated: str, command: str, needed_by: 
     for record in records:
         kind, name, digest = (record + ["", "", ""])[:3]
         if kind == "model":
-            if frontend.flatten(package_dir, name).key != digest:
+            if frontend.flatten(package_dir, name, libraries).key != digest:
                 raise BuildError(f"{needed_by} needs the generated {path}, which is older than the model "
                                  f"{name} (it changed since): {run}")
         elif kind == "file":

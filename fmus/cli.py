@@ -17,6 +17,10 @@ def add_commands(commands) -> None:
     build.add_argument("--class", dest="model_class", default=None, metavar="Pkg.Model",
                        help="build this class of --package (no catalog entry needed); its experiment "
                             "annotation gives the FMU's DefaultExperiment")
+    build.add_argument("--library", dest="libraries", action="append", type=Path, default=[], metavar="DIR",
+                       help="a Modelica library the package uses (a folder with package.mo, a .mo file, or a "
+                            "folder of libraries such as an MSL checkout); repeatable; the folders of the "
+                            "MODELICAPATH variable are searched too")
     build.set_defaults(run=run_build)
 
 
@@ -28,6 +32,12 @@ def _refusal(args) -> str | None:
         return "give either FMU names of the catalog or --class, not both"
     if args.package is not None and not (args.package / "package.mo").is_file():
         return f"--package {args.package}: no package.mo there"
+    from .libraries import LibraryError, library_roots
+
+    try:
+        args.library_roots = library_roots(args.libraries, package_dir=args.package or build.PACKAGE_DIR)
+    except LibraryError as error:
+        return str(error)
     if args.model_class:
         package = (args.package or build.PACKAGE_DIR).resolve().name
         if args.model_class.split(".")[0] != package:
@@ -54,7 +64,7 @@ def run_build(args) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    options = {}
+    options = {"libraries": getattr(args, "library_roots", [])}
     if args.package:
         options["package_dir"] = args.package
     if args.out:

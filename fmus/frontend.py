@@ -14,7 +14,9 @@ declaration, in the package sources.
 """
 from __future__ import annotations
 
+import atexit
 import json
+import os
 import re
 import subprocess
 import sys
@@ -182,7 +184,7 @@ def _class_declaration(package_dir: Path, model: str) -> list[SourceLocation]:
     return [SourceLocation(path, 1, 1)]
 
 
-def flatten(package_dir: Path | str, model: str) -> FlatSource:
+def flatten(package_dir: Path | str, model: str, libraries=()) -> FlatSource:
     """Compile ``model`` (e.g. ``"InvertedPendulum3D.Plant.Rig"``) to rumoca's flat IR.
 
     Parameters
@@ -191,6 +193,11 @@ def flatten(package_dir: Path | str, model: str) -> FlatSource:
         Directory of the top-level package (holding its ``package.mo``).
     model : str
         Full dotted name of the class to flatten.
+    libraries : iterable of path
+        Library roots beside the package (:func:`fmus.libraries.library_roots`).
+
+    The front end runs in one worker process per build (per set of libraries), which keeps
+    rumoca's parsed library between classes: MSL is parsed once, not once per class.
 
     Raises
     ------
@@ -201,23 +208,19 @@ def flatten(package_dir: Path | str, model: str) -> FlatSource:
     package_dir = Path(package_dir).resolve()
     # deep expressions are deep JSON trees: the reader and the back end recurse through them
     sys.setrecursionlimit(max(sys.getrecursionlimit(), RECURSION_LIMIT))
-    command = [sys.executable, "-m", "fmus.frontend", str(package_dir), model]
+    roots = [str(Path(r).resolve()) for r in libraries]
     try:
-        completed = subprocess.run(command, capture_output=True, timeout=FRONTEND_TIMEOUT,
-                                   cwd=Path(__file__).resolve().parent.parent)
-    except subprocess.TimeoutExpired:
+        reply = _worker_for(roots).ask({"package": str(package_dir), "model": model, "libraries": roots})
+    except _WorkerTimeout:
         raise ModelicaError(f"the Modelica front end (rumoca) took more than {FRONTEND_TIMEOUT:.0f} s "
                             f"on {model}", _class_declaration(package_dir, model)) from None
-    if completed.returncode < 0:
-        raise ModelicaError(
-            f"the Modelica front end (rumoca) crashed (signal {-completed.returncode}) on {model}; "
-            f"a likely cause is an expression nested too deeply for it: split it with "
-            f"intermediate variables", _class_declaration(package_dir, model))
-    try:
-        reply = json.loads(completed.stdout)
-    except (ValueError, RecursionError):
-        detail = completed.stderr.decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
-        raise ModelicaError(f"the Modelica front end (rumoca) failed on {model}: {detail[0]}",
+    except _WorkerCrash as crash:
+        if crash.signal:
+            raise ModelicaError(
+                f"the Modelica front end (rumoca) crashed (signal {crash.signal}) on {model}; "
+                f"a likely cause is an expression nested too deeply for it: split it with "
+                f"intermediate variables", _class_declaration(package_dir, model)) from None
+        raise ModelicaError(f"the Modelica front end (rumoca) failed on {model}: {crash.detail}",
                             _class_declaration(package_dir, model)) from None
     if "error" in reply:
         error = reply["error"]
@@ -226,7 +229,122 @@ def flatten(package_dir: Path | str, model: str) -> FlatSource:
     return FlatSource(model, reply["ir"], files, reply["text"], reply["key"])
 
 
-def _flatten_here(package_dir: Path, model: str) -> dict:
+class _WorkerTimeout(Exception):
+    pass
+
+
+class _WorkerCrash(Exception):
+    def __init__(self, signal: int, detail: str = ""):
+        self.signal, self.detail = signal, detail
+
+
+class _Worker:
+    """One ``python -m fmus.frontend --serve`` process: a request (one JSON line) in, a reply out."""
+
+    def __init__(self):
+        self.process = subprocess.Popen([sys.executable, "-m", "fmus.frontend", "--serve"],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                        cwd=Path(__file__).resolve().parent.parent)
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def ask(self, request: dict) -> dict:
+        import selectors
+
+        try:
+            self.process.stdin.write((json.dumps(request) + "\n").encode())
+            self.process.stdin.flush()
+        except (BrokenPipeError, OSError):
+            pass  # the reply read below finds the process gone
+        chunks = []
+        selector = selectors.DefaultSelector()
+        selector.register(self.process.stdout, selectors.EVENT_READ)
+        deadline = time_now() + FRONTEND_TIMEOUT
+        try:
+            while True:
+                left = deadline - time_now()
+                if left <= 0:
+                    self.stop()
+                    raise _WorkerTimeout()
+                if not selector.select(timeout=min(left, 1.0)):
+                    if not self.alive():
+                        break
+                    continue
+                chunk = os.read(self.process.stdout.fileno(), 1 << 20)
+                if not chunk:
+                    break
+                chunks.append(chunk)
+                if chunk.endswith(b"\n"):
+                    break
+        finally:
+            selector.close()
+        data = b"".join(chunks)
+        if not data.endswith(b"\n"):
+            code = self.process.wait()
+            detail = self.process.stderr.read().decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
+            raise _WorkerCrash(-code if code < 0 else 0, detail[0])
+        try:
+            return json.loads(data)
+        except (ValueError, RecursionError):
+            self.stop()
+            raise _WorkerCrash(0, "its reply could not be read") from None
+
+    def stop(self):
+        if self.alive():
+            self.process.kill()
+        self.process.wait()
+
+
+_WORKERS: dict[tuple, _Worker] = {}
+
+
+def time_now() -> float:
+    import time
+
+    return time.monotonic()
+
+
+def _worker_for(roots: list[str]) -> _Worker:
+    """The live worker of this set of libraries (a new one after a crash)."""
+    key = tuple(roots)
+    worker = _WORKERS.get(key)
+    if worker is None or not worker.alive():
+        worker = _WORKERS[key] = _Worker()
+    return worker
+
+
+def stop_workers() -> None:
+    """End the front end's worker processes (they also end with this process)."""
+    while _WORKERS:
+        _, worker = _WORKERS.popitem()
+        worker.stop()
+
+
+atexit.register(stop_workers)
+
+
+# A package with more files than this is a library (MSL has 2509): its files are checked for
+# syntax errors only when rumoca fails on it, not before every class.
+PRECHECKED_FILES = 300
+
+_SESSIONS: dict[tuple, object] = {}
+
+
+def _session(package_dir: Path, roots: list[str]):
+    """rumoca's session for this package and these libraries, kept between classes (it
+    keeps the parsed libraries; it reads changed files again)."""
+    import rumoca
+
+    key = (str(package_dir), tuple(roots))
+    if key not in _SESSIONS:
+        while len(_SESSIONS) >= 2:
+            _SESSIONS.pop(next(iter(_SESSIONS)))
+        _SESSIONS[key] = rumoca.Session(roots=list(roots)) if roots else rumoca.Session()
+    return _SESSIONS[key]
+
+
+def _flatten_here(package_dir: Path, model: str, roots=()) -> dict:
     """The worker's part of :func:`flatten` (runs rumoca in this process)."""
     import hashlib
 
@@ -235,31 +353,34 @@ def _flatten_here(package_dir: Path, model: str) -> dict:
     top = package_dir / "package.mo"
     if not top.is_file():
         raise ModelicaError(f"no package.mo in {package_dir}")
-    undecodable = _undecodable_files(package_dir)
-    if undecodable:
-        raise ModelicaError("Modelica files must be UTF-8: " + "; ".join(m for m, _ in undecodable),
-                            [loc for _, loc in undecodable])
-    syntax = _syntax_errors(package_dir)
-    if syntax:
-        message = "Modelica syntax error: " + "; ".join(dict.fromkeys(m for m, _ in syntax))
-        raise ModelicaError(message, [loc for _, loc in syntax])
+    small = len(package_files(package_dir)) <= PRECHECKED_FILES
+    if small:
+        undecodable = _undecodable_files(package_dir)
+        if undecodable:
+            raise ModelicaError("Modelica files must be UTF-8: " + "; ".join(m for m, _ in undecodable),
+                                [loc for _, loc in undecodable])
+        _refuse_syntax_errors(package_dir)
     if class_file(package_dir, model) is None:
         raise ModelicaError(f"unknown class {model!r}: no such file in {package_dir}")
-    redeclared = _redeclare_modifiers(package_dir)
-    if redeclared:
-        raise ModelicaError(
-            "rumoca 0.10 drops the modifier of a redeclared class (redeclare model D = C(p = v) keeps "
-            "C's default of p; docs/fmus.md, upstream issues), so the FMU would be wrong: declare the "
-            "modified class first (model C2 = C(p = v);) and redeclare that", redeclared)
     try:
-        compiled = rumoca.Session().load(str(top), model=model)
+        compiled = _session(package_dir, list(roots)).load(str(top), model=model)
     except rumoca.CompileError as error:
+        if not small:
+            _refuse_syntax_errors(package_dir)
         raise _explain(str(error), package_dir, model) from None
     ir = compiled.to_dict("flat")
     try:
         files = compiled.to_dict("dae")["source_map"]["files"]
     except Exception:  # rumoca's DAE export is only used for its map of files
         files = []
+    used = _span_sources(ir)
+    files = [entry for entry in files if int(entry[0]) in used]
+    redeclared = _redeclare_modifiers([Path(path) for _, path, _ in files])
+    if redeclared:
+        raise ModelicaError(
+            "rumoca 0.10 drops the modifier of a redeclared class (redeclare model D = C(p = v) keeps "
+            "C's default of p; docs/fmus.md, upstream issues), so the FMU would be wrong: declare the "
+            "modified class first (model C2 = C(p = v);) and redeclare that", redeclared)
     try:
         text = compiled.render("flat-modelica")
     except Exception:
@@ -270,14 +391,38 @@ def _flatten_here(package_dir: Path, model: str) -> dict:
     return {"ir": ir, "files": files, "text": text, "key": key}
 
 
+def _refuse_syntax_errors(package_dir: Path) -> None:
+    syntax = _syntax_errors(package_dir)
+    if syntax:
+        message = "Modelica syntax error: " + "; ".join(dict.fromkeys(m for m, _ in syntax))
+        raise ModelicaError(message, [loc for _, loc in syntax])
+
+
+def _span_sources(node) -> set[int]:
+    """The source ids of every span in rumoca's IR (the files the model's classes are in)."""
+    found = set()
+    stack = [node]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, dict):
+            source = item.get("source")
+            if isinstance(source, int) and "start" in item:
+                found.add(source)
+            stack.extend(item.values())
+        elif isinstance(item, list):
+            stack.extend(item)
+    return found
+
+
 _REDECLARE_MODIFIER = re.compile(
     r"\bredeclare\s+(?:replaceable\s+)?(?:model|block|class|record|package|function|connector)\s+\w+\s*=\s*[\w.]+\s*\(")
 
 
-def _redeclare_modifiers(package_dir: Path) -> list[SourceLocation]:
-    """Where a redeclaration carries a class modifier (which rumoca 0.10 loses)."""
+def _redeclare_modifiers(paths) -> list[SourceLocation]:
+    """Where a redeclaration in one of ``paths`` (the files of the classes a model uses)
+    carries a class modifier (which rumoca 0.10 loses)."""
     found = []
-    for path in package_files(package_dir):
+    for path in paths:
         text = path.read_text(errors="replace")
         code = re.sub(r"//[^\n]*", "", text)
         for match in _REDECLARE_MODIFIER.finditer(code):
@@ -365,19 +510,35 @@ def _explain(text: str, package_dir: Path, model: str) -> ModelicaError:
     return ModelicaError(f"{model}: {first}", locations or _class_declaration(package_dir, model))
 
 
+def _answer(package_dir: Path, model: str, roots=()) -> dict:
+    try:
+        return _flatten_here(package_dir, model, roots)
+    except ModelicaError as error:
+        return {"error": {"message": error.message,
+                          "locations": [[str(l.file), l.line, l.column] for l in error.locations]}}
+    except RecursionError:
+        return {"error": {"message": f"{model}: an expression is nested too deeply for the front end; "
+                                     f"split it with intermediate variables", "locations": []}}
+
+
+def _serve() -> int:
+    """``python -m fmus.frontend --serve``: one JSON request a line in, one reply a line out."""
+    sys.setrecursionlimit(RECURSION_LIMIT)
+    for line in sys.stdin:
+        request = json.loads(line)
+        reply = _answer(Path(request["package"]), request["model"], request.get("libraries", []))
+        sys.stdout.write(json.dumps(reply) + "\n")
+        sys.stdout.flush()
+    return 0
+
+
 def _worker(argv: list[str]) -> int:
-    """``python -m fmus.frontend PACKAGE_DIR CLASS``: the flat IR as JSON on stdout."""
+    """``python -m fmus.frontend PACKAGE_DIR CLASS [LIBRARY ...]``: the flat IR as JSON on stdout."""
+    if argv[:1] == ["--serve"]:
+        return _serve()
     sys.setrecursionlimit(RECURSION_LIMIT)
     package_dir, model = Path(argv[0]), argv[1]
-    try:
-        reply = _flatten_here(package_dir, model)
-    except ModelicaError as error:
-        reply = {"error": {"message": error.message,
-                           "locations": [[str(l.file), l.line, l.column] for l in error.locations]}}
-    except RecursionError:
-        reply = {"error": {"message": f"{model}: an expression is nested too deeply for the front end; "
-                                      f"split it with intermediate variables", "locations": []}}
-    sys.stdout.write(json.dumps(reply))
+    sys.stdout.write(json.dumps(_answer(package_dir, model, argv[2:])))
     return 0
 
 

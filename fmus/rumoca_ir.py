@@ -36,6 +36,17 @@ _BUILTINS = {
     "Cross": "cross", "Skew": "skew", "Cat": "cat",
 }
 
+# external "builtin" functions of MSL (Modelica.Math) -> the built-in the back end evaluates
+_EXTERNAL_BUILTINS = {name: name for name in (
+    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "exp", "log", "log10",
+    "sqrt", "abs", "sign", "floor", "ceil")}
+
+
+def _builtin_external(external) -> bool:
+    return (isinstance(external, dict) and external.get("language") == "builtin"
+            and external.get("function_name") in _EXTERNAL_BUILTINS)
+
+
 _VARIABILITY = {"Parameter": "parameter", "Constant": "constant", "Discrete": "discrete", "Empty": "continuous"}
 _CAUSALITY = {"Input": "input", "Output": "output", "Empty": "local"}
 
@@ -206,8 +217,11 @@ class _Reader:
 
     # -- functions -------------------------------------------------------------------------------
     def function(self, name, body) -> Function:
-        if body.get("external"):
-            self.fail(f"external function {name} is not supported")
+        external = body.get("external")
+        if external and not _builtin_external(external):
+            language = external.get("language") if isinstance(external, dict) else None
+            self.fail(f"external function {name} (external \"{language or '?'}\": a C library) is not supported",
+                      body.get("span"))
         def params(items):
             out = []
             for item in items:
@@ -217,7 +231,18 @@ class _Reader:
                 default = self.expr(item["default"]) if item.get("default") is not None else None
                 out.append((item["name"], dims, default))
             return out
-        return Function(name, params(body["inputs"]), params(body["outputs"]), params(body.get("locals", [])),
+        inputs, outputs = params(body["inputs"]), params(body["outputs"])
+        if external:
+            # external "builtin": the Modelica built-in of that name (Modelica.Math.sin is sin)
+            if len(outputs) != 1 or external.get("output_name") not in (None, outputs[0][0]):
+                self.fail(f"external \"builtin\" function {name} with {len(outputs)} outputs is not supported",
+                          body.get("span"))
+            args = tuple(self.expr(a) for a in external.get("args") or [])
+            if not external.get("args"):
+                args = tuple(("ref", n, ()) for n, _, _ in inputs)
+            call = ("call", _EXTERNAL_BUILTINS[external["function_name"]], args)
+            return Function(name, inputs, outputs, [], [("assign", ("ref", outputs[0][0], ()), call)])
+        return Function(name, inputs, outputs, params(body.get("locals", [])),
                         [self.statement(s, name) for s in body["body"]])
 
     def statement(self, node, where):
@@ -252,6 +277,9 @@ class _Reader:
         type_name = self.source.ir.get("variable_type_names", {}).get(name, "Real")
         if type_name not in ("Real", "Integer", "Boolean"):
             full = enum_types.get(type_name)
+            if full is None:  # a name relative to its scope (Types.LimiterHomotopy): the one type it ends
+                endings = [f for f in enum_types.values() if f.endswith("." + type_name)]
+                full = endings[0] if len(set(endings)) == 1 else None
             if full is None:
                 self.fail(f"variable {name} has type {type_name}, which is not supported "
                           f"(Real, Integer, Boolean and enumerations are)")
@@ -333,6 +361,7 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     for full in enumerations:
         short.setdefault(full.rsplit(".", 1)[-1], []).append(full)
     enum_types = {name: fulls[0] for name, fulls in short.items() if len(fulls) == 1}
+    enum_types.update({full: full for full in enumerations})  # MSL's types come by their full names
 
     variables = {}
     for name, body in ir["variables"].items():
@@ -347,9 +376,13 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     assertions = []
     for entry in ir.get("assert_equations", []):
         reader.enter(entry.get("span"))
-        message = reader.expr(entry["message"])
-        if message[0] != "str":
-            reader.fail("the message of an assert must be a string literal")
+        message_kind, _ = _tag(entry["message"])
+        if message_kind == "Literal":
+            message = reader.expr(entry["message"])
+            if message[0] != "str":
+                reader.fail("the message of an assert must be a string")
+        else:  # a message built at run time (MSL: "... " + String(uMax)): the FMU reports its source text
+            message = ("str", f"assertion failed: {reader.text}")
         level = "error"
         if entry.get("level") is not None:
             value = reader.expr(entry["level"])
