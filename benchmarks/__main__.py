@@ -12,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import bridge_timing, c_driver, cosim_master, fmu_build, fmu_calls, hybrid, sweep, vision
+from . import bridge_timing, c_driver, cosim_master, fmu_build, fmu_calls, hybrid, one_loop, sweep, vision
 
 STEP = 1e-3
 """Communication step [s]."""
@@ -164,6 +164,8 @@ def measure(args, work: Path) -> dict:
     results["sweep"] = sweep.measure(systems, args.repeats, progress)
     progress("9. hybrid FMUs: the bouncing ball's events in CS and ME, the Rig against the previous pipeline")
     results["hybrid"] = hybrid.measure(work, rig_fmu, results["builds"], args.steps, STEP, args.repeats, SCENARIO, progress)
+    progress("10. one compiled loop: every kind of run against the floor, side by side")
+    results["one_loop"] = one_loop.measure(systems, args.repeats, progress)
     return results
 
 
@@ -210,6 +212,7 @@ def format_table(results: dict, args) -> str:
     lines += [""] + bridge_timing.format_part(results["bridge"], 5.0)
     lines += [""] + sweep.format_part(results["sweep"], args.repeats)
     lines += [""] + hybrid.format_part(results["hybrid"], args.repeats)
+    lines += [""] + one_loop.format_part(results["one_loop"], args.repeats)
     lines += ["",
               "Checks (Python and C, master and bare loop must do the same work):",
               f"  states after the adaptive run: {adaptive['check']}",

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["BlockError", "RunStopped", "Block", "FmuBlock", "SampleHold", "SampledSensor", "SetpointSchedule",
-           "PulseDisturbance", "FallMonitor"]
+           "PulseDisturbance", "FallMonitor", "unquantizable"]
 
 
 class BlockError(RuntimeError):
@@ -56,6 +56,10 @@ class Block:
 
     inputs: list = []
     outputs: list = []
+    # True for a block whose outputs change only at the instants its ``hold`` (a SampleHold)
+    # takes or releases a sample, or when its ``timeout()`` is due, and whose ``step`` keeps
+    # only the inputs of t: the compiled loop (cosim.stepper) calls it only at those instants
+    held_between_samples = False
 
     def start(self, t0: float) -> None:
         pass
@@ -437,6 +441,8 @@ class SampledSensor(Block):
                 value += self._rng.normal(0.0, self.noise[inp])
             q = self.quantum.get(inp)
             if q:
+                if not math.isfinite(value):
+                    raise unquantizable(self.name, inp, value, sample_time)
                 value = q * math.floor(value / q + 0.5)
             out[name] = value
         return out
@@ -454,6 +460,11 @@ class SampledSensor(Block):
         if released:
             self._held = released[-1][1]  # the newest released sample, held until the next
         return dict(self._held)
+
+
+def unquantizable(block: str, signal: str, value: float, sample_time: float) -> BlockError:
+    """The error of a sampled sensor given a value it cannot quantize (NaN or infinite)."""
+    return BlockError(block, "sample", sample_time, f"{signal} = {value} is not a finite number: it cannot be quantized")
 
 
 class SetpointSchedule(Block):

@@ -16,7 +16,7 @@ from ip3d.paths import SCENARIO_DIR  # re-exported (in __all__): cosim.scenario.
 
 from .blocks import FallMonitor, FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
 from .interfaces import MEASURED_STATES, RIG_START, observer_start
-from .master import Connection, RecordTooLarge, Result, System, check_record_size, simulate
+from .master import Connection, RecordTooLarge, Result, System, check_record_size
 from .ssp import SspError, read_ssp
 from .vision.calibration import CalibrationError
 from .vision.camera import HEIGHT_M, Camera
@@ -446,11 +446,13 @@ def run_scenario(scenario: Scenario | Path, progress: bool = False, sink=None, p
     returned with its ``outcome``; raises :class:`~cosim.master.SimulationError` (a block
     failed) or :class:`~cosim.master.SimulationInterrupted` (Ctrl-C) with the partial result.
     """
+    from .stepper import simulate_fastest  # the compiled loop: cosim.master.simulate's results, bit for bit
+
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     system, ssp = prepared or build_system(scenario)
     try:
-        return simulate(system, scenario.duration, scenario.step, progress=scenario.label if progress else False,
-                        sink=sink)
+        return simulate_fastest(system, scenario.duration, scenario.step,
+                                progress=scenario.label if progress else False, sink=sink)
     finally:
         ssp.cleanup()

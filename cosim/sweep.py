@@ -232,24 +232,10 @@ def figures(scenario, result) -> dict:
     return {key: _finite_or_none(value) for key, value in row.items()}
 
 
-def _master():
-    """The compiled stepping loop (:mod:`cosim.stepper`, bit-identical to the Python master), or
-    the Python master on a worker that cannot compile it (the same results, slower)."""
-    from fmus.build import BuildError
-
-    from .master import simulate
-    from .stepper import library, simulate_compiled
-
-    try:
-        library()
-    except (BuildError, OSError):
-        return simulate
-    return simulate_compiled
-
-
 def run_one(spec: dict, system: _WorkerSystem, base: Path) -> dict:
     """Simulate one run (a :meth:`Run.spec`) on a worker's system; every failure is its row."""
     from .master import SimulationError, SimulationInterrupted
+    from .stepper import simulate_fastest
 
     started = wallclock.perf_counter()
     row = {"key": spec["key"], "study": spec["study"], "controller": spec["controller"], "index": spec["index"],
@@ -258,7 +244,7 @@ def run_one(spec: dict, system: _WorkerSystem, base: Path) -> dict:
         scenario = parse_scenario(spec["data"], base)
         built = assemble_system(scenario, system.ssp, system.blocks.make)
         try:
-            result = _master()(built, scenario.duration, scenario.step)
+            result = simulate_fastest(built, scenario.duration, scenario.step)
         except SimulationError as error:
             result = error.result
         row.update(figures(scenario, result))
@@ -533,6 +519,7 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
             content = path.read_bytes()
             payload = (path.name, hashlib.sha256(content).hexdigest(), content)
             payloads[label] = client.scatter(payload, broadcast=True, hash=False)
+
         echo(f"  {len(todo)} runs on {n_workers} worker(s) ({scheduler or 'local cluster'})")
         batches = _batches(todo, n_workers, checked.sweep.runs_per_task)
         submitting = wallclock.perf_counter()

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.blocks import Block, PulseDisturbance, SetpointSchedule
+from cosim.blocks import Block, PulseDisturbance
 from cosim.master import MAX_RECORD_BYTES, SINK_ROWS, Connection, RecordTooLarge, SimulationInterrupted, System, \
     simulate
 from cosim.results import CsvStream
@@ -297,23 +297,25 @@ def test_an_fmu_failing_at_start_says_its_message_and_leaves_nothing(capsys, tmp
 
 
 def test_ctrl_c_keeps_the_run_so_far_and_exits_130(capsys, tmp_path, systems, private_tmp, monkeypatch):
-    original = SetpointSchedule.get_outputs
+    from cosim import master
 
-    def interrupted_at(self, t):  # as a Ctrl-C arrives while a block computes
+    original = master._Progress.update
+
+    def interrupted_at(self, t):  # as a Ctrl-C arrives while the loop runs: seen between its stretches of rows
         if t >= 0.25:
             raise KeyboardInterrupt
         return original(self, t)
 
-    monkeypatch.setattr(SetpointSchedule, "get_outputs", interrupted_at)
+    monkeypatch.setattr(master._Progress, "update", interrupted_at)
     first, second = write(tmp_path, SHORT.replace("0.3", "2.0"), "first"), write(tmp_path, SHORT, "second")
     status, out, err, results = simulate_cli(capsys, tmp_path, first, second)
     assert status == 130
-    assert (f"interrupted: {first} at t = 0.249 s; its results up to then are in {results / 'first.csv'}; "
+    assert (f"interrupted: {first} at t = 0.999 s; its results up to then are in {results / 'first.csv'}; "
             f"summary in {results / 'summary.json'}; not run: second") in err
     rows = csv_rows(results / "first.csv")
-    assert len(rows) == 250 and rows[-1, 0] == pytest.approx(0.249)
+    assert len(rows) == SINK_ROWS and rows[-1, 0] == pytest.approx(0.999)
     summary = strict_json(results / "summary.json")
-    assert summary["first"]["outcome"] == "interrupted" and summary["first"]["simulated_s"] == pytest.approx(0.249)
+    assert summary["first"]["outcome"] == "interrupted" and summary["first"]["simulated_s"] == pytest.approx(0.999)
     assert summary["second"]["outcome"] == "not run"
     assert not (results / "second.csv").exists()
     assert list(private_tmp.iterdir()) == []

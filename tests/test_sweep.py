@@ -382,3 +382,18 @@ def test_compiled_loop_ends_runs_as_the_python_master_does(systems):
     python, compiled = _both_masters(failed)
     assert python.outcome == "failed" and "rig: fmi2DoStep failed at t = 0 s" in python.reason
     assert _identical(python, compiled)
+
+
+def test_compiled_loop_is_bit_identical_with_every_block_a_scenario_adds(systems):
+    from cosim.scenario import SCENARIO_DIR, load_scenario
+
+    scenario = load_scenario(SCENARIO_DIR / "lqr.toml")
+    scenario.duration = 4.5  # past the setpoint step at 4 s
+    sensor = scenario.sensor
+    sensor.kind, sensor.camera_latency_s, sensor.seed = "ideal", 0.00813, 3
+    sensor.angle_noise_deg, sensor.angle_quantum_deg = 0.05, 0.01
+    sensor.position_noise_m, sensor.encoder_quantum_m = 2e-5, 1e-5
+    scenario.disturbances = [("Vx", 3.0, 1.0, 0.05), ("Vy", -2.0, 2.0005, 0.1)]
+    python, compiled = _both_masters(scenario)
+    assert python.complete and _identical(python, compiled)
+    assert len(set(python["camera.psi_m"])) > 100 and (python["disturbance_2.y"] != python["controller.Vy"]).any()

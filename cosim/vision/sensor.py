@@ -81,6 +81,15 @@ class VisionSensor(Block):
         radius_px = camera.focal_px * self.scene.sphere_radius / camera.position[2]
         self._radius_px = radius_px
 
+    held_between_samples = True  # the compiled loop calls it at its frames and timeout only (Block)
+
+    def timeout(self) -> tuple[float, float] | None:
+        """When the run stops as "lost tracking": (the exposure time of the newest good frame
+        released [s], the longest age past it [s]), or None (no ``lost_timeout``)."""
+        if self.lost_timeout is None:
+            return None
+        return self._good_exposure, self.lost_timeout + self.hold.tick
+
     def start(self, t0: float) -> None:
         self._detector = SphereDetector(expected_radius_px=self._radius_px)
         self.hold.start(t0)
