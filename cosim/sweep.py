@@ -259,6 +259,26 @@ def run_one(spec: dict, system: _WorkerSystem, base: Path) -> dict:
     return row
 
 
+def warm_up(payload: tuple[str, str, bytes]) -> None:
+    """A worker's start-up before its first run (a task sent to each worker): open the
+    system, load the compiled loop, instantiate each FMU once (the runs reset them), so
+    that the runs' tasks and the sweep's rate carry none of it."""
+    from fmus.build import BuildError
+
+    from . import simulate  # noqa: F401 (the figures' module and what it imports, loaded once)
+    from .stepper import library
+
+    system = _worker_system(payload)
+    try:
+        library()
+    except (BuildError, OSError):  # the runs fall back to the Python master
+        pass
+    for name, component in system.ssp.components.items():
+        block = system.blocks.make(name, system.ssp.fmu_path(name), component.parameters)
+        block.start(0.0)
+        block.stop()
+
+
 def run_batch(specs: list[dict], payload: tuple[str, str, bytes], base: str) -> list[dict]:
     """A task: several runs of one system, in order (the worker's entry point)."""
     system = _worker_system(payload)
@@ -489,11 +509,12 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
 
     Returns ``{"path", "total", "run", "skipped", "not_ok", "failed"}`` (``not_ok``: of the
     runs run now; ``failed``: rows of failed runs in the file, earlier ones too) and, if it ran any,
-    ``workers``, ``connect_s`` (starting or reaching the cluster) and ``compute_s`` (from the
-    first task sent to the last row back) [s]. Raises
+    ``workers``, ``connect_s`` (starting or reaching the cluster, sending the systems and
+    warming each worker up: :func:`warm_up`) and ``compute_s`` (from the first task sent to
+    the last row back) [s]. Raises
     :class:`SweepInterrupted` on Ctrl-C after writing every finished row.
     """
-    from distributed import as_completed
+    from distributed import as_completed, wait
 
     store = ResultStore(checked, out_dir)
     done = {} if force else store.existing()
@@ -512,14 +533,19 @@ def run_sweep(checked: CheckedSweep, out_dir: Path, workers: int | None = None, 
     try:
         connecting = wallclock.perf_counter()
         client, cluster = connect(workers, scheduler)
-        summary["connect_s"] = wallclock.perf_counter() - connecting
         n_workers = len(client.scheduler_info()["workers"]) or 1
         payloads = {}
         for label, path in checked.systems.items():
             content = path.read_bytes()
             payload = (path.name, hashlib.sha256(content).hexdigest(), content)
             payloads[label] = client.scatter(payload, broadcast=True, hash=False)
-
+        used = {run.controller for run in todo}
+        warming = [client.submit(warm_up, payloads[label], workers=[address], allow_other_workers=False, pure=False)
+                   for address in client.scheduler_info()["workers"] for label in payloads if label in used]
+        wait(warming)  # a failure here shows again in the runs' rows, with its reason
+        for future in warming:
+            future.release()
+        summary["connect_s"] = wallclock.perf_counter() - connecting
         echo(f"  {len(todo)} runs on {n_workers} worker(s) ({scheduler or 'local cluster'})")
         batches = _batches(todo, n_workers, checked.sweep.runs_per_task)
         submitting = wallclock.perf_counter()
