@@ -16,7 +16,7 @@ from ip3d.paths import SCENARIO_DIR  # re-exported (in __all__): ip3d.cosim.scen
 
 from ip3d.cosim.blocks import FallMonitor, FmuBlock, PulseDisturbance, SampledSensor, SetpointSchedule
 from ip3d.cosim.interfaces import MEASURED_STATES, RIG_START, observer_start
-from ip3d.cosim.master import Connection, RecordTooLarge, Result, System, check_record_size, simulate
+from ip3d.cosim.master import Connection, RecordTooLarge, Result, System, check_record_size
 from ip3d.cosim.ssp import SspError, read_ssp
 from ip3d.cosim.vision.calibration import CalibrationError
 from ip3d.cosim.vision.camera import HEIGHT_M, Camera
@@ -495,11 +495,13 @@ def run_scenario(scenario: Scenario | Path, progress: bool = False, sink=None, p
     returned with its ``outcome``; raises :class:`~ip3d.cosim.master.SimulationError` (a block
     failed) or :class:`~ip3d.cosim.master.SimulationInterrupted` (Ctrl-C) with the partial result.
     """
+    from ip3d.cosim.stepper import simulate_fastest  # the compiled loop: ip3d.cosim.master.simulate's results, bit for bit
+
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     system, ssp = prepared or build_system(scenario)
     try:
-        return simulate(system, scenario.duration, scenario.step, progress=scenario.label if progress else False,
-                        sink=sink)
+        return simulate_fastest(system, scenario.duration, scenario.step,
+                                progress=scenario.label if progress else False, sink=sink)
     finally:
         ssp.cleanup()

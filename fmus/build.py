@@ -159,10 +159,11 @@ def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FM
     # here, then finds the FMU up to date instead of rebuilding it over the first one's files
     with open(out_dir / f".{spec.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        return _build_fmu_locked(spec, package_dir, out_dir, force, echo)
+        return _build_fmu_locked(spec, package_dir, out_dir, force, echo, libraries)
 
 
-def _build_fmu_locked(spec: FmuSpec, package_dir: Path, out_dir: Path, force: bool, echo) -> BuildResult:
+def _build_fmu_locked(spec: FmuSpec, package_dir: Path, out_dir: Path, force: bool, echo,
+                      libraries) -> BuildResult:
     started = time.perf_counter()
     fmu_path = out_dir / f"{spec.name}.fmu"
     key_path = out_dir / f".{spec.name}.key"

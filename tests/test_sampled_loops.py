@@ -30,21 +30,21 @@ def test_monolithic_sampled_loop_agrees_with_the_cosimulation(fmu_paths, systems
     (time, values), = scenario.setpoints
     assert time == STEP_TIME
     scenario.setpoints = [(STEP_TIME + scenario.step, values)]
-    cosim = run_scenario(scenario)
-    assert ip3d.cosim.outcome == "complete"
+    cosimulated = run_scenario(scenario)
+    assert cosimulated.outcome == "complete"
 
     x_ref = np.array([(0.0, 0.0, 0.0), (STEP_TIME, 0.0, 0.0), (STEP_TIME, values["x_ref"], 0.0), (10.0, values["x_ref"], 0.0)],
                      dtype=[("time", float), ("x_ref", float), ("y_ref", float)])
     mono = simulate_fmu(str(fmu_paths[fmu]), stop_time=6.0, output_interval=scenario.step, input=x_ref,
                         start_values={"camera_latency": LATENCY},  # V_max: the models' default on both sides
                         relative_tolerance=1e-8)
-    assert np.allclose(mono["time"], ip3d.cosim.time, atol=1e-9)
+    assert np.allclose(mono["time"], cosimulated.time, atol=1e-9)
     for cosim_name, mono_name, tolerance in (("rig.psi", "psi", 2e-6), ("rig.theta", "theta", 2e-6),
                                             ("rig.x", "x", 2e-6), ("rig.y", "y", 2e-6)):
-        difference = np.abs(cosim[cosim_name] - mono[mono_name]).max()
+        difference = np.abs(cosimulated[cosim_name] - mono[mono_name]).max()
         assert difference < tolerance, (cosim_name, difference)
     # the held voltages: the same at every tick (up to the integrators' tolerance)
-    assert np.abs(cosim["controller.Vx"] - mono["Vx"]).max() < 2e-3
+    assert np.abs(cosimulated["controller.Vx"] - mono["Vx"]).max() < 2e-3
     # and the loop did what the scenario expects: balanced, at the new setpoint
     assert np.abs(mono["psi"]).max() < np.radians(10)
     assert mono["x"][-1] == pytest.approx(values["x_ref"], abs=2e-3)
