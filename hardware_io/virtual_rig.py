@@ -224,6 +224,7 @@ class VirtualRig:
         self.time = 0.0  # the rig's clock (telemetry timestamps)
         self.plant_time = 0.0  # the plant's, which starts when the rod is released
         self.view = None  # the live view (hardware_io.view.rig_view) with --view
+        self.outputs = None  # the plant's outputs after the last cycle (with a rod)
 
     # ---- protocol handling (docs/protocol.md section 9.2) ----
     def _send(self, message, peer) -> None:
@@ -511,7 +512,7 @@ class VirtualRig:
             self.plant_time += elapsed
         self.time = now
         if self.has_rod:
-            out = self.plant.get_outputs(self.plant_time)
+            out = self.outputs = self.plant.get_outputs(self.plant_time)  # kept for the live view
             # the sphere's height over the joint is l cos(tilt), whichever way the rod tilts (so
             # the tilt is at least |theta|); a plant without l: theta alone
             tilt = (math.acos(max(-1.0, min(1.0, out["Z_B"] / self.rod_length))) if self.rod_length > 0

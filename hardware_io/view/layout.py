@@ -66,12 +66,13 @@ def rig_layout(columns, to_image=None, frames: str = "") -> dict:
             _trace("Vx", "Vx", 1), _trace("Vy", "Vy", 1)]},
     ]
     return _layout("ip3d rig (virtual)", columns, plots, to_image, frames, stop=False,
-                   stats={"period": "period", "miss": "late"})
+                   stats={"period": "period", "miss": "late"}, extra=["enabled"])
 
 
-def _layout(title, columns, plots, to_image, frames, stop, stats) -> dict:
+def _layout(title, columns, plots, to_image, frames, stop, stats, extra=()) -> dict:
+    """``extra``: columns the page gets besides those it plots."""
     columns = list(columns)
-    sent = ["time"] + [t["column"] for p in plots for t in p["traces"] if "column" in t]
+    sent = ["time"] + [t["column"] for p in plots for t in p["traces"] if "column" in t] + list(extra)
     for name in [*sent, *stats.values()]:
         if name not in columns:
             raise ValueError(f"the view's layout names a column {name!r} the record does not have")

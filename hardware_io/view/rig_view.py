@@ -64,12 +64,9 @@ def publish_cycle(view: RigView, rig, wall: float) -> None:
     shared memory), a rendered frame when one is due, the state when it changed."""
     period = wall - view.last_wall if view.last_wall is not None else math.nan
     view.last_wall = wall
-    if rig.has_rod:
-        out = rig.plant.get_outputs(rig.plant_time)
-        psi, theta, x, y = out["psi"], out["theta"], out["x"], out["y"]
-    else:
-        psi = theta = math.nan
-        x, y = rig._positions()
+    out = rig.outputs if rig.has_rod else rig.plant.get_outputs(rig.plant_time)  # the cycle's, or (no rod) read
+    psi, theta = (out["psi"], out["theta"]) if rig.has_rod else (math.nan, math.nan)
+    x, y = out["x"], out["y"]
     late = float(period > LATE_FACTOR * rig.config.step) if period == period else 0.0
     view.channel.publish([rig.time, psi, theta, x, y, rig.applied[0], rig.applied[1], period, late,
                           float(rig.enabled), float(rig.status)])
@@ -84,7 +81,6 @@ def publish_cycle(view: RigView, rig, wall: float) -> None:
         u = v = math.nan
         sphere = rig.has_rod and not rig.config.calibration_sheet and view.camera is not None
         if sphere:
-            out = rig.plant.get_outputs(rig.plant_time)
             u, v = view.camera.project([out["X_B"], out["Y_B"], out["Z_B"] - renderer.scene.rod_length])
         view.channel.offer_frame(rig.time, image, sphere, float(u), float(v))
 

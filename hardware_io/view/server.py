@@ -35,7 +35,8 @@ from .channel import ViewReader
 __all__ = ["Hub", "make_app", "main", "PLOT_RATE_HZ", "POLL_HZ"]
 
 POLL_HZ = 30  # reads of the channel and messages to each page per second: the plots' frame rate
-PLOT_RATE_HZ = 200  # records per second kept for the plots (a 10 s window: 2000 points a trace)
+PLOT_RATE_HZ = 100  # records per second kept for the plots (a 10 s window: 1000 points a trace, about a
+#                    point a pixel; a software-rendered canvas draws each segment)
 HISTORY_S = 10.0  # [s] of records a page gets when it connects
 HISTOGRAM_BIN_S = 1e-5  # [s] the resolution of the period and latency percentiles
 HISTOGRAM_MAX_S = 0.5  # [s] the largest period or latency told apart (longer ones count in the last bin)
@@ -279,7 +280,7 @@ def main(argv=None) -> int:
     import uvicorn
 
     channel_fd, socket_fd, layout = argv or sys.argv[1:]
-    os.nice(10)  # below the loop when it runs in the normal class too
+    os.nice(5)  # below the loop when it runs in the normal class too (FIFO is above any nice)
     reader = ViewReader(int(channel_fd))
     hub = Hub(reader, json.loads(layout))
     listening = socket.socket(fileno=int(socket_fd))

@@ -4,8 +4,8 @@
 "use strict";
 
 const view = {  // what the page holds; the browser test reads it
-  layout: null, data: null, plots: [], drawn: 0, fps: null, lastTime: null, frames: 0,
-  frameMeta: null, frameUrl: null, state: null, closed: false, stopSent: false,
+  layout: null, data: null, plots: [], drawn: 0, drawMs: 0, fps: null, lastTime: null, frames: 0,
+  frameMeta: null, frameBlob: null, state: null, closed: false, stopSent: false,
 };
 window.ip3dView = view;
 
@@ -48,7 +48,7 @@ function setUp(layout) {
     const series = [{label: "t [s]"}];
     plot.traces.forEach((trace, i) => series.push({
       label: trace.label, stroke: COLOURS[i % COLOURS.length], width: 1.5,
-      dash: trace.dash ? [6, 4] : undefined, spanGaps: false,
+      dash: trace.dash ? [6, 4] : undefined, spanGaps: trace.constant !== undefined,
     }));
     const options = {
       title: plot.title + " [" + plot.unit + "]", width: width, height: 200, series: series,
@@ -80,17 +80,19 @@ let fpsSince = performance.now(), fpsCount = 0;
 function draw(now) {
   if (dirty && view.data) {
     dirty = false;
+    const began = performance.now();
     const sent = view.layout.sent, t = view.data[0];
     for (const {plot, chart} of view.plots) {
       const columns = plot.traces.map((trace) => trace.column !== undefined
         ? view.data[sent.indexOf(trace.column)].map((v) => (v === null ? null : v * trace.scale))
-        : t.map(() => trace.constant));
+        : t.map((_, i) => (i === 0 || i === t.length - 1 ? trace.constant : null)));  // one segment
       chart.batch(() => {
         chart.setData([t].concat(columns), false);
         chart.setScale("x", {min: view.lastTime - view.layout.window_s, max: view.lastTime});
       });
     }
     view.drawn++;
+    view.drawMs += performance.now() - began;
     fpsCount++;
   }
   if (now - fpsSince >= 1000) {
@@ -163,8 +165,7 @@ async function showFrame(meta, buffer) {
     g.strokeStyle = "#00c8ff"; g.lineWidth = 2;
     g.beginPath(); g.arc(meta.u * s, meta.v * s, 16 * s, 0, 2 * Math.PI); g.stroke();
   }
-  if (view.frameUrl) URL.revokeObjectURL(view.frameUrl);
-  view.frameUrl = URL.createObjectURL(blob);
+  view.frameBlob = blob;  // the PNG as received
   view.frameMeta = meta;
   view.frames++;
   document.getElementById("frame-caption").textContent = "camera at t = " + meta.t.toFixed(2) + " s: "
