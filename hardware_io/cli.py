@@ -1,4 +1,4 @@
-"""``ip3d rig``, ``ip3d bridge``, ``ip3d plot-log`` and ``ip3d identify``: the hardware
+"""``ip3d rig``, ``ip3d bridge``, ``ip3d calibrate``, ``ip3d plot-log`` and ``ip3d identify``: the hardware
 commands (registered by ``ip3d/cli.py``).
 
 Every option is checked before anything is opened (exit 2 with ``error: ...``); a run that
@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ip3d.hardware_io import bridge, virtual_rig
+from ip3d.hardware_io import bridge, camera_calibration, virtual_rig
 from ip3d.hardware_io.bridge import BridgeConfig, BridgeStop
 from ip3d.hardware_io.console import add_verbosity_options, configure_logging
 from ip3d.hardware_io.options import (OptionError, add_config_option, config_from_args, parse_realtime_priority, parse_settings,
@@ -29,6 +29,7 @@ def add_commands(commands) -> None:
     _add_rig(commands)
     _add_rig_key(commands)
     _add_bridge(commands)
+    camera_calibration.add_command(commands)
     _add_log_commands(commands)
 
 
