@@ -72,7 +72,8 @@ def time_loops(systems_dir: Path, repeats: int) -> dict:
     -------
     dict
         ``duration``, ``steps``, ``floor_s``, ``compiled_s``, ``python_s``, ``vision_s``,
-        ``frames``; ``sweep_duration``, ``sweep_floor_s``, ``sweep_run_s``; ``identical``
+        ``frames``; ``sweep_duration``, ``sweep_floor_s``, ``sweep_run_s``; the same with
+        ``_cpu_s``: this process's CPU time (less of the machine's load in it); ``identical``
         (the compiled ideal run equals the Python master's, bit for bit).
     """
     import hashlib
@@ -98,6 +99,7 @@ def time_loops(systems_dir: Path, repeats: int) -> dict:
     content = checked.systems[run.controller].read_bytes()
     worker = _WorkerSystem("LQRLoop.ssp", hashlib.sha256(content).hexdigest(), content)
     times = {key: [] for key in ("floor", "compiled", "python", "vision", "sweep_floor", "sweep_run")}
+    cpu = {key: [] for key in times}
     results = {}
     try:
         jobs = {"floor": lambda: simulate_fastest(_floor_system(ideal, ssp, cache), ideal.duration, ideal.step),
@@ -111,7 +113,9 @@ def time_loops(systems_dir: Path, repeats: int) -> dict:
             job()
         for _ in range(repeats):
             for key, job in jobs.items():
+                started = time.process_time()
                 times[key].append(_timed(lambda: results.update({key: job()})))
+                cpu[key].append(time.process_time() - started)
         if results["sweep_run"]["status"] != "ok":
             raise RuntimeError(f"the sweep run ended {results['sweep_run']['status']}: {results['sweep_run']['reason']}")
         for key in ("compiled", "python", "vision"):
@@ -124,6 +128,7 @@ def time_loops(systems_dir: Path, repeats: int) -> dict:
         cache.release()
         ssp.cleanup()
     best = {f"{key}_s": min(values) for key, values in times.items()}
+    best.update({f"{key}_cpu_s": min(values) for key, values in cpu.items()})
     return {"duration": ideal.duration, "steps": int(round(ideal.duration / ideal.step)),
             "frames": int(math.floor(vision.duration * vision.sensor.camera_rate_hz + 1e-9)) + 1,
             "sweep_duration": SWEEP_DURATION, "identical": identical, **best}
@@ -150,7 +155,7 @@ def time_dask(systems_dir: Path, worker_counts=(1, 2)) -> list[dict]:
     -------
     list of dict
         ``workers``, ``runs``, ``connect_s``, ``compute_s`` [s], ``runs_per_s``, ``median_run_s``
-        (a run's wall time on its worker [s]), ``not_ok``.
+        and ``sum_run_s`` (the runs' wall times on their workers [s]), ``not_ok``.
     """
     import pyarrow.parquet as pq
 
@@ -165,7 +170,8 @@ def time_dask(systems_dir: Path, worker_counts=(1, 2)) -> list[dict]:
             walls = [row["wall_s"] for row in pq.read_table(summary["path"]).to_pylist()]
             rows.append({"workers": summary["workers"], "runs": summary["run"], "connect_s": summary["connect_s"],
                          "compute_s": summary["compute_s"], "runs_per_s": summary["run"] / summary["compute_s"],
-                         "median_run_s": statistics.median(walls), "not_ok": summary["not_ok"]})
+                         "median_run_s": statistics.median(walls), "sum_run_s": sum(walls),
+                         "not_ok": summary["not_ok"]})
     return rows
 
 
@@ -192,38 +198,47 @@ def format_part(results: dict, repeats: int) -> list[str]:
              f"  floor: the {SCENARIO} scenario's rig and controller FMUs alone, compiled loop, reused instances: "
              f"{floor * 1e3:.1f} ms for {loops['duration']:g} s ({floor / steps * 1e6:.2f} us/step), "
              f"{sweep_floor * 1e3:.1f} ms for {loops['sweep_duration']:g} s",
-             f"  {'run':<62} {'ms':>8} {'us/step':>8} {'x floor':>8} {'target':>7}"]
+             f"  {'run':<62} {'ms':>8} {'us/step':>8} {'x floor':>8} {'CPU x':>6} {'target':>7}"]
 
-    def row(label, seconds, reference, target=None, n=steps):
-        verdict = f"<= {target:g} {_verdict(seconds / reference, target)}" if target else ""
-        lines.append(f"  {label:<62} {seconds * 1e3:8.1f} {seconds / n * 1e6:8.2f} {seconds / reference:8.2f}  {verdict}")
+    def row(label, key, reference, target=None, n=steps):
+        seconds, ratio = loops[f"{key}_s"], loops[f"{key}_s"] / loops[f"{reference}_s"]
+        verdict = f"<= {target:g} {_verdict(ratio, target)}" if target else ""
+        lines.append(f"  {label:<62} {seconds * 1e3:8.1f} {seconds / n * 1e6:8.2f} {ratio:8.2f} "
+                     f"{loops[f'{key}_cpu_s'] / loops[f'{reference}_cpu_s']:6.2f}  {verdict}")
 
-    row(f"{SCENARIO}, ideal sensor: ip3d simulate's loop (compiled)", loops["compiled_s"], floor, TARGETS["simulate"])
-    row(f"{SCENARIO}, ideal sensor: the Python master (before issue 22)", loops["python_s"], floor)
+    row(f"{SCENARIO}, ideal sensor: ip3d simulate's loop (compiled)", "compiled", "floor", TARGETS["simulate"])
+    row(f"{SCENARIO}, ideal sensor: the Python master (before issue 22)", "python", "floor")
     short_steps = int(round(loops["sweep_duration"] / 1e-3))
-    row(f"one sweep run, {loops['sweep_duration']:g} s (parse, assemble, reset, loop, figures)", loops["sweep_run_s"],
-        sweep_floor, TARGETS["sweep_run"], short_steps)
-    lines.append(f"  (compiled against the Python master: {'bit-identical' if loops['identical'] else 'DIFFERENT'})")
+    row(f"one sweep run, {loops['sweep_duration']:g} s (parse, assemble, reset, loop, figures)", "sweep_run",
+        "sweep_floor", TARGETS["sweep_run"], short_steps)
+    lines.append(f"  (x floor: wall time, CPU x: this process's CPU time, over the floor's; compiled against the "
+                 f"Python master: {'bit-identical' if loops['identical'] else 'DIFFERENT'})")
     ratio = loops["vision_s"] / loops["compiled_s"]
     lines.append(f"  {SCENARIO}, vision sensor: {loops['vision_s'] * 1e3:.0f} ms ({loops['duration'] / loops['vision_s']:.1f}x "
                  f"real time, {loops['frames']} frames, {(loops['vision_s'] - loops['compiled_s']) / loops['frames'] * 1e3:.3f} "
                  f"ms per frame over the ideal run); against the ideal one {ratio:.2f}x "
-                 f"(target <= {TARGETS['vision']:g}: {_verdict(ratio, TARGETS['vision'])})")
+                 f"(target <= {TARGETS['vision']:g}: {_verdict(ratio, TARGETS['vision'])}); CPU time "
+                 f"{loops['vision_cpu_s'] * 1e3:.0f} ms ({loops['duration'] / loops['vision_cpu_s']:.1f}x real time, "
+                 f"{loops['vision_cpu_s'] / loops['compiled_cpu_s']:.2f}x the ideal one's)")
     lines += [f"  Dask: {SWEEP_RUNS} runs of {loops['sweep_duration']:g} s, ideal sensor, local cluster",
               f"  {'workers':>7} {'start [s]':>10} {'runs [s]':>9} {'runs/s':>8} {'median run [ms]':>16} "
-              f"{'through Dask':>13} {'not ok':>7}"]
+              f"{'vs in-process':>14} {'Dask overhead':>14} {'not ok':>7}"]
     for entry in dask:
         through = entry["compute_s"] * entry["workers"] / entry["runs"]
+        overhead = entry["compute_s"] * entry["workers"] / entry["sum_run_s"] - 1
         lines.append(f"  {entry['workers']:>7} {entry['connect_s']:10.2f} {entry['compute_s']:9.2f} "
                      f"{entry['runs_per_s']:8.1f} {entry['median_run_s'] * 1e3:16.1f} "
-                     f"{through / loops['sweep_run_s'] - 1:+12.0%} {entry['not_ok']:>7}")
+                     f"{through / loops['sweep_run_s'] - 1:+13.0%} {overhead:+13.1%} {entry['not_ok']:>7}")
     one = next((e for e in dask if e["workers"] == 1), None)
     two = next((e for e in dask if e["workers"] == 2), None)
     if one and two:
         scaling = two["runs_per_s"] / (2 * one["runs_per_s"])
         lines.append(f"  scaling 1 -> 2 workers: {scaling:.0%} (target >= {TARGETS['scaling']:.0%}: "
-                     f"{_verdict(scaling, TARGETS['scaling'], below=False)}); 'through Dask': a worker's share of "
-                     f"the sweep's wall time per run over the in-process sweep run (target <= +{TARGETS['dask']:.0%})")
+                     f"{_verdict(scaling, TARGETS['scaling'], below=False)})")
+    lines += [f"  vs in-process: a worker's share of the sweep's wall time per run over the in-process sweep run "
+              f"(target <= +{TARGETS['dask']:.0%});",
+              "  Dask overhead: the same over the runs' own wall times on the workers (scheduling and transfer "
+              "alone, without what a loaded machine takes from the workers)"]
     return lines
 
 
