@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-__all__ = ["Relation", "THRESHOLD_TOLERANCE", "indicator", "next_time_event", "relation_value_at_event",
-           "strict_value", "time_threshold"]
+__all__ = ["Continuous", "Relation", "THRESHOLD_TOLERANCE", "indicator", "next_time_event", "relation_updates",
+           "relation_value_at_event", "split_indicators", "strict_value", "time_threshold"]
 
 # An indicator counts as zero (on the threshold) within this fraction of max(1, |a|, |b|).
 THRESHOLD_TOLERANCE = 1e-12
@@ -45,6 +45,55 @@ class Relation:
     left: ca.SX
     right: ca.SX
     slot: ca.SX
+
+
+@dataclass
+class Continuous:
+    """The continuous part as the event stage needs it: the unknowns (derivatives first,
+    then the algebraic variables) and their solution in (t, x, u, p, d)."""
+
+    time: ca.SX
+    states: ca.SX
+    unknowns: ca.SX
+    solution: ca.SX
+
+    @property
+    def derivatives(self):
+        return self.solution[:self.states.numel()]
+
+
+def relation_updates(relations, continuous: Continuous, d_slots, pre_slots, initial_flag) -> dict:
+    """The new value of every relation's slot in an event pass: slot index -> expression.
+
+    The direction on a threshold is taken at the values the pass starts from (pre(d)):
+    with the values it computes, a direction that depends on the relation itself would
+    go round in a circle (a relay's ``T < high`` at the switch-off).
+    """
+    d_now, pre_now = ca.vertcat(*d_slots), ca.vertcat(*pre_slots)
+    updates = {}
+    for relation in relations:
+        z = indicator(relation.op, relation.left, relation.right)
+        z_now = ca.substitute(z, continuous.unknowns, continuous.solution)
+        rate = ca.mtimes(ca.jacobian(z_now, continuous.states), continuous.derivatives) + \
+            ca.jacobian(z_now, continuous.time)
+        rate = ca.substitute(rate, d_now, pre_now)
+        k = next(i for i, slot in enumerate(d_slots) if ca.is_equal(slot, relation.slot))
+        updates[k] = relation_value_at_event(relation, z, rate, pre_slots[k], initial_flag)
+    return updates
+
+
+def split_indicators(relations, continuous_form, time, states_and_inputs):
+    """The state-event indicators (relations not purely of time), and ``(slope, offset)``
+    of every relation that is a time event (:func:`time_threshold`)."""
+    indicators, time_relations = [], []
+    for relation in relations:
+        z = continuous_form(indicator(relation.op, relation.left, relation.right))
+        threshold = time_threshold(z, time, states_and_inputs)
+        if threshold is None:
+            indicators.append(z)
+        else:
+            time_relations.append(threshold)
+    return indicators, time_relations
 
 
 def indicator(op: str, left, right):

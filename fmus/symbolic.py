@@ -1083,17 +1083,9 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         slot_values[index] = value
     # relations: their new value is the relation evaluated now, on its threshold the value of
     # the side its indicator moves to (fmus/events.py)
-    # (the direction with the values this pass starts from, pre(d): with the values it
-    # computes, a direction that depends on the relation itself would go round in a circle)
-    d_now = ca.vertcat(*d_slots)
-    pre_now = ca.vertcat(*[_pre_of(s) for s in d_slots])
-    for relation in evaluator.relations:
-        z = events.indicator(relation.op, relation.left, relation.right)
-        z_now = ca.substitute(z, unknowns, solution)
-        rate = ca.mtimes(ca.jacobian(z_now, vec["state"]), solution[:n_der]) + ca.jacobian(z_now, time)
-        rate = ca.substitute(rate, d_now, pre_now)
-        slot_values[_slot_index(d_slots, relation.slot)] = events.relation_value_at_event(
-            relation, z, rate, _pre_of(relation.slot), evaluator.initial_symbol)
+    slot_values.update(events.relation_updates(
+        evaluator.relations, events.Continuous(time, vec["state"], unknowns, solution),
+        d_slots, [_pre_of(s) for s in d_slots], evaluator.initial_symbol))
     # sample counters
     tick_values = []
     for sample in evaluator.samples:
@@ -1141,14 +1133,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # <= (its negation), b - a for < and >=; at equality the class is that of the relation's
     # far side, so the event lands where the relation has changed
     # a relation of time against parameters and discrete values is a time event instead
-    state_indicators, time_relations = [], []
-    for relation in evaluator.relations:
-        z = continuous_form(events.indicator(relation.op, relation.left, relation.right))
-        threshold = events.time_threshold(z, time, ca.vertcat(x, inputs))
-        if threshold is None:
-            state_indicators.append(z)
-        else:
-            time_relations.append(threshold)
+    state_indicators, time_relations = events.split_indicators(
+        evaluator.relations, continuous_form, time, ca.vertcat(x, inputs))
     indicators = ca.vertcat(*state_indicators) if state_indicators else ca.SX(0, 1)
 
     # event update: new slot values in terms of the current ones, resolved in dependency order
