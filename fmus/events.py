@@ -33,6 +33,10 @@ __all__ = ["Continuous", "Relation", "THRESHOLD_TOLERANCE", "indicator", "next_t
 
 # An indicator counts as zero (on the threshold) within this fraction of max(1, |a|, |b|).
 THRESHOLD_TOLERANCE = 1e-12
+# The shell's TIME_EVENT_TOLERANCE (fmus/shell/fmi2_shell.c): a time event within this
+# fraction of max(1, |t|) after t is due at t (tests/test_events_at_thresholds.py checks
+# that the two agree).
+TIME_EVENT_WINDOW = 1e-12
 
 _COMPARE = {"<": ca.lt, "<=": ca.le, ">": ca.gt, ">=": ca.ge}
 
@@ -54,8 +58,13 @@ class Continuous:
 
     time: ca.SX
     states: ca.SX
+    inputs: ca.SX
     unknowns: ca.SX
     solution: ca.SX
+
+    @property
+    def states_and_inputs(self):
+        return ca.vertcat(self.states, self.inputs)
 
     @property
     def derivatives(self):
@@ -78,7 +87,9 @@ def relation_updates(relations, continuous: Continuous, d_slots, pre_slots, init
             ca.jacobian(z_now, continuous.time)
         rate = ca.substitute(rate, d_now, pre_now)
         k = next(i for i, slot in enumerate(d_slots) if ca.is_equal(slot, relation.slot))
-        updates[k] = relation_value_at_event(relation, z, rate, pre_slots[k], initial_flag)
+        threshold = time_threshold(z_now, continuous.time, continuous.states_and_inputs)
+        on = None if threshold is None else time_on_threshold(*threshold, continuous.time)
+        updates[k] = relation_value_at_event(relation, z, rate, pre_slots[k], initial_flag, on)
     return updates
 
 
@@ -111,7 +122,7 @@ def _relation_of_side(op: str, positive):
     return positive if op in (">", "<") else ca.logic_not(positive)
 
 
-def relation_value_at_event(relation: Relation, z, rate, held, initial_flag):
+def relation_value_at_event(relation: Relation, z, rate, held, initial_flag, on_threshold=None):
     """The relation's new value in an event update.
 
     Parameters
@@ -127,14 +138,20 @@ def relation_value_at_event(relation: Relation, z, rate, held, initial_flag):
         The symbol of the relation's value at the start of the pass.
     initial_flag : SX
         The symbol of ``initial()``: during the initialization the strict value holds.
+    on_threshold : SX, optional
+        Whether the relation is on its threshold (default: ``|z|`` within
+        THRESHOLD_TOLERANCE of its operands' size; a time event: its time within the
+        shell's time-event window, :func:`time_on_threshold`).
     """
     strict = strict_value(relation.op, relation.left, relation.right)
     rate_true = ca.substitute(rate, held, ca.SX(1))
     rate_false = ca.substitute(rate, held, ca.SX(0))
     up = ca.logic_and(rate_true > 0, rate_false > 0)
     down = ca.logic_and(rate_true < 0, rate_false < 0)
-    scale = ca.fmax(1, ca.fmax(ca.fabs(relation.left), ca.fabs(relation.right)))
-    on_threshold = ca.logic_and(ca.fabs(z) <= THRESHOLD_TOLERANCE * scale, ca.logic_not(initial_flag))
+    if on_threshold is None:
+        scale = ca.fmax(1, ca.fmax(ca.fabs(relation.left), ca.fabs(relation.right)))
+        on_threshold = ca.fabs(z) <= THRESHOLD_TOLERANCE * scale
+    on_threshold = ca.logic_and(on_threshold, ca.logic_not(initial_flag))
     side = ca.if_else(up, _relation_of_side(relation.op, ca.SX(1)),
                       ca.if_else(down, _relation_of_side(relation.op, ca.SX(0)), strict))
     return ca.if_else(on_threshold, side, strict)
@@ -155,7 +172,22 @@ def time_threshold(z, time, others):
     return slope, ca.substitute(z, time, ca.SX(0))
 
 
+def _crossing(slope, offset):
+    return -offset / ca.if_else(ca.eq(slope, 0), ca.SX(1), slope)
+
+
+def _window(time):
+    return TIME_EVENT_WINDOW * ca.fmax(1, ca.fabs(time))
+
+
+def time_on_threshold(slope, offset, time):
+    """Whether the relation of :func:`time_threshold` changes within the shell's
+    time-event window of ``time`` (then it takes its value after the change now)."""
+    return ca.logic_and(ca.ne(slope, 0), ca.fabs(_crossing(slope, offset) - time) <= _window(time))
+
+
 def next_time_event(slope, offset, time):
-    """The time the relation of :func:`time_threshold` changes next after ``time``, or +inf."""
-    crossing = -offset / ca.if_else(ca.eq(slope, 0), ca.SX(1), slope)
-    return ca.if_else(ca.logic_and(ca.ne(slope, 0), crossing > time), crossing, ca.SX(ca.inf))
+    """The time the relation of :func:`time_threshold` changes next after ``time`` (beyond
+    the shell's time-event window, within which it has changed already), or +inf."""
+    crossing = _crossing(slope, offset)
+    return ca.if_else(ca.logic_and(ca.ne(slope, 0), crossing > time + _window(time)), crossing, ca.SX(ca.inf))

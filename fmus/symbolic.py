@@ -1084,7 +1084,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # relations: their new value is the relation evaluated now, on its threshold the value of
     # the side its indicator moves to (fmus/events.py)
     slot_values.update(events.relation_updates(
-        evaluator.relations, events.Continuous(time, vec["state"], unknowns, solution),
+        evaluator.relations, events.Continuous(time, vec["state"], inputs, unknowns, solution),
         d_slots, [_pre_of(s) for s in d_slots], evaluator.initial_symbol))
     # sample counters
     tick_values = []

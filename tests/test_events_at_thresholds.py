@@ -10,10 +10,14 @@ event times are compared to 1e-6 s where they are known exactly.
 """
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
+from fmus import events
 from fmus.build import build_class
 from tests.conftest import one_model_package
 
@@ -242,3 +246,9 @@ def test_non_strict_relation_falling_onto_its_threshold(built, fmi_type, options
     result = run(built("Falling"), fmi_type, options, 1.0, ["above", "t_below"])
     assert not result["above"][-1]
     assert abs(result["t_below"][-1] - 0.5) < EVENT_TIME_TOLERANCE
+
+
+def test_time_event_window_is_the_shells():
+    shell = (Path(events.__file__).parent / "shell" / "fmi2_shell.c").read_text()
+    window = float(re.search(r"#define TIME_EVENT_TOLERANCE ([0-9.eE+-]+)", shell).group(1))
+    assert events.TIME_EVENT_WINDOW == window
