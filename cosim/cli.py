@@ -52,6 +52,10 @@ def add_commands(commands) -> None:
                         help="TOML file of design weights (see cosim/design_defaults.toml)")
     design.add_argument("--report", nargs="?", type=Path, const=WORK_ROOT / "docs" / "reproduction.md", default=None,
                         metavar="FILE", help="write the reproduction report (default docs/reproduction.md)")
+    design.add_argument("--fmu", type=Path, default=None, metavar="PATH",
+                        help="design for this plant FMU (any FMU with the Rig's interface: inputs Vx, Vy, the "
+                             "eight states in the Rig's order) instead of building build/fmus/Rig.fmu; not with "
+                             "--write-modelica, whose Design.mo is stamped with the Rig model")
     design.add_argument("--write-modelica", action="store_true",
                         help="the design stage of the build (make fmus runs it between the Rig and the controller "
                              "FMUs): write the design as the controllers' parameter defaults, "
@@ -339,6 +343,11 @@ def run_design(args) -> int:
         weights = load_weights(args.config)
         if args.report:
             check_output(args.report, "report")
+        if args.fmu is not None and args.write_modelica:
+            raise DesignError("--fmu and --write-modelica together: Design.mo is the design of the Rig model "
+                              "(make fmus); design for another FMU with --fmu alone (and --report, --json)")
+        if args.fmu is not None and not args.fmu.is_file():
+            raise DesignError(f"--fmu {args.fmu}: no such file")
     except DesignError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -361,18 +370,25 @@ def run_design(args) -> int:
         if not (args.report or args.json):
             return 0
     try:
-        (rig,) = build.build_fmus(["Rig"], echo=_message)
-        result = design_from_fmu(rig.path, weights)
+        plant = args.fmu if args.fmu is not None else build.build_fmus(["Rig"], echo=_message)[0].path
+        result = design_from_fmu(plant, weights)
     except (ModelicaError, build.BuildError, DesignError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    status = 0
     if args.report:
         from .report import write_report
 
-        print(f"wrote {write_report(result, args.report, rig.path)}", file=sys.stderr)
+        path, disagreements = write_report(result, args.report, plant)
+        print(f"wrote {path}", file=sys.stderr)
+        if disagreements:  # the report is kept: it says where
+            print(f"error: {len(disagreements)} check(s) of the report disagree:", file=sys.stderr)
+            for line in disagreements:
+                print(f"  {line}", file=sys.stderr)
+            status = 1
     if args.json:
         print(json.dumps(result.to_json(), indent=1))
-        return 0
+        return status
     np.set_printoptions(precision=4, suppress=True, linewidth=120)
     print("LQR gain K (rows Vx, Vy; columns psi, psi_dot, x, x_dot, theta, theta_dot, y, y_dot):")
     print(result.K)
@@ -385,7 +401,7 @@ def run_design(args) -> int:
               f"gain reduction margin {margins['gain_margin']:.3f}")
     for plane, m in result.mrac.items():
         print(f"MRAC {plane}: K0 = {m.K0[0]}, matching gain K* = {m.K_match[0]}")
-    return 0
+    return status
 
 
 def run_calibrate(args) -> int:

@@ -222,8 +222,22 @@ def design(A, B, weights: dict | None = None) -> Design:
 
 
 def design_from_fmu(fmu: Path, weights: dict | None = None) -> Design:
-    """Linearize the Rig FMU at the upright equilibrium and design from it."""
+    """Linearize a plant FMU with the Rig's interface (inputs Vx, Vy; the eight states of
+    STATE_ORDER as outputs) at the upright equilibrium and design from it.
+
+    Raises
+    ------
+    DesignError
+        For a file that is no FMU with that interface (naming the file and what is wrong).
+    """
+    import zipfile
+
+    from .blocks import BlockError
     from .linearize import linearize_fmu
 
-    A, B = linearize_fmu(fmu)
+    try:
+        A, B = linearize_fmu(fmu)
+    except (ValueError, BlockError, OSError, zipfile.BadZipFile, KeyError) as error:
+        raise DesignError(f"{fmu}: not a plant FMU with the Rig's interface (inputs Vx, Vy; outputs "
+                          f"{', '.join(STATE_ORDER)}): {error}") from None
     return design(A, B, weights)

@@ -18,6 +18,7 @@ def result(fmu_paths):
     return design_from_fmu(fmu_paths["Rig"])
 
 
+@pytest.mark.paper
 def test_design_model_is_the_analytic_one(result):
     A_ref, B_ref = paper_matrices()
     np.testing.assert_allclose(result.A, A_ref, atol=1e-9)
@@ -109,6 +110,7 @@ def test_lqr_gains_solve_the_riccati_equation_and_are_optimal(result, problem):
         assert abs(up - down) < 0.05 * (up + down)
 
 
+@pytest.mark.paper
 @pytest.mark.parametrize("plane", ["x", "y"])
 def test_mrac_transform_model_and_lyapunov(result, plane):
     m = result.mrac[plane]
@@ -215,10 +217,12 @@ def test_cli_prints_the_json_design_and_reads_a_config(fmu_paths, tmp_path):
     assert bad.returncode != 0 and "unknown key lqr.S" in bad.stderr
 
 
+@pytest.mark.paper
 def test_reproduction_report_is_written_with_every_check_agreeing(result, fmu_paths, tmp_path):
     from cosim.report import write_report
 
-    path = write_report(result, tmp_path / "reproduction.md", fmu_paths["Rig"])
+    path, disagreements = write_report(result, tmp_path / "reproduction.md", fmu_paths["Rig"])
+    assert disagreements == []
     text = path.read_text()
     for section in ("Section 4", "Section 5", "Section 6", "Discrepancies"):
         assert section in text
@@ -227,4 +231,6 @@ def test_reproduction_report_is_written_with_every_check_agreeing(result, fmu_pa
     # a wrong design must show up as a disagreement, so the report can fail
     broken = design(result.A, result.B)
     broken.mrac["x"].T = broken.mrac["x"].T * 1.01 + 1e-3
-    assert "DISAGREES" in write_report(broken, tmp_path / "broken.md", fmu_paths["Rig"]).read_text()
+    broken_path, disagreements = write_report(broken, tmp_path / "broken.md", fmu_paths["Rig"])
+    assert "DISAGREES" in broken_path.read_text()
+    assert len(disagreements) == 1 and "T^-1 A T = A_p" in disagreements[0]

@@ -97,6 +97,7 @@ def _cart_errors(fmu_paths, **options):
     return position_error, velocity_error, run
 
 
+@pytest.mark.paper
 def test_fixed_step_rk4_converges_with_order_four(fmu_paths):
     steps = (0.0025, 0.00125, 0.000625)  # 8, 16, 32 equal steps per 20 ms communication step
     errors = [_cart_errors(fmu_paths, start_values={"solver.fixed_step": h})[1] for h in steps]
@@ -107,6 +108,7 @@ def test_fixed_step_rk4_converges_with_order_four(fmu_paths):
         assert 15.0 < coarse / fine < 17.5, errors
 
 
+@pytest.mark.paper
 def test_fixed_step_rk4_is_the_classical_method_exactly(fmu_paths):
     # For v' = -a (v - v_inf), each classical RK4 step multiplies v - v_inf by its stability
     # polynomial R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 at z = -a h: after n steps the FMU's
@@ -121,6 +123,7 @@ def test_fixed_step_rk4_is_the_classical_method_exactly(fmu_paths):
         np.testing.assert_allclose(run[f"{axis}_dot"], v_inf * (1 - R ** n), rtol=0, atol=1e-13 * abs(v_inf))
 
 
+@pytest.mark.paper
 def test_tolerance_controls_the_adaptive_error(fmu_paths):
     tolerances = (1e-6, 1e-8, 1e-10)
     errors = [_cart_errors(fmu_paths, relative_tolerance=tol)[:2] for tol in tolerances]

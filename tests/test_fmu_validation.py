@@ -8,13 +8,12 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-NAMES = ["Pendulum3D", "Cart", "Rig", "LinearRig", "LQRController", "MRACController", "ClosedLoopLQR",
+NAMES = ["Pendulum3D", "Cart", "Rig", "LQRController", "MRACController", "ClosedLoopLQR",
          "ClosedLoopMRAC"]
 START = {
     "Pendulum3D": {"psi_0": 0.05, "theta_0": -0.03, "x_ddot": 0.2},
     "Cart": {"Vx": 2.0, "Vy": -1.0},
     "Rig": {"psi_0": 0.05, "theta_0": -0.03, "Vx": 1.0},
-    "LinearRig": {"psi_0": 0.05, "theta_0": -0.03, "Vx": 1.0},
     "LQRController": {"psi_m": 0.01, "x_m": 0.02, "theta_m": -0.01, "y_m": 0.0},
     "MRACController": {"psi_m": 0.01, "x_m": 0.02, "theta_m": -0.01, "y_m": 0.0},
     "ClosedLoopLQR": {},

@@ -27,14 +27,15 @@ def linearize(path, tmp_path, parameters=None):
     return linearize_fmu(path, parameters=parameters)
 
 
-@pytest.mark.parametrize("name", ["Rig", "LinearRig"])
-def test_linearization_equals_paper_section_4(fmu_paths, tmp_path, name):
-    A, B = linearize(fmu_paths[name], tmp_path)
+@pytest.mark.paper
+def test_linearization_equals_paper_section_4(fmu_paths, tmp_path):
+    A, B = linearize(fmu_paths["Rig"], tmp_path)
     A_ref, B_ref = paper_matrices()
     np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(B, B_ref, rtol=0, atol=1e-9)
 
 
+@pytest.mark.paper
 def test_linearization_follows_parameters(fmu_paths, tmp_path):
     """The Jacobian is symbolic in the parameters, not frozen at their defaults."""
     values = {"l": 0.8, "a_x": 10.0, "b_y": 0.4}

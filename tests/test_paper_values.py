@@ -49,7 +49,7 @@ def test_a_wrong_printed_coefficient_is_caught(monkeypatch):
 
 
 def test_report_has_the_side_by_side_table_with_every_printed_number(result, tmp_path):
-    text = write_report(result, tmp_path / "reproduction.md", Path("Rig.fmu")).read_text()
+    text = write_report(result, tmp_path / "reproduction.md", Path("Rig.fmu"))[0].read_text()
     section = text[text.index("## The paper side by side"):text.index("## Discrepancies")]
     rows = [line for line in section.splitlines() if line.startswith("| ") and not line.startswith("| quantity")
             and not line.startswith("| entry") and not line.startswith("| p")]

@@ -19,7 +19,7 @@ def _constants() -> dict:
     return {name: float(value) for name, value in re.findall(r"constant [\w.]+(?:\([^)]*\))? (\w+) = ([\d.eE+-]+)", text)}
 
 
-@pytest.mark.parametrize("plant", ["Rig", "Cart", "LinearRig", "RigWithEndStops"])
+@pytest.mark.parametrize("plant", ["Rig", "Cart", "RigWithEndStops"])
 def test_the_plants_take_their_defaults_from_the_package(fmu_paths, plant):
     constants = _constants()
     source = (PACKAGE / f"{plant}.mo").read_text(encoding="utf-8")

@@ -11,6 +11,8 @@ import pytest
 from fmpy import simulate_fmu
 from scipy.integrate import solve_ivp
 
+pytestmark = pytest.mark.paper  # the paper's plant, on purpose
+
 L, G = 0.5, 9.81
 A_X, B_X, A_Y, B_Y, V_MAX = 14.0056, 0.3375, 25.0, 0.5975, 24.0  # V_max: Plant.drive_limit
 T_END = 1.0

@@ -55,6 +55,7 @@ def test_every_scenario_has_a_small_reference():
             assert (references.REFERENCE_DIR / f"{name}.{suffix}").stat().st_size < 100_000
 
 
+@pytest.mark.paper
 @pytest.mark.parametrize("name", SCENARIOS)
 @pytest.mark.parametrize("variant", ["default", "tolerance 1e-8", "RK4 0.1 ms"])
 def test_run_inside_reference_tube(systems, name, variant):
@@ -66,6 +67,7 @@ def test_run_inside_reference_tube(systems, name, variant):
     assert max(report.usage.values()) < 0.05, report.usage
 
 
+@pytest.mark.paper
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_changed_gain_leaves_tube(systems, name):
     gain = GAIN[name]
@@ -76,6 +78,7 @@ def test_changed_gain_leaves_tube(systems, name):
     assert max(report.usage.values()) > 10  # clearly outside, not at the edge
 
 
+@pytest.mark.paper
 def test_summary_figures_match_reference(systems):
     """The sidecar's figures are those of the current run (what --update would write)."""
     for name in SCENARIOS:

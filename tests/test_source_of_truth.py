@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from fmpy import read_model_description, simulate_fmu
 
 from fmus.build import build_fmu, load_catalog
@@ -14,6 +15,7 @@ def steady_cart_speed(path, volts=2.0):
     return result["x_dot"][-1]
 
 
+@pytest.mark.paper
 def test_edited_parameter_default_and_equation_reach_the_fmu(fmu_paths, package_copy, tmp_path):
     spec = load_catalog()["Rig"]
     # one parameter default (in Rig) and one equation (in Cart): the x drive gives twice the force

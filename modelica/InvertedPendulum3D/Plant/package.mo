@@ -19,8 +19,9 @@ package Plant "The rig: nonlinear rod, identified cart, their composition and th
   annotation(Documentation(info="<html>
 <p><code>Pendulum3D</code> is the nonlinear rod of paper section 2, driven by the cart
 accelerations. <code>Cart</code> is the identified two-axis table of section 3.
-<code>Rig</code> connects them and is the plant most users import;
-<code>LinearRig</code> is the linear model of section 4 with the same interface.</p>
+<code>Rig</code> connects them and is the plant most users import. The linear model of
+section 4 is not written here: <code>ip3d design</code> computes it from <code>Rig</code>
+(its FMU's directional derivatives), so that it can never disagree with the plant.</p>
 <p><code>drive_limit</code> is the one source of the drives' voltage limit: every
 <code>V_max</code> of the plants and controllers defaults to it, and the scenarios, the
 bridge and the virtual rig read it from the FMUs (an override is an experiment choice that
