@@ -1014,8 +1014,6 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # -- the discrete part ---------------------------------------------------------------------
     slot_values = {}  # slot index -> new-value expression (current values as slot symbols)
-    reinit = {}  # state scalar index -> (fire, value)
-    fired_any = []
     for name, subs, value_expr, equation in definitions:
         evaluator.location, evaluator.text = equation.location, equation.text
         variable = flat.variables[name]
@@ -1028,59 +1026,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     for name in discrete_names - set(defined) - set(when_targets):
         _fail_at(flat.variables[name], f"the discrete variable {name} has no equation")
 
-    assigned = {}  # slot index -> list of (fire, value) in priority order
-    for clause in flat.whens:
-        fired_before = ca.SX(0)
-        for condition_expr, statements in clause.branches:
-            evaluator.location, evaluator.text = clause.location, clause.text
-            condition = evaluator(condition_expr)
-            uses_initial = ca.depends_on(condition, evaluator.initial_symbol)
-            edges = []
-            for k in range(condition.numel()):
-                slot = new_slot(f"when({clause.text})[{k + 1}]")
-                # the condition's value is itself a slot; its new value is the condition
-                slot_values[len(d_slots) - 1] = condition[k]
-                edges.append(ca.logic_and(slot, ca.logic_not(_pre_of(slot))))
-            fire = edges[0]
-            for edge in edges[1:]:
-                fire = ca.logic_or(fire, edge)
-            if not uses_initial:
-                fire = ca.logic_and(fire, ca.logic_not(evaluator.initial_symbol))
-            fire = ca.logic_and(fire, ca.logic_not(fired_before))
-            fired_before = ca.logic_or(fired_before, fire)
-            fired_any.append(fire)
-            for statement in statements:
-                evaluator.location, evaluator.text = statement.location, statement.text
-                if statement.kind == "assign":
-                    target, value_expr = statement.args
-                    variable = flat.variables[target[1]]
-                    value = evaluator(value_expr)
-                    for slot, expression in _assigned_slots(evaluator, variable, target[2], value):
-                        assigned.setdefault(_slot_index(d_slots, slot), []).append((fire, expression))
-                elif statement.kind == "reinit":
-                    target, value_expr = statement.args
-                    if target[1] not in state_names:
-                        _fail_at(statement, f"reinit() of {target[1]}, which is not a state")
-                    variable = flat.variables[target[1]]
-                    value = evaluator(value_expr)
-                    symbols = _flat_elements(evaluator.symbols[target[1]], variable.shape)
-                    if target[2]:
-                        chosen = evaluator.reference(target[1], target[2])
-                        pairs = [(chosen, value)]
-                    else:
-                        pairs = list(zip(symbols, _broadcast(value, variable, len(symbols), evaluator)))
-                    for state_symbol, expression in pairs:
-                        k = [i for i, s in enumerate(group_symbols["state"]) if ca.is_equal(s, state_symbol)][0]
-                        previous = reinit.get(k)
-                        reinit[k] = (fire, expression) if previous is None else \
-                            (ca.logic_or(previous[0], fire), ca.if_else(fire, expression, previous[1]))
-                else:
-                    _fail_at(statement, f"{statement.kind}() in a when clause is not supported yet")
-    for index, branches in assigned.items():
-        value = _pre_of(d_slots[index])
-        for fire, expression in reversed(branches):
-            value = ca.if_else(fire, expression, value)
-        slot_values[index] = value
+    reinit = _when_clauses(flat, evaluator, new_slot, _pre_of, d_slots, state_names, group_symbols["state"],
+                           slot_values)
     # relations: their new value is the relation evaluated now, on its threshold the value of
     # the side its indicator moves to (fmus/events.py)
     slot_values.update(events.relation_updates(
@@ -1230,6 +1177,72 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     for k, v in enumerate(groups["discrete_real"]):
         v.index = k
     return model
+
+
+def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state_symbols, slot_values) -> dict:
+    """The when clauses as event updates: a slot per element of every condition (its new
+    value the condition, into ``slot_values``), the assignments as the new values of their
+    slots (the first branch that fires wins; else pre), and the reinit()s.
+
+    Returns
+    -------
+    dict
+        State index -> (fire, value) of every reinit()'d state.
+    """
+    reinit = {}  # state scalar index -> (fire, value)
+    assigned = {}  # slot index -> list of (fire, value) in priority order
+    for clause in flat.whens:
+        fired_before = ca.SX(0)
+        for condition_expr, statements in clause.branches:
+            evaluator.location, evaluator.text = clause.location, clause.text
+            condition = evaluator(condition_expr)
+            uses_initial = ca.depends_on(condition, evaluator.initial_symbol)
+            edges = []
+            for k in range(condition.numel()):
+                slot = new_slot(f"when({clause.text})[{k + 1}]")
+                # the condition's value is itself a slot; its new value is the condition
+                slot_values[len(d_slots) - 1] = condition[k]
+                edges.append(ca.logic_and(slot, ca.logic_not(pre_of(slot))))
+            fire = edges[0]
+            for edge in edges[1:]:
+                fire = ca.logic_or(fire, edge)
+            if not uses_initial:
+                fire = ca.logic_and(fire, ca.logic_not(evaluator.initial_symbol))
+            fire = ca.logic_and(fire, ca.logic_not(fired_before))
+            fired_before = ca.logic_or(fired_before, fire)
+            for statement in statements:
+                evaluator.location, evaluator.text = statement.location, statement.text
+                if statement.kind == "assign":
+                    target, value_expr = statement.args
+                    variable = flat.variables[target[1]]
+                    value = evaluator(value_expr)
+                    for slot, expression in _assigned_slots(evaluator, variable, target[2], value):
+                        assigned.setdefault(_slot_index(d_slots, slot), []).append((fire, expression))
+                elif statement.kind == "reinit":
+                    target, value_expr = statement.args
+                    if target[1] not in state_names:
+                        _fail_at(statement, f"reinit() of {target[1]}, which is not a state")
+                    variable = flat.variables[target[1]]
+                    value = evaluator(value_expr)
+                    symbols = _flat_elements(evaluator.symbols[target[1]], variable.shape)
+                    if target[2]:
+                        chosen = evaluator.reference(target[1], target[2])
+                        pairs = [(chosen, value)]
+                    else:
+                        pairs = list(zip(symbols, _broadcast(value, variable, len(symbols), evaluator)))
+                    for state_symbol, expression in pairs:
+                        k = [i for i, s in enumerate(state_symbols) if ca.is_equal(s, state_symbol)][0]
+                        previous = reinit.get(k)
+                        reinit[k] = (fire, expression) if previous is None else \
+                            (ca.logic_or(previous[0], fire), ca.if_else(fire, expression, previous[1]))
+                else:
+                    _fail_at(statement, f"{statement.kind}() in a when clause is not supported yet")
+    for index, branches in assigned.items():
+        value = pre_of(d_slots[index])
+        for fire, expression in reversed(branches):
+            value = ca.if_else(fire, expression, value)
+        slot_values[index] = value
+    return reinit
 
 
 def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> list:
