@@ -238,9 +238,24 @@ def reference_from_result(result, scenario, decimation: int = DECIMATION, tube_:
     keep = slice(None, None, decimation)
     meta = {"scenario": scenario.path.stem, "label": scenario.label, "duration_s": scenario.duration,
             "step_s": scenario.step, "decimation": decimation, "signals": list(SIGNALS), "tube": tube_.to_json(),
-            "summary": scenario_summary(result, scenario.setpoints)}
+            "summary": _significant(scenario_summary(result, scenario.setpoints))}
     return Reference(np.asarray(result.time[keep]), {n: np.asarray(result.columns[n][keep]) for n in SIGNALS},
                      {n: result.units.get(n, "") for n in SIGNALS}, meta)
+
+
+SUMMARY_DIGITS = 9  # significant digits of the summary figures in NAME.json (as the signals: text without noise)
+
+
+def _significant(value, digits: int = SUMMARY_DIGITS):
+    """``value`` (a number, or a dict or list of them) rounded to ``digits`` significant digits, so
+    that the committed reference is the same text when a run differs only in its last bits."""
+    if isinstance(value, dict):
+        return {k: _significant(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_significant(v, digits) for v in value]
+    if isinstance(value, float) and np.isfinite(value):
+        return float(f"{value:.{digits}g}")
+    return value
 
 
 def write_reference(reference: Reference, directory: Path = REFERENCE_DIR, name: str | None = None) -> tuple[Path, ...]:
