@@ -11,6 +11,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ip3d import progress
+
 from .master import SimulationError, SimulationInterrupted
 from .metrics import scenario_summary
 from .plots import comparison_title, plot_runs
@@ -106,7 +108,8 @@ def _run_one(scenario: Scenario, built, out_dir: Path, echo) -> tuple[dict, obje
     stream = CsvStream(out_dir / f"{scenario.path.stem}.csv")
     interrupted = None
     try:
-        result = run_scenario(scenario, progress=True, sink=stream, prepared=built)
+        # the progress bar (on a terminal only) is progress: -q silences it
+        result = run_scenario(scenario, progress=progress.level() >= progress.NORMAL, sink=stream, prepared=built)
     except SimulationError as error:
         result = error.result
     except SimulationInterrupted as interrupt:

@@ -137,3 +137,35 @@ def git_status(copy: Path) -> str:
 
     return subprocess.run(["git", "status", "--porcelain"], cwd=copy, capture_output=True, text=True,
                           check=True).stdout
+
+
+def run_script(script: str, cwd: Path, env: dict, timeout: float):
+    """``bash -c script`` in a session of its own (a subprocess.CompletedProcess). Its output goes to
+    files, not pipes: a command it left running in the background (a virtual rig) would hold a pipe
+    open after bash ended. When bash ends, or on a timeout, the whole session is killed, so that
+    nothing outlives the test holding its ports."""
+    import os
+    import signal
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        process = subprocess.Popen(["bash", "-c", script], cwd=cwd, env=env, stdout=out, stderr=err, text=True,
+                                   start_new_session=True)
+        try:
+            process.wait(timeout=timeout)
+            timed_out = False
+        except subprocess.TimeoutExpired:
+            timed_out = True
+        finally:
+            try:
+                os.killpg(process.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            process.wait()
+        out.seek(0)
+        err.seek(0)
+        stdout, stderr = out.read(), err.read()
+    if timed_out:
+        raise AssertionError(f"timed out after {timeout:g} s:\n{script}\n{stdout}{stderr}")
+    return subprocess.CompletedProcess(process.args, process.returncode, stdout, stderr)

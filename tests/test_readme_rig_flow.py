@@ -14,9 +14,8 @@ import json
 import os
 import re
 import socket
-import subprocess
 
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_script
 
 RELAXED = " --watchdog-ms 250 --camera-timeout-s 0.25 --telemetry-timeout-s 0.3"
 
@@ -66,16 +65,15 @@ def test_the_readme_rig_sequence_runs_as_written(tmp_path, fmu_paths):
         (tmp_path / name).symlink_to(ROOT / name)
     script = adapted(lines, free_udp_port(), free_udp_port())
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    completed = subprocess.run(["bash", "-c", script], cwd=tmp_path, capture_output=True, text=True, env=env,
-                               timeout=240)
+    completed = run_script(script, tmp_path, env, timeout=600)  # 4 min were not enough at load 18
     said = completed.stdout + completed.stderr
     assert completed.returncode == 0, said
     assert "Traceback" not in said
 
     calibration = json.loads((tmp_path / "calibration.json").read_text())
     assert calibration["rms_mm"] < 0.1, calibration  # the rig's own camera: a sharp fit
-    assert (tmp_path / "overlay.png").stat().st_size > 0
-    with open(tmp_path / "run.csv", newline="") as log:
+    assert (tmp_path / "results" / "overlay.png").stat().st_size > 0  # the outputs under results/, which git ignores
+    with open(tmp_path / "results" / "run.csv", newline="") as log:
         rows = list(csv.DictReader(log))
     header = list(rows[0])
     psi = [float(row[next(h for h in header if h.startswith("psi_m"))]) for row in rows]
@@ -85,7 +83,8 @@ def test_the_readme_rig_sequence_runs_as_written(tmp_path, fmu_paths):
     # the calibrated camera sees the rod upright (the bug: 7 degrees at the start)
     assert abs(psi[0]) < 0.01 and abs(theta[0]) < 0.01, (psi[0], theta[0])
     assert max(map(abs, psi + theta)) < 0.1
-    assert (tmp_path / "run.png").stat().st_size > 0
+    assert (tmp_path / "results" / "run.png").stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".venv", "build", "calibration.json", "results"]
 
 
 # ---- ip3d calibrate --camera: every kind of camera source the bridge takes ----
