@@ -192,8 +192,11 @@ def test_local_cluster_real_cluster_and_simulate_give_the_same_results(sweep_fil
                 assert entry.get(key) == row[key], (row["study"], row["controller"], row["index"], key)
 
 
-# small tasks (a part file every second at most) so that the interruptions land mid-sweep
-LONG = SWEEP.replace("duration = 0.3", "duration = 1.0").replace("num = 3 }", "num = 10 }").replace(
+# small tasks (a part file every second at most) so that the interruptions land mid-sweep; runs of 3 s
+# (about 10 s of work for the whole sweep on a quiet machine, 40 s at load 8) so that the rest of the
+# sweep cannot end between the first part file and the signal (with 1 s runs, on a loaded machine, it
+# did: all 52 runs ended before the SIGINT arrived)
+LONG = SWEEP.replace("duration = 0.3", "duration = 3.0").replace("num = 3 }", "num = 10 }").replace(
     'controllers =', 'runs_per_task = 2\ncontrollers =')
 
 
