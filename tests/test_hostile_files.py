@@ -365,6 +365,10 @@ def test_an_unwritable_overlay_is_refused_before_the_calibration_is_written(shee
         assert single_error(err) == f"error: --overlay {overlay}: cannot write the overlay: {reason}"
         assert calibration.read_text() == "the previous calibration\n"
     status, out, err = run(capsys, "calibrate", sheet, "--out", calibration, "--overlay", tmp_path / "overlay.png")
+    assert status == 2 and single_error(err).startswith(f"error: --out {calibration}: a calibration is there already")
+    assert calibration.read_text() == "the previous calibration\n"  # not replaced without --force
+    status, out, err = run(capsys, "calibrate", sheet, "--out", calibration, "--overlay", tmp_path / "overlay.png",
+                           "--force")
     assert status == 0, err
     assert calibration.read_text().startswith("{") and (tmp_path / "overlay.png").stat().st_size > 10000
     assert not list(tmp_path.glob(".*partial"))
