@@ -6,7 +6,9 @@ as one :class:`Design` that ``ip3d design --json`` prints.
 """
 from __future__ import annotations
 
+import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,7 +17,7 @@ import scipy.linalg
 
 from .linearize import STATE_ORDER
 
-__all__ = ["DesignError", "Design", "PlaneMRAC", "load_weights", "design", "itae_model",
+__all__ = ["DesignError", "Design", "PlaneMRAC", "load_weights", "design", "quiet_design", "itae_model",
            "controllable_canonical", "design_from_fmu", "MEASURED", "PLANES"]
 
 DEFAULTS = Path(__file__).with_name("design_defaults.toml")
@@ -95,9 +97,12 @@ def load_weights(config: Path | None = None) -> dict:
     weights = tomllib.loads(DEFAULTS.read_text())
     if config is not None:
         try:
-            user = tomllib.loads(Path(config).read_text())
+            user = tomllib.loads(Path(config).read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as error:
             raise DesignError(f"{config}: {error}") from None
+        except UnicodeDecodeError as error:
+            raise DesignError(f"{config}: not a UTF-8 text file (byte 0x{error.object[error.start]:02x} at offset "
+                              f"{error.start}); TOML is UTF-8") from None
         except OSError as error:
             raise DesignError(f"{config}: {error.strerror}") from None
         for section, values in user.items():
@@ -106,8 +111,31 @@ def load_weights(config: Path | None = None) -> dict:
             for key, value in values.items():
                 if key not in weights[section]:
                     raise DesignError(f"{config}: unknown key {section}.{key} (known: {', '.join(weights[section])})")
+                _check_weight(value, weights[section][key], f"{config}: {section}.{key}")
                 weights[section][key] = value
     return weights
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_weight(value, default, where: str) -> None:
+    """A weight of the kind its default is: a finite number, or a list of finite numbers
+    (a diagonal) or of such lists (a matrix); DesignError naming the key otherwise."""
+    if _is_number(default):
+        if not (_is_number(value) and math.isfinite(value)):
+            raise DesignError(f"{where} must be a finite number, got {value!r}")
+        return
+    if _is_number(value) and math.isfinite(value):  # a 1x1 weight (R0) may be a plain number
+        return
+    matrix = isinstance(value, list) and value and all(isinstance(row, list) for row in value)
+    rows = value if matrix else [value]
+    for row in rows:
+        if not (isinstance(row, list) and row and all(_is_number(v) and math.isfinite(v) for v in row)
+                and (not matrix or len(row) == len(rows))):  # a matrix is square
+            raise DesignError(f"{where} must be a list of finite numbers (a diagonal) or a square list of such "
+                              f"lists (a matrix), got {value!r}")
 
 
 def _check_weights(Q, R, where):
@@ -226,4 +254,16 @@ def design_from_fmu(fmu: Path, weights: dict | None = None) -> Design:
     from .linearize import linearize_fmu
 
     A, B = linearize_fmu(fmu)
-    return design(A, B, weights)
+    return quiet_design(A, B, weights)
+
+
+def quiet_design(A, B, weights: dict | None = None) -> Design:
+    """:func:`design` with numpy's and scipy's floating-point warnings kept from the user's
+    terminal: extreme weights (Q = 1e300) overflow inside the solvers, and the design says
+    what failed (DesignError), or its gains are checked finite, instead of a warning line."""
+    with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
+        warnings.simplefilter("always")
+        result = design(A, B, weights)
+    if caught and not all(np.isfinite(np.asarray(m, float)).all() for m in (result.K, result.L)):
+        raise DesignError(f"the design's gains are not finite ({caught[0].message}): weights too extreme?")
+    return result

@@ -101,3 +101,38 @@ def test_a_sweep_whose_out_cannot_take_its_results_is_refused_before_the_runs(ca
         (out / name).write_text("")
     last = _sweep_refused(capsys, _sweep(tmp_path), "--out", out)
     assert last.startswith(f"error: --out {out}: {out / name}") and message in last and "move it away" in last, last
+
+
+# ---- ip3d design --config -------------------------------------------------------------
+
+@pytest.mark.parametrize("content, message", [
+    (b'[lqr]\nR = ["a", 0.0038]\n',
+     r"lqr\.R must be a list of finite numbers \(a diagonal\) or a square list of such lists \(a matrix\), got \['a', 0\.0038\]"),
+    (b'[mrac]\ngamma = "big"\n', r"mrac\.gamma must be a finite number, got 'big'"),
+    (b'[mrac]\nwn = true\n', r"mrac\.wn must be a finite number, got True"),
+    (b'[lqr]\nQ = [[1, 2], [3]]\n', r"lqr\.Q must be a list of finite numbers"),
+    (b'[lqr]\nQ = [30, 0, 1000, 0, nan, 0, 1000, 0]\n', r"lqr\.Q must be a list of finite numbers"),
+    (b'# \xff\xfe weights\n[lqr]\nR = [1, 1]\n', r"not a UTF-8 text file \(byte 0xff at offset 2\); TOML is UTF-8"),
+])
+def test_design_config_of_bad_types_is_refused_before_any_work(capsys, tmp_path, content, message):
+    config = tmp_path / "weights.toml"
+    config.write_bytes(content)
+    code = main(["design", "--config", str(config)])
+    captured = capsys.readouterr()
+    assert code == 2 and "Traceback" not in captured.err and "this is a bug" not in captured.err
+    assert re.search(rf"^error: {re.escape(str(config))}: " + message, captured.err, re.M), captured.err
+    assert "Building FMUs" not in captured.out + captured.err
+
+
+def test_design_with_extreme_weights_says_why_without_numpy_warnings(tmp_path, fmu_paths):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    config = tmp_path / "weights.toml"
+    config.write_text("[lqr]\nQ = [1e300, 1, 1, 1, 1, 1, 1, 1]\n")
+    completed = subprocess.run([sys.executable, "-m", "ip3d.cli", "design", "--config", str(config)], cwd=ROOT,
+                               capture_output=True, text=True, timeout=300)
+    assert completed.returncode == 1 and "error: lqr: no stabilizing Riccati solution" in completed.stderr
+    assert "Warning" not in completed.stderr and "ps = ps.astype" not in completed.stderr, completed.stderr
