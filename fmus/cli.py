@@ -28,11 +28,15 @@ def _refusal(args) -> str | None:
         return "give either FMU names of the catalog or --class, not both"
     if args.package is not None and not (args.package / "package.mo").is_file():
         return f"--package {args.package}: no package.mo there"
+    if args.out is not None:
+        problem = _output_folder_problem(args.out)
+        if problem:
+            return f"--out {args.out}: {problem}"
     if args.model_class:
-        package = (args.package or build.PACKAGE_DIR).resolve().name
-        if args.model_class.split(".")[0] != package:
-            return f"--class {args.model_class}: it must start with the package's name {package}"
-        return None
+        package_dir = (args.package or build.PACKAGE_DIR).resolve()
+        if args.model_class.split(".")[0] != package_dir.name:
+            return f"--class {args.model_class}: it must start with the package's name {package_dir.name}"
+        return _class_problem(package_dir, args.model_class)
     try:
         catalog = build.load_catalog()
     except build.BuildError as error:
@@ -40,8 +44,49 @@ def _refusal(args) -> str | None:
     unknown = [n for n in args.names if n not in catalog]
     if unknown:
         return f"unknown FMU {', '.join(unknown)}; {build.CATALOG} lists {', '.join(catalog)}"
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        return f"--out {args.out}: exists and is not a folder"
+    return None
+
+
+def _output_folder_problem(path: Path) -> str | None:
+    """Why FMUs cannot be written into the folder ``path`` (made if missing), or None:
+    checked before compiling, which takes minutes."""
+    import os
+
+    if path.exists() and not path.is_dir():
+        return "exists and is not a folder"
+    existing = path
+    while not existing.exists():  # the folder is made at the end: its nearest existing parent must let it
+        existing = existing.parent
+    if not existing.is_dir():
+        return f"{existing} is not a folder"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"{existing} is not writable"
+    return None
+
+
+def _class_problem(package_dir: Path, model_class: str) -> str | None:
+    """Why ``--class`` cannot be built, before any work, or None: a name that is a package,
+    not a model, or a class file without the ``within`` clause naming its package."""
+    import re
+
+    parts = model_class.split(".")
+    folder = package_dir.joinpath(*parts[1:])
+    if (folder / "package.mo").is_file():
+        return (f"--class {model_class} names a package ({folder / 'package.mo'}), not a model: give one of its "
+                "classes, e.g. --class " + model_class + ".<Model>")
+    file = folder.with_suffix(".mo") if len(parts) > 1 else None
+    if file is None or not file.is_file():
+        return None  # a class inside a package.mo: the front end checks it
+    text = file.read_text(encoding="utf-8", errors="replace")
+    # the first thing after comments must be `within <the enclosing package>;`
+    code = re.sub(r"//[^\n]*|/\*.*?\*/", " ", text, flags=re.S).lstrip()
+    enclosing = ".".join(parts[:-1])
+    match = re.match(r"within\s+([\w.]*)\s*;", code)
+    if match is None:
+        return (f"{file}:1: no 'within {enclosing};' clause: a class file in a package's folder starts with it "
+                f"(--class {model_class})")
+    if match.group(1) != enclosing:
+        return f"{file}:1: 'within {match.group(1)};' but the file is in {enclosing} (--class {model_class})"
     return None
 
 

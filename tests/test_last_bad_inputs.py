@@ -136,3 +136,48 @@ def test_design_with_extreme_weights_says_why_without_numpy_warnings(tmp_path, f
                                capture_output=True, text=True, timeout=300)
     assert completed.returncode == 1 and "error: lqr: no stabilizing Riccati solution" in completed.stderr
     assert "Warning" not in completed.stderr and "ps = ps.astype" not in completed.stderr, completed.stderr
+
+
+# ---- ip3d build: --out and --class before compiling --------------------------------------
+
+@pytest.fixture()
+def package(tmp_path):
+    """A package P with a model M (its file with the within clause)."""
+    folder = tmp_path / "P"
+    folder.mkdir()
+    (folder / "package.mo").write_text("package P\nend P;\n")
+    (folder / "package.order").write_text("M\n")
+    (folder / "M.mo").write_text("within P;\nmodel M\n  Real x(start = 1);\nequation\n  der(x) = -x;\nend M;\n")
+    return folder
+
+
+def _build_refused(capsys, *argv) -> str:
+    code = main(["build", *map(str, argv)])
+    captured = capsys.readouterr()
+    assert code == 2 and "Traceback" not in captured.err and "Building FMUs" not in captured.err, captured.err
+    return captured.err.strip().splitlines()[-1]
+
+
+def test_build_out_that_is_a_file_is_refused_before_compiling(capsys, tmp_path, package):
+    for argv in (["--package", package, "--class", "P.M", "--out", "/etc/passwd"], ["Rig", "--out", "/etc/passwd"]):
+        assert _build_refused(capsys, *argv) == "error: --out /etc/passwd: exists and is not a folder"
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    assert _build_refused(capsys, "--package", package, "--class", "P.M", "--out", blocked / "fmus") == \
+        f"error: --out {blocked / 'fmus'}: {blocked} is not a folder"
+
+
+def test_build_of_a_class_file_without_its_within_clause_names_the_file(capsys, package):
+    (package / "M.mo").write_text("// a model\nmodel M\n  Real x(start = 1);\nequation\n  der(x) = -x;\nend M;\n")
+    assert _build_refused(capsys, "--package", package, "--class", "P.M", "--out", package.parent / "out") == \
+        f"error: {package / 'M.mo'}:1: no 'within P;' clause: a class file in a package's folder starts with it " \
+        "(--class P.M)"
+    (package / "M.mo").write_text("within Q;\nmodel M\nend M;\n")
+    assert "'within Q;' but the file is in P (--class P.M)" in _build_refused(
+        capsys, "--package", package, "--class", "P.M")
+
+
+def test_build_of_a_package_is_refused_naming_it(capsys, package):
+    assert _build_refused(capsys, "--package", package, "--class", "P", "--out", package.parent / "out") == \
+        f"error: --class P names a package ({package / 'package.mo'}), not a model: give one of its classes, " \
+        "e.g. --class P.<Model>"
