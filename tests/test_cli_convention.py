@@ -57,6 +57,7 @@ BAD_ARGUMENTS = [
     (["bridge", "--rig", "udp://127.0.0.1:1", "--voltage-steps", "bad"],
      "error: --voltage-steps item 'bad' is not TIME:VX:VY"),
     (["bridge"], "the following arguments are required: --rig"),
+    (["rig-key", "{tmp}"], "error: {tmp} exists: not replaced"),
     (["plot-log", "{tmp}/nosuch.csv"], "error: {tmp}/nosuch.csv: no such file"),
     (["identify", "{tmp}/nosuch.csv"], "error: {tmp}/nosuch.csv: no such file"),
 ]
