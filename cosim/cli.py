@@ -172,14 +172,13 @@ def _camera_options_problem(args) -> str | None:
     return None
 
 
-def _grab_frames(source: str, count: int, wait_s: float) -> list:
-    """``count`` frames from a camera source (hardware_io.camera_source), within ``wait_s`` [s]."""
+def _grab_frames(camera, count: int, wait_s: float) -> list:
+    """``count`` frames from an opened camera source (hardware_io.camera_source), within
+    ``wait_s`` [s] (a video file: before it ends); the source is closed."""
     import time
 
-    from hardware_io.camera_source import CameraSource
     from hardware_io.transport import LinkError
 
-    camera = CameraSource(source)
     frames = []
     try:
         started = time.monotonic()
@@ -188,7 +187,11 @@ def _grab_frames(source: str, count: int, wait_s: float) -> list:
             if now - started > wait_s:
                 raise LinkError(f"{len(frames)} of {count} frames came within {wait_s:g} s (--camera-wait-s); "
                                 "is the camera streaming?")
+            ended = getattr(camera, "ended", False)  # a video file at its end: no more frames will come
             frames += [image for _, image in camera.poll(now)]
+            if ended and len(frames) < count:
+                raise LinkError(f"the video ended after {camera.frames_read} frames, {count} needed (--frames; "
+                                "truncated?)")
             time.sleep(0.002)
     finally:
         camera.close()
@@ -448,11 +451,12 @@ def run_calibrate(args) -> int:
 
         try:
             CameraSource.check(args.camera)
+            camera = CameraSource(args.camera)  # a video file that cannot be read is refused here
         except LinkError as error:
             print(f"error: --camera {error}", file=sys.stderr)
             return 2
         try:
-            image = average_frames(_grab_frames(args.camera, args.frames, args.camera_wait_s))
+            image = average_frames(_grab_frames(camera, args.frames, args.camera_wait_s))
         except (LinkError, OSError, ImageError, CalibrationError) as error:
             print(f"error: --camera {args.camera}: {error}", file=sys.stderr)
             return 1

@@ -97,18 +97,38 @@ class CameraSource:
             import cv2
         except ImportError:
             raise LinkError(f"{source}: video files and V4L2 devices need OpenCV (opencv-python-headless)") from None
+        import os
+
+        # FFmpeg's own lines ("moov atom not found", "overread 8") are noise to the user: the
+        # errors below say what matters (read when OpenCV opens its first FFmpeg capture)
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+        live = not path.suffix.lower() in self.VIDEO_SUFFIXES
         capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
         if not capture.isOpened():
-            raise LinkError(f"{source}: OpenCV cannot open it (no such device, or no permission)")
-        live = not path.suffix.lower() in self.VIDEO_SUFFIXES
+            capture.release()
+            raise LinkError(f"{source}: OpenCV cannot open it (no such device, or no permission)" if live else
+                            f"{source}: not a video OpenCV can read (corrupt, or a format or codec it lacks)")
+        first = None
+        if not live:  # a file without a single readable frame is refused now, not after a wait
+            ok, first = capture.read()
+            if not ok:
+                capture.release()
+                raise LinkError(f"{source}: no frame can be read from the video (truncated or corrupt)")
         period = 0.0 if live else 1.0 / (capture.get(cv2.CAP_PROP_FPS) or rate)
         self.queue = collections.deque(maxlen=FRAMES_KEPT)
+        self.ended = False  # a video file has no more frames (its count: ``frames_read``)
+        self.frames_read = 0
 
         def grab():
             number, started = 0, time.perf_counter()
+            pending = first
             while not self._stop:
-                ok, frame = capture.read()
+                if pending is not None:
+                    ok, frame, pending = True, pending, None
+                else:
+                    ok, frame = capture.read()
                 if not ok:
+                    self.ended = not live
                     break
                 if frame.ndim == 3:
                     frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
@@ -118,6 +138,7 @@ class CameraSource:
                         time.sleep(delay)
                 self.queue.append((number, frame))
                 number += 1
+                self.frames_read = number
             capture.release()
 
         self._stop = False

@@ -181,3 +181,54 @@ def test_build_of_a_package_is_refused_naming_it(capsys, package):
     assert _build_refused(capsys, "--package", package, "--class", "P", "--out", package.parent / "out") == \
         f"error: --class P names a package ({package / 'package.mo'}), not a model: give one of its classes, " \
         "e.g. --class P.<Model>"
+
+
+# ---- ip3d calibrate --camera on a video that is not one --------------------------------
+
+def _video(path, frames: int = 30):
+    import cv2
+    import numpy as np
+
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (160, 120), False)
+    for k in range(frames):
+        writer.write((np.random.default_rng(k).random((120, 160)) * 255).astype(np.uint8))
+    writer.release()
+    return path
+
+
+def _calibrate(tmp_path, video):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    return subprocess.run([sys.executable, "-m", "ip3d.cli", "calibrate", "--camera", str(video), "--out",
+                           str(tmp_path / "calibration.json")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_calibrate_on_a_corrupt_video_is_refused_without_opencvs_noise(tmp_path):
+    import os
+
+    for name in ("corrupt.avi", "corrupt.mp4"):
+        video = tmp_path / name
+        video.write_bytes(os.urandom(5000))
+        completed = _calibrate(tmp_path, video)
+        assert completed.returncode == 2, completed.stderr
+        assert completed.stderr == (f"error: --camera {video}: not a video OpenCV can read (corrupt, or a format or "
+                                    "codec it lacks)\n")  # one line: no "moov atom not found", no device guess
+        assert not (tmp_path / "calibration.json").exists()
+
+
+def test_calibrate_on_a_truncated_video_says_so_at_its_end(tmp_path):
+    data = _video(tmp_path / "whole.avi").read_bytes()
+    video = tmp_path / "truncated.avi"
+    video.write_bytes(data[:len(data) // 10])  # 3 of its 30 frames
+    completed = _calibrate(tmp_path, video)
+    assert completed.returncode == 1
+    assert completed.stderr.strip().splitlines()[-1] == (
+        f"error: --camera {video}: the video ended after 3 frames, 8 needed (--frames; truncated?)")
+    assert "overread" not in completed.stderr and not (tmp_path / "calibration.json").exists()
+    head = tmp_path / "head.avi"
+    head.write_bytes(data[:200])  # not even one frame
+    completed = _calibrate(tmp_path, head)
+    assert completed.returncode == 2 and "error: --camera" in completed.stderr, completed.stderr
