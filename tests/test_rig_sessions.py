@@ -210,3 +210,82 @@ def rig(fmu_paths):
     rig.address = (host, int(port))
     yield rig
     rig.close()
+
+
+# ---- what the bridge says ----------------------------------------------------------------
+
+def _open_loop(url, **settings):
+    from hardware_io.bridge import BridgeConfig
+
+    return BridgeConfig(fmu=None, rig=url, camera=None, voltage_steps=[(0.0, 0.5, 0.0)], realtime_priority=0,
+                        **{"duration": 2.0, "watchdog_ms": 250, "telemetry_timeout_s": 0.3, **settings})
+
+
+def test_a_bridge_refused_by_a_held_session_names_the_holder(fmu_paths):
+    from hardware_io.bridge import Bridge
+    from tests.test_hostile_hardware import running_rig
+
+    lines = []
+    with running_rig() as (rig, url):
+        host, port = url[len("udp://"):].rsplit(":", 1)
+        owner = Peer((host, int(port)))
+        stop = threading.Event()
+
+        def keep_commanding():  # a live owner: a command every 10 ms, well within its watchdog
+            owner.command(P.Hello(nonce=1), 1)
+            seq = 2
+            while not stop.is_set():
+                owner.command(P.Enable(1000) if seq == 2 else P.SetVoltages(0.25, 0.0), seq)
+                seq += 1
+                time.sleep(0.01)
+
+        thread = threading.Thread(target=keep_commanding, daemon=True)
+        thread.start()
+        try:
+            time.sleep(0.2)
+            code = Bridge(_open_loop(url), echo=lines.append).run()
+        finally:
+            stop.set()
+            thread.join(5)
+        owner_port = owner.socket.getsockname()[1]
+        history = list(rig.history)
+        owner.close()
+    text = "\n".join(lines)
+    assert code == 1, text
+    assert (f"is in the session of another peer (the peer at UDP port {owner_port}) whose commands keep arriving: it "
+            "takes a new session once that peer has been silent for its watchdog (10 HELLO refused with "
+            "SESSION_BUSY)") in text, text
+    assert "this bridge never enabled the drives" in text
+    assert (0.5, 0.0) not in history  # the bridge's program never reached the drives
+
+
+def test_a_bridge_that_loses_its_session_says_only_what_it_knows(fmu_paths):
+    from hardware_io.bridge import Bridge
+    from tests.test_hostile_hardware import running_rig
+
+    lines = []
+    with running_rig() as (rig, url):
+        bridge = Bridge(_open_loop(url), echo=lines.append)
+
+        def take_the_session():  # as if another peer had taken it (after a stall of the bridge)
+            while bridge.state.name != "RUNNING" or rig.applied != (0.5, 0.0):
+                time.sleep(0.005)
+            rig.peer = ("udp", ("127.0.0.1", 1))
+
+        thread = threading.Thread(target=take_the_session, daemon=True)
+        thread.start()
+        code = bridge.run()
+        thread.join(5)
+        time.sleep(0.4)  # past the bridge's watchdog
+        enabled, applied = rig.enabled, rig.applied
+    text = "\n".join(lines)
+    assert code == 1, text
+    assert "the rig no longer takes this bridge's commands at t = " in text
+    assert "(NACK NO_SESSION of SET_VOLTAGES): its session ended; the rig is in the session of the peer at UDP port 1" \
+        in text, text
+    # it cannot see the drives any more: it does not claim 0 V
+    assert "motors at 0 V" not in text
+    assert ("0 V and DISABLE sent, but no telemetry confirmed them within 0.5 s: the drives are no longer under this "
+            "bridge's control; the rig is in the session of the peer at UDP port 1; what stops them is the rig's own "
+            "watchdog (250 ms after the last command it took) and its e-stop") in text
+    assert not enabled and applied == (0.0, 0.0)  # (its DISABLE, obeyed from anyone, did stop them here)
