@@ -101,3 +101,134 @@ def test_a_sweep_whose_out_cannot_take_its_results_is_refused_before_the_runs(ca
         (out / name).write_text("")
     last = _sweep_refused(capsys, _sweep(tmp_path), "--out", out)
     assert last.startswith(f"error: --out {out}: {out / name}") and message in last and "move it away" in last, last
+
+
+# ---- ip3d design --config -------------------------------------------------------------
+
+@pytest.mark.parametrize("content, message", [
+    (b'[lqr]\nR = ["a", 0.0038]\n',
+     r"lqr\.R must be a list of finite numbers \(a diagonal\) or a square list of such lists \(a matrix\), got \['a', 0\.0038\]"),
+    (b'[mrac]\ngamma = "big"\n', r"mrac\.gamma must be a finite number, got 'big'"),
+    (b'[mrac]\nwn = true\n', r"mrac\.wn must be a finite number, got True"),
+    (b'[lqr]\nQ = [[1, 2], [3]]\n', r"lqr\.Q must be a list of finite numbers"),
+    (b'[lqr]\nQ = [30, 0, 1000, 0, nan, 0, 1000, 0]\n', r"lqr\.Q must be a list of finite numbers"),
+    (b'# \xff\xfe weights\n[lqr]\nR = [1, 1]\n', r"not a UTF-8 text file \(byte 0xff at offset 2\); TOML is UTF-8"),
+])
+def test_design_config_of_bad_types_is_refused_before_any_work(capsys, tmp_path, content, message):
+    config = tmp_path / "weights.toml"
+    config.write_bytes(content)
+    code = main(["design", "--config", str(config)])
+    captured = capsys.readouterr()
+    assert code == 2 and "Traceback" not in captured.err and "this is a bug" not in captured.err
+    assert re.search(rf"^error: {re.escape(str(config))}: " + message, captured.err, re.M), captured.err
+    assert "Building FMUs" not in captured.out + captured.err
+
+
+def test_design_with_extreme_weights_says_why_without_numpy_warnings(tmp_path, fmu_paths):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    config = tmp_path / "weights.toml"
+    config.write_text("[lqr]\nQ = [1e300, 1, 1, 1, 1, 1, 1, 1]\n")
+    completed = subprocess.run([sys.executable, "-m", "ip3d.cli", "design", "--config", str(config)], cwd=ROOT,
+                               capture_output=True, text=True, timeout=300)
+    assert completed.returncode == 1 and "error: lqr: no stabilizing Riccati solution" in completed.stderr
+    assert "Warning" not in completed.stderr and "ps = ps.astype" not in completed.stderr, completed.stderr
+
+
+# ---- ip3d build: --out and --class before compiling --------------------------------------
+
+@pytest.fixture()
+def package(tmp_path):
+    """A package P with a model M (its file with the within clause)."""
+    folder = tmp_path / "P"
+    folder.mkdir()
+    (folder / "package.mo").write_text("package P\nend P;\n")
+    (folder / "package.order").write_text("M\n")
+    (folder / "M.mo").write_text("within P;\nmodel M\n  Real x(start = 1);\nequation\n  der(x) = -x;\nend M;\n")
+    return folder
+
+
+def _build_refused(capsys, *argv) -> str:
+    code = main(["build", *map(str, argv)])
+    captured = capsys.readouterr()
+    assert code == 2 and "Traceback" not in captured.err and "Building FMUs" not in captured.err, captured.err
+    return captured.err.strip().splitlines()[-1]
+
+
+def test_build_out_that_is_a_file_is_refused_before_compiling(capsys, tmp_path, package):
+    for argv in (["--package", package, "--class", "P.M", "--out", "/etc/passwd"], ["Rig", "--out", "/etc/passwd"]):
+        assert _build_refused(capsys, *argv) == "error: --out /etc/passwd: exists and is not a folder"
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    assert _build_refused(capsys, "--package", package, "--class", "P.M", "--out", blocked / "fmus") == \
+        f"error: --out {blocked / 'fmus'}: {blocked} is not a folder"
+
+
+def test_build_of_a_class_file_without_its_within_clause_names_the_file(capsys, package):
+    (package / "M.mo").write_text("// a model\nmodel M\n  Real x(start = 1);\nequation\n  der(x) = -x;\nend M;\n")
+    assert _build_refused(capsys, "--package", package, "--class", "P.M", "--out", package.parent / "out") == \
+        f"error: {package / 'M.mo'}:1: no 'within P;' clause: a class file in a package's folder starts with it " \
+        "(--class P.M)"
+    (package / "M.mo").write_text("within Q;\nmodel M\nend M;\n")
+    assert "'within Q;' but the file is in P (--class P.M)" in _build_refused(
+        capsys, "--package", package, "--class", "P.M")
+
+
+def test_build_of_a_package_is_refused_naming_it(capsys, package):
+    assert _build_refused(capsys, "--package", package, "--class", "P", "--out", package.parent / "out") == \
+        f"error: --class P names a package ({package / 'package.mo'}), not a model: give one of its classes, " \
+        "e.g. --class P.<Model>"
+
+
+# ---- ip3d calibrate --camera on a video that is not one --------------------------------
+
+def _video(path, frames: int = 30):
+    import cv2
+    import numpy as np
+
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (160, 120), False)
+    for k in range(frames):
+        writer.write((np.random.default_rng(k).random((120, 160)) * 255).astype(np.uint8))
+    writer.release()
+    return path
+
+
+def _calibrate(tmp_path, video):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    return subprocess.run([sys.executable, "-m", "ip3d.cli", "calibrate", "--camera", str(video), "--out",
+                           str(tmp_path / "calibration.json")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_calibrate_on_a_corrupt_video_is_refused_without_opencvs_noise(tmp_path):
+    import os
+
+    for name in ("corrupt.avi", "corrupt.mp4"):
+        video = tmp_path / name
+        video.write_bytes(os.urandom(5000))
+        completed = _calibrate(tmp_path, video)
+        assert completed.returncode == 2, completed.stderr
+        assert completed.stderr == (f"error: --camera {video}: not a video OpenCV can read (corrupt, or a format or "
+                                    "codec it lacks)\n")  # one line: no "moov atom not found", no device guess
+        assert not (tmp_path / "calibration.json").exists()
+
+
+def test_calibrate_on_a_truncated_video_says_so_at_its_end(tmp_path):
+    data = _video(tmp_path / "whole.avi").read_bytes()
+    video = tmp_path / "truncated.avi"
+    video.write_bytes(data[:len(data) // 10])  # 3 of its 30 frames
+    completed = _calibrate(tmp_path, video)
+    assert completed.returncode == 1
+    assert completed.stderr.strip().splitlines()[-1] == (
+        f"error: --camera {video}: the video ended after 3 frames, 8 needed (--frames; truncated?)")
+    assert "overread" not in completed.stderr and not (tmp_path / "calibration.json").exists()
+    head = tmp_path / "head.avi"
+    head.write_bytes(data[:200])  # not even one frame
+    completed = _calibrate(tmp_path, head)
+    assert completed.returncode == 2 and "error: --camera" in completed.stderr, completed.stderr

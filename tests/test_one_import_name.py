@@ -46,3 +46,23 @@ def test_the_subpackages_are_ip3d_s_and_only_there():
     first, loaded = completed.stdout.splitlines()
     assert first == str(ROOT / "fmus" / "build.py")  # the checkout's folder, as ip3d.fmus
     assert loaded == "[]"  # nothing loaded under a folder's own name
+
+
+def test_every_import_of_ip3d_names_a_module_that_exists():
+    """Imports inside functions run late (a command's first use): a broken one is found here."""
+    missing = []
+    for path in _python_sources():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("ip3d."):
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names if a.name.startswith("ip3d.")]
+            else:
+                continue
+            for name in names:
+                parts = name.split(".")[1:]
+                base = ROOT if parts[0] in SUBPACKAGES else ROOT / "ip3d"
+                target = base.joinpath(*parts)
+                if not (target.with_suffix(".py").is_file() or (target / "__init__.py").is_file() or target.is_dir()):
+                    missing.append(f"{path.relative_to(ROOT)}:{node.lineno}: {name}")
+    assert not missing, "no such module:\n" + "\n".join(missing)

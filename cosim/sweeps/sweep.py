@@ -234,8 +234,8 @@ def figures(scenario, result) -> dict:
 
 def run_one(spec: dict, system: _WorkerSystem, base: Path) -> dict:
     """Simulate one run (a :meth:`Run.spec`) on a worker's system; every failure is its row."""
-    from ip3d.cosim.sweeps.master import SimulationError, SimulationInterrupted
-    from ip3d.cosim.sweeps.stepper import simulate_fastest
+    from ip3d.cosim.master import SimulationError, SimulationInterrupted
+    from ip3d.cosim.stepper import simulate_fastest
 
     started = wallclock.perf_counter()
     row = {"key": spec["key"], "study": spec["study"], "controller": spec["controller"], "index": spec["index"],
@@ -266,7 +266,7 @@ def warm_up(payload: tuple[str, str, bytes]) -> None:
     from ip3d.fmus.build import BuildError
 
     from ip3d.cosim.sweeps import simulate  # noqa: F401 (the figures' module and what it imports, loaded once)
-    from ip3d.cosim.sweeps.stepper import library
+    from ip3d.cosim.stepper import library
 
     system = _worker_system(payload)
     try:
