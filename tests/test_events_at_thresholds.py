@@ -120,10 +120,14 @@ equation
   Real x(start = 0, fixed = true);
   Boolean b;
   Real z(start = 0, fixed = true);
+  discrete Real t_fired(start = -1);
 equation
   der(x) = 1;
   b = x > 0;
   der(z) = if b then 1 else 0;
+  when x > 0 then
+    t_fired = time;
+  end when;
 """,
     "Falling": """
   Real x(start = 1, fixed = true);
@@ -235,8 +239,9 @@ def test_vector_when_condition_fires_on_each_element(built, fmi_type, options):
 def test_relation_on_its_threshold_at_the_start(built, fmi_type, options):
     # x(0) = 0 and rising: x > 0 is false at the initialization and true from the event
     # iteration at t = 0 on (docs/fmus.md, events at thresholds)
-    result = run(built("AtZero"), fmi_type, options, 2.0, ["b", "z"])
+    result = run(built("AtZero"), fmi_type, options, 2.0, ["b", "z", "t_fired"])
     assert result["b"][-1]
+    assert result["t_fired"][-1] == 0  # the when fires in the event iteration after the initialization
     assert np.abs(result["z"] - result["time"]).max() < 2 * EVENT_TIME_TOLERANCE
 
 
