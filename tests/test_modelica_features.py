@@ -198,7 +198,8 @@ def test_enumeration_is_a_type_definition(built):
 
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
                                   "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth",
-                                  "Slices", "IntegerInContinuous", "PreInitial", "Builtins"])
+                                  "Slices", "IntegerInContinuous", "PreInitial", "Builtins", "Thermostat",
+                                  "ForEquations"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
 
@@ -333,6 +334,30 @@ def test_slices_linspace_and_cat(built, fmi_type):
     assert np.array_equal(got("spaced", 3), [0, 0.5, 1])
     assert np.allclose(got("joined", 4), [1, 2, x, 2 * x], rtol=1e-7)
     assert np.allclose(matrix("wide", 2, 4), np.hstack([A[:, :2], [[x, 0], [0, x]]]), rtol=1e-7)
+
+
+@pytest.mark.parametrize("fmi_type, options", [("CoSimulation", {}), ("ModelExchange", {}),
+                                               ("ModelExchange", {"relative_tolerance": 1e-4})])
+def test_thermostat_at_its_thresholds(built, fmi_type, options):
+    # CVODE lands T exactly on 22 and 18: the relations there take the side T moves to
+    # (docs/fmus.md, events at thresholds); tests/test_events_at_thresholds.py has the variations
+    result = run(built("Thermostat"), fmi_type, stop_time=12.0, output_interval=0.01,
+                 output=["T", "t_off", "t_on", "setback", "both"], **options)
+    t = result["time"]
+    assert np.abs(result["T"] - np.interp(t, [0, 1, 5, 7, 11, 12], [20, 22, 18, 22, 18, 20])).max() < 3e-6
+    assert abs(result["t_off"][-1] - 7) < 1e-6 and abs(result["t_on"][-1] - 11) < 1e-6
+    assert not result["setback"][t < 6.5 - 1e-9].any() and result["setback"][t > 6.5 + 1e-9].all()
+    assert result["both"][-1] == 2
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_for_equations_with_der(built, fmi_type):
+    result = run(built("ForEquations"), fmi_type, stop_time=1.0, output_interval=0.5,
+                 output=[f"x[{i}]" for i in range(1, 5)] + ["A[1,1]", "A[2,3]"])
+    for i in range(1, 5):
+        assert abs(result[f"x[{i}]"][-1] - np.exp(-0.5 * i)) < 1e-7
+    for i, j in ((1, 1), (2, 3)):
+        assert abs(result[f"A[{i},{j}]"][-1] - np.exp(-(i + 0.1 * j))) < 1e-7
 
 
 @pytest.mark.parametrize("fmi_type", BOTH)
