@@ -6,43 +6,21 @@ switched together (0.4 s late), and so did ``0.505`` and ``0.5050001``.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
 from fmus.build import build_class
 from fmus.symbolic import _same_expression
-from tests.conftest import one_model_package
 
-MODEL = """
-  Real x(start = 99998, fixed = true);
-  Real y(start = 0, fixed = true);
-  discrete Real ta(start = -1), tb(start = -1), tc(start = -1), td(start = -1), te(start = -1);
-equation
-  der(x) = 1;
-  der(y) = 1;
-  when x >= 100000 then
-    ta = time;
-  end when;
-  when x >= 100000.4 then
-    tb = time;
-  end when;
-  when y >= 0.505 then
-    tc = time;
-  end when;
-  when y >= 0.5050001 then
-    td = time;
-  end when;
-  when y >= 0.505 then
-    te = time;
-  end when;
-"""
+FEATURES = Path(__file__).parent / "modelica" / "Features"
 
 
 @pytest.fixture(scope="module")
 def fmu(tmp_path_factory):
-    root = tmp_path_factory.mktemp("exact")
-    return build_class("P.Thresholds", one_model_package(root, "P", MODEL, "Thresholds"), root / "out").path
+    return build_class("Features.Thresholds", FEATURES, tmp_path_factory.mktemp("exact")).path
 
 
 def test_same_expression_compares_exact_values_and_symbol_identity():

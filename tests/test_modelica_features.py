@@ -198,7 +198,7 @@ def test_enumeration_is_a_type_definition(built):
 
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
                                   "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth",
-                                  "Slices", "IntegerInContinuous", "PreInitial", "Builtins", "Thermostat",
+                                  "Slices", "IntegerInContinuous", "PreInitial", "Builtins", "Thermostat", "Thresholds",
                                   "ForEquations"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
