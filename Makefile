@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all simulate test fmus bench update-references clean distclean venv
+.PHONY: all simulate test fmus bench msl update-references clean distclean venv
 
 all: simulate
 
@@ -37,6 +37,13 @@ simulate: fmus
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# The compiler's regression suite: every MSL 4.0.0 example of eight sub-libraries with a
+# reference result, built, run in CS and ME and compared in csv-compare's tube; writes
+# docs/msl.md (IP3D_MSL, IP3D_MSL_REFERENCE: where MSL and the references are). `make test`
+# runs a few of them (tests/test_msl.py, marker msl).
+msl: $(STAMP)
+	$(BIN)/python -m fmus.msl_check --workers 2
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

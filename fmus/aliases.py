@@ -106,6 +106,8 @@ class _Linear:
             return {("v", expr[1]): _ONE}, _ZERO
         if kind == "call" and expr[1] == "der" and len(expr[2]) == 1:
             arg = expr[2][0]
+            if arg[0] == "ref" and not arg[2] and arg[1] in self.constant:
+                return {}, _ZERO  # the derivative of a variable held constant
             if arg[0] == "ref" and not arg[2] and arg[1] in self.candidates:
                 return {("d", arg[1]): _ONE}, _ZERO
             return None
@@ -153,6 +155,29 @@ def _substitute(node, rewrite):
     return node
 
 
+def _has_der(node) -> bool:
+    if isinstance(node, (tuple, list)):
+        if len(node) == 3 and node[0] == "call" and node[1] == "der":
+            return True
+        return any(_has_der(item) for item in node)
+    return False
+
+
+def _bindings_with_der_as_equations(flat: FlatModel) -> FlatModel:
+    """Declaration equations with der() (MSL: ``SI.AngularVelocity w = der(phi)``) as
+    equations of the model: the back end finds states among the equations."""
+    moved = [v for v in flat.variables.values()
+             if v.binding is not None and v.variability == "continuous" and _has_der(v.binding)]
+    if not moved:
+        return flat
+    variables = dict(flat.variables)
+    equations = list(flat.equations)
+    for v in moved:
+        equations.append(Equation(("ref", v.name, ()), v.binding, v.location, f"{v.name} = ..."))
+        variables[v.name] = replace(v, binding=None)
+    return replace(flat, variables=variables, equations=equations)
+
+
 def _replace_refs(node, values):
     """``node`` with the unsubscripted refs that ``values`` maps replaced by their expressions."""
     if isinstance(node, tuple):
@@ -197,6 +222,7 @@ def merge_aliased_states(flat: FlatModel, evaluate=None) -> FlatModel:
         When two related variables both have ``fixed = true`` with start values that do not
         agree (or cannot be shown to).
     """
+    flat = _bindings_with_der_as_equations(flat)
     assigned = {s.args[0][1] for clause in flat.whens for _, statements in clause.branches
                 for s in statements if s.kind == "assign" and s.args[0][0] == "ref"}
     candidates = {v.name for v in flat.variables.values()

@@ -25,8 +25,9 @@ from pathlib import Path
 
 __all__ = ["ModelicaError", "SourceLocation", "FlatSource", "flatten", "package_files", "class_file"]
 
-# Seconds the front end may take for one class before the build gives up on it.
-FRONTEND_TIMEOUT = 300.0
+# Seconds the front end may take for one class before the build gives up on it (a first
+# class of MSL on a loaded machine can take minutes: IP3D_FRONTEND_TIMEOUT raises it).
+FRONTEND_TIMEOUT = float(os.environ.get("IP3D_FRONTEND_TIMEOUT", "300"))
 # Python recursion limit while reading and compiling a model (default 1000 allows only
 # about 300 levels of nested expressions).
 RECURSION_LIMIT = 20000

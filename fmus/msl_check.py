@@ -206,7 +206,9 @@ def check_example(example: Example, out_dir: Path) -> Outcome:
     outcome = Outcome(example.model, example.sublibrary, "refused")
     started = time.perf_counter()
     try:
-        result = build.build_class(example.model, MSL_DIR / "Modelica", out_dir, libraries=_libraries())
+        # a folder per example: three short names (Friction, ...) occur in two sub-libraries
+        result = build.build_class(example.model, MSL_DIR / "Modelica", Path(out_dir) / example.model / "fmu",
+                                   libraries=_libraries())
     except frontend.ModelicaError as error:
         outcome.stage = "rumoca" if _from_rumoca(error.message) else "back end"
         outcome.reason = _first_line(error.message)
@@ -265,17 +267,23 @@ def _check_in_worker(args) -> dict:
 
 
 def run_check(selected: list[Example], out_dir: Path, workers: int = 2, echo=print) -> list[Outcome]:
-    """Check the examples with ``workers`` processes (each keeps its own parsed MSL)."""
+    """Check the examples with ``workers`` processes (each keeps its own parsed MSL).
+
+    ``out_dir/outcomes.json`` holds the outcomes so far after each example (an interrupted
+    run keeps what it found; ``--report-only`` writes the report from it)."""
+    from concurrent.futures import as_completed
+
     out_dir.mkdir(parents=True, exist_ok=True)
     outcomes = []
-    # examples in order: a worker's first one pays for parsing the library
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        for data in pool.map(_check_in_worker, [(e, str(out_dir)) for e in selected]):
-            outcome = Outcome(**data)
+        futures = [pool.submit(_check_in_worker, (e, str(out_dir))) for e in selected]
+        for future in as_completed(futures):
+            outcome = Outcome(**future.result())
             outcomes.append(outcome)
+            (out_dir / "outcomes.json").write_text(json.dumps([asdict(o) for o in outcomes], indent=1))
             echo(f"  {outcome.status:<9} {outcome.model}  {outcome.stage + ': ' if outcome.stage else ''}"
                  f"{outcome.reason[:160]}", flush=True)
-    return outcomes
+    return sorted(outcomes, key=lambda o: o.model)
 
 
 # what rumoca 0.10.2 alone flattens of each sub-library (issue 21's count; the denominator of the target)
@@ -298,21 +306,24 @@ def write_report(outcomes: list[Outcome], path: Path, seconds: float, workers: i
              "time, half-height 0.002 (max - min) of the reference signal in value; fmus/msl_check.py).",
              "**Verified**: CS and ME inside the tube for every signal. **Refused**: the build or a run refused it",
              "(the construct and where). **Wrong**: it ran and a signal left the tube.", "",
-             f"Run: rumoca {rumoca.version()}, {len(outcomes)} examples, {workers} workers, {seconds / 60:.1f} min wall.", "",
-             "| sub-library | examples | rumoca flattens | built | verified | refused | wrong |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
-    totals = [0] * 6
+             f"Run: rumoca {rumoca.version()}, {len(outcomes)} examples, {workers} workers"
+             + (f", {seconds / 60:.1f} min wall." if seconds == seconds else "."), "",
+             "| sub-library | examples | rumoca flattens | built | verified | refused | wrong | not run |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    totals = [0] * 7
     for name in SUBLIBRARIES:
         mine = [o for o in outcomes if o.sublibrary == name]
-        built = [o for o in mine if o.status != "refused" or o.stage in ("CS run", "ME run", "compare")]
+        built = [o for o in mine if o.status in ("verified", "wrong") or o.stage in ("CS run", "ME run", "compare")]
         row = [len(mine), RUMOCA_FLATTENS.get(name, 0), len(built), sum(o.status == "verified" for o in mine),
-               sum(o.status == "refused" for o in mine), sum(o.status == "wrong" for o in mine)]
+               sum(o.status == "refused" for o in mine), sum(o.status == "wrong" for o in mine),
+               sum(o.status == "not run" for o in mine)]
         totals = [a + b for a, b in zip(totals, row)]
         lines.append(f"| {name} | " + " | ".join(map(str, row)) + " |")
     lines.append("| **total** | " + " | ".join(f"**{v}**" for v in totals) + " |")
     flattened = totals[1]
     lines += ["", f"Verified {totals[3]} of the {flattened} examples that rumoca 0.10.2 alone flattens "
-                  f"({100 * totals[3] / flattened:.0f} %; target >= 90 %, >= 81); wrong: {totals[5]} (target 0).", "",
+                  f"({100 * totals[3] / flattened:.0f} %; target >= 90 %, >= 81); wrong: {totals[5]} (target 0)"
+                  + (f"; {totals[6]} not run (the run was ended before them)." if totals[6] else "."), "",
               "## Refusals by construct", ""]
     causes = {}
     for o in outcomes:
@@ -348,6 +359,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="build folder (default build/msl)")
     parser.add_argument("--report", type=Path, default=None, help="the report (default docs/msl.md; "
                                                                    "only a full run writes it by default)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the report from the build folder's outcomes.json (an interrupted run's)")
     parser.add_argument("--run-one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.run_one:
@@ -359,11 +372,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from ip3d.paths import WORK_ROOT
 
+    # the first class of each worker parses MSL: minutes on a loaded machine
+    os.environ.setdefault("IP3D_FRONTEND_TIMEOUT", "1200")
+
     selected = [e for e in examples() if not args.patterns or any(p in e.model for p in args.patterns)]
     if not selected:
         print("error: no example matches", file=sys.stderr)
         return 2
     out = args.out or WORK_ROOT / "build" / "msl"
+    if args.report_only:
+        saved = [Outcome(**o) for o in json.loads((out / "outcomes.json").read_text())]
+        done = {o.model for o in saved}
+        missing = [Outcome(e.model, e.sublibrary, "not run", "", "the run ended before this example")
+                   for e in selected if e.model not in done]
+        report = args.report or SOURCE / "docs" / "msl.md"
+        write_report(sorted(saved + missing, key=lambda o: o.model), report, float("nan"), args.workers)
+        print(f"wrote {report}", file=sys.stderr)
+        return 0
     started = time.perf_counter()
     print(f"MSL check: {len(selected)} examples, {args.workers} workers", file=sys.stderr)
     outcomes = run_check(selected, out, args.workers, echo=lambda *a, **k: print(*a, file=sys.stderr, **k))

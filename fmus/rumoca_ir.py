@@ -335,12 +335,18 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     if unknown:
         reader.fail(f"rumoca's flat IR has sections this back end does not know: {', '.join(unknown)}")
     for key, what in (("algorithms", "algorithm sections"), ("initial_algorithms", "initial algorithm sections"),
-                      ("record_instances", "records"), ("branches", "overconstrained connectors"),
+                      ("branches", "overconstrained connectors"),
                       ("initial_assert_equations", "asserts in initial equations")):
         if ir.get(key):
             first = ir[key][0] if isinstance(ir[key], list) else None
             span = first.get("span") if isinstance(first, dict) else None
             reader.fail(f"{what} are not supported; write them as equations", span)
+    # records: rumoca flattens an instance into its fields (dcpm.coreParameters.PRef); a record
+    # that is not flattened so, or a record-valued expression (field access, constructor), is refused
+    for name, body in (ir.get("record_instances") or {}).items():
+        if not any(v.startswith(name + ".") for v in ir["variables"]):
+            reader.fail(f"the record {name} ({body.get('type_name', '?')}) is not flattened into fields; "
+                        f"records are supported only as their fields", body.get("source_span"))
     if ir.get("is_partial"):
         reader.fail(f"{source.model} is partial: it cannot be built")
 
