@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all simulate test fmus bench update-references clean distclean venv browser
+.PHONY: all simulate test fmus bench msl update-references clean distclean venv browser
 
 all: simulate
 
@@ -38,6 +38,13 @@ simulate: fmus
 # on every core (pytest-xdist), a test file to a worker (its module fixtures built once)
 test: $(STAMP) browser
 	$(BIN)/python -m pytest -q -n auto --dist loadfile
+
+# The compiler's regression suite: every MSL 4.0.0 example of eight sub-libraries with a
+# reference result, built, run in CS and ME and compared in csv-compare's tube; writes
+# docs/msl.md (IP3D_MSL, IP3D_MSL_REFERENCE: where MSL and the references are). `make test`
+# runs a few of them (tests/test_msl.py, marker msl).
+msl: $(STAMP)
+	$(BIN)/python -m ip3d.fmus.msl_check --workers 2
 
 # The live view's browser test (tests/test_live_view_browser.py) drives Debian's chromium
 # through Playwright, which then downloads no browser; installed here only when missing.
