@@ -160,6 +160,8 @@ def measure(args, work: Path) -> dict:
     results["vision"]["previous"] = vision.time_previous(work, systems, args.repeats)
     progress("7. bridge: ip3d rig and ip3d bridge (LQR) for 5 s of real time")
     results["bridge"] = bridge_timing.run_both(5.0)
+    progress("   the same with the live view: without it, served, and with a browser on the page")
+    results["bridge_view"] = bridge_timing.run_views(5.0)
     progress("8. ip3d sweep on local Dask clusters, and the master against libcosim")
     results["sweep"] = sweep.measure(systems, args.repeats, progress)
     progress("9. hybrid FMUs: the bouncing ball's events in CS and ME, the Rig against the previous pipeline")
@@ -208,6 +210,7 @@ def format_table(results: dict, args) -> str:
     lines += [""] + cosim_master.format_part(results["cosim"], args.repeats)
     lines += [""] + vision.format_part(results["vision"], args.repeats)
     lines += [""] + bridge_timing.format_part(results["bridge"], 5.0)
+    lines += bridge_timing.format_views(results["bridge_view"], 5.0)
     lines += [""] + sweep.format_part(results["sweep"], args.repeats)
     lines += [""] + hybrid.format_part(results["hybrid"], args.repeats)
     lines += ["",

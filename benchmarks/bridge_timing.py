@@ -8,7 +8,9 @@ measured in the loop (``--vision loop``, the default), the same with one CPU-bou
 beside the rig and the bridge, in a process of their own (``--vision process``), and in
 their own process with the loop in SCHED_FIFO (``--realtime-priority 50``). The rig's own
 rates (telemetry packets and camera frames it sent per second) are printed next to the
-bridge's, to tell a slow rig from a slow bridge.
+bridge's, to tell a slow rig from a slow bridge. Then (7b) the default options without the
+live view, with ``--view`` served to no page, and with a headless Chromium on the page for
+the whole run: the loop's figures side by side, and the page's plot frames per second.
 """
 from __future__ import annotations
 
@@ -65,12 +67,14 @@ def _rig_rates(figures: dict, rig_out: str) -> None:
 
 
 def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "loop", priority="auto",
-               hog: bool = False) -> dict:
+               hog: bool = False, view: str = "") -> dict:
     """One bridge run against a fresh virtual rig; the figures it and the rig printed.
 
     ``hog``: a CPU-bound process (a busy loop) runs beside them for the whole run;
     ``priority``: the ``--realtime-priority`` of both (the default ``auto``: SCHED_FIFO where
-    permitted; 0: the normal class, as for a user without the permission).
+    permitted; 0: the normal class, as for a user without the permission); ``view``:
+    "served" runs the bridge with ``--view`` (the server, no page), "browser" also keeps a
+    headless Chromium on the page for the whole run (its plot frames per second are kept).
     """
     import numpy as np
 
@@ -82,13 +86,18 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
         folder = Path(folder)
         calibrate(render_calibration_sheet(Camera(), rng=np.random.default_rng(1))).save(folder / "calibration.json")
         with virtual_rig(folder, seconds, hog, priority) as (endpoints, rig_log):
-            out = subprocess.run([sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
-                                  endpoints["camera"], "--fmu", str(FMU_DIR / f"{fmu}.fmu"),
-                                  "--calibration", str(folder / "calibration.json"), "--duration", str(seconds),
-                                  "--vision", vision, "--realtime-priority", str(priority)],
-                                 cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=seconds + 60).stdout
+            command = [sys.executable, "-m", "ip3d.cli", "bridge", "--rig", endpoints["udp"], "--camera",
+                       endpoints["camera"], "--fmu", str(FMU_DIR / f"{fmu}.fmu"),
+                       "--calibration", str(folder / "calibration.json"), "--duration", str(seconds),
+                       "--vision", vision, "--realtime-priority", str(priority)]
+            page = (float("nan"), float("nan"))
+            if view:
+                out, page = _run_with_view(command + ["--view", "127.0.0.1:0"], seconds, view == "browser")
+            else:
+                out = subprocess.run(command, cwd=SOURCE_ROOT, capture_output=True, text=True,
+                                     timeout=seconds + 60).stdout
         rig_out = rig_log.read_text()
-    figures = {"output": out, "rig_output": rig_out}
+    figures = {"output": out, "rig_output": rig_out, "page_fps": page[0], "page_cpu_ms": page[1] * 1e3}
     for key, pattern in (("cycles", r"(\d+) cycles"), ("p50", r"period p50 ([\d.]+) ms"), ("p99", r"p99 ([\d.]+) ms, max"),
                          ("max", r"max ([\d.]+) ms"), ("misses", r"(\d+) deadline misses"),
                          ("latency_p50", r"sensor-to-command p50 ([\d.]+) ms"),
@@ -103,6 +112,82 @@ def run_bridge(seconds: float = 5.0, fmu: str = "LQRController", vision: str = "
     figures["refused"] = "not permitted" in out and priority != "auto"
     figures["fifo"] = "SCHED_FIFO at priority" in out
     return figures
+
+
+CHROMIUM = "/usr/bin/chromium"  # Debian's (make bench installs it when missing)
+
+
+def _run_with_view(command: list, seconds: float, browser: bool) -> tuple[str, float]:
+    """Run the bridge ``command`` (with ``--view``); with ``browser``, a headless Chromium
+    opens the page as soon as it is served and stays on it until the run ends. Returns the
+    bridge's output and the page's plot frames per second over the run (NaN without a page)."""
+    import queue
+    import threading
+
+    lines: queue.Queue = queue.Queue()
+    output: list = []
+
+    def read(stream):
+        for line in stream:
+            output.append(line)
+            lines.put(line)
+
+    if not browser:
+        process = subprocess.Popen(command, cwd=SOURCE_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   text=True)
+        out, _ = process.communicate(timeout=seconds + 60)
+        return out, (float("nan"), float("nan"))
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
+        process = subprocess.Popen(command, cwd=SOURCE_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   text=True)
+        threading.Thread(target=read, args=(process.stdout,), daemon=True).start()
+        try:
+            deadline = time.monotonic() + 60
+            url = None
+            while url is None and time.monotonic() < deadline and process.poll() is None:
+                try:
+                    match = re.search(r"live view at (http://\S+)", lines.get(timeout=0.2))
+                except queue.Empty:
+                    continue
+                url = match.group(1) if match else None
+            fps = cpu_per_frame = float("nan")
+            if url is not None:
+                page = chromium.new_page(viewport={"width": 1280, "height": 800})
+                page.goto(url)
+                began, drawn, cpu = time.monotonic(), page.evaluate("ip3dView.drawn"), _browser_cpu()
+                while process.poll() is None:
+                    last = page.evaluate("[ip3dView.drawn, ip3dView.closed]")
+                    if last[1]:
+                        break
+                    if last[0] > drawn:
+                        fps = (last[0] - drawn) / (time.monotonic() - began)
+                        cpu_per_frame = (_browser_cpu() - cpu) / (last[0] - drawn)
+                    page.wait_for_timeout(200)
+            process.wait(seconds + 60)
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+            chromium.close()
+    return "".join(output), (fps, cpu_per_frame)
+
+
+def _browser_cpu() -> float:
+    """CPU time [s] the browser's processes (this process's chromium descendants) used so far."""
+    import psutil
+
+    total = 0.0
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if "chromium" in child.name() or "chrome" in child.name():
+                times = child.cpu_times()
+                total += times.user + times.system
+        except psutil.Error:  # a process that ended meanwhile
+            pass
+    return total
 
 
 def run_bare(seconds: float = 5.0, language: str = "python", exe: Path | None = None, fifo_priority: int = 0,
@@ -154,6 +239,41 @@ FLOORS = (("bare C", "c", 0, False), ("bare C, FIFO", "c", 50, False), ("bare C,
           ("bare Python", "python", 0, False))
 """(label, language, SCHED_FIFO priority or 0, /dev/cpu_dma_latency held at 0): the loops that
 only receive the camera stream while they wait (the machine's floor)."""
+
+
+VIEWS = (("no view", ""), ("view, no page", "served"), ("view + browser", "browser"))
+"""(label, how the live view runs beside the default options): without it, served to no one,
+and with a headless Chromium on the page for the whole run."""
+
+
+def run_views(seconds: float = 5.0) -> dict:
+    """The default options without the live view, with it served and with a browser on it,
+    one after the other (the same machine state, side by side)."""
+    return {label: run_bridge(seconds, view=view) for label, view in VIEWS}
+
+
+def format_views(runs: dict, seconds: float) -> list[str]:
+    """The table of :func:`run_views`: the loop's figures with and without a browser attached."""
+    def cell(f, key):
+        return f"{f[key]:17.3f}" if f[key] == f[key] else f"{'-':>17}"
+
+    labels = [label for label, _ in VIEWS]
+    lines = [f"7b. The live view (ip3d bridge --view) beside the loop: the default options, {seconds:g} s at 1 kHz",
+             f"  {'ms':<32}" + "".join(f"{label:>17}" for label in labels)]
+    for label, key in (("loop period p50", "p50"), ("loop period p99", "p99"), ("loop period max", "max"),
+                       ("sensor-to-command latency p50", "latency_p50"),
+                       ("sensor-to-command latency p99", "latency_p99"), ("late cycles (> 1.5 ms) [%]", "late_pct"),
+                       ("page: plot frames per second", "page_fps"),
+                       ("page: browser CPU per frame", "page_cpu_ms")):
+        lines.append(f"  {label:<32}" + "".join(cell(runs[name], key) for name in labels))
+    for name in labels:
+        f = runs[name]
+        lines.append(f"  {name:<18} deadline misses: {f['misses']:.0f} of {f['cycles']:.0f} cycles "
+                     f"({f['late_pct']:.2f} %); rod kept up: {'yes' if f['ok'] else 'NO'}")
+    lines.append(f"  (machine load when this part ran: {os.getloadavg()[0]:.2f}; the page's frame rate is headless "
+                 "Chromium's, drawing in software: 30 frames/s take 30 x its CPU per frame)"
+                 if hasattr(os, "getloadavg") else "")
+    return lines + [""]
 
 
 def run_both(seconds: float = 5.0) -> dict:

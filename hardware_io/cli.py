@@ -90,13 +90,14 @@ def run_rig(args) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     from cosim.blocks import BlockError
+    from cosim.files import OutputError
 
     try:
         return rig.serve()
     except OptionError as error:  # --view's address refused (in use): before the rig served
         print(f"error: {error}", file=sys.stderr)
         return 2
-    except (OSError, ValueError, BlockError) as error:  # a port in use, the plant refusing a parameter
+    except (OSError, ValueError, BlockError, OutputError) as error:  # a port in use, the plant refusing a parameter
         print(f"error: virtual rig: {error}", file=sys.stderr)
         return 1
 

@@ -599,8 +599,11 @@ class VirtualRig:
         """Say where the rig listens, and write ``--ready-file``."""
         LOG.info(f"virtual rig: protocol on {ready['udp']}" + (f" and {ready['serial']}" if ready["serial"] else "")
                  + (f", camera on {ready['camera']}" if self.renderer else ""))
-        if self.config.ready_file:
-            Path(self.config.ready_file).write_text(json.dumps(ready))
+        if self.config.ready_file:  # whole or not at all: a reader polls for the file and reads it at once
+            from cosim.files import atomic_write
+
+            with atomic_write(Path(self.config.ready_file), "ready file") as partial:
+                Path(partial).write_text(json.dumps(ready))
 
     def run(self, stopped) -> None:
         """The real-time loop of an opened rig, until ``stopped()`` is true or ``duration``

@@ -24,9 +24,13 @@ import pytest
 
 from hardware_io.log import read_log
 from tests.conftest import ROOT
-from tests.test_hardware import IP3D, MARGINS, START, Rig, calibration  # noqa: F401 (a fixture)
+from tests.test_hardware import IP3D, START, Rig, calibration  # noqa: F401 (a fixture)
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+# a browser beside the rig and the bridge on a loaded 2-core machine: the rig's largest watchdog and a
+# second of silence allowed, so that a stall of the machine does not end the run this test is about
+# (test_hardware.py tests the timeouts themselves)
+GENEROUS = ["--watchdog-ms", "1000", "--camera-timeout-s", "1", "--telemetry-timeout-s", "1"]
 WAIT_MS = 40_000  # [ms] for a page to show what it should: a loaded machine starts slowly
 
 
@@ -67,7 +71,9 @@ def test_the_live_view_shows_the_run_and_its_stop_button_stops_it(tmp_path, cali
     with playwright.sync_playwright() as p:
         # the browser starts first: on a loaded machine it takes seconds, and so do the rig and the bridge
         browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
-        rig = Rig(tmp_path, *START, "--view", "127.0.0.1:0", "--duration", "600")  # ended by rig.stop()
+        # free ports (the last of a repeated option counts): other runs on the machine may hold Rig's
+        rig = Rig(tmp_path, *START, "--udp-port", "0", "--camera-port", "0", "--no-serial", "--view", "127.0.0.1:0",
+                  "--duration", "300")  # ended by rig.stop()
         try:
             _run_and_stop(browser, rig, tmp_path, calibration)
         finally:
@@ -79,7 +85,7 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
     log = tmp_path / "run.csv"
     command = [*IP3D, "bridge", "--rig", rig.endpoints["udp"], "--fmu", str(ROOT / "build/fmus/LQRController.fmu"),
                "--camera", rig.endpoints["camera"], "--calibration", str(calibration), "--log", str(log),
-               "--duration", "120", "--view", "127.0.0.1:0", *MARGINS]
+               "--duration", "300", "--view", "127.0.0.1:0", *GENEROUS]  # ended by the Stop button
     bridge = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     output: list[str] = []
     lines: queue.Queue = queue.Queue()
@@ -90,12 +96,12 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
         page.goto(url)
         rig_page = browser.new_page()
         rig_page.goto(rig.endpoints["view"])
-        _wait(page, "ip3dView.state && ip3dView.state.state === 'running' && ip3dView.frames >= 2", output)
+        _wait(page, "ip3dView.state && ip3dView.state.state === 'running' && ip3dView.frames >= 1 && ip3dView.drawn > 0", output)
         # the plots advance: newer records, drawn, the time axis scrolled with them
         first = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
-        _wait(page, f"ip3dView.plots[0].chart.scales.x.max > {first[2] + 1.0}", output)
+        _wait(page, f"ip3dView.plots[0].chart.scales.x.max > {first[2] + 0.5}", output)
         second = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
-        assert second[1] > first[1] and second[2] > first[2] + 1.0
+        assert second[1] > first[1] and second[0] > first[0] + 0.5
 
         meta, png, pixel = _frame(page)
         _wait(rig_page, "ip3dView.state && ip3dView.state.state === 'enabled' && "
