@@ -629,6 +629,8 @@ class Bridge:
             self.receive(WAIT_POLL_S, clock() - self.start)
             if self.camera is not None:
                 self.take_frames(clock() - self.start)
+            if self.view is not None and self.view.stop_asked():
+                self.stop_requested = "the view's Stop button"
             if self.stop_requested:
                 raise BridgeStop(f"stopped by {self.stop_requested} before the start", ok=True)
         if self.telemetry is None:

@@ -109,7 +109,9 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
         if os.environ.get("IP3D_SCREENSHOT"):
             page.screenshot(path=os.environ["IP3D_SCREENSHOT"])
 
-        page.click("#stop")
+        # the button's click event (a pointer click first waits for the page to be idle and stable,
+        # which a loaded machine's software-drawn page may not be within seconds)
+        page.dispatch_event("#stop", "click", timeout=WAIT_MS)
         bridge.wait(30)
         _wait(page, "ip3dView.closed", output)
         shown = page.evaluate("ip3dView.state")
@@ -139,11 +141,15 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
 
 def _frame(page):
     """The newest frame the page shows: its detection (``meta``), the PNG it received and the
-    grey level the canvas shows at the detected sphere's centre."""
+    canvas's pixels (RGBA) around the detected sphere's centre."""
     return page.evaluate("""async () => {
         const meta = ip3dView.frameMeta, blob = ip3dView.frameBlob;  // taken together, before any await
         const g = document.getElementById("frame").getContext("2d");
-        const pixel = Array.from(g.getImageData(Math.round(meta.u / meta.step), Math.round(meta.v / meta.step), 1, 1).data);
+        const pixel = [];  // 8 points 5 px around the centre: within the sphere, mostly clear of the drawn axes
+        for (let k = 0; k < 8; k++) {
+          const u = meta.u / meta.step + 5 * Math.cos(k * Math.PI / 4), v = meta.v / meta.step + 5 * Math.sin(k * Math.PI / 4);
+          pixel.push(Array.from(g.getImageData(Math.round(u), Math.round(v), 1, 1).data));
+        }
         const bytes = new Uint8Array(await blob.arrayBuffer());
         let text = ""; for (const b of bytes) text += String.fromCharCode(b);
         return [meta, btoa(text), pixel];
@@ -160,7 +166,8 @@ def _sphere_where_the_log_says(meta, png, pixel, data, calibration_path):
     assert image.shape == (600, 800) and meta["found"] and meta["step"] == 1
     found = SphereDetector().detect(image)  # a detector of our own, on the pixels the page got
     assert found.found and abs(found.u - meta["u"]) < 0.5 and abs(found.v - meta["v"]) < 0.5
-    assert min(pixel[:3]) > 150  # the canvas shows the bright sphere there
+    # the canvas shows the frame's bright grey sphere there (an axis drawn over it colours a few points)
+    assert sum(r == g == b and r > 150 for r, g, b, _ in pixel) >= 5, pixel
     # the log's row that measured this frame: the frame's arrival is its time minus its age
     seen = data["time"] - data["frame_age"]
     row = int(np.argmin(np.abs(seen - meta["t"])))

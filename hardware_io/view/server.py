@@ -41,6 +41,7 @@ HISTORY_S = 10.0  # [s] of records a page gets when it connects
 HISTOGRAM_BIN_S = 1e-5  # [s] the resolution of the period and latency percentiles
 HISTOGRAM_MAX_S = 0.5  # [s] the largest period or latency told apart (longer ones count in the last bin)
 FRAME_POLL_S = 0.1  # [s] how often a new camera frame is looked for
+CLOSING_S = 3.0  # [s] the pages have after the run to take what is left (within LiveView's SERVER_EXIT_S)
 
 STATIC = {  # path -> (package resource, content type)
     "/": ("page/index.html", "text/html; charset=utf-8"),
@@ -103,6 +104,7 @@ class Hub:
         self.state_number = 0
         self.frame = None  # (number, meta, png)
         self.closed = False
+        self.pages = 0  # pages connected now
 
     def poll(self) -> None:
         """Take what the loop wrote since the last poll."""
@@ -202,6 +204,7 @@ def make_app(hub: Hub):
             return
         await send({"type": "websocket.accept"})
         listener = asyncio.create_task(_listen(receive))
+        hub.pages += 1
         try:
             await send_text(send, {"type": "layout", **hub.layout})
             sent_batch, sent_state, sent_frame = 0, 0, 0
@@ -228,6 +231,7 @@ def make_app(hub: Hub):
         except (OSError, RuntimeError):  # the page went away while we sent
             return
         finally:
+            hub.pages -= 1
             listener.cancel()
 
     async def _listen(receive):
@@ -272,7 +276,10 @@ async def _pump(hub: Hub, server, parent: int) -> None:
             hub.closed = True
         await asyncio.sleep(1 / POLL_HZ)
     hub.poll_frame()
-    await asyncio.sleep(0.5)  # the pages' tasks send the last records and "closed"
+    # the pages get the last records, the stop's state and "closed" (a slow page's backlog first)
+    last = loop.time() + CLOSING_S
+    while hub.pages and loop.time() < last:
+        await asyncio.sleep(0.05)
     server.should_exit = True
 
 
