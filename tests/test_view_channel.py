@@ -14,7 +14,7 @@ import pytest
 from hardware_io.options import OptionError
 from hardware_io.view import parse_address
 from hardware_io.view.channel import ViewChannel, ViewReader
-from hardware_io.view.server import HISTOGRAM_BIN_S, Histogram, Hub
+from hardware_io.view.server import HISTOGRAM_BIN_S, PLOT_RATE_HZ, Histogram, Hub
 from tests.conftest import ROOT
 
 COLUMNS = ["time", "period", "deadline_miss", "sensor_to_command", "psi_m"]
@@ -93,7 +93,7 @@ def test_the_hub_counts_every_record_and_thins_only_what_it_plots():
     expected = np.percentile(periods[1:], 99)  # the first record's period is not one (no cycle before it)
     assert abs(stats["period_p99_ms"] / 1e3 - expected) <= 2 * HISTOGRAM_BIN_S
     times = [t for _, batch in hub.batches for t in batch[0]]
-    assert len(times) == 600 and times == sorted(times)  # 200 per second of the 3 s
+    assert len(times) == 3 * PLOT_RATE_HZ and times == sorted(times)  # PLOT_RATE_HZ a second of the 3 s
     channel.close()
 
 
