@@ -31,7 +31,7 @@ CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 # second of silence allowed, so that a stall of the machine does not end the run this test is about
 # (test_hardware.py tests the timeouts themselves)
 GENEROUS = ["--watchdog-ms", "1000", "--camera-timeout-s", "1", "--telemetry-timeout-s", "1"]
-WAIT_MS = 40_000  # [ms] for a page to show what it should: a loaded machine starts slowly
+WAIT_MS = 60_000  # [ms] for a page to show what it should: at load 20 a page took 30 s to load
 
 
 def _lines(stream, into: queue.Queue, kept: list) -> None:
@@ -58,9 +58,9 @@ def _wait(page, expression: str, output: list) -> None:
     """Wait for ``expression`` to hold in ``page`` (checked every 250 ms); on a timeout the
     failure says what the page and the bridge showed."""
     try:
-        page.wait_for_function(expression, timeout=WAIT_MS, polling=250)
+        page.wait_for_function(f"window.ip3dView !== undefined && ({expression})", timeout=WAIT_MS, polling=250)
     except Exception as error:  # playwright's TimeoutError
-        shown = page.evaluate("[ip3dView.state, ip3dView.lastTime, ip3dView.drawn, ip3dView.frames]")
+        shown = page.evaluate("window.ip3dView && [ip3dView.state, ip3dView.lastTime, ip3dView.drawn, ip3dView.frames]")
         raise AssertionError(f"{expression!r} did not hold within {WAIT_MS} ms ({type(error).__name__}); the page "
                              f"showed {shown}; the bridge said:\n{''.join(output)}") from None
 
@@ -93,9 +93,9 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
     try:
         url = _wait_for_line(lines, r"live view at (http://\S+)", bridge).group(1)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
-        page.goto(url)
+        page.goto(url, wait_until="commit", timeout=WAIT_MS)  # the scripts load meanwhile; _wait sees them
         rig_page = browser.new_page()
-        rig_page.goto(rig.endpoints["view"])
+        rig_page.goto(rig.endpoints["view"], wait_until="commit", timeout=WAIT_MS)
         _wait(page, "ip3dView.state && ip3dView.state.state === 'running' && ip3dView.frames >= 1 && ip3dView.drawn > 0", output)
         # the plots advance: newer records, drawn, the time axis scrolled with them
         first = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
