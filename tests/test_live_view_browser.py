@@ -94,18 +94,17 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
         url = _wait_for_line(lines, r"live view at (http://\S+)", bridge).group(1)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(url, wait_until="commit", timeout=WAIT_MS)  # the scripts load meanwhile; _wait sees them
-        rig_page = browser.new_page()
-        rig_page.goto(rig.endpoints["view"], wait_until="commit", timeout=WAIT_MS)
-        _wait(page, "ip3dView.state && ip3dView.state.state === 'running' && ip3dView.frames >= 1 && ip3dView.drawn > 0", output)
+        _wait(page, "ip3dView.state && ip3dView.state.state === 'running' && ip3dView.frames >= 1 && "
+                    "ip3dView.drawn > 0", output)
         # the plots advance: newer records, drawn, the time axis scrolled with them
         first = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
         _wait(page, f"ip3dView.plots[0].chart.scales.x.max > {first[2] + 0.5}", output)
         second = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
         assert second[1] > first[1] and second[0] > first[0] + 0.5
 
+        # a frame measured in the loop (frames before it, while the bridge waited for the start, are not logged)
+        _wait(page, "ip3dView.frameMeta !== null && ip3dView.frameMeta.t > ip3dView.data[0][0]", output)
         meta, png, pixel = _frame(page)
-        _wait(rig_page, "ip3dView.state && ip3dView.state.state === 'enabled' && "
-                                   "ip3dView.lastTime !== null", output)
         if os.environ.get("IP3D_SCREENSHOT"):
             page.screenshot(path=os.environ["IP3D_SCREENSHOT"])
 
@@ -115,9 +114,13 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
         bridge.wait(30)
         _wait(page, "ip3dView.closed", output)
         shown = page.evaluate("ip3dView.state")
-        # the rig: its drives disabled and at 0 V, by DISABLE (not its watchdog)
+        # the rig: its drives disabled and at 0 V, by DISABLE (not its watchdog). Its page, opened now,
+        # gets the last 10 s of the rig's records (they end when the rod, no longer held, has fallen)
+        rig_page = browser.new_page()
+        rig_page.goto(rig.endpoints["view"], wait_until="commit", timeout=WAIT_MS)
         enabled = "ip3dView.data[ip3dView.layout.sent.indexOf('enabled')]"
-        _wait(rig_page, f"{enabled}[{enabled}.length - 1] === 0", output)
+        _wait(rig_page, f"ip3dView.data !== null && {enabled}.length > 0 && {enabled}[{enabled}.length - 1] === 0",
+              output)
         applied = rig_page.evaluate("[ip3dView.layout.sent, ip3dView.data]")
     finally:
         if bridge.poll() is None:
