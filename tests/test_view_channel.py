@@ -55,6 +55,9 @@ def test_the_stop_flag_the_state_and_a_frame_pass_between_the_sides():
     assert reader.state()["reason"] == "end of the run (5 s)"
     image = np.random.default_rng(1).integers(0, 255, (600, 800), dtype=np.uint8)
     channel.offer_frame(1.0, image, True, 400.5, 300.25, (360, 441, 260, 341))
+    assert reader.frame() is None  # no page watching: the loop copies no frame
+    reader.watched(1)
+    channel.offer_frame(1.0, image, True, 400.5, 300.25, (360, 441, 260, 341))
     channel.offer_frame(1.1, image * 0, False, math.nan, math.nan)  # within FRAME_INTERVAL_S: not taken
     meta, shown = reader.frame()
     assert (meta["t"], meta["found"], meta["u"], meta["v"], meta["step"]) == (1.0, True, 400.5, 300.25, 1)
@@ -68,6 +71,7 @@ def test_the_stop_flag_the_state_and_a_frame_pass_between_the_sides():
 def test_a_frame_larger_than_the_slot_is_shown_subsampled():
     channel = ViewChannel(COLUMNS)
     reader = ViewReader(channel.fd)
+    reader.watched(1)
     image = np.zeros((2160, 3840), np.uint8)
     image[::2, ::2] = 7
     channel.offer_frame(0.0, image, False, math.nan, math.nan)

@@ -36,7 +36,7 @@ MESSAGES_KEPT = 40  # message lines kept for the page
 
 # the header's int64 slots
 _MAGIC, _COLUMNS, _CAPACITY, _HEAD, _STOP, _CLOSING, _TEXT_SEQ, _TEXT_LENGTH, _FRAME_SEQ, _FRAME_H, _FRAME_W, \
-    _FRAME_STEP = range(12)
+    _FRAME_STEP, _WATCHED = range(13)
 HEADER_SLOTS = 16
 FRAME_META = 8  # float64: time [s], found, u, v [px], window u0, u1, v0, v1 [px] (NaN: none)
 
@@ -111,8 +111,9 @@ class ViewChannel:
         return bool(self._map.header[_STOP])
 
     def wants_frame(self, t: float) -> bool:
-        """True when a frame at ``t`` [s] is due (one every :data:`FRAME_INTERVAL_S`)."""
-        return t - self._last_frame >= FRAME_INTERVAL_S
+        """True when a frame at ``t`` [s] is due: a page is watching (the server says so) and
+        the last frame is :data:`FRAME_INTERVAL_S` old. No page, no copy."""
+        return bool(self._map.header[_WATCHED]) and t - self._last_frame >= FRAME_INTERVAL_S
 
     def offer_frame(self, t: float, image: np.ndarray, found: bool, u: float, v: float, window=None) -> None:
         """Hand a camera frame (2-D uint8) seen at ``t`` [s] to the view if one is due
@@ -236,6 +237,10 @@ class ViewReader:
     def ask_stop(self) -> None:
         """Ask the loop for its normal stop."""
         self._map.header[_STOP] = 1
+
+    def watched(self, pages: int) -> None:
+        """Tell the loop how many pages are watching (none: it hands over no frames)."""
+        self._map.header[_WATCHED] = pages
 
     @property
     def closing(self) -> bool:

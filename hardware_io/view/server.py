@@ -209,6 +209,7 @@ def make_app(hub: Hub):
         flow = {"sent": 0, "acked": 0}  # records and frames sent to this page, and taken by it
         listener = asyncio.create_task(_listen(receive, flow))
         hub.pages += 1
+        hub.reader.watched(hub.pages)
         try:
             await send_text(send, {"type": "layout", **hub.layout})
             sent_batch, sent_state, sent_frame = 0, 0, 0
@@ -241,6 +242,7 @@ def make_app(hub: Hub):
             return
         finally:
             hub.pages -= 1
+            hub.reader.watched(hub.pages)
             listener.cancel()
 
     async def _listen(receive, flow):
