@@ -17,8 +17,9 @@ The stream (one WebSocket per page, ``/stream``), JSON text messages:
 - ``closed``: the run is over (the last records and state were sent before it).
 
 The page sends ``{"stop": true}`` for the Stop button (``POST /stop`` does the same) and
-``{"ack": N}`` when it has taken the N-th records or frame message: at most
-:data:`IN_FLIGHT` are on the way to a page, so a slow page falls behind by no more.
+``{"took": "records" or "frames", "count": N}`` when it has taken the N-th of them: at
+most :data:`IN_FLIGHT` records messages and one frame are on the way to a page, so a slow
+page falls behind by no more (each has its own budget: records cannot starve frames).
 """
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ HISTORY_S = 10.0  # [s] of records a page gets when it connects
 HISTOGRAM_BIN_S = 1e-5  # [s] the resolution of the period and latency percentiles
 HISTOGRAM_MAX_S = 0.5  # [s] the largest period or latency told apart (longer ones count in the last bin)
 FRAME_POLL_S = 0.1  # [s] how often a new camera frame is looked for
-IN_FLIGHT = 2  # records or frame messages sent to a page and not yet acknowledged by it
+IN_FLIGHT = 2  # records messages sent to a page and not yet acknowledged by it (frames: 1)
 CLOSING_S = 3.0  # [s] the pages have after the run to take what is left (within LiveView's SERVER_EXIT_S)
 
 STATIC = {  # path -> (package resource, content type)
@@ -206,7 +207,7 @@ def make_app(hub: Hub):
         if message["type"] != "websocket.connect":
             return
         await send({"type": "websocket.accept"})
-        flow = {"sent": 0, "acked": 0}  # records and frames sent to this page, and taken by it
+        flow = dict.fromkeys(("records", "records_taken", "frames", "frames_taken"), 0)  # sent, and taken by the page
         listener = asyncio.create_task(_listen(receive, flow))
         hub.pages += 1
         hub.reader.watched(hub.pages)
@@ -216,21 +217,21 @@ def make_app(hub: Hub):
             while True:
                 # a page gets records and frames as fast as it takes them (it acknowledges each):
                 # a slow one gets fewer, larger batches instead of a backlog that delays its Stop
-                ready = flow["sent"] - flow["acked"] < IN_FLIGHT
+                ready = flow["records"] - flow["records_taken"] < IN_FLIGHT
                 batches = [rows for number, rows in hub.batches if number > sent_batch] if ready else []
                 if batches:
                     sent_batch = hub.batches[-1][0]
                     columns = [sum((rows[i] for rows in batches), []) for i in range(len(hub.layout["sent"]))]
                     await send_text(send, {"type": "records", "columns": columns, "stats": hub.stats()})
-                    flow["sent"] += 1
+                    flow["records"] += 1
                 if hub.state_number != sent_state:
                     sent_state = hub.state_number
                     await send_text(send, {"type": "state", **hub.state})
-                if hub.frame is not None and hub.frame[0] != sent_frame and flow["sent"] - flow["acked"] < IN_FLIGHT:
+                if hub.frame is not None and hub.frame[0] != sent_frame and flow["frames"] - flow["frames_taken"] < 1:
                     sent_frame, meta, png = hub.frame
                     await send_text(send, {"type": "frame", **meta})
                     await send({"type": "websocket.send", "bytes": png})
-                    flow["sent"] += 1
+                    flow["frames"] += 1
                 if hub.closed:
                     await send_text(send, {"type": "closed", "stats": hub.stats()})
                     break
@@ -258,8 +259,10 @@ def make_app(hub: Hub):
                     continue
                 if isinstance(asked, dict) and asked.get("stop") is True:
                     hub.reader.ask_stop()
-                elif isinstance(asked, dict) and isinstance(asked.get("ack"), int):
-                    flow["acked"] = max(flow["acked"], asked["ack"])
+                elif isinstance(asked, dict) and asked.get("took") in ("records", "frames") and \
+                        isinstance(asked.get("count"), int):
+                    key = asked["took"] + "_taken"
+                    flow[key] = max(flow[key], asked["count"])
 
     return app
 

@@ -14,14 +14,17 @@ const socket = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://
 socket.binaryType = "arraybuffer";
 let pendingFrame = null;
 let dirty = false;
-let taken = 0;  // records and frame messages taken: acknowledged, so the server sends the next
-function ack() { taken++; if (socket.readyState === WebSocket.OPEN) socket.send(JSON.stringify({ack: taken})); }
+const taken = {records: 0, frames: 0};  // messages taken: acknowledged, so the server sends the next
+function ack(kind) {
+  taken[kind]++;
+  if (socket.readyState === WebSocket.OPEN) socket.send(JSON.stringify({took: kind, count: taken[kind]}));
+}
 
 socket.onmessage = (event) => {
-  if (typeof event.data !== "string") { showFrame(pendingFrame, event.data).finally(ack); return; }
+  if (typeof event.data !== "string") { showFrame(pendingFrame, event.data).finally(() => ack("frames")); return; }
   const message = JSON.parse(event.data);
   if (message.type === "layout") setUp(message);
-  else if (message.type === "records") { addRecords(message); ack(); }
+  else if (message.type === "records") { addRecords(message); ack("records"); }
   else if (message.type === "state") showState(message);
   else if (message.type === "frame") pendingFrame = message;
   else if (message.type === "closed") { showFigures(message.stats); closed("the run is over"); }
