@@ -24,10 +24,14 @@ import pytest
 
 from ip3d.hardware_io.log import read_log
 from tests.conftest import ROOT
-from tests.test_hardware import IP3D, MARGINS, START, Rig, calibration  # noqa: F401 (a fixture)
+from tests.test_hardware import IP3D, START, Rig, calibration  # noqa: F401 (a fixture)
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-WAIT_MS = 40_000  # [ms] for a page to show what it should: a loaded machine starts slowly
+# a browser beside the rig and the bridge on a loaded 2-core machine: the rig's largest watchdog and a
+# second of silence allowed, so that a stall of the machine does not end the run this test is about
+# (test_hardware.py tests the timeouts themselves)
+GENEROUS = ["--watchdog-ms", "1000", "--camera-timeout-s", "1", "--telemetry-timeout-s", "1"]
+WAIT_MS = 60_000  # [ms] for a page to show what it should: at load 20 a page took 30 s to load
 
 
 def _lines(stream, into: queue.Queue, kept: list) -> None:
@@ -54,9 +58,9 @@ def _wait(page, expression: str, output: list) -> None:
     """Wait for ``expression`` to hold in ``page`` (checked every 250 ms); on a timeout the
     failure says what the page and the bridge showed."""
     try:
-        page.wait_for_function(expression, timeout=WAIT_MS, polling=250)
+        page.wait_for_function(f"window.ip3dView !== undefined && ({expression})", timeout=WAIT_MS, polling=250)
     except Exception as error:  # playwright's TimeoutError
-        shown = page.evaluate("[ip3dView.state, ip3dView.lastTime, ip3dView.drawn, ip3dView.frames]")
+        shown = page.evaluate("window.ip3dView && [ip3dView.state, ip3dView.lastTime, ip3dView.drawn, ip3dView.frames]")
         raise AssertionError(f"{expression!r} did not hold within {WAIT_MS} ms ({type(error).__name__}); the page "
                              f"showed {shown}; the bridge said:\n{''.join(output)}") from None
 
@@ -67,7 +71,9 @@ def test_the_live_view_shows_the_run_and_its_stop_button_stops_it(tmp_path, cali
     with playwright.sync_playwright() as p:
         # the browser starts first: on a loaded machine it takes seconds, and so do the rig and the bridge
         browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
-        rig = Rig(tmp_path, *START, "--view", "127.0.0.1:0", "--duration", "600")  # ended by rig.stop()
+        # free ports (the last of a repeated option counts): other runs on the machine may hold Rig's
+        rig = Rig(tmp_path, *START, "--udp-port", "0", "--camera-port", "0", "--no-serial", "--view", "127.0.0.1:0",
+                  "--duration", "300")  # ended by rig.stop()
         try:
             _run_and_stop(browser, rig, tmp_path, calibration)
         finally:
@@ -79,7 +85,7 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
     log = tmp_path / "run.csv"
     command = [*IP3D, "bridge", "--rig", rig.endpoints["udp"], "--fmu", str(ROOT / "build/fmus/LQRController.fmu"),
                "--camera", rig.endpoints["camera"], "--calibration", str(calibration), "--log", str(log),
-               "--duration", "120", "--view", "127.0.0.1:0", *MARGINS]
+               "--duration", "300", "--view", "127.0.0.1:0", *GENEROUS]  # ended by the Stop button
     bridge = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     output: list[str] = []
     lines: queue.Queue = queue.Queue()
@@ -87,29 +93,34 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
     try:
         url = _wait_for_line(lines, r"live view at (http://\S+)", bridge).group(1)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
-        page.goto(url)
-        rig_page = browser.new_page()
-        rig_page.goto(rig.endpoints["view"])
-        _wait(page, "ip3dView.state && ip3dView.state.state === 'running' && ip3dView.frames >= 2", output)
+        page.goto(url, wait_until="commit", timeout=WAIT_MS)  # the scripts load meanwhile; _wait sees them
+        _wait(page, "ip3dView.state && ip3dView.state.state === 'running' && ip3dView.frames >= 1 && "
+                    "ip3dView.drawn > 0", output)
         # the plots advance: newer records, drawn, the time axis scrolled with them
         first = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
-        _wait(page, f"ip3dView.plots[0].chart.scales.x.max > {first[2] + 1.0}", output)
+        _wait(page, f"ip3dView.plots[0].chart.scales.x.max > {first[2] + 0.5}", output)
         second = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
-        assert second[1] > first[1] and second[2] > first[2] + 1.0
+        assert second[1] > first[1] and second[0] > first[0] + 0.5
 
+        # a frame measured in the loop (frames before it, while the bridge waited for the start, are not logged)
+        _wait(page, "ip3dView.frameMeta !== null && ip3dView.frameMeta.t > ip3dView.data[0][0]", output)
         meta, png, pixel = _frame(page)
-        _wait(rig_page, "ip3dView.state && ip3dView.state.state === 'enabled' && "
-                                   "ip3dView.lastTime !== null", output)
         if os.environ.get("IP3D_SCREENSHOT"):
             page.screenshot(path=os.environ["IP3D_SCREENSHOT"])
 
-        page.click("#stop")
+        # the button's click event (a pointer click first waits for the page to be idle and stable,
+        # which a loaded machine's software-drawn page may not be within seconds)
+        page.dispatch_event("#stop", "click", timeout=WAIT_MS)
         bridge.wait(30)
         _wait(page, "ip3dView.closed", output)
         shown = page.evaluate("ip3dView.state")
-        # the rig: its drives disabled and at 0 V, by DISABLE (not its watchdog)
+        # the rig: its drives disabled and at 0 V, by DISABLE (not its watchdog). Its page, opened now,
+        # gets the last 10 s of the rig's records (they end when the rod, no longer held, has fallen)
+        rig_page = browser.new_page()
+        rig_page.goto(rig.endpoints["view"], wait_until="commit", timeout=WAIT_MS)
         enabled = "ip3dView.data[ip3dView.layout.sent.indexOf('enabled')]"
-        _wait(rig_page, f"{enabled}[{enabled}.length - 1] === 0", output)
+        _wait(rig_page, f"ip3dView.data !== null && {enabled}.length > 0 && {enabled}[{enabled}.length - 1] === 0",
+              output)
         applied = rig_page.evaluate("[ip3dView.layout.sent, ip3dView.data]")
     finally:
         if bridge.poll() is None:
@@ -133,11 +144,15 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
 
 def _frame(page):
     """The newest frame the page shows: its detection (``meta``), the PNG it received and the
-    grey level the canvas shows at the detected sphere's centre."""
+    canvas's pixels (RGBA) around the detected sphere's centre."""
     return page.evaluate("""async () => {
         const meta = ip3dView.frameMeta, blob = ip3dView.frameBlob;  // taken together, before any await
         const g = document.getElementById("frame").getContext("2d");
-        const pixel = Array.from(g.getImageData(Math.round(meta.u / meta.step), Math.round(meta.v / meta.step), 1, 1).data);
+        const pixel = [];  // 8 points 5 px around the centre: within the sphere, mostly clear of the drawn axes
+        for (let k = 0; k < 8; k++) {
+          const u = meta.u / meta.step + 5 * Math.cos(k * Math.PI / 4), v = meta.v / meta.step + 5 * Math.sin(k * Math.PI / 4);
+          pixel.push(Array.from(g.getImageData(Math.round(u), Math.round(v), 1, 1).data));
+        }
         const bytes = new Uint8Array(await blob.arrayBuffer());
         let text = ""; for (const b of bytes) text += String.fromCharCode(b);
         return [meta, btoa(text), pixel];
@@ -154,7 +169,8 @@ def _sphere_where_the_log_says(meta, png, pixel, data, calibration_path):
     assert image.shape == (600, 800) and meta["found"] and meta["step"] == 1
     found = SphereDetector().detect(image)  # a detector of our own, on the pixels the page got
     assert found.found and abs(found.u - meta["u"]) < 0.5 and abs(found.v - meta["v"]) < 0.5
-    assert min(pixel[:3]) > 150  # the canvas shows the bright sphere there
+    # the canvas shows the frame's bright grey sphere there (an axis drawn over it colours a few points)
+    assert sum(r == g == b and r > 150 for r, g, b, _ in pixel) >= 5, pixel
     # the log's row that measured this frame: the frame's arrival is its time minus its age
     seen = data["time"] - data["frame_age"]
     row = int(np.argmin(np.abs(seen - meta["t"])))

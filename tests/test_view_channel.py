@@ -14,7 +14,7 @@ import pytest
 from ip3d.hardware_io.options import OptionError
 from ip3d.hardware_io.view import parse_address
 from ip3d.hardware_io.view.channel import ViewChannel, ViewReader
-from ip3d.hardware_io.view.server import HISTOGRAM_BIN_S, Histogram, Hub
+from ip3d.hardware_io.view.server import HISTOGRAM_BIN_S, PLOT_RATE_HZ, Histogram, Hub
 from tests.conftest import ROOT
 
 COLUMNS = ["time", "period", "deadline_miss", "sensor_to_command", "psi_m"]
@@ -55,6 +55,9 @@ def test_the_stop_flag_the_state_and_a_frame_pass_between_the_sides():
     assert reader.state()["reason"] == "end of the run (5 s)"
     image = np.random.default_rng(1).integers(0, 255, (600, 800), dtype=np.uint8)
     channel.offer_frame(1.0, image, True, 400.5, 300.25, (360, 441, 260, 341))
+    assert reader.frame() is None  # no page watching: the loop copies no frame
+    reader.watched(1)
+    channel.offer_frame(1.0, image, True, 400.5, 300.25, (360, 441, 260, 341))
     channel.offer_frame(1.1, image * 0, False, math.nan, math.nan)  # within FRAME_INTERVAL_S: not taken
     meta, shown = reader.frame()
     assert (meta["t"], meta["found"], meta["u"], meta["v"], meta["step"]) == (1.0, True, 400.5, 300.25, 1)
@@ -68,6 +71,7 @@ def test_the_stop_flag_the_state_and_a_frame_pass_between_the_sides():
 def test_a_frame_larger_than_the_slot_is_shown_subsampled():
     channel = ViewChannel(COLUMNS)
     reader = ViewReader(channel.fd)
+    reader.watched(1)
     image = np.zeros((2160, 3840), np.uint8)
     image[::2, ::2] = 7
     channel.offer_frame(0.0, image, False, math.nan, math.nan)
@@ -93,7 +97,7 @@ def test_the_hub_counts_every_record_and_thins_only_what_it_plots():
     expected = np.percentile(periods[1:], 99)  # the first record's period is not one (no cycle before it)
     assert abs(stats["period_p99_ms"] / 1e3 - expected) <= 2 * HISTOGRAM_BIN_S
     times = [t for _, batch in hub.batches for t in batch[0]]
-    assert len(times) == 600 and times == sorted(times)  # 200 per second of the 3 s
+    assert len(times) == 3 * PLOT_RATE_HZ and times == sorted(times)  # PLOT_RATE_HZ a second of the 3 s
     channel.close()
 
 

@@ -16,7 +16,10 @@ The stream (one WebSocket per page, ``/stream``), JSON text messages:
 - ``frame``: a camera frame's detection and window, followed by one binary message, its PNG;
 - ``closed``: the run is over (the last records and state were sent before it).
 
-The page sends ``{"stop": true}`` for the Stop button (``POST /stop`` does the same).
+The page sends ``{"stop": true}`` for the Stop button (``POST /stop`` does the same) and
+``{"took": "records" or "frames", "count": N}`` when it has taken the N-th of them: at
+most :data:`IN_FLIGHT` records messages and one frame are on the way to a page, so a slow
+page falls behind by no more (each has its own budget: records cannot starve frames).
 """
 from __future__ import annotations
 
@@ -41,6 +44,8 @@ HISTORY_S = 10.0  # [s] of records a page gets when it connects
 HISTOGRAM_BIN_S = 1e-5  # [s] the resolution of the period and latency percentiles
 HISTOGRAM_MAX_S = 0.5  # [s] the largest period or latency told apart (longer ones count in the last bin)
 FRAME_POLL_S = 0.1  # [s] how often a new camera frame is looked for
+IN_FLIGHT = 2  # records messages sent to a page and not yet acknowledged by it (frames: 1)
+CLOSING_S = 3.0  # [s] the pages have after the run to take what is left (within LiveView's SERVER_EXIT_S)
 
 STATIC = {  # path -> (package resource, content type)
     "/": ("page/index.html", "text/html; charset=utf-8"),
@@ -103,6 +108,7 @@ class Hub:
         self.state_number = 0
         self.frame = None  # (number, meta, png)
         self.closed = False
+        self.pages = 0  # pages connected now
 
     def poll(self) -> None:
         """Take what the loop wrote since the last poll."""
@@ -201,23 +207,31 @@ def make_app(hub: Hub):
         if message["type"] != "websocket.connect":
             return
         await send({"type": "websocket.accept"})
-        listener = asyncio.create_task(_listen(receive))
+        flow = dict.fromkeys(("records", "records_taken", "frames", "frames_taken"), 0)  # sent, and taken by the page
+        listener = asyncio.create_task(_listen(receive, flow))
+        hub.pages += 1
+        hub.reader.watched(hub.pages)
         try:
             await send_text(send, {"type": "layout", **hub.layout})
             sent_batch, sent_state, sent_frame = 0, 0, 0
             while True:
-                batches = [rows for number, rows in hub.batches if number > sent_batch]
+                # a page gets records and frames as fast as it takes them (it acknowledges each):
+                # a slow one gets fewer, larger batches instead of a backlog that delays its Stop
+                ready = flow["records"] - flow["records_taken"] < IN_FLIGHT
+                batches = [rows for number, rows in hub.batches if number > sent_batch] if ready else []
                 if batches:
                     sent_batch = hub.batches[-1][0]
                     columns = [sum((rows[i] for rows in batches), []) for i in range(len(hub.layout["sent"]))]
                     await send_text(send, {"type": "records", "columns": columns, "stats": hub.stats()})
+                    flow["records"] += 1
                 if hub.state_number != sent_state:
                     sent_state = hub.state_number
                     await send_text(send, {"type": "state", **hub.state})
-                if hub.frame is not None and hub.frame[0] != sent_frame:
+                if hub.frame is not None and hub.frame[0] != sent_frame and flow["frames"] - flow["frames_taken"] < 1:
                     sent_frame, meta, png = hub.frame
                     await send_text(send, {"type": "frame", **meta})
                     await send({"type": "websocket.send", "bytes": png})
+                    flow["frames"] += 1
                 if hub.closed:
                     await send_text(send, {"type": "closed", "stats": hub.stats()})
                     break
@@ -228,9 +242,11 @@ def make_app(hub: Hub):
         except (OSError, RuntimeError):  # the page went away while we sent
             return
         finally:
+            hub.pages -= 1
+            hub.reader.watched(hub.pages)
             listener.cancel()
 
-    async def _listen(receive):
+    async def _listen(receive, flow):
         while True:
             message = await receive()
             if message["type"] == "websocket.disconnect":
@@ -243,6 +259,10 @@ def make_app(hub: Hub):
                     continue
                 if isinstance(asked, dict) and asked.get("stop") is True:
                     hub.reader.ask_stop()
+                elif isinstance(asked, dict) and asked.get("took") in ("records", "frames") and \
+                        isinstance(asked.get("count"), int):
+                    key = asked["took"] + "_taken"
+                    flow[key] = max(flow[key], asked["count"])
 
     return app
 
@@ -272,7 +292,10 @@ async def _pump(hub: Hub, server, parent: int) -> None:
             hub.closed = True
         await asyncio.sleep(1 / POLL_HZ)
     hub.poll_frame()
-    await asyncio.sleep(0.5)  # the pages' tasks send the last records and "closed"
+    # the pages get the last records, the stop's state and "closed" (a slow page's backlog first)
+    last = loop.time() + CLOSING_S
+    while hub.pages and loop.time() < last:
+        await asyncio.sleep(0.05)
     server.should_exit = True
 
 
