@@ -537,7 +537,7 @@ class Bridge:
         if cfg.view is not None:  # before the log and the link: a port in use is refused before either
             from ip3d.hardware_io.view.bridge_view import open_view
 
-            live = open_view(self)
+            live = open_view(self, SETPOINT, _load_calibration(cfg.calibration) if cfg.camera is not None else None)
         try:
             try:  # before the link: a log that cannot be written is refused before connecting
                 log = CycleLog(cfg.log, LOG_COLUMNS) if cfg.log else None

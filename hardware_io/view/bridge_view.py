@@ -7,21 +7,21 @@ from ip3d.hardware_io.view.layout import bridge_layout
 __all__ = ["open_view", "search_window"]
 
 
-def open_view(bridge) -> LiveView:
+def open_view(bridge, setpoint, calibration) -> LiveView:
     """Start the live view of ``bridge`` (a :class:`ip3d.hardware_io.bridge.Bridge` whose config
-    has ``view``): the server listens and ``bridge.view`` is its channel. Says the address."""
-    from ip3d.hardware_io.bridge import SETPOINT, _load_calibration
+    has ``view``): the server listens and ``bridge.view`` is its channel. Says the address.
+    ``setpoint`` (x_ref, y_ref) [m] and ``calibration`` (None in open loop) are the bridge's:
+    given, not imported, so that the view and the bridge do not import each other."""
     from ip3d.hardware_io.log import LOG_COLUMNS
 
     cfg = bridge.config
-    calibration, frames = None, ""
+    frames = ""
     if cfg.camera is None:
         frames = "none in open loop"
     else:
-        calibration = _load_calibration(cfg.calibration)
         if cfg.vision == "process":
             frames = "not shown with --vision process (the frames are measured in the vision process)"
-    live = LiveView(cfg.view, bridge_layout(list(LOG_COLUMNS), SETPOINT, calibration.to_image if calibration else None, frames))
+    live = LiveView(cfg.view, bridge_layout(list(LOG_COLUMNS), setpoint, calibration.to_image if calibration else None, frames))
     bridge.view = live.channel
     bridge.view.set_state(bridge.state.value)
     bridge.echo(f"bridge: live view at {live.url}")

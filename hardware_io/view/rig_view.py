@@ -6,6 +6,7 @@ off by the bridge (or the rig's e-stop); Ctrl-C or SIGTERM ends ``ip3d rig``.
 """
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -35,7 +36,7 @@ class RigView:
 def open_view(rig) -> RigView:
     """Start the live view of ``rig`` (an opened :class:`ip3d.hardware_io.virtual_rig.VirtualRig`
     whose config has ``view``); says the address."""
-    from ip3d.hardware_io.virtual_rig import LOG
+    LOG = logging.getLogger("ip3d.rig")  # the virtual rig's logger (by name: the rig imports this module)
 
     camera = getattr(rig.renderer, "camera", None)
     frames = "" if rig.renderer is not None and rig.has_rod and not rig.config.calibration_sheet else (
