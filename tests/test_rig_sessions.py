@@ -18,10 +18,14 @@ import pytest
 from hardware_io import protocol as P
 from hardware_io.virtual_rig import RigConfig
 from tests.conftest import ROOT
-from tests.test_hardware import IP3D, MARGINS, calibration  # noqa: F401 (a fixture)
+from tests.test_hardware import IP3D, calibration  # noqa: F401 (a fixture)
 from tests.test_hostile_hardware import FMUS, Peer, RecordingRig, cycles, nacks, session
 
 STRAY = (24.0, 24.0)  # what the stray peer asks for [V]
+# the rig runs in the test's process, beside the stray peer: on a loaded machine it stalled
+# for 353 ms (tests/test_hardware.py's MARGINS of 250 ms stopped the bridge); the safety
+# timeouts get room above that (the watchdog: the rig's largest)
+LOADED_MACHINE = ["--watchdog-ms", "1000", "--camera-timeout-s", "0.8", "--telemetry-timeout-s", "0.8"]
 
 
 class PeerRecordingRig(RecordingRig):
@@ -95,7 +99,7 @@ def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(cal
     with closed_loop_rig(key_file) as (rig, endpoints):
         command = [*IP3D, "bridge", "--rig", endpoints["udp"], "--camera", endpoints["camera"],
                    "--fmu", str(FMUS / "LQRController.fmu"), "--calibration", str(calibration), "--duration", "3",
-                   *MARGINS, *(["--key-file", str(key_file)] if keyed else [])]
+                   *LOADED_MACHINE, *(["--key-file", str(key_file)] if keyed else [])]
         process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         stop, sent, got = threading.Event(), [], []
         # with a key, the stray peer signs with a key of its own (it cannot know the rig's)
@@ -115,7 +119,7 @@ def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(cal
                 process.kill()
                 process.wait()
         stray.join(5)
-        time.sleep(0.6)  # longer than the bridge's watchdog: the drives stay off after its stop
+        time.sleep(1.2)  # longer than the bridge's watchdog: the drives stay off after its stop
         history, peers, by_sender = list(rig.history), list(rig.peers), dict(rig.by_sender)
     assert len(sent) > 20, output  # the stray peer ran while the bridge did
     # what the drives applied, cycle by cycle: voltages only while the session was the
