@@ -1,76 +1,37 @@
 """Rig sessions nobody else can take (issue 19): while a bridge commands the rig, another
 peer's HELLO is refused and nothing that peer sends reaches the drives.
 
-The drives' voltages are read from the virtual rig itself, every cycle (``RecordingRig``:
-what the drives applied), not from anybody's printout.
+The drives' voltages are read from the virtual rig itself, every cycle (its ``applied``, or
+the tap of tests/rig_tap.py), not from anybody's printout.
 """
 from __future__ import annotations
 
 import contextlib
 import socket
 import subprocess
-from collections import Counter
 import threading
 import time
+from collections import Counter
 
 import pytest
 
 from hardware_io import protocol as P
-from hardware_io.virtual_rig import RigConfig
 from tests.conftest import ROOT
-from tests.test_hardware import IP3D, calibration  # noqa: F401 (a fixture)
-from tests.test_hostile_hardware import FMUS, Peer, RecordingRig, cycles, nacks, session
+from tests.test_hardware import IP3D, MARGINS, calibration  # noqa: F401 (a fixture)
+from tests.test_hostile_hardware import FMUS, Peer, cycles, nacks, session
 
 STRAY = (24.0, 24.0)  # what the stray peer asks for [V]
-# the rig runs in the test's process, beside the stray peer: on a loaded machine it stalled
-# for 353 ms (tests/test_hardware.py's MARGINS of 250 ms stopped the bridge); the safety
-# timeouts get room above that (the watchdog: the rig's largest)
-LOADED_MACHINE = ["--watchdog-ms", "1000", "--camera-timeout-s", "0.8", "--telemetry-timeout-s", "0.8"]
 
 
-class PeerRecordingRig(RecordingRig):
-    """The virtual rig, keeping every cycle's drive voltages and whose session it was."""
-
-    def __init__(self, config):
-        super().__init__(config)
-        self.peers: list = []
-        self.by_sender: dict = {}  # peer -> Counter of what became of its frames
-
-    def _receive_result(self, result, peer, now):
-        outcome = super()._receive_result(result, peer, now)
-        self.by_sender.setdefault(peer, Counter())[outcome] += 1
-        return outcome
-
-    def drive_voltages(self):
-        self.peers.append(self.peer)
-        return super().drive_voltages()
-
-
-@contextlib.contextmanager
-def closed_loop_rig(key_file=None):
-    """The virtual rig with the rod and its camera, in real time in a thread; yields (rig, endpoints)."""
-    config = RigConfig(plant=FMUS / "Rig.fmu", parameters={"psi_0": 0.02, "theta_0": -0.01}, udp_port=0,
-                       camera_port=0, serial=False, realtime_priority=0, key_file=key_file)
-    rig = PeerRecordingRig(config)
-    endpoints = rig.open()
-    stop = threading.Event()
-    thread = threading.Thread(target=rig.run, args=(stop.is_set,), daemon=True)
-    thread.start()
-    try:
-        yield rig, endpoints
-    finally:
-        stop.set()
-        thread.join(10)
-        rig.close()
-
-
-def stray_peer(url: str, stop: threading.Event, sent: list, got: list, signer=None) -> None:
+def stray_peer(url: str, stop: threading.Event, sent: list, got: list, signer=None, ports=None) -> None:
     """HELLO, then ENABLE + SET_VOLTAGES(24, 24) every 10 ms until ``stop``: what a second
     host on the rig's network does to take it (``signer``: signing with its own key)."""
     host, port = url[len("udp://"):].rsplit(":", 1)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.setblocking(False)
+    if ports is not None:
+        ports.append(sock.getsockname()[1])
     seq = 7000
     try:
         while not stop.is_set():
@@ -87,46 +48,80 @@ def stray_peer(url: str, stop: threading.Event, sent: list, got: list, signer=No
         sock.close()
 
 
+@contextlib.contextmanager
+def tapped_rig(tmp_path, key_file=None):
+    """The virtual rig served in a process of its own (tests/rig_tap.py); yields (endpoints,
+    a function returning its tap once it has stopped)."""
+    import json
+    import signal
+
+    ready, tap, log = tmp_path / "ready.json", tmp_path / "tap.json", tmp_path / "rig.log"
+    process = subprocess.Popen([*IP3D[:1], "-m", "tests.rig_tap", str(tap), str(ready),
+                                *([str(key_file)] if key_file else [])], cwd=ROOT, stdout=log.open("w"),
+                               stderr=subprocess.STDOUT)
+
+    def stopped():
+        if process.poll() is None:
+            process.send_signal(signal.SIGTERM)
+            process.wait(60)
+        return json.loads(tap.read_text())
+
+    try:
+        deadline = time.monotonic() + 120
+        while not ready.exists():
+            assert process.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+        yield json.loads(ready.read_text()), stopped
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+
+
 @pytest.mark.parametrize("keyed", [False, True], ids=["no key", "key"])
 def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(calibration, tmp_path, keyed):  # noqa: F811
-    """The bridge (``ip3d bridge``, closed loop) in a process of its own; the rig and the
-    stray peer in this one, the rig's drives read every cycle."""
+    """The bridge (``ip3d bridge``, closed loop) and the rig in processes of their own, the
+    stray peer in this one; the rig's drives are read every cycle (its tap)."""
     from hardware_io.signing import KEY_SIZE, Signer, make_key_file
 
     key_file = tmp_path / "rig.key" if keyed else None
     if keyed:
         make_key_file(key_file)
-    with closed_loop_rig(key_file) as (rig, endpoints):
+    with tapped_rig(tmp_path, key_file) as (endpoints, stopped):
         command = [*IP3D, "bridge", "--rig", endpoints["udp"], "--camera", endpoints["camera"],
                    "--fmu", str(FMUS / "LQRController.fmu"), "--calibration", str(calibration), "--duration", "3",
-                   *LOADED_MACHINE, *(["--key-file", str(key_file)] if keyed else [])]
+                   *MARGINS, *(["--key-file", str(key_file)] if keyed else [])]
         process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        stop, sent, got = threading.Event(), [], []
+        stop, sent, got, ports = threading.Event(), [], [], []
         # with a key, the stray peer signs with a key of its own (it cannot know the rig's)
         stray = threading.Thread(target=stray_peer, daemon=True, args=(
-            endpoints["udp"], stop, sent, got, Signer(bytes(range(KEY_SIZE))) if keyed else None))
+            endpoints["udp"], stop, sent, got, Signer(bytes(range(KEY_SIZE))) if keyed else None, ports))
+        lines = []
         try:
-            deadline = time.monotonic() + 60
-            while not rig.enabled:  # the bridge's ENABLE: its loop starts
-                assert process.poll() is None and time.monotonic() < deadline, process.communicate()[0]
-                time.sleep(0.002)
-            bridge = rig.peer
-            stray.start()
-            output, _ = process.communicate(timeout=60)
+            for line in process.stdout:  # the stray peer starts with the bridge's loop
+                lines.append(line)
+                if "bridge: running at" in line and not stray.is_alive():
+                    stray.start()
+            process.wait(60)
         finally:
             stop.set()
             if process.poll() is None:
                 process.kill()
                 process.wait()
-        stray.join(5)
-        time.sleep(1.2)  # longer than the bridge's watchdog: the drives stay off after its stop
-        history, peers, by_sender = list(rig.history), list(rig.peers), dict(rig.by_sender)
-    assert len(sent) > 20, output  # the stray peer ran while the bridge did
+        output = "".join(lines)
+        if stray.ident is not None:
+            stray.join(5)
+        time.sleep(0.6)  # longer than the bridge's watchdog: the drives stay off after its stop
+        tapped = stopped()
+    assert ports and len(sent) > 20, output  # the stray peer ran while the bridge did
+    stray_address = ["127.0.0.1", ports[0]]
     # what the drives applied, cycle by cycle: voltages only while the session was the
-    # bridge's, and none of the stray peer's frames was applied
-    owners = {peer for peer, volts in zip(peers, history) if volts != (0.0, 0.0)}
-    assert owners == {bridge}, (owners, output)
-    stray_outcomes = sum((c for p, c in by_sender.items() if p != bridge), Counter())
+    # bridge's (one peer, not the stray), and none of the stray peer's frames was applied
+    owners = {tuple(peer) for peer, volts in tapped["cycles"] if volts != [0.0, 0.0]}
+    assert len(owners) == 1 and tuple(stray_address) not in owners, (owners, output)
+    (bridge,) = owners
+    by_sender = {tuple(peer): Counter(c) for peer, c in tapped["by_sender"]}
+    stray_outcomes = by_sender[tuple(stray_address)]
     expected = {"unauthenticated"} if keyed else {"busy", "foreign"}
     assert set(stray_outcomes) == expected, stray_outcomes
     assert sum(stray_outcomes.values()) == len(sent)  # every stray frame arrived, and was refused
@@ -135,11 +130,11 @@ def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(cal
     if keyed:
         assert (P.NackReason.AUTH_FAILED, 7000, P.AUTH_BAD_TAG) in refusals, refusals
     else:  # the stray peer is told why, and who holds the rig (the bridge's port)
-        assert (P.NackReason.SESSION_BUSY, 7000, bridge[1][1]) in refusals, refusals
+        assert (P.NackReason.SESSION_BUSY, 7000, bridge[1]) in refusals, refusals
     assert not any(isinstance(m, (P.Telemetry, P.HelloReply)) for m in got)
     assert process.returncode == 0 and "end of the run (3 s)" in output, output  # the bridge kept its rig
     assert "motors at 0 V and disabled (the rig's telemetry confirms it)" in output
-    assert history[-1] == (0.0, 0.0)
+    assert tapped["cycles"][-1][1] == [0.0, 0.0]
 
 
 # ---- the rule, cycle by cycle -------------------------------------------------------
