@@ -103,14 +103,16 @@ class CameraSource:
         # errors below say what matters (read when OpenCV opens its first FFmpeg capture)
         os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
         live = not path.suffix.lower() in self.VIDEO_SUFFIXES
-        capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
+        with _quiet_stderr(not live):  # OpenCV's AVI reader prints "Unexpected element ..." (raw bytes) itself
+            capture = cv2.VideoCapture(int(source) if source.isdigit() else source)
         if not capture.isOpened():
             capture.release()
             raise LinkError(f"{source}: OpenCV cannot open it (no such device, or no permission)" if live else
                             f"{source}: not a video OpenCV can read (corrupt, or a format or codec it lacks)")
         first = None
         if not live:  # a file without a single readable frame is refused now, not after a wait
-            ok, first = capture.read()
+            with _quiet_stderr(True):
+                ok, first = capture.read()
             if not ok:
                 capture.release()
                 raise LinkError(f"{source}: no frame can be read from the video (truncated or corrupt)")
@@ -187,3 +189,33 @@ class CameraSource:
                 frames.append((self.next_index, read_grey(self.files[self.next_index])))
                 self.next_index += 1
         return frames
+
+
+class _quiet_stderr:
+    """Send this process's stderr (file descriptor 2, where OpenCV's C++ code writes) to
+    /dev/null for a moment, if ``quiet``: while a video file is opened, before any thread
+    of ours runs, so that nothing of ours is lost."""
+
+    def __init__(self, quiet: bool):
+        self.quiet, self.saved = quiet, None
+
+    def __enter__(self):
+        import os
+        import sys
+
+        if self.quiet:
+            sys.stderr.flush()
+            self.saved = os.dup(2)
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, 2)
+            os.close(null)
+        return self
+
+    def __exit__(self, *exc):
+        import os
+
+        if self.saved is not None:
+            os.dup2(self.saved, 2)
+            os.close(self.saved)
+            self.saved = None
+        return False

@@ -203,7 +203,8 @@ def _calibrate(tmp_path, video):
     from tests.conftest import ROOT
 
     return subprocess.run([sys.executable, "-m", "ip3d.cli", "calibrate", "--camera", str(video), "--out",
-                           str(tmp_path / "calibration.json")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                           str(tmp_path / "calibration.json")], cwd=ROOT, capture_output=True, text=True,
+                          errors="replace", timeout=120)  # OpenCV's own lines held raw bytes of the file
 
 
 def test_calibrate_on_a_corrupt_video_is_refused_without_opencvs_noise(tmp_path):
@@ -231,4 +232,7 @@ def test_calibrate_on_a_truncated_video_says_so_at_its_end(tmp_path):
     head = tmp_path / "head.avi"
     head.write_bytes(data[:200])  # not even one frame
     completed = _calibrate(tmp_path, head)
-    assert completed.returncode == 2 and "error: --camera" in completed.stderr, completed.stderr
+    assert completed.returncode == 2, completed.stderr
+    # one line: not OpenCV's "Unexpected element. Expected: LIST. Got: ..." before it
+    assert completed.stderr == f"error: --camera {head}: not a video OpenCV can read (corrupt, or a format or codec " \
+        "it lacks)\n"
