@@ -341,7 +341,10 @@ def _session(package_dir: Path, roots: list[str]):
     if key not in _SESSIONS:
         while len(_SESSIONS) >= 2:
             _SESSIONS.pop(next(iter(_SESSIONS)))
-        _SESSIONS[key] = rumoca.Session(roots=list(roots)) if roots else rumoca.Session()
+        # rumoca's roots are folders that hold libraries (as MODELICAPATH's entries): given the
+        # libraries themselves, a user's package does not resolve ModelicaServices.Machine.eps
+        folders = list(dict.fromkeys(str(Path(r).parent) for r in roots))
+        _SESSIONS[key] = rumoca.Session(roots=folders) if roots else rumoca.Session()
     return _SESSIONS[key]
 
 

@@ -292,7 +292,7 @@ RUMOCA_FLATTENS = {"Modelica.Electrical.Analog": 44, "Modelica.Thermal.HeatTrans
                    "Modelica.Blocks": 13, "Modelica.Mechanics.Rotational": 6, "Modelica.Math": 0}
 
 
-def write_report(outcomes: list[Outcome], path: Path, seconds: float, workers: int) -> None:
+def write_report(outcomes: list[Outcome], path: Path, seconds: float, workers: int, note: str = "") -> None:
     """docs/msl.md: per sub-library built / verified / refused / wrong, and every example's outcome."""
     import rumoca
 
@@ -307,7 +307,7 @@ def write_report(outcomes: list[Outcome], path: Path, seconds: float, workers: i
              "**Verified**: CS and ME inside the tube for every signal. **Refused**: the build or a run refused it",
              "(the construct and where). **Wrong**: it ran and a signal left the tube.", "",
              f"Run: rumoca {rumoca.version()}, {len(outcomes)} examples, {workers} workers"
-             + (f", {seconds / 60:.1f} min wall." if seconds == seconds else "."), "",
+             + (f", {seconds / 60:.1f} min wall." if seconds == seconds else ".") + (f" {note}" if note else ""), "",
              "| sub-library | examples | rumoca flattens | built | verified | refused | wrong | not run |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]
     totals = [0] * 7
@@ -361,6 +361,7 @@ def main(argv: list[str] | None = None) -> int:
                                                                    "only a full run writes it by default)")
     parser.add_argument("--report-only", action="store_true",
                         help="write the report from the build folder's outcomes.json (an interrupted run's)")
+    parser.add_argument("--note", default="", help="a sentence for the report's run line (how the run went)")
     parser.add_argument("--run-one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.run_one:
@@ -386,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
         missing = [Outcome(e.model, e.sublibrary, "not run", "", "the run ended before this example")
                    for e in selected if e.model not in done]
         report = args.report or SOURCE / "docs" / "msl.md"
-        write_report(sorted(saved + missing, key=lambda o: o.model), report, float("nan"), args.workers)
+        write_report(sorted(saved + missing, key=lambda o: o.model), report, float("nan"), args.workers, args.note)
         print(f"wrote {report}", file=sys.stderr)
         return 0
     started = time.perf_counter()
@@ -396,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
     (out / "outcomes.json").write_text(json.dumps([asdict(o) for o in outcomes], indent=1))
     report = args.report or (SOURCE / "docs" / "msl.md" if not args.patterns else None)
     if report is not None:
-        write_report(outcomes, report, seconds, args.workers)
+        write_report(outcomes, report, seconds, args.workers, args.note)
         print(f"wrote {report}", file=sys.stderr)
     counts = {s: sum(o.status == s for o in outcomes) for s in ("verified", "refused", "wrong")}
     print(f"verified {counts['verified']}, refused {counts['refused']}, wrong {counts['wrong']} "

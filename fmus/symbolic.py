@@ -539,10 +539,14 @@ class _Evaluator:
         for out_name, shape, default in function.outputs + function.locals:
             env[out_name] = self.in_function(env, default) if default is not None else None
         self.call_depth += 1
+        # relations in a function's algorithm are evaluated literally, without events (as
+        # Modelica tools evaluate function bodies): a missed crossing cannot hold a stale value
+        self.no_event += 1
         try:
             env = self.run(function.body, env, name)
         finally:
             self.call_depth -= 1
+            self.no_event -= 1
         results = []
         for out_name, _, _ in function.outputs:
             if env.get(out_name) is None:

@@ -16,6 +16,14 @@ pytestmark = [pytest.mark.msl,
               pytest.mark.skipif(not (msl_check.MSL_DIR / "Modelica" / "package.mo").is_file(),
                                  reason=f"MSL 4.0.0 not at {msl_check.MSL_DIR} (set IP3D_MSL)")]
 
+@pytest.fixture(autouse=True)
+def patient_front_end(monkeypatch):
+    """The first class of a session parses MSL: minutes on a loaded machine (not a build's limit)."""
+    from fmus import frontend
+
+    monkeypatch.setattr(frontend, "FRONTEND_TIMEOUT", 1800.0)
+
+
 RC_FROM_MSL = """within;
 package UsesMSL
   model RC "A capacitor charged through a resistor, from MSL's components"
