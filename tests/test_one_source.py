@@ -135,7 +135,7 @@ def test_the_camera_height_and_optics_are_the_camera_models():
 def test_every_rod_length_of_the_package_is_plant_rod_length():
     declarations = [(path.relative_to(PACKAGE).as_posix(), line.strip()) for path in sorted(PACKAGE.rglob("*.mo"))
                     for line in path.read_text().splitlines() if re.search(r"parameter\s+\S+\s+l\b", line)]
-    assert len(declarations) == 4, declarations
+    assert len(declarations) == 5, declarations  # Pendulum3D, Rig, LinearRig, RigWithEndStops, RigWithDCDrives
     assert all("= Plant.rod_length" in line for _, line in declarations), declarations
 
 
