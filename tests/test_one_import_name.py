@@ -9,6 +9,7 @@ installed, so no source does (the wheel's contents: tests/test_wheel.py).
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 
@@ -55,6 +56,11 @@ def test_every_import_of_ip3d_names_a_module_that_exists():
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
             if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("ip3d."):
                 names = [node.module]
+                package = ROOT.joinpath(*node.module.split(".")[1:]) if node.module.split(".")[1] in SUBPACKAGES else None
+                if package is not None and (package / "__init__.py").is_file():  # from ip3d.cosim import x
+                    init = (package / "__init__.py").read_text(encoding="utf-8")
+                    names += [f"{node.module}.{a.name}" for a in node.names
+                              if not re.search(rf"^\s*(def |class )?{a.name}\b", init, re.M)]
             elif isinstance(node, ast.Import):
                 names = [a.name for a in node.names if a.name.startswith("ip3d.")]
             else:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from ip3d.cosim import paper_values as paper
+from ip3d.cosim.design import paper_values as paper
 from ip3d.cosim.design.controllers import PLANES, STATE_ORDER, Design, itae_model, lqr
 
 __all__ = ["write_report", "analytic_matrices", "paper_side_by_side", "closed_form_terms_check"]

@@ -265,7 +265,7 @@ def warm_up(payload: tuple[str, str, bytes]) -> None:
     that the runs' tasks and the sweep's rate carry none of it."""
     from ip3d.fmus.build import BuildError
 
-    from ip3d.cosim.sweeps import simulate  # noqa: F401 (the figures' module and what it imports, loaded once)
+    from ip3d.cosim import simulate  # noqa: F401 (the figures' module and what it imports, loaded once)
     from ip3d.cosim.stepper import library
 
     system = _worker_system(payload)
