@@ -154,7 +154,7 @@ def inside_tube(t_ref, y_ref, t, y, span: float, tolerance: float = TUBE_TOLERAN
         high = max(ends_lo[k], ends_hi[k], *(window.max(),) if window.size else ())
         excess = max(low - dy - y[k], y[k] - high - dy, 0.0)
         worst = max(worst, excess / dy)
-    return worst
+    return float(worst)
 
 
 def _libraries() -> list[Path]:

@@ -232,8 +232,10 @@ def test_summary_json_holds_null_not_nan(capsys, tmp_path, systems):
     assert "NaN" not in (tmp_path / "results" / "summary.json").read_text()
 
 
-VISION_EDGE = ('system = "LQRLoop"\nduration = 0.5\n[initial]\ny = 0.52\n[[setpoint]]\ntime = 0.0\ny_ref = 0.52\n'
-               '[sensor]\nkind = "vision"\n' + DRIVES)
+# the sphere just beyond the image's top border (its centre 6 px outside): the camera tilted
+# 13.9 deg towards -y brings the border inside the rig's travel (a setpoint beyond it is refused)
+VISION_EDGE = ('system = "LQRLoop"\nduration = 0.5\n[initial]\ny = 0.204\n[[setpoint]]\ntime = 0.0\n'
+               'y_ref = 0.204\n[sensor]\nkind = "vision"\ncamera_tilt_deg = 13.9\n' + DRIVES)
 
 
 def test_lost_tracking_beyond_the_timeout_stops_the_run(capsys, tmp_path, systems):
@@ -266,7 +268,7 @@ def test_too_many_lost_frames_fail_the_run(capsys, tmp_path, systems):
 
 
 def test_a_sphere_never_seen_stops_at_the_first_frame(capsys, tmp_path, systems):
-    text = VISION_EDGE.replace("0.52", "0.6")
+    text = VISION_EDGE.replace("0.204", "0.27")  # its centre 51 px outside: never in the frame
     status, out, err, results = simulate_cli(capsys, tmp_path, write(tmp_path, text))
     assert status == 1
     assert ("s: lost tracking: lost tracking at t = 0.000 s: no sphere found in the first frame (exposed at "

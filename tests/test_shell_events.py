@@ -15,6 +15,7 @@ from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 
 import shell_models
+from ip3d.fmus.codegen import shell_constant
 
 G, E, H0 = 9.81, 0.8, 1.0
 N_BOUNCES = 10
@@ -358,7 +359,7 @@ def test_continuous_only_model(models):
 
 @pytest.mark.parametrize("fixed_step, step, expected", [
     (1e-11, 0.1, "solver.fixed_step = 1e-11 s would take 1e+10 steps for the communication step 0.1 s "
-                 "(at most 1000000000 per fmi2DoStep)"),
+                 f"(at most {shell_constant('FIXED_STEP_MAX_COUNT'):.0f} per fmi2DoStep)"),
     (1e-13, 1e-6, "solver.fixed_step = 1e-13 s is below the smallest fixed step 1e-12 s"),
 ])
 def test_fixed_step_refused(models, fixed_step, step, expected):

@@ -509,6 +509,8 @@ def _kernel(name: str):
     if kernel is None:
         import numba
 
-        # error_model="numpy": a division by zero gives inf or nan, as numpy's, not an exception
+        # error_model="numpy": a division by zero gives inf or nan, as numpy's, not an exception.
+        # numba's cache is keyed on this file's stamp, not on the module's name it stores (the
+        # kernels were cosim.vision.* before they were ip3d.cosim.vision.*): a rename needs an edit here
         kernel = _KERNELS[name] = numba.njit(cache=True, error_model="numpy")(globals()[name])
     return kernel
