@@ -21,7 +21,7 @@ import pytest
 from tests.conftest import ROOT, copy_environment, copy_of_the_checkout, git_status, run_script
 
 DOCUMENTS = ["README.md", *sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").glob("*.md"))]
-COMMANDS = ("ip3d", "make", ".", "mkdir", "sudo", "python", "cc", "while")  # a block starting with one of these is shell
+COMMANDS = ("ip3d", "make", ".", "mkdir", "sudo", "python", "cc", "while", "git")  # a block starting with one of these is shell
 
 # (file, first line of the block) -> ("run", {line prefix: why it is left out}) or ("skip", why)
 BLOCKS = {
@@ -40,12 +40,20 @@ BLOCKS = {
                  "own; make update-references: tests/test_fresh_clone.py runs it and checks that the references "
                  "stay as they are"),
     ("README.md", "ip3d design"):
-        ("run", {"ip3d design --config my.toml": "the user's own weights file"}),
+        ("run", {"ip3d design --config my.toml": "the user's own weights file",
+                 "ip3d design --fmu my_rig.fmu": "the user's own plant FMU (tests/test_design_any_plant.py runs "
+                                                 "--fmu with a changed Rig)"}),
     ("README.md", "ip3d build --package tests/modelica/Features --class Features.BouncingBall --out build/features"):
         ("run", {}),
+    ("README.md", "git clone --depth 1 --branch v4.0.0 https://github.com/modelica/ModelicaStandardLibrary ~/msl"):
+        ("skip", "the clone needs the internet, MyPackage is the user's own: tests/test_msl.py builds a user's "
+                 "package with MSL given by --library, tests/test_libraries.py with MODELICAPATH"),
     ("docs/bridge.md", "ip3d rig"):
         ("skip", "a virtual rig in the foreground until Ctrl-C and a bridge against it: the README's rig flow "
                  "runs these (tests/test_readme_rig_flow.py), the Identification block below the steps.csv"),
+    ("docs/bridge.md", "ip3d bridge ... --view 8080"):
+        ("skip", "'...' stands for the bridge's other options; tests/test_live_view_browser.py runs a bridge with "
+                 "--view against a virtual rig and drives the page in Chromium"),
     ("docs/bridge.md", "mkdir -p results && rm -f results/rig.json"):
         ("run", {}),
     ("docs/fmus.md", "mkdir -p results/Rig && cd results/Rig && python -m zipfile -e ../../build/fmus/Rig.fmu ."):

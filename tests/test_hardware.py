@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -13,7 +14,7 @@ import pytest
 
 from ip3d.hardware_io import protocol as P
 from ip3d.hardware_io.identify import identify_log
-from ip3d.hardware_io.log import read_log
+from ip3d.hardware_io.log import partial_path, read_log
 from tests.conftest import ROOT
 
 IP3D = [sys.executable, "-m", "ip3d.cli"]
@@ -35,7 +36,10 @@ def calibration(tmp_path_factory, fmu_paths):
     return folder / "calibration.json"
 
 
-_PORTS = iter(range(9300, 9400, 2))
+# fixed ports of the rigs of this process: a range of 100 per pytest-xdist worker (several
+# processes import this module: tests/test_rig_sessions.py, tests/test_hostile_hardware.py)
+_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").lstrip("gw") or 0)
+_PORTS = iter(range(9300 + 100 * _WORKER, 9400 + 100 * _WORKER, 2))
 
 
 class Rig:
@@ -200,7 +204,8 @@ def test_a_failing_controller_fmu_stops_the_motors(tmp_path, calibration):
     assert completed.returncode == 1
     assert "controller: fmi2DoStep failed" in completed.stdout and "motors at 0 V and disabled" in completed.stdout
     assert "watchdog" not in rig_output
-    read_log(log)
+    # the controller failed in the first cycle: no row to keep, so no log replaces one of that name
+    assert "no cycle ran, no log written" in completed.stdout and not log.exists()
 
 
 def test_sigterm_sends_zero_and_disable_before_exit(tmp_path, calibration):
@@ -211,7 +216,8 @@ def test_sigterm_sends_zero_and_disable_before_exit(tmp_path, calibration):
     process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 30
-        while not (log.exists() and len(log.read_text().splitlines()) > 1500):
+        partial = partial_path(log)  # where the log is written while the run goes on
+        while not (partial.exists() and len(partial.read_text().splitlines()) > 1500):
             assert process.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
         process.send_signal(signal.SIGTERM)
@@ -221,6 +227,7 @@ def test_sigterm_sends_zero_and_disable_before_exit(tmp_path, calibration):
         rig_output = rig.stop()
     assert process.returncode == 0 and "stopped by SIGTERM" in output
     assert "watchdog" not in rig_output
+    assert len(read_log(log)["time"]) > 1500 and not partial.exists()  # renamed into place at the end
 
 
 def test_start_condition_refuses_a_tilted_rod(tmp_path, calibration):
