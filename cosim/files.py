@@ -9,10 +9,11 @@ file (if any) as it was and no partial file behind.
 from __future__ import annotations
 
 import os
+import tomllib
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["OutputError", "atomic_write", "check_output", "same_file"]
+__all__ = ["OutputError", "atomic_write", "check_output", "read_toml", "same_file"]
 
 
 class OutputError(Exception):
@@ -93,3 +94,17 @@ def same_file(a, b) -> bool:
     if a.exists() and b.exists():
         return os.path.samefile(a, b)
     return a.resolve() == b.resolve()
+
+
+def read_toml(path: Path, error: type[Exception]) -> tuple[str, dict]:
+    """The text of the TOML file ``path`` and its tables; raises ``error`` (a message naming the
+    file and what is wrong) when it cannot be read, is not UTF-8 or is not TOML."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+        return text, tomllib.loads(text)
+    except OSError as failure:
+        raise error(f"{path}: {failure.strerror or failure}") from None
+    except UnicodeDecodeError as failure:
+        raise error(f"{path}: not UTF-8 text (byte at offset {failure.start})") from None
+    except tomllib.TOMLDecodeError as failure:
+        raise error(f"{path}: {failure}") from None

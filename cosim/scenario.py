@@ -8,7 +8,6 @@ the defaults of ``make simulate``; the format is documented in ``docs/cosim.md``
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -174,15 +173,9 @@ def resolve_system(name: str, base: Path, systems_dir: Path) -> Path:
 def load_scenario(path: Path, systems_dir: Path | None = None) -> Scenario:
     """Read and check a scenario file."""
     path = Path(path)
-    where = str(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise ScenarioError(f"{where}: {error.strerror or error}") from None
-    except UnicodeDecodeError as error:
-        raise ScenarioError(f"{where}: not UTF-8 text (byte at offset {error.start})") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ScenarioError(f"{where}: {error}") from None
+    from ip3d.cosim.files import read_toml
+
+    _, data = read_toml(path, ScenarioError)
     return parse_scenario(data, path, systems_dir)
 
 

@@ -16,14 +16,15 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from ip3d.cosim.files import read_toml
 
 __all__ = ["SweepError", "Axis", "RandomAxis", "Study", "Sweep", "Run", "load_sweep", "expand", "set_field", "MAX_RUNS", "study_runs",
            "scenario_toml", "SWEEP_DIR"]
 
-SWEEP_DIR = Path(__file__).with_name("sweeps")
+SWEEP_DIR = Path(__file__).parent  # the sweep files (*.toml) beside this module
 METHODS = ("random", "latin")
 MAX_RUNS = 100_000  # runs of one sweep file unless --max-runs says more [assumption]: a few days on 2 cores;
 #                     a grid of 10^9 runs grew memory by 150 MB/s before it started any
@@ -127,19 +128,6 @@ class Run:
 
 TOP_FIELDS = {"name", "base", "controllers", "set", "study", "runs_per_task"}
 STUDY_FIELDS = {"name", "grid", "random", "samples", "seed", "method", "trajectories"}
-
-
-def _read_toml(path: Path) -> tuple[str, dict]:
-    where = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-        return text, tomllib.loads(text)
-    except OSError as error:
-        raise SweepError(f"{where}: {error.strerror or error}") from None
-    except UnicodeDecodeError as error:
-        raise SweepError(f"{where}: not UTF-8 text (byte at offset {error.start})") from None
-    except tomllib.TOMLDecodeError as error:
-        raise SweepError(f"{where}: {error}") from None
 
 
 def _only(table: dict, allowed: set, where: str) -> None:
@@ -294,13 +282,13 @@ def load_sweep(path: Path, max_runs: int = MAX_RUNS) -> Sweep:
     More than ``max_runs`` runs are refused before any is made (``--max-runs``)."""
     path = Path(path)
     where = str(path)
-    text, data = _read_toml(path)
+    text, data = read_toml(path, SweepError)
     _only(data, TOP_FIELDS, where)
     if not isinstance(data.get("base"), str) or not data["base"]:
         raise SweepError(f"{where}: field 'base' must name the base scenario file (e.g. \"../scenarios/lqr.toml\")")
     base = (path.parent / data["base"]).resolve()
     try:
-        _, base_data = _read_toml(base)
+        _, base_data = read_toml(base, SweepError)
     except SweepError as error:
         raise SweepError(f"{where}: field 'base': {error}") from None
     if not isinstance(base_data.get("system"), str):
