@@ -138,7 +138,11 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
 
     # the log is kept, and the frame the page showed is the one the log measured
     data = read_log(log)
-    assert len(data["time"]) > 1000 and f"log written: {log}" in text
+    # (the run lasts as long as the page took to advance, 0.5 s or more: every cycle up to the
+    # last record the page showed is in it, at the loop's 1 kHz)
+    assert f"log written: {log}" in text
+    shown_until = second[0]
+    assert data["time"][-1] >= shown_until and len(data["time"]) >= 0.5 * 1000, (len(data["time"]), shown_until)
     _sphere_where_the_log_says(meta, png, pixel, data, calibration)
 
 
