@@ -26,6 +26,8 @@ def time_builds(out_dir: Path, echo=print) -> dict[str, float]:
 
     seconds = {}
     for name, spec in load_catalog().items():
+        if spec.on_demand:  # needs a library (MSL) the machine may not have: not in the figures
+            continue
         result = build_fmu(spec, force=True, out_dir=out_dir)
         seconds[name] = result.seconds
         echo(f"  built {name + '.fmu':<16} {result.seconds:6.2f} s")

@@ -78,6 +78,7 @@ def run_simulate(args) -> int:
     from ip3d.cosim.scenario import ScenarioError
     from ip3d.cosim.simulate import ScenariosFailed, default_scenarios, load_scenarios, prepare, run_prepared
     from ip3d.cosim.ssp import SspError, build_systems
+    from ip3d.fmus.libraries import LibraryError
 
     try:  # refused before any work: the files, then the output folder
         scenarios = load_scenarios(args.scenarios or default_scenarios())
@@ -92,7 +93,8 @@ def run_simulate(args) -> int:
     try:
         fmus = {r.name: r.path for r in build.build_fmus(echo=progress.say, detail=progress.items())}
         build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=progress.say, detail=progress.items())
-    except (ModelicaError, build.BuildError, SspError) as error:
+        _build_rigs(scenario.rig for scenario in scenarios)
+    except (ModelicaError, build.BuildError, SspError, LibraryError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     try:  # the scenarios against their systems: components, parameters, the size of the record
@@ -153,7 +155,8 @@ def run_sweep(args) -> int:
     from ip3d.cosim.ssp import SspError, build_systems
     from ip3d.cosim.sweeps.sweep import SweepInterrupted, check_sweep, export_scenarios, run_sweep as run
     from ip3d.cosim.sweeps.sweep import outputs_problem
-    from ip3d.cosim.sweeps.file import MAX_RUNS, SweepError, load_sweep
+    from ip3d.cosim.sweeps.file import MAX_RUNS, SweepError, load_sweep, sweep_rig
+    from ip3d.fmus.libraries import LibraryError
 
     if args.max_runs is not None and args.max_runs < 1:
         print(f"error: --max-runs must be >= 1, got {args.max_runs}", file=sys.stderr)
@@ -184,7 +187,8 @@ def run_sweep(args) -> int:
     try:
         build.build_fmus(echo=progress.say, detail=progress.items())
         build_systems(build.FMU_DIR, SYSTEMS_BUILD_DIR, echo=progress.say, detail=progress.items())
-    except (ModelicaError, build.BuildError, SspError) as error:
+        _build_rigs([sweep_rig(sweep)])
+    except (ModelicaError, build.BuildError, SspError, LibraryError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     try:
@@ -225,6 +229,17 @@ def run_sweep(args) -> int:
               f"{summary['path']} says why)", file=sys.stderr)
         return 1
     return 0
+
+
+def _build_rigs(names) -> None:
+    """Build the catalog's rigs that scenarios name (``rig = "RigWithDCDrives"``): they are
+    built on demand, with the libraries of the ``MODELICAPATH`` variable (MSL for the DC drives)."""
+    from ip3d.fmus import build
+    from ip3d.fmus.libraries import library_roots
+
+    names = sorted({name for name in names if name is not None})
+    if names:
+        build.build_fmus(names, echo=progress.say, detail=progress.items(), libraries=library_roots())
 
 
 def _sigterm_as_interrupt():

@@ -20,7 +20,8 @@ from ip3d.cosim.ssp import SspError, read_ssp
 from ip3d.cosim.vision.calibration import CalibrationError
 from ip3d.cosim.vision.camera import HEIGHT_M, Camera
 
-__all__ = ["ScenarioError", "Scenario", "Sensor", "Limits", "load_scenario", "parse_scenario", "build_system",
+__all__ = ["ScenarioError", "Scenario", "Sensor", "Limits", "load_scenario", "parse_scenario", "build_system", "system_of",
+           "system_with_rig",
            "assemble_system", "run_scenario", "SCENARIO_DIR"]
 
 DEG = math.pi / 180
@@ -87,6 +88,7 @@ class Scenario:
     sensor: Sensor = field(default_factory=Sensor)
     parameters: dict = field(default_factory=dict)  # component -> {name: value}
     limits: "Limits" = field(default_factory=lambda: Limits())
+    rig: str | None = None  # a catalog FMU in place of the system's rig component (e.g. "RigWithDCDrives")
 
 
 @dataclass
@@ -102,8 +104,8 @@ class Limits:
     lost_fraction: float = 0.05  # vision: more of the run without a good frame: the run fails [1] [assumption]
 
 
-TOP_FIELDS = {"label", "system", "duration", "step", "initial", "setpoint", "disturbance", "sensor", "parameters",
-              "limits"}
+TOP_FIELDS = {"label", "system", "rig", "duration", "step", "initial", "setpoint", "disturbance", "sensor",
+              "parameters", "limits"}
 
 
 def _number(table, key, where, default=None, minimum=None, positive=False, maximum=None):
@@ -162,6 +164,48 @@ def _only(table, allowed, where):
         raise ScenarioError(f"{where}: unknown field(s) {', '.join(unknown)} (known: {', '.join(sorted(allowed))})")
 
 
+def _rig(data, where) -> str | None:
+    """The field ``rig``: a plant of the FMU catalog (modelica/fmus.toml) whose class is a
+    Plant.Rig*, in place of the system's rig."""
+    if "rig" not in data:
+        return None
+    from ip3d.fmus.build import BuildError, load_catalog
+
+    try:
+        catalog = load_catalog()
+    except BuildError as error:
+        raise ScenarioError(f"{where}: field 'rig': {error}") from None
+    rigs = [name for name, spec in catalog.items() if spec.model_class.rsplit(".", 1)[-1].startswith("Rig")
+            and ".Plant." in spec.model_class]
+    if data["rig"] not in rigs:
+        raise ScenarioError(f"{where}: field 'rig' must name a rig of the FMU catalog ({', '.join(rigs)}), "
+                            f"got {data['rig']!r}")
+    return data["rig"]
+
+
+def system_of(scenario: Scenario) -> Path:
+    """The ``.ssp`` a scenario runs: its system, or with ``rig`` a copy of it whose rig is
+    that catalog FMU (:func:`system_with_rig`)."""
+    return system_with_rig(scenario.system, scenario.rig, str(scenario.path))
+
+
+def system_with_rig(system: Path, rig: str | None, where: str) -> Path:
+    """``system``, or with a ``rig`` (a catalog name) a copy of it whose rig component is
+    build/fmus/<rig>.fmu (build/systems/with_rig/, packed again at each call: cheap)."""
+    if rig is None:
+        return system
+    from ip3d.cosim.ssp import with_rig
+    from ip3d.paths import FMU_DIR, SYSTEMS_BUILD_DIR
+
+    fmu = FMU_DIR / f"{rig}.fmu"
+    if not fmu.is_file():
+        raise ScenarioError(f"{where}: field 'rig': {fmu} is not built (ip3d build {rig})")
+    try:
+        return with_rig(system, fmu, SYSTEMS_BUILD_DIR / "with_rig" / f"{Path(system).stem}.{rig}.ssp")
+    except SspError as error:
+        raise ScenarioError(f"{where}: field 'system': {error}") from None
+
+
 def resolve_system(name: str, base: Path, systems_dir: Path) -> Path:
     """A system name (``LQRLoop``) or a path to an ``.ssp`` (relative to the scenario)."""
     candidate = Path(name)
@@ -196,6 +240,7 @@ def parse_scenario(data: dict, path: Path, systems_dir: Path | None = None) -> S
                         system=resolve_system(data["system"], path.parent, systems_dir or SYSTEMS_BUILD_DIR),
                         duration=_number(data, "duration", where, positive=True),
                         step=_number(data, "step", where, default=1e-3, positive=True))
+    scenario.rig = _rig(data, where)
     if scenario.step > scenario.duration:
         raise ScenarioError(f"{where}: step {scenario.step:g} is longer than the duration {scenario.duration:g}")
     initial = _table(data, "initial", where, "[initial] psi_deg, theta_deg, x, y")
@@ -324,7 +369,7 @@ def build_system(scenario: Scenario) -> tuple[System, object]:
     :class:`~ip3d.cosim.ssp.SspSystem` (call its ``cleanup``); on an error nothing is left behind.
     """
     try:
-        ssp = read_ssp(scenario.system)
+        ssp = read_ssp(system_of(scenario))
     except SspError as error:
         raise ScenarioError(f"{scenario.path}: field 'system': {error}") from None
     try:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import re
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -19,7 +21,7 @@ from pathlib import PurePosixPath
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["SspError", "SspSystem", "SspComponent", "pack_ssp", "build_systems", "read_ssp", "parse_ssd",
+__all__ = ["SspError", "SspSystem", "SspComponent", "pack_ssp", "with_rig", "build_systems", "read_ssp", "parse_ssd",
            "validate_ssd", "main", "SYSTEMS_DIR"]
 
 SYSTEMS_DIR = Path(__file__).with_name("systems")
@@ -206,6 +208,56 @@ def pack_ssp(ssd: Path, fmu_dir: Path, out: Path) -> Path:
             if not fmu.is_file():
                 raise SspError(f"{ssd}: component {component.name} needs {fmu}, which is not built")
             archive.write(fmu, component.source)
+    partial.replace(out)
+    return out
+
+
+def with_rig(ssp: Path, rig_fmu: Path, out: Path) -> Path:
+    """``ssp`` with its ``rig`` component's FMU replaced by ``rig_fmu``, written to ``out``.
+
+    A scenario's ``rig = "RigWithDCDrives"`` runs its system this way: the copy is a whole
+    ``.ssp`` (what a sweep ships to its workers, what the run keys' GUIDs are read from),
+    written aside and renamed, so parallel runs never see half of one. The rig's parameter
+    bindings stay; the run checks them against the new FMU as against the old one.
+    """
+    ssp, rig_fmu, out = Path(ssp), Path(rig_fmu), Path(out)
+    if not rig_fmu.is_file():
+        raise SspError(f"{rig_fmu}: no such FMU")
+    partial = out.with_name(f"{out.name}.{os.getpid()}.partial")
+    try:
+        with zipfile.ZipFile(ssp) as archive:
+            text = _member(archive, "SystemStructure.ssd", ssp)
+            _, components, _, _ = parse_ssd(text, f"{ssp}:SystemStructure.ssd")
+            if "rig" not in components:
+                raise SspError(f"{ssp}: no component 'rig' to replace")
+            old = components["rig"].source
+            new = f"resources/{rig_fmu.name}"
+            # the one attribute: the rig's Component element, found by its name and source
+            pattern = re.compile(r'(<ssd:Component\b[^>]*\bname="rig"[^>]*\bsource=")' + re.escape(old) + '"'
+                                 r'|(<ssd:Component\b[^>]*\bsource=")' + re.escape(old) + r'("[^>]*\bname="rig")')
+            replaced, count = pattern.subn(lambda m: (m.group(1) + new + '"') if m.group(1) else
+                                           (m.group(2) + new + m.group(3)), text.decode("utf-8"), count=1)
+            if count != 1:
+                raise SspError(f"{ssp}: the rig component's source {old!r} is not written as name=\"rig\" ... "
+                               f"source=\"{old}\"")
+            parse_ssd(replaced.encode("utf-8"), f"{out}:SystemStructure.ssd")  # still a valid system
+            others = {c.source for name, c in components.items() if name != "rig"}
+            out.parent.mkdir(parents=True, exist_ok=True)
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as copy:
+                copy.writestr("SystemStructure.ssd", replaced)
+                for member in archive.namelist():
+                    if member != "SystemStructure.ssd" and (member != old or old in others) and member != new:
+                        copy.writestr(member, _member(archive, member, ssp))
+                copy.write(rig_fmu, new)
+    except (zipfile.BadZipFile, EOFError):
+        partial.unlink(missing_ok=True)
+        raise SspError(f"{ssp}: not an SSP archive (not a zip file)") from None
+    except OSError as error:
+        partial.unlink(missing_ok=True)
+        raise SspError(f"{ssp}: {error.strerror or error}") from None
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     partial.replace(out)
     return out
 

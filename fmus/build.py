@@ -26,7 +26,7 @@ from ip3d.fmus import aliases, codegen, frontend, rumoca_ir, symbolic
 from ip3d.fmus.flat import FlatModelError
 from ip3d.fmus.model_description import Experiment, model_description
 
-__all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "load_catalog",
+__all__ = ["BuildError", "BuildResult", "FmuSpec", "build_fmu", "build_fmus", "load_catalog", "check_libraries",
            "check_generated", "generated_from_lines",
            "fmi_include", "c_compiler",
            "ROOT", "PACKAGE_DIR", "FMU_DIR"]
@@ -47,6 +47,10 @@ class FmuSpec:
     experiment: Experiment
     # generated sources the class needs (relative to the package) -> the command that writes them
     requires: dict[str, str] = field(default_factory=dict)
+    # the Modelica libraries the class uses beside the package (found through --library or MODELICAPATH)
+    libraries: tuple[str, ...] = ()
+    # built only when named (``ip3d build NAME``, a scenario's ``rig = NAME``), not by ``make fmus``
+    on_demand: bool = False
 
 
 @dataclass
@@ -67,15 +71,37 @@ def load_catalog(path: Path = CATALOG) -> dict[str, FmuSpec]:
     for name, entry in data.items():
         if not isinstance(entry, dict) or "class" not in entry:
             raise BuildError(f"{path}: [{name}] needs a 'class' key naming the Modelica class")
-        unknown = set(entry) - {"class", "requires", "start_time", "stop_time", "tolerance", "step_size"}
+        unknown = set(entry) - {"class", "requires", "libraries", "on_demand", *EXPERIMENT_KEYS}
         if unknown:
             raise BuildError(f"{path}: [{name}] has unknown keys {sorted(unknown)}")
         requires = entry.get("requires", {})
         if not isinstance(requires, dict) or not all(isinstance(v, str) for v in requires.values()):
             raise BuildError(f"{path}: [{name}] requires must be a table of generated file = \"command that writes it\"")
-        experiment = Experiment(**{k: float(v) for k, v in entry.items() if k not in ("class", "requires")})
-        specs[name] = FmuSpec(name, entry["class"], experiment, dict(requires))
+        libraries = entry.get("libraries", [])
+        if not isinstance(libraries, list) or not all(isinstance(v, str) and v for v in libraries):
+            raise BuildError(f"{path}: [{name}] libraries must be a list of library names (e.g. [\"Modelica\"])")
+        if not isinstance(entry.get("on_demand", False), bool):
+            raise BuildError(f"{path}: [{name}] on_demand must be true or false")
+        experiment = Experiment(**{k: float(v) for k, v in entry.items() if k in EXPERIMENT_KEYS})
+        specs[name] = FmuSpec(name, entry["class"], experiment, dict(requires), tuple(libraries),
+                              entry.get("on_demand", False))
     return specs
+
+
+EXPERIMENT_KEYS = ("start_time", "stop_time", "tolerance", "step_size")
+
+
+def check_libraries(spec: FmuSpec, libraries) -> None:
+    """Refuse to build ``spec`` without the libraries its catalog entry names, saying where
+    a build looks for them (before the front end fails on the first class it cannot find)."""
+    from ip3d.fmus.libraries import MODELICAPATH, library_name
+
+    found = {library_name(root) for root in libraries}
+    missing = [name for name in spec.libraries if name not in found]
+    if missing:
+        raise BuildError(f"{spec.name} ({spec.model_class}) needs the Modelica library {', '.join(missing)} (its libraries in the catalog), which "
+                         f"this build was not given: point --library at it, or the {MODELICAPATH} variable at "
+                         f"the folder that holds it (for MSL 4.0.0: Modelica/, ModelicaServices/ and Complex.mo)")
 
 
 def fmi_include() -> Path:
@@ -235,7 +261,8 @@ def build_class(model_class: str, package_dir: Path = PACKAGE_DIR, out_dir: Path
 def build_fmus(names: list[str] | None = None, force: bool = False, package_dir: Path = PACKAGE_DIR,
                out_dir: Path = FMU_DIR, catalog: Path = CATALOG, echo=print, detail=None,
                libraries=()) -> list[BuildResult]:
-    """Build the catalog's FMUs (all, or those named), printing each one's build time.
+    """Build the catalog's FMUs (all but those built on demand, or those named), printing
+    each one's build time.
 
     ``echo`` is told each FMU built; ``detail`` each FMU found up to date (default: ``echo``
     too). With a ``detail`` of its own, ``echo`` is told their number in one line instead
@@ -246,7 +273,8 @@ def build_fmus(names: list[str] | None = None, force: bool = False, package_dir:
     if unknown:
         raise BuildError(f"unknown FMU {', '.join(unknown)}; {catalog} lists {', '.join(specs)}")
     results, current = [], set()
-    for name in names or list(specs):
+    for name in names or [n for n, spec in specs.items() if not spec.on_demand]:
+        check_libraries(specs[name], libraries)
         for generated, command in specs[name].requires.items():
             if generated not in current:
                 check_generated(Path(package_dir), generated, command, needed_by=specs[name].model_class,

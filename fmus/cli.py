@@ -11,7 +11,7 @@ def add_commands(commands) -> None:
     build = commands.add_parser("build", help="build FMUs from the Modelica package (all, or those named)",
                                 description="Compile the Modelica classes listed in modelica/fmus.toml to "
                                             "FMI 2.0 FMUs (Model Exchange and Co-Simulation) in build/fmus/.")
-    build.add_argument("names", nargs="*", metavar="NAME", help="FMUs to build (default: all in the catalog)")
+    build.add_argument("names", nargs="*", metavar="NAME", help="FMUs to build (default: all in the catalog but those built on demand)")
     build.add_argument("--force", action="store_true", help="rebuild even when nothing changed")
     build.add_argument("--package", type=Path, default=None, metavar="DIR",
                        help="Modelica package directory (default modelica/InvertedPendulum3D)")

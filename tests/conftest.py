@@ -1,12 +1,13 @@
 """Shared fixtures: the FMUs are built once per session (cached by the build key)."""
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
 import pytest
 
-from ip3d.fmus.build import PACKAGE_DIR, build_fmus
+from ip3d.fmus.build import PACKAGE_DIR, build_fmus, load_catalog
 from ip3d.paths import SOURCE_ROOT as ROOT  # the checkout, for every test (README, docs, sources)
 
 
@@ -37,8 +38,15 @@ def fmpy_logger_proxy():
 
 @pytest.fixture(scope="session")
 def fmu_paths() -> dict[str, Path]:
-    """Name -> path of every catalog FMU, built (or found up to date) in build/fmus."""
-    return {r.name: r.path for r in build_fmus(echo=lambda *_: None)}
+    """Name -> path of every catalog FMU, built (or found up to date) in build/fmus.
+
+    Test workers (pytest-xdist) take the catalog from alternate ends: in a fresh clone two
+    workers build different FMUs at once instead of one waiting on the other's build lock."""
+    names = [name for name, spec in load_catalog().items() if not spec.on_demand]
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    if int(worker.removeprefix("gw") or 0) % 2:
+        names.reverse()
+    return {r.name: r.path for r in build_fmus(names, echo=lambda *_: None)}
 
 
 @pytest.fixture(scope="session")

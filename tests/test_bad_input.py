@@ -102,3 +102,42 @@ def test_unknown_fmu_name_and_bad_catalog(tmp_path):
     catalog.write_text('[Rig\n')
     with pytest.raises(BuildError, match="fmus.toml"):
         load_catalog(catalog)
+
+
+@pytest.mark.parametrize("entry, message", [
+    ('libraries = "Modelica"', r"\[X\] libraries must be a list of library names"),
+    ('libraries = [""]', r"\[X\] libraries must be a list of library names"),
+    ('on_demand = "yes"', r"\[X\] on_demand must be true or false"),
+])
+def test_bad_catalog_libraries_and_on_demand(tmp_path, entry, message):
+    catalog = tmp_path / "fmus.toml"
+    catalog.write_text(f'[X]\nclass = "InvertedPendulum3D.Plant.Rig"\n{entry}\n')
+    with pytest.raises(BuildError, match=message):
+        load_catalog(catalog)
+
+
+def test_an_on_demand_rig_without_its_library_says_which_and_where_to_point(capsys, monkeypatch):
+    """RigWithDCDrives needs MSL: without --library or MODELICAPATH the build stops before the
+    front end, naming the library and both ways to give it; ``make fmus`` leaves it out."""
+    from ip3d.cli import main
+    from ip3d.fmus.build import build_fmus
+
+    monkeypatch.delenv("MODELICAPATH", raising=False)
+    assert main(["build", "RigWithDCDrives"]) == 1
+    err = capsys.readouterr().err
+    assert ("error: RigWithDCDrives (InvertedPendulum3D.Plant.RigWithDCDrives) needs the Modelica library Modelica "
+            "(its libraries in the catalog), which this build was not given: point --library at it, or the "
+            "MODELICAPATH variable at the folder that holds it") in err, err
+    assert "Traceback" not in err
+    assert "RigWithDCDrives" not in {r.name for r in build_fmus(echo=lambda *_: None)}  # the default set
+
+
+@pytest.mark.parametrize("value", ['"Nope"', "3", '"LQRController"'])
+def test_a_scenario_rig_that_is_not_a_catalog_rig_is_refused_naming_the_field(tmp_path, value):
+    from ip3d.cosim.scenario import ScenarioError, load_scenario
+
+    path = tmp_path / "s.toml"
+    path.write_text(f'system = "LQRLoop"\nrig = {value}\nduration = 1.0\n')
+    with pytest.raises(ScenarioError, match=r"s\.toml: field 'rig' must name a rig of the FMU catalog \(Rig, "
+                                            r"RigWithEndStops, RigWithDCDrives\), got "):
+        load_scenario(path)

@@ -22,7 +22,7 @@ from pathlib import Path
 from ip3d.cosim.files import read_toml
 
 __all__ = ["SweepError", "Axis", "RandomAxis", "Study", "Sweep", "Run", "load_sweep", "expand", "set_field", "MAX_RUNS", "study_runs",
-           "scenario_toml", "SWEEP_DIR"]
+           "scenario_toml", "sweep_rig", "SWEEP_DIR"]
 
 SWEEP_DIR = Path(__file__).parent  # the sweep files (*.toml) beside this module
 METHODS = ("random", "latin")
@@ -322,6 +322,10 @@ def load_sweep(path: Path, max_runs: int = MAX_RUNS) -> Sweep:
         raise SweepError(f"{where}: {total} runs ({' + '.join(map(str, counts))} per controller, "
                          f"{len(sweep.controllers)} controllers) exceed the limit of {max_runs} runs (--max-runs "
                          "raises it)")
+    for study in sweep.studies:
+        if any("rig" in axis.fields for axis in [*study.grid, *study.random]):
+            raise SweepError(f"{where} [[study]] {study.name!r}: field 'rig' is one for the whole sweep: set it in "
+                             "[set] or in the base scenario (two rigs: two sweeps)")
     names = [s.name for s in sweep.studies]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
@@ -416,6 +420,12 @@ def expand(sweep: Sweep) -> list[Run]:
                 runs.append(Run(study.name, label, index, dict(point), fields, data,
                                 trajectory=chosen is True or isinstance(chosen, list) and index in chosen))
     return runs
+
+
+def sweep_rig(sweep: Sweep) -> str | None:
+    """The catalog rig every run of the sweep uses in place of its systems' (``rig`` of the
+    base scenario or of ``[set]``), or None."""
+    return sweep.base_data.get("rig")
 
 
 def run_keys(runs: list[Run], guids: dict[str, dict]) -> None:

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ip3d.cosim.blocks import FmuBlock
-from ip3d.cosim.sweeps.file import Run, Sweep, SweepError, expand, run_keys
-from ip3d.cosim.scenario import ScenarioError, assemble_system, parse_scenario, resolve_system
+from ip3d.cosim.sweeps.file import Run, Sweep, SweepError, expand, run_keys, sweep_rig
+from ip3d.cosim.scenario import ScenarioError, assemble_system, parse_scenario, resolve_system, system_with_rig
 
 __all__ = ["SweepError", "SweepInterrupted", "ReusedFmuBlock", "CheckedSweep", "check_sweep", "run_batch", "outputs_problem",
            "ResultStore", "run_sweep", "FIGURES", "RESULT_COLUMNS"]
@@ -140,6 +140,10 @@ def check_sweep(sweep: Sweep, systems_dir: Path | None = None) -> CheckedSweep:
     try:
         for label, system in sweep.controllers.items():
             path = resolve_system(system, sweep.base.parent, systems_dir or _default_systems_dir())
+            try:
+                path = system_with_rig(path, sweep_rig(sweep), f"{sweep.path} [controllers] {label!r}")
+            except ScenarioError as error:
+                raise SweepError(str(error)) from None
             try:
                 opened[label] = (read_ssp(path), BlockCache())
             except SspError as error:
