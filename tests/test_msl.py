@@ -1,16 +1,23 @@
 """The MSL subset of `make test` (marker ``msl``; ``make msl`` runs every example): a user's
 package built with ``--library`` on MSL 4.0.0, and MSL examples built, run in CS and ME and
-compared with the Modelica Association's reference results (ip3d.fmus.msl_check)."""
+compared with the Modelica Association's reference results (ip3d.fmus.msl_check).
+
+Plant.RigWithDCDrives (the Rig with MSL DC machines, gears, racks and cart masses on its
+axes) is here too, so that one test worker parses MSL once for all of them: its
+voltage-to-velocity response matches the identified first-order cart of Rig within 1 % over
+the drive's range, and scenarios and sweeps run on it (``rig = "RigWithDCDrives"``)."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
-from fmpy import simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 
 from ip3d.fmus import msl_check
 from ip3d.cli import main
+from ip3d.fmus.build import build_fmus
+from ip3d.fmus.libraries import library_roots
 
 pytestmark = [pytest.mark.msl,
               pytest.mark.skipif(not (msl_check.MSL_DIR / "Modelica" / "package.mo").is_file(),
@@ -77,3 +84,102 @@ def test_the_tube_catches_a_result_off_by_more_than_its_band():
     assert msl_check.inside_tube(t, step, t, (t >= 0.502).astype(float), 1.0) == 0.0
     assert msl_check.inside_tube(t, step, t, (t >= 0.51).astype(float), 1.0) > 0.0
     assert msl_check.inside_tube(t, reference, t, np.where(t > 0.9, np.nan, reference), 1.0) == float("inf")
+
+
+# ---- Plant.RigWithDCDrives -----------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def patient_front_end_for_the_module():
+    """The first class of a session parses MSL: minutes on a loaded machine."""
+    from ip3d.fmus import frontend
+
+    saved, frontend.FRONTEND_TIMEOUT = frontend.FRONTEND_TIMEOUT, 1800.0
+    yield
+    frontend.FRONTEND_TIMEOUT = saved
+
+
+@pytest.fixture(scope="module")
+def drives_fmu(patient_front_end_for_the_module):
+    """The catalog's RigWithDCDrives, built on demand into build/fmus (as a scenario's
+    ``rig = "RigWithDCDrives"`` builds it)."""
+    (result,) = build_fmus(["RigWithDCDrives"], echo=lambda *_: None,
+                           libraries=library_roots([msl_check.MSL_DIR], environ={}))
+    return result.path
+
+
+@pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
+@pytest.mark.parametrize("volts", [1.0, 12.0, 24.0, -24.0])
+def test_velocity_response_matches_the_identified_cart(drives_fmu, fmi_type, volts):
+    inputs = np.array([(0.0, volts, volts)], dtype=[("time", float), ("Vx", float), ("Vy", float)])
+    result = simulate_fmu(str(drives_fmu), fmi_type=fmi_type, stop_time=0.5, output_interval=0.001,
+                          relative_tolerance=1e-8, input=inputs, output=["x_dot", "y_dot", "x", "psi"],
+                          start_values={"psi_0": 0.0, "theta_0": 0.0})
+    t = result["time"]
+    # the identified cart of Rig (Plant.Cart): x'' = -a x' + b V, a and b the FMU's own defaults
+    starts = {v.name: float(v.start) for v in read_model_description(str(drives_fmu)).modelVariables
+              if v.name in ("a_x", "b_x", "a_y", "b_y")}
+    for name, a, b in (("x_dot", starts["a_x"], starts["b_x"]), ("y_dot", starts["a_y"], starts["b_y"])):
+        first_order = b * volts / a * (1 - np.exp(-a * t))
+        error = np.max(np.abs(result[name] - first_order)) / abs(b * volts / a)
+        assert error < 0.01, f"{name}: {100 * error:.2f} % of the final velocity"
+
+
+SCENARIO = """
+label = "{label}"
+system = "LQRLoop"
+{rig}
+duration = 3.0
+[initial]
+psi_deg = 3.0
+theta_deg = 3.0
+x = 0.05
+y = 0.05
+[sensor]
+kind = "ideal"
+"""
+
+
+def test_a_scenario_runs_on_the_dc_drives_and_agrees_with_the_rig(drives_fmu, fmu_paths, tmp_path, capsys,
+                                                                     monkeypatch):
+    """``rig = "RigWithDCDrives"`` in a scenario, as docs/cosim.md shows it: ``ip3d simulate``
+    builds the rig on demand with MSL from MODELICAPATH and runs the system with it."""
+    monkeypatch.setenv("MODELICAPATH", str(msl_check.MSL_DIR))
+    drives, rig = tmp_path / "drives.toml", tmp_path / "rig.toml"
+    drives.write_text(SCENARIO.format(label="DC drives", rig='rig = "RigWithDCDrives"'))
+    rig.write_text(SCENARIO.format(label="Rig", rig=""))
+    code = main(["simulate", str(drives), str(rig), "--out", str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    a, b = pd.read_csv(tmp_path / "out" / "drives.csv"), pd.read_csv(tmp_path / "out" / "rig.csv")
+    assert len(a) == len(b) > 2900
+    # the drives match the first-order cart within 1 %: the closed loops agree to about 1e-4
+    # (measured 9e-5 rad, 5e-5 m), and differ (the run used the drives, not the system's Rig)
+    difference = {name: float(np.abs(a[name] - b[name]).max()) for name in ("rig.psi", "rig.theta", "rig.x", "rig.y")}
+    assert all(1e-7 < d < 5e-4 for d in difference.values()), difference
+
+
+def test_a_sweep_runs_on_the_dc_drives(drives_fmu, fmu_paths, tmp_path, capsys, monkeypatch):
+    """``[set] rig = "RigWithDCDrives"`` in a sweep file: every run on the drives; a study
+    that varies the rig is refused (one rig per sweep)."""
+    import pyarrow.parquet as pq
+
+    from tests.test_sweep import SWEEP
+
+    monkeypatch.setenv("MODELICAPATH", str(msl_check.MSL_DIR))
+    text = SWEEP.replace('"sensor.kind" = "ideal"', '"sensor.kind" = "ideal"\nrig = "RigWithDCDrives"')
+    text = text[:text.index("[[study]]\nname = \"noise\"")]
+    path = tmp_path / "drives.toml"
+    path.write_text(text)
+    code = main(["sweep", str(path), "--workers", "1", "--out", str(tmp_path / "out"), "--no-plots"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    rows = pq.read_table(tmp_path / "out" / "small.parquet").to_pylist()
+    assert len(rows) == 12 and all(row["status"] == "ok" or row["status"] == "fell" for row in rows), rows
+    assert {row["status"] for row in rows} >= {"ok"}
+
+    varied = tmp_path / "varied.toml"
+    varied.write_text(text.replace('name = "V_max"\nfields = ["parameters.rig.V_max", "parameters.controller.V_max"]',
+                                   'name = "V_max"\nfields = ["parameters.rig.V_max", "rig"]'))
+    code = main(["sweep", str(varied), "--out", str(tmp_path / "out2")])
+    err = capsys.readouterr().err
+    assert code == 2 and "field 'rig' is one for the whole sweep" in err, err
