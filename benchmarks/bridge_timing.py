@@ -157,9 +157,14 @@ def _run_with_view(command: list, seconds: float, browser: bool) -> tuple[str, f
             if url is not None:
                 page = chromium.new_page(viewport={"width": 1280, "height": 800})
                 page.goto(url)
+                # the frame rate of the plots while the loop runs (not while the page loads or the
+                # bridge waits for the start, when there is nothing new to draw)
+                running = "ip3dView.state !== null && ip3dView.state.state === 'running'"
+                while process.poll() is None and not page.evaluate(f"window.ip3dView !== undefined && ({running})"):
+                    page.wait_for_timeout(50)
                 began, drawn, cpu = time.monotonic(), page.evaluate("ip3dView.drawn"), _browser_cpu()
                 while process.poll() is None:
-                    last = page.evaluate("[ip3dView.drawn, ip3dView.closed]")
+                    last = page.evaluate(f"[ip3dView.drawn, ip3dView.closed || !({running})]")
                     if last[1]:
                         break
                     if last[0] > drawn:

@@ -37,7 +37,8 @@ from ip3d.hardware_io.view.channel import ViewReader
 
 __all__ = ["Hub", "make_app", "main", "PLOT_RATE_HZ", "POLL_HZ"]
 
-POLL_HZ = 30  # reads of the channel and messages to each page per second: the plots' frame rate
+POLL_HZ = 60  # reads of the channel per second, each a message to every page that took the last: a
+#              page draws a frame per message, so the plots can keep 30 frames/s with margin
 PLOT_RATE_HZ = 100  # records per second kept for the plots (a 10 s window: 1000 points a trace, about a
 #                    point a pixel; a software-rendered canvas draws each segment)
 HISTORY_S = 10.0  # [s] of records a page gets when it connects
@@ -109,6 +110,23 @@ class Hub:
         self.frame = None  # (number, meta, png)
         self.closed = False
         self.pages = 0  # pages connected now
+        self._polled: asyncio.Event | None = None  # set at the end of each poll of the pump
+
+    async def next_poll(self) -> None:
+        """Wait for the pump's next poll (at most two poll periods: a page's acknowledgement or
+        its going away is looked at by then even if the pump stalls)."""
+        if self._polled is None:
+            self._polled = asyncio.Event()
+        try:
+            await asyncio.wait_for(self._polled.wait(), 2 / POLL_HZ)
+        except asyncio.TimeoutError:
+            pass
+
+    def polled(self) -> None:
+        """Wake the pages' streams: what the poll took is theirs to send."""
+        if self._polled is not None:
+            self._polled.set()
+            self._polled = asyncio.Event()
 
     def poll(self) -> None:
         """Take what the loop wrote since the last poll."""
@@ -237,7 +255,7 @@ def make_app(hub: Hub):
                     break
                 if listener.done():  # the page went away
                     return
-                await asyncio.sleep(1 / POLL_HZ)
+                await hub.next_poll()  # right after the pump's next poll: no second clock to beat against
             await send({"type": "websocket.close", "code": 1000})
         except (OSError, RuntimeError):  # the page went away while we sent
             return
@@ -283,6 +301,7 @@ async def _pump(hub: Hub, server, parent: int) -> None:
     pages take the last messages and end the server."""
     loop = asyncio.get_running_loop()
     next_frame = 0.0
+    next_poll = loop.time()
     while not hub.closed:
         hub.poll()
         if loop.time() >= next_frame:
@@ -290,8 +309,12 @@ async def _pump(hub: Hub, server, parent: int) -> None:
             next_frame = loop.time() + FRAME_POLL_S
         if os.getppid() != parent:  # the loop's process died without closing the channel
             hub.closed = True
-        await asyncio.sleep(1 / POLL_HZ)
+        hub.polled()
+        # a fixed rate (a late poll does not push the later ones back), never two at once
+        next_poll = max(next_poll + 1 / POLL_HZ, loop.time())
+        await asyncio.sleep(next_poll - loop.time())
     hub.poll_frame()
+    hub.polled()
     # the pages get the last records, the stop's state and "closed" (a slow page's backlog first)
     last = loop.time() + CLOSING_S
     while hub.pages and loop.time() < last:

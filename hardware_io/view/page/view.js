@@ -27,7 +27,7 @@ socket.onmessage = (event) => {
   else if (message.type === "records") { addRecords(message); ack("records"); }
   else if (message.type === "state") showState(message);
   else if (message.type === "frame") pendingFrame = message;
-  else if (message.type === "closed") { showFigures(message.stats); closed("the run is over"); }
+  else if (message.type === "closed") { showFigures(message.stats, true); closed("the run is over"); }
 };
 socket.onclose = () => closed(view.closed ? null : "the connection to the server was lost");
 
@@ -100,6 +100,7 @@ function draw(now) {
     view.drawMs += performance.now() - began;
     fpsCount++;
   }
+  if (figuresPending && performance.now() - figuresShown >= 250) showFigures(figuresPending, true);
   if (now - fpsSince >= 1000) {
     view.fps = fpsCount * 1000 / (now - fpsSince);
     fpsSince = now; fpsCount = 0;
@@ -110,8 +111,16 @@ function draw(now) {
 
 function number(value, unit) { return value === null || value === undefined ? "-" : value + (unit || ""); }
 
-function showFigures(stats) {
+// the figures' text at most 4 times a second (each change of the page's text is a layout and a
+// repaint; the numbers cannot be read faster), the last one always
+let figuresShown = -Infinity, figuresPending = null;
+function showFigures(stats, now) {
   if (!stats) return;
+  figuresPending = stats;
+  const at = performance.now();
+  if (!now && at - figuresShown < 250) return;
+  figuresShown = at;
+  figuresPending = null;
   document.getElementById("cycles").textContent = stats.cycles;
   document.getElementById("late").textContent = stats.late === undefined ? "-" : stats.late
     + (stats.cycles ? " (" + (100 * stats.late / stats.cycles).toFixed(2) + " %)" : "");
