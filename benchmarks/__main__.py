@@ -160,7 +160,7 @@ def measure(args, work: Path) -> dict:
     results["vision"]["previous"] = vision.time_previous(work, systems, args.repeats)
     progress("7. bridge: ip3d rig and ip3d bridge (LQR) for 5 s of real time")
     results["bridge"] = bridge_timing.run_both(5.0)
-    progress("   the same with the live view: without it, served, and with a browser on the page")
+    progress("   the same with the live view: without it, served, and with a browser on the page (3 rounds)")
     results["bridge_view"] = bridge_timing.run_views(5.0)
     progress("8. ip3d sweep on local Dask clusters, and the master against libcosim")
     results["sweep"] = sweep.measure(systems, args.repeats, progress)

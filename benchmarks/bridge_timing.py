@@ -251,20 +251,34 @@ VIEWS = (("no view", ""), ("view, no page", "served"), ("view + browser", "brows
 and with a headless Chromium on the page for the whole run."""
 
 
-def run_views(seconds: float = 5.0) -> dict:
+def run_views(seconds: float = 5.0, rounds: int = 3) -> dict:
     """The default options without the live view, with it served and with a browser on it,
-    one after the other (the same machine state, side by side)."""
-    return {label: run_bridge(seconds, view=view) for label, view in VIEWS}
+    one after the other, ``rounds`` times interleaved (the same machine state, side by side:
+    one round's spread between runs of the same column is as large as the view's effect).
+    Returns label -> the figures of each round."""
+    runs = {label: [] for label, _ in VIEWS}
+    for _ in range(rounds):
+        for label, view in VIEWS:
+            runs[label].append(run_bridge(seconds, view=view))
+    return runs
 
 
 def format_views(runs: dict, seconds: float) -> list[str]:
-    """The table of :func:`run_views`: the loop's figures with and without a browser attached."""
-    def cell(f, key):
-        return f"{f[key]:17.3f}" if f[key] == f[key] else f"{'-':>17}"
+    """The table of :func:`run_views`: the loop's figures with and without a browser attached,
+    each the median of the rounds and their range."""
+    import statistics
+
+    def cell(rounds, key):
+        values = [f[key] for f in rounds if f[key] == f[key]]
+        if not values:
+            return f"{'-':>25}"
+        return f"{statistics.median(values):9.3f} [{min(values):.3f}, {max(values):.3f}]".rjust(25)
 
     labels = [label for label, _ in VIEWS]
-    lines = [f"7b. The live view (ip3d bridge --view) beside the loop: the default options, {seconds:g} s at 1 kHz",
-             f"  {'ms':<32}" + "".join(f"{label:>17}" for label in labels)]
+    count = len(runs[labels[0]])
+    lines = [f"7b. The live view (ip3d bridge --view) beside the loop: the default options, {seconds:g} s at 1 kHz, "
+             f"{count} interleaved rounds: median [min, max]",
+             f"  {'ms':<32}" + "".join(f"{label:>25}" for label in labels)]
     for label, key in (("loop period p50", "p50"), ("loop period p99", "p99"), ("loop period max", "max"),
                        ("sensor-to-command latency p50", "latency_p50"),
                        ("sensor-to-command latency p99", "latency_p99"), ("late cycles (> 1.5 ms) [%]", "late_pct"),
@@ -272,9 +286,10 @@ def format_views(runs: dict, seconds: float) -> list[str]:
                        ("page: browser CPU per frame", "page_cpu_ms")):
         lines.append(f"  {label:<32}" + "".join(cell(runs[name], key) for name in labels))
     for name in labels:
-        f = runs[name]
-        lines.append(f"  {name:<18} deadline misses: {f['misses']:.0f} of {f['cycles']:.0f} cycles "
-                     f"({f['late_pct']:.2f} %); rod kept up: {'yes' if f['ok'] else 'NO'}")
+        rounds = runs[name]
+        lines.append(f"  {name:<18} deadline misses: " + ", ".join(f"{f['misses']:.0f}" for f in rounds)
+                     + f" of {rounds[0]['cycles']:.0f} cycles; rod kept up: "
+                     + ("yes" if all(f["ok"] for f in rounds) else "NO in " + str(sum(not f["ok"] for f in rounds))))
     lines.append(f"  (machine load when this part ran: {os.getloadavg()[0]:.2f}; the page's frame rate is headless "
                  "Chromium's, drawing in software: 30 frames/s take 30 x its CPU per frame)"
                  if hasattr(os, "getloadavg") else "")
