@@ -175,12 +175,55 @@ def time_dask(systems_dir: Path, worker_counts=(1, 2)) -> list[dict]:
     return rows
 
 
+def _runs_in_process(systems_dir: Path, runs: int) -> float:
+    """Wall time [s] of ``runs`` sweep runs, one after the other in this process, as a worker
+    runs them (after a first run that loads everything)."""
+    import hashlib
+
+    from ip3d.cosim.sweeps.sweep import _WorkerSystem, check_sweep, run_one
+    from ip3d.cosim.sweeps.file import load_sweep
+
+    with tempfile.TemporaryDirectory(prefix="ip3d-bench-machine-") as tmp:
+        checked = check_sweep(load_sweep(_sweep_file(Path(tmp), systems_dir, runs)))
+    content = checked.systems["LQR"].read_bytes()
+    worker = _WorkerSystem("LQRLoop.ssp", hashlib.sha256(content).hexdigest(), content)
+    try:
+        run_one(checked.runs[0].spec(), worker, checked.sweep.base)
+        started = time.perf_counter()
+        for run in checked.runs:
+            run_one(run.spec(), worker, checked.sweep.base)
+        return time.perf_counter() - started
+    finally:
+        worker.close()
+
+
+def time_machine_scaling(systems_dir: Path, runs: int = SWEEP_RUNS) -> dict:
+    """The machine's own scaling, without Dask: ``runs`` sweep runs in one process, then in
+    two processes at once (each ``runs``). What two workers can at best give on these cores
+    (shared caches, memory, the VM's scheduling); Dask's scaling is measured against it."""
+    import subprocess
+
+    code = ("import sys; from pathlib import Path; from benchmarks.one_loop import _runs_in_process; "
+            f"print(_runs_in_process(Path(sys.argv[1]), {runs}))")
+    root = Path(__file__).resolve().parent.parent
+
+    def processes(count):
+        started = [subprocess.Popen([sys.executable, "-c", code, str(Path(systems_dir).resolve())], cwd=root,
+                                    stdout=subprocess.PIPE, text=True) for _ in range(count)]
+        return [float(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in started]
+
+    one, two = processes(1), processes(2)
+    return {"runs": runs, "one_s": one[0], "two_s": two, "scaling": (2 * runs / max(two)) / (2 * runs / one[0])}
+
+
 def measure(systems_dir: Path, repeats: int, echo) -> dict:
     """Every figure of this part (see the module docstring)."""
     echo(f"   floor, {SCENARIO} ideal (compiled, Python master), vision, one sweep run x {repeats}, interleaved")
     results = {"loops": time_loops(systems_dir, repeats)}
     echo(f"   a sweep of {SWEEP_RUNS} runs of {SWEEP_DURATION:g} s on 1, then 2 local Dask workers")
     results["dask"] = time_dask(systems_dir)
+    echo(f"   the machine's scaling: {SWEEP_RUNS} runs in one process, then in two processes at once (no Dask)")
+    results["machine"] = time_machine_scaling(systems_dir)
     return results
 
 
@@ -235,6 +278,11 @@ def format_part(results: dict, repeats: int) -> list[str]:
         scaling = two["runs_per_s"] / (2 * one["runs_per_s"])
         lines.append(f"  scaling 1 -> 2 workers: {scaling:.0%} (target >= {TARGETS['scaling']:.0%}: "
                      f"{_verdict(scaling, TARGETS['scaling'], below=False)})")
+    machine = results.get("machine")
+    if machine:
+        lines.append(f"  the machine without Dask: {machine['runs']} runs in one process {machine['one_s']:.2f} s, in "
+                     f"each of two at once {' and '.join(f'{t:.2f}' for t in machine['two_s'])} s: scaling "
+                     f"{machine['scaling']:.0%} (the most two workers can give here)")
     lines += [f"  vs in-process: a worker's share of the sweep's wall time per run over the in-process sweep run "
               f"(target <= +{TARGETS['dask']:.0%});",
               "  Dask overhead: the same over the runs' own wall times on the workers (scheduling and transfer "
