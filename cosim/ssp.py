@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 import re
 import shutil
 import tempfile
@@ -20,6 +19,8 @@ import zlib
 from pathlib import PurePosixPath
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from ip3d.cosim.files import OutputError, atomic_write
 
 __all__ = ["SspError", "SspSystem", "SspComponent", "pack_ssp", "with_rig", "build_systems", "read_ssp", "parse_ssd",
            "validate_ssd", "main", "SYSTEMS_DIR"]
@@ -200,15 +201,18 @@ def pack_ssp(ssd: Path, fmu_dir: Path, out: Path) -> Path:
     ssd, fmu_dir, out = Path(ssd), Path(fmu_dir), Path(out)
     _, components, _, _ = parse_ssd(ssd.read_bytes(), str(ssd))
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_suffix(".ssp.partial")
-    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
-        archive.write(ssd, "SystemStructure.ssd")
-        for component in components.values():
-            fmu = fmu_dir / Path(component.source).name
-            if not fmu.is_file():
-                raise SspError(f"{ssd}: component {component.name} needs {fmu}, which is not built")
-            archive.write(fmu, component.source)
-    partial.replace(out)
+    # written aside under this process's name and renamed: two processes (test workers, two
+    # terminals) packing the same system never write into one file
+    try:
+        with atomic_write(out, "system") as partial, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+            archive.write(ssd, "SystemStructure.ssd")
+            for component in components.values():
+                fmu = fmu_dir / Path(component.source).name
+                if not fmu.is_file():
+                    raise SspError(f"{ssd}: component {component.name} needs {fmu}, which is not built")
+                archive.write(fmu, component.source)
+    except OutputError as error:
+        raise SspError(str(error)) from None
     return out
 
 
@@ -217,13 +221,13 @@ def with_rig(ssp: Path, rig_fmu: Path, out: Path) -> Path:
 
     A scenario's ``rig = "RigWithDCDrives"`` runs its system this way: the copy is a whole
     ``.ssp`` (what a sweep ships to its workers, what the run keys' GUIDs are read from),
-    written aside and renamed, so parallel runs never see half of one. The rig's parameter
+    written aside and renamed (:func:`~ip3d.cosim.files.atomic_write`), so parallel runs
+    never see half of one. The rig's parameter
     bindings stay; the run checks them against the new FMU as against the old one.
     """
     ssp, rig_fmu, out = Path(ssp), Path(rig_fmu), Path(out)
     if not rig_fmu.is_file():
         raise SspError(f"{rig_fmu}: no such FMU")
-    partial = out.with_name(f"{out.name}.{os.getpid()}.partial")
     try:
         with zipfile.ZipFile(ssp) as archive:
             text = _member(archive, "SystemStructure.ssd", ssp)
@@ -243,22 +247,18 @@ def with_rig(ssp: Path, rig_fmu: Path, out: Path) -> Path:
             parse_ssd(replaced.encode("utf-8"), f"{out}:SystemStructure.ssd")  # still a valid system
             others = {c.source for name, c in components.items() if name != "rig"}
             out.parent.mkdir(parents=True, exist_ok=True)
-            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as copy:
+            with atomic_write(out, "system") as partial, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as copy:
                 copy.writestr("SystemStructure.ssd", replaced)
                 for member in archive.namelist():
                     if member != "SystemStructure.ssd" and (member != old or old in others) and member != new:
                         copy.writestr(member, _member(archive, member, ssp))
                 copy.write(rig_fmu, new)
     except (zipfile.BadZipFile, EOFError):
-        partial.unlink(missing_ok=True)
         raise SspError(f"{ssp}: not an SSP archive (not a zip file)") from None
+    except OutputError as error:
+        raise SspError(str(error)) from None
     except OSError as error:
-        partial.unlink(missing_ok=True)
         raise SspError(f"{ssp}: {error.strerror or error}") from None
-    except BaseException:
-        partial.unlink(missing_ok=True)
-        raise
-    partial.replace(out)
     return out
 
 
