@@ -1103,15 +1103,13 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     new_values = event_form(new_values)
     reinit_values = event_form(reinit_values)
-    # current values: substitute the slots by their new values until none is left (acyclic),
-    # the rest (a cycle) takes the pre values and converges in the event iteration
+    # current values: each slot's new value with those of the slots it depends on, once each in
+    # dependency order (substituting the whole vector into itself composed it 2^n times, the
+    # C code growing exponentially with a cycle); a slot of a cycle read before its own new
+    # value is computed takes its pre value, and the cycle converges in the event iteration
     if d_slots:
-        for _ in range(len(d_slots) + 1):
-            if not ca.depends_on(ca.vertcat(new_values, reinit_values), d):
-                break
-            new_values, reinit_values = (ca.substitute(e, d, new_values) for e in (new_values, reinit_values))
-        new_values = ca.substitute(new_values, d, pre_d)
-        reinit_values = ca.substitute(reinit_values, d, pre_d)
+        new_values = _resolve_current_values(new_values, d, pre_d)
+        reinit_values = ca.substitute(reinit_values, d, new_values)
     next_times = []
     for sample in evaluator.samples:
         counter_new = new_values[_slot_index(d_slots, sample.counter)]
@@ -1318,6 +1316,71 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
     return residual, jacobian, free, free_parameters
 
 
+
+
+def _resolve_current_values(new_values, d, pre_d):
+    """The slots' new values in an event pass in terms of pre(d) alone.
+
+    ``new_values[k]`` is slot k's new value in terms of the current values ``d``. The slots
+    are taken in dependency order, their strongly connected components first to last; a
+    slot's current values are the new values of the slots already computed, and the pre
+    values of those still to come (those of its own cycle only). An acyclic dependency is
+    then resolved exactly; a cycle is one pass of the event iteration, which repeats until
+    d no longer changes.
+    """
+    n = d.numel()
+    sparsity = ca.jacobian_sparsity(new_values, d)
+    rows, cols = sparsity.get_triplet()
+    depends = [[] for _ in range(n)]
+    for k, j in zip(rows, cols):
+        depends[k].append(j)
+    current = [pre_d[k] for k in range(n)]
+    for component in _components_in_dependency_order(depends):
+        for k in component:
+            current[k] = ca.substitute(new_values[k], d, ca.vertcat(*current))
+    return ca.vertcat(*current)
+
+
+def _components_in_dependency_order(depends):
+    """Tarjan's strongly connected components of the graph ``k -> depends[k]``: every
+    component after those it depends on, its members in the order the depth-first search
+    finished them (what a member reaches first comes first)."""
+    n = len(depends)
+    index, low, finish, on_stack = [None] * n, [0] * n, [0] * n, [False] * n
+    stack, components, counter, finished = [], [], 0, 0
+    for root in range(n):
+        if index[root] is not None:
+            continue
+        work = [(root, 0)]
+        while work:
+            node, edge = work.pop()
+            if edge == 0:
+                index[node] = low[node] = counter
+                counter += 1
+                stack.append(node)
+                on_stack[node] = True
+            if edge < len(depends[node]):
+                work.append((node, edge + 1))
+                successor = depends[node][edge]
+                if index[successor] is None:
+                    work.append((successor, 0))
+                elif on_stack[successor]:
+                    low[node] = min(low[node], index[successor])
+                continue
+            finish[node], finished = finished, finished + 1
+            if work:  # the frame below is the parent's, which descended into this node
+                parent = work[-1][0]
+                low[parent] = min(low[parent], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack[member] = False
+                    component.append(member)
+                    if member == node:
+                        break
+                components.append(sorted(component, key=lambda m: finish[m]))
+    return components
 
 
 def _pre_of_vector(held_vec, d_slots, pre_d):
