@@ -37,8 +37,9 @@ SCENARIO = "lqr"
 """``cosim/scenarios/<name>.toml`` (8 s: released at 3 deg, a 5 cm setpoint step at 4 s)."""
 SWEEP_DURATION = 5.0
 """Simulated time of a sweep run [s] (robustness.toml's)."""
-SWEEP_RUNS = 96
-"""Runs of the Dask sweep on each cluster size."""
+SWEEP_RUNS = 384
+"""Runs of the Dask sweep on each cluster size (a few seconds each: a sweep of 96 runs, one
+second, swung from 73 % to 106 % scaling between three runs here)."""
 TARGETS = {"simulate": 1.5, "sweep_run": 1.5, "scaling": 0.90, "dask": 0.10, "vision": 1.5}
 """Issue 22's targets: ratios to the floor, the scaling 1 -> 2 workers, Dask's share over a
 run in process, the vision scenario's ratio to the ideal one."""
@@ -148,8 +149,9 @@ def _sweep_file(folder: Path, systems_dir: Path, runs: int) -> Path:
     return path
 
 
-def time_dask(systems_dir: Path, worker_counts=(1, 2)) -> list[dict]:
-    """``SWEEP_RUNS`` runs through ``ip3d.cosim.sweeps.sweep.run_sweep`` on local clusters of each size.
+def time_dask(systems_dir: Path, worker_counts=(1, 2), repeats: int = 1) -> list[dict]:
+    """``SWEEP_RUNS`` runs through ``ip3d.cosim.sweeps.sweep.run_sweep`` on local clusters of
+    each size, ``repeats`` times interleaved; the fastest sweep of each size.
 
     Returns
     -------
@@ -165,19 +167,26 @@ def time_dask(systems_dir: Path, worker_counts=(1, 2)) -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory(prefix="ip3d-bench-dask-") as tmp:
         checked = check_sweep(load_sweep(_sweep_file(Path(tmp), systems_dir, SWEEP_RUNS)))
-        for workers in worker_counts:
-            summary = run_sweep(checked, Path(tmp) / f"out{workers}", workers=workers, echo=lambda line: None)
-            walls = [row["wall_s"] for row in pq.read_table(summary["path"]).to_pylist()]
-            rows.append({"workers": summary["workers"], "runs": summary["run"], "connect_s": summary["connect_s"],
-                         "compute_s": summary["compute_s"], "runs_per_s": summary["run"] / summary["compute_s"],
-                         "median_run_s": statistics.median(walls), "sum_run_s": sum(walls),
-                         "not_ok": summary["not_ok"]})
+        best = {}
+        for attempt in range(repeats):
+            for workers in worker_counts:
+                summary = run_sweep(checked, Path(tmp) / f"out{workers}-{attempt}", workers=workers,
+                                    echo=lambda line: None)
+                walls = [row["wall_s"] for row in pq.read_table(summary["path"]).to_pylist()]
+                row = {"workers": summary["workers"], "runs": summary["run"], "connect_s": summary["connect_s"],
+                       "compute_s": summary["compute_s"], "runs_per_s": summary["run"] / summary["compute_s"],
+                       "median_run_s": statistics.median(walls), "sum_run_s": sum(walls),
+                       "not_ok": summary["not_ok"]}
+                if workers not in best or row["runs_per_s"] > best[workers]["runs_per_s"]:
+                    best[workers] = row
+        rows = [best[workers] for workers in worker_counts]
     return rows
 
 
-def _runs_in_process(systems_dir: Path, runs: int) -> float:
+def _runs_in_process(systems_dir: Path, runs: int, wait_for_start: bool = False) -> float:
     """Wall time [s] of ``runs`` sweep runs, one after the other in this process, as a worker
-    runs them (after a first run that loads everything)."""
+    runs them (after a first run that loads everything; with ``wait_for_start``, then
+    "ready" on stdout and a line read from stdin before the clock starts)."""
     import hashlib
 
     from ip3d.cosim.sweeps.sweep import _WorkerSystem, check_sweep, run_one
@@ -189,6 +198,9 @@ def _runs_in_process(systems_dir: Path, runs: int) -> float:
     worker = _WorkerSystem("LQRLoop.ssp", hashlib.sha256(content).hexdigest(), content)
     try:
         run_one(checked.runs[0].spec(), worker, checked.sweep.base)
+        if wait_for_start:  # set up: the timed runs of all the processes start together
+            print("ready", flush=True)
+            sys.stdin.readline()
         started = time.perf_counter()
         for run in checked.runs:
             run_one(run.spec(), worker, checked.sweep.base)
@@ -197,33 +209,43 @@ def _runs_in_process(systems_dir: Path, runs: int) -> float:
         worker.close()
 
 
-def time_machine_scaling(systems_dir: Path, runs: int = SWEEP_RUNS) -> dict:
+def time_machine_scaling(systems_dir: Path, runs: int = SWEEP_RUNS, repeats: int = 3) -> dict:
     """The machine's own scaling, without Dask: ``runs`` sweep runs in one process, then in
-    two processes at once (each ``runs``). What two workers can at best give on these cores
+    two processes at once (each ``runs``), best of ``repeats``. What two workers can at best give on these cores
     (shared caches, memory, the VM's scheduling); Dask's scaling is measured against it."""
     import subprocess
 
     code = ("import sys; from pathlib import Path; from benchmarks.one_loop import _runs_in_process; "
-            f"print(_runs_in_process(Path(sys.argv[1]), {runs}))")
+            f"print(_runs_in_process(Path(sys.argv[1]), {runs}, True))")
     root = Path(__file__).resolve().parent.parent
 
     def processes(count):
         started = [subprocess.Popen([sys.executable, "-c", code, str(Path(systems_dir).resolve())], cwd=root,
-                                    stdout=subprocess.PIPE, text=True) for _ in range(count)]
+                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True) for _ in range(count)]
+        for process in started:  # every process set up (imports, system, first run) before any clock starts
+            if process.stdout.readline().strip() != "ready":
+                raise RuntimeError("a timing process ended before its runs")
+        for process in started:
+            process.stdin.write("go\n")
+            process.stdin.flush()
         return [float(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in started]
 
-    one, two = processes(1), processes(2)
-    return {"runs": runs, "one_s": one[0], "two_s": two, "scaling": (2 * runs / max(two)) / (2 * runs / one[0])}
+    ones, twos = [], []
+    for _ in range(repeats):  # interleaved, the best of each: the VM's own swings are as large as the effect
+        ones.append(processes(1)[0])
+        twos.append(processes(2))
+    one, two = min(ones), min(twos, key=max)
+    return {"runs": runs, "one_s": one, "two_s": two, "scaling": (2 * runs / max(two)) / (2 * runs / one)}
 
 
 def measure(systems_dir: Path, repeats: int, echo) -> dict:
     """Every figure of this part (see the module docstring)."""
     echo(f"   floor, {SCENARIO} ideal (compiled, Python master), vision, one sweep run x {repeats}, interleaved")
     results = {"loops": time_loops(systems_dir, repeats)}
-    echo(f"   a sweep of {SWEEP_RUNS} runs of {SWEEP_DURATION:g} s on 1, then 2 local Dask workers")
-    results["dask"] = time_dask(systems_dir)
+    echo(f"   a sweep of {SWEEP_RUNS} runs of {SWEEP_DURATION:g} s on 1, then 2 local Dask workers x {repeats}")
+    results["dask"] = time_dask(systems_dir, repeats=repeats)
     echo(f"   the machine's scaling: {SWEEP_RUNS} runs in one process, then in two processes at once (no Dask)")
-    results["machine"] = time_machine_scaling(systems_dir)
+    results["machine"] = time_machine_scaling(systems_dir, repeats=repeats)
     return results
 
 
@@ -263,7 +285,8 @@ def format_part(results: dict, repeats: int) -> list[str]:
                  f"(target <= {TARGETS['vision']:g}: {_verdict(ratio, TARGETS['vision'])}); CPU time "
                  f"{loops['vision_cpu_s'] * 1e3:.0f} ms ({loops['duration'] / loops['vision_cpu_s']:.1f}x real time, "
                  f"{loops['vision_cpu_s'] / loops['compiled_cpu_s']:.2f}x the ideal one's)")
-    lines += [f"  Dask: {SWEEP_RUNS} runs of {loops['sweep_duration']:g} s, ideal sensor, local cluster",
+    lines += [f"  Dask: {SWEEP_RUNS} runs of {loops['sweep_duration']:g} s, ideal sensor, local cluster (the fastest of "
+              f"{repeats} sweeps of each size)",
               f"  {'workers':>7} {'start [s]':>10} {'runs [s]':>9} {'runs/s':>8} {'median run [ms]':>16} "
               f"{'vs in-process':>14} {'Dask overhead':>14} {'not ok':>7}"]
     for entry in dask:
@@ -282,7 +305,7 @@ def format_part(results: dict, repeats: int) -> list[str]:
     if machine:
         lines.append(f"  the machine without Dask: {machine['runs']} runs in one process {machine['one_s']:.2f} s, in "
                      f"each of two at once {' and '.join(f'{t:.2f}' for t in machine['two_s'])} s: scaling "
-                     f"{machine['scaling']:.0%} (the most two workers can give here)")
+                     f"{machine['scaling']:.0%} (best of {repeats}: the most two workers can give here)")
     lines += [f"  vs in-process: a worker's share of the sweep's wall time per run over the in-process sweep run "
               f"(target <= +{TARGETS['dask']:.0%});",
               "  Dask overhead: the same over the runs' own wall times on the workers (scheduling and transfer "
