@@ -485,12 +485,20 @@ class SweepProgress:
 
 # ---- the client's side -----------------------------------------------------------------------------------
 def _batches(runs: list[Run], workers: int, runs_per_task: int) -> list[list[Run]]:
-    """Runs of one system in tasks: a few per worker (balance) but not one each (overhead)."""
-    size = runs_per_task or max(1, min(25, math.ceil(len(runs) / (4 * max(workers, 1)))))
+    """Runs of one system in tasks (submitted in this order): ``runs_per_task`` each, or by
+    default shrinking as the sweep goes, each a quarter of a worker's share of the runs left
+    (at most 25, at least 1): few tasks while there are many runs (Dask's cost per task), and
+    small ones at the end, so the workers finish together (with equal tasks of 25 runs, one
+    worker's last task was a tenth of a 4 s sweep on 2 workers)."""
+    workers = max(workers, 1)
     batches = []
     for controller in dict.fromkeys(run.controller for run in runs):
         same = [run for run in runs if run.controller == controller]
-        batches += [same[k:k + size] for k in range(0, len(same), size)]
+        k = 0
+        while k < len(same):
+            size = runs_per_task or max(1, min(25, math.ceil((len(same) - k) / (4 * workers))))
+            batches.append(same[k:k + size])
+            k += size
     return batches
 
 
