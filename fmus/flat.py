@@ -139,3 +139,6 @@ class FlatModel:
     functions: dict[str, Function] = field(default_factory=dict)
     enumerations: dict[str, list[tuple[str, str]]] = field(default_factory=dict)  # type -> (literal, description)
     location: SourceLocation | None = None
+    # initial algorithm sections: their assignments ("assign" Statements) of discrete variables,
+    # each variable once and read only after its assignment (checked when read)
+    initial_algorithms: list[list[Statement]] = field(default_factory=list)

@@ -248,6 +248,35 @@ class _Reader:
                 self.fail(f"'{kind}' inside a when clause is not supported", span)
         return condition, statements
 
+    def initial_algorithm(self, section) -> list[Statement]:
+        """An initial algorithm section as its assignments, in order. Each variable is assigned
+        once and read only after its assignment (then the section means what its statements
+        as initial equations of those variables mean: MSL's sources set their counters so);
+        anything else is refused at its statement."""
+        statements, assigned = [], set()
+        for item in section.get("statements") or []:
+            kind, body = _tag(item)
+            span = body.get("span") or (body.get("comp") or {}).get("span") if isinstance(body, dict) else None
+            self.enter(span or section.get("span"))
+            if kind != "Assignment":
+                self.fail(f"'{kind}' in an initial algorithm is not supported (only assignments, each variable "
+                          f"once); write it as initial equations", span)
+            parts = body["comp"]["parts"]
+            if any(part.get("subs") for part in parts[:-1]):
+                self.fail("an initial algorithm's assignment into an array of components is not supported", span)
+            name = ".".join(part["ident"] for part in parts)
+            subs = tuple(self.subscript(sub) for sub in parts[-1].get("subs", []))
+            value = self.expr(body["value"])
+            if name in assigned:
+                self.fail(f"the initial algorithm assigns {name} twice; write it as initial equations", span)
+            later = [n for n in _referenced_names(value) if n == name or n in _assigned_in(section, after=item)]
+            if later:
+                self.fail(f"the initial algorithm reads {later[0]} before it assigns it (the value before the "
+                          f"algorithm); write it as initial equations", span)
+            assigned.add(name)
+            statements.append(Statement("assign", (("ref", name, subs), value), self.where, self.text))
+        return statements
+
     def target(self, target):
         if isinstance(target, str):
             return ("ref", target, ())
@@ -358,6 +387,30 @@ _KNOWN_KEYS = {
 }
 
 
+def _referenced_names(expr) -> set[str]:
+    """The variable names an expression of the reader's form refers to (``("ref", name, subs)``)."""
+    names, stack = set(), [expr]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, tuple) and node and node[0] == "ref" and len(node) == 3 and isinstance(node[1], str):
+            names.add(node[1])
+            stack.extend(node[2])
+        elif isinstance(node, (tuple, list)):
+            stack.extend(node)
+    return names
+
+
+def _assigned_in(section, after) -> set[str]:
+    """The names a section's statements assign from ``after`` on (itself included)."""
+    items = section.get("statements") or []
+    names = set()
+    for item in items[items.index(after):]:
+        kind, body = _tag(item)
+        if kind == "Assignment":
+            names.add(".".join(part["ident"] for part in body["comp"]["parts"]))
+    return names
+
+
 def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     """The :class:`~ip3d.fmus.flat.FlatModel` of a flattened class.
 
@@ -372,7 +425,7 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     unknown = sorted(set(ir) - _KNOWN_KEYS)
     if unknown:
         reader.fail(f"rumoca's flat IR has sections this back end does not know: {', '.join(unknown)}")
-    for key, what in (("algorithms", "algorithm sections"), ("initial_algorithms", "initial algorithm sections"),
+    for key, what in (("algorithms", "algorithm sections"),
                       ("branches", "overconstrained connectors"),
                       ("initial_assert_equations", "asserts in initial equations")):
         if ir.get(key):
@@ -438,5 +491,6 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
                 reader.fail("the level of an assert must be AssertionLevel.warning or .error")
         assertions.append(Assertion(reader.expr(entry["condition"]), message[1], level, reader.where, reader.text))
     functions = {name: reader.function(name, body) for name, body in (ir.get("functions") or {}).items()}
+    initial_algorithms = [reader.initial_algorithm(section) for section in ir.get("initial_algorithms") or []]
     return FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,
-                     assertions, functions, enumerations, class_location)
+                     assertions, functions, enumerations, class_location, initial_algorithms)

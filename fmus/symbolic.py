@@ -1193,6 +1193,7 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
     """
     reinit = {}  # state scalar index -> (fire, value)
     assigned = {}  # slot index -> list of (fire, value) in priority order
+    at_initial = set()  # slots a when clause with initial() in its condition assigns
     for clause in flat.whens:
         fired_before = ca.SX(0)
         for condition_expr, statements in clause.branches:
@@ -1220,6 +1221,8 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
                     value = evaluator(value_expr)
                     for slot, expression in _assigned_slots(evaluator, variable, target[2], value):
                         assigned.setdefault(_slot_index(d_slots, slot), []).append((fire, expression))
+                        if uses_initial:
+                            at_initial.add(_slot_index(d_slots, slot))
                 elif statement.kind == "reinit":
                     target, value_expr = statement.args
                     if target[1] not in state_names:
@@ -1239,6 +1242,27 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
                             (ca.logic_or(previous[0], fire), ca.if_else(fire, expression, previous[1]))
                 else:
                     _fail_at(statement, f"{statement.kind}() in a when clause is not supported yet")
+    # initial algorithms: a discrete variable's value at the initialization (when no when
+    # clause fires unless it asks for initial()); evaluated there, so without events
+    for section in flat.initial_algorithms:
+        for statement in section:
+            evaluator.location, evaluator.text = statement.location, statement.text
+            target, value_expr = statement.args
+            variable = flat.variables.get(target[1])
+            if variable is None or target[1] not in evaluator.pre_symbols:
+                _fail_at(statement, f"the initial algorithm assigns {target[1]}, which is not a discrete variable "
+                                    f"(write it as an initial equation)")
+            evaluator.no_event += 1
+            try:
+                value = evaluator(value_expr)
+            finally:
+                evaluator.no_event -= 1
+            for slot, expression in _assigned_slots(evaluator, variable, target[2], value):
+                index = _slot_index(d_slots, slot)
+                if index in at_initial:
+                    _fail_at(statement, f"{target[1]} is assigned by the initial algorithm and by a when clause "
+                                        f"with initial(): one of them must go")
+                assigned.setdefault(index, []).insert(0, (evaluator.initial_symbol, expression))
     for index, branches in assigned.items():
         value = pre_of(d_slots[index])
         for fire, expression in reversed(branches):

@@ -199,7 +199,7 @@ def test_enumeration_is_a_type_definition(built):
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
                                   "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth",
                                   "Slices", "IntegerInContinuous", "PreInitial", "Builtins", "Thermostat", "Thresholds",
-                                  "ForEquations"])
+                                  "ForEquations", "InitialAlgorithm"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
 
@@ -408,6 +408,24 @@ def test_pre_in_an_initial_equation_is_the_discrete_start(built, fmi_type):
     assert next(v for v in description.modelVariables if v.name == "n").start == "2"
 
 
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_an_initial_algorithm_sets_the_discrete_state_at_the_start(built, fmi_type):
+    """Pulse's counter from its initial algorithm: the period that began at -0.35 s is the
+    current one at t = 0 (its pulse already over), so the pulses are [0.15, 0.35), [0.65,
+    0.85), ... Without the algorithm (count = 0, T_start = 0) the pulse would be high from 0."""
+    result = run(built("InitialAlgorithm"), fmi_type, stop_time=2.0, output_interval=0.01,
+                 output=["y", "x", "count", "T_start"], relative_tolerance=1e-10)
+    t = result["time"]
+    assert (result["count"][0], result["T_start"][0]) == (0, -0.35)
+    starts = np.array([0.15, 0.65, 1.15, 1.65])
+    inside = ((t[:, None] >= starts + 1e-9) & (t[:, None] < starts + 0.2 - 1e-9)).any(axis=1)
+    outside = ~((t[:, None] >= starts - 1e-9) & (t[:, None] <= starts + 0.2 + 1e-9)).any(axis=1)
+    assert (result["y"][inside] == 2).all() and (result["y"][outside] == 0).all()
+    exact = 2 * np.clip(t[:, None] - starts, 0, 0.2).sum(axis=1)
+    assert np.abs(result["x"] - exact).max() < 1e-6
+    assert result["count"][-1] == 4 and abs(result["T_start"][-1] - 1.65) < 1e-6
+
+
 def test_array_of_components_with_declaration_equations(built):
     result = run(built("Masses"), "CoSimulation", stop_time=2.0, output_interval=0.5)
     for name, k in (("x1", 1.0), ("x2", 4.0)):
@@ -438,6 +456,22 @@ REFUSED = {
     "sample in elsewhen": ("  Integer n(start = 0);\nequation\n  when sample(0.25, 0.5) then\n    n = pre(n) + 1;\n"
                            "  elsewhen sample(0, 0.75) then\n    n = pre(n) + 10;\n  end when;\n",
                            "several sample() in one when clause", "when sample(0.25, 0.5) then"),
+    # initial algorithms: assignments of discrete variables, each once, read after it
+    "initial algorithm reading before it assigns (rumoca)": (
+        "  discrete Real a(start = 1);\n  discrete Real b;\ninitial algorithm\n  b := a + 1;\n  a := 2;\n"
+        "equation\n  when time > 1 then\n    a = 3;\n    b = 4;\n  end when;\n",
+        "unsupported initial algorithm in canonical DAE: `b` is determined", None),  # rumoca refuses it first
+    "initial algorithm assigning twice": (
+        "  discrete Real a;\ninitial algorithm\n  a := 1;\n  a := 2;\nequation\n  when time > 1 then\n"
+        "    a = 3;\n  end when;\n",
+        "the initial algorithm assigns a twice", "a := 2;"),
+    "initial algorithm of a continuous variable (rumoca)": (
+        "  Real x;\ninitial algorithm\n  x := 1;\nequation\n  der(x) = -x;\n",
+        "unsupported initial algorithm in canonical DAE", None),  # rumoca refuses it first
+    "if in an initial algorithm (rumoca)": (
+        "  discrete Real a;\ninitial algorithm\n  if time > 0 then\n    a := 1;\n  end if;\nequation\n"
+        "  when time > 1 then\n    a = 3;\n  end when;\n",
+        "unsupported initial algorithm in canonical DAE", None),  # rumoca's DAE stage refuses it
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
