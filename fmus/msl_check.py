@@ -26,6 +26,7 @@ import json
 import os
 import re
 import subprocess
+import signal
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -56,6 +57,15 @@ SUBLIBRARIES = {
 }
 TUBE_TOLERANCE = 0.002  # csv-compare's default relative tolerance
 RUN_TIMEOUT = 300.0  # s per FMU run (a run beyond it is refused as too slow)
+BUILD_TIMEOUT = 300.0  # s per build (a build beyond it is refused as too slow: a user would not wait either)
+
+
+class BuildTimeout(Exception):
+    """A build of the check that took longer than :data:`BUILD_TIMEOUT`."""
+
+
+def _alarm(signum, frame):
+    raise BuildTimeout
 
 
 @dataclass
@@ -205,10 +215,20 @@ def check_example(example: Example, out_dir: Path) -> Outcome:
 
     outcome = Outcome(example.model, example.sublibrary, "refused")
     started = time.perf_counter()
+    previous = signal.signal(signal.SIGALRM, _alarm)
+    signal.setitimer(signal.ITIMER_REAL, BUILD_TIMEOUT)
     try:
         # a folder per example: three short names (Friction, ...) occur in two sub-libraries
         result = build.build_class(example.model, MSL_DIR / "Modelica", Path(out_dir) / example.model / "fmu",
                                    libraries=_libraries())
+    except BuildTimeout:
+        # the front end's worker may be mid-reply and the C compiler was killed with the build:
+        # the next example starts a new front end (it parses MSL again)
+        frontend.stop_workers()
+        outcome.stage = "back end"
+        outcome.reason = (f"the build took more than {BUILD_TIMEOUT:.0f} s (the back end's symbolic work or the C "
+                          f"compiler on its code grew beyond bounds)")
+        return outcome
     except frontend.ModelicaError as error:
         outcome.stage = "rumoca" if _from_rumoca(error.message) else "back end"
         outcome.reason = _first_line(error.message)
@@ -222,6 +242,9 @@ def check_example(example: Example, out_dir: Path) -> Outcome:
     except libraries.LibraryError as error:
         outcome.stage, outcome.reason = "libraries", str(error)
         return outcome
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
     outcome.build_seconds = round(time.perf_counter() - started, 1)
     reference = read_reference(example.csv)
     span = example.stop - example.start
@@ -232,13 +255,13 @@ def check_example(example: Example, out_dir: Path) -> Outcome:
             outcome.stage, outcome.reason = f"{short} run", _first_line(run["error"])
             return outcome
         worst_name, worst_value = "", 0.0
-        for signal in example.signals:
-            if signal not in reference:
-                outcome.stage, outcome.reason = "compare", f"the reference has no column {signal}"
+        for name in example.signals:
+            if name not in reference:
+                outcome.stage, outcome.reason = "compare", f"the reference has no column {name}"
                 return outcome
-            excess = inside_tube(reference["time"], reference[signal], run["time"], run[signal], span)
+            excess = inside_tube(reference["time"], reference[name], run["time"], run[name], span)
             if excess >= worst_value:
-                worst_name, worst_value = signal, excess
+                worst_name, worst_value = name, excess
         outcome.worst[short] = {"signal": worst_name, "excess": worst_value}
         if worst_value > 0:
             wrong.append(f"{short}: {worst_name} leaves the tube by {worst_value:.3g} dy")
@@ -266,15 +289,18 @@ def _check_in_worker(args) -> dict:
                               _first_line(f"internal error {type(error).__name__}: {error}")))
 
 
-def run_check(selected: list[Example], out_dir: Path, workers: int = 2, echo=print) -> list[Outcome]:
+def run_check(selected: list[Example], out_dir: Path, workers: int = 2, echo=print, done=()) -> list[Outcome]:
     """Check the examples with ``workers`` processes (each keeps its own parsed MSL).
 
     ``out_dir/outcomes.json`` holds the outcomes so far after each example (an interrupted
-    run keeps what it found; ``--report-only`` writes the report from it)."""
+    run keeps what it found; ``--report-only`` writes the report from it, ``--resume`` goes
+    on from it). ``done``: outcomes kept from before (their examples are not checked again)."""
     from concurrent.futures import as_completed
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    outcomes = []
+    outcomes = list(done)
+    checked = {o.model for o in outcomes}
+    selected = [e for e in selected if e.model not in checked]
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(_check_in_worker, (e, str(out_dir))) for e in selected]
         for future in as_completed(futures):
@@ -361,6 +387,8 @@ def main(argv: list[str] | None = None) -> int:
                                                                    "only a full run writes it by default)")
     parser.add_argument("--report-only", action="store_true",
                         help="write the report from the build folder's outcomes.json (an interrupted run's)")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the outcomes in the build folder's outcomes.json and check only the other examples")
     parser.add_argument("--note", default="", help="a sentence for the report's run line (how the run went)")
     parser.add_argument("--run-one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -390,9 +418,14 @@ def main(argv: list[str] | None = None) -> int:
         write_report(sorted(saved + missing, key=lambda o: o.model), report, float("nan"), args.workers, args.note)
         print(f"wrote {report}", file=sys.stderr)
         return 0
+    done = []
+    if args.resume and (out / "outcomes.json").is_file():
+        models = {e.model for e in selected}
+        done = [o for o in (Outcome(**o) for o in json.loads((out / "outcomes.json").read_text())) if o.model in models]
     started = time.perf_counter()
-    print(f"MSL check: {len(selected)} examples, {args.workers} workers", file=sys.stderr)
-    outcomes = run_check(selected, out, args.workers, echo=lambda *a, **k: print(*a, file=sys.stderr, **k))
+    print(f"MSL check: {len(selected)} examples ({len(done)} kept from {out / 'outcomes.json'}), {args.workers} "
+          f"workers", file=sys.stderr)
+    outcomes = run_check(selected, out, args.workers, echo=lambda *a, **k: print(*a, file=sys.stderr, **k), done=done)
     seconds = time.perf_counter() - started
     (out / "outcomes.json").write_text(json.dumps([asdict(o) for o in outcomes], indent=1))
     report = args.report or (SOURCE / "docs" / "msl.md" if not args.patterns else None)

@@ -183,3 +183,26 @@ def test_a_sweep_runs_on_the_dc_drives(drives_fmu, fmu_paths, tmp_path, capsys, 
     code = main(["sweep", str(varied), "--out", str(tmp_path / "out2")])
     err = capsys.readouterr().err
     assert code == 2 and "field 'rig' is one for the whole sweep" in err, err
+
+
+# ---- the check's own bounds (last in this file: the timeout ends the front end's workers) ----
+
+def test_resume_keeps_the_outcomes_of_an_earlier_run(tmp_path, capsys):
+    from dataclasses import asdict
+
+    model = "Modelica.Mechanics.Rotational.Examples.FirstGrounded"  # the only example the pattern matches
+    (example,) = [e for e in msl_check.examples() if e.model == model]
+    kept = msl_check.Outcome(model, example.sublibrary, "verified")
+    (tmp_path / "outcomes.json").write_text(__import__("json").dumps([asdict(kept)]))
+    code = msl_check.main([model, "--resume", "--out", str(tmp_path), "--report", str(tmp_path / "msl.md")])
+    err = capsys.readouterr().err
+    assert code == 0 and "1 examples (1 kept from" in err, err
+    assert f"| {model.removeprefix('Modelica.')} | verified |" in (tmp_path / "msl.md").read_text()
+
+
+def test_a_build_beyond_the_time_limit_is_refused_and_named(tmp_path, monkeypatch):
+    monkeypatch.setattr(msl_check, "BUILD_TIMEOUT", 0.2)
+    (example,) = [e for e in msl_check.examples() if e.model == "Modelica.Mechanics.Rotational.Examples.First"]
+    outcome = msl_check.check_example(example, tmp_path)
+    assert (outcome.status, outcome.stage) == ("refused", "back end")
+    assert outcome.reason.startswith("the build took more than 0 s"), outcome.reason
