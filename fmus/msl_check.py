@@ -379,6 +379,7 @@ def _construct(reason: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    global BUILD_TIMEOUT
     parser = argparse.ArgumentParser(prog="python -m ip3d.fmus.msl_check", description=__doc__.split("\n\n")[0])
     parser.add_argument("patterns", nargs="*", help="only the examples whose name contains one of these")
     parser.add_argument("--workers", type=int, default=2, help="parallel builds (default 2)")
@@ -387,6 +388,8 @@ def main(argv: list[str] | None = None) -> int:
                                                                    "only a full run writes it by default)")
     parser.add_argument("--report-only", action="store_true",
                         help="write the report from the build folder's outcomes.json (an interrupted run's)")
+    parser.add_argument("--build-timeout", type=float, default=BUILD_TIMEOUT, metavar="S",
+                        help=f"seconds a build may take before it is refused as too slow (default {BUILD_TIMEOUT:g})")
     parser.add_argument("--resume", action="store_true",
                         help="keep the outcomes in the build folder's outcomes.json and check only the other examples")
     parser.add_argument("--note", default="", help="a sentence for the report's run line (how the run went)")
@@ -395,6 +398,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.run_one:
         print(json.dumps(_run_one(json.loads(args.run_one))))
         return 0
+    if not args.build_timeout > 0:
+        print(f"error: --build-timeout must be > 0 s, got {args.build_timeout:g}", file=sys.stderr)
+        return 2
+    BUILD_TIMEOUT = args.build_timeout  # before the pool: its worker processes are forked from this one
     if not (MSL_DIR / "Modelica" / "package.mo").is_file() or not REFERENCE_DIR.is_dir():
         print(f"error: MSL 4.0.0 ({MSL_DIR}) or its reference results ({REFERENCE_DIR}) not found; set IP3D_MSL "
               f"and IP3D_MSL_REFERENCE", file=sys.stderr)

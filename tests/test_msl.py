@@ -206,3 +206,8 @@ def test_a_build_beyond_the_time_limit_is_refused_and_named(tmp_path, monkeypatc
     outcome = msl_check.check_example(example, tmp_path)
     assert (outcome.status, outcome.stage) == ("refused", "back end")
     assert outcome.reason.startswith("the build took more than 0 s"), outcome.reason
+
+
+def test_a_build_timeout_that_is_not_positive_is_refused(capsys):
+    assert msl_check.main(["--build-timeout", "0"]) == 2
+    assert "error: --build-timeout must be > 0 s, got 0" in capsys.readouterr().err
