@@ -233,6 +233,7 @@ class _Evaluator:
         self.location = None
         self.text = ""
         self.call_depth = 0
+        self.homotopies: list[tuple] = []  # (location, text) of homotopy() with a simplified model of its own
 
     def fail(self, message):
         raise FlatModelError(message, self.location, self.text)
@@ -446,6 +447,8 @@ class _Evaluator:
         if function == "smooth":
             return self(args[1])
         if function == "homotopy":
+            if len(args) > 1 and args[1] != args[0]:
+                self.homotopies.append((self.location, self.text))
             return self(args[0])
         if function == "sample":
             return self.sample(args)
@@ -1014,6 +1017,17 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
               [_literal_attribute(evaluator, flat.variables[_base_name(v.name)], "start") or 0.0 for v in groups["algebraic"]]
     loops: list[NonlinearLoop] = []
     solution = _solve(residual_vec, unknowns, origins, names, guesses, loops)
+    # homotopy(actual, simplified) in a nonlinear loop: a tool's homotopy method follows the
+    # simplified model to pick one of the loop's solutions at the start (a Schmitt trigger's
+    # state); Newton from the start values may settle on another one (MSL's OpAmps.SignalGenerator
+    # stayed at its unstable middle, 0 V): refused rather than built wrong
+    for location, text in evaluator.homotopies:
+        loop = next((loop for loop in loops if location is not None and f"{location}: " in loop.equations), None)
+        if loop is not None:
+            raise FlatModelError(f"homotopy() with a simplified model in the nonlinear algebraic loop in "
+                                 f"{', '.join(loop.names)}: its start needs the homotopy method, which picks the "
+                                 f"solution the model starts in (not supported; Newton's method from the start "
+                                 f"values may settle on another solution)", location, text)
     n_der = vec["derivative"].numel()
 
     # -- the discrete part ---------------------------------------------------------------------

@@ -472,6 +472,12 @@ REFUSED = {
         "  discrete Real a;\ninitial algorithm\n  if time > 0 then\n    a := 1;\n  end if;\nequation\n"
         "  when time > 1 then\n    a = 3;\n  end when;\n",
         "unsupported initial algorithm in canonical DAE", None),  # rumoca's DAE stage refuses it
+    # a tool's homotopy method picks the loop's solution at the start; Newton from the start
+    # values may take another (MSL's OpAmps.SignalGenerator stayed at its unstable 0 V)
+    "homotopy in a nonlinear loop": (
+        "  Real v(start = 0);\n  Real x(start = 0, fixed = true);\nequation\n"
+        "  0 = homotopy(actual = v^3 - v, simplified = v - 1);\n  der(x) = v;\n",
+        "homotopy() with a simplified model in the nonlinear algebraic loop in v", "0 = homotopy("),
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
