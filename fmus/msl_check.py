@@ -425,12 +425,12 @@ def main(argv: list[str] | None = None) -> int:
         write_report(sorted(saved + missing, key=lambda o: o.model), report, float("nan"), args.workers, args.note)
         print(f"wrote {report}", file=sys.stderr)
         return 0
-    done = []
+    done = []  # with --resume: every outcome of the file, kept in it (those of other examples too)
     if args.resume and (out / "outcomes.json").is_file():
-        models = {e.model for e in selected}
-        done = [o for o in (Outcome(**o) for o in json.loads((out / "outcomes.json").read_text())) if o.model in models]
+        done = [Outcome(**o) for o in json.loads((out / "outcomes.json").read_text())]
     started = time.perf_counter()
-    print(f"MSL check: {len(selected)} examples ({len(done)} kept from {out / 'outcomes.json'}), {args.workers} "
+    kept = sum(o.model in {e.model for e in selected} for o in done)
+    print(f"MSL check: {len(selected)} examples ({kept} kept from {out / 'outcomes.json'}), {args.workers} "
           f"workers", file=sys.stderr)
     outcomes = run_check(selected, out, args.workers, echo=lambda *a, **k: print(*a, file=sys.stderr, **k), done=done)
     seconds = time.perf_counter() - started
