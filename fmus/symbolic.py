@@ -1016,18 +1016,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     guesses = [v.start if v.start is not None else 0.0 for v in groups["derivative"]] + \
               [_literal_attribute(evaluator, flat.variables[_base_name(v.name)], "start") or 0.0 for v in groups["algebraic"]]
     loops: list[NonlinearLoop] = []
-    solution = _solve(residual_vec, unknowns, origins, names, guesses, loops)
-    # homotopy(actual, simplified) in a nonlinear loop: a tool's homotopy method follows the
-    # simplified model to pick one of the loop's solutions at the start (a Schmitt trigger's
-    # state); Newton from the start values may settle on another one (MSL's OpAmps.SignalGenerator
-    # stayed at its unstable middle, 0 V): refused rather than built wrong
-    for location, text in evaluator.homotopies:
-        loop = next((loop for loop in loops if location is not None and f"{location}: " in loop.equations), None)
-        if loop is not None:
-            raise FlatModelError(f"homotopy() with a simplified model in the nonlinear algebraic loop in "
-                                 f"{', '.join(loop.names)}: its start needs the homotopy method, which picks the "
-                                 f"solution the model starts in (not supported; Newton's method from the start "
-                                 f"values may settle on another solution)", location, text)
+    solution = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies)
     n_der = vec["derivative"].numel()
 
     # -- the discrete part ---------------------------------------------------------------------
@@ -1547,13 +1536,19 @@ class NonlinearLoop:
     solution: ca.SX
 
 
-def _solve(residuals, unknowns, origins, names, guesses=None, loops=None):
+def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homotopies=()):
     """Solve residuals = 0 for the unknowns, block by block (see module docstring).
 
     A block nonlinear in its unknowns becomes a Newton iteration in the generated code,
     started from ``guesses`` (the unknowns' start values), and is added to ``loops``.
-    Without ``loops`` such a block is refused.
+    Without ``loops`` such a block is refused. ``homotopies``: (location, text) of the
+    equations with a ``homotopy()`` that has a simplified model of its own; one in an
+    algebraic loop (a block of several unknowns, or a nonlinear one) is refused: a tool's
+    homotopy method follows the simplified model to pick the loop's solution at the start (a
+    Schmitt trigger's state), which Newton from the start values, or the branches the
+    relations start in, may not (MSL's OpAmps.SignalGenerator stayed at its unstable 0 V).
     """
+    at_homotopy = {location for location, _ in homotopies if location is not None}
     n = unknowns.numel()
     if n == 0:
         return ca.SX(0, 1)
@@ -1575,7 +1570,16 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None):
         if known_syms:
             block_res = ca.substitute(block_res, ca.vertcat(*known_syms), ca.vertcat(*known_vals))
         jac = ca.jacobian(block_res, block_unk)
-        if ca.depends_on(jac, block_unk):
+        nonlinear = ca.depends_on(jac, block_unk)
+        if (len(cols) > 1 or nonlinear) and at_homotopy:
+            row = next((r for r in rows if origins[r].location in at_homotopy), None)
+            if row is not None:
+                raise FlatModelError(
+                    f"homotopy() with a simplified model in the algebraic loop in {', '.join(names[c] for c in cols)}: "
+                    f"its start needs the homotopy method, which picks the solution the loop starts in (not "
+                    f"supported; Newton's method from the start values, or the branches its relations start in, "
+                    f"may settle on another solution)", origins[row].location, origins[row].text)
+        if nonlinear:
             equations = "; ".join(sorted({f"{origins[r].location}: {origins[r].text}" for r in rows}))
             loop_names = [names[c] for c in cols]
             if loops is None:

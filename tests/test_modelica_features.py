@@ -477,7 +477,7 @@ REFUSED = {
     "homotopy in a nonlinear loop": (
         "  Real v(start = 0);\n  Real x(start = 0, fixed = true);\nequation\n"
         "  0 = homotopy(actual = v^3 - v, simplified = v - 1);\n  der(x) = v;\n",
-        "homotopy() with a simplified model in the nonlinear algebraic loop in v", "0 = homotopy("),
+        "homotopy() with a simplified model in the algebraic loop in v", "0 = homotopy("),
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
