@@ -402,3 +402,15 @@ def test_compiled_loop_is_bit_identical_with_every_block_a_scenario_adds(systems
     python, compiled = _both_masters(scenario)
     assert python.complete and _identical(python, compiled)
     assert len(set(python["camera.psi_m"])) > 100 and (python["disturbance_2.y"] != python["controller.Vy"]).any()
+
+
+def test_the_progress_writes_to_the_stderr_of_the_moment(monkeypatch):
+    """Not to the one of the module's import (a second sweep in one process, under pytest's
+    capture, wrote to a closed stream: "I/O operation on closed file")."""
+    import io
+
+    from ip3d.cosim.sweeps.sweep import SweepProgress
+
+    now = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", now)
+    assert SweepProgress(3, 0).stream is now

@@ -452,7 +452,10 @@ def _arrow_type(values: list):
 class SweepProgress:
     """Runs done of total, rate, ETA and runs not ``ok`` so far, on one line of stderr."""
 
-    def __init__(self, total: int, skipped: int, stream=sys.stderr):
+    def __init__(self, total: int, skipped: int, stream=None):
+        # sys.stderr as it is now (a default argument would keep the one of the import: a
+        # redirected or closed stream, as in a second sweep of one process under pytest)
+        stream = sys.stderr if stream is None else stream
         self.total, self.skipped, self.stream = total, skipped, stream
         self.done = self.failed = self.not_ok = 0
         self.started = self.last = wallclock.monotonic()
