@@ -13,16 +13,17 @@ from __future__ import annotations
 import logging
 import sys
 
+from ip3d import progress
+
 __all__ = ["add_verbosity_options", "configure_logging"]
 
 
 def add_verbosity_options(parser) -> None:
-    """``-v/--verbose`` and ``-q/--quiet`` on a subcommand's parser."""
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument("-v", "--verbose", action="store_true",
-                       help="also log the details (frames measured, sessions); default: progress and results")
-    group.add_argument("-q", "--quiet", action="store_true",
-                       help="log only warnings (stops not asked for, watchdog, stalls); default: progress and results")
+    """``-v/--verbose`` and ``-q/--quiet`` on a subcommand's parser, for its log."""
+    progress.add_options(parser,
+                         verbose_help="also log the details (frames measured, sessions); default: progress and results",
+                         quiet_help="log only warnings (stops not asked for, watchdog, stalls); default: progress and "
+                                    "results")
 
 
 def configure_logging(name: str, args) -> logging.Logger:

@@ -19,13 +19,15 @@ QUIET, NORMAL, VERBOSE = 0, 1, 2
 _level = NORMAL
 
 
-def add_options(parser) -> None:
-    """``-v/--verbose`` and ``-q/--quiet`` on a subcommand's parser (mutually exclusive)."""
+def add_options(parser, verbose_help: str = "also list every item that was up to date; default: what was done, "
+                                            "one line for the rest",
+                quiet_help: str = "no progress messages, only errors, warnings and results; default: what was done"
+                ) -> None:
+    """``-v/--verbose`` and ``-q/--quiet`` on a subcommand's parser (mutually exclusive); the
+    help texts say what each changes for that command."""
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("-v", "--verbose", action="store_true",
-                       help="also list every item that was up to date; default: what was done, one line for the rest")
-    group.add_argument("-q", "--quiet", action="store_true",
-                       help="no progress messages, only errors, warnings and results; default: what was done")
+    group.add_argument("-v", "--verbose", action="store_true", help=verbose_help)
+    group.add_argument("-q", "--quiet", action="store_true", help=quiet_help)
 
 
 def set_level(args_or_level) -> None:
