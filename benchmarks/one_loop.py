@@ -135,15 +135,15 @@ def time_loops(systems_dir: Path, repeats: int) -> dict:
             "sweep_duration": SWEEP_DURATION, "identical": identical, **best}
 
 
-def _sweep_file(folder: Path, systems_dir: Path, runs: int) -> Path:
-    """A sweep of ``runs`` start tilts (all balanced) of the scenario, ideal sensor, ``SWEEP_DURATION``."""
+def _sweep_file(folder: Path, systems_dir: Path, runs: int, duration: float = SWEEP_DURATION) -> Path:
+    """A sweep of ``runs`` start tilts (all balanced) of the scenario, ideal sensor, ``duration`` [s]."""
     from ip3d.cosim.scenario import SCENARIO_DIR
 
     tilts = ", ".join(f"{1.0 + 2.5 * k / max(runs - 1, 1):.6f}" for k in range(runs))
     path = folder / "bench.toml"
     path.write_text(f'name = "bench"\nbase = "{SCENARIO_DIR / f"{SCENARIO}.toml"}"\n'
                     f'controllers = {{ LQR = "{Path(systems_dir).resolve() / "LQRLoop.ssp"}" }}\n'
-                    f'[set]\nduration = {SWEEP_DURATION}\n"sensor.kind" = "ideal"\n'
+                    f'[set]\nduration = {duration}\n"sensor.kind" = "ideal"\n'
                     f'[[study]]\nname = "tilt"\n[[study.grid]]\nfields = ["initial.psi_deg", "initial.theta_deg"]\n'
                     f'name = "tilt_deg"\nvalues = [{tilts}]\n')
     return path

@@ -29,16 +29,9 @@ DURATION = 8.0
 
 def _sweep_file(folder: Path, systems_dir: Path) -> Path:
     """A sweep of ``RUNS`` start tilts (all balanced) of the LQR scenario, ideal sensor."""
-    from ip3d.cosim.scenario import SCENARIO_DIR
+    from .one_loop import _sweep_file as tilt_sweep
 
-    tilts = ", ".join(f"{1.0 + 2.5 * k / (RUNS - 1):.6f}" for k in range(RUNS))
-    path = folder / "bench.toml"
-    path.write_text(f'name = "bench"\nbase = "{SCENARIO_DIR / "lqr.toml"}"\n'
-                    f'controllers = {{ LQR = "{Path(systems_dir).resolve() / "LQRLoop.ssp"}" }}\n'
-                    f'[set]\nduration = {DURATION}\n"sensor.kind" = "ideal"\n'
-                    f'[[study]]\nname = "tilt"\n[[study.grid]]\nfields = ["initial.psi_deg", "initial.theta_deg"]\n'
-                    f'name = "tilt_deg"\nvalues = [{tilts}]\n')
-    return path
+    return tilt_sweep(folder, systems_dir, RUNS, DURATION)
 
 
 def time_sweeps(systems_dir: Path, worker_counts=(1, 2)) -> list[dict]:

@@ -19,6 +19,7 @@ from ip3d.hardware_io import protocol as P
 from tests.conftest import ROOT
 from tests.test_hardware import IP3D, MARGINS, calibration  # noqa: F401 (a fixture)
 from tests.test_hostile_hardware import FMUS, Peer, cycles, nacks, session
+from tests.test_hostile_hardware import rig  # noqa: F401 (a fixture: an opened virtual rig the test cycles)
 
 STRAY = (24.0, 24.0)  # what the stray peer asks for [V]
 
@@ -139,7 +140,7 @@ def test_a_second_peer_cannot_take_the_rig_from_a_running_closed_loop_bridge(cal
 
 # ---- the rule, cycle by cycle -------------------------------------------------------
 
-def test_a_hello_of_another_peer_has_no_effect_while_the_owner_is_alive(rig):
+def test_a_hello_of_another_peer_has_no_effect_while_the_owner_is_alive(rig):  # noqa: F811
     owner = session(rig, watchdog_ms=100)
     owner.command(P.SetVoltages(1.0, -1.0), 102)
     cycles(rig)
@@ -164,7 +165,7 @@ def test_a_hello_of_another_peer_has_no_effect_while_the_owner_is_alive(rig):
     owner.close()
 
 
-def test_a_new_peer_takes_the_rig_after_the_owner_fell_silent_past_its_watchdog(rig):
+def test_a_new_peer_takes_the_rig_after_the_owner_fell_silent_past_its_watchdog(rig):  # noqa: F811
     owner = session(rig, watchdog_ms=100)
     owner.command(P.SetVoltages(2.0, 0.0), 102)
     cycles(rig)
@@ -188,7 +189,7 @@ def test_a_new_peer_takes_the_rig_after_the_owner_fell_silent_past_its_watchdog(
     owner.close()
 
 
-def test_the_owner_may_say_hello_again(rig):
+def test_the_owner_may_say_hello_again(rig):  # noqa: F811
     owner = session(rig)
     owner.command(P.SetVoltages(2.0, 0.0), 102)
     cycles(rig)
@@ -199,16 +200,6 @@ def test_the_owner_may_say_hello_again(rig):
     owner.close()
 
 
-@pytest.fixture()
-def rig(fmu_paths):
-    from tests.test_hostile_hardware import make_rig
-
-    rig = make_rig()
-    endpoints = rig.open()
-    host, port = endpoints["udp"][len("udp://"):].rsplit(":", 1)
-    rig.address = (host, int(port))
-    yield rig
-    rig.close()
 
 
 # ---- what the bridge says ----------------------------------------------------------------
