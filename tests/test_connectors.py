@@ -4,6 +4,7 @@ against the exact solutions of their linear ODEs; a linear algebraic loop throug
 resistor bridge; the refusals (stream connectors, a high-index rigid coupling)."""
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -21,12 +22,10 @@ BOTH = ["CoSimulation", "ModelExchange"]
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("connectors")
-    cache = {}
 
+    @functools.cache  # each model built once per module
     def fmu(name: str) -> Path:
-        if name not in cache:
-            cache[name] = build_class(f"Connectors.{name}", CONNECTORS, out).path
-        return cache[name]
+        return build_class(f"Connectors.{name}", CONNECTORS, out).path
 
     return fmu
 

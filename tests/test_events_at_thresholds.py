@@ -10,6 +10,7 @@ event times are compared to 1e-6 s where they are known exactly.
 """
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
@@ -146,15 +147,13 @@ equation
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     root = tmp_path_factory.mktemp("thresholds")
-    cache = {}
 
+    @functools.cache  # each model built once per module
     def fmu(name):
-        if name not in cache:
-            directory = root / name
-            directory.mkdir()
-            package = one_model_package(directory, "P", MODELS[name], name)
-            cache[name] = build_class(f"P.{name}", package, directory / "out").path
-        return cache[name]
+        directory = root / name
+        directory.mkdir()
+        package = one_model_package(directory, "P", MODELS[name], name)
+        return build_class(f"P.{name}", package, directory / "out").path
 
     return fmu
 

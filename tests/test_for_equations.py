@@ -6,6 +6,8 @@ and validated; fmus/rumoca_ir.py now expands the loops from rumoca's templates.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
@@ -64,15 +66,13 @@ equation
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     root = tmp_path_factory.mktemp("for_equations")
-    cache = {}
 
+    @functools.cache  # each model built once per module
     def fmu(name):
-        if name not in cache:
-            directory = root / name
-            directory.mkdir()
-            package = one_model_package(directory, "P", CASES[name][0], name)
-            cache[name] = build_class(f"P.{name}", package, directory / "out").path
-        return cache[name]
+        directory = root / name
+        directory.mkdir()
+        package = one_model_package(directory, "P", CASES[name][0], name)
+        return build_class(f"P.{name}", package, directory / "out").path
 
     return fmu
 

@@ -4,6 +4,7 @@ CVODE with our event indicators), compared with an analytic answer or a solve_iv
 here; and the exact error of every construct that stays unsupported."""
 from __future__ import annotations
 
+import functools
 import shutil
 from pathlib import Path
 
@@ -23,12 +24,10 @@ BOTH = ["CoSimulation", "ModelExchange"]
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("features")
-    cache = {}
 
+    @functools.cache  # each model built once per module
     def fmu(name: str) -> Path:
-        if name not in cache:
-            cache[name] = build_class(f"Features.{name}", FEATURES, out).path
-        return cache[name]
+        return build_class(f"Features.{name}", FEATURES, out).path
 
     return fmu
 
