@@ -32,6 +32,20 @@ def built(tmp_path_factory):
     return fmu
 
 
+def final_arrays(result):
+    """The end values of a result's array variables: ``got(name, n)`` (a vector) and
+    ``matrix(name, rows, cols)``."""
+    final = {name: result[name][-1] for name in result.dtype.names}
+
+    def got(name, n):
+        return np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
+
+    def matrix(name, rows, cols):
+        return np.array([[final[f"{name}[{i},{j}]"] for j in range(1, cols + 1)] for i in range(1, rows + 1)])
+
+    return got, matrix
+
+
 def run(path, fmi_type, **options):
     options.setdefault("relative_tolerance", 1e-10)
     return simulate_fmu(str(path), fmi_type=fmi_type, **options)
@@ -308,8 +322,7 @@ def test_array_operators(built, fmi_type):
     result = run(built("ArrayOps"), fmi_type, stop_time=1.0, output_interval=0.5)
     x = np.exp(-1.0) * np.ones(2)
     A, a = np.array([[1.0, 2.0], [3.0, 4.0]]), np.array([1.0, 2.0])
-    final = {name: result[name][-1] for name in result.dtype.names}
-    got = lambda name, n: np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
+    got, _ = final_arrays(result)
     assert np.allclose(got("elementwise", 2), a * x, rtol=1e-7)
     assert np.allclose(got("squared", 2), A @ A @ x, rtol=1e-7)
     assert np.allclose(got("unit", 2), x, rtol=1e-7)
@@ -321,10 +334,7 @@ def test_array_operators(built, fmi_type):
 @pytest.mark.parametrize("fmi_type", BOTH)
 def test_slices_linspace_and_cat(built, fmi_type):
     result = run(built("Slices"), fmi_type, stop_time=1.0, output_interval=0.5)
-    final = {name: result[name][-1] for name in result.dtype.names}
-    got = lambda name, n: np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
-    matrix = lambda name, rows, cols: np.array([[final[f"{name}[{i},{j}]"] for j in range(1, cols + 1)]
-                                                for i in range(1, rows + 1)])
+    got, matrix = final_arrays(result)
     A, x = np.array([[1.0, 2, 3], [4, 5, 6]]), np.exp(-1.0)
     assert np.array_equal(got("row_part", 2), A[1, 1:3])
     assert np.array_equal(got("column", 2), A[:, 0])
@@ -363,9 +373,7 @@ def test_for_equations_with_der(built, fmi_type):
 def test_builtin_functions(built, fmi_type):
     result = run(built("Builtins"), fmi_type, stop_time=1.0, output_interval=0.5)
     final = {name: result[name][-1] for name in result.dtype.names}
-    got = lambda name, n: np.array([final[f"{name}[{i}]"] for i in range(1, n + 1)])
-    matrix = lambda name, rows, cols: np.array([[final[f"{name}[{i},{j}]"] for j in range(1, cols + 1)]
-                                                for i in range(1, rows + 1)])
+    got, matrix = final_arrays(result)
     a, b, M, x = np.array([1.0, 2, 3]), np.array([-1, 0.5, 2]), np.array([[1.0, 2], [3, 4]]), np.exp(-1.0)
     close = lambda got_value, expected: np.allclose(got_value, expected, rtol=1e-7, atol=1e-9)
     assert close(got("crossed", 3), np.cross(a, b))
