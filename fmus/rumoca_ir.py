@@ -254,7 +254,11 @@ class _Reader:
         as initial equations of those variables mean: MSL's sources set their counters so);
         anything else is refused at its statement."""
         statements, assigned = [], set()
-        for item in section.get("statements") or []:
+        items = section.get("statements") or []
+        # what each statement assigns: a name read before (or by) its own assignment is refused
+        targets = [".".join(part["ident"] for part in _tag(item)[1]["comp"]["parts"])
+                   if _tag(item)[0] == "Assignment" else None for item in items]
+        for k, item in enumerate(items):
             kind, body = _tag(item)
             span = body.get("span") or (body.get("comp") or {}).get("span") if isinstance(body, dict) else None
             self.enter(span or section.get("span"))
@@ -269,7 +273,7 @@ class _Reader:
             value = self.expr(body["value"])
             if name in assigned:
                 self.fail(f"the initial algorithm assigns {name} twice; write it as initial equations", span)
-            later = [n for n in _referenced_names(value) if n == name or n in _assigned_in(section, after=item)]
+            later = [n for n in _referenced_names(value) if n in targets[k:]]
             if later:
                 self.fail(f"the initial algorithm reads {later[0]} before it assigns it (the value before the "
                           f"algorithm); write it as initial equations", span)
@@ -397,17 +401,6 @@ def _referenced_names(expr) -> set[str]:
             stack.extend(node[2])
         elif isinstance(node, (tuple, list)):
             stack.extend(node)
-    return names
-
-
-def _assigned_in(section, after) -> set[str]:
-    """The names a section's statements assign from ``after`` on (itself included)."""
-    items = section.get("statements") or []
-    names = set()
-    for item in items[items.index(after):]:
-        kind, body = _tag(item)
-        if kind == "Assignment":
-            names.add(".".join(part["ident"] for part in body["comp"]["parts"]))
     return names
 
 
