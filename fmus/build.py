@@ -193,9 +193,21 @@ def _build_fmu_locked(spec: FmuSpec, package_dir: Path, out_dir: Path, force: bo
     started = time.perf_counter()
     fmu_path = out_dir / f"{spec.name}.fmu"
     key_path = out_dir / f".{spec.name}.key"
-    source = frontend.flatten(package_dir, spec.model_class, libraries)
-    key = hashlib.sha256((source.key + repr(spec.experiment) + _pipeline_fingerprint()).encode()).hexdigest()
-    if not force and fmu_path.is_file() and key_path.is_file() and key_path.read_text() == key:
+
+    def build_key(flat_key: str) -> str:
+        return hashlib.sha256((flat_key + repr(spec.experiment) + _pipeline_fingerprint()).encode()).hexdigest()
+
+    def up_to_date(key: str) -> bool:
+        return not force and fmu_path.is_file() and key_path.is_file() and key_path.read_text() == key
+
+    # unchanged sources: the flat IR's key recorded when they were last flattened (no rumoca)
+    digest = frontend.source_digest(package_dir, spec.model_class, libraries)
+    known = frontend.known_flat_key(package_dir, spec.model_class, libraries, out_dir, digest)
+    if known is not None and up_to_date(build_key(known)):
+        return BuildResult(spec.name, fmu_path, False, time.perf_counter() - started)
+    source = frontend.flatten(package_dir, spec.model_class, libraries, out_dir, digest)
+    key = build_key(source.key)
+    if up_to_date(key):
         return BuildResult(spec.name, fmu_path, False, time.perf_counter() - started)
     try:
         where = frontend.class_location(Path(package_dir).resolve(), spec.model_class)
@@ -278,7 +290,7 @@ def build_fmus(names: list[str] | None = None, force: bool = False, package_dir:
         for generated, command in specs[name].requires.items():
             if generated not in current:
                 check_generated(Path(package_dir), generated, command, needed_by=specs[name].model_class,
-                                libraries=libraries)
+                                libraries=libraries, memo_dir=out_dir)
                 current.add(generated)
         result = build_fmu(specs[name], package_dir, out_dir, force, echo=echo, libraries=libraries)
         state = "built" if result.rebuilt else "up to date"
@@ -317,12 +329,14 @@ def generated_from_lines(model_class: str, model_key: str, files=()) -> list[str
     return lines
 
 
-def check_generated(package_dir: Path, generated: str, command: str, needed_by: str, libraries=()) -> None:
+def check_generated(package_dir: Path, generated: str, command: str, needed_by: str, libraries=(),
+                    memo_dir: Path | None = None) -> None:
     """Refuse to build from a generated source that is missing or older than its inputs.
 
     The file's ``// generated-from:`` lines name the model (by its flat model's key) and the
     files it was computed from; any that changed since, or a file without them, is an error
-    naming ``command``, the step that writes it (``make fmus`` runs it first).
+    naming ``command``, the step that writes it (``make fmus`` runs it first). ``memo_dir``
+    holds the recorded keys of flat models (:func:`ip3d.fmus.frontend.known_flat_key`).
     """
     path = Path(package_dir) / generated
     run = f"run `{command}` first (make fmus does)"
@@ -336,7 +350,7 @@ def check_generated(package_dir: Path, generated: str, command: str, needed_by: 
     for record in records:
         kind, name, digest = (record + ["", "", ""])[:3]
         if kind == "model":
-            if frontend.flatten(package_dir, name, libraries).key != digest:
+            if frontend.flat_key(package_dir, name, libraries, memo_dir) != digest:
                 raise BuildError(f"{needed_by} needs the generated {path}, which is older than the model "
                                  f"{name} (it changed since): {run}")
         elif kind == "file":

@@ -23,7 +23,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["ModelicaError", "SourceLocation", "FlatSource", "flatten", "package_files", "class_file"]
+__all__ = ["ModelicaError", "SourceLocation", "FlatSource", "flatten", "flat_key", "known_flat_key",
+           "source_digest", "package_files", "class_file"]
 
 # Seconds the front end may take for one class before the build gives up on it (a first
 # class of MSL on a loaded machine can take minutes: IP3D_FRONTEND_TIMEOUT raises it).
@@ -185,7 +186,72 @@ def _class_declaration(package_dir: Path, model: str) -> list[SourceLocation]:
     return [SourceLocation(path, 1, 1)]
 
 
-def flatten(package_dir: Path | str, model: str, libraries=()) -> FlatSource:
+def source_digest(package_dir: Path | str, model: str, libraries=()) -> str:
+    """A digest of everything a flatten of ``model`` reads.
+
+    The contents of every ``.mo`` and ``package.order`` file of the package and of the
+    libraries (by path relative to their root), the class's name, the library roots, the
+    ``MODELICAPATH`` variable (rumoca may read it), rumoca's version and this module's
+    source (which shapes the reply). Equal digests mean an equal flat IR: what the build's
+    up-to-date check stands on (:func:`known_flat_key`).
+    """
+    import hashlib
+
+    import rumoca
+
+    digest = hashlib.sha256()
+    for part in (model, rumoca.version(), os.environ.get("MODELICAPATH", ""), Path(__file__).read_text()):
+        digest.update(part.encode() + b"\0")
+    for root in [Path(package_dir)] + [Path(r) for r in libraries]:
+        root = root.resolve()
+        digest.update(str(root).encode() + b"\0")
+        files = [root] if root.is_file() else sorted(
+            p for p in root.rglob("*") if p.is_file() and (p.suffix == ".mo" or p.name == "package.order"))
+        for path in files:
+            digest.update(path.relative_to(root.parent if root.is_file() else root).as_posix().encode() + b"\0")
+            digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
+
+
+def _memo_path(memo_dir: Path, model: str) -> Path:
+    return Path(memo_dir) / f".{model}.flat-key"
+
+
+def known_flat_key(package_dir: Path | str, model: str, libraries=(), memo_dir: Path | str | None = None,
+                   digest: str | None = None) -> str | None:
+    """The key of ``model``'s flat IR (:attr:`FlatSource.key`) as recorded in ``memo_dir``
+    by an earlier :func:`flatten` of the same sources (:func:`source_digest`), else None.
+
+    Without it, every up-to-date check of an FMU runs rumoca (about 0.2 s a class and 0.5 s
+    to start it); with it, a check reads the package's files and hashes them.
+    """
+    if memo_dir is None:
+        return None
+    try:
+        recorded = _memo_path(memo_dir, model).read_text().split()
+    except OSError:
+        return None
+    digest = digest or source_digest(package_dir, model, libraries)
+    return recorded[1] if len(recorded) == 2 and recorded[0] == digest else None
+
+
+def flat_key(package_dir: Path | str, model: str, libraries=(), memo_dir: Path | str | None = None) -> str:
+    """:attr:`FlatSource.key` of ``model``: recorded (:func:`known_flat_key`) or flattened."""
+    digest = source_digest(package_dir, model, libraries) if memo_dir is not None else None
+    key = known_flat_key(package_dir, model, libraries, memo_dir, digest)
+    return key if key is not None else flatten(package_dir, model, libraries, memo_dir, digest).key
+
+
+def _remember(memo_dir: Path, model: str, digest: str, key: str) -> None:
+    path = _memo_path(memo_dir, model)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f"{path.name}.{os.getpid()}.partial")
+    partial.write_text(f"{digest} {key}\n")
+    partial.replace(path)
+
+
+def flatten(package_dir: Path | str, model: str, libraries=(), memo_dir: Path | str | None = None,
+            digest: str | None = None) -> FlatSource:
     """Compile ``model`` (e.g. ``"InvertedPendulum3D.Plant.Rig"``) to rumoca's flat IR.
 
     Parameters
@@ -196,6 +262,10 @@ def flatten(package_dir: Path | str, model: str, libraries=()) -> FlatSource:
         Full dotted name of the class to flatten.
     libraries : iterable of path
         Library roots beside the package (:func:`ip3d.fmus.libraries.library_roots`).
+    memo_dir : path, optional
+        Where to record the flat IR's key for :func:`known_flat_key` (the FMU folder).
+    digest : str, optional
+        :func:`source_digest` of these sources, when the caller has it already.
 
     The front end runs in one worker process per build (per set of libraries), which keeps
     rumoca's parsed library between classes: MSL is parsed once, not once per class.
@@ -207,6 +277,8 @@ def flatten(package_dir: Path | str, model: str, libraries=()) -> FlatSource:
         crashes or takes longer than ``FRONTEND_TIMEOUT`` seconds.
     """
     package_dir = Path(package_dir).resolve()
+    if memo_dir is not None and digest is None:
+        digest = source_digest(package_dir, model, libraries)
     # deep expressions are deep JSON trees: the reader and the back end recurse through them
     sys.setrecursionlimit(max(sys.getrecursionlimit(), RECURSION_LIMIT))
     roots = [str(Path(r).resolve()) for r in libraries]
@@ -227,6 +299,9 @@ def flatten(package_dir: Path | str, model: str, libraries=()) -> FlatSource:
         error = reply["error"]
         raise ModelicaError(error["message"], [SourceLocation(Path(f), l, c) for f, l, c in error["locations"]])
     files = {int(source): (Path(path), text) for source, path, text in reply["files"]}
+    # recorded only when no file changed while rumoca read them (the digest again, after it)
+    if memo_dir is not None and source_digest(package_dir, model, libraries) == digest:
+        _remember(Path(memo_dir), model, digest, reply["key"])
     return FlatSource(model, reply["ir"], files, reply["text"], reply["key"])
 
 

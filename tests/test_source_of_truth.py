@@ -45,3 +45,44 @@ def test_unchanged_model_is_not_rebuilt_and_a_changed_one_is(package_copy, tmp_p
     assert not build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
     edit(package_copy / "Plant" / "Cart.mo", "V_max(min = 0) = Plant.drive_limit", "V_max(min = 0) = 10")
     assert build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+
+
+def test_an_unchanged_package_is_found_up_to_date_without_the_front_end(package_copy, tmp_path, monkeypatch):
+    """The up-to-date check stands on the digest of the sources (frontend.source_digest): it
+    runs no rumoca while every file is as it was, and flattens again after any edit."""
+    from ip3d.fmus import frontend
+
+    spec = load_catalog()["Cart"]
+    out = tmp_path / "fmus"
+    assert build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+    flattened = []
+    real_flatten = frontend.flatten
+
+    def counting_flatten(*args, **kwargs):
+        flattened.append(args[1])
+        return real_flatten(*args, **kwargs)
+
+    monkeypatch.setattr(frontend, "flatten", counting_flatten)
+    assert not build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+    assert flattened == []
+    # any file of the package, even one the class does not use, is read again by rumoca
+    edit(package_copy / "Plant" / "Rig.mo", "equation\n", "equation\n  // a comment\n")
+    assert not build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+    assert flattened == [spec.model_class]
+    assert not build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+    assert flattened == [spec.model_class]
+    # a record of another set of sources (a forged digest) is not believed
+    memo = next(out.glob(f".{spec.model_class}.flat-key"))
+    memo.write_text("0" * 64 + " " + memo.read_text().split()[1] + "\n")
+    edit(package_copy / "Plant" / "Cart.mo", "V_max(min = 0) = Plant.drive_limit", "V_max(min = 0) = 10")
+    assert build_fmu(spec, package_dir=package_copy, out_dir=out).rebuilt
+    assert flattened == [spec.model_class] * 2
+    # a library's files are sources too, and so is the class's name
+    library = tmp_path / "Lib"
+    library.mkdir()
+    (library / "package.mo").write_text("package Lib\n  constant Real c = 1;\nend Lib;\n")
+    digest = frontend.source_digest(package_copy, spec.model_class, [library])
+    assert digest != frontend.source_digest(package_copy, spec.model_class)
+    assert digest != frontend.source_digest(package_copy, "InvertedPendulum3D.Plant.Rig", [library])
+    edit(library / "package.mo", "c = 1", "c = 2")
+    assert digest != frontend.source_digest(package_copy, spec.model_class, [library])
