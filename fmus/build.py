@@ -140,18 +140,75 @@ def _tool_versions() -> str:
     return f"ip3d {__version__} (rumoca {rumoca.version()}, CasADi {casadi.__version__})"
 
 
-def _compile(sources: Path, binary: Path) -> None:
-    binary.parent.mkdir(parents=True, exist_ok=True)
-    command = [c_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden",
-               "-Wall", "-Wno-unused-variable", "-Wno-unused-function",
-               "-I", str(fmi_include()), "-I", str(sources),
-               *[str(p) for p in sorted(sources.glob("*.c"))], "-o", str(binary), "-lm"]
+C_FLAGS = ("-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", "-Wall", "-Wno-unused-variable",
+           "-Wno-unused-function")
+
+
+def _run_compiler(command: list[str], temporary: Path) -> None:
+    # the compiler's temporary files in the build's work folder: a build stopped mid-compile
+    # (msl_check's time limit) leaves them there, removed by the next build, not in /tmp
+    temporary.mkdir(parents=True, exist_ok=True)
     try:
-        completed = subprocess.run(command, capture_output=True, text=True)
+        completed = subprocess.run(command, capture_output=True, text=True,
+                                   env={**os.environ, "TMPDIR": str(temporary)})
     except FileNotFoundError:
         raise BuildError(f"no C compiler: {c_compiler()!r} not found (install gcc, or set CC)") from None
     if completed.returncode != 0:
         raise BuildError(f"C compilation failed:\n{' '.join(command)}\n{completed.stderr}")
+
+
+@functools.lru_cache(maxsize=None)
+def _compiler_identity() -> str:
+    try:
+        completed = subprocess.run([c_compiler(), "--version"], capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BuildError(f"no C compiler: {c_compiler()!r} not found (install gcc, or set CC)") from None
+    return f"{shutil.which(c_compiler())}\n{completed.stdout}"
+
+
+def object_cache_dir() -> Path:
+    """Where the shell's compiled objects are kept between builds: ``$IP3D_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/ip3d``, else ``~/.cache/ip3d`` (safe to delete)."""
+    if os.environ.get("IP3D_CACHE_DIR"):
+        return Path(os.environ["IP3D_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ip3d"
+
+
+def _shell_object(source: Path, sources: Path, temporary: Path) -> Path:
+    """The object file of one of the shell's C files, compiled once for every FMU.
+
+    The shell is the same in every FMU (the model reaches it only through the
+    ``ip3d_model`` descriptor), so its object is kept under the digest of everything that
+    shapes it: the file and every header it can include (the shell's, FMI's), the
+    compiler's identity and the flags. About a second of every build's 4 s.
+    """
+    digest = hashlib.sha256(_compiler_identity().encode() + "\0".join(C_FLAGS).encode())
+    for path in [source, *sorted(sources.glob("*.h")), *sorted(fmi_include().glob("*.h"))]:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    cached = object_cache_dir() / "objects" / f"{source.stem}-{digest.hexdigest()[:32]}.o"
+    if cached.is_file():
+        return cached
+    built = temporary / f"{source.stem}.o"
+    _run_compiler([c_compiler(), "-c", *C_FLAGS, "-I", str(fmi_include()), "-I", str(sources), str(source),
+                   "-o", str(built)], temporary)
+    try:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        partial = cached.with_name(f"{cached.name}.{os.getpid()}.partial")
+        shutil.copy(built, partial)
+        partial.replace(cached)
+    except OSError:
+        return built  # no cache (a read-only home): this build's own object
+    return cached
+
+
+def _compile(sources: Path, binary: Path, temporary: Path) -> None:
+    binary.parent.mkdir(parents=True, exist_ok=True)
+    shell = {name for name in codegen.SHELL_SOURCES if name.endswith(".c")}
+    objects = [str(_shell_object(sources / name, sources, temporary)) for name in sorted(shell)]
+    command = [c_compiler(), "-shared", *C_FLAGS, "-I", str(fmi_include()), "-I", str(sources),
+               *[str(p) for p in sorted(sources.glob("*.c")) if p.name not in shell], *objects,
+               "-o", str(binary), "-lm"]
+    _run_compiler(command, temporary)
 
 
 def _build_description(name: str, files: list[str]) -> str:
@@ -241,7 +298,10 @@ def _build_fmu_locked(spec: FmuSpec, package_dir: Path, out_dir: Path, force: bo
     size = sum(path.stat().st_size for path in sources.glob("*.c"))
     if echo is not None and size > LARGE_SOURCE:
         echo(f"  {spec.name}: compiling {size / 1e6:.1f} MB of generated C (a large model: this can take minutes)")
-    _compile(sources, work / "binaries" / PLATFORM / f"{spec.name}.so")
+    temporary = work.with_name(f"{spec.name}.tmp")
+    shutil.rmtree(temporary, ignore_errors=True)
+    _compile(sources, work / "binaries" / PLATFORM / f"{spec.name}.so", temporary)
+    shutil.rmtree(temporary, ignore_errors=True)
     out_dir.mkdir(parents=True, exist_ok=True)
     partial = fmu_path.with_suffix(".fmu.partial")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:

@@ -182,8 +182,11 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
             real["min"] = _fmt(v.minimum)
         if v.maximum is not None:
             real["max"] = _fmt(v.maximum)
+        if v.nominal is not None:
+            real["nominal"] = _fmt(v.nominal)
         element = ET.SubElement(variables, "ScalarVariable", attributes)
-        ET.SubElement(element, "Real", {k: real[k] for k in ("quantity", "unit", "displayUnit", "min", "max", "start", "derivative") if k in real})
+        ET.SubElement(element, "Real", {k: real[k] for k in ("quantity", "unit", "displayUnit", "min", "max", "nominal",
+                                                             "start", "derivative") if k in real})
     for offset, shell in enumerate(SHELL_VARIABLES):
         element = ET.SubElement(variables, "ScalarVariable", {
             "name": shell["name"], "valueReference": str(len(scalars) + offset),

@@ -62,6 +62,7 @@ class ScalarVariable:
     maximum: float | None = None
     type: str = "Real"  # "Real", "Integer", "Boolean" or "enum:<type>"
     start_is_guess: bool = False  # a state solved by the initialization system
+    nominal: float | None = None  # a state's nominal attribute at the parameters' defaults
     area: str = ""  # for non-Real variables: "parameter", "input" or "discrete"
     index: int = 0  # for non-Real variables: the index in p, u or d
 
@@ -752,6 +753,29 @@ def _resolve_bindings(symbols, bindings, parameters):
     raise ModelStructureError(f"cyclic parameter bindings: {', '.join(cyclic)}")
 
 
+def _evaluate_nominals(nominals, vec, calculated, parameters) -> None:
+    """Each state's nominal attribute as a number: at the parameters' defaults.
+
+    FMI 2.0's nominal is fixed in modelDescription.xml, and importers scale their absolute
+    tolerances by it (FMPy's CVODE: atol = rtol * nominal), as the shell's Dormand-Prince
+    does; a parameter changed before a run does not rescale it. Its sign is dropped (MSL
+    writes nominal = -TLoad for a torque that is negative); zero or a value that is not a
+    finite parameter expression is refused.
+    """
+    defaults = ca.vertcat(*[v.start if v.start is not None else 0.0 for v in parameters]) \
+        if parameters else ca.SX(0, 1)
+    for scalar, expression, variable in nominals:
+        value = ca.substitute(expression, vec["calculated_parameter"], calculated)
+        value = ca.substitute(value, vec["parameter"], defaults)
+        if ca.symvar(value):
+            _fail_at(variable, f"the nominal of {scalar.name} must be a parameter expression")
+        number = abs(float(ca.evalf(value)))
+        if not (math.isfinite(number) and number > 0):
+            _fail_at(variable, f"the nominal of {scalar.name} is {number} at the parameters' defaults "
+                               f"(it must be finite and nonzero)")
+        scalar.nominal = number
+
+
 def _fail_at(thing, message):
     raise FlatModelError(message, getattr(thing, "location", None), getattr(thing, "text", ""))
 
@@ -852,6 +876,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     non_real, non_real_parameter_symbols, non_real_input_symbols = [], [], []
     bindings = {}
     start_values = {}
+    nominals = []  # (state scalar, its nominal expression, the variable) where one is given
 
     def describe(variable, element, category, start=None, **extra):
         return ScalarVariable(
@@ -910,10 +935,14 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             start_expr = variable.modifiers.get("start")
             literals = _literals(evaluator, start_expr, variable, len(elements))
             expressions = None if literals is not None else _broadcast(evaluator(start_expr), variable, len(elements), evaluator)
+            nominal_expr = variable.modifiers.get("nominal")
+            nominal = None if nominal_expr is None else _broadcast(evaluator(nominal_expr), variable, len(elements), evaluator)
             for k, (index, symbol) in enumerate(zip(elements, scalars)):
                 literal = literals[k] if literals is not None else None
                 groups["state"].append(describe(variable, index, "state", literal,
                                                 is_output=_is_interface(variable) and variable.causality == "output"))
+                if nominal is not None:
+                    nominals.append((groups["state"][-1], nominal[k], variable))
                 group_symbols["state"].append(symbol)
                 start_values[symbol.name()] = (literal, None if literal is not None else expressions[k])
             for index, symbol in zip(elements, _flat_elements(evaluator.derivative_symbols[variable.name], variable.shape)):
@@ -977,6 +1006,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     evaluator.continuous_time = ca.vertcat(time, vec["state"], vec["derivative"], vec["algebraic"], inputs)
     evaluator.new_slot = new_slot
     calculated = _resolve_bindings(group_symbols["calculated_parameter"], bindings, vec["parameter"])
+    _evaluate_nominals(nominals, vec, calculated, groups["parameter"])
 
     # -- split the equations: discrete definitions and continuous residuals ---------------------
     discrete_names = {v.name for v in discrete_vars}

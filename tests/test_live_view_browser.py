@@ -100,7 +100,9 @@ def _run_and_stop(browser, rig, tmp_path, calibration):  # noqa: F811
         first = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
         _wait(page, f"ip3dView.plots[0].chart.scales.x.max > {first[2] + 0.5}", output)
         second = page.evaluate("[ip3dView.lastTime, ip3dView.drawn, ip3dView.plots[0].chart.scales.x.max]")
-        assert second[1] > first[1] and second[0] > first[0] + 0.5
+        # (lastTime is read as a record arrives, the axis as it was last drawn: the axis can lag
+        # the newest record by a frame, so the axis is compared with the axis)
+        assert second[1] > first[1] and second[0] > first[0] and second[0] >= second[2]
 
         # a frame measured in the loop (frames before it, while the bridge waited for the start, are not logged)
         _wait(page, "ip3dView.frameMeta !== null && ip3dView.frameMeta.t > ip3dView.data[0][0]", output)

@@ -543,3 +543,27 @@ def test_build_any_class_from_the_command_line_as_the_readme_shows(tmp_path, cap
     description = read_model_description(str(tmp_path / "out" / "BouncingBall.fmu"))
     assert description.defaultExperiment.stopTime == "3" or float(description.defaultExperiment.stopTime) == 3.0
     assert description.numberOfEventIndicators == 1
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_nominal_scales_the_absolute_tolerance_of_a_small_state(built, fmi_type):
+    """An oscillation of 1e-6 m at the default tolerance of its experiment (1e-6): FMPy's CVODE
+    takes atol = rtol * nominal, our Dormand-Prince ABS_TOL_FACTOR * rtol * nominal; with
+    nominal 1 both would call a micrometre noise (MSL's ElasticBearing left its tube so)."""
+    from ctypes import POINTER, c_double
+
+    path = built("SmallScale")
+    nominals = {v.name: v.nominal for v in read_model_description(str(path)).modelVariables}
+    assert (float(nominals["x"]), float(nominals["v"])) == (1e-6, pytest.approx(1e-5, rel=1e-15))
+    result = simulate_fmu(str(path), fmi_type=fmi_type, output_interval=0.01, output=["x"])
+    t = result["time"]
+    np.testing.assert_allclose(result["x"], 1e-6 * np.cos(10 * t), rtol=0, atol=1e-9)
+    if fmi_type == "ModelExchange":
+        fmu, _ = initialized_model_exchange(path)
+        try:
+            x_nominal = np.zeros(2)
+            fmu.getNominalsOfContinuousStates(x_nominal.ctypes.data_as(POINTER(c_double)), 2)
+            assert list(x_nominal) == [1e-6, pytest.approx(1e-5, rel=1e-15)]
+        finally:
+            fmu.terminate()
+            fmu.freeInstance()

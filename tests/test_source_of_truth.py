@@ -1,6 +1,8 @@
 """The FMU's equations come from the .mo files: edit them, rebuild, and the FMU changes."""
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
@@ -86,3 +88,38 @@ def test_an_unchanged_package_is_found_up_to_date_without_the_front_end(package_
     assert digest != frontend.source_digest(package_copy, "InvertedPendulum3D.Plant.Rig", [library])
     edit(library / "package.mo", "c = 1", "c = 2")
     assert digest != frontend.source_digest(package_copy, spec.model_class, [library])
+
+
+def test_the_shell_is_compiled_once_for_every_fmu(package_copy, tmp_path, monkeypatch):
+    """The shell's objects are kept under the digest of their sources, headers, compiler and
+    flags (fmus/build.py _shell_object): a second FMU links them, and its binary is the one
+    a build without them gives."""
+    import zipfile
+
+    from ip3d.fmus import build
+
+    monkeypatch.setenv("IP3D_CACHE_DIR", str(tmp_path / "cache"))
+    spec = load_catalog()["Cart"]
+    first = build_fmu(spec, package_dir=package_copy, out_dir=tmp_path / "one")
+    objects = sorted((tmp_path / "cache" / "objects").glob("*.o"))
+    assert [o.name.split("-")[0] for o in objects] == ["fmi2_shell", "integrators"]
+    stamps = [o.stat().st_mtime_ns for o in objects]
+    second = build_fmu(spec, package_dir=package_copy, out_dir=tmp_path / "two")
+    assert [o.stat().st_mtime_ns for o in sorted((tmp_path / "cache" / "objects").glob("*.o"))] == stamps
+
+    def binary(result):
+        with zipfile.ZipFile(result.path) as archive:
+            return archive.read("binaries/linux64/Cart.so")
+
+    assert binary(first) == binary(second)
+    # no cache to write (a file where its folder would be): the build's own objects, the same binary
+    (tmp_path / "not-a-folder").write_text("")
+    monkeypatch.setenv("IP3D_CACHE_DIR", str(tmp_path / "not-a-folder"))
+    assert binary(build_fmu(spec, package_dir=package_copy, out_dir=tmp_path / "three", force=True)) == binary(first)
+    assert not list((tmp_path / "one").parent.glob("work/*.tmp"))  # the compiler's temporary files went
+    # another header beside the shell is another object
+    sources = tmp_path / "sources"
+    shutil.copytree(tmp_path / "work" / "Cart" / "sources", sources)
+    (sources / "ip3d_model.h").write_text((sources / "ip3d_model.h").read_text() + "\n/* changed */\n")
+    other = build._shell_object(sources / "fmi2_shell.c", sources, tmp_path / "tmp")
+    assert other not in objects and other.is_file()

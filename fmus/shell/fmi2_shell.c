@@ -740,6 +740,9 @@ static const char *descriptor_error(void) {
     if (M->n_discrete_reals < 0 || M->n_discrete < M->n_discrete_reals) return "n_discrete < n_discrete_reals";
     if (M->start == NULL || M->names == NULL || M->minimum == NULL || M->maximum == NULL) return "start, names, minimum or maximum is NULL";
     if (M->n_states > 0 && M->state_start_exact == NULL) return "state_start_exact is NULL";
+    if (M->state_nominal)
+        for (int i = 0; i < M->n_states; i++)
+            if (!(isfinite(M->state_nominal[i]) && M->state_nominal[i] > 0)) return "a state_nominal is not finite and > 0";
     if (M->n_parameters_all + M->n_inputs_all > M->n_parameters + M->n_inputs && M->start_all == NULL) return "start_all is NULL";
     if (M->n_discrete > 0 && M->discrete_start == NULL) return "discrete_start is NULL";
     if ((M->n_integers > 0 && M->integers == NULL) || (M->n_booleans > 0 && M->booleans == NULL)) return "integers or booleans is NULL";
@@ -955,6 +958,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->integrator.n = n_x;
     c->integrator.rhs = ode_rhs;
     c->integrator.context = c;
+    c->integrator.nominal = M->state_nominal;
     c->arg = (const double **)allocate(c, (size_t)ws.n_arg, sizeof(double *));
     c->res = (double **)allocate(c, (size_t)ws.n_res, sizeof(double *));
     c->iw = (ip3d_int *)allocate(c, (size_t)ws.n_iw, sizeof(ip3d_int));
@@ -1557,7 +1561,7 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nomi
     size_t i;
     if (refused(c, f) || wrong_size(c, f, "nx", nx, M->n_states, "states") || null_array(c, f, nx, x_nominal, "x_nominal"))
         return fmi2Error;
-    for (i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    for (i = 0; i < nx; i++) x_nominal[i] = M->state_nominal ? M->state_nominal[i] : 1.0;
     return fmi2OK;
 }
 

@@ -36,9 +36,13 @@ static const double DP_A[DP_STAGES][DP_STAGES - 1] = {
 static const double DP_E[DP_STAGES] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920,
                                        -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
 
+/* The absolute tolerance of state i. */
+static double absolute_tolerance(const ip3d_integrator *g, double rtol, int i) {
+    return rtol * ABS_TOL_FACTOR * (g->nominal ? g->nominal[i] : 1.0);
+}
+
 int ip3d_dp_step(ip3d_integrator *g, double rtol, double t, const double *x, double h, double *out, double *err) {
     int n = g->n, i, s, j;
-    double atol = rtol * ABS_TOL_FACTOR;
     for (s = 1; s < DP_STAGES; s++) {
         for (i = 0; i < n; i++) {
             double acc = x[i];
@@ -51,7 +55,7 @@ int ip3d_dp_step(ip3d_integrator *g, double rtol, double t, const double *x, dou
     for (i = 0; i < n; i++) {
         double e = 0.0, scale;
         for (s = 0; s < DP_STAGES; s++) e += DP_E[s] * g->k[s][i];
-        scale = atol + rtol * fmax(fabs(x[i]), fabs(out[i]));
+        scale = absolute_tolerance(g, rtol, i) + rtol * fmax(fabs(x[i]), fabs(out[i]));
         *err = fmax(*err, fabs(h * e) / scale);
     }
     if (!isfinite(*err)) *err = ERR_NOT_FINITE;
@@ -69,10 +73,10 @@ double ip3d_dp_next_step(double h, double h_try, double err, int last) {
 
 double ip3d_dp_starting_step(ip3d_integrator *g, double rtol, double t, const double *x, double span) {
     int n = g->n, i;
-    double atol = rtol * ABS_TOL_FACTOR, d0 = 0, d1 = 0, d2 = 0, h0, h1;
+    double d0 = 0, d1 = 0, d2 = 0, h0, h1;
     if (n == 0) return span;
     for (i = 0; i < n; i++) {
-        double scale = atol + rtol * fabs(x[i]);
+        double scale = absolute_tolerance(g, rtol, i) + rtol * fabs(x[i]);
         d0 += (x[i] / scale) * (x[i] / scale);
         d1 += (g->k[0][i] / scale) * (g->k[0][i] / scale);
     }
@@ -82,7 +86,7 @@ double ip3d_dp_starting_step(ip3d_integrator *g, double rtol, double t, const do
     for (i = 0; i < n; i++) g->x_trial[i] = x[i] + h0 * g->k[0][i];
     if (g->rhs(g->context, t + h0, g->x_trial, g->k[1])) return h0;
     for (i = 0; i < n; i++) {
-        double scale = atol + rtol * fabs(x[i]), diff = (g->k[1][i] - g->k[0][i]) / scale;
+        double scale = absolute_tolerance(g, rtol, i) + rtol * fabs(x[i]), diff = (g->k[1][i] - g->k[0][i]) / scale;
         d2 += diff * diff;
     }
     d2 = sqrt(d2 / n) / h0;

@@ -20,11 +20,13 @@ typedef struct {
      * f(t, x) at the start of a Dormand-Prince step */
     double *k[DP_STAGES];
     double *x_trial; /* n: the starting step's trial point */
+    const double *nominal; /* n: each state's scale (its absolute tolerance is
+                              ABS_TOL_FACTOR * rtol * nominal); NULL: 1 for every state */
 } ip3d_integrator;
 
 /* One Dormand-Prince step of size h from (t, x) with k[0] = f(t, x) given: the
  * fifth-order result into out, f there into k[DP_STAGES - 1], the error norm (max over the
- * states of |error| / (atol + rtol * max(|x|, |out|)), atol = ABS_TOL_FACTOR * rtol; <= 1
+ * states of |error| / (atol + rtol * max(|x|, |out|)), atol = ABS_TOL_FACTOR * rtol * nominal; <= 1
  * accepts the step) into *err.
  * Nonzero when an evaluation failed. */
 int ip3d_dp_step(ip3d_integrator *g, double rtol, double t, const double *x, double h, double *out, double *err);

@@ -56,6 +56,8 @@ typedef struct {
     const double *minimum;          /* per model real: its min attribute, NaN when none */
     const double *maximum;          /* per model real: its max attribute, NaN when none */
     const unsigned char *state_start_exact; /* per state: 1 if its start value is settable */
+    const double *state_nominal;    /* per state: its nominal (finite, > 0), the scale of its
+                                     * absolute tolerance; NULL: 1 for every state */
     double default_tolerance;
 
     /* Hybrid part. A purely continuous model has n_*_all = n_* and the rest zero / NULL
