@@ -313,11 +313,16 @@ class _Reader:
                 args = tuple(("ref", n, ()) for n, _, _ in inputs)
             call = ("call", _EXTERNAL_BUILTINS[external["function_name"]], args)
             return Function(name, inputs, outputs, [], [("assign", ("ref", outputs[0][0], ()), call)])
+        statements = list(body["body"])
+        if statements and _tag(statements[-1])[0] == "Return":
+            statements.pop()  # a return at the end of the algorithm changes nothing
         return Function(name, inputs, outputs, params(body.get("locals", [])),
-                        [self.statement(s, name) for s in body["body"]])
+                        [self.statement(s, name) for s in statements])
 
     def statement(self, node, where):
         kind, body = _tag(node)
+        if isinstance(body, dict) and body.get("span") is not None:
+            self.enter(body.get("span"))
         if kind == "Assignment":
             parts = body["comp"]["parts"]
             if len(parts) != 1:
@@ -327,6 +332,21 @@ class _Reader:
         if kind == "If":
             blocks = [(self.expr(b["cond"]), [self.statement(s, where) for s in b["stmts"]]) for b in body["cond_blocks"]]
             return ("if", blocks, [self.statement(s, where) for s in body.get("else_block", [])])
+        if kind == "Assert":
+            message_kind, _ = _tag(body["message"])
+            message = self.expr(body["message"]) if message_kind == "Literal" else ("str", f"assertion failed: {self.text}")
+            if message[0] != "str":
+                self.fail(f"function {where}: the message of an assert must be a string")
+            level = "error"
+            if body.get("level") is not None:
+                value = self.expr(body["level"])
+                level = {("num", 1.0): "warning", ("num", 2.0): "error"}.get(value[:2]) if value[0] == "num" else \
+                    {1: "warning", 2: "error"}.get(value[2]) if value[0] == "enum" else None
+                if level is None:
+                    self.fail(f"function {where}: the level of an assert must be AssertionLevel.warning or .error")
+            return ("assert", self.expr(body["condition"]), message[1], level, self.where, self.text)
+        if kind == "Return":
+            self.fail(f"function {where}: a return before the end of the algorithm is not supported")
         if kind == "For":
             self.fail(f"function {where}: for loops are not supported")
         if kind == "While":
@@ -389,6 +409,28 @@ _KNOWN_KEYS = {
     "top_level_input_components", "oc_break_edge_scalar_count", "enum_literal_ordinals",
     "instance_relations",
 }
+
+
+def _unused_strings(ir: dict) -> set[str]:
+    """The String variables nothing refers to (MSL's signal names for FMU export, a
+    table's file name that no table reads): they are left out of the FMU. A String that an
+    equation, a function call or another variable uses stays, and is refused."""
+    types = ir.get("variable_type_names") or {}
+    strings = {name for name in ir["variables"] if types.get(name) == "String"}
+    if not strings:
+        return set()
+    used, stack = set(), [value for key, value in ir.items() if key != "variables"]
+    stack.extend(body for name, body in ir["variables"].items() if name not in strings)
+    while stack:
+        node = stack.pop()
+        if isinstance(node, dict):
+            reference = node.get("VarRef")
+            if isinstance(reference, dict) and isinstance(reference.get("name"), dict):
+                used.add(reference["name"].get("name"))
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return strings - used
 
 
 def _referenced_names(expr) -> set[str]:
@@ -454,8 +496,10 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     enum_types.update({full: full for full in enumerations})  # MSL's types come by their full names
 
     variables = {}
+    unused_strings = _unused_strings(ir)
     for name, body in ir["variables"].items():
-        variables[name] = reader.variable(name, body, enum_types)
+        if name not in unused_strings:
+            variables[name] = reader.variable(name, body, enum_types)
     equations = reader.for_equations(ir["equations"], ir.get("structured_equations"))
     initial = reader.for_equations(ir.get("initial_equations", []), ir.get("initial_structured_equations"))
     whens = []

@@ -235,6 +235,9 @@ class _Evaluator:
         self.text = ""
         self.call_depth = 0
         self.homotopies: list[tuple] = []  # (location, text) of homotopy() with a simplified model of its own
+        # assert() statements of the functions called: (condition, message, level, location, text),
+        # the condition already true where its branch of the algorithm was not taken
+        self.function_asserts: list[tuple] = []
 
     def fail(self, message):
         raise FlatModelError(message, self.location, self.text)
@@ -616,21 +619,40 @@ class _Evaluator:
         finally:
             self.symbols = saved
 
-    def run(self, statements, env, name):
+    def run(self, statements, env, name, guard=None):
+        """Run a function's statements on ``env``; ``guard``: the condition under which
+        they run (None: always), which an assert inside holds only where it is true."""
         env = dict(env)
         for statement in statements:
             kind = statement[0]
-            if kind == "assign":
+            if kind == "assert":
+                condition = self.in_function(env, statement[1])
+                if not condition.is_scalar():
+                    self.fail(f"{name}(): the condition of an assert must be a scalar Boolean")
+                holds = condition if guard is None else ca.logic_or(ca.logic_not(guard), condition)
+                self.function_asserts.append((holds, statement[2], statement[3], statement[4], statement[5]))
+            elif kind == "assign":
                 target = statement[1]
                 if target[2]:
                     self.fail(f"{name}(): assignment to an element ({target[1]}[...]) is not supported")
                 env[target[1]] = self.in_function(env, statement[2])
             elif kind == "if":
                 branches, otherwise = statement[1], statement[2]
-                result = self.run(otherwise, env, name)
-                for condition, body in reversed(branches):
-                    chosen = self.in_function(env, condition)
-                    taken = self.run(body, env, name)
+                chosen_all = [self.in_function(env, condition) for condition, _ in branches]
+
+                def within(k):  # branch k runs when its condition holds and no earlier one does
+                    parts = ([] if guard is None else [guard]) + [ca.logic_not(c) for c in chosen_all[:k]]
+                    if k < len(chosen_all):
+                        parts.append(chosen_all[k])
+                    result = None
+                    for part in parts:
+                        result = part if result is None else ca.logic_and(result, part)
+                    return result
+
+                result = self.run(otherwise, env, name, within(len(branches)))
+                for k in reversed(range(len(branches))):
+                    chosen, body = chosen_all[k], branches[k][1]
+                    taken = self.run(body, env, name, within(k))
                     merged = {}
                     for key in set(taken) | set(result):
                         a, b = taken.get(key), result.get(key)
@@ -1023,6 +1045,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             continuous.append(equation)
         else:
             definitions.append((target[0], target[1], target[2], equation))
+    definitions = _orient_discrete_aliases(definitions, discrete_names, when_targets)
     defined = {}
     for name, subs, _, equation in definitions:
         if name in when_targets:
@@ -1180,6 +1203,24 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             where = f" ({assertion.location})" if assertion.location else ""
             assert_messages.append(assertion.message + where)
             assert_warning.append(assertion.level == "warning")
+        # the asserts of the functions called (once each: an equation can be evaluated twice)
+        assert_arguments = ca.vertcat(time, x, inputs, parameters, d)
+        seen = {}
+        for condition, message, level, location, text in evaluator.function_asserts:
+            evaluator.location, evaluator.text = location, text
+            holds = continuous_form(condition)
+            free = [s.name() for s in ca.symvar(holds) if not ca.depends_on(assert_arguments, s)]
+            if free:
+                _fail_at(evaluator, f"an assert in a function called where {', '.join(sorted(free)[:3])} is known "
+                                    f"only there (a when clause, the initial equations) is not supported")
+            same_place = seen.setdefault((str(location), message), [])
+            if any(ca.is_equal(holds, other, 64) for other in same_place):
+                continue
+            same_place.append(holds)
+            conditions.append(holds)
+            where = f" ({location})" if location else ""
+            assert_messages.append(message + where)
+            assert_warning.append(level == "warning")
     finally:
         evaluator.new_slot = saved_slot
     for loop in loops:
@@ -1475,6 +1516,54 @@ def _literal_attribute(evaluator, variable, name):
     if ca.symvar(value) or not value.is_scalar():
         return None
     return float(ca.evalf(value))
+
+
+def _orient_discrete_aliases(definitions, discrete_names, when_targets):
+    """Point each equation ``a = b`` of two discrete variables from the one defined elsewhere.
+
+    connect() of Boolean or Integer connectors gives such equations in either order
+    (``pulse.y = switch.control``), and either side may be the one a block defines (by an
+    equation, a when clause or an algorithm). Each alias is turned to define the side that
+    has no definition of its own from the side that has one, through chains of aliases;
+    one with no defined side keeps its written order. A variable defined twice stays so
+    (and is refused where the definitions meet).
+    """
+    def key(name, subscripts):
+        return name, repr(subscripts)
+
+    aliases, others = [], []
+    for definition in definitions:
+        _, _, value, _ = definition
+        if isinstance(value, tuple) and value[0] == "ref" and value[1] in discrete_names:
+            aliases.append(definition)
+        else:
+            others.append(definition)
+    if not aliases:
+        return definitions
+    defined = {key(name, subs) for name, subs, _, _ in others}
+    whole = {name for name, subs, _, _ in others if not subs} | set(when_targets)
+
+    def is_defined(name, subscripts):
+        return name in whole or key(name, subscripts) in defined
+
+    oriented, pending = [], list(aliases)
+    while pending:
+        left = []
+        for name, subs, value, equation in pending:
+            other, other_subs = value[1], value[2]
+            if is_defined(other, other_subs) and not is_defined(name, subs):
+                oriented.append((name, subs, value, equation))
+                defined.add(key(name, subs))
+            elif is_defined(name, subs) and not is_defined(other, other_subs):
+                oriented.append((other, other_subs, ("ref", name, subs), equation))
+                defined.add(key(other, other_subs))
+            else:
+                left.append((name, subs, value, equation))
+        if len(left) == len(pending):
+            oriented.extend(left)  # no side defined (or both): as written
+            break
+        pending = left
+    return others + oriented
 
 
 def _discrete_target(equation: Equation, discrete_names, when_targets, continuous_unknowns):

@@ -567,3 +567,57 @@ def test_nominal_scales_the_absolute_tolerance_of_a_small_state(built, fmi_type)
         finally:
             fmu.terminate()
             fmu.freeInstance()
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_boolean_and_integer_connections_in_either_order(built, fmi_type):
+    """connect() of Boolean and Integer connectors: the equation defines whichever side the
+    block does not (MSL's SwitchWithArc was refused: "more than one defining equation")."""
+    result = run(built("BooleanConnections"), fmi_type, stop_time=1.6, output_interval=0.05,
+                 output=["v1", "v2", "v3"])
+    t = result["time"]
+    away = np.abs(t / 0.25 - np.round(t / 0.25)) > 1e-6  # not on a switching instant
+    periods = np.floor(t / 0.5 + 1e-9) + 1  # count after the sample at the start of each period
+    expected = np.where(np.mod(t, 0.5) < 0.25, periods, 0.0)
+    for name in ("v1", "v2", "v3"):
+        np.testing.assert_array_equal(result[name][away], expected[away], err_msg=name)
+
+
+def test_an_unused_string_is_left_out_and_a_used_one_refused(tmp_path):
+    """String variables: those nothing refers to (MSL's signal names for FMU export) are left
+    out of the FMU; one an equation uses is refused, naming it and its line."""
+    unused = one_model_package(tmp_path, "Labels", '  parameter String label = "cart x" "A name for the signal";\n'
+                                                   '  Real x(start = 1, fixed = true);\nequation\n  der(x) = -x;\n')
+    path = build_class("Labels.M", unused, tmp_path / "fmus").path
+    assert "label" not in [v.name for v in read_model_description(str(path)).modelVariables]
+    np.testing.assert_allclose(simulate_fmu(str(path), stop_time=1.0)["x"][-1], np.exp(-1), rtol=1e-6)
+    used = one_model_package(tmp_path, "Named", '  function width\n    input String s;\n    output Real y;\n'
+                                                '  algorithm\n    y := 1;\n  end width;\n'
+                                                '  parameter String label = "cart x";\n  Real x(start = 1, fixed = true);\n'
+                                                'equation\n  der(x) = -width(label)*x;\n')
+    with pytest.raises(ModelicaError) as refused:
+        build_class("Named.M", used, tmp_path / "fmus")
+    assert "label has type String, which is not supported" in str(refused.value)
+    assert "Named/M.mo:9:" in str(refused.value)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_asserts_in_a_function_hold_in_the_branch_that_runs(built, fmi_type):
+    """x = 12 exp(-2 t) down to 0.5 (t = ln(24)/2), then falls at 1/s: the warning of the first
+    branch is said at the start, the error of the second fails the run at t = ln(24)/2 + 0.4."""
+    messages = []
+
+    def logger(component, instance, status, category, message):
+        messages.append((status, message.decode()))
+
+    path = built("FunctionAsserts")
+    result = simulate_fmu(str(path), fmi_type=fmi_type, stop_time=1.9, logger=logger, relative_tolerance=1e-8)
+    assert result["x"][-1] == pytest.approx(0.5 - (1.9 - np.log(24) / 2), abs=1e-5)
+    assert any(status == 1 and "the level is above 10 (" in text for status, text in messages)  # fmi2Warning
+    messages.clear()
+    with pytest.raises(Exception):
+        simulate_fmu(str(path), fmi_type=fmi_type, stop_time=2.5, logger=logger, relative_tolerance=1e-8)
+    (failed,) = [text for status, text in messages if "the level fell below 0.1" in text]
+    assert "FunctionAsserts.mo:13:" in failed
+    when = float(failed.split("at t = ")[1].split(":")[0])
+    assert np.log(24) / 2 + 0.4 <= when < np.log(24) / 2 + 0.4 + 0.02
