@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from ip3d.fmus import events
-from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Variable
+from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Statement, Variable
 
 __all__ = ["ModelStructureError", "ScalarVariable", "SymbolicModel", "build_symbolic"]
 
@@ -1010,7 +1010,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # initial equations pre(v) = c of discrete variables: the value of pre(v) at the
     # initialization, that is v's start in d (the others form the initialization system)
-    initial_equations = _initial_discrete_values(flat, evaluator, d_slots, d_start)
+    initial_equations, initial_assignments = _initial_discrete_values(flat, evaluator, d_slots, d_start)
     for k, scalar in enumerate(groups["discrete_real"]):  # the first slots of d
         scalar.start = d_start[k]
     for scalar in non_real:
@@ -1087,6 +1087,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         _fail_at(flat.variables[name], f"the discrete variable {name} has no equation")
 
     reinit = _when_clauses(flat, evaluator, new_slot, _pre_of, d_slots, state_names, group_symbols["state"],
+                           initial_assignments,
                            slot_values)
     # relations: their new value is the relation evaluated now, on its threshold the value of
     # the side its indicator moves to (fmus/events.py)
@@ -1255,7 +1256,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     return model
 
 
-def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state_symbols, slot_values) -> dict:
+def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state_symbols, initial_assignments,
+                  slot_values) -> dict:
     """The when clauses as event updates: a slot per element of every condition (its new
     value the condition, into ``slot_values``), the assignments as the new values of their
     slots (the first branch that fires wins; else pre), and the reinit()s.
@@ -1318,7 +1320,7 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
                     _fail_at(statement, f"{statement.kind}() in a when clause is not supported yet")
     # initial algorithms: a discrete variable's value at the initialization (when no when
     # clause fires unless it asks for initial()); evaluated there, so without events
-    for section in flat.initial_algorithms:
+    for section in flat.initial_algorithms + [initial_assignments]:
         for statement in section:
             evaluator.location, evaluator.text = statement.location, statement.text
             target, value_expr = statement.args
@@ -1338,6 +1340,9 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
                                         f"with initial(): one of them must go")
                 assigned.setdefault(index, []).insert(0, (evaluator.initial_symbol, expression))
     for index, branches in assigned.items():
+        if index in slot_values:
+            _fail_at(evaluator, f"{d_slots[index].name()} is set at the initialization (an initial algorithm or "
+                                f"equation) and defined by an equation too: one of them must go")
         value = pre_of(d_slots[index])
         for fire, expression in reversed(branches):
             value = ca.if_else(fire, expression, value)
@@ -1345,14 +1350,24 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
     return reinit
 
 
-def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> list:
+def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> tuple[list, list]:
     """Take the initial equations ``pre(v) = c`` (or ``c = pre(v)``) of discrete variables
-    into the start values ``d_start`` of their slots; the other initial equations.
+    into the start values ``d_start`` of their slots; ``v = e`` (or ``e = v``) of a
+    discrete ``v`` into an assignment of the initialization (as an initial algorithm's,
+    MSL's ``pulseStart = startTime``); the other initial equations.
 
-    ``c`` must be a constant expression (a literal value of the FMU's discrete start)."""
-    rest = []
+    ``c`` must be a constant expression (a literal value of the FMU's discrete start);
+    ``e`` may be any expression without ``v`` that the initialization knows."""
+    rest, assignments = [], []
+    when_targets = _when_targets(flat)
     for equation in flat.initial_equations:
         sides = [(equation.lhs, equation.rhs), (equation.rhs, equation.lhs)]
+        assigned = next(((target, value) for target, value in sides
+                         if target[0] == "ref" and target[1] in evaluator.pre_symbols and target[1] in when_targets
+                         and target[1] not in _referenced_names_of(value)), None)
+        if assigned is not None:
+            assignments.append(Statement("assign", assigned, equation.location, equation.text))
+            continue
         target = next(((pre, value) for pre, value in sides
                        if pre[0] == "call" and pre[1] == "pre" and len(pre[2]) == 1 and pre[2][0][0] == "ref"
                        and pre[2][0][1] in evaluator.pre_symbols), None)
@@ -1362,12 +1377,29 @@ def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> list:
         evaluator.location, evaluator.text = equation.location, equation.text
         (_, name, subscripts), value_expr = target[0][2][0], target[1]
         value = evaluator(value_expr)
+        if ca.symvar(value) and name in when_targets and name not in _referenced_names_of(value_expr):
+            # no when clause sets it at the initialization (else refused there): v = pre(v) then
+            assignments.append(Statement("assign", (("ref", name, subscripts), value_expr), equation.location,
+                                         equation.text))
+            continue
         if ca.symvar(value):
             _fail_at(equation, f"the value of pre({name}) in an initial equation must be a constant "
                                f"(it is the start of {name} in the FMU)")
         for slot, number in _assigned_slots(evaluator, flat.variables[name], subscripts, ca.SX(ca.evalf(value))):
             d_start[_slot_index(d_slots, slot)] = float(number)
-    return rest
+    return rest, assignments
+
+
+def _referenced_names_of(expr) -> set[str]:
+    """The variables an expression tuple refers to (``("ref", name, subscripts)``)."""
+    names, stack = set(), [expr]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, tuple) and len(node) == 3 and node[0] == "ref" and isinstance(node[1], str):
+            names.add(node[1])
+        if isinstance(node, (tuple, list)):
+            stack.extend(item for item in node if isinstance(item, (tuple, list)))
+    return names
 
 
 def _initialization(flat, initial_equations, evaluator, groups, group_symbols, continuous_form):

@@ -621,3 +621,23 @@ def test_asserts_in_a_function_hold_in_the_branch_that_runs(built, fmi_type):
     assert "FunctionAsserts.mo:13:" in failed
     when = float(failed.split("at t = ")[1].split(":")[0])
     assert np.log(24) / 2 + 0.4 <= when < np.log(24) / 2 + 0.4 + 0.02
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+@pytest.mark.parametrize("start_time", [0.2, 0.3])
+def test_initial_equations_of_discrete_variables_take_parameter_values(built, fmi_type, start_time):
+    """``pulseStart = startTime`` and ``pre(held) = 2*startTime`` in the initial equations of
+    when-assigned variables (MSL's BooleanPulse): their values at the initialization, from the
+    parameter as it is set before the run."""
+    result = run(built("InitialDiscrete"), fmi_type, stop_time=1.0, output_interval=0.05,
+                 start_values={"startTime": start_time}, output=["pulseStart", "held", "x"])
+    t = result["time"]
+    samples = np.floor((t - start_time) / 0.5 + 1e-9)  # samples before or at t, less one
+    away = np.abs((t - start_time) / 0.5 - np.round((t - start_time) / 0.5)) > 1e-6
+    expected_start = np.where(t < start_time, start_time, start_time + 0.5 * samples)
+    expected_held = 2 * start_time + np.where(t < start_time, 0, samples + 1)
+    np.testing.assert_allclose(result["pulseStart"][away], expected_start[away], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result["held"][away], expected_held[away], rtol=0, atol=1e-12)
+    # x integrates held: 2 startTime until the first sample, one more after each
+    end = 2 * start_time * 1.0 + sum(1.0 - (start_time + 0.5 * k) for k in range(3) if start_time + 0.5 * k < 1.0)
+    assert result["x"][-1] == pytest.approx(end, abs=1e-8)
