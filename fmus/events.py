@@ -68,7 +68,8 @@ class Continuous:
 
     @property
     def derivatives(self):
-        return self.solution[:self.states.numel()]
+        n = self.states.numel()
+        return self.solution[:n] if n else ca.SX(0, 1)  # (CasADi's [:0] of a column is 1x0)
 
 
 def relation_updates(relations, continuous: Continuous, d_slots, pre_slots, initial_flag) -> dict:

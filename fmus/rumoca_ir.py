@@ -9,6 +9,7 @@ back end does not understand from becoming a wrong FMU.
 from __future__ import annotations
 
 import itertools
+import math
 
 from ip3d.fmus.flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
                    WhenClause)
@@ -141,7 +142,19 @@ class _Reader:
                 self.fail(f"record constructor {name}() is not supported", span)
             return ("fcall", name, tuple(self.expr(a) for a in body["args"]))
         if kind == "If":
-            branches = [(self.expr(c), self.expr(v)) for c, v in body["branches"]]
+            # a condition that a for loop's index makes constant picks its branch, and the
+            # branches not taken are not read (StateGraph's `if i == 1 then ... else port[i-1]`)
+            branches = []
+            for condition, value in body["branches"]:
+                condition = self.expr(condition)
+                truth = _constant_truth(condition)
+                if truth is False:
+                    continue
+                if truth is True and not branches:
+                    return self.expr(value)
+                branches.append((condition, self.expr(value)))
+            if not branches:
+                return self.expr(body["else_branch"])
             return ("if", branches, self.expr(body["else_branch"]))
         if kind == "Array":
             items = tuple(self.expr(e) for e in body["elements"])
@@ -167,8 +180,35 @@ class _Reader:
         if kind == "ArrayComprehension":
             self.fail("array comprehensions ({e for i in ...}) are not supported", span)
         if kind == "FieldAccess":
-            self.fail(f"record field access (.{body.get('field')}) is not supported", span)
+            access = self.field_access(body)
+            if access is None:
+                self.fail(f"record field access (.{body.get('field')}) is not supported", span)
+            return access
         self.fail(f"expression of kind {kind!r} is not supported", span)
+
+    def field_access(self, body):
+        """``a[k].f`` of an array of components, the index constant once a for loop's is
+        (StateGraph's ``inPort[i-1].occupied``), as the flattened ``a[k].f``; ``a.f`` as the
+        vector of the elements' ``a[1].f``, ``a[2].f``, ...; None for anything else (a
+        record-valued expression)."""
+        base = self.expr(body["base"])
+        field = body.get("field")
+        if base[0] != "ref" or not isinstance(field, str):
+            return None
+        names = self.source.ir["variables"]
+        if base[2]:
+            indices = [_integer_value(s) for s in base[2]]
+            if any(i is None for i in indices):
+                return None
+            name = f"{base[1]}[{','.join(map(str, indices))}].{field}"
+            return ("ref", name, ()) if name in names else None
+        if f"{base[1]}.{field}" in names:
+            return ("ref", f"{base[1]}.{field}", ())
+        items, k = [], 1
+        while f"{base[1]}[{k}].{field}" in names:
+            items.append(("ref", f"{base[1]}[{k}].{field}", ()))
+            k += 1
+        return ("array", tuple(items)) if items else None
 
     def subscript(self, node):
         kind, body = _tag(node)
@@ -189,7 +229,14 @@ class _Reader:
         the templates here. Array equations (rumoca's own ``__array`` binders) keep the
         expanded form.
         """
-        equations = [self.residual_equation(e) for e in entries]
+        templated = set()  # the entries read from a template: their expanded form is not read
+        for block in structured or []:
+            if not any(b["display_name"].startswith("__") for b in block["domain"]["binders"]):
+                points = math.prod(len(range(b["lower"], b["upper"] + (1 if b["step"] > 0 else -1), b["step"]))
+                                   for b in block["domain"]["binders"])
+                first = block["first_equation_index"]
+                templated.update(range(first, first + points * block["equations_per_point"]))
+        equations = [None if k in templated else self.residual_equation(e) for k, e in enumerate(entries)]
         for block in structured or []:
             binders = block["domain"]["binders"]
             if any(b["display_name"].startswith("__") for b in binders):
@@ -211,6 +258,8 @@ class _Reader:
                                                                    "span": entries[index].get("span")})
                 finally:
                     self.binders = {}
+        if any(equation is None for equation in equations):
+            self.fail("a for-equation's template does not cover its expansion (rumoca's flat IR)")
         return equations
 
     def residual_equation(self, entry) -> Equation:
@@ -409,6 +458,36 @@ _KNOWN_KEYS = {
     "top_level_input_components", "oc_break_edge_scalar_count", "enum_literal_ordinals",
     "instance_relations",
 }
+
+
+def _constant_truth(expr) -> bool | None:
+    """True or False for a comparison of constants (``i == 1`` with ``i`` bound), else None."""
+    if expr[0] == "bool":
+        return bool(expr[1])
+    if expr[0] == "bin" and expr[1] in ("==", "<>", "<", "<=", ">", ">="):
+        a, b = _integer_value(expr[2]), _integer_value(expr[3])
+        if a is None or b is None:
+            return None
+        return {"==": a == b, "<>": a != b, "<": a < b, "<=": a <= b, ">": a > b, ">=": a >= b}[expr[1]]
+    return None
+
+
+def _integer_value(expr) -> int | None:
+    """The integer an index expression of constants is (``i - 1`` with ``i`` bound), else None."""
+    kind = expr[0]
+    if kind == "num":
+        value = expr[1]
+    elif kind == "neg":
+        inner = _integer_value(expr[1])
+        return None if inner is None else -inner
+    elif kind == "bin" and expr[1] in ("+", "-", "*"):
+        a, b = _integer_value(expr[2]), _integer_value(expr[3])
+        if a is None or b is None:
+            return None
+        value = a + b if expr[1] == "+" else a - b if expr[1] == "-" else a * b
+    else:
+        return None
+    return int(value) if float(value).is_integer() else None
 
 
 def _unused_strings(ir: dict) -> set[str]:

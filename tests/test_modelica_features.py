@@ -641,3 +641,15 @@ def test_initial_equations_of_discrete_variables_take_parameter_values(built, fm
     # x integrates held: 2 startTime until the first sample, one more after each
     end = 2 * start_time * 1.0 + sum(1.0 - (start_time + 0.5 * k) for k in range(3) if start_time + 0.5 * k < 1.0)
     assert result["x"][-1] == pytest.approx(end, abs=1e-8)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_fields_of_an_array_of_components_by_a_loop_index_and_whole(built, fmi_type):
+    """``port[i - 1].occupied`` in a for loop (the branch ``i == 1`` picked as the index
+    makes it constant, so ``port[0]`` is never read) and ``port.occupied`` as a vector
+    argument (MSL's StateGraph steps): stage k is reached at t = 0.25 (k + 1)."""
+    result = run(built("ComponentArrayFields"), fmi_type, stop_time=1.5, output_interval=0.05, output=["level"])
+    t = result["time"]
+    away = np.abs(t / 0.25 - np.round(t / 0.25)) > 1e-6
+    expected = np.clip(np.floor(t / 0.25) - 1, 0, 3)
+    np.testing.assert_array_equal(result["level"][away], expected[away])
