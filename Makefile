@@ -35,9 +35,12 @@ fmus: $(STAMP)
 simulate: fmus
 	$(BIN)/ip3d simulate
 
-# on every core (pytest-xdist), a test file to a worker (its module fixtures built once)
+# on every core (pytest-xdist), a test file to a worker (its module fixtures built once);
+# one worker more than cores: the rig and bridge tests wait on the clock for about three
+# minutes of the suite, and the extra worker keeps the cores busy meanwhile
+TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -q -n auto --dist loadfile
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 # The compiler's regression suite: every MSL 4.0.0 example of eight sub-libraries with a
 # reference result, built, run in CS and ME and compared in csv-compare's tube; writes

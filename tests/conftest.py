@@ -40,12 +40,13 @@ def fmpy_logger_proxy():
 def fmu_paths() -> dict[str, Path]:
     """Name -> path of every catalog FMU, built (or found up to date) in build/fmus.
 
-    Test workers (pytest-xdist) take the catalog from alternate ends: in a fresh clone two
-    workers build different FMUs at once instead of one waiting on the other's build lock."""
+    Test workers (pytest-xdist) start at different places of the catalog: in a fresh clone
+    they build different FMUs at once instead of waiting on each other's build locks."""
     names = [name for name, spec in load_catalog().items() if not spec.on_demand]
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
-    if int(worker.removeprefix("gw") or 0) % 2:
-        names.reverse()
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw") or 0)
+    workers = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    first = worker * len(names) // workers
+    names = names[first:] + names[:first]
     return {r.name: r.path for r in build_fmus(names, echo=lambda *_: None)}
 
 
