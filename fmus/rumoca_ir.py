@@ -346,6 +346,9 @@ class _Reader:
             out = []
             for item in items:
                 dims = tuple(int(d) for d in item.get("effective_type", {}).get("dimensions", []) or [])
+                if 0 in dims and len(item.get("shape_expr") or []) == len(dims):
+                    # a size given by an expression (Real r[size(c, 1)]): evaluated at each call
+                    dims = tuple(d if d else self.subscript(e) for d, e in zip(dims, item["shape_expr"]))
                 if item.get("type_name") not in ("Real", "Integer", "Boolean"):
                     self.fail(f"function {name}: argument {item['name']} of type {item.get('type_name')} is not supported")
                 default = self.expr(item["default"]) if item.get("default") is not None else None
@@ -397,7 +400,21 @@ class _Reader:
         if kind == "Return":
             self.fail(f"function {where}: a return before the end of the algorithm is not supported")
         if kind == "For":
-            self.fail(f"function {where}: for loops are not supported")
+            indices = body.get("indices") or []
+            statements = [self.statement(s, where) for s in body.get("equations") or []]
+            for index in reversed(indices):  # for i in a, j in b loop: i outermost
+                statements = [("for", index["ident"], self.expr(index["range"]), statements)]
+            return statements[0] if statements else ("for", "_", ("array", ()), [])
+        if kind == "FunctionCall":
+            targets = []
+            for output in body.get("outputs") or []:
+                parts = output.get("parts") or []
+                if len(parts) != 1:
+                    self.fail(f"function {where}: an output of a call into a dotted name is not supported")
+                targets.append(("ref", parts[0]["ident"], tuple(self.subscript(x) for x in parts[0].get("subs", []))))
+            if not targets:
+                self.fail(f"function {where}: a call whose results are not assigned is not supported")
+            return ("call", body["comp"]["name"], tuple(self.expr(a) for a in body.get("args") or []), targets)
         if kind == "While":
             self.fail(f"function {where}: while loops are not supported")
         self.fail(f"function {where}: statement {kind!r} is not supported")

@@ -594,7 +594,17 @@ class _Evaluator:
             else:
                 self.fail(f"{name}(): argument {arg_name} is missing")
         for out_name, shape, default in function.outputs + function.locals:
-            env[out_name] = self.in_function(env, default) if default is not None else None
+            if default is not None:
+                env[out_name] = self.in_function(env, default)
+            elif shape:
+                # an array assigned element by element: NaN where no element is assigned
+                # (a result that is not finite stops the FMU, never a silent zero)
+                dims = [int(d) if isinstance(d, int) else self._function_size(env, d, name, out_name) for d in shape]
+                if len(dims) > 2:
+                    self.fail(f"{name}(): {out_name} has more than two dimensions")
+                env[out_name] = ca.SX(ca.DM.nan(dims[0], dims[1] if len(dims) > 1 else 1))
+            else:
+                env[out_name] = None
         self.call_depth += 1
         # relations in a function's algorithm are evaluated literally, without events (as
         # Modelica tools evaluate function bodies): a missed crossing cannot hold a stale value
@@ -611,6 +621,30 @@ class _Evaluator:
             results.append(env[out_name])
         return results
 
+    def _function_size(self, env, expr, name, variable) -> int:
+        value = self.in_function(env, expr)
+        if ca.symvar(value) or not value.is_scalar():
+            self.fail(f"{name}(): the size of {variable} must be known when it is called")
+        number = float(ca.evalf(value))
+        if not number.is_integer() or number < 0:
+            self.fail(f"{name}(): the size of {variable} is {number}")
+        return int(number)
+
+    def _function_index(self, env, subscripts, name, variable, shape) -> tuple[int, int]:
+        """The (row, column) of an element assignment ``v[i] := ...`` or ``v[i, j] := ...``."""
+        indices = []
+        for subscript in subscripts:
+            value = self.in_function(env, subscript)
+            if ca.symvar(value) or not value.is_scalar() or not float(ca.evalf(value)).is_integer():
+                self.fail(f"{name}(): the index of {variable}[...] := must be a constant (a for loop's index)")
+            indices.append(int(float(ca.evalf(value))))
+        rows, cols = shape
+        if len(indices) == 1 and cols == 1:
+            indices.append(1)
+        if len(indices) != 2 or not (1 <= indices[0] <= rows and 1 <= indices[1] <= cols):
+            self.fail(f"{name}(): {variable}{list(indices)} is outside {variable}'s size {rows}x{cols}")
+        return indices[0] - 1, indices[1] - 1
+
     def in_function(self, env, expr):
         saved = self.symbols
         self.symbols = {**saved, **{k: v for k, v in env.items() if v is not None}}
@@ -618,6 +652,23 @@ class _Evaluator:
             return self(expr)
         finally:
             self.symbols = saved
+
+    def _assign(self, env, target, value, name):
+        """``v := value`` or ``v[i] := value`` (``i`` constant) into ``env``."""
+        variable, subscripts = target[1], target[2]
+        if not subscripts:
+            env[variable] = value
+            return
+        current = env.get(variable)
+        if current is None:
+            self.fail(f"{name}(): {variable}[...] := needs the size of {variable} (declared with constant sizes "
+                      f"or sizes of the inputs)")
+        if not value.is_scalar():
+            self.fail(f"{name}(): an element assignment {variable}[...] := takes a scalar")
+        row, col = self._function_index(env, subscripts, name, variable, current.shape)
+        updated = ca.SX(current)
+        updated[row, col] = value
+        env[variable] = updated
 
     def run(self, statements, env, name, guard=None):
         """Run a function's statements on ``env``; ``guard``: the condition under which
@@ -632,10 +683,31 @@ class _Evaluator:
                 holds = condition if guard is None else ca.logic_or(ca.logic_not(guard), condition)
                 self.function_asserts.append((holds, statement[2], statement[3], statement[4], statement[5]))
             elif kind == "assign":
-                target = statement[1]
-                if target[2]:
-                    self.fail(f"{name}(): assignment to an element ({target[1]}[...]) is not supported")
-                env[target[1]] = self.in_function(env, statement[2])
+                self._assign(env, statement[1], self.in_function(env, statement[2]), name)
+            elif kind == "for":
+                _, index, range_expr, body = statement
+                values = self.in_function(env, range_expr)
+                if ca.symvar(values):
+                    self.fail(f"{name}(): the range of a for loop must be known when it is called")
+                saved = env.get(index)
+                for value in np.array(ca.evalf(values)).ravel():
+                    env[index] = ca.SX(float(value))
+                    env = self.run(body, env, name, guard)
+                env.pop(index, None)
+                if saved is not None:
+                    env[index] = saved
+            elif kind == "call":
+                _, called, args, targets = statement
+                saved_symbols = self.symbols
+                self.symbols = {**saved_symbols, **{k: v for k, v in env.items() if v is not None}}
+                try:
+                    results = self.function_call(called, args)
+                finally:
+                    self.symbols = saved_symbols
+                if len(targets) > len(results):
+                    self.fail(f"{name}(): {called}() has {len(results)} outputs, {len(targets)} are assigned")
+                for target, value in zip(targets, results):
+                    self._assign(env, target, value, name)
             elif kind == "if":
                 branches, otherwise = statement[1], statement[2]
                 chosen_all = [self.in_function(env, condition) for condition, _ in branches]

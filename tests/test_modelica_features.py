@@ -653,3 +653,19 @@ def test_fields_of_an_array_of_components_by_a_loop_index_and_whole(built, fmi_t
     away = np.abs(t / 0.25 - np.round(t / 0.25)) > 1e-6
     expected = np.clip(np.floor(t / 0.25) - 1, 0, 3)
     np.testing.assert_array_equal(result["level"][away], expected[away])
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_for_loops_and_element_assignments_in_functions(built, fmi_type):
+    """A function's for loop over the size of its input, element assignments, a statement
+    calling a function of two outputs, a Boolean reduction (MSL's BooleanVectors.anyTrue);
+    the parameter c changed before the run reaches r through the loop."""
+    path = built("FunctionLoops")
+    result = run(path, fmi_type, stop_time=1.0, output_interval=0.05, output=["x", "late", "r[1]", "r[2]", "r[3]"])
+    assert [result[f"r[{i}]"][-1] for i in (1, 2, 3)] == [1.0, -1.0, -3.0]
+    assert result["x"][-1] == pytest.approx(np.e, rel=1e-7)
+    t = result["time"]
+    away = np.abs(t - 0.5) > 1e-6
+    np.testing.assert_array_equal(result["late"][away], t[away] > 0.5)
+    changed = run(path, fmi_type, stop_time=0.1, start_values={"c[1]": 2.0}, output=["r[3]"])
+    assert changed["r[3]"][-1] == -4 * 3 + 6
