@@ -95,8 +95,8 @@ def write_sources(model: SymbolicModel, guid: str, tolerance: float, directory: 
         f"int {PREFIX}{f}(const double **arg, double **res, ip3d_int *iw, double *w, int mem);\n"
         f"int {PREFIX}{f}_work(ip3d_int *sz_arg, ip3d_int *sz_res, ip3d_int *sz_iw, ip3d_int *sz_w);"
         for f in FUNCTIONS)
-    integers = ",\n    ".join(_c_ref(v) for v in model.fmi_integers) or "{IP3D_IN_P, 0, \"\", NAN, NAN}"
-    booleans = ",\n    ".join(_c_ref(v) for v in model.fmi_booleans) or "{IP3D_IN_P, 0, \"\", NAN, NAN}"
+    integers = ",\n    ".join(_c_ref(v) for v in model.fmi_integers) or "{IP3D_IN_P, 0, \"\", NAN, NAN, 0}"
+    booleans = ",\n    ".join(_c_ref(v) for v in model.fmi_booleans) or "{IP3D_IN_P, 0, \"\", NAN, NAN, 0}"
     counts = model.counts()
     pattern = functions_of_model["jacobian"].sparsity_out(0)
     rows, cols = pattern.get_triplet()  # in CasADi's column-major nonzero order
@@ -183,4 +183,4 @@ _AREA = {"parameter": "IP3D_IN_P", "input": "IP3D_IN_U", "algebraic": "IP3D_IN_A
 def _c_ref(variable) -> str:
     """One ``ip3d_discrete_ref`` entry: where an Integer/Boolean variable lives."""
     return (f"{{{_AREA[variable.area]}, {variable.index}, {_c_string(variable.name)}, "
-            f"{_c_double(variable.minimum)}, {_c_double(variable.maximum)}}}")
+            f"{_c_double(variable.minimum)}, {_c_double(variable.maximum)}, {1 if variable.structural else 0}}}")

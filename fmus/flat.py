@@ -56,6 +56,7 @@ class Variable:
     description: str = ""
     location: SourceLocation | None = None
     protected: bool = False
+    structural: bool = False  # a parameter rumoca evaluated into the structure: not settable
 
     @property
     def is_real(self) -> bool:

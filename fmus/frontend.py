@@ -62,7 +62,9 @@ class FlatSource:
 
     ``ir`` is ``Model.to_dict("flat")``; ``files`` maps rumoca's source ids to files (and
     their text, to turn byte offsets into lines); ``text`` is rumoca's printed flat Modelica,
-    kept as documentation only; ``key`` is a digest of the IR for the build cache.
+    kept as documentation only; ``key`` is a digest of the IR for the build cache;
+    ``structural`` names the parameters rumoca evaluated into the model's structure
+    (its DAE stage's ``is_tunable = false``: array sizes, for ranges, branches).
     """
 
     model: str
@@ -70,6 +72,7 @@ class FlatSource:
     files: dict[int, tuple[Path, str]] = field(default_factory=dict)
     text: str = ""
     key: str = ""
+    structural: tuple[str, ...] = ()
 
     def location(self, span) -> SourceLocation | None:
         """The file, line and column of a rumoca span (``{"source", "start", "end"}``)."""
@@ -302,7 +305,7 @@ def flatten(package_dir: Path | str, model: str, libraries=(), memo_dir: Path | 
     # recorded only when no file changed while rumoca read them (the digest again, after it)
     if memo_dir is not None and source_digest(package_dir, model, libraries) == digest:
         _remember(Path(memo_dir), model, digest, reply["key"])
-    return FlatSource(model, reply["ir"], files, reply["text"], reply["key"])
+    return FlatSource(model, reply["ir"], files, reply["text"], reply["key"], tuple(reply.get("structural", ())))
 
 
 class _WorkerTimeout(Exception):
@@ -449,9 +452,14 @@ def _flatten_here(package_dir: Path, model: str, roots=()) -> dict:
         raise _explain(str(error), package_dir, model) from None
     ir = compiled.to_dict("flat")
     try:
-        files = compiled.to_dict("dae")["source_map"]["files"]
-    except Exception:  # rumoca's DAE export is only used for its map of files
-        files = []
+        dae = compiled.to_dict("dae")
+    except Exception:  # rumoca's DAE export is used for its map of files and its tunability only
+        dae = {}
+    files = (dae.get("source_map") or {}).get("files") or []
+    # parameters rumoca evaluated into the model's structure (sizes, for ranges, branches):
+    # a value set at run time would not reach what they shaped
+    structural = sorted(v["name"] for v in (dae.get("storage") or {}).get("variables") or []
+                        if v.get("role") == "parameter" and (v.get("attributes") or {}).get("is_tunable") is False)
     used = _span_sources(ir)
     files = [entry for entry in files if int(entry[0]) in used]
     redeclared = _redeclare_modifiers([Path(path) for _, path, _ in files])
@@ -465,9 +473,9 @@ def _flatten_here(package_dir: Path, model: str, roots=()) -> dict:
     except Exception:
         text = ""
     # the key leaves out source positions: a comment or a blank line is not a new model
-    encoded = json.dumps(_without_positions(ir), sort_keys=True)
+    encoded = json.dumps(_without_positions(ir), sort_keys=True) + (json.dumps(structural) if structural else "")
     key = hashlib.sha256(encoded.encode()).hexdigest()
-    return {"ir": ir, "files": files, "text": text, "key": key}
+    return {"ir": ir, "files": files, "text": text, "key": key, "structural": structural}
 
 
 def _refuse_syntax_errors(package_dir: Path) -> None:

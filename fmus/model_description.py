@@ -202,7 +202,10 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
         type_index[fmi] += 1
         if v.description:
             attributes["description"] = v.description
-        if v.area == "parameter":
+        if v.area == "parameter" and v.structural:
+            # rumoca evaluated it into the model's structure: a constant of this FMU
+            attributes.update(causality="local", variability="constant", initial="exact")
+        elif v.area == "parameter":
             attributes.update(causality="parameter", variability="fixed", initial="exact")
         elif v.area == "input":
             attributes.update(causality="input", variability="discrete")

@@ -461,7 +461,7 @@ class _Reader:
             variability=_VARIABILITY[variability_kind], causality=_CAUSALITY[causality_kind],
             modifiers=modifiers, unit=body.get("unit") or "", quantity=body.get("quantity") or "",
             binding=binding, description=body.get("description") or "", location=self.where,
-            protected=bool(body.get("is_protected")))
+            protected=bool(body.get("is_protected")), structural=name in self.source.structural)
 
 
 _KNOWN_KEYS = {

@@ -63,6 +63,7 @@ class ScalarVariable:
     type: str = "Real"  # "Real", "Integer", "Boolean" or "enum:<type>"
     start_is_guess: bool = False  # a state solved by the initialization system
     nominal: float | None = None  # a state's nominal attribute at the parameters' defaults
+    structural: bool = False  # a non-Real parameter rumoca evaluated into the structure: a constant
     area: str = ""  # for non-Real variables: "parameter", "input" or "discrete"
     index: int = 0  # for non-Real variables: the index in p, u or d
 
@@ -847,6 +848,21 @@ def _resolve_bindings(symbols, bindings, parameters):
     raise ModelStructureError(f"cyclic parameter bindings: {', '.join(cyclic)}")
 
 
+def _structural_values(evaluator, expr, variable, count, structural_symbols):
+    """The values of a structural parameter computed from others (``n = integer(width) + 1``):
+    rumoca evaluated it, so every parameter it reads is structural too, with a value here."""
+    value = evaluator(expr)
+    if structural_symbols:
+        value = ca.substitute(value, ca.vertcat(*[s for s, _ in structural_symbols]),
+                              ca.vertcat(*[v for _, v in structural_symbols]))
+    free = ca.symvar(value)
+    if free:
+        _fail_at(variable, f"the parameter {variable.name} shapes the model (rumoca evaluated it) but its value "
+                           f"depends on {', '.join(sorted(s.name() for s in free)[:3])}, which this back end cannot "
+                           f"evaluate before it")
+    return [float(v) for v in _broadcast(ca.evalf(value), variable, count, evaluator)]
+
+
 def _evaluate_nominals(nominals, vec, calculated, parameters) -> None:
     """Each state's nominal attribute as a number: at the parameters' defaults.
 
@@ -971,6 +987,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     bindings = {}
     start_values = {}
     nominals = []  # (state scalar, its nominal expression, the variable) where one is given
+    structural_symbols = []  # (symbol, value) of the parameters evaluated into the structure
 
     def describe(variable, element, category, start=None, **extra):
         return ScalarVariable(
@@ -1003,6 +1020,10 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         if kind == "parameter":
             expr = variable.binding if variable.binding is not None else variable.modifiers.get("start")
             literals = _literals(evaluator, expr, variable, len(elements))
+            if literals is None and variable.structural:
+                literals = _structural_values(evaluator, expr, variable, len(elements), structural_symbols)
+            if variable.structural and literals is not None:
+                structural_symbols.extend(zip(scalars, literals))
             if variable.attribute("fixed") is False:
                 # determined by the initial equations: its start (or binding) is the first guess
                 guess = variable.modifiers.get("start") or variable.binding
@@ -1014,8 +1035,17 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
                     scalar.start_is_guess = True
                     groups["parameter"].append(scalar)
                     group_symbols["parameter"].append(symbol)
+            elif literals is not None and variable.structural and variable.is_real:
+                # its value shaped the model (sizes, ranges, branches): fixed, not settable
+                for index, symbol, value in zip(elements, scalars, literals):
+                    groups["calculated_parameter"].append(describe(variable, index, "calculated_parameter"))
+                    group_symbols["calculated_parameter"].append(symbol)
+                    bindings[symbol.name()] = ca.SX(value)
             elif literals is not None:
                 add_known(variable, "parameter", elements, scalars, literals, non_real_parameter_symbols)
+                if variable.structural:
+                    for scalar in non_real[len(non_real) - len(elements):]:
+                        scalar.structural = True
             else:
                 if not variable.is_real:
                     _fail_at(variable, f"the {variable.type} parameter {variable.name} must have a literal value "

@@ -669,3 +669,46 @@ def test_for_loops_and_element_assignments_in_functions(built, fmi_type):
     np.testing.assert_array_equal(result["late"][away], t[away] > 0.5)
     changed = run(path, fmi_type, stop_time=0.1, start_values={"c[1]": 2.0}, output=["r[3]"])
     assert changed["r[3]"][-1] == -4 * 3 + 6
+
+
+def test_structural_parameters_are_constants_of_the_fmu(built):
+    """Parameters rumoca evaluated into the structure (a size, the parameter it is computed
+    from, a conditional component's switch: its DAE stage's is_tunable = false) cannot be set:
+    a new value would not reach the three states it made. The others stay parameters."""
+    path = built("StructuralParameters")
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    assert (variables["n"].causality, variables["n"].variability, variables["n"].start) == ("local", "constant", "3")
+    assert (variables["extra"].causality, variables["extra"].variability) == ("local", "constant")
+    assert variables["width"].causality == "calculatedParameter"
+    assert (variables["k"].causality, variables["k"].variability) == ("parameter", "fixed")
+    assert {"x[1]", "x[2]", "x[3]", "z"} <= set(variables) and "x[4]" not in variables
+    result = simulate_fmu(str(path), stop_time=1.0, start_values={"k": 2.0}, output=["x[3]", "z", "width"])
+    assert result["x[3]"][-1] == pytest.approx(np.exp(-2), rel=1e-6) and result["width"][-1] == 2.0
+    for name, value in (("n", 4), ("width", 3.0), ("extra", False)):  # FMPy refuses them itself
+        with pytest.raises(Exception, match=f"could not be set: {name}"):
+            simulate_fmu(str(path), stop_time=1.0, start_values={name: value})
+    # and so does the FMU, asked directly before its initialization
+    import ctypes
+
+    from fmpy import calloc, extract, free
+    from fmpy.fmi2 import (FMU2Model, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+
+    messages = []
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, text: messages.append(text.decode()))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(callbacks))
+    description = read_model_description(str(path))
+    fmu = FMU2Model(guid=description.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=description.modelExchange.modelIdentifier, instanceName="structural")
+    fmu.instantiate(callbacks=callbacks)
+    try:
+        with pytest.raises(Exception):
+            fmu.setInteger([int(variables["n"].valueReference)], [4])
+        assert any("n is a structural parameter" in text for text in messages), messages
+        fmu.setReal([int(variables["k"].valueReference)], [3.0])  # a parameter like any other
+    finally:
+        fmu.freeInstance()

@@ -1221,6 +1221,10 @@ static fmi2Status set_discrete(instance *c, function_id f, discrete_type type, c
     for (i = 0; i < nvr; i++) {
         const ip3d_discrete_ref *r = known_discrete_ref(c, f, type, vr[i]);
         if (r == NULL) return fmi2Error;
+        if (r->constant)
+            return fail(c, "%s: %s is a structural parameter: its value shaped the model (sizes, ranges, "
+                           "branches) when the FMU was built, so it is a constant of the FMU (rebuild with another "
+                           "value)", ALLOWED[f].name, r->name);
         if (!settable(c, area_kind(r->area), r->index))
             return fail(c, "%s: %s cannot be set in %s", ALLOWED[f].name, r->name, state_name(c->state));
         if (type == T_BOOLEAN && value[i] != fmi2True && value[i] != fmi2False)

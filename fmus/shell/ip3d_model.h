@@ -41,6 +41,7 @@ typedef struct {
     const char *name;
     double minimum;     /* NaN: none */
     double maximum;     /* NaN: none */
+    int constant;       /* 1: a parameter evaluated into the model's structure, not settable */
 } ip3d_discrete_ref;
 
 typedef struct {

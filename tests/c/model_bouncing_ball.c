@@ -82,7 +82,7 @@ static const double minimum[] = {0.0, 0.0, 0.0, NAN, NAN, NAN, NAN, NAN, -20.0, 
 static const double maximum[] = {NAN, 1.0, NAN, NAN, NAN, NAN, NAN, NAN, 20.0, NAN, NAN, NAN};
 static const unsigned char state_start_exact[] = {0, 1};
 static const double discrete_start[N_D] = {0.0, 0.0, 0.0, 0.0, 0.0};
-static const ip3d_discrete_ref integers[] = {{IP3D_IN_D, D_N, "n", NAN, NAN}};
+static const ip3d_discrete_ref integers[] = {{IP3D_IN_D, D_N, "n", NAN, NAN, 0}};
 
 /* the Jacobian written dense: every entry a structural nonzero, column-major */
 static const int jacobian_rows[] = {0, 1, 2, 0, 1, 2, 0, 1, 2};

@@ -75,7 +75,7 @@ static const double minimum[] = {1e-6, NAN, NAN, NAN, NAN};
 static const double maximum[] = {NAN, NAN, NAN, NAN, NAN};
 static const unsigned char state_start_exact[] = {1};
 static const double discrete_start[N_D] = {-1.0, 0.0, 0.0};
-static const ip3d_discrete_ref integers[] = {{IP3D_IN_D, D_TICKS, "ticks", NAN, NAN}};
+static const ip3d_discrete_ref integers[] = {{IP3D_IN_D, D_TICKS, "ticks", NAN, NAN, 0}};
 
 /* the Jacobian written dense: every entry a structural nonzero, column-major */
 static const int jacobian_rows[] = {0, 1};

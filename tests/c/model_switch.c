@@ -71,9 +71,9 @@ static const double maximum[] = {100.0, NAN, NAN, 10.0, NAN};
 static const unsigned char state_start_exact[] = {1};
 /* start of p[1..2] (N, enabled), then u[1..2] (mode, on) */
 static const double start_all[] = {3.0, 1.0, 1.0, 1.0};
-static const ip3d_discrete_ref integers[] = {{IP3D_IN_P, P_N, "N", 1.0, 10.0}, {IP3D_IN_U, U_MODE, "mode", 0.0, 2.0}};
+static const ip3d_discrete_ref integers[] = {{IP3D_IN_P, P_N, "N", 1.0, 10.0, 0}, {IP3D_IN_U, U_MODE, "mode", 0.0, 2.0, 0}};
 static const ip3d_discrete_ref booleans[] = {
-    {IP3D_IN_P, P_ENABLED, "enabled", NAN, NAN}, {IP3D_IN_U, U_ON, "on", NAN, NAN}, {IP3D_IN_ALG, 1, "positive", NAN, NAN}};
+    {IP3D_IN_P, P_ENABLED, "enabled", NAN, NAN, 0}, {IP3D_IN_U, U_ON, "on", NAN, NAN, 0}, {IP3D_IN_ALG, 1, "positive", NAN, NAN, 0}};
 
 /* the Jacobian written dense: every entry a structural nonzero, column-major */
 static const int jacobian_rows[] = {0, 1, 0, 1};

@@ -1,0 +1,15 @@
+within Features;
+model StructuralParameters "Parameters that shape the model (a size, a conditional component) are constants of the FMU"
+  parameter Real width = 2.0 "Sets the size n";
+  parameter Integer n = integer(width) + 1 "Size of x";
+  parameter Boolean extra = true "Whether z exists";
+  parameter Real k = 1 "Decay rate: a parameter like any other";
+  Real x[n](each start = 1, each fixed = true) "Decaying at k";
+  Real z(start = 1, fixed = true) if extra "Decaying at 1";
+equation
+  der(x) = -k*x;
+  if extra then
+    der(z) = -z;
+  end if;
+  annotation (experiment(StopTime = 1));
+end StructuralParameters;
