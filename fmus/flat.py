@@ -56,6 +56,7 @@ class Variable:
     description: str = ""
     location: SourceLocation | None = None
     protected: bool = False
+    state_select: str = "default"  # stateSelect: "never", "avoid", "default", "prefer" or "always"
 
     @property
     def is_real(self) -> bool:

@@ -1068,9 +1068,16 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     names = [v.name for v in groups["derivative"] + groups["algebraic"]]
     guesses = [v.start if v.start is not None else 0.0 for v in groups["derivative"]] + \
               [_literal_attribute(evaluator, flat.variables[_base_name(v.name)], "start") or 0.0 for v in groups["algebraic"]]
+    demoted_fixed = []  # (symbol, start, name) of the states index reduction made algebraic, fixed = true
+    if unknowns.numel() and ca.sprank(ca.jacobian(residual_vec, unknowns).sparsity()) < unknowns.numel():
+        residual_vec, unknowns, origins, names, guesses, demoted_fixed = _reduce_index(
+            flat, residual_vec, origins, unknowns, names, guesses, groups, group_symbols, vec, start_values,
+            non_real, parameters, inputs, time)
+        evaluator.continuous_time = ca.vertcat(time, vec["state"], unknowns, inputs)
     loops: list[NonlinearLoop] = []
     solution = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies)
     n_der = vec["derivative"].numel()
+    n_alg = vec["algebraic"].numel()
 
     # -- the discrete part ---------------------------------------------------------------------
     slot_values = {}  # slot index -> new-value expression (current values as slot symbols)
@@ -1131,7 +1138,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         on_integer = ca.fabs(a - ca.floor(a + 0.5)) <= 1e-12 * scale
         nudged = a + ca.if_else(on_integer, ca.sign(rate) * 1e-9 * scale, 0)
         slot_values[_slot_index(d_slots, slot)] = integer_part[kind](nudged)
-    algebraics = continuous_form(solution[n_der:])
+    algebraics = continuous_form(solution[n_der:n_der + n_alg])
     unknown_sample = [s.value for s in evaluator.samples]
     for expr, what in ((derivatives, "derivatives"), (algebraics, "algebraic variables")):
         if unknown_sample and ca.depends_on(expr, ca.vertcat(*unknown_sample)):
@@ -1233,7 +1240,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # -- the initialization system: initial equations in the states without fixed = true ------
     init_residual, init_jacobian, init_states, init_parameters = _initialization(
-        flat, initial_equations, evaluator, groups, group_symbols, continuous_form)
+        flat, initial_equations, evaluator, groups, group_symbols, continuous_form, demoted_fixed)
 
     # the update function takes pre(d) as its d argument
     discrete_update = new_values
@@ -1310,7 +1317,11 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
                     else:
                         pairs = list(zip(symbols, _broadcast(value, variable, len(symbols), evaluator)))
                     for state_symbol, expression in pairs:
-                        k = [i for i, s in enumerate(state_symbols) if ca.is_equal(s, state_symbol)][0]
+                        found = [i for i, s in enumerate(state_symbols) if ca.is_equal(s, state_symbol)]
+                        if not found:
+                            _fail_at(statement, f"reinit() of {target[1]}, which index reduction made an algebraic "
+                                                f"variable (a constraint determines it), is not supported")
+                        k = found[0]
                         previous = reinit.get(k)
                         reinit[k] = (fire, expression) if previous is None else \
                             (ca.logic_or(previous[0], fire), ca.if_else(fire, expression, previous[1]))
@@ -1370,7 +1381,7 @@ def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> list:
     return rest
 
 
-def _initialization(flat, initial_equations, evaluator, groups, group_symbols, continuous_form):
+def _initialization(flat, initial_equations, evaluator, groups, group_symbols, continuous_form, demoted_fixed=()):
     """Residuals of the initial equations, their Jacobian in the unknowns, the unknown
     states' and parameters' indices (all empty without initial equations).
 
@@ -1379,7 +1390,7 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
     and the algebraic variables as the model's equations give them at the start time
     (steady state: ``der(x) = 0``).
     """
-    if not initial_equations:
+    if not initial_equations and not demoted_fixed:
         return ca.SX(0, 1), ca.SX(0, 0), [], []
     states = groups["state"]
     fixed = {}
@@ -1397,10 +1408,22 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
             residuals.extend(_equation_residuals(evaluator, equation))
     finally:
         evaluator.new_slot = saved_slot
+    # a state that index reduction made algebraic keeps its fixed = true start as an initial equation
+    residuals.extend(symbol - start for symbol, start, _ in demoted_fixed)
     n_unknowns = len(free) + len(free_parameters)
+    names = ", ".join([states[k].name for k in free] + [groups["parameter"][k].name for k in free_parameters]) or "none"
+    if demoted_fixed and len(residuals) != n_unknowns:
+        held = ", ".join(name for _, _, name in demoted_fixed)
+        where = flat.variables[_base_name(demoted_fixed[0][2])]
+        kind = "over-determined" if len(residuals) > n_unknowns else "under-determined"
+        _fail_at(where, f"the initialization is {kind}: index reduction made {held} algebraic (a constraint "
+                        f"determines it from the states), so its fixed = true start is an initial equation: "
+                        f"{len(residuals)} initial equation(s) for {n_unknowns} unknown(s), the states without "
+                        f"fixed = true and the parameters with fixed = false ({names}); "
+                        + ("drop fixed = true from one of the constrained variables"
+                           if kind == "over-determined" else "give each state fixed = true or an initial equation"))
     if len(residuals) != n_unknowns:
         where = initial_equations[0]
-        names = ", ".join([states[k].name for k in free] + [groups["parameter"][k].name for k in free_parameters]) or "none"
         _fail_at(where, f"the initialization has {len(residuals)} initial equation(s) for {n_unknowns} unknown(s): "
                         f"the states without fixed = true and the parameters with fixed = false ({names}); "
                         f"give each state fixed = true or an initial equation")
@@ -1414,6 +1437,64 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
     return residual, jacobian, free, free_parameters
 
 
+
+
+def _reduce_index(flat, residual_vec, origins, unknowns, names, guesses, groups, group_symbols, vec, start_values,
+                  non_real, parameters, inputs, time):
+    """Index reduction (:mod:`ip3d.fmus.index_reduction`) of a structurally singular system:
+    the demoted states move to the algebraic variables (``groups``, ``group_symbols``,
+    ``vec`` and ``start_values`` updated in place). Returns the new residuals, unknowns (the
+    derivatives, the algebraic variables, then the new unknowns: dummy derivatives and higher
+    derivatives), origins, names, guesses, and the (symbol, start, name) of every demoted
+    state with ``fixed = true``."""
+    from dataclasses import replace
+
+    from ip3d.fmus import index_reduction
+
+    state_vars = [flat.variables[_base_name(v.name)] for v in groups["state"]]
+    info = [(var.state_select, var.attribute("fixed") is True) for var in state_vars]
+    values = [v.start if v.start is not None else 0.0 for v in groups["parameter"]] + \
+             [v.start if v.start is not None else 0.0 for v in non_real if v.area == "parameter"]
+    residuals = [residual_vec[k] for k in range(residual_vec.numel())]
+    try:
+        reduced = index_reduction.reduce_index(
+            residuals, origins, vec["state"], vec["derivative"], [v.name for v in groups["state"]],
+            vec["algebraic"], [v.name for v in groups["algebraic"]], time, inputs, parameters,
+            [float(v) for v in values], info)
+    except index_reduction.NotHighIndex:
+        incidence = ca.jacobian(residual_vec, unknowns).sparsity()
+        raise ModelStructureError("structurally singular model (not a high-index DAE: no differentiation of "
+                                  "its equations makes it regular): " + _structural_report(incidence, origins, names)) from None
+    except index_reduction.IndexReductionError as error:
+        raise ModelStructureError(str(error)) from None
+    n_der = vec["derivative"].numel()
+    guess_of = dict(zip(names, guesses))
+    demoted = set(reduced.demoted)
+    demoted_fixed = []
+    for k in sorted(demoted):
+        scalar, symbol = groups["state"][k], group_symbols["state"][k]
+        literal, expression = start_values.pop(symbol.name())
+        start = literal if literal is not None else expression
+        if state_vars[k].attribute("fixed") is True:
+            demoted_fixed.append((symbol, start, scalar.name))
+        groups["algebraic"].append(replace(scalar, category="algebraic", start=None, nominal=None))
+        group_symbols["algebraic"].append(symbol)
+        guess_of[scalar.name] = literal if literal is not None else 0.0
+    keep = [k for k in range(len(groups["state"])) if k not in demoted]
+    for c in ("state", "derivative"):
+        groups[c] = [groups[c][k] for k in keep]
+        group_symbols[c] = [group_symbols[c][k] for k in keep]
+        vec[c] = ca.vertcat(*group_symbols[c]) if group_symbols[c] else ca.SX(0, 1)
+    vec["algebraic"] = ca.vertcat(*group_symbols["algebraic"]) if group_symbols["algebraic"] else ca.SX(0, 1)
+    del n_der
+    unknowns = ca.vertcat(vec["derivative"], vec["algebraic"], *reduced.extra_unknowns)
+    names = [v.name for v in groups["derivative"] + groups["algebraic"]] + reduced.extra_names
+    guesses = [guess_of.get(n, 0.0) for n in names]
+    residual_vec = ca.vertcat(*reduced.residuals)
+    if residual_vec.numel() != unknowns.numel():
+        raise ModelStructureError(f"index reduction left {residual_vec.numel()} equations for {unknowns.numel()} "
+                                  f"unknowns (an internal error)")
+    return residual_vec, unknowns, list(reduced.origins), names, guesses, demoted_fixed
 
 
 def _resolve_current_values(new_values, d, pre_d):
