@@ -1,5 +1,5 @@
 within Features;
-model CapacitorLoop "capacitor loops (a high-index DAE: index reduction): c1 across an ideal sine source, c2 and c3 in parallel behind a resistor"
+model CapacitorLoop "capacitor loops (a high-index DAE: index reduction): c1 across an ideal sine source; behind a resistor c4 in parallel with c2 and c3 in series"
   connector Pin "an electrical pin"
     Real v "potential";
     flow Real i "current into the component";
@@ -41,8 +41,9 @@ model CapacitorLoop "capacitor loops (a high-index DAE: index reduction): c1 acr
   SineVoltage source(A = 2, w = 3);
   Capacitor c1(C = 0.5) "across the source: its voltage is the source's";
   Resistor r(R = 2);
-  Capacitor c2(C = 0.1, v(fixed = true)) "in parallel with c3";
-  Capacitor c3(C = 0.3);
+  Capacitor c2(C = 0.2, v(fixed = true)) "in series with c3";
+  Capacitor c3(C = 0.6);
+  Capacitor c4(C = 0.15, v(fixed = true)) "in parallel with c2 and c3";
   Ground ground;
 equation
   connect(source.p, c1.p);
@@ -50,7 +51,8 @@ equation
   connect(c1.n, ground.p);
   connect(source.p, r.p);
   connect(r.n, c2.p);
-  connect(c2.n, ground.p);
-  connect(r.n, c3.p);
+  connect(c2.n, c3.p);
   connect(c3.n, ground.p);
+  connect(r.n, c4.p);
+  connect(c4.n, ground.p);
 end CapacitorLoop;
