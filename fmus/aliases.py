@@ -225,9 +225,11 @@ def merge_aliased_states(flat: FlatModel, evaluate=None) -> FlatModel:
     flat = _bindings_with_der_as_equations(flat)
     assigned = {s.args[0][1] for clause in flat.whens for _, statements in clause.branches
                 for s in statements if s.kind == "assign" and s.args[0][0] == "ref"}
+    # a sub-component's input (MSL's Continuous.Der: y = der(u)) is a variable like any other;
+    # only the model's own (undotted) inputs are known from outside
     candidates = {v.name for v in flat.variables.values()
-                  if v.is_real and v.variability == "continuous" and not v.shape and v.causality != "input"
-                  and v.name not in assigned}
+                  if v.is_real and v.variability == "continuous" and not v.shape
+                  and not (v.causality == "input" and "." not in v.name) and v.name not in assigned}
     linear = _Linear(flat, candidates)
     # parent[x] = (y, g, c): x = g * y + c
     parent: dict[str, tuple[str, tuple, tuple]] = {}

@@ -1409,15 +1409,16 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
     finally:
         evaluator.new_slot = saved_slot
     # a state that index reduction made algebraic keeps its fixed = true start as an initial equation
-    residuals.extend(symbol - start for symbol, start, _ in demoted_fixed)
+    residuals.extend(symbol - start for symbol, start, _, _ in demoted_fixed)
     n_unknowns = len(free) + len(free_parameters)
     names = ", ".join([states[k].name for k in free] + [groups["parameter"][k].name for k in free_parameters]) or "none"
     if demoted_fixed and len(residuals) != n_unknowns:
-        held = ", ".join(name for _, _, name in demoted_fixed)
+        held = ", ".join(name for _, _, name, _ in demoted_fixed)
         where = flat.variables[_base_name(demoted_fixed[0][2])]
         kind = "over-determined" if len(residuals) > n_unknowns else "under-determined"
-        _fail_at(where, f"the initialization is {kind}: index reduction made {held} algebraic (a constraint "
-                        f"determines it from the states), so its fixed = true start is an initial equation: "
+        _fail_at(where, f"the initialization is {kind}: index reduction made {held} algebraic (the constraints "
+                        f"differentiated, {demoted_fixed[0][3]}, determine it from the states), so its fixed = true "
+                        f"start is an initial equation: "
                         f"{len(residuals)} initial equation(s) for {n_unknowns} unknown(s), the states without "
                         f"fixed = true and the parameters with fixed = false ({names}); "
                         + ("drop fixed = true from one of the constrained variables"
@@ -1445,8 +1446,8 @@ def _reduce_index(flat, residual_vec, origins, unknowns, names, guesses, groups,
     the demoted states move to the algebraic variables (``groups``, ``group_symbols``,
     ``vec`` and ``start_values`` updated in place). Returns the new residuals, unknowns (the
     derivatives, the algebraic variables, then the new unknowns: dummy derivatives and higher
-    derivatives), origins, names, guesses, and the (symbol, start, name) of every demoted
-    state with ``fixed = true``."""
+    derivatives), origins, names, guesses, and the (symbol, start, name, the equations
+    differentiated) of every demoted state with ``fixed = true``."""
     from dataclasses import replace
 
     from ip3d.fmus import index_reduction
@@ -1476,7 +1477,7 @@ def _reduce_index(flat, residual_vec, origins, unknowns, names, guesses, groups,
         literal, expression = start_values.pop(symbol.name())
         start = literal if literal is not None else expression
         if state_vars[k].attribute("fixed") is True:
-            demoted_fixed.append((symbol, start, scalar.name))
+            demoted_fixed.append((symbol, start, scalar.name, "; ".join(reduced.differentiated)))
         groups["algebraic"].append(replace(scalar, category="algebraic", start=None, nominal=None))
         group_symbols["algebraic"].append(symbol)
         guess_of[scalar.name] = literal if literal is not None else 0.0
