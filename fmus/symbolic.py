@@ -1074,6 +1074,18 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             flat, residual_vec, origins, unknowns, names, guesses, groups, group_symbols, vec, start_values,
             non_real, parameters, inputs, time)
         evaluator.continuous_time = ca.vertcat(time, vec["state"], unknowns, inputs)
+        # fixed = true on a variable that is not a state is an initial equation too (as on a
+        # demoted state): applied where index reduction ran, so that no such start is dropped there
+        demoted_names = {name for _, _, name, _ in demoted_fixed}
+        for scalar, symbol in zip(groups["algebraic"], group_symbols["algebraic"]):
+            variable = flat.variables[_base_name(scalar.name)]
+            if scalar.name in demoted_names or variable.attribute("fixed") is not True:
+                continue
+            start = _literal_attribute(evaluator, variable, "start")
+            if start is None or variable.shape:
+                _fail_at(variable, f"{variable.name} has fixed = true with a start that is not a literal scalar "
+                                   f"(an initial equation of a variable that is not a state: not supported here)")
+            demoted_fixed.append((symbol, start, scalar.name, "none (it is not a state)"))
     loops: list[NonlinearLoop] = []
     solution = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies)
     n_der = vec["derivative"].numel()
@@ -1410,6 +1422,11 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
         evaluator.new_slot = saved_slot
     # a state that index reduction made algebraic keeps its fixed = true start as an initial equation
     residuals.extend(symbol - start for symbol, start, _, _ in demoted_fixed)
+    if demoted_fixed and not initial_equations and 0 < len(residuals) < len(free):
+        # no initial equations: the states without fixed = true start at their start values
+        # (as without index reduction), except one for each demoted fixed start, chosen by a
+        # matching of those equations to the states they depend on
+        free = _matched_states(continuous_form(ca.vertcat(*residuals)), free, group_symbols["state"])
     n_unknowns = len(free) + len(free_parameters)
     names = ", ".join([states[k].name for k in free] + [groups["parameter"][k].name for k in free_parameters]) or "none"
     if demoted_fixed and len(residuals) != n_unknowns:
@@ -1438,6 +1455,23 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
     return residual, jacobian, free, free_parameters
 
 
+
+
+def _matched_states(residual, free, state_symbols):
+    """The states of ``free`` that a maximum matching pairs with the equations ``residual``
+    (all of ``free`` when some equation is left unmatched: the count check then refuses)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    incidence = ca.jacobian(residual, ca.vertcat(*[state_symbols[k] for k in free])).sparsity()
+    rows, cols = incidence.get_triplet()
+    if not rows:
+        return free
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=incidence.shape)
+    match = maximum_bipartite_matching(graph, perm_type="column")
+    if any(c < 0 for c in match):
+        return free
+    return sorted(free[int(c)] for c in match)
 
 
 def _reduce_index(flat, residual_vec, origins, unknowns, names, guesses, groups, group_symbols, vec, start_values,
