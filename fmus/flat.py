@@ -57,6 +57,7 @@ class Variable:
     location: SourceLocation | None = None
     protected: bool = False
     structural: bool = False  # a parameter rumoca evaluated into the structure: not settable
+    state_select: str = "default"  # stateSelect: "never", "avoid", "default", "prefer" or "always"
 
     @property
     def is_real(self) -> bool:

@@ -383,7 +383,7 @@ class _Reader:
             return ("assign", ("ref", parts[0]["ident"], subs), self.expr(body["value"]))
         if kind == "If":
             blocks = [(self.expr(b["cond"]), [self.statement(s, where) for s in b["stmts"]]) for b in body["cond_blocks"]]
-            return ("if", blocks, [self.statement(s, where) for s in body.get("else_block", [])])
+            return ("if", blocks, [self.statement(s, where) for s in body.get("else_block") or []])
         if kind == "Assert":
             message_kind, _ = _tag(body["message"])
             message = self.expr(body["message"]) if message_kind == "Literal" else ("str", f"assertion failed: {self.text}")
@@ -461,7 +461,8 @@ class _Reader:
             variability=_VARIABILITY[variability_kind], causality=_CAUSALITY[causality_kind],
             modifiers=modifiers, unit=body.get("unit") or "", quantity=body.get("quantity") or "",
             binding=binding, description=body.get("description") or "", location=self.where,
-            protected=bool(body.get("is_protected")), structural=name in self.source.structural)
+            protected=bool(body.get("is_protected")), structural=name in self.source.structural,
+            state_select=str(body.get("state_select") or "Default").lower())
 
 
 _KNOWN_KEYS = {
