@@ -1176,18 +1176,19 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             flat, residual_vec, origins, unknowns, names, guesses, groups, group_symbols, vec, start_values,
             non_real, parameters, inputs, time)
         evaluator.continuous_time = ca.vertcat(time, vec["state"], unknowns, inputs)
-        # fixed = true on a variable that is not a state is an initial equation too (as on a
-        # demoted state): applied where index reduction ran, so that no such start is dropped there
-        demoted_names = {name for _, _, name, _ in demoted_fixed}
-        for scalar, symbol in zip(groups["algebraic"], group_symbols["algebraic"]):
-            variable = flat.variables[_base_name(scalar.name)]
-            if scalar.name in demoted_names or variable.attribute("fixed") is not True:
-                continue
-            start = _literal_attribute(evaluator, variable, "start")
-            if start is None or variable.shape:
-                _fail_at(variable, f"{variable.name} has fixed = true with a start that is not a literal scalar "
-                                   f"(an initial equation of a variable that is not a state: not supported here)")
-            demoted_fixed.append((symbol, start, scalar.name, "none (it is not a state)"))
+    # fixed = true on a continuous variable that is not a state is the initial equation
+    # v = start (MLS 8.6), as on a demoted state: never dropped (MSL's s1.s_rel(start = 0.5,
+    # fixed = true) of a spring between masses)
+    demoted_names = {name for _, _, name, _ in demoted_fixed}
+    for scalar, symbol in zip(groups["algebraic"], group_symbols["algebraic"]):
+        variable = flat.variables[_base_name(scalar.name)]
+        if scalar.name in demoted_names or variable.attribute("fixed") is not True:
+            continue
+        start = _literal_attribute(evaluator, variable, "start")
+        if start is None or variable.shape:
+            _fail_at(variable, f"{variable.name} has fixed = true with a start that is not a literal scalar "
+                               f"(an initial equation of a variable that is not a state: not supported here)")
+        demoted_fixed.append((symbol, start, scalar.name, "none (it is not a state)"))
     loops: list[NonlinearLoop] = []
     solution = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies)
     n_der = vec["derivative"].numel()
