@@ -1043,10 +1043,11 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             f"(state derivatives and continuous algebraic variables)")
     residual_vec = ca.substitute(residual_vec, vec["calculated_parameter"], calculated)
     names = [v.name for v in groups["derivative"] + groups["algebraic"]]
-    guesses = [v.start if v.start is not None else 0.0 for v in groups["derivative"]] + \
-              [_literal_attribute(evaluator, flat.variables[_base_name(v.name)], "start") or 0.0 for v in groups["algebraic"]]
+    # None: no start value (0.0 as a guess)
+    guesses = [v.start for v in groups["derivative"]] + \
+              [_literal_attribute(evaluator, flat.variables[_base_name(v.name)], "start") for v in groups["algebraic"]]
     loops: list[NonlinearLoop] = []
-    solution = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies)
+    solution = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies, parameters)
     n_der = vec["derivative"].numel()
 
     # -- the discrete part ---------------------------------------------------------------------
@@ -1566,7 +1567,7 @@ class NonlinearLoop:
     solution: ca.SX
 
 
-def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homotopies=()):
+def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homotopies=(), parameters=None):
     """Solve residuals = 0 for the unknowns, block by block (see module docstring).
 
     A block nonlinear in its unknowns becomes a Newton iteration in the generated code,
@@ -1577,6 +1578,8 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homoto
     homotopy method follows the simplified model to pick the loop's solution at the start (a
     Schmitt trigger's state), which Newton from the start values, or the branches the
     relations start in, may not (MSL's OpAmps.SignalGenerator stayed at its unstable 0 V).
+    ``parameters``: the symbols constant in time, by which a loop's equations may be divided
+    when it is torn (:func:`_tearing`).
     """
     at_homotopy = {location for location, _ in homotopies if location is not None}
     n = unknowns.numel()
@@ -1615,7 +1618,8 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homoto
             if loops is None:
                 raise ModelStructureError(
                     f"nonlinear algebraic loop in the unknowns {', '.join(loop_names)} (equations {equations})")
-            values = _newton_block(block_res, block_unk, [guesses[c] if guesses else 0.0 for c in cols], len(loops))
+            values = _newton_block(block_res, block_unk, [guesses[c] if guesses else None for c in cols], len(loops),
+                                   parameters)
             check = ca.substitute(block_res, block_unk, values)
             loops.append(NonlinearLoop(loop_names, equations, check, values))
         else:
@@ -1629,14 +1633,94 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homoto
     return ca.vertcat(*solution)
 
 
-def _newton_block(block_res, block_unk, guess, number):
-    """The block's unknowns as a Newton iteration (CasADi rootfinder call) of its knowns."""
-    knowns = [s for s in ca.symvar(block_res) if not ca.depends_on(block_unk, s)]
+def _tearing(block_res, block_unk, parameters=None, guess=None):
+    """Tear variables for a nonlinear block: (assignments, torn, residual rows).
+
+    Greedy (Cellier's heuristic): an equation left with one unknown that it is linear in, with
+    a coefficient that is a nonzero constant or a function of ``parameters`` only, is solved
+    for it (a coefficient that varies in time, such as ``v`` in ``P = v*i``, may pass through
+    0: ``i = P/v`` divides by zero at t = 0 of a sine source); when none is left, the unknown that occurs in the most equations left
+    is torn (an iteration variable of Newton's method), one whose start value (``guess``) is
+    not 0 before one whose start is 0 or missing: Newton starts from the start values, and a
+    product of unknowns that start at 0 has a zero derivative there (``v = R_actual*i`` with
+    ``R_actual`` and ``i`` at 0 makes the Jacobian singular; rumoca gives a Real without a
+    start modifier the start 0). ``assignments`` lists (row, column)
+    in the order they are computed from the torn unknowns; the rows left over are the
+    residuals of the Newton iteration, one per torn unknown.
+    """
+    n = block_unk.numel()
+    jac = ca.jacobian(block_res, block_unk)
+    occurs = [[False] * n for _ in range(n)]
+    rows, cols = jac.sparsity().get_triplet()
+    for r, c in zip(rows, cols):
+        occurs[r][c] = True
+    constant = [parameters[k] for k in range(parameters.numel())] if parameters is not None else []
+
+    def solvable(i, j):
+        coefficient = jac[i, j]
+        if coefficient.is_zero():
+            return False
+        return all(any(ca.is_equal(s, c) for c in constant) for s in ca.symvar(coefficient))
+
+    left_rows, left_cols = set(range(n)), set(range(n))
+    assignments, torn = [], []
+    while left_cols:
+        progress = True
+        while progress:
+            progress = False
+            for i in sorted(left_rows):
+                inside = [j for j in left_cols if occurs[i][j]]
+                if len(inside) == 1 and solvable(i, inside[0]):
+                    assignments.append((i, inside[0]))
+                    left_rows.discard(i)
+                    left_cols.discard(inside[0])
+                    progress = True
+        if left_cols:
+            j = max(sorted(left_cols), key=lambda c: (guess is not None and bool(guess[c]),
+                                                      sum(occurs[i][c] for i in left_rows)))
+            torn.append(j)
+            left_cols.discard(j)
+    return assignments, torn, sorted(left_rows)
+
+
+def _newton_block(block_res, block_unk, guess, number, parameters=None):
+    """The block's unknowns as a Newton iteration (CasADi rootfinder call) of its knowns.
+
+    The block is torn first (:func:`_tearing`): Newton's method runs on the torn unknowns
+    only, the others computed from them by the equations solved for them. Besides a
+    smaller iteration, the unknowns computed so never start from a guess of 0 where that
+    makes the Jacobian singular (a resistance ``R_actual`` with no start value, by which
+    ``v = R_actual*i`` is solved for ``i``).
+    """
+    assignments, torn, residual_rows = _tearing(block_res, block_unk, parameters, guess)
+    assigned_syms, assigned_vals = [], []
+    for i, j in assignments:
+        r = block_res[i]
+        if assigned_syms:
+            r = ca.substitute(r, ca.vertcat(*assigned_syms), ca.vertcat(*assigned_vals))
+        u = block_unk[j]
+        coefficient = ca.jacobian(r, u)
+        offset = ca.substitute(r, u, ca.SX(0))
+        assigned_syms.append(u)
+        assigned_vals.append(-offset / coefficient)
+    tear = ca.vertcat(*[block_unk[j] for j in torn])
+    residual = ca.vertcat(*[block_res[i] for i in residual_rows])
+    if assigned_syms:
+        residual = ca.substitute(residual, ca.vertcat(*assigned_syms), ca.vertcat(*assigned_vals))
+    knowns = [s for s in ca.symvar(residual) if not ca.depends_on(tear, s)]
     z = ca.vertcat(*knowns) if knowns else ca.SX(0, 1)
-    g = ca.Function(f"loop{number}_residual", [block_unk, z], [block_res])
+    g = ca.Function(f"loop{number}_residual", [tear, z], [residual])
     solver = ca.rootfinder(f"loop{number}", "fast_newton", g,
                            {"max_iter": LOOP_MAX_ITERATIONS, "abstol": LOOP_TOLERANCE * 1e-2})
-    return solver(ca.DM(guess), z)
+    tear_values = solver(ca.DM([guess[j] if guess[j] is not None else 0.0 for j in torn]), z)
+    values = [None] * block_unk.numel()
+    for k, j in enumerate(torn):
+        values[j] = tear_values[k]
+    if assigned_syms:
+        solved = ca.substitute(ca.vertcat(*assigned_vals), tear, tear_values)
+        for k, (_, j) in enumerate(assignments):
+            values[j] = solved[k]
+    return ca.vertcat(*values)
 
 
 def _topological_blocks(blocks, incidence):

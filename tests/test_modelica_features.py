@@ -567,3 +567,21 @@ def test_nominal_scales_the_absolute_tolerance_of_a_small_state(built, fmi_type)
         finally:
             fmu.terminate()
             fmu.freeInstance()
+
+
+# ---- a torn algebraic loop: unknowns without a start value computed from the torn ones --------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_self_heating_resistor_loop_is_torn(built, fmi_type):
+    # v = R i, P = v i, R = R0 (1 + alpha (T - T0)), P = G (T - T0): R has no start value, so
+    # Newton over every unknown from the starts (R = 0, i = 0) met a singular Jacobian at t = 0
+    # (NaN); torn, R is computed from the temperature. Closed form: (R0 alpha / G) P^2 + R0 P = v^2.
+    result = run(built("SelfHeating"), fmi_type, stop_time=1.0, output_interval=0.01, output=["v", "P", "R", "T"])
+    r0, alpha, g, t0 = 100.0, 1e-3, 50.0, 293.15
+    a = r0 * alpha / g
+    power = (-r0 + np.sqrt(r0 ** 2 + 4 * a * result["v"] ** 2)) / (2 * a)
+    assert np.isfinite(result["P"]).all()
+    assert np.allclose(result["P"], power, rtol=1e-8, atol=1e-9)
+    assert np.allclose(result["T"], t0 + power / g, rtol=1e-12, atol=1e-9)
+    assert np.allclose(result["R"], r0 * (1 + alpha * power / g), rtol=1e-10)
+
