@@ -56,6 +56,7 @@ class Variable:
     description: str = ""
     location: SourceLocation | None = None
     protected: bool = False
+    final: bool = False  # declared or modified `final`: no modification can change it
 
     @property
     def is_real(self) -> bool:

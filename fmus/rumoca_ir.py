@@ -375,7 +375,8 @@ class _Reader:
             variability=_VARIABILITY[variability_kind], causality=_CAUSALITY[causality_kind],
             modifiers=modifiers, unit=body.get("unit") or "", quantity=body.get("quantity") or "",
             binding=binding, description=body.get("description") or "", location=self.where,
-            protected=bool(body.get("is_protected")))
+            protected=bool(body.get("is_protected")),
+            final=bool(self.source.ir.get("variable_final_flags", {}).get(name)))
 
 
 _KNOWN_KEYS = {

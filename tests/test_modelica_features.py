@@ -585,3 +585,18 @@ def test_self_heating_resistor_loop_is_torn(built, fmi_type):
     assert np.allclose(result["T"], t0 + power / g, rtol=1e-12, atol=1e-9)
     assert np.allclose(result["R"], r0 * (1 + alpha * power / g), rtol=1e-10)
 
+
+# ---- final structural parameters: evaluated at build time ------------------------------------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_final_boolean_parameter_selects_the_branch_at_build_time(built, fmi_type):
+    # coil(final quasiStatic = true): v = if quasiStatic then 0 else L*der(i) has no der(i), so
+    # coil.i is algebraic (i = V/R); kept as a parameter, the branch not taken made coil.i a
+    # state whose derivative only a zero multiplied (a singular system: NaN at the start)
+    result = run(built("QuasiStatic"), fmi_type, stop_time=1.0, output_interval=0.05, output=["i", "j", "E"])
+    assert np.allclose(result["i"], 0.5, rtol=1e-12)
+    assert np.allclose(result["E"], 2 * 0.5 ** 2 * result["time"], rtol=1e-8, atol=1e-12)
+    assert np.allclose(result["j"], 0.5 * (1 - np.exp(-2 / 0.25 * result["time"])), rtol=1e-6, atol=1e-9)
+    names = {v.name: v for v in read_model_description(str(built("QuasiStatic"))).modelVariables}
+    assert "coil.quasiStatic" not in names  # a constant now: not settable, as in Modelica
+    assert names["free.quasiStatic"].causality == "parameter"  # not final: still settable
