@@ -357,6 +357,18 @@ def merge_aliased_states(flat: FlatModel, evaluate=None) -> FlatModel:
             modifiers["start"], modifiers["fixed"] = value, ("bool", True)
             variables[representative] = replace(variables[representative], modifiers=modifiers)
         reference = representative if representative in chosen else (chosen[0] if chosen else None)
+        # fixed = true on a member whose der() does not appear is not carried to the state (MSL's
+        # wMechanical(fixed = true, start = wNominal) = der(phiMechanical), equal to an inertia's
+        # w): refused unless the state starts there anyway (a dropped start is a wrong run)
+        for other in names:
+            if other in differentiated or variables[other].attribute("fixed") is not True:
+                continue
+            if not _agree(variables, find, reference or representative, other, evaluate):
+                raise FlatModelError(
+                    f"{other} has fixed = true, but it is not a state: the equations relate it to the state "
+                    f"{representative}, whose start value differs; a fixed start of a variable that is not "
+                    f"differentiated is not supported (put fixed = true and the start on {representative})",
+                    variables[other].location, other)
         for other in chosen:
             if other == reference:
                 continue

@@ -600,3 +600,14 @@ def test_final_boolean_parameter_selects_the_branch_at_build_time(built, fmi_typ
     names = {v.name: v for v in read_model_description(str(built("QuasiStatic"))).modelVariables}
     assert "coil.quasiStatic" not in names  # a constant now: not settable, as in Modelica
     assert names["free.quasiStatic"].causality == "parameter"  # not final: still settable
+
+
+def test_fixed_start_of_a_variable_equal_to_a_state_is_refused_not_dropped(tmp_path):
+    # wm = w (an alias of the state w), wm(fixed = true, start = 2): the start was dropped and
+    # w started at 0; refused at build time, naming wm and its line
+    package = one_model_package(tmp_path, "FixedAlias", "  Real w(start = 0);\n  Real wm(start = 2, fixed = true);\n"
+                                                        "equation\n  der(w) = -w;\n  wm = w;\n")
+    with pytest.raises(ModelicaError) as error:
+        build_class("FixedAlias.M", package, tmp_path / "out")
+    assert "wm has fixed = true, but it is not a state" in error.value.message
+    assert error.value.locations and error.value.locations[0].line == 4
