@@ -359,6 +359,10 @@ def merge_aliased_states(flat: FlatModel, evaluate=None) -> FlatModel:
             modifiers["start"], modifiers["fixed"] = value, ("bool", True)
             variables[representative] = replace(variables[representative], modifiers=modifiers)
         reference = representative if representative in chosen else (chosen[0] if chosen else None)
+        # fixed = true on a member whose der() does not appear (MSL's wMechanical(fixed = true,
+        # start = wNominal), equal to an inertia's w) stays an initial equation of that member
+        # (symbolic.py: fixed = true on a variable that is not a state), which the state's
+        # initialization then meets
         for other in chosen:
             if other == reference:
                 continue

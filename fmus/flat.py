@@ -58,6 +58,7 @@ class Variable:
     protected: bool = False
     structural: bool = False  # a parameter rumoca evaluated into the structure: not settable
     state_select: str = "default"  # stateSelect: "never", "avoid", "default", "prefer" or "always"
+    final: bool = False  # declared or modified `final`: no modification can change it
 
     @property
     def is_real(self) -> bool:

@@ -462,7 +462,8 @@ class _Reader:
             modifiers=modifiers, unit=body.get("unit") or "", quantity=body.get("quantity") or "",
             binding=binding, description=body.get("description") or "", location=self.where,
             protected=bool(body.get("is_protected")), structural=name in self.source.structural,
-            state_select=str(body.get("state_select") or "Default").lower())
+            state_select=str(body.get("state_select") or "Default").lower(),
+            final=bool(self.source.ir.get("variable_final_flags", {}).get(name)))
 
 
 _KNOWN_KEYS = {

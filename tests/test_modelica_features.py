@@ -13,7 +13,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from scipy.integrate import solve_ivp
 
-from ip3d.fmus.build import build_class
+from ip3d.fmus.build import BuildError, build_class
 from ip3d.fmus.frontend import ModelicaError
 from tests.conftest import initialized_model_exchange, one_model_package
 
@@ -712,3 +712,54 @@ def test_structural_parameters_are_constants_of_the_fmu(built):
         fmu.setReal([int(variables["k"].valueReference)], [3.0])  # a parameter like any other
     finally:
         fmu.freeInstance()
+
+
+# ---- a torn algebraic loop: unknowns without a start value computed from the torn ones --------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_self_heating_resistor_loop_is_torn(built, fmi_type):
+    # v = R i, P = v i, R = R0 (1 + alpha (T - T0)), P = G (T - T0): R has no start value, so
+    # Newton over every unknown from the starts (R = 0, i = 0) met a singular Jacobian at t = 0
+    # (NaN); torn, R is computed from the temperature. Closed form: (R0 alpha / G) P^2 + R0 P = v^2.
+    result = run(built("SelfHeating"), fmi_type, stop_time=1.0, output_interval=0.01, output=["v", "P", "R", "T"])
+    r0, alpha, g, t0 = 100.0, 1e-3, 50.0, 293.15
+    a = r0 * alpha / g
+    power = (-r0 + np.sqrt(r0 ** 2 + 4 * a * result["v"] ** 2)) / (2 * a)
+    assert np.isfinite(result["P"]).all()
+    assert np.allclose(result["P"], power, rtol=1e-8, atol=1e-9)
+    assert np.allclose(result["T"], t0 + power / g, rtol=1e-12, atol=1e-9)
+    assert np.allclose(result["R"], r0 * (1 + alpha * power / g), rtol=1e-10)
+
+
+# ---- final structural parameters: evaluated at build time ------------------------------------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_final_boolean_parameter_selects_the_branch_at_build_time(built, fmi_type):
+    # coil(final quasiStatic = true): v = if quasiStatic then 0 else L*der(i) has no der(i), so
+    # coil.i is algebraic (i = V/R); kept as a parameter, the branch not taken made coil.i a
+    # state whose derivative only a zero multiplied (a singular system: NaN at the start)
+    result = run(built("QuasiStatic"), fmi_type, stop_time=1.0, output_interval=0.05, output=["i", "j", "E"])
+    assert np.allclose(result["i"], 0.5, rtol=1e-12)
+    assert np.allclose(result["E"], 2 * 0.5 ** 2 * result["time"], rtol=1e-8, atol=1e-12)
+    assert np.allclose(result["j"], 0.5 * (1 - np.exp(-2 / 0.25 * result["time"])), rtol=1e-6, atol=1e-9)
+    names = {v.name: v for v in read_model_description(str(built("QuasiStatic"))).modelVariables}
+    assert "coil.quasiStatic" not in names  # a constant now: not settable, as in Modelica
+    assert names["free.quasiStatic"].causality == "parameter"  # not final: still settable
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_fixed_start_of_a_variable_equal_to_a_state_is_its_initial_equation(tmp_path, fmi_type):
+    # wm = w (an alias of the state w), wm(fixed = true, start = 2): the initial equation wm = 2
+    # (MLS 8.6) sets w, the state without fixed = true (the start was dropped once: w began at 0)
+    package = one_model_package(tmp_path, "FixedAlias", "  Real w(start = 0);\n  Real wm(start = 2, fixed = true);\n"
+                                                        "equation\n  der(w) = -w;\n  wm = w;\n")
+    path = build_class("FixedAlias.M", package, tmp_path / "out").path
+    result = run(path, fmi_type, stop_time=1.0, output=["w", "wm"])
+    assert result["w"][0] == pytest.approx(2.0, abs=1e-12)
+    assert result["w"][-1] == pytest.approx(2 * np.exp(-1), rel=1e-7)
+    # a second fixed start on the state itself over-determines the initialization: refused
+    twice = one_model_package(tmp_path, "FixedTwice", "  Real w(start = 0, fixed = true);\n"
+                                                      "  Real wm(start = 2, fixed = true);\nequation\n  der(w) = -w;\n  wm = w;\n")
+    with pytest.raises((ModelicaError, BuildError)) as refused:
+        build_class("FixedTwice.M", twice, tmp_path / "out")
+    assert "wm" in str(refused.value)
