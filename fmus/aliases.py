@@ -372,6 +372,10 @@ def merge_aliased_states(flat: FlatModel, evaluate=None) -> FlatModel:
                     f"{other} and {reference} are related by the equations (so one of them is not a state) "
                     f"and both have fixed = true with start values that do not agree: the initialization is "
                     f"over-determined; drop fixed = true from one", variable.location, other)
+            # its start is the representative's now (they agree): not an initial equation again
+            modifiers = dict(variables[other].modifiers)
+            modifiers.pop("fixed", None)
+            variables[other] = replace(variables[other], modifiers=modifiers)
     if not rewrite:
         return flat
     equations = [Equation(_substitute(e.lhs, rewrite), _substitute(e.rhs, rewrite), e.location, e.text)

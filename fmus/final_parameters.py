@@ -1,7 +1,8 @@
-"""Final Boolean, Integer and enumeration parameters evaluated at build time.
+"""Final and structural Boolean, Integer and enumeration parameters evaluated at build time.
 
-A parameter that is ``final`` cannot be changed by any modification, so its value is known
-when the model is compiled. MSL selects model structure with such parameters through
+A parameter that is ``final`` cannot be changed by any modification, and one that rumoca
+evaluated into the structure (:attr:`ip3d.fmus.flat.Variable.structural`) must not be, so
+their values are known when the model is compiled. MSL selects model structure with such parameters through
 if-expressions (``v = if quasiStatic then 0 else L*der(i)`` in the DC machines'
 inductors, with ``final quasiStatic = true`` in the quasi-static machines): kept as a
 settable FMU parameter, the branch not taken still held ``der(i)``, so ``i`` became a state
@@ -27,7 +28,7 @@ def evaluate_final_parameters(flat: FlatModel) -> FlatModel:
     """``flat`` with its final non-Real parameters as constants and the if-expressions they
     decide replaced by their branches (a new FlatModel; ``flat`` is unchanged)."""
     candidates = {name: v for name, v in flat.variables.items()
-                  if v.final and v.variability == "parameter" and not v.is_real and not v.shape
+                  if (v.final or v.structural) and v.variability == "parameter" and not v.is_real and not v.shape
                   and v.binding is not None and v.attribute("fixed") is not False}
     values: dict[str, object] = {}
 

@@ -64,7 +64,8 @@ class FlatSource:
     their text, to turn byte offsets into lines); ``text`` is rumoca's printed flat Modelica,
     kept as documentation only; ``key`` is a digest of the IR for the build cache;
     ``structural`` names the parameters rumoca evaluated into the model's structure
-    (its DAE stage's ``is_tunable = false``: array sizes, for ranges, branches).
+    (its DAE stage's ``is_tunable = false`` and ``evaluable``: array sizes, for ranges,
+    branches).
     """
 
     model: str
@@ -457,9 +458,12 @@ def _flatten_here(package_dir: Path, model: str, roots=()) -> dict:
         dae = {}
     files = (dae.get("source_map") or {}).get("files") or []
     # parameters rumoca evaluated into the model's structure (sizes, for ranges, branches):
-    # a value set at run time would not reach what they shaped
+    # a value set at run time would not reach what they shaped. Not tunable and evaluable: a
+    # final parameter bound to a tunable one (final k = V) is not tunable but not evaluable
+    # either, and stays a calculated parameter
     structural = sorted(v["name"] for v in (dae.get("storage") or {}).get("variables") or []
-                        if v.get("role") == "parameter" and (v.get("attributes") or {}).get("is_tunable") is False)
+                        if v.get("role") == "parameter" and (v.get("attributes") or {}).get("is_tunable") is False
+                        and (v.get("attributes") or {}).get("evaluable") is True)
     used = _span_sources(ir)
     files = [entry for entry in files if int(entry[0]) in used]
     redeclared = _redeclare_modifiers([Path(path) for _, path, _ in files])

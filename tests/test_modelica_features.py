@@ -678,13 +678,16 @@ def test_structural_parameters_are_constants_of_the_fmu(built):
     path = built("StructuralParameters")
     variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
     assert (variables["n"].causality, variables["n"].variability, variables["n"].start) == ("local", "constant", "3")
-    assert (variables["extra"].causality, variables["extra"].variability) == ("local", "constant")
+    assert "extra" not in variables  # its branches folded at build time (fmus/final_parameters.py)
     assert variables["width"].causality == "calculatedParameter"
     assert (variables["k"].causality, variables["k"].variability) == ("parameter", "fixed")
+    # a final parameter bound to a tunable one is not structural: it follows it
+    assert variables["scale.k"].causality == "calculatedParameter"
+    assert simulate_fmu(str(path), stop_time=0.1, start_values={"gain": 5.0}, output=["scaled"])["scaled"][-1] == 5.0
     assert {"x[1]", "x[2]", "x[3]", "z"} <= set(variables) and "x[4]" not in variables
     result = simulate_fmu(str(path), stop_time=1.0, start_values={"k": 2.0}, output=["x[3]", "z", "width"])
     assert result["x[3]"][-1] == pytest.approx(np.exp(-2), rel=1e-6) and result["width"][-1] == 2.0
-    for name, value in (("n", 4), ("width", 3.0), ("extra", False)):  # FMPy refuses them itself
+    for name, value in (("n", 4), ("width", 3.0)):  # FMPy refuses them itself
         with pytest.raises(Exception, match=f"could not be set: {name}"):
             simulate_fmu(str(path), stop_time=1.0, start_values={name: value})
     # and so does the FMU, asked directly before its initialization
@@ -744,7 +747,9 @@ def test_final_boolean_parameter_selects_the_branch_at_build_time(built, fmi_typ
     assert np.allclose(result["j"], 0.5 * (1 - np.exp(-2 / 0.25 * result["time"])), rtol=1e-6, atol=1e-9)
     names = {v.name: v for v in read_model_description(str(built("QuasiStatic"))).modelVariables}
     assert "coil.quasiStatic" not in names  # a constant now: not settable, as in Modelica
-    assert names["free.quasiStatic"].causality == "parameter"  # not final: still settable
+    # not final, but its branch decides whether free.j is a state: rumoca evaluated it into the
+    # structure (not tunable), so it is folded too, not left settable to no effect
+    assert "free.quasiStatic" not in names
 
 
 @pytest.mark.parametrize("fmi_type", BOTH)

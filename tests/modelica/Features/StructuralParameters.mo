@@ -4,6 +4,14 @@ model StructuralParameters "Parameters that shape the model (a size, a condition
   parameter Integer n = integer(width) + 1 "Size of x";
   parameter Boolean extra = true "Whether z exists";
   parameter Real k = 1 "Decay rate: a parameter like any other";
+  block Scale "A gain"
+    parameter Real k = 1 "Gain";
+    input Real u "Input";
+    output Real y = k*u "Output";
+  end Scale;
+  parameter Real gain = 2 "The final gain of scale";
+  Scale scale(final k = gain, u = 1) "Its gain final, bound to a parameter like any other";
+  output Real scaled = scale.y "The gain";
   Real x[n](each start = 1, each fixed = true) "Decaying at k";
   Real z(start = 1, fixed = true) if extra "Decaying at 1";
 equation
