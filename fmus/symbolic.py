@@ -848,19 +848,32 @@ def _resolve_bindings(symbols, bindings, parameters):
     raise ModelStructureError(f"cyclic parameter bindings: {', '.join(cyclic)}")
 
 
-def _structural_values(evaluator, expr, variable, count, structural_symbols):
-    """The values of a structural parameter computed from others (``n = integer(width) + 1``):
-    rumoca evaluated it, so every parameter it reads is structural too, with a value here."""
-    value = evaluator(expr)
-    if structural_symbols:
-        value = ca.substitute(value, ca.vertcat(*[s for s, _ in structural_symbols]),
-                              ca.vertcat(*[v for _, v in structural_symbols]))
-    free = ca.symvar(value)
-    if free:
-        _fail_at(variable, f"the parameter {variable.name} shapes the model (rumoca evaluated it) but its value "
-                           f"depends on {', '.join(sorted(s.name() for s in free)[:3])}, which this back end cannot "
-                           f"evaluate before it")
-    return [float(v) for v in _broadcast(ca.evalf(value), variable, count, evaluator)]
+def _structural_values(flat, evaluator, kinds) -> dict[str, list[float]]:
+    """The values of the structural parameters (rumoca evaluated them), those computed from
+    others too (``n = integer(width) + 1``, MSL's ``Tpm = TpmOperational``, in any order of
+    declaration): name -> the values of its elements. One that cannot be evaluated so is left
+    out (refused where it is needed)."""
+    pending = {name: v for name, v in flat.variables.items() if v.structural and kinds[name] == "parameter"}
+    symbols, values, known = [], [], {}
+    progress = True
+    while pending and progress:
+        progress = False
+        for name, variable in list(pending.items()):
+            expr = variable.binding if variable.binding is not None else variable.modifiers.get("start")
+            evaluator.location, evaluator.text = variable.location, variable.name
+            value = evaluator(expr) if expr is not None else ca.SX(0.0)
+            if symbols:
+                value = ca.substitute(value, ca.vertcat(*symbols), ca.vertcat(*values))
+            if ca.symvar(value):
+                continue
+            count = len(_elements(variable.shape))
+            numbers = [float(v) for v in _broadcast(ca.evalf(value), variable, count, evaluator)]
+            known[name] = numbers
+            symbols.extend(_flat_elements(evaluator.symbols[name], variable.shape))
+            values.extend(numbers)
+            del pending[name]
+            progress = True
+    return known
 
 
 def _evaluate_nominals(nominals, vec, calculated, parameters) -> None:
@@ -987,7 +1000,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     bindings = {}
     start_values = {}
     nominals = []  # (state scalar, its nominal expression, the variable) where one is given
-    structural_symbols = []  # (symbol, value) of the parameters evaluated into the structure
+    structural_values = _structural_values(flat, evaluator, kinds)
 
     def describe(variable, element, category, start=None, **extra):
         return ScalarVariable(
@@ -1021,9 +1034,10 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             expr = variable.binding if variable.binding is not None else variable.modifiers.get("start")
             literals = _literals(evaluator, expr, variable, len(elements))
             if literals is None and variable.structural:
-                literals = _structural_values(evaluator, expr, variable, len(elements), structural_symbols)
-            if variable.structural and literals is not None:
-                structural_symbols.extend(zip(scalars, literals))
+                literals = structural_values.get(variable.name)
+                if literals is None:
+                    _fail_at(variable, f"the parameter {variable.name} shapes the model (rumoca evaluated it) but "
+                                       f"this back end cannot evaluate its value from the other parameters")
             if variable.attribute("fixed") is False:
                 # determined by the initial equations: its start (or binding) is the first guess
                 guess = variable.modifiers.get("start") or variable.binding
