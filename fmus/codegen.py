@@ -42,7 +42,8 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
     """The CasADi functions the shell calls (``ip3d_model.h``), with dense outputs."""
     t, x, u, p, d = model.time, model.states, model.inputs, model.parameters, model.discrete
     unknowns = ca.vertcat(model.derivatives, model.algebraics)
-    jacobian = ca.jacobian(unknowns, ca.vertcat(x, model.real_inputs))
+    # the model's own (nonlinear loops differentiated by the implicit function theorem, fmus/loops.py)
+    jacobian = model.jacobian if model.jacobian is not None else ca.jacobian(unknowns, ca.vertcat(x, model.real_inputs))
     args = [t, x, u, p, d]
     return {
         "initial": ca.Function(PREFIX + "initial", [p, model.state_start],

@@ -54,13 +54,25 @@ class Relation:
 @dataclass
 class Continuous:
     """The continuous part as the event stage needs it: the unknowns (derivatives first,
-    then the algebraic variables) and their solution in (t, x, u, p, d)."""
+    then the algebraic variables) and their solution in (t, x, u, p, d), in the implicit
+    form of ``loops`` (fmus/loops.py: the nonlinear loops' unknowns as symbols)."""
 
     time: ca.SX
     states: ca.SX
     inputs: ca.SX
     unknowns: ca.SX
     solution: ca.SX
+    loops: object = None  # fmus.loops.Loops (None: no nonlinear loops)
+
+    def jacobian(self, expr, wrt):
+        """The total derivative of an implicit-form expression, resolved."""
+        return ca.jacobian(expr, wrt) if self.loops is None else self.loops.jacobian(expr, wrt)
+
+    def resolve(self, expr):
+        return expr if self.loops is None else self.loops.resolve(expr)
+
+    def through_loops(self, expr) -> bool:
+        return self.loops is not None and self.loops.depends(expr)
 
     @property
     def states_and_inputs(self):
@@ -68,7 +80,7 @@ class Continuous:
 
     @property
     def derivatives(self):
-        return self.solution[:self.states.numel()]
+        return self.resolve(self.solution[:self.states.numel()])
 
 
 def relation_updates(relations, continuous: Continuous, d_slots, pre_slots, initial_flag) -> dict:
@@ -83,23 +95,27 @@ def relation_updates(relations, continuous: Continuous, d_slots, pre_slots, init
     for relation in relations:
         z = indicator(relation.op, relation.left, relation.right)
         z_now = ca.substitute(z, continuous.unknowns, continuous.solution)
-        rate = ca.mtimes(ca.jacobian(z_now, continuous.states), continuous.derivatives) + \
-            ca.jacobian(z_now, continuous.time)
+        rate = ca.mtimes(continuous.jacobian(z_now, continuous.states), continuous.derivatives) + \
+            continuous.jacobian(z_now, continuous.time)
         rate = ca.substitute(rate, d_now, pre_now)
         k = next(i for i, slot in enumerate(d_slots) if ca.is_equal(slot, relation.slot))
-        threshold = time_threshold(z_now, continuous.time, continuous.states_and_inputs)
+        # a relation of a loop's unknowns is a state event (they may depend on the states)
+        threshold = None if continuous.through_loops(z_now) else \
+            time_threshold(z_now, continuous.time, continuous.states_and_inputs)
         on = None if threshold is None else time_on_threshold(*threshold, continuous.time)
         updates[k] = relation_value_at_event(relation, z, rate, pre_slots[k], initial_flag, on)
     return updates
 
 
-def split_indicators(relations, continuous_form, time, states_and_inputs):
+def split_indicators(relations, continuous_form, time, states_and_inputs, through_loops=lambda z: False):
     """The state-event indicators (relations not purely of time), and ``(slope, offset)``
-    of every relation that is a time event (:func:`time_threshold`)."""
+    of every relation that is a time event (:func:`time_threshold`). A relation for which
+    ``through_loops`` holds (it depends on a nonlinear loop's unknowns) is a state event."""
     indicators, time_relations = [], []
     for relation in relations:
-        z = continuous_form(indicator(relation.op, relation.left, relation.right))
-        threshold = time_threshold(z, time, states_and_inputs)
+        raw = indicator(relation.op, relation.left, relation.right)
+        z = continuous_form(raw)
+        threshold = None if through_loops(raw) else time_threshold(z, time, states_and_inputs)
         if threshold is None:
             indicators.append(z)
         else:

@@ -51,7 +51,8 @@ def _dependencies(expressions: ca.SX, knowns: list[tuple[ca.SX, int]]) -> list[l
     if not knowns:
         return [[] for _ in range(expressions.numel())]
     symbols = ca.vertcat(*[s for s, _ in knowns])
-    sparsity = ca.jacobian(expressions, symbols).sparsity()
+    # the structure alone: a Jacobian would differentiate through the loops' rootfinder calls
+    sparsity = ca.jacobian_sparsity(expressions, symbols)
     rows, cols = sparsity.get_triplet()
     result = [set() for _ in range(expressions.numel())]
     for r, c in zip(rows, cols):

@@ -30,6 +30,7 @@ import numpy as np
 
 from ip3d.fmus import events
 from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Variable
+from ip3d.fmus.loops import LOOP_TOLERANCE, Loops
 
 __all__ = ["ModelStructureError", "ScalarVariable", "SymbolicModel", "build_symbolic"]
 
@@ -99,6 +100,8 @@ class SymbolicModel:
     # the initialization system: residuals in the states without fixed = true (Newton in the shell)
     init_residual: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # of t, x, u, p, d
     init_jacobian: ca.SX = field(default_factory=lambda: ca.SX(0, 0))  # d init_residual / d x[free]
+    # d (derivatives, algebraics) / d (states, Real inputs), sparse; None: codegen differentiates
+    jacobian: ca.SX | None = None
     init_unknown_states: list[int] = field(default_factory=list)  # state index of each unknown
     init_unknown_parameters: list[int] = field(default_factory=list)  # p index of each fixed = false parameter
     # assert(): conditions of t, x, u, p, d (1 holds) with their messages and levels
@@ -1045,8 +1048,11 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     names = [v.name for v in groups["derivative"] + groups["algebraic"]]
     guesses = [v.start if v.start is not None else 0.0 for v in groups["derivative"]] + \
               [_literal_attribute(evaluator, flat.variables[_base_name(v.name)], "start") or 0.0 for v in groups["algebraic"]]
-    loops: list[NonlinearLoop] = []
-    solution = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies)
+    loops = Loops()
+    # the implicit form (fmus/loops.py): the loops' unknowns stay symbols; every derivative is
+    # taken in it (Loops.jacobian), then the loops' solutions are put in (Loops.resolve)
+    implicit = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies)
+    solution = loops.resolve(implicit)
     n_der = vec["derivative"].numel()
 
     # -- the discrete part ---------------------------------------------------------------------
@@ -1068,7 +1074,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # relations: their new value is the relation evaluated now, on its threshold the value of
     # the side its indicator moves to (fmus/events.py)
     slot_values.update(events.relation_updates(
-        evaluator.relations, events.Continuous(time, vec["state"], inputs, unknowns, solution),
+        evaluator.relations, events.Continuous(time, vec["state"], inputs, unknowns, implicit, loops),
         d_slots, [_pre_of(s) for s in d_slots], evaluator.initial_symbol))
     # sample counters
     tick_values = []
@@ -1089,12 +1095,19 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     held_vec = ca.vertcat(*[evaluator.symbols[name][i, j] for name in evaluator.pre_symbols
                             for i, j in _positions(flat.variables[name].shape)]) if pre_symbols else ca.SX(0, 1)
 
-    def continuous_form(expr):
-        expr = ca.substitute(expr, unknowns, solution)
-        expr = ca.substitute(expr, vec["calculated_parameter"], calculated)
+    def implicit_form(expr):
+        """The unknowns by their solution, the loops' unknowns as symbols (fmus/loops.py)."""
+        expr = ca.substitute(expr, unknowns, implicit)
+        return ca.substitute(expr, vec["calculated_parameter"], calculated)
+
+    def continuous_values(expr):
+        """An expression of the implicit form in the continuous functions' values."""
+        expr = loops.resolve(expr)
         expr = ca.substitute(expr, pre_vec, held_vec)
-        expr = ca.substitute(expr, evaluator.initial_symbol, ca.SX(0))
-        return expr
+        return ca.substitute(expr, evaluator.initial_symbol, ca.SX(0))
+
+    def continuous_form(expr):
+        return continuous_values(implicit_form(expr))
 
     derivatives = continuous_form(solution[:n_der])
     # floor() & co. of continuous-time arguments: their new value is the function now; on an
@@ -1102,15 +1115,15 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # moves to, so that it agrees with the relation that changed
     integer_part = {"floor": ca.floor, "ceil": ca.ceil, "trunc": lambda v: ca.sign(v) * ca.floor(ca.fabs(v))}
     for slot, kind, a in evaluator.held_integers:
-        a_now = ca.substitute(a, unknowns, solution)
-        rate = ca.mtimes(ca.jacobian(a_now, x), solution[:n_der]) + ca.jacobian(a_now, time)
+        a_now = ca.substitute(a, unknowns, implicit)
+        rate = ca.mtimes(loops.jacobian(a_now, x), solution[:n_der]) + loops.jacobian(a_now, time)
         scale = ca.fmax(1, ca.fabs(a))
         on_integer = ca.fabs(a - ca.floor(a + 0.5)) <= 1e-12 * scale
         nudged = a + ca.if_else(on_integer, ca.sign(rate) * 1e-9 * scale, 0)
         slot_values[_slot_index(d_slots, slot)] = integer_part[kind](nudged)
     algebraics = continuous_form(solution[n_der:])
     unknown_sample = [s.value for s in evaluator.samples]
-    for expr, what in ((derivatives, "derivatives"), (algebraics, "algebraic variables")):
+    for expr in [derivatives, algebraics] + [loop.residual for loop in loops]:
         if unknown_sample and ca.depends_on(expr, ca.vertcat(*unknown_sample)):
             raise ModelStructureError("sample() is used outside a when condition")
     # (z > 0) flips exactly where the relation does: a - b for > (z > 0 is the relation) and
@@ -1118,7 +1131,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # far side, so the event lands where the relation has changed
     # a relation of time against parameters and discrete values is a time event instead
     state_indicators, time_relations = events.split_indicators(
-        evaluator.relations, continuous_form, time, ca.vertcat(x, inputs))
+        evaluator.relations, continuous_form, time, ca.vertcat(x, inputs),
+        lambda z: loops.depends(implicit_form(z)))
     indicators = ca.vertcat(*state_indicators) if state_indicators else ca.SX(0, 1)
 
     # event update: new slot values in terms of the current ones, resolved in dependency order
@@ -1129,8 +1143,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     def event_form(expr):
         for value, at_tick in tick_values:
             expr = ca.substitute(expr, value, at_tick)
-        expr = ca.substitute(expr, unknowns, solution)
-        expr = ca.substitute(expr, vec["calculated_parameter"], calculated)
+        expr = loops.resolve(implicit_form(expr))
         expr = ca.substitute(expr, pre_vec, _pre_of_vector(held_vec, d_slots, pre_d))
         return expr
 
@@ -1183,8 +1196,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     finally:
         evaluator.new_slot = saved_slot
     for loop in loops:
-        scale = 1 + ca.mmax(ca.fabs(loop.solution))
-        conditions.append(continuous_form(ca.mmax(ca.fabs(loop.residual)) <= LOOP_TOLERANCE * scale))
+        scale = 1 + ca.mmax(ca.fabs(loop.unknowns))
+        conditions.append(continuous_values(ca.mmax(ca.fabs(loop.residual)) <= LOOP_TOLERANCE * scale))
         assert_messages.append(f"the nonlinear algebraic loop in {', '.join(loop.names)} did not converge "
                                f"(Newton's method from their start values; equations {loop.equations})")
         assert_warning.append(False)
@@ -1192,7 +1205,10 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # -- the initialization system: initial equations in the states without fixed = true ------
     init_residual, init_jacobian, init_states, init_parameters = _initialization(
-        flat, initial_equations, evaluator, groups, group_symbols, continuous_form)
+        flat, initial_equations, evaluator, groups, group_symbols, implicit_form, continuous_values, loops)
+    # the Jacobian of the derivatives and algebraic variables in the states and Real inputs
+    jacobian = continuous_values(loops.jacobian(implicit, ca.vertcat(x, inputs[:len(group_symbols["input"])]),
+                                                resolve=False))
 
     # the update function takes pre(d) as its d argument
     discrete_update = new_values
@@ -1205,7 +1221,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         next_event_time=next_event_time, discrete_start=d_start, variables=groups,
         non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]),
         init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states,
-        init_unknown_parameters=init_parameters,
+        init_unknown_parameters=init_parameters, jacobian=jacobian,
         assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning)
     model.pre_discrete = pre_d
     model.variables["discrete_real"] = groups["discrete_real"]
@@ -1329,7 +1345,8 @@ def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> list:
     return rest
 
 
-def _initialization(flat, initial_equations, evaluator, groups, group_symbols, continuous_form):
+def _initialization(flat, initial_equations, evaluator, groups, group_symbols, implicit_form, continuous_values,
+                    loops):
     """Residuals of the initial equations, their Jacobian in the unknowns, the unknown
     states' and parameters' indices (all empty without initial equations).
 
@@ -1363,11 +1380,13 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
         _fail_at(where, f"the initialization has {len(residuals)} initial equation(s) for {n_unknowns} unknown(s): "
                         f"the states without fixed = true and the parameters with fixed = false ({names}); "
                         f"give each state fixed = true or an initial equation")
-    residual = continuous_form(ca.vertcat(*residuals))
-    residual = ca.substitute(residual, evaluator.initial_symbol, ca.SX(1))
+    residual = implicit_form(ca.vertcat(*residuals))
     unknowns = ca.vertcat(*[group_symbols["state"][k] for k in free],
                           *[group_symbols["parameter"][k] for k in free_parameters])
-    jacobian = ca.jacobian(residual, unknowns)
+    jacobian = continuous_values(loops.jacobian(residual, unknowns, resolve=False))
+    residual = continuous_values(residual)
+    residual = ca.substitute(residual, evaluator.initial_symbol, ca.SX(1))
+    jacobian = ca.substitute(jacobian, evaluator.initial_symbol, ca.SX(1))
     for k in free:
         states[k].start_is_guess = True
     return residual, jacobian, free, free_parameters
@@ -1544,39 +1563,23 @@ def _difference(evaluator, left, right):
     return [difference[k] for k in range(difference.numel())]
 
 
-# Newton's method inside the generated code for a nonlinear algebraic loop (CasADi's
-# fast_newton: it can be code-generated; it reports no failure, so every loop also gets a
-# check at each accepted point, see NonlinearLoop).
-LOOP_MAX_ITERATIONS = 50
-LOOP_TOLERANCE = 1e-10
-
-
-@dataclass
-class NonlinearLoop:
-    """A nonlinear block solved by Newton's method: its unknowns, equations and the check.
-
-    ``residual`` is the block's residual at the solution the generated code found; the
-    shell refuses any accepted point where its largest entry exceeds LOOP_TOLERANCE times
-    (1 + the largest unknown).
-    """
-
-    names: list[str]
-    equations: str
-    residual: ca.SX
-    solution: ca.SX
-
-
 def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homotopies=()):
     """Solve residuals = 0 for the unknowns, block by block (see module docstring).
 
-    A block nonlinear in its unknowns becomes a Newton iteration in the generated code,
-    started from ``guesses`` (the unknowns' start values), and is added to ``loops``.
-    Without ``loops`` such a block is refused. ``homotopies``: (location, text) of the
-    equations with a ``homotopy()`` that has a simplified model of its own; one in an
-    algebraic loop (a block of several unknowns, or a nonlinear one) is refused: a tool's
-    homotopy method follows the simplified model to pick the loop's solution at the start (a
-    Schmitt trigger's state), which Newton from the start values, or the branches the
-    relations start in, may not (MSL's OpAmps.SignalGenerator stayed at its unstable 0 V).
+    Returns the solution in the implicit form (fmus/loops.py): a block nonlinear in its
+    unknowns (a loop) keeps them as symbols, its residual is added to ``loops`` (a
+    :class:`~ip3d.fmus.loops.Loops`; Newton's method from ``guesses``, the unknowns' start
+    values, in the generated code). Without ``loops`` such a block is refused. ``homotopies``:
+    (location, text) of the equations with a ``homotopy()`` that has a simplified model of its
+    own; one in an algebraic loop (a block of several unknowns, or a nonlinear one) is
+    refused: a tool's homotopy method follows the simplified model to pick the loop's solution
+    at the start (a Schmitt trigger's state), which Newton from the start values, or the
+    branches the relations start in, may not (MSL's OpAmps.SignalGenerator stayed at its
+    unstable 0 V).
+
+    Each block is solved in the symbols of the unknowns of earlier blocks; their values are
+    put in once at the end, in block order (``substitute_inplace``): substituting them into
+    every block first made each Jacobian of a block differentiate the whole model before it.
     """
     at_homotopy = {location for location, _ in homotopies if location is not None}
     n = unknowns.numel()
@@ -1591,14 +1594,13 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homoto
     blocks = [(rowperm[rowblock[b]:rowblock[b + 1]], colperm[colblock[b]:colblock[b + 1]])
               for b in range(len(rowblock) - 1)]
     order = _topological_blocks(blocks, incidence)
-    solution = [None] * n
-    known_syms, known_vals = [], []
+    defined_cols, defined_syms, defined_vals = [], [], []  # explicit unknowns, in block order
+    loop_blocks = []  # (names, equations, unknowns, residual, guess)
     for b in order:
         rows, cols = blocks[b]
         block_res = ca.vertcat(*[residuals[r] for r in rows])
         block_unk = ca.vertcat(*[unknowns[c] for c in cols])
-        if known_syms:
-            block_res = ca.substitute(block_res, ca.vertcat(*known_syms), ca.vertcat(*known_vals))
+        # the earlier unknowns are symbols here: they do not depend on this block's unknowns
         jac = ca.jacobian(block_res, block_unk)
         nonlinear = ca.depends_on(jac, block_unk)
         if (len(cols) > 1 or nonlinear) and at_homotopy:
@@ -1615,28 +1617,25 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homoto
             if loops is None:
                 raise ModelStructureError(
                     f"nonlinear algebraic loop in the unknowns {', '.join(loop_names)} (equations {equations})")
-            values = _newton_block(block_res, block_unk, [guesses[c] if guesses else 0.0 for c in cols], len(loops))
-            check = ca.substitute(block_res, block_unk, values)
-            loops.append(NonlinearLoop(loop_names, equations, check, values))
-        else:
-            offset = ca.substitute(block_res, block_unk, ca.SX.zeros(block_unk.shape))
-            values = -offset / jac if len(cols) == 1 else ca.solve(jac, -offset)
-            values = ca.simplify(values) if len(cols) == 1 else values
+            loop_blocks.append((loop_names, equations, block_unk, block_res,
+                                [guesses[c] if guesses else 0.0 for c in cols]))
+            continue
+        offset = ca.substitute(block_res, block_unk, ca.SX.zeros(block_unk.shape))
+        values = -offset / jac if len(cols) == 1 else ca.solve(jac, -offset)
+        values = ca.simplify(values) if len(cols) == 1 else values
         for k, c in enumerate(cols):
-            solution[c] = values[k]
-            known_syms.append(unknowns[c])
-            known_vals.append(values[k])
+            defined_cols.append(c)
+            defined_syms.append(unknowns[c])
+            defined_vals.append(values[k])
+    loop_residuals = [block_res for _, _, _, block_res, _ in loop_blocks]
+    if defined_syms:
+        defined_vals, loop_residuals = ca.substitute_inplace(defined_syms, defined_vals, loop_residuals, False)
+    for (loop_names, equations, block_unk, _, guess), residual in zip(loop_blocks, loop_residuals):
+        loops.add(loop_names, equations, block_unk, residual, guess)
+    solution = [unknowns[c] for c in range(n)]  # a loop's unknowns: themselves
+    for c, value in zip(defined_cols, defined_vals):
+        solution[c] = value
     return ca.vertcat(*solution)
-
-
-def _newton_block(block_res, block_unk, guess, number):
-    """The block's unknowns as a Newton iteration (CasADi rootfinder call) of its knowns."""
-    knowns = [s for s in ca.symvar(block_res) if not ca.depends_on(block_unk, s)]
-    z = ca.vertcat(*knowns) if knowns else ca.SX(0, 1)
-    g = ca.Function(f"loop{number}_residual", [block_unk, z], [block_res])
-    solver = ca.rootfinder(f"loop{number}", "fast_newton", g,
-                           {"max_iter": LOOP_MAX_ITERATIONS, "abstol": LOOP_TOLERANCE * 1e-2})
-    return solver(ca.DM(guess), z)
 
 
 def _topological_blocks(blocks, incidence):

@@ -1,0 +1,142 @@
+"""Nonlinear algebraic loops: Newton's method in the generated code, derivatives by the
+implicit function theorem.
+
+A block of the BLT form that is nonlinear in its unknowns y (an algebraic loop) keeps y as
+symbols in every expression of the model (the *implicit form*): its residual g(y, z) = 0 in
+y and its knowns z (time, states, inputs, parameters, discrete values and the unknowns of
+earlier loops, as symbols too). Two things are done with that form:
+
+- :meth:`Loops.resolve` puts the solutions in, each loop's unknowns as one call of its
+  CasADi ``rootfinder`` ("fast_newton", which can be code-generated) of its knowns, the
+  earlier loops' calls among them: a function of the model then evaluates each loop once;
+- :meth:`Loops.jacobian` differentiates in the implicit form, once, explicitly:
+  dy/dw = -(dg/dy)^-1 (dg/dw + sum over earlier loops j of dg/dy_j dy_j/dw) at the
+  solution (the implicit function theorem), loop after loop in the BLT order. CasADi never
+  differentiates through a rootfinder call: doing so nested its forward derivatives one
+  level per loop a solution passes through ("fwd1_fwd1_..._loop0 has many inputs"), and
+  the generated C of MSL's OpAmps examples grew to megabytes and minutes of gcc.
+
+Expressions handed to :meth:`resolve` must be in the implicit form (the model's unknowns
+already replaced by their solution with the loops' unknowns left as symbols); the
+substitutions that follow (held values, ``initial()``) reach into the calls' arguments.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+__all__ = ["LOOP_MAX_ITERATIONS", "LOOP_TOLERANCE", "NonlinearLoop", "Loops"]
+
+# fast_newton reports no failure, so every loop also gets a check at each accepted point
+# (build_symbolic's asserts: residual above LOOP_TOLERANCE x (1 + max |y|) is an error)
+LOOP_MAX_ITERATIONS = 50
+LOOP_TOLERANCE = 1e-10
+
+
+@dataclass
+class NonlinearLoop:
+    """A nonlinear block solved by Newton's method from ``guess``.
+
+    ``unknowns`` are the block's unknowns (symbols), ``residual`` its residual g in them and
+    in ``knowns`` (symbols: no other unknown of the model but those of earlier loops).
+    """
+
+    names: list[str]
+    equations: str
+    unknowns: ca.SX
+    residual: ca.SX
+    knowns: ca.SX
+    guess: list[float]
+    solver: ca.Function
+
+
+def _vector(items):
+    return ca.vertcat(*items) if items else ca.SX(0, 1)
+
+
+class Loops:
+    """The model's nonlinear loops in BLT order (each one's knowns only earlier loops)."""
+
+    def __init__(self):
+        self.loops: list[NonlinearLoop] = []
+        self._values = None
+        self._derivatives = {}
+
+    def __iter__(self):
+        return iter(self.loops)
+
+    def __len__(self):
+        return len(self.loops)
+
+    def add(self, names, equations, unknowns, residual, guess) -> NonlinearLoop:
+        """A loop whose residual is in its unknowns and in earlier loops' unknowns and knowns."""
+        number = len(self.loops)
+        knowns = _vector([s for s in ca.symvar(residual) if not ca.depends_on(unknowns, s)])
+        g = ca.Function(f"loop{number}_residual", [unknowns, knowns], [residual])
+        solver = ca.rootfinder(f"loop{number}", "fast_newton", g,
+                               {"max_iter": LOOP_MAX_ITERATIONS, "abstol": LOOP_TOLERANCE * 1e-2})
+        loop = NonlinearLoop(names, equations, unknowns, residual, knowns, list(guess), solver)
+        self.loops.append(loop)
+        self._values, self._derivatives = None, {}
+        return loop
+
+    @property
+    def symbols(self) -> ca.SX:
+        """Every loop's unknowns, one vector."""
+        return _vector([loop.unknowns for loop in self.loops])
+
+    def values(self) -> ca.SX:
+        """Every loop's unknowns as rootfinder calls of (t, x, u, p, d) (built once)."""
+        if self._values is None:
+            solved_symbols, solved = [], []
+            for loop in self.loops:
+                knowns = loop.knowns
+                if solved_symbols:
+                    knowns = ca.substitute(knowns, ca.vertcat(*solved_symbols), ca.vertcat(*solved))
+                value = loop.solver(ca.DM(loop.guess), knowns)
+                solved_symbols.append(loop.unknowns)
+                solved.append(value)
+            self._values = _vector(solved)
+        return self._values
+
+    def resolve(self, expr):
+        """``expr`` (implicit form) with every loop's unknowns replaced by its solution."""
+        if not self.loops or expr.numel() == 0 or not ca.depends_on(expr, self.symbols):
+            return expr
+        return ca.substitute(expr, self.symbols, self.values())
+
+    def depends(self, expr) -> bool:
+        """Whether ``expr`` (implicit form) depends on a loop's unknowns."""
+        return bool(self.loops) and expr.numel() > 0 and ca.depends_on(expr, self.symbols)
+
+    def _unknowns_derivative(self, wrt):
+        """d(every loop's unknowns)/d wrt in the implicit form (implicit function theorem)."""
+        key = tuple(wrt[i].name() if wrt[i].is_symbolic() else str(wrt[i]) for i in range(wrt.numel()))
+        if key in self._derivatives:
+            return self._derivatives[key]
+        done_symbols, done = [], []
+        for loop in self.loops:
+            a = ca.jacobian(loop.residual, loop.unknowns)
+            b = ca.jacobian(loop.residual, wrt)
+            if done_symbols:
+                earlier = ca.vertcat(*done_symbols)
+                if ca.depends_on(loop.residual, earlier):
+                    b = b + ca.mtimes(ca.jacobian(loop.residual, earlier), ca.vertcat(*done))
+            n = loop.unknowns.numel()
+            derivative = -b / a if n == 1 else -ca.solve(a, b)
+            done_symbols.append(loop.unknowns)
+            done.append(derivative)
+        result = ca.vertcat(*done) if done else ca.SX(0, wrt.numel())
+        self._derivatives[key] = result
+        return result
+
+    def jacobian(self, expr, wrt, resolve=True):
+        """The total derivative d expr / d wrt, the loops' unknowns being functions of
+        ``wrt`` (symbols among t, x, u, p; none of them a loop's unknown). ``expr`` is in the
+        implicit form; the result is resolved (rootfinder calls) unless ``resolve=False``."""
+        partial = ca.jacobian(expr, wrt)
+        if self.depends(expr):
+            y = self.symbols
+            partial = partial + ca.mtimes(ca.jacobian(expr, y), self._unknowns_derivative(wrt))
+        return self.resolve(partial) if resolve else partial
