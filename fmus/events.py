@@ -64,9 +64,12 @@ class Continuous:
     solution: ca.SX
     loops: object = None  # fmus.loops.Loops (None: no nonlinear loops)
 
-    def jacobian(self, expr, wrt):
-        """The total derivative of an implicit-form expression, resolved."""
-        return ca.jacobian(expr, wrt) if self.loops is None else self.loops.jacobian(expr, wrt)
+    def rate(self, expr):
+        """d expr/dt along the trajectory (d/dx der(x) + d/dt) of an implicit-form expression,
+        resolved."""
+        if self.loops is None:
+            return ca.mtimes(ca.jacobian(expr, self.states), self.derivatives) + ca.jacobian(expr, self.time)
+        return self.loops.rate(expr, self.states, self.derivatives, self.time)
 
     def resolve(self, expr):
         return expr if self.loops is None else self.loops.resolve(expr)
@@ -95,8 +98,7 @@ def relation_updates(relations, continuous: Continuous, d_slots, pre_slots, init
     for relation in relations:
         z = indicator(relation.op, relation.left, relation.right)
         z_now = ca.substitute(z, continuous.unknowns, continuous.solution)
-        rate = ca.mtimes(continuous.jacobian(z_now, continuous.states), continuous.derivatives) + \
-            continuous.jacobian(z_now, continuous.time)
+        rate = continuous.rate(z_now)
         rate = ca.substitute(rate, d_now, pre_now)
         k = next(i for i, slot in enumerate(d_slots) if ca.is_equal(slot, relation.slot))
         # a relation of a loop's unknowns is a state event (they may depend on the states)

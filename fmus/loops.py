@@ -61,7 +61,7 @@ class Loops:
     def __init__(self):
         self.loops: list[NonlinearLoop] = []
         self._values = None
-        self._derivatives = {}
+        self._sensitivities = {}
 
     def __iter__(self):
         return iter(self.loops)
@@ -78,7 +78,7 @@ class Loops:
                                {"max_iter": LOOP_MAX_ITERATIONS, "abstol": LOOP_TOLERANCE * 1e-2})
         loop = NonlinearLoop(names, equations, unknowns, residual, knowns, list(guess), solver)
         self.loops.append(loop)
-        self._values, self._derivatives = None, {}
+        self._values = None
         return loop
 
     @property
@@ -110,33 +110,60 @@ class Loops:
         """Whether ``expr`` (implicit form) depends on a loop's unknowns."""
         return bool(self.loops) and expr.numel() > 0 and ca.depends_on(expr, self.symbols)
 
-    def _unknowns_derivative(self, wrt):
-        """d(every loop's unknowns)/d wrt in the implicit form (implicit function theorem)."""
-        key = tuple(wrt[i].name() if wrt[i].is_symbolic() else str(wrt[i]) for i in range(wrt.numel()))
-        if key in self._derivatives:
-            return self._derivatives[key]
-        done_symbols, done = [], []
-        for loop in self.loops:
+    def _sensitivity(self, k: int, m: int) -> ca.Function:
+        """dy/ds of loop k for m directions: (y, z, dz/ds) -> -(dg/dy)^-1 dg/dz dz/ds, one
+        function of the generated code (called, never inlined: an expression that is copied,
+        a relation's rate with its held value 0 and 1, copies a call, not the solve)."""
+        key = (k, m)
+        if key not in self._sensitivities:
+            loop = self.loops[k]
+            seeds = ca.SX.sym(f"d_loop{k}_knowns", loop.knowns.numel(), m)
             a = ca.jacobian(loop.residual, loop.unknowns)
-            b = ca.jacobian(loop.residual, wrt)
+            b = ca.mtimes(ca.jacobian(loop.residual, loop.knowns), seeds)
+            value = -b / a if loop.unknowns.numel() == 1 else -ca.solve(a, b)
+            self._sensitivities[key] = ca.Function(f"loop{k}_sensitivity{m}", [loop.unknowns, loop.knowns, seeds],
+                                                   [value], {"never_inline": True})
+        return self._sensitivities[key]
+
+    def _unknowns_derivative(self, wrt, seed=None):
+        """d(every loop's unknowns)/d wrt (times ``seed``, a matrix of directions, if given),
+        in the implicit form: the implicit function theorem, loop after loop in BLT order."""
+        for k in range(wrt.numel()):
+            if not wrt[k].is_symbolic() or ca.depends_on(self.symbols, wrt[k]):
+                raise ValueError(f"a loop's derivative with respect to {wrt[k]}: not a known symbol")
+        m = wrt.numel() if seed is None else seed.size2()
+        done_symbols, done = [], []
+        for k, loop in enumerate(self.loops):
+            seeds = ca.jacobian(loop.knowns, wrt)  # 0/1: the knowns are symbols
+            if seed is not None:
+                seeds = ca.mtimes(seeds, seed)
             if done_symbols:
                 earlier = ca.vertcat(*done_symbols)
-                if ca.depends_on(loop.residual, earlier):
-                    b = b + ca.mtimes(ca.jacobian(loop.residual, earlier), ca.vertcat(*done))
+                seeds = seeds + ca.mtimes(ca.jacobian(loop.knowns, earlier), ca.vertcat(*done))
             n = loop.unknowns.numel()
-            derivative = -b / a if n == 1 else -ca.solve(a, b)
+            if seeds.nnz() == 0:
+                derivative = ca.SX(n, m)
+            else:
+                derivative = self._sensitivity(k, m)(loop.unknowns, loop.knowns, ca.densify(seeds))
             done_symbols.append(loop.unknowns)
             done.append(derivative)
-        result = ca.vertcat(*done) if done else ca.SX(0, wrt.numel())
-        self._derivatives[key] = result
-        return result
+        return ca.vertcat(*done) if done else ca.SX(0, m)
 
     def jacobian(self, expr, wrt, resolve=True):
         """The total derivative d expr / d wrt, the loops' unknowns being functions of
         ``wrt`` (symbols among t, x, u, p; none of them a loop's unknown). ``expr`` is in the
         implicit form; the result is resolved (rootfinder calls) unless ``resolve=False``."""
-        partial = ca.jacobian(expr, wrt)
+        result = ca.jacobian(expr, wrt)
         if self.depends(expr):
-            y = self.symbols
-            partial = partial + ca.mtimes(ca.jacobian(expr, y), self._unknowns_derivative(wrt))
-        return self.resolve(partial) if resolve else partial
+            result = result + ca.mtimes(ca.jacobian(expr, self.symbols), self._unknowns_derivative(wrt))
+        return self.resolve(result) if resolve else result
+
+    def rate(self, expr, states, derivatives, time):
+        """d expr / dt along the trajectory, d expr/dx der(x) + d expr/dt, the loops' unknowns
+        moving with x and t; resolved. ``derivatives``: der(x), resolved."""
+        result = ca.mtimes(ca.jacobian(expr, states), derivatives) + ca.jacobian(expr, time)
+        if self.depends(expr):
+            seed = ca.vertcat(derivatives, ca.SX(1))
+            moving = self._unknowns_derivative(ca.vertcat(states, time), seed)
+            result = result + ca.mtimes(ca.jacobian(expr, self.symbols), moving)
+        return self.resolve(result)

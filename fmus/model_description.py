@@ -44,6 +44,12 @@ def _fmt(value: float) -> str:
     return repr(float(value))
 
 
+def _calls_a_function(expressions: ca.SX) -> bool:
+    inputs = ca.symvar(expressions)
+    f = ca.Function("dependencies", [ca.vertcat(*inputs) if inputs else ca.SX(0, 1)], [expressions])
+    return any(f.instruction_id(k) == ca.OP_CALL for k in range(f.n_instructions()))
+
+
 def _dependencies(expressions: ca.SX, knowns: list[tuple[ca.SX, int]]) -> list[list[int]]:
     """For each expression, the (1-based) indices of the knowns it depends on."""
     if expressions.numel() == 0:
@@ -51,8 +57,12 @@ def _dependencies(expressions: ca.SX, knowns: list[tuple[ca.SX, int]]) -> list[l
     if not knowns:
         return [[] for _ in range(expressions.numel())]
     symbols = ca.vertcat(*[s for s, _ in knowns])
-    # the structure alone: a Jacobian would differentiate through the loops' rootfinder calls
-    sparsity = ca.jacobian_sparsity(expressions, symbols)
+    if _calls_a_function(expressions):
+        # a nonlinear loop's rootfinder call (fmus/loops.py): its structure, without
+        # differentiating through it
+        sparsity = ca.jacobian_sparsity(expressions, symbols)
+    else:
+        sparsity = ca.jacobian(expressions, symbols).sparsity()
     rows, cols = sparsity.get_triplet()
     result = [set() for _ in range(expressions.numel())]
     for r, c in zip(rows, cols):

@@ -1116,7 +1116,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     integer_part = {"floor": ca.floor, "ceil": ca.ceil, "trunc": lambda v: ca.sign(v) * ca.floor(ca.fabs(v))}
     for slot, kind, a in evaluator.held_integers:
         a_now = ca.substitute(a, unknowns, implicit)
-        rate = ca.mtimes(loops.jacobian(a_now, x), solution[:n_der]) + loops.jacobian(a_now, time)
+        rate = loops.rate(a_now, x, solution[:n_der], time)
         scale = ca.fmax(1, ca.fabs(a))
         on_integer = ca.fabs(a - ca.floor(a + 0.5)) <= 1e-12 * scale
         nudged = a + ca.if_else(on_integer, ca.sign(rate) * 1e-9 * scale, 0)

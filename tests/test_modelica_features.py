@@ -212,7 +212,7 @@ def test_enumeration_is_a_type_definition(built):
 @pytest.mark.parametrize("name", ["BouncingBall", "Staircase", "SampledP", "Relay", "Friction", "Discrete",
                                   "SteadyState", "Guarded", "NonlinearLoop", "FreeParameter", "Sawtooth",
                                   "Slices", "IntegerInContinuous", "PreInitial", "Builtins", "Thermostat", "Thresholds",
-                                  "ForEquations", "InitialAlgorithm"])
+                                  "ForEquations", "InitialAlgorithm", "NestedLoops"])
 def test_feature_fmus_pass_fmpy_validation(built, name):
     from fmpy.validation import validate_fmu
 
@@ -313,6 +313,127 @@ def test_nonlinear_loop_without_solution_is_an_fmu_error(tmp_path):
             simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=1.0, logger=lambda *args: messages.append(args[-1]))
         text = " ".join(m.decode() if isinstance(m, bytes) else str(m) for m in messages)
         assert "the nonlinear algebraic loop in y did not converge" in text and "M.mo:7" in text, text
+
+
+# ---- two nonlinear loops in a chain: derivatives by the implicit function theorem -----------------
+# NestedLoops.mo: loop 1 (y, z) of the states, loop 2 (v, w) of y, z and time; the derivatives
+# read loop 2, the initial equation v = 0.6 fixes x2(0), the relation v < 0.8 is an event.
+# Each loop's Jacobian (3a^2 + 1, 1; -1, 3b^2 + 1) has a positive determinant: one solution.
+
+def _loop(a3, b3):
+    """The solution (a, b) of a^3 + a + b = a3, b^3 + b - a = b3 (Newton's method here)."""
+    ab = np.array([0.5, 0.0])
+    for _ in range(100):
+        residual = np.array([ab[0] ** 3 + ab[0] + ab[1] - a3, ab[1] ** 3 + ab[1] - ab[0] - b3])
+        if np.abs(residual).max() <= 1e-15 * (1 + abs(a3) + abs(b3)):
+            return ab
+        ab = ab - np.linalg.solve(_loop_jacobian(*ab), residual)
+    raise AssertionError(f"no solution of the reference's loop at {a3}, {b3}")
+
+
+def _nested_loops(t, x1, x2):
+    y, z = _loop(x1, x2)
+    v, w = _loop(y + 0.5 * t, z)
+    return y, z, v, w
+
+
+@functools.cache
+def _nested_loops_reference():
+    """x2(0) from v(0) = 0.6, the trajectory (a function of t) and the time v reaches 0.8."""
+    from scipy.optimize import brentq
+
+    x2_0 = brentq(lambda x2: _nested_loops(0.0, 1.0, x2)[2] - 0.6, -5, 5, xtol=1e-15)
+
+    def rhs(t, x):
+        y, z, v, w = _nested_loops(t, *x)
+        return [w - x[0], -v]
+
+    def crossing(t, x):
+        return _nested_loops(t, *x)[2] - 0.8
+
+    solved = solve_ivp(rhs, (0, 2), [1.0, x2_0], method="DOP853", dense_output=True, events=crossing,
+                       rtol=1e-12, atol=1e-12)
+    (t_cross,), = solved.t_events
+    return x2_0, solved.sol, t_cross
+
+
+def _loop_jacobian(a, b):
+    return np.array([[3 * a * a + 1, 1.0], [-1.0, 3 * b * b + 1]])
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_nested_loops_follow_the_reference(built, fmi_type):
+    names = ["x1", "x2", "y", "z", "v", "w", "low"]
+    result = run(built("NestedLoops"), fmi_type, stop_time=2.0, output_interval=0.1, output=names)
+    x2_0, trajectory, t_cross = _nested_loops_reference()
+    states = trajectory(result["time"])
+    assert result["v"][0] == pytest.approx(0.6, abs=1e-10) and result["x2"][0] == pytest.approx(x2_0, abs=1e-9)
+    assert np.allclose(result["x1"], states[0], rtol=1e-7, atol=1e-9)
+    assert np.allclose(result["x2"], states[1], rtol=1e-7, atol=1e-9)
+    y, z, v, w = (result[name] for name in "yzvw")
+    assert np.abs(y ** 3 + y + z - result["x1"]).max() < 1e-12 and np.abs(z ** 3 + z - y - result["x2"]).max() < 1e-12
+    assert np.abs(v ** 3 + v + w - y - 0.5 * result["time"]).max() < 1e-12 and np.abs(w ** 3 + w - v - z).max() < 1e-12
+    # v < 0.8 holds until the crossing and no longer after it
+    t = result["time"]
+    assert 0.3 < t_cross < 1.7
+    assert all(result["low"][t < t_cross - 1e-6]) and not any(result["low"][t > t_cross + 1e-6])
+
+
+def test_nested_loops_jacobian_is_the_implicit_function_theorem(built):
+    """The generated Jacobian through both loops against the analytic one at the start and at
+    a second point: d(y, z)/dx = J1^-1, d(v, w)/dx = J2^-1 J1^-1 (one differentiation each,
+    not CasADi's nested derivatives of the rootfinders)."""
+    import ctypes
+
+    fmu, refs = initialized_model_exchange(built("NestedLoops"), "nested")
+    try:
+        fmu.newDiscreteStates()
+        fmu.enterContinuousTimeMode()
+        for x in (None, [0.4, -2.0]):
+            if x is not None:
+                fmu.setContinuousStates((ctypes.c_double * 2)(*x), 2)
+            x1, x2, y, z, v, w = fmu.getReal([refs[n] for n in ("x1", "x2", "y", "z", "v", "w")])
+            assert np.allclose(_nested_loops(0.0, x1, x2), [y, z, v, w], rtol=1e-12, atol=1e-13)
+            first = np.linalg.inv(_loop_jacobian(y, z))
+            second = np.linalg.solve(_loop_jacobian(v, w), first)
+            expected = {"y": first[0], "z": first[1], "v": second[0], "w": second[1],
+                        "der(x1)": second[1] - [1.0, 0.0], "der(x2)": -second[0]}
+            for name, row in expected.items():
+                for k, state in enumerate(("x1", "x2")):
+                    got = fmu.getDirectionalDerivative([refs[name]], [refs[state]], [1.0])[0]
+                    assert got == pytest.approx(row[k], rel=1e-10, abs=1e-12), (name, state)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+def test_nested_loops_build_stays_small(built):
+    """Two loops in a chain once gave CasADi's forward derivatives nested through the
+    rootfinder calls (``fwd1_fwd1_..._loop0``, MSL's OpAmps.Integrator 476 MB of C): each loop
+    is now solved once per function and differentiated once (fmus/loops.py)."""
+    import zipfile
+
+    import casadi as ca
+
+    from ip3d.fmus import aliases, codegen, frontend, rumoca_ir, symbolic
+
+    with zipfile.ZipFile(built("NestedLoops")) as fmu:
+        code = fmu.read("sources/model_equations.c").decode()
+    assert len(code) < 120_000, len(code)
+    assert "fwd1_" not in code and "adj1_" not in code
+    source = frontend.flatten(FEATURES, "Features.NestedLoops")
+    flat = rumoca_ir.read_flat_ir(source, frontend.class_location(FEATURES.resolve(), "Features.NestedLoops"))
+    functions = codegen.casadi_functions(symbolic.build_symbolic(
+        aliases.merge_aliased_states(flat, aliases.parameter_value(flat))))
+
+    def calls(name):
+        f = functions[name]
+        return sum(f.instruction_id(k) == ca.OP_CALL for k in range(f.n_instructions()))
+
+    # the two loops' solvers, once each
+    assert calls("ode") == 2 and calls("outputs") == 2 and calls("indicators") == 2
+    # and one sensitivity of each loop (the implicit function theorem) in the Jacobian
+    assert calls("jacobian") == 4
 
 
 # ---- arrays keep their Modelica meaning ---------------------------------------------------------
