@@ -30,6 +30,7 @@ import numpy as np
 
 from ip3d.fmus import events
 from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Statement, Variable
+from ip3d.fmus.loops import LOOP_TOLERANCE, Loops
 
 __all__ = ["ModelStructureError", "ScalarVariable", "SymbolicModel", "build_symbolic"]
 
@@ -100,6 +101,8 @@ class SymbolicModel:
     # the initialization system: residuals in the states without fixed = true (Newton in the shell)
     init_residual: ca.SX = field(default_factory=lambda: ca.SX(0, 1))  # of t, x, u, p, d
     init_jacobian: ca.SX = field(default_factory=lambda: ca.SX(0, 0))  # d init_residual / d x[free]
+    # d (derivatives, algebraics) / d (states, Real inputs), sparse; None: codegen differentiates
+    jacobian: ca.SX | None = None
     init_unknown_states: list[int] = field(default_factory=list)  # state index of each unknown
     init_unknown_parameters: list[int] = field(default_factory=list)  # p index of each fixed = false parameter
     # assert(): conditions of t, x, u, p, d (1 holds) with their messages and levels
@@ -1204,8 +1207,11 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             _fail_at(variable, f"{variable.name} has fixed = true with a start that is not a literal scalar "
                                f"(an initial equation of a variable that is not a state: not supported here)")
         demoted_fixed.append((symbol, start, scalar.name, "none (it is not a state)"))
-    loops: list[NonlinearLoop] = []
-    solution = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies, parameters)
+    loops = Loops()
+    # the implicit form (fmus/loops.py): the loops' unknowns stay symbols; every derivative is
+    # taken in it (Loops.jacobian), then the loops' solutions are put in (Loops.resolve)
+    implicit = _solve(residual_vec, unknowns, origins, names, guesses, loops, evaluator.homotopies, parameters)
+    solution = loops.resolve(implicit)
     n_der = vec["derivative"].numel()
     n_alg = vec["algebraic"].numel()
 
@@ -1229,7 +1235,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # relations: their new value is the relation evaluated now, on its threshold the value of
     # the side its indicator moves to (fmus/events.py)
     slot_values.update(events.relation_updates(
-        evaluator.relations, events.Continuous(time, vec["state"], inputs, unknowns, solution),
+        evaluator.relations, events.Continuous(time, vec["state"], inputs, unknowns, implicit, loops),
         d_slots, [_pre_of(s) for s in d_slots], evaluator.initial_symbol))
     # sample counters
     tick_values = []
@@ -1250,12 +1256,19 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     held_vec = ca.vertcat(*[evaluator.symbols[name][i, j] for name in evaluator.pre_symbols
                             for i, j in _positions(flat.variables[name].shape)]) if pre_symbols else ca.SX(0, 1)
 
-    def continuous_form(expr):
-        expr = ca.substitute(expr, unknowns, solution)
-        expr = ca.substitute(expr, vec["calculated_parameter"], calculated)
+    def implicit_form(expr):
+        """The unknowns by their solution, the loops' unknowns as symbols (fmus/loops.py)."""
+        expr = ca.substitute(expr, unknowns, implicit)
+        return ca.substitute(expr, vec["calculated_parameter"], calculated)
+
+    def continuous_values(expr):
+        """An expression of the implicit form in the continuous functions' values."""
+        expr = loops.resolve(expr)
         expr = ca.substitute(expr, pre_vec, held_vec)
-        expr = ca.substitute(expr, evaluator.initial_symbol, ca.SX(0))
-        return expr
+        return ca.substitute(expr, evaluator.initial_symbol, ca.SX(0))
+
+    def continuous_form(expr):
+        return continuous_values(implicit_form(expr))
 
     derivatives = continuous_form(solution[:n_der])
     # floor() & co. of continuous-time arguments: their new value is the function now; on an
@@ -1263,15 +1276,15 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # moves to, so that it agrees with the relation that changed
     integer_part = {"floor": ca.floor, "ceil": ca.ceil, "trunc": lambda v: ca.sign(v) * ca.floor(ca.fabs(v))}
     for slot, kind, a in evaluator.held_integers:
-        a_now = ca.substitute(a, unknowns, solution)
-        rate = ca.mtimes(ca.jacobian(a_now, x), solution[:n_der]) + ca.jacobian(a_now, time)
+        a_now = ca.substitute(a, unknowns, implicit)
+        rate = loops.rate(a_now, x, solution[:n_der], time)
         scale = ca.fmax(1, ca.fabs(a))
         on_integer = ca.fabs(a - ca.floor(a + 0.5)) <= 1e-12 * scale
         nudged = a + ca.if_else(on_integer, ca.sign(rate) * 1e-9 * scale, 0)
         slot_values[_slot_index(d_slots, slot)] = integer_part[kind](nudged)
     algebraics = continuous_form(solution[n_der:n_der + n_alg])
     unknown_sample = [s.value for s in evaluator.samples]
-    for expr, what in ((derivatives, "derivatives"), (algebraics, "algebraic variables")):
+    for expr in [derivatives, algebraics] + [loop.residual for loop in loops]:
         if unknown_sample and ca.depends_on(expr, ca.vertcat(*unknown_sample)):
             raise ModelStructureError("sample() is used outside a when condition")
     # (z > 0) flips exactly where the relation does: a - b for > (z > 0 is the relation) and
@@ -1279,7 +1292,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # far side, so the event lands where the relation has changed
     # a relation of time against parameters and discrete values is a time event instead
     state_indicators, time_relations = events.split_indicators(
-        evaluator.relations, continuous_form, time, ca.vertcat(x, inputs))
+        evaluator.relations, continuous_form, time, ca.vertcat(x, inputs),
+        lambda z: loops.depends(implicit_form(z)))
     indicators = ca.vertcat(*state_indicators) if state_indicators else ca.SX(0, 1)
 
     # event update: new slot values in terms of the current ones, resolved in dependency order
@@ -1290,8 +1304,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     def event_form(expr):
         for value, at_tick in tick_values:
             expr = ca.substitute(expr, value, at_tick)
-        expr = ca.substitute(expr, unknowns, solution)
-        expr = ca.substitute(expr, vec["calculated_parameter"], calculated)
+        expr = loops.resolve(implicit_form(expr))
         expr = ca.substitute(expr, pre_vec, _pre_of_vector(held_vec, d_slots, pre_d))
         return expr
 
@@ -1362,8 +1375,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     finally:
         evaluator.new_slot = saved_slot
     for loop in loops:
-        scale = 1 + ca.mmax(ca.fabs(loop.solution))
-        conditions.append(continuous_form(ca.mmax(ca.fabs(loop.residual)) <= LOOP_TOLERANCE * scale))
+        scale = 1 + ca.mmax(ca.fabs(loop.unknowns))
+        conditions.append(continuous_values(ca.mmax(ca.fabs(loop.residual)) <= LOOP_TOLERANCE * scale))
         assert_messages.append(f"the nonlinear algebraic loop in {', '.join(loop.names)} did not converge "
                                f"(Newton's method from their start values; equations {loop.equations})")
         assert_warning.append(False)
@@ -1371,7 +1384,12 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # -- the initialization system: initial equations in the states without fixed = true ------
     init_residual, init_jacobian, init_states, init_parameters = _initialization(
-        flat, initial_equations, evaluator, groups, group_symbols, continuous_form, demoted_fixed)
+        flat, initial_equations, evaluator, groups, group_symbols, implicit_form, continuous_values, loops,
+        demoted_fixed)
+    # the Jacobian of the derivatives and algebraic variables in the states and Real inputs
+    # (of the model's own unknowns: index reduction's dummy derivatives are not the FMU's)
+    jacobian = continuous_values(loops.jacobian(implicit[:n_der + n_alg],
+                                                ca.vertcat(x, inputs[:len(group_symbols["input"])]), resolve=False))
 
     # the update function takes pre(d) as its d argument
     discrete_update = new_values
@@ -1384,7 +1402,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         next_event_time=next_event_time, discrete_start=d_start, variables=groups,
         non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]),
         init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states,
-        init_unknown_parameters=init_parameters,
+        init_unknown_parameters=init_parameters, jacobian=jacobian,
         assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning)
     model.pre_discrete = pre_d
     model.variables["discrete_real"] = groups["discrete_real"]
@@ -1543,7 +1561,8 @@ def _referenced_names_of(expr) -> set[str]:
     return names
 
 
-def _initialization(flat, initial_equations, evaluator, groups, group_symbols, continuous_form, demoted_fixed=()):
+def _initialization(flat, initial_equations, evaluator, groups, group_symbols, implicit_form, continuous_values,
+                    loops, demoted_fixed=()):
     """Residuals of the initial equations, their Jacobian in the unknowns, the unknown
     states' and parameters' indices (all empty without initial equations).
 
@@ -1576,7 +1595,8 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
         # no initial equations: the states without fixed = true start at their start values
         # (as without index reduction), except one for each demoted fixed start, chosen by a
         # matching of those equations to the states they depend on
-        free = _matched_states(continuous_form(ca.vertcat(*residuals)), free, group_symbols["state"])
+        free = _matched_states(continuous_values(implicit_form(ca.vertcat(*residuals))), free,
+                               group_symbols["state"])
     n_unknowns = len(free) + len(free_parameters)
     names = ", ".join([states[k].name for k in free] + [groups["parameter"][k].name for k in free_parameters]) or "none"
     if demoted_fixed and len(residuals) != n_unknowns:
@@ -1595,11 +1615,13 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, c
         _fail_at(where, f"the initialization has {len(residuals)} initial equation(s) for {n_unknowns} unknown(s): "
                         f"the states without fixed = true and the parameters with fixed = false ({names}); "
                         f"give each state fixed = true or an initial equation")
-    residual = continuous_form(ca.vertcat(*residuals))
-    residual = ca.substitute(residual, evaluator.initial_symbol, ca.SX(1))
+    residual = implicit_form(ca.vertcat(*residuals))
     unknowns = ca.vertcat(*[group_symbols["state"][k] for k in free],
                           *[group_symbols["parameter"][k] for k in free_parameters])
-    jacobian = ca.jacobian(residual, unknowns)
+    jacobian = continuous_values(loops.jacobian(residual, unknowns, resolve=False))
+    residual = continuous_values(residual)
+    residual = ca.substitute(residual, evaluator.initial_symbol, ca.SX(1))
+    jacobian = ca.substitute(jacobian, evaluator.initial_symbol, ca.SX(1))
     for k in free:
         states[k].start_is_guess = True
     return residual, jacobian, free, free_parameters
@@ -1899,41 +1921,28 @@ def _difference(evaluator, left, right):
     return [difference[k] for k in range(difference.numel())]
 
 
-# Newton's method inside the generated code for a nonlinear algebraic loop (CasADi's
-# fast_newton: it can be code-generated; it reports no failure, so every loop also gets a
-# check at each accepted point, see NonlinearLoop).
-LOOP_MAX_ITERATIONS = 50
-LOOP_TOLERANCE = 1e-10
-
-
-@dataclass
-class NonlinearLoop:
-    """A nonlinear block solved by Newton's method: its unknowns, equations and the check.
-
-    ``residual`` is the block's residual at the solution the generated code found; the
-    shell refuses any accepted point where its largest entry exceeds LOOP_TOLERANCE times
-    (1 + the largest unknown).
-    """
-
-    names: list[str]
-    equations: str
-    residual: ca.SX
-    solution: ca.SX
-
-
 def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homotopies=(), parameters=None):
     """Solve residuals = 0 for the unknowns, block by block (see module docstring).
 
-    A block nonlinear in its unknowns becomes a Newton iteration in the generated code,
-    started from ``guesses`` (the unknowns' start values), and is added to ``loops``.
-    Without ``loops`` such a block is refused. ``homotopies``: (location, text) of the
-    equations with a ``homotopy()`` that has a simplified model of its own; one in an
-    algebraic loop (a block of several unknowns, or a nonlinear one) is refused: a tool's
-    homotopy method follows the simplified model to pick the loop's solution at the start (a
-    Schmitt trigger's state), which Newton from the start values, or the branches the
-    relations start in, may not (MSL's OpAmps.SignalGenerator stayed at its unstable 0 V).
+    Returns the solution in the implicit form (fmus/loops.py): a block nonlinear in its
+    unknowns (a loop) keeps them as symbols, its residual is added to ``loops`` (a
+    :class:`~ip3d.fmus.loops.Loops`; Newton's method from ``guesses``, the unknowns' start
+    values, in the generated code). Without ``loops`` such a block is refused. ``homotopies``:
+    (location, text) of the equations with a ``homotopy()`` that has a simplified model of its
+    own; one in an algebraic loop (a block of several unknowns, or a nonlinear one) is
+    refused: a tool's homotopy method follows the simplified model to pick the loop's solution
+    at the start (a Schmitt trigger's state), which Newton from the start values, or the
+    branches the relations start in, may not (MSL's OpAmps.SignalGenerator stayed at its
+    unstable 0 V).
+
+    Each block is solved in the symbols of the unknowns of earlier blocks; their values are
+    put in once at the end, in block order (``substitute_inplace``): substituting them into
+    every block first made each Jacobian of a block differentiate the whole model before it.
+
+    A loop is torn first (:func:`_tearing`): the unknowns its equations give explicitly are
+    expressions of the torn ones, and Newton's method runs on the torn ones only.
     ``parameters``: the symbols constant in time, by which a loop's equations may be divided
-    when it is torn (:func:`_tearing`).
+    when it is torn. A ``guesses`` entry None: no start value (0 as Newton's guess).
     """
     at_homotopy = {location for location, _ in homotopies if location is not None}
     n = unknowns.numel()
@@ -1948,14 +1957,13 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homoto
     blocks = [(rowperm[rowblock[b]:rowblock[b + 1]], colperm[colblock[b]:colblock[b + 1]])
               for b in range(len(rowblock) - 1)]
     order = _topological_blocks(blocks, incidence)
-    solution = [None] * n
-    known_syms, known_vals = [], []
+    defined_cols, defined_syms, defined_vals = [], [], []  # explicit unknowns, in block order
+    loop_blocks = []  # (names, equations, unknowns, residual, guess)
     for b in order:
         rows, cols = blocks[b]
         block_res = ca.vertcat(*[residuals[r] for r in rows])
         block_unk = ca.vertcat(*[unknowns[c] for c in cols])
-        if known_syms:
-            block_res = ca.substitute(block_res, ca.vertcat(*known_syms), ca.vertcat(*known_vals))
+        # the earlier unknowns are symbols here: they do not depend on this block's unknowns
         jac = ca.jacobian(block_res, block_unk)
         nonlinear = ca.depends_on(jac, block_unk)
         if (len(cols) > 1 or nonlinear) and at_homotopy:
@@ -1972,18 +1980,43 @@ def _solve(residuals, unknowns, origins, names, guesses=None, loops=None, homoto
             if loops is None:
                 raise ModelStructureError(
                     f"nonlinear algebraic loop in the unknowns {', '.join(loop_names)} (equations {equations})")
-            values = _newton_block(block_res, block_unk, [guesses[c] if guesses else None for c in cols], len(loops),
-                                   parameters)
-            check = ca.substitute(block_res, block_unk, values)
-            loops.append(NonlinearLoop(loop_names, equations, check, values))
-        else:
-            offset = ca.substitute(block_res, block_unk, ca.SX.zeros(block_unk.shape))
-            values = -offset / jac if len(cols) == 1 else ca.solve(jac, -offset)
-            values = ca.simplify(values) if len(cols) == 1 else values
+            guess = [guesses[c] if guesses else None for c in cols]
+            assignments, torn, residual_rows = _tearing(block_res, block_unk, parameters, guess)
+            assigned_syms, assigned_vals = [], []
+            for i, j in assignments:  # each from the torn unknowns and the ones before it
+                r = block_res[i]
+                if assigned_syms:
+                    r = ca.substitute(r, ca.vertcat(*assigned_syms), ca.vertcat(*assigned_vals))
+                u = block_unk[j]
+                assigned_syms.append(u)
+                assigned_vals.append(-ca.substitute(r, u, ca.SX(0)) / ca.jacobian(r, u))
+            for (_, j), value in zip(assignments, assigned_vals):
+                defined_cols.append(cols[j])
+                defined_syms.append(block_unk[j])
+                defined_vals.append(value)
+            if torn:
+                tear = ca.vertcat(*[block_unk[j] for j in torn])
+                residual = ca.vertcat(*[block_res[i] for i in residual_rows])
+                if assigned_syms:
+                    residual = ca.substitute(residual, ca.vertcat(*assigned_syms), ca.vertcat(*assigned_vals))
+                loop_blocks.append((loop_names, equations, tear, residual,
+                                    [guess[j] if guess[j] is not None else 0.0 for j in torn]))
+            continue
+        offset = ca.substitute(block_res, block_unk, ca.SX.zeros(block_unk.shape))
+        values = -offset / jac if len(cols) == 1 else ca.solve(jac, -offset)
+        values = ca.simplify(values) if len(cols) == 1 else values
         for k, c in enumerate(cols):
-            solution[c] = values[k]
-            known_syms.append(unknowns[c])
-            known_vals.append(values[k])
+            defined_cols.append(c)
+            defined_syms.append(unknowns[c])
+            defined_vals.append(values[k])
+    loop_residuals = [block_res for _, _, _, block_res, _ in loop_blocks]
+    if defined_syms:
+        defined_vals, loop_residuals = ca.substitute_inplace(defined_syms, defined_vals, loop_residuals, False)
+    for (loop_names, equations, block_unk, _, guess), residual in zip(loop_blocks, loop_residuals):
+        loops.add(loop_names, equations, block_unk, residual, guess)
+    solution = [unknowns[c] for c in range(n)]  # a loop's unknowns: themselves
+    for c, value in zip(defined_cols, defined_vals):
+        solution[c] = value
     return ca.vertcat(*solution)
 
 
@@ -2035,46 +2068,6 @@ def _tearing(block_res, block_unk, parameters=None, guess=None):
             torn.append(j)
             left_cols.discard(j)
     return assignments, torn, sorted(left_rows)
-
-
-def _newton_block(block_res, block_unk, guess, number, parameters=None):
-    """The block's unknowns as a Newton iteration (CasADi rootfinder call) of its knowns.
-
-    The block is torn first (:func:`_tearing`): Newton's method runs on the torn unknowns
-    only, the others computed from them by the equations solved for them. Besides a
-    smaller iteration, the unknowns computed so never start from a guess of 0 where that
-    makes the Jacobian singular (a resistance ``R_actual`` with no start value, by which
-    ``v = R_actual*i`` is solved for ``i``).
-    """
-    assignments, torn, residual_rows = _tearing(block_res, block_unk, parameters, guess)
-    assigned_syms, assigned_vals = [], []
-    for i, j in assignments:
-        r = block_res[i]
-        if assigned_syms:
-            r = ca.substitute(r, ca.vertcat(*assigned_syms), ca.vertcat(*assigned_vals))
-        u = block_unk[j]
-        coefficient = ca.jacobian(r, u)
-        offset = ca.substitute(r, u, ca.SX(0))
-        assigned_syms.append(u)
-        assigned_vals.append(-offset / coefficient)
-    tear = ca.vertcat(*[block_unk[j] for j in torn])
-    residual = ca.vertcat(*[block_res[i] for i in residual_rows])
-    if assigned_syms:
-        residual = ca.substitute(residual, ca.vertcat(*assigned_syms), ca.vertcat(*assigned_vals))
-    knowns = [s for s in ca.symvar(residual) if not ca.depends_on(tear, s)]
-    z = ca.vertcat(*knowns) if knowns else ca.SX(0, 1)
-    g = ca.Function(f"loop{number}_residual", [tear, z], [residual])
-    solver = ca.rootfinder(f"loop{number}", "fast_newton", g,
-                           {"max_iter": LOOP_MAX_ITERATIONS, "abstol": LOOP_TOLERANCE * 1e-2})
-    tear_values = solver(ca.DM([guess[j] if guess[j] is not None else 0.0 for j in torn]), z)
-    values = [None] * block_unk.numel()
-    for k, j in enumerate(torn):
-        values[j] = tear_values[k]
-    if assigned_syms:
-        solved = ca.substitute(ca.vertcat(*assigned_vals), tear, tear_values)
-        for k, (_, j) in enumerate(assignments):
-            values[j] = solved[k]
-    return ca.vertcat(*values)
 
 
 def _topological_blocks(blocks, incidence):
