@@ -889,3 +889,14 @@ def test_fixed_start_of_a_variable_equal_to_a_state_is_its_initial_equation(tmp_
     with pytest.raises((ModelicaError, BuildError)) as refused:
         build_class("FixedTwice.M", twice, tmp_path / "out")
     assert "wm" in str(refused.value)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_initial_equations_see_the_relations_at_the_initialization(built, fmi_type):
+    """der(x) = 0 at the start through u = if time < startTime then 1 else 0.4: the relation
+    holds at t = 0, so x starts at 1 (the initialization once saw the relation's default,
+    false, and started at 0.4: MSL's InverseModel left its tube so)."""
+    result = run(built("InitialRelation"), fmi_type, stop_time=1.0, output_interval=0.05, output=["x"])
+    t = result["time"]
+    expected = np.where(t <= 0.2, 1.0, 0.4 + 0.6 * np.exp(-(t - 0.2) / 0.3))
+    np.testing.assert_allclose(result["x"], expected, rtol=0, atol=1e-7)

@@ -63,6 +63,7 @@
 
 /* ---- constants ---- */
 #define MAX_EVENT_PASSES 100          /* passes of one event iteration */
+#define MAX_INIT_ROUNDS 10 /* initialization: solve, then the initial event iteration, until d agrees */
 #define TIME_EVENT_TOLERANCE 1e-12    /* relative: a time event this close is due now */
 #define EVENT_BRACKET 1e-12           /* relative: width to which a state event is located */
 #define MAX_BISECTIONS 200            /* safety bound; 60 halvings reach EVENT_BRACKET */
@@ -624,25 +625,73 @@ done:
 }
 
 /* ---- initialization and derived values ---- */
+/* The initialization system solved, then the calculated parameters of the solved ones. */
+static fmi2Status solve_initialization_and_parameters(instance *c, function_id f) {
+    const double *arg[2] = {c->p, c->x_start};
+    double *res[2] = {c->cpar, c->xtmp};
+    if (solve_initialization(c, f) != fmi2OK) return fmi2Error;
+    if (M->n_init_parameters > 0 && call(c, &M->initial, arg, res, 2, 2))
+        return fail(c, "%s: evaluation of the initial values failed", ALLOWED[f].name);
+    return fmi2OK;
+}
+
+/* d from discrete_start and the initial event iteration at the current x. */
+static fmi2Status initial_discrete_values(instance *c, function_id f) {
+    if (M->n_discrete > 0) memcpy(c->d, M->discrete_start, sizeof(double) * (size_t)M->n_discrete);
+    c->t_next = INFINITY;
+    invalidate(c);
+    return event_iteration(c, f, 1);
+}
+
+static int same_values(const double *a, const double *b, int n) {
+    int i;
+    for (i = 0; i < n; i++)
+        if (a[i] != b[i] && !(isnan(a[i]) && isnan(b[i]))) return 0;
+    return 1;
+}
+
 /* Calculated parameters, x0 from (p, x_start), d from discrete_start, then the initial
- * event iteration. */
+ * event iteration. With initial equations, the discrete values they see (relations such as
+ * a source's time < startTime) are those of the initial event iteration: at the start values
+ * first, then at the solution, until the two agree (MSL's InverseModel settled its filters
+ * on the sine past its startTime when they saw d's defaults). */
 static fmi2Status initialize_values(instance *c, function_id f) {
     const double *arg[2];
-    double *res[2];
+    double *res[2], *seen;
+    int round;
+    fmi2Status status = fmi2OK;
     arg[0] = c->p;
     arg[1] = c->x_start;
     res[0] = c->cpar;
     res[1] = c->x;
     if (call(c, &M->initial, arg, res, 2, 2)) return fail(c, "%s: evaluation of the initial values failed", ALLOWED[f].name);
-    if (M->n_discrete > 0) memcpy(c->d, M->discrete_start, sizeof(double) * (size_t)M->n_discrete);
-    c->t_next = INFINITY;
-    invalidate(c);
-    if (solve_initialization(c, f) != fmi2OK) return fmi2Error;
-    if (M->n_init_parameters > 0) { /* the calculated parameters of the solved ones */
-        res[1] = c->xtmp;
-        if (call(c, &M->initial, arg, res, 2, 2)) return fail(c, "%s: evaluation of the initial values failed", ALLOWED[f].name);
+    if (M->n_init_unknowns + M->n_init_parameters == 0 || M->n_discrete == 0) {
+        if (M->n_discrete > 0) memcpy(c->d, M->discrete_start, sizeof(double) * (size_t)M->n_discrete);
+        c->t_next = INFINITY;
+        invalidate(c);
+        if (solve_initialization_and_parameters(c, f) != fmi2OK || event_iteration(c, f, 1) != fmi2OK)
+            return fmi2Error;
+    } else {
+        seen = (double *)allocate(c, (size_t)M->n_discrete, sizeof(double));
+        if (seen == NULL) return fail(c, "%s: out of memory for the initialization", ALLOWED[f].name);
+        if (initial_discrete_values(c, f) != fmi2OK) status = fmi2Error;
+        for (round = 0; status == fmi2OK; round++) {
+            memcpy(seen, c->d, sizeof(double) * (size_t)M->n_discrete);
+            if (solve_initialization_and_parameters(c, f) != fmi2OK || initial_discrete_values(c, f) != fmi2OK) {
+                status = fmi2Error;
+                break;
+            }
+            if (same_values(seen, c->d, M->n_discrete)) break;
+            if (round + 1 >= MAX_INIT_ROUNDS) {
+                status = fail(c, "%s: the initial equations and the discrete values did not settle after %d rounds "
+                                 "(each solution changes a relation or a when clause the equations depend on)",
+                              ALLOWED[f].name, MAX_INIT_ROUNDS);
+                break;
+            }
+        }
+        release(c, seen);
+        if (status != fmi2OK) return status;
     }
-    if (event_iteration(c, f, 1) != fmi2OK) return fmi2Error;
     if (check_asserts(c, f, c->time, c->x) == fmi2Error) return fmi2Error;
     c->initialized_values = 1;
     return fmi2OK;
