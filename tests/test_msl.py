@@ -201,9 +201,19 @@ def test_resume_keeps_the_outcomes_of_an_earlier_run(tmp_path, capsys):
 
 
 def test_a_build_beyond_the_time_limit_is_refused_and_named(tmp_path, monkeypatch):
+    import time
+
+    from ip3d.fmus import build
+
+    def slow_build(*args, **kwargs):  # a build that would take a minute (the front end's loops once did)
+        time.sleep(60)
+
     monkeypatch.setattr(msl_check, "BUILD_TIMEOUT", 0.2)
+    monkeypatch.setattr(build, "build_class", slow_build)
     (example,) = [e for e in msl_check.examples() if e.model == "Modelica.Mechanics.Rotational.Examples.First"]
+    started = time.monotonic()
     outcome = msl_check.check_example(example, tmp_path)
+    assert time.monotonic() - started < 30
     assert (outcome.status, outcome.stage) == ("refused", "back end")
     assert outcome.reason.startswith("the build took more than 0 s"), outcome.reason
 
