@@ -178,3 +178,15 @@ def run_script(script: str, cwd: Path, env: dict, timeout: float):
     if timed_out:
         raise AssertionError(f"timed out after {timeout:g} s:\n{script}\n{stdout}{stderr}")
     return subprocess.CompletedProcess(process.args, process.returncode, stdout, stderr)
+
+
+# The longest files first: a file goes to one worker (--dist loadfile), and a long file that
+# starts late is the suite's tail (test_hardware.py is 2.5 min of a 5 min suite on 3 workers).
+# The others keep their order.
+LONGEST_FIRST = ("test_hardware.py", "test_msl.py", "test_sweep.py", "test_rig_sessions.py", "test_doc_commands.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
