@@ -232,6 +232,10 @@ class _Reader:
         templated = set()  # the entries read from a template: their expanded form is not read
         for block in structured or []:
             if not any(b["display_name"].startswith("__") for b in block["domain"]["binders"]):
+                if not (block.get("template") or {}).get("body"):
+                    # (rumoca's own expansion of a for-equation can be wrong: never taken unchecked)
+                    self.fail("a for-equation that rumoca's flat IR gives without its template (its expanded "
+                              "equations cannot be checked against it) is not supported", block.get("span"))
                 points = math.prod(len(range(b["lower"], b["upper"] + (1 if b["step"] > 0 else -1), b["step"]))
                                    for b in block["domain"]["binders"])
                 first = block["first_equation_index"]

@@ -13,7 +13,7 @@ import pytest
 from fmpy import simulate_fmu
 
 from ip3d.fmus.build import build_class
-from tests.conftest import one_model_package
+from tests.conftest import ROOT, one_model_package
 
 # body, {variable: decay rate of exp(-rate*t) from 1}
 CASES = {
@@ -85,3 +85,22 @@ def test_for_equation_gives_every_element_its_equation(built, name, fmi_type):
                           relative_tolerance=1e-8, output=list(rates))
     for variable, rate in rates.items():
         assert abs(result[variable][-1] - np.exp(-rate)) < 1e-6, variable
+
+
+def test_a_for_equation_without_its_template_is_refused_not_taken_unchecked():
+    """rumoca 0.10.2's expanded for-equations can be wrong (``der(x[i]) = 0`` for i >= 3), so the
+    reader takes them from their templates; a block that comes without one (MSL's
+    StateGraph.Examples.ShowExceptions) is refused with its line, not read unchecked (it
+    was an internal TypeError)."""
+    import copy
+
+    from ip3d.fmus import frontend, rumoca_ir
+    from ip3d.fmus.flat import FlatModelError
+
+    source = frontend.flatten(ROOT / "tests" / "modelica" / "Features", "Features.ForEquations")
+    assert source.ir.get("structured_equations")
+    broken = copy.deepcopy(source.ir)
+    for block in broken["structured_equations"]:
+        block["template"] = None
+    with pytest.raises(FlatModelError, match="without its template"):
+        rumoca_ir.read_flat_ir(frontend.FlatSource(source.model, broken, source.files, source.text, source.key))
