@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from ip3d.fmus.frontend import SourceLocation
 
 __all__ = ["Expr", "FlatModelError", "Variable", "Equation", "Statement", "WhenClause",
-           "Assertion", "Function", "FlatModel"]
+           "Assertion", "Function", "FlatModel", "referenced_names"]
 
 Expr = tuple
 
@@ -145,3 +145,16 @@ class FlatModel:
     # initial algorithm sections: their assignments ("assign" Statements) of discrete variables,
     # each variable once and read only after its assignment (checked when read)
     initial_algorithms: list[list[Statement]] = field(default_factory=list)
+
+
+def referenced_names(expr) -> set[str]:
+    """The variable names an expression tuple refers to (``("ref", name, subscripts)``)."""
+    names, stack = set(), [expr]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, tuple) and node and node[0] == "ref" and len(node) == 3 and isinstance(node[1], str):
+            names.add(node[1])
+            stack.extend(node[2])
+        elif isinstance(node, (tuple, list)):
+            stack.extend(node)
+    return names

@@ -12,7 +12,7 @@ import itertools
 import math
 
 from ip3d.fmus.flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
-                   WhenClause)
+                   WhenClause, referenced_names)
 from ip3d.fmus.connectors import connector_refusal, equation_origin
 from ip3d.fmus.frontend import FlatSource
 
@@ -326,7 +326,7 @@ class _Reader:
             value = self.expr(body["value"])
             if name in assigned:
                 self.fail(f"the initial algorithm assigns {name} twice; write it as initial equations", span)
-            later = [n for n in _referenced_names(value) if n in targets[k:]]
+            later = [n for n in referenced_names(value) if n in targets[k:]]
             if later:
                 self.fail(f"the initial algorithm reads {later[0]} before it assigns it (the value before the "
                           f"algorithm); write it as initial equations", span)
@@ -533,19 +533,6 @@ def _unused_strings(ir: dict) -> set[str]:
         elif isinstance(node, list):
             stack.extend(node)
     return strings - used
-
-
-def _referenced_names(expr) -> set[str]:
-    """The variable names an expression of the reader's form refers to (``("ref", name, subs)``)."""
-    names, stack = set(), [expr]
-    while stack:
-        node = stack.pop()
-        if isinstance(node, tuple) and node and node[0] == "ref" and len(node) == 3 and isinstance(node[1], str):
-            names.add(node[1])
-            stack.extend(node[2])
-        elif isinstance(node, (tuple, list)):
-            stack.extend(node)
-    return names
 
 
 def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:

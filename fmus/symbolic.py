@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from ip3d.fmus import events
-from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Statement, Variable
+from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Statement, Variable, referenced_names
 from ip3d.fmus.loops import LOOP_TOLERANCE, Loops
 
 __all__ = ["ModelStructureError", "ScalarVariable", "SymbolicModel", "build_symbolic"]
@@ -1129,7 +1129,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # initial equations pre(v) = c of discrete variables: the value of pre(v) at the
     # initialization, that is v's start in d (the others form the initialization system)
-    initial_equations, initial_assignments = _initial_discrete_values(flat, evaluator, d_slots, d_start)
+    initial_equations, initial_assignments = _initial_discrete_values(flat, evaluator, d_slots, d_start,
+                                                                      when_targets)
     for k, scalar in enumerate(groups["discrete_real"]):  # the first slots of d
         scalar.start = d_start[k]
     for scalar in non_real:
@@ -1509,7 +1510,7 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
     return reinit
 
 
-def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> tuple[list, list]:
+def _initial_discrete_values(flat, evaluator, d_slots, d_start, when_targets) -> tuple[list, list]:
     """Take the initial equations ``pre(v) = c`` (or ``c = pre(v)``) of discrete variables
     into the start values ``d_start`` of their slots; ``v = e`` (or ``e = v``) of a
     discrete ``v`` into an assignment of the initialization (as an initial algorithm's,
@@ -1518,12 +1519,11 @@ def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> tuple[list, l
     ``c`` must be a constant expression (a literal value of the FMU's discrete start);
     ``e`` may be any expression without ``v`` that the initialization knows."""
     rest, assignments = [], []
-    when_targets = _when_targets(flat)
     for equation in flat.initial_equations:
         sides = [(equation.lhs, equation.rhs), (equation.rhs, equation.lhs)]
         assigned = next(((target, value) for target, value in sides
                          if target[0] == "ref" and target[1] in evaluator.pre_symbols and target[1] in when_targets
-                         and target[1] not in _referenced_names_of(value)), None)
+                         and target[1] not in referenced_names(value)), None)
         if assigned is not None:
             assignments.append(Statement("assign", assigned, equation.location, equation.text))
             continue
@@ -1536,7 +1536,7 @@ def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> tuple[list, l
         evaluator.location, evaluator.text = equation.location, equation.text
         (_, name, subscripts), value_expr = target[0][2][0], target[1]
         value = evaluator(value_expr)
-        if ca.symvar(value) and name in when_targets and name not in _referenced_names_of(value_expr):
+        if ca.symvar(value) and name in when_targets and name not in referenced_names(value_expr):
             # no when clause sets it at the initialization (else refused there): v = pre(v) then
             assignments.append(Statement("assign", (("ref", name, subscripts), value_expr), equation.location,
                                          equation.text))
@@ -1547,18 +1547,6 @@ def _initial_discrete_values(flat, evaluator, d_slots, d_start) -> tuple[list, l
         for slot, number in _assigned_slots(evaluator, flat.variables[name], subscripts, ca.SX(ca.evalf(value))):
             d_start[_slot_index(d_slots, slot)] = float(number)
     return rest, assignments
-
-
-def _referenced_names_of(expr) -> set[str]:
-    """The variables an expression tuple refers to (``("ref", name, subscripts)``)."""
-    names, stack = set(), [expr]
-    while stack:
-        node = stack.pop()
-        if isinstance(node, tuple) and len(node) == 3 and node[0] == "ref" and isinstance(node[1], str):
-            names.add(node[1])
-        if isinstance(node, (tuple, list)):
-            stack.extend(item for item in node if isinstance(item, (tuple, list)))
-    return names
 
 
 def _initialization(flat, initial_equations, evaluator, groups, group_symbols, implicit_form, continuous_values,

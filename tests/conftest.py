@@ -36,6 +36,28 @@ def fmpy_logger_proxy():
     addLoggerProxy(ctypes.byref(callbacks))  # the proxy's target is now the lasting thunk
 
 
+def recording_callbacks(messages: list):
+    """FMI 2.0 callbacks whose logger appends ``(status, message)`` to ``messages``, for an
+    FMPy ``instantiate(callbacks=...)``; FMPy's logger proxy formats the variadic message.
+    Keep them while the instance lives (they hold the logger's thunk)."""
+    import ctypes
+
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+
+    def logger(env, instance_name, status, category, message):
+        messages.append((status, message.decode("utf-8", "replace")))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(callbacks))  # formats the "%s", text variadic call
+    return callbacks
+
+
 @pytest.fixture(scope="session")
 def fmu_paths() -> dict[str, Path]:
     """Name -> path of every catalog FMU, built (or found up to date) in build/fmus.

@@ -9,7 +9,6 @@ serialization round trips, reset and re-run reproduce the run bit for bit).
 """
 from __future__ import annotations
 
-import ctypes
 import math
 import re
 import shutil
@@ -21,6 +20,7 @@ import pytest
 
 import shell_models
 from ip3d.fmus.build import c_compiler, fmi_include
+from tests.conftest import recording_callbacks
 
 HARNESS = Path(__file__).parent / "c" / "fmu_misuse.c"
 
@@ -216,21 +216,10 @@ def test_c_harness_valgrind(rig, harness):
 @pytest.fixture
 def slave(rig):
     """An initialized FMU2Slave whose logger records (status, message)."""
-    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy import calloc, free
-    from fmpy.logging import addLoggerProxy
+    from fmpy.fmi2 import FMU2Slave
 
     messages: list[tuple[int, str]] = []
-
-    def logger(env, instance_name, status, category, message):
-        messages.append((status, message.decode("utf-8", "replace")))
-
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(ctypes.byref(callbacks))  # formats the "%s", text variadic call
+    callbacks = recording_callbacks(messages)
 
     md = rig["md"]
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(rig["dir"]),
@@ -240,7 +229,7 @@ def slave(rig):
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
     fmu.messages = messages
-    fmu.keep_alive = (callbacks, logger)
+    fmu.keep_alive = callbacks
     yield fmu
 
 

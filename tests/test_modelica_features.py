@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 
 from ip3d.fmus.build import BuildError, build_class
 from ip3d.fmus.frontend import ModelicaError
-from tests.conftest import initialized_model_exchange, one_model_package
+from tests.conftest import initialized_model_exchange, one_model_package, recording_callbacks
 
 FEATURES = Path(__file__).parent / "modelica" / "Features"
 BOTH = ["CoSimulation", "ModelExchange"]
@@ -812,19 +812,11 @@ def test_structural_parameters_are_constants_of_the_fmu(built):
         with pytest.raises(Exception, match=f"could not be set: {name}"):
             simulate_fmu(str(path), stop_time=1.0, start_values={name: value})
     # and so does the FMU, asked directly before its initialization
-    import ctypes
-
-    from fmpy import calloc, extract, free
-    from fmpy.fmi2 import (FMU2Model, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Model
 
     messages = []
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, text: messages.append(text.decode()))
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(ctypes.byref(callbacks))
+    callbacks = recording_callbacks(messages)
     description = read_model_description(str(path))
     fmu = FMU2Model(guid=description.guid, unzipDirectory=extract(str(path)),
                     modelIdentifier=description.modelExchange.modelIdentifier, instanceName="structural")
@@ -832,7 +824,7 @@ def test_structural_parameters_are_constants_of_the_fmu(built):
     try:
         with pytest.raises(Exception):
             fmu.setInteger([int(variables["n"].valueReference)], [4])
-        assert any("n is a structural parameter" in text for text in messages), messages
+        assert any("n is a structural parameter" in text for _, text in messages), messages
         fmu.setReal([int(variables["k"].valueReference)], [3.0])  # a parameter like any other
     finally:
         fmu.freeInstance()

@@ -16,6 +16,7 @@ from fmpy.fmi1 import FMICallException
 
 import shell_models
 from ip3d.fmus.codegen import shell_constant
+from tests.conftest import recording_callbacks
 
 G, E, H0 = 9.81, 0.8, 1.0
 N_BOUNCES = 10
@@ -40,27 +41,16 @@ def models(tmp_path_factory):
 
 def instantiate(model, kind="CS", name="test"):
     """An FMPy instance of a test model whose logger records (status, message) in .messages."""
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
+    from fmpy.fmi2 import FMU2Model, FMU2Slave
 
     messages: list[tuple[int, str]] = []
-
-    def logger(env, instance_name, status, category, message):
-        messages.append((status, message.decode("utf-8", "replace")))
-
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(ctypes.byref(callbacks))
+    callbacks = recording_callbacks(messages)
     cls = FMU2Slave if kind == "CS" else FMU2Model
     fmu = cls(guid=model.guid, unzipDirectory=str(model.directory), modelIdentifier=model.model_identifier,
               instanceName=name)
     fmu.instantiate(callbacks=callbacks)
     fmu.messages = messages
-    fmu.keep_alive = (callbacks, logger)
+    fmu.keep_alive = callbacks
     return fmu
 
 

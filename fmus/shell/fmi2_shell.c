@@ -635,11 +635,16 @@ static fmi2Status solve_initialization_and_parameters(instance *c, function_id f
     return fmi2OK;
 }
 
-/* d from discrete_start and the initial event iteration at the current x. */
-static fmi2Status initial_discrete_values(instance *c, function_id f) {
+/* d back at discrete_start, no time event known. */
+static void reset_discrete_values(instance *c) {
     if (M->n_discrete > 0) memcpy(c->d, M->discrete_start, sizeof(double) * (size_t)M->n_discrete);
     c->t_next = INFINITY;
     invalidate(c);
+}
+
+/* d from discrete_start and the initial event iteration at the current x. */
+static fmi2Status initial_discrete_values(instance *c, function_id f) {
+    reset_discrete_values(c);
     return event_iteration(c, f, 1);
 }
 
@@ -666,9 +671,7 @@ static fmi2Status initialize_values(instance *c, function_id f) {
     res[1] = c->x;
     if (call(c, &M->initial, arg, res, 2, 2)) return fail(c, "%s: evaluation of the initial values failed", ALLOWED[f].name);
     if (M->n_init_unknowns + M->n_init_parameters == 0 || M->n_discrete == 0) {
-        if (M->n_discrete > 0) memcpy(c->d, M->discrete_start, sizeof(double) * (size_t)M->n_discrete);
-        c->t_next = INFINITY;
-        invalidate(c);
+        reset_discrete_values(c);
         if (solve_initialization_and_parameters(c, f) != fmi2OK || event_iteration(c, f, 1) != fmi2OK)
             return fmi2Error;
     } else {
