@@ -25,7 +25,9 @@ derivatives that are new (not in the model: so no ``der(x)`` becomes a state), t
 states with ``stateSelect`` never/avoid over default over prefer/always, then states without
 ``fixed = true``. The choice is static: the chosen columns' Jacobian must be constant in
 time (parameters and numbers only) and nonsingular at the parameters' defaults, which holds
-for the linear constraints connect() produces with constant coefficients; a constraint whose
+for the linear constraints connect() produces with constant coefficients (an algebraic
+variable that the equations make a function of the parameters alone, a resistor's
+``R_actual``, is such a constant: its derivative is 0, see :func:`_parameter_valued`); a constraint whose
 Jacobian varies (the Cartesian pendulum's ``x^2 + y^2 = L^2``: the state to keep depends on
 where the pendulum is, dynamic state selection) is refused, naming its equations.
 
@@ -72,6 +74,50 @@ def _where(origin):
     return f"{origin.location}: {origin.text}" if getattr(origin, "location", None) else getattr(origin, "text", "?")
 
 
+def _parameter_valued(eqs, incidence, sym, base, constant):
+    """The algebraic variables whose equations make them functions of the parameters alone
+    (``T_heatPort = T``, ``G_actual = G/(1 + alpha*(T_heatPort - T_ref))`` of a conductor),
+    taken in turn: an equation whose only variable not known yet is such a variable, linear in
+    it, with nothing else but parameters. Returns {variable: its equation}, their symbols and
+    their values (expressions in the parameters). Their derivatives are 0: a differentiated
+    ``i = G_actual*v`` is ``der(i) = G_actual*der(v)``, and a Jacobian holding them is constant
+    in time."""
+    known: dict[int, object] = {}
+    defining: dict[int, int] = {}  # variable -> its equation
+    by_var: dict[int, list[int]] = {}
+    for e, inc in enumerate(incidence):
+        for v in inc:
+            by_var.setdefault(v, []).append(e)
+    pending = [e for e in range(len(eqs)) if len(incidence[e]) >= 1]
+    done: set[int] = set()
+    while pending:
+        e = pending.pop()
+        if e in done:
+            continue
+        left = [v for v in incidence[e] if v not in known]
+        if len(left) != 1:
+            continue
+        v = left[0]
+        if base[v][0] != "y":
+            continue
+        expr = eqs[e]
+        if known:
+            ks = list(known)
+            expr = ca.substitute(expr, ca.vertcat(*[sym[k] for k in ks]), ca.vertcat(*[known[k] for k in ks]))
+        x = sym[v]
+        if any(not ca.is_equal(s, x) and not (constant.numel() and ca.depends_on(constant, s))
+               for s in ca.symvar(expr)):
+            continue
+        coefficient = ca.jacobian(expr, x)
+        if ca.depends_on(coefficient, x) or coefficient.is_zero():
+            continue
+        known[v] = ca.simplify(-ca.substitute(expr, x, ca.SX(0)) / coefficient)
+        done.add(e)
+        defining[v] = e
+        pending.extend(other for other in by_var.get(v, []) if other not in done)
+    return defining, [sym[v] for v in known], [known[v] for v in known]
+
+
 def reduce_index(residuals, origins, states, derivatives, state_names, algebraics, algebraic_names,
                  time, inputs, parameters, parameter_values, state_info) -> Reduced:
     """Pantelides and dummy derivatives (see the module docstring).
@@ -114,9 +160,15 @@ def reduce_index(residuals, origins, states, derivatives, state_names, algebraic
     incidence = [set() for _ in eqs]
     for r, c in zip(rows, cols):
         incidence[r].add(c)
+    constant = ca.vertcat(parameters) if parameters.numel() else ca.SX(0, 1)
+    # the algebraic variables that are functions of the parameters: constants of the structure
+    fixed_defining, fixed_syms, fixed_values = _parameter_valued(eqs, incidence, sym, base, constant)
+    fixed_eqs = set(fixed_defining.values())
+    for inc in incidence:
+        inc.difference_update(fixed_defining)
 
     def var_incidence(expr):
-        return set(ca.jacobian(expr, ca.vertcat(*sym)).sparsity().get_col())
+        return set(ca.jacobian(expr, ca.vertcat(*sym)).sparsity().get_col()) - set(fixed_defining)
 
     def highest(v):
         return der[v] is None
@@ -184,7 +236,10 @@ def reduce_index(residuals, origins, states, derivatives, state_names, algebraic
                     chosen.pop()
         return False
 
+    assign.update(fixed_defining)
     for k in range(n_original):
+        if k in fixed_eqs:
+            continue
         i = k
         while True:
             colored_e, colored_v = set(), set()
@@ -204,7 +259,6 @@ def reduce_index(residuals, origins, states, derivatives, state_names, algebraic
     original_order = {}
     for v in range(original_vars):
         original_order[base[v]] = max(original_order.get(base[v], 0), order[v])
-    constant = ca.vertcat(parameters) if parameters.numel() else ca.SX(0, 1)
     dummies: set[int] = set()
     level_eqs = [e for e in range(len(eqs)) if eq_der[e] is None and eq_order[e] >= 1]
     candidates = [v for v in range(len(sym)) if highest(v) and order[v] >= 1]
@@ -219,6 +273,8 @@ def reduce_index(residuals, origins, states, derivatives, state_names, algebraic
         exprs = ca.vertcat(*[eqs[e] for e in level_eqs])
         cand = sorted({v for v in candidates if any(v in incidence[e] for e in level_eqs)}, key=rank_key)
         J = ca.jacobian(exprs, ca.vertcat(*[sym[v] for v in cand])) if cand else ca.SX(len(level_eqs), 0)
+        if fixed_syms:  # algebraic variables that are functions of the parameters alone
+            J = ca.substitute(J, ca.vertcat(*fixed_syms), ca.vertcat(*fixed_values))
         varying = [s for s in ca.symvar(J) if not (constant.numel() and ca.depends_on(constant, s))]
         usable = [c for c in range(len(cand))
                   if not varying or not ca.depends_on(J[:, c], ca.vertcat(*varying))]
@@ -226,6 +282,9 @@ def reduce_index(residuals, origins, states, derivatives, state_names, algebraic
         if usable:
             f = ca.Function("dummy_jacobian", [constant], [J[:, usable]])
             values[:, usable] = np.array(f(ca.DM(parameter_values)))
+            # a column not finite at the defaults (a coefficient 1/(1 + alpha*dT) at its pole) is not a choice
+            usable = [c for c in usable if np.isfinite(values[:, c]).all()]
+            values[~np.isfinite(values)] = 0.0
         chosen, basis = [], np.zeros((len(level_eqs), 0))
         for c in usable:
             trial = np.column_stack([basis, values[:, c]])

@@ -139,6 +139,29 @@ def test_state_select_avoid_demotes_a_fixed_state_whose_start_becomes_an_initial
     assert np.max(np.abs(result["m3.s"] - (x[:, 0] + x[:, 1]) / 2)) < tolerance
 
 
+# ---- a coefficient computed from parameters (MSL's R_actual = R*(1 + alpha*(T - T_ref))) ------
+
+RH, ALPHA, TH, TREF, AH, WH = 2.0, 0.01, 350.0, 300.0, 3.0, 2.0
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_a_resistance_computed_from_parameters_is_constant_in_the_differentiated_constraint(built, fmi_type):
+    # der(i) of v = R_actual*i: R_actual is an algebraic variable of parameters alone, so its
+    # derivative is 0 and the dummy derivative der(i) has a coefficient constant in time
+    # (before, der(R_actual)*i made the choice "vary in time" and the model was refused)
+    path = built("HeatedResistorRate")
+    assert states_of(path) == {"q"}  # i is algebraic: its value from v = R_actual*i
+    result = simulate_fmu(str(path), fmi_type=fmi_type, stop_time=3, output_interval=0.05, relative_tolerance=1e-10,
+                          output=["i", "di", "q", "R_actual"])
+    t = result["time"]
+    resistance = RH * (1 + ALPHA * (TH - TREF))
+    assert np.max(np.abs(result["R_actual"] - resistance)) < 1e-14
+    assert np.max(np.abs(result["i"] - AH * np.sin(WH * t) / resistance)) < 1e-12
+    assert np.max(np.abs(result["di"] - AH * WH * np.cos(WH * t) / resistance)) < 1e-12
+    tolerance = 1e-9 if fmi_type == "CoSimulation" else 1e-6
+    assert np.max(np.abs(result["q"] - (0.5 + AH * (1 - np.cos(WH * t)) / (WH * resistance)))) < tolerance
+
+
 # ---- refusals -----------------------------------------------------------------------------------
 
 PENDULUM = """  parameter Real L = 1;
