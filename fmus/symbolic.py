@@ -1185,6 +1185,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
             f"{flat.name}: {residual_vec.numel()} scalar equations for {unknowns.numel()} unknowns "
             f"(state derivatives and continuous algebraic variables)")
     residual_vec = ca.substitute(residual_vec, vec["calculated_parameter"], calculated)
+    residual_vec, unknowns = _drop_vanished_states(residual_vec, groups, group_symbols, vec, start_values)
+    evaluator.continuous_time = ca.vertcat(time, vec["state"], unknowns, inputs)
     names = [v.name for v in groups["derivative"] + groups["algebraic"]]
     # None: no start value (0.0 as a guess)
     guesses = [v.start for v in groups["derivative"]] + \
@@ -1632,6 +1634,33 @@ def _matched_states(residual, free, state_symbols):
     if any(c < 0 for c in match):
         return free
     return sorted(free[int(c)] for c in match)
+
+
+def _drop_vanished_states(residual_vec, groups, group_symbols, vec, start_values):
+    """The states whose derivative a structural zero removes (:mod:`ip3d.fmus.vanished_states`:
+    ``i = C*der(v)`` with ``C = 0`` evaluated) become algebraic variables (``groups``,
+    ``group_symbols``, ``vec`` and ``start_values`` updated in place). Returns the residuals
+    and the unknowns (the derivatives, then the algebraic variables)."""
+    from dataclasses import replace
+
+    from ip3d.fmus.vanished_states import vanished_states
+
+    residuals = [residual_vec[k] for k in range(residual_vec.numel())]
+    residuals, gone = vanished_states(residuals, group_symbols["derivative"], group_symbols["algebraic"])
+    if gone:
+        for k in gone:
+            scalar, symbol = groups["state"][k], group_symbols["state"][k]
+            start_values.pop(symbol.name())
+            groups["algebraic"].append(replace(scalar, category="algebraic", start=None, nominal=None))
+            group_symbols["algebraic"].append(symbol)
+        keep = [k for k in range(len(groups["state"])) if k not in set(gone)]
+        for c in ("state", "derivative"):
+            groups[c] = [groups[c][k] for k in keep]
+            group_symbols[c] = [group_symbols[c][k] for k in keep]
+            vec[c] = ca.vertcat(*group_symbols[c]) if group_symbols[c] else ca.SX(0, 1)
+        vec["algebraic"] = ca.vertcat(*group_symbols["algebraic"]) if group_symbols["algebraic"] else ca.SX(0, 1)
+        residual_vec = ca.vertcat(*residuals)
+    return residual_vec, ca.vertcat(vec["derivative"], vec["algebraic"])
 
 
 def _reduce_index(flat, residual_vec, origins, unknowns, names, guesses, groups, group_symbols, vec, start_values,
