@@ -35,7 +35,8 @@ SHELL_SOURCES = ("fmi2_shell.c", "integrators.c", "integrators.h", "ip3d_model.h
 PREFIX = "ip3d_eq_"
 
 
-FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update", "init_residual", "asserts")
+FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update", "init_residual", "asserts",
+             "init_checks")
 
 
 def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
@@ -53,6 +54,7 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
         "jacobian": ca.Function(PREFIX + "jacobian", args, [jacobian]),  # sparse: ip3d_model.h
         "indicators": ca.Function(PREFIX + "indicators", args, [ca.densify(model.indicators)]),
         "asserts": ca.Function(PREFIX + "asserts", args, [ca.densify(model.assert_conditions)]),
+        "init_checks": ca.Function(PREFIX + "init_checks", args, [ca.densify(model.init_check_conditions)]),
         "init_residual": ca.Function(PREFIX + "init_residual", args,
                                      [ca.densify(model.init_residual), ca.densify(model.init_jacobian)]),
         "event_update": ca.Function(PREFIX + "event_update", [t, x, u, p, model.pre_discrete, model.initial_flag],
@@ -122,6 +124,7 @@ static const double state_nominal[] = {{ {nominal} }};
 static const double start_all[] = {{ {start_all or "0"} }};
 static const double discrete_start[] = {{ {discrete_start or "0"} }};
 static const char *const assert_messages[] = {{ {", ".join(_c_string(m) for m in model.assert_messages) or '""'} }};
+static const char *const init_check_messages[] = {{ {", ".join(_c_string(m) for m in model.init_check_messages) or '""'} }};
 static const unsigned char assert_warning[] = {{ {", ".join("1" if w else "0" for w in model.assert_warning) or "0"} }};
 static const int init_unknown_states[] = {{ {", ".join(map(str, model.init_unknown_states)) or "0"} }};
 static const int init_unknown_parameters[] = {{ {", ".join(map(str, model.init_unknown_parameters)) or "0"} }};
@@ -165,6 +168,8 @@ const ip3d_model_t ip3d_model = {{
     .n_asserts = {len(model.assert_messages)},
     .assert_messages = assert_messages,
     .assert_warning = assert_warning,
+    .n_init_checks = {len(model.init_check_messages)},
+    .init_check_messages = init_check_messages,
     .n_init_unknowns = {len(model.init_unknown_states)},
     .init_unknown_states = init_unknown_states,
     .n_init_parameters = {len(model.init_unknown_parameters)},

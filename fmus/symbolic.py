@@ -46,6 +46,11 @@ CATEGORIES = ("parameter", "calculated_parameter", "state", "derivative", "input
 # fraction of the interval before it (the integrators land on the tick itself).
 SAMPLE_TICK_TOLERANCE = 1e-9
 
+# A redundant initial condition (a demoted state's fixed start that the others determine)
+# holds when |value - start| <= this x (1 + |value|): above the initialization's Newton
+# tolerance (1e-10 of its first residual), far below any start a user sets apart.
+INIT_CHECK_TOLERANCE = 1e-8
+
 
 @dataclass
 class ScalarVariable:
@@ -109,6 +114,10 @@ class SymbolicModel:
     assert_conditions: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
     assert_messages: list[str] = field(default_factory=list)
     assert_warning: list[bool] = field(default_factory=list)
+    # redundant initial conditions (a demoted state's fixed start the others determine):
+    # conditions of t, x, u, p, d (1 holds) checked once at the initialization, with messages
+    init_check_conditions: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    init_check_messages: list[str] = field(default_factory=list)
     variables: dict[str, list[ScalarVariable]] = field(default_factory=dict)
     non_real: list[ScalarVariable] = field(default_factory=list)  # Integer/Boolean/enumeration
     enumerations: dict[str, list[tuple[str, str]]] = field(default_factory=dict)
@@ -1386,7 +1395,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     assert_conditions = ca.vertcat(*conditions) if conditions else ca.SX(0, 1)
 
     # -- the initialization system: initial equations in the states without fixed = true ------
-    init_residual, init_jacobian, init_states, init_parameters = _initialization(
+    init_residual, init_jacobian, init_states, init_parameters, (init_checks, init_check_messages) = _initialization(
         flat, initial_equations, evaluator, groups, group_symbols, implicit_form, continuous_values, loops,
         demoted_fixed)
     # the Jacobian of the derivatives and algebraic variables in the states and Real inputs
@@ -1406,7 +1415,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]),
         init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states,
         init_unknown_parameters=init_parameters, jacobian=jacobian,
-        assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning)
+        assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning,
+        init_check_conditions=init_checks, init_check_messages=init_check_messages)
     model.pre_discrete = pre_d
     model.variables["discrete_real"] = groups["discrete_real"]
     for k, v in enumerate(groups["discrete_real"]):
@@ -1561,8 +1571,9 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, i
     and the algebraic variables as the model's equations give them at the start time
     (steady state: ``der(x) = 0``).
     """
+    no_checks = (ca.SX(0, 1), [])
     if not initial_equations and not demoted_fixed:
-        return ca.SX(0, 1), ca.SX(0, 0), [], []
+        return ca.SX(0, 1), ca.SX(0, 0), [], [], no_checks
     states = groups["state"]
     fixed = {}
     for variable in flat.variables.values():
@@ -1580,7 +1591,33 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, i
     finally:
         evaluator.new_slot = saved_slot
     # a state that index reduction made algebraic keeps its fixed = true start as an initial equation
+    n_explicit = len(residuals)
     residuals.extend(symbol - start for symbol, start, _, _ in demoted_fixed)
+    checks = no_checks
+    if demoted_fixed and len(residuals) > len(free) + len(free_parameters):
+        # over-determined: a demoted fixed start that the other initial conditions determine
+        # already (no unknown left for it in a matching that takes the initial equations
+        # first) is redundant; it must agree with them, which the FMU checks once initialized
+        unknown_symbols = [group_symbols["state"][k] for k in free] + \
+                          [group_symbols["parameter"][k] for k in free_parameters]
+        forms = [continuous_values(implicit_form(r)) for r in residuals]
+        matched = _matched_equations(forms, unknown_symbols)
+        redundant = [k for k in range(n_explicit, len(residuals)) if k not in matched]
+        conditions, messages = [], []
+        for k in redundant:
+            symbol, start, name, reason = demoted_fixed[k - n_explicit]
+            value = continuous_values(implicit_form(symbol))
+            conditions.append(ca.substitute(
+                ca.fabs(forms[k]) <= INIT_CHECK_TOLERANCE * (1 + ca.fabs(value)), evaluator.initial_symbol, ca.SX(1)))
+            where = reason if len(reason) <= 300 else reason[:300] + " ..."
+            messages.append(f"{name} = {start} (its fixed = true start) does not hold at the values the other initial "
+                            f"conditions give: it is not a state (index reduction; the constraints differentiated: "
+                            f"{where}) and is redundant with them (within {INIT_CHECK_TOLERANCE:g} relative)")
+        checks = (ca.vertcat(*conditions), messages)
+        residuals = [r for k, r in enumerate(residuals) if k not in set(redundant)]
+        demoted_fixed = [d for k, d in enumerate(demoted_fixed) if k + n_explicit not in set(redundant)]
+        if not residuals:
+            return ca.SX(0, 1), ca.SX(0, 0), [], [], checks
     if demoted_fixed and not initial_equations and 0 < len(residuals) < len(free):
         # no initial equations: the states without fixed = true start at their start values
         # (as without index reduction), except one for each demoted fixed start, chosen by a
@@ -1614,7 +1651,32 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, i
     jacobian = ca.substitute(jacobian, evaluator.initial_symbol, ca.SX(1))
     for k in free:
         states[k].start_is_guess = True
-    return residual, jacobian, free, free_parameters
+    return residual, jacobian, free, free_parameters, checks
+
+
+def _matched_equations(residuals, unknowns) -> set[int]:
+    """The equations of a maximum matching of ``residuals`` to ``unknowns`` (structural) that
+    takes the equations in their order: an equation matched stays matched, so the earlier ones
+    are preferred (augmenting paths, Kuhn)."""
+    if not unknowns:
+        return set()
+    vector = ca.vertcat(*unknowns)
+    incidence = [sorted(set(ca.jacobian(r, vector).sparsity().get_col())) for r in residuals]
+    owner: dict[int, int] = {}  # unknown -> equation
+
+    def augment(e, seen):
+        for v in incidence[e]:
+            if v in seen:
+                continue
+            seen.add(v)
+            if v not in owner or augment(owner[v], seen):
+                owner[v] = e
+                return True
+        return False
+
+    for e in range(len(residuals)):
+        augment(e, set())
+    return set(owner.values())
 
 
 

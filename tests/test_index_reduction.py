@@ -1,8 +1,8 @@
 """Index reduction (fmus/index_reduction.py: Pantelides and dummy derivatives): high-index
 DAEs that connect() makes, built and run in Co-Simulation and Model Exchange against exact
-solutions; stateSelect and fixed starts of the states made algebraic; and the refusals
-(dynamic state selection, an over-determined initialization, a structurally singular
-model that no differentiation mends)."""
+solutions; stateSelect and fixed starts of the states made algebraic (a redundant one checked
+against the others at the initialization); and the refusals (dynamic state selection, a
+structurally singular model that no differentiation mends)."""
 from __future__ import annotations
 
 import functools
@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi2 import FMU2Slave
 from scipy.linalg import expm
 
 from ip3d.fmus.build import BuildError, build_class
 from ip3d.fmus.frontend import ModelicaError
-from tests.conftest import one_model_package
+from tests.conftest import one_model_package, recording_callbacks
 
 FEATURES = Path(__file__).parent / "modelica" / "Features"
 BOTH = ["CoSimulation", "ModelExchange"]
@@ -77,14 +78,40 @@ def test_capacitor_loops_against_the_exact_solution(built, fmi_type):
     assert np.max(np.abs(result["source.i"] + C1 * A * W * np.cos(W * t) + (A * np.sin(W * t) - v) / R)) < tolerance
 
 
-def test_a_fixed_start_on_a_state_the_loop_holds_is_refused_when_over_determined(tmp_path):
+def test_a_redundant_fixed_start_is_checked_against_the_other_initial_conditions(tmp_path):
+    # c2, c3 and c4 all fixed = true (start 0): c2.v + c3.v = c4.v makes one of them algebraic
+    # and its fixed start redundant; it agrees with the others here, so the model runs (as
+    # tools do: a redundant consistent initial condition is dropped), and a start of a kept
+    # state set apart makes it inconsistent: fmi2Error at the initialization, naming it
     package = variant(tmp_path, "CapacitorLoop", {"Capacitor c3(C = 0.6);": "Capacitor c3(C = 0.6, v(fixed = true));"})
-    with pytest.raises(ModelicaError) as error:
-        build_class("Variant.CapacitorLoop", package, tmp_path / "out")
-    message = error.value.message
-    assert "the initialization is over-determined" in message
-    assert re.search(r"index reduction made c[234]\.v algebraic", message)
-    assert "1 initial equation(s) for 0 unknown(s)" in message  # the two states left are fixed
+    path = build_class("Variant.CapacitorLoop", package, tmp_path / "out").path
+    kept = states_of(path)
+    demoted = {"c2.v", "c3.v", "c4.v"} - kept
+    assert len(kept) == 2 and len(demoted) == 1, kept
+    result = simulate_fmu(str(path), stop_time=3, output_interval=0.01, relative_tolerance=1e-10, output=["c4.v"])
+    t = result["time"]
+    tau = R * (C4 + C2 * C3 / (C2 + C3))
+    v = A / (1 + (W * tau) ** 2) * (np.sin(W * t) - W * tau * np.cos(W * t) + W * tau * np.exp(-t / tau))
+    assert np.max(np.abs(result["c4.v"] - v)) < 1e-10
+
+    description = read_model_description(str(path))
+    reference = {v.name: v.valueReference for v in description.modelVariables}
+    messages = []
+    callbacks = recording_callbacks(messages)
+    fmu = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=description.coSimulation.modelIdentifier, instanceName="inconsistent")
+    fmu.instantiate(callbacks=callbacks)
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([reference[sorted(kept)[0]]], [1.0])
+        with pytest.raises(Exception):
+            fmu.exitInitializationMode()
+        (name,) = demoted
+        assert any("the initial conditions are inconsistent" in text and f"{name} = 0" in text
+                   for _, text in messages), messages
+    finally:
+        fmu.freeInstance()
 
 
 # ---- three masses joined by an ideal pulley (index 3) -----------------------------------------

@@ -516,6 +516,24 @@ static fmi2Status check_asserts(instance *c, function_id f, double t, const doub
     return fmi2OK;
 }
 
+/* The redundant initial conditions (ip3d_model.h, init_checks) at the solved initialization:
+ * fmi2Error naming the first that does not hold. */
+static fmi2Status check_initial_conditions(instance *c, function_id f) {
+    double *res[1];
+    int i;
+    fmi2Status status = fmi2OK;
+    if (M->n_init_checks <= 0) return fmi2OK;
+    res[0] = (double *)allocate(c, (size_t)M->n_init_checks, sizeof(double));
+    if (res[0] == NULL) return fail(c, "%s: out of memory for the initial conditions' checks", ALLOWED[f].name);
+    if (eval_model(c, &M->init_checks, c->time, c->x, NULL, res, 1))
+        status = fail(c, "%s: evaluation of the redundant initial conditions failed", ALLOWED[f].name);
+    for (i = 0; status == fmi2OK && i < M->n_init_checks; i++)
+        if (!(res[0][i] != 0.0 && !isnan(res[0][i])))
+            status = fail(c, "%s: the initial conditions are inconsistent: %s", ALLOWED[f].name, M->init_check_messages[i]);
+    release(c, res[0]);
+    return status;
+}
+
 /* ---- the initialization system: Newton's method with a dense LU ---- */
 /* Solves a*x = b in place (a: n x n column-major, overwritten; b becomes x). 0 when singular. */
 static int dense_solve(double *a, double *b, int n) {
@@ -695,6 +713,7 @@ static fmi2Status initialize_values(instance *c, function_id f) {
         release(c, seen);
         if (status != fmi2OK) return status;
     }
+    if (check_initial_conditions(c, f) != fmi2OK) return fmi2Error;
     if (check_asserts(c, f, c->time, c->x) == fmi2Error) return fmi2Error;
     c->initialized_values = 1;
     return fmi2OK;
@@ -805,6 +824,9 @@ static const char *descriptor_error(void) {
     if (M->n_asserts < 0 || (M->n_asserts > 0 && (M->assert_messages == NULL || M->assert_warning == NULL ||
                                                    M->asserts.eval == NULL || M->asserts.work == NULL)))
         return "n_asserts is negative or the asserts are NULL";
+    if (M->n_init_checks < 0 || (M->n_init_checks > 0 && (M->init_check_messages == NULL || M->init_checks.eval == NULL ||
+                                                           M->init_checks.work == NULL)))
+        return "n_init_checks is negative or the initial conditions' checks are NULL";
     if (M->n_init_unknowns < 0 || M->n_init_unknowns > M->n_states ||
         (M->n_init_unknowns > 0 && (M->init_unknown_states == NULL || M->init_residual.eval == NULL || M->init_residual.work == NULL)))
         return "n_init_unknowns is out of range or the initialization system is NULL";
@@ -984,6 +1006,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     grow(&ws, &M->event_update);
     if (M->init_residual.work != NULL) grow(&ws, &M->init_residual);
     if (M->asserts.work != NULL) grow(&ws, &M->asserts);
+    if (M->init_checks.work != NULL) grow(&ws, &M->init_checks);
     if (ws.n_arg < 6) ws.n_arg = 6; /* eval_model fills up to six */
     if (ws.n_res < 3) ws.n_res = 3;
     c->values = (double *)allocate(c, (size_t)n_values(), sizeof(double));

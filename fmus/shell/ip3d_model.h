@@ -119,6 +119,15 @@ typedef struct {
     const char *const *assert_messages;
     const unsigned char *assert_warning;
     ip3d_function asserts;
+    /* Redundant initial conditions: the fixed = true starts of states that index reduction
+     * made algebraic which the other initial conditions determine already (two heat
+     * capacitors held at one temperature, both fixed). init_checks(t, x, u, p, d) ->
+     * n_init_checks conditions (1.0: the start agrees with the value the others give), checked
+     * once the initialization is solved; a failing one is fmi2Error with its message. NULL
+     * function when there are none. */
+    int n_init_checks;
+    const char *const *init_check_messages;
+    ip3d_function init_checks;
 } ip3d_model_t;
 
 extern const ip3d_model_t ip3d_model;
