@@ -518,7 +518,20 @@ def _unused_strings(ir: dict) -> set[str]:
     table's file name that no table reads): they are left out of the FMU. A String that an
     equation, a function call or another variable uses stays, and is refused."""
     types = ir.get("variable_type_names") or {}
-    strings = {name for name in ir["variables"] if types.get(name) == "String"}
+    return _unreferenced(ir, {name for name in ir["variables"] if types.get(name) == "String"})
+
+
+def _absent_bus_signals(ir: dict) -> set[str]:
+    """The variables declared in an expandable connector that nothing connects and nothing
+    refers to (MSL's BusUsage: ``controlBus.realSignal2``): only potentially present (MLS
+    9.1.3), so not in the model; rumoca lists them. One that an equation uses stays."""
+    return _unreferenced(ir, {name for name, body in ir["variables"].items()
+                              if body.get("from_expandable_connector") is True and body.get("connected") is False})
+
+
+def _unreferenced(ir: dict, names: set[str]) -> set[str]:
+    """Those of ``names`` that no part of the IR but their own declarations refers to."""
+    strings = names
     if not strings:
         return set()
     used, stack = set(), [value for key, value in ir.items() if key != "variables"]
@@ -585,7 +598,7 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     enum_types.update({full: full for full in enumerations})  # MSL's types come by their full names
 
     variables = {}
-    unused_strings = _unused_strings(ir)
+    unused_strings = _unused_strings(ir) | _absent_bus_signals(ir)
     for name, body in ir["variables"].items():
         if name not in unused_strings:
             variables[name] = reader.variable(name, body, enum_types)
