@@ -46,6 +46,9 @@ CATEGORIES = ("parameter", "calculated_parameter", "state", "derivative", "input
 # fraction of the interval before it (the integrators land on the tick itself).
 SAMPLE_TICK_TOLERANCE = 1e-9
 
+# the "constraints differentiated" of a fixed start on a variable that is no state at all
+NOT_A_STATE = "none (it is not a state)"
+
 # A redundant initial condition (a demoted state's fixed start that the others determine)
 # holds when |value - start| <= this x (1 + |value|): above the initialization's Newton
 # tolerance (1e-10 of its first residual), far below any start a user sets apart.
@@ -1218,7 +1221,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         if start is None or variable.shape:
             _fail_at(variable, f"{variable.name} has fixed = true with a start that is not a literal scalar "
                                f"(an initial equation of a variable that is not a state: not supported here)")
-        demoted_fixed.append((symbol, start, scalar.name, "none (it is not a state)"))
+        demoted_fixed.append((symbol, start, scalar.name, NOT_A_STATE))
     loops = Loops()
     # the implicit form (fmus/loops.py): the loops' unknowns stay symbols; every derivative is
     # taken in it (Loops.jacobian), then the loops' solutions are put in (Loops.resolve)
@@ -1601,8 +1604,16 @@ def _initialization(flat, initial_equations, evaluator, groups, group_symbols, i
         unknown_symbols = [group_symbols["state"][k] for k in free] + \
                           [group_symbols["parameter"][k] for k in free_parameters]
         forms = [continuous_values(implicit_form(r)) for r in residuals]
-        matched = _matched_equations(forms, unknown_symbols)
-        redundant = [k for k in range(n_explicit, len(residuals)) if k not in matched]
+        # the initial equations first, then the fixed starts of variables that are no state,
+        # then those of the demoted states: the last are the ones left over
+        order = list(range(n_explicit)) + \
+            [k for k in range(n_explicit, len(residuals)) if demoted_fixed[k - n_explicit][3] == NOT_A_STATE] + \
+            [k for k in range(n_explicit, len(residuals)) if demoted_fixed[k - n_explicit][3] != NOT_A_STATE]
+        matched = {order[k] for k in _matched_equations([forms[k] for k in order], unknown_symbols)}
+        # (the fixed starts of states index reduction demoted; one on a variable that is no
+        # state, an alias of a fixed state with another start, stays an equation: refused)
+        redundant = [k for k in range(n_explicit, len(residuals))
+                     if k not in matched and demoted_fixed[k - n_explicit][3] != NOT_A_STATE]
         conditions, messages = [], []
         for k in redundant:
             symbol, start, name, reason = demoted_fixed[k - n_explicit]
