@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ip3d.fmus import events
+from ip3d.fmus import discrete_init, events
 from ip3d.fmus.flat import Equation, FlatModel, FlatModelError, Statement, Variable, referenced_names
 from ip3d.fmus.loops import LOOP_TOLERANCE, Loops
 
@@ -1129,8 +1129,9 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
 
     # initial equations pre(v) = c of discrete variables: the value of pre(v) at the
     # initialization, that is v's start in d (the others form the initialization system)
-    initial_equations, initial_assignments = _initial_discrete_values(flat, evaluator, d_slots, d_start,
-                                                                      when_targets)
+    n_variable_slots = len(d_slots)
+    initial_equations, initial_assignments, discrete_initial, fixed_slots = _initial_discrete_values(
+        flat, evaluator, d_slots, d_start, when_targets, kinds)
     for k, scalar in enumerate(groups["discrete_real"]):  # the first slots of d
         scalar.start = d_start[k]
     for scalar in non_real:
@@ -1248,6 +1249,21 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         slot_values[_slot_index(d_slots, sample.counter)] = counter + at_tick
         tick_values.append((sample.value, at_tick))
 
+    # initial equations that determine pre values (fmus/discrete_init.py): their residuals,
+    # and the hidden slot that tells the initialization's first pass (0 at the start, then 1)
+    discrete_residuals, discrete_origins, first_pass_slot = [], [], None
+    if discrete_initial:
+        saved_slot, evaluator.new_slot = evaluator.new_slot, None  # relations here need no events
+        try:
+            for equation in discrete_initial:
+                evaluator.location, evaluator.text = equation.location, equation.text
+                for residual in _equation_residuals(evaluator, equation):
+                    discrete_residuals.append(residual)
+                    discrete_origins.append(equation)
+        finally:
+            evaluator.new_slot = saved_slot
+        first_pass_slot = new_slot("the initialization's first pass", 0.0)
+        slot_values[len(d_slots) - 1] = ca.SX(1)
     d = ca.vertcat(*d_slots) if d_slots else ca.SX(0, 1)
     pre_d = ca.vertcat(*[_pre_of(s) for s in d_slots]) if d_slots else ca.SX(0, 1)
     x = vec["state"]
@@ -1315,6 +1331,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     # dependency order (substituting the whole vector into itself composed it 2^n times, the
     # C code growing exponentially with a cycle); a slot of a cycle read before its own new
     # value is computed takes its pre value, and the cycle converges in the event iteration
+    unresolved_new_values = new_values
     if d_slots:
         new_values = _resolve_current_values(new_values, d, pre_d)
         reinit_values = ca.substitute(reinit_values, d, new_values)
@@ -1329,6 +1346,15 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     next_event_time = ca.SX(ca.inf)
     for t_next in next_times:
         next_event_time = ca.fmin(next_event_time, t_next)
+    if discrete_residuals:
+        residuals = [event_form(r) for r in discrete_residuals]
+        candidates = [k for k in range(n_variable_slots) if k not in fixed_slots]
+        solved = discrete_init.solve_initial_pre_values(
+            discrete_origins, residuals, d, pre_d, unresolved_new_values, new_values, candidates,
+            _components_in_dependency_order)
+        first_pass = ca.logic_and(evaluator.initial_symbol, ca.logic_not(_pre_of(first_pass_slot)))
+        new_values, reinit_values, next_event_time = discrete_init.first_pass_substitution(
+            [new_values, reinit_values, next_event_time], solved, pre_d, first_pass)
 
     state_start = ca.vertcat(*[ca.SX.sym(f"start({v.name})") for v in groups["state"]]) if groups["state"] else ca.SX(0, 1)
     initial = []
@@ -1510,16 +1536,27 @@ def _when_clauses(flat, evaluator, new_slot, pre_of, d_slots, state_names, state
     return reinit
 
 
-def _initial_discrete_values(flat, evaluator, d_slots, d_start, when_targets) -> tuple[list, list]:
+def _initial_discrete_values(flat, evaluator, d_slots, d_start, when_targets, kinds) -> tuple[list, list, list, set]:
     """Take the initial equations ``pre(v) = c`` (or ``c = pre(v)``) of discrete variables
     into the start values ``d_start`` of their slots; ``v = e`` (or ``e = v``) of a
     discrete ``v`` into an assignment of the initialization (as an initial algorithm's,
     MSL's ``pulseStart = startTime``); the other initial equations.
 
-    ``c`` must be a constant expression (a literal value of the FMU's discrete start);
-    ``e`` may be any expression without ``v`` that the initialization knows."""
-    rest, assignments = [], []
+    ``c`` a constant expression (a literal value of the FMU's discrete start); ``e`` any
+    expression without ``v`` that the initialization knows. The other initial equations of
+    discrete variables (``pre(v) = e``, ``v = e`` of a ``v`` no when clause assigns, with
+    ``e`` of parameters, time and discrete values) determine pre values through the model's
+    equations (fmus/discrete_init.py): they are returned third, the slots the constants fixed
+    fourth."""
+    rest, assignments, discrete, fixed = [], [], [], set()
+    known_kinds = ("parameter", "constant", "discrete")
     for equation in flat.initial_equations:
+        names = referenced_names(equation.lhs) | referenced_names(equation.rhs)
+        sides = [(equation.lhs, equation.rhs), (equation.rhs, equation.lhs)]
+        if any(target[0] == "ref" and target[1] in evaluator.pre_symbols and target[1] not in when_targets
+               for target, _ in sides) and all(kinds.get(n) in known_kinds for n in names):
+            discrete.append(equation)
+            continue
         sides = [(equation.lhs, equation.rhs), (equation.rhs, equation.lhs)]
         assigned = next(((target, value) for target, value in sides
                          if target[0] == "ref" and target[1] in evaluator.pre_symbols and target[1] in when_targets
@@ -1542,11 +1579,12 @@ def _initial_discrete_values(flat, evaluator, d_slots, d_start, when_targets) ->
                                          equation.text))
             continue
         if ca.symvar(value):
-            _fail_at(equation, f"the value of pre({name}) in an initial equation must be a constant "
-                               f"(it is the start of {name} in the FMU)")
+            discrete.append(equation)
+            continue
         for slot, number in _assigned_slots(evaluator, flat.variables[name], subscripts, ca.SX(ca.evalf(value))):
             d_start[_slot_index(d_slots, slot)] = float(number)
-    return rest, assignments
+            fixed.add(_slot_index(d_slots, slot))
+    return rest, assignments, discrete, fixed
 
 
 def _initialization(flat, initial_equations, evaluator, groups, group_symbols, implicit_form, continuous_values,

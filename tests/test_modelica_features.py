@@ -764,6 +764,28 @@ def test_initial_equations_of_discrete_variables_take_parameter_values(built, fm
     assert result["x"][-1] == pytest.approx(end, abs=1e-8)
 
 
+def triangle(t, rising):
+    """x of InitialPreValues: from 0.5 at 1/s up (``rising``) or down, turning at 0.6 and 0.4."""
+    phase = np.mod(t + (0.5 - 0.4 if rising else 0.6 - 0.5 + 0.2), 0.4)  # 0 at x = 0.4 rising
+    return np.where(phase < 0.2, 0.4 + phase, 0.6 - (phase - 0.2))
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+@pytest.mark.parametrize("start_on", [True, False])
+def test_initial_equations_determine_pre_values_through_the_equations(built, fmi_type, start_on):
+    """``pre(on) = startOn`` (a parameter, set before the run) starts a hysteresis inside its
+    band on the side it says; ``active = true`` with ``active = localActive = pre(newActive)``
+    makes pre(newActive) true (MSL's StateGraph InitialStep), so the step is active from the
+    start until t = 0.35; ``pre(newActive) = pre(localActive)`` then gives pre(localActive)."""
+    result = run(built("InitialPreValues"), fmi_type, stop_time=1.0, output_interval=0.01,
+                 start_values={"startOn": start_on}, output=["x", "y", "on", "active"])
+    t = result["time"]
+    np.testing.assert_allclose(result["x"], triangle(t, start_on), rtol=0, atol=1e-6)
+    away = np.abs(t - 0.35) > 1e-6
+    np.testing.assert_array_equal(result["active"][away], t[away] < 0.35)
+    assert result["y"][-1] == pytest.approx(0.35, abs=1e-8)
+
+
 @pytest.mark.parametrize("fmi_type", BOTH)
 def test_fields_of_an_array_of_components_by_a_loop_index_and_whole(built, fmi_type):
     """``port[i - 1].occupied`` in a for loop (the branch ``i == 1`` picked as the index
