@@ -234,6 +234,8 @@ class _Reader:
             if not any(b["display_name"].startswith("__") for b in block["domain"]["binders"]):
                 if not (block.get("template") or {}).get("body"):
                     # (rumoca's own expansion of a for-equation can be wrong: never taken unchecked)
+                    if self._literal_expansion(block, entries):
+                        continue
                     self.fail("a for-equation that rumoca's flat IR gives without its template (its expanded "
                               "equations cannot be checked against it) is not supported", block.get("span"))
                 points = math.prod(len(range(b["lower"], b["upper"] + (1 if b["step"] > 0 else -1), b["step"]))
@@ -243,8 +245,8 @@ class _Reader:
         equations = [None if k in templated else self.residual_equation(e) for k, e in enumerate(entries)]
         for block in structured or []:
             binders = block["domain"]["binders"]
-            if any(b["display_name"].startswith("__") for b in binders):
-                continue
+            if any(b["display_name"].startswith("__") for b in binders) or not (block.get("template") or {}).get("body"):
+                continue  # (an expansion without a template was checked above: read as expanded)
             points = list(itertools.product(*[range(b["lower"], b["upper"] + (1 if b["step"] > 0 else -1), b["step"])
                                               for b in binders]))
             body = block["template"]["body"]
@@ -265,6 +267,45 @@ class _Reader:
         if any(equation is None for equation in equations):
             self.fail("a for-equation's template does not cover its expansion (rumoca's flat IR)")
         return equations
+
+    def _literal_expansion(self, block, entries) -> bool:
+        """Whether a for-equation without a template is one whose expansion can be checked
+        against the source alone: one binder, every expanded equation ``v[i]... = literal``
+        with its point's index ``[i]`` in ``v``'s name and the literal's own text at its span
+        (MSL's StateGraph ``for i in 1:n loop if cardinality(suspend[i]) == 0 then
+        suspend[i].reset = false; ...``, the if-equation resolved by rumoca). rumoca's wrong
+        expansions (``der(x[i]) = 0`` for i >= 3) are literals without that text."""
+        binders = block["domain"]["binders"]
+        if len(binders) != 1 or binders[0]["step"] == 0:
+            return False
+        b = binders[0]
+        points = list(range(b["lower"], b["upper"] + (1 if b["step"] > 0 else -1), b["step"]))
+        per_point, first = block["equations_per_point"], block["first_equation_index"]
+        if not points or first + len(points) * per_point > len(entries):
+            return False
+        for k, point in enumerate(points):
+            for j in range(per_point):
+                kind, body = _tag(entries[first + k * per_point + j].get("residual"))
+                if kind != "Binary" or body.get("op") != "Sub":
+                    return False
+                lhs_kind, lhs = _tag(body["lhs"])
+                rhs_kind, rhs = _tag(body["rhs"])
+                if lhs_kind != "VarRef" or rhs_kind != "Literal" or f"[{point}]" not in lhs["name"]["name"]:
+                    return False
+                value_kind, value = _tag(rhs.get("value"))
+                written = self.excerpt(rhs.get("span"))
+                if value_kind == "Boolean":
+                    if written != ("true" if value else "false"):
+                        return False
+                elif value_kind in ("Integer", "Real"):
+                    try:
+                        if float(written) != float(value):
+                            return False
+                    except ValueError:
+                        return False
+                else:
+                    return False
+        return True
 
     def residual_equation(self, entry) -> Equation:
         self.enter(entry.get("span"))

@@ -299,6 +299,11 @@ class _Evaluator:
         if kind == "fcall":
             outputs = self.function_call(expr[1], expr[2])
             return outputs[0]
+        if kind == "element":  # the k-th of n elements (an array equation split by _split_discrete_arrays)
+            value = ca.vec(self(expr[1]))
+            if value.numel() != expr[3]:
+                self.fail(f"the two sides have {expr[3]} and {value.numel()} elements")
+            return value[expr[2]]
         if kind == "tuple":
             self.fail("a tuple is used where one value is expected")
         self.fail(f"unsupported expression {kind!r}")
@@ -1160,7 +1165,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     declared = [Equation(("ref", v.name, ()), v.binding, v.location, f"{v.name} = ...")
                 for v in flat.variables.values()
                 if v.binding is not None and kinds[v.name] not in ("constant", "parameter")]
-    for equation in flat.equations + declared:
+    for equation in _split_discrete_arrays(flat.equations + declared, discrete_names):
         target = _discrete_target(equation, discrete_names, when_targets, algebraic_names)
         if target is None:
             continuous.append(equation)
@@ -1878,6 +1883,21 @@ def _orient_discrete_aliases(definitions, discrete_names, when_targets):
             break
         pending = left
     return others + oriented
+
+
+def _split_discrete_arrays(equations, discrete_names):
+    """``{a, b, c} = expr`` of discrete scalars (MSL's StateGraph ``join.occupied =
+    fill(outPort.occupied, nBranches)``, rumoca's array of the elements on the left) as one
+    equation per element, ``a = expr[1]``, so that each defines its discrete variable."""
+    out = []
+    for equation in equations:
+        items = equation.lhs[1] if equation.lhs[0] == "array" else ()
+        if items and all(item[0] == "ref" and item[1] in discrete_names for item in items):
+            out.extend(Equation(item, ("element", equation.rhs, k, len(items)), equation.location, equation.text)
+                       for k, item in enumerate(items))
+        else:
+            out.append(equation)
+    return out
 
 
 def _discrete_target(equation: Equation, discrete_names, when_targets, continuous_unknowns):

@@ -609,6 +609,10 @@ REFUSED = {
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
+    "an initial equation of a discrete variable that no pre value solves": (
+        "  parameter Boolean b = true;\n  Boolean a;\n  Real x(start = 0, fixed = true);\ninitial equation\n"
+        "  a = b;\nequation\n  der(x) = 1;\n  a = x > 1;\n",
+        "must determine the pre() value of one of them", "a = b;"),
 }
 
 
@@ -784,6 +788,19 @@ def test_initial_equations_determine_pre_values_through_the_equations(built, fmi
     away = np.abs(t - 0.35) > 1e-6
     np.testing.assert_array_equal(result["active"][away], t[away] < 0.35)
     assert result["y"][-1] == pytest.approx(0.35, abs=1e-8)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_array_equations_of_discrete_fields_and_for_loops_without_a_template(built, fmi_type):
+    """``split.set = fill(flag, n)`` (rumoca's array of the fields on the left) defines each
+    discrete field; ``for i in 1:n loop if cardinality(split[i]) == 0 then split[i].reset =
+    false; ...`` (rumoca resolves the if and gives the loop without its template) is read
+    from its expansion, checked against the source: two branches set after t = 0.5, none
+    reset."""
+    result = run(built("DiscreteArrayEquations"), fmi_type, stop_time=1.0, output_interval=0.05, output=["count"])
+    t = result["time"]
+    away = np.abs(t - 0.5) > 1e-6
+    np.testing.assert_array_equal(result["count"][away], np.where(t[away] > 0.5, 2, 0))
 
 
 @pytest.mark.parametrize("fmi_type", BOTH)
