@@ -62,7 +62,21 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
 
 
 def _c_string(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A C string literal of ``text`` (control characters as octal escapes: MSL's assert
+    messages span lines).
+
+    >>> print(_c_string('a "b" \\\\ c\\nd'))
+    "a \\"b\\" \\\\ c\\012d"
+    """
+    out = []
+    for ch in text:
+        if ch in '\\"':
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\{ord(ch):03o}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
 
 
 def _c_double(value) -> str:
