@@ -1556,18 +1556,17 @@ def _initial_discrete_values(flat, evaluator, d_slots, d_start, when_targets, ki
     rest, assignments, discrete, fixed = [], [], [], set()
     known_kinds = ("parameter", "constant", "discrete")
     for equation in flat.initial_equations:
-        names = referenced_names(equation.lhs) | referenced_names(equation.rhs)
-        sides = [(equation.lhs, equation.rhs), (equation.rhs, equation.lhs)]
-        if any(target[0] == "ref" and target[1] in evaluator.pre_symbols and target[1] not in when_targets
-               for target, _ in sides) and all(kinds.get(n) in known_kinds for n in names):
-            discrete.append(equation)
-            continue
         sides = [(equation.lhs, equation.rhs), (equation.rhs, equation.lhs)]
         assigned = next(((target, value) for target, value in sides
                          if target[0] == "ref" and target[1] in evaluator.pre_symbols and target[1] in when_targets
                          and target[1] not in referenced_names(value)), None)
         if assigned is not None:
             assignments.append(Statement("assign", assigned, equation.location, equation.text))
+            continue
+        names = referenced_names(equation.lhs) | referenced_names(equation.rhs)
+        if any(target[0] == "ref" and target[1] in evaluator.pre_symbols and target[1] not in when_targets
+               for target, _ in sides) and all(kinds.get(n) in known_kinds for n in names):
+            discrete.append(equation)
             continue
         target = next(((pre, value) for pre, value in sides
                        if pre[0] == "call" and pre[1] == "pre" and len(pre[2]) == 1 and pre[2][0][0] == "ref"
