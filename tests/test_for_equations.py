@@ -89,9 +89,10 @@ def test_for_equation_gives_every_element_its_equation(built, name, fmi_type):
 
 def test_a_for_equation_without_its_template_is_refused_not_taken_unchecked():
     """rumoca 0.10.2's expanded for-equations can be wrong (``der(x[i]) = 0`` for i >= 3), so the
-    reader takes them from their templates; a block that comes without one (MSL's
-    StateGraph.Examples.ShowExceptions) is refused with its line, not read unchecked (it
-    was an internal TypeError)."""
+    reader takes them from their templates; a block that comes without one is refused with
+    its line, not read unchecked (it was an internal TypeError), unless each of its expanded
+    equations is ``v[i]... = literal`` with the literal's text in the source (MSL's
+    StateGraph cardinality defaults: Features.DiscreteArrayEquations)."""
     import copy
 
     from ip3d.fmus import frontend, rumoca_ir
