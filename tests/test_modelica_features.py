@@ -609,6 +609,10 @@ REFUSED = {
     # rumoca refuses it and names only the class
     "der of an expression": ("  Real x(start = 1, fixed = true);\nequation\n  der(2*x) = -x;\n",
                              "unsupported Flat semantic owner `derivative expression`", "model M"),
+    "an initial equation of a discrete variable that no pre value solves": (
+        "  parameter Boolean b = true;\n  Boolean a;\n  Real x(start = 0, fixed = true);\ninitial equation\n"
+        "  a = b;\nequation\n  der(x) = 1;\n  a = x > 1;\n",
+        "must determine the pre() value of one of them", "a = b;"),
 }
 
 
@@ -762,6 +766,41 @@ def test_initial_equations_of_discrete_variables_take_parameter_values(built, fm
     # x integrates held: 2 startTime until the first sample, one more after each
     end = 2 * start_time * 1.0 + sum(1.0 - (start_time + 0.5 * k) for k in range(3) if start_time + 0.5 * k < 1.0)
     assert result["x"][-1] == pytest.approx(end, abs=1e-8)
+
+
+def triangle(t, rising):
+    """x of InitialPreValues: from 0.5 at 1/s up (``rising``) or down, turning at 0.6 and 0.4."""
+    phase = np.mod(t + (0.5 - 0.4 if rising else 0.6 - 0.5 + 0.2), 0.4)  # 0 at x = 0.4 rising
+    return np.where(phase < 0.2, 0.4 + phase, 0.6 - (phase - 0.2))
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+@pytest.mark.parametrize("start_on", [True, False])
+def test_initial_equations_determine_pre_values_through_the_equations(built, fmi_type, start_on):
+    """``pre(on) = startOn`` (a parameter, set before the run) starts a hysteresis inside its
+    band on the side it says; ``active = true`` with ``active = localActive = pre(newActive)``
+    makes pre(newActive) true (MSL's StateGraph InitialStep), so the step is active from the
+    start until t = 0.35; ``pre(newActive) = pre(localActive)`` then gives pre(localActive)."""
+    result = run(built("InitialPreValues"), fmi_type, stop_time=1.0, output_interval=0.01,
+                 start_values={"startOn": start_on}, output=["x", "y", "on", "active"])
+    t = result["time"]
+    np.testing.assert_allclose(result["x"], triangle(t, start_on), rtol=0, atol=1e-6)
+    away = np.abs(t - 0.35) > 1e-6
+    np.testing.assert_array_equal(result["active"][away], t[away] < 0.35)
+    assert result["y"][-1] == pytest.approx(0.35, abs=1e-8)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_array_equations_of_discrete_fields_and_for_loops_without_a_template(built, fmi_type):
+    """``split.set = fill(flag, n)`` (rumoca's array of the fields on the left) defines each
+    discrete field; ``for i in 1:n loop if cardinality(split[i]) == 0 then split[i].reset =
+    false; ...`` (rumoca resolves the if and gives the loop without its template) is read
+    from its expansion, checked against the source: two branches set after t = 0.5, none
+    reset."""
+    result = run(built("DiscreteArrayEquations"), fmi_type, stop_time=1.0, output_interval=0.05, output=["count"])
+    t = result["time"]
+    away = np.abs(t - 0.5) > 1e-6
+    np.testing.assert_array_equal(result["count"][away], np.where(t[away] > 0.5, 2, 0))
 
 
 @pytest.mark.parametrize("fmi_type", BOTH)
