@@ -45,6 +45,9 @@ _EXTERNAL_BUILTINS = {name: name for name in (
     "sqrt", "abs", "sign", "floor", "ceil")}
 
 
+_ERROR_FUNCTIONS = ("Modelica.Utilities.Streams.error",)  # a call statement that is assert(false, message)
+
+
 def _builtin_external(external) -> bool:
     return (isinstance(external, dict) and external.get("language") == "builtin"
             and external.get("function_name") in _EXTERNAL_BUILTINS)
@@ -416,6 +419,15 @@ class _Reader:
                 if len(parts) != 1:
                     self.fail(f"function {where}: an output of a call into a dotted name is not supported")
                 targets.append(("ref", parts[0]["ident"], tuple(self.subscript(x) for x in parts[0].get("subs", []))))
+            if not targets and body["comp"]["name"] in _ERROR_FUNCTIONS:
+                # Modelica.Utilities.Streams.error(message): the call stops the simulation with
+                # its message, an assert(false, message) where it runs (its branch of an if)
+                args = body.get("args") or []
+                literal = bool(args) and _tag(args[0])[0] == "Literal"
+                message = self.expr(args[0]) if literal else ("str", f"error: {self.text}")
+                if message[0] != "str":
+                    self.fail(f"function {where}: the message of Streams.error must be a string")
+                return ("assert", ("bool", False), message[1], "error", self.where, self.text)
             if not targets:
                 self.fail(f"function {where}: a call whose results are not assigned is not supported")
             return ("call", body["comp"]["name"], tuple(self.expr(a) for a in body.get("args") or []), targets)
@@ -616,7 +628,9 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
             if level is None:
                 reader.fail("the level of an assert must be AssertionLevel.warning or .error")
         assertions.append(Assertion(reader.expr(entry["condition"]), message[1], level, reader.where, reader.text))
-    functions = {name: reader.function(name, body) for name, body in (ir.get("functions") or {}).items()}
+    # Streams.error is read where it is called (an assert), not as a function of its own (C)
+    functions = {name: reader.function(name, body) for name, body in (ir.get("functions") or {}).items()
+                 if name not in _ERROR_FUNCTIONS}
     initial_algorithms = [reader.initial_algorithm(section) for section in ir.get("initial_algorithms") or []]
     return FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,
                      assertions, functions, enumerations, class_location, initial_algorithms)

@@ -713,8 +713,19 @@ class _Evaluator:
                 for target, value in zip(targets, results):
                     self._assign(env, target, value, name)
             elif kind == "if":
-                branches, otherwise = statement[1], statement[2]
-                chosen_all = [self.in_function(env, condition) for condition, _ in branches]
+                # a branch whose condition is a constant false never runs (MSL's Bessel
+                # coefficients: one branch per filter order, each sized for its order), and a
+                # constant true one ends the chain (the branches after it never run)
+                branches, otherwise, chosen_all = [], statement[2], []
+                for condition, body in statement[1]:
+                    chosen = self.in_function(env, condition)
+                    if chosen.is_scalar() and not ca.symvar(chosen):
+                        if float(ca.evalf(chosen)) == 0:
+                            continue
+                        otherwise = body
+                        break
+                    branches.append((condition, body))
+                    chosen_all.append(chosen)
 
                 def within(k):  # branch k runs when its condition holds and no earlier one does
                     parts = ([] if guard is None else [guard]) + [ca.logic_not(c) for c in chosen_all[:k]]
@@ -732,11 +743,17 @@ class _Evaluator:
                     merged = {}
                     for key in set(taken) | set(result):
                         a, b = taken.get(key), result.get(key)
-                        if a is None or b is None:
-                            merged[key] = a if b is None else b
-                            if a is None or b is None and key in env and env[key] is None:
-                                if (a is None) != (b is None):
-                                    self.fail(f"{name}(): {key} is assigned in one branch of an if only")
+                        if a is None and b is None:
+                            merged[key] = None
+                        elif a is None or b is None:
+                            # assigned in one branch only (MSL's Bessel: alpha2 if not normalized):
+                            # NaN where it is not, so that a read of it there stops the FMU
+                            value = a if b is None else b
+                            undefined = ca.SX(ca.DM.nan(*value.shape))
+                            merged[key] = ca.if_else(chosen, a if a is not None else undefined,
+                                                     b if b is not None else undefined)
+                        elif a is b or _same_expression(a, b):
+                            merged[key] = a  # unchanged by the if (an input's size stays a constant)
                         else:
                             merged[key] = ca.if_else(chosen, a, b)
                     result = merged
@@ -902,6 +919,34 @@ def _evaluate_nominals(nominals, vec, calculated, parameters) -> None:
         scalar.nominal = number
 
 
+def _evaluate_guesses(guesses, vec, calculated, parameters) -> None:
+    """The start of each fixed = false parameter given by an expression of parameters (MSL's
+    SaturatingInductor: ``Ipar(start = Inom/10, fixed = false)``) as a number: its value at
+    the parameters' defaults, Newton's first guess in the initialization (a guess: a parameter
+    changed before a run does not move it). A guess from another such guess is evaluated after
+    it; a start that is no parameter expression is refused."""
+    pending = list(guesses)
+    while pending:
+        left = []
+        defaults = ca.vertcat(*[v.start if v.start is not None else ca.SX.sym("unknown") for v in parameters]) \
+            if parameters else ca.SX(0, 1)
+        for scalar, expression, variable in pending:
+            value = ca.substitute(expression, vec["calculated_parameter"], calculated)
+            value = ca.substitute(value, vec["parameter"], defaults)
+            if ca.symvar(value):
+                left.append((scalar, expression, variable))
+                continue
+            number = float(ca.evalf(value))
+            if not math.isfinite(number):
+                _fail_at(variable, f"the start of {scalar.name} (fixed = false: Newton's first guess) is "
+                                   f"{number} at the parameters' defaults")
+            scalar.start = number
+        if len(left) == len(pending):
+            _fail_at(left[0][2], f"the start of {left[0][0].name} (fixed = false: Newton's first guess) must be "
+                                 f"a constant or an expression of parameters")
+        pending = left
+
+
 def _fail_at(thing, message):
     raise FlatModelError(message, getattr(thing, "location", None), getattr(thing, "text", ""))
 
@@ -1004,6 +1049,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     start_values = {}
     nominals = []  # (state scalar, its nominal expression, the variable) where one is given
     structural_values = _structural_values(flat, evaluator, kinds)
+    computed_guesses = []  # (scalar, expression, variable): a fixed = false parameter's start from parameters
 
     def describe(variable, element, category, start=None, **extra):
         return ScalarVariable(
@@ -1045,13 +1091,16 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
                 # determined by the initial equations: its start (or binding) is the first guess
                 guess = variable.modifiers.get("start") or variable.binding
                 literals = _literals(evaluator, guess, variable, len(elements))
-                if literals is None:
-                    _fail_at(variable, f"the start of {variable.name} (fixed = false: Newton's first guess) must be a constant")
-                for index, symbol, value in zip(elements, scalars, literals):
-                    scalar = describe(variable, index, "parameter", value)
+                computed = None
+                if literals is None:  # a start computed from parameters: at their defaults
+                    computed = _broadcast(evaluator(guess), variable, len(elements), evaluator)
+                for k, (index, symbol) in enumerate(zip(elements, scalars)):
+                    scalar = describe(variable, index, "parameter", None if literals is None else literals[k])
                     scalar.start_is_guess = True
                     groups["parameter"].append(scalar)
                     group_symbols["parameter"].append(symbol)
+                    if computed is not None:
+                        computed_guesses.append((scalar, computed[k], variable))
             elif literals is not None and variable.structural and variable.is_real:
                 # its value shaped the model (sizes, ranges, branches): fixed, not settable
                 for index, symbol, value in zip(elements, scalars, literals):
@@ -1148,6 +1197,7 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     evaluator.continuous_time = ca.vertcat(time, vec["state"], vec["derivative"], vec["algebraic"], inputs)
     evaluator.new_slot = new_slot
     calculated = _resolve_bindings(group_symbols["calculated_parameter"], bindings, vec["parameter"])
+    _evaluate_guesses(computed_guesses, vec, calculated, groups["parameter"])
     _evaluate_nominals(nominals, vec, calculated, groups["parameter"])
 
     # -- split the equations: discrete definitions and continuous residuals ---------------------
@@ -1204,9 +1254,15 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         if scalar.name in demoted_names or variable.attribute("fixed") is not True:
             continue
         start = _literal_attribute(evaluator, variable, "start")
+        if start is None and not variable.shape and variable.modifiers.get("start") is not None:
+            # a start computed from parameters (MSL's DC machines: wMechanical(start = wNominal))
+            evaluator.location, evaluator.text = variable.location, variable.name
+            start = evaluator(variable.modifiers["start"])
+            if not start.is_scalar() or ca.depends_on(start, evaluator.continuous_time):
+                start = None
         if start is None or variable.shape:
-            _fail_at(variable, f"{variable.name} has fixed = true with a start that is not a literal scalar "
-                               f"(an initial equation of a variable that is not a state: not supported here)")
+            _fail_at(variable, f"{variable.name} has fixed = true with a start that is neither a scalar literal nor a "
+                               f"parameter expression (an initial equation of a variable that is not a state)")
         demoted_fixed.append((symbol, start, scalar.name, "none (it is not a state)"))
     loops = Loops()
     # the implicit form (fmus/loops.py): the loops' unknowns stay symbols; every derivative is
