@@ -22,7 +22,7 @@ from pathlib import Path
 from ip3d.paths import CATALOG, FMU_DIR, PACKAGE_DIR, SOURCE_ROOT
 from ip3d.paths import WORK_ROOT as ROOT
 
-from ip3d.fmus import aliases, codegen, final_parameters, frontend, rumoca_ir, symbolic
+from ip3d.fmus import aliases, codegen, final_parameters, frontend, initial_parameters, rumoca_ir, symbolic
 from ip3d.fmus.flat import FlatModelError
 from ip3d.fmus.model_description import Experiment, model_description
 
@@ -270,6 +270,7 @@ def _build_fmu_locked(spec: FmuSpec, package_dir: Path, out_dir: Path, force: bo
         where = frontend.class_location(Path(package_dir).resolve(), spec.model_class)
         flat = rumoca_ir.read_flat_ir(source, where)
         flat = final_parameters.evaluate_final_parameters(flat)
+        flat = initial_parameters.bind_explicit_free_parameters(flat)
         model = symbolic.build_symbolic(aliases.merge_aliased_states(flat, aliases.parameter_value(flat)))
     except FlatModelError as error:
         raise frontend.ModelicaError(f"{spec.name} ({spec.model_class}): {error.message}"

@@ -273,7 +273,7 @@ def check_example(example: Example, out_dir: Path) -> Outcome:
 
 
 _RUMOCA_MARKS = ("todae failed", "unresolved", "unbalanced model", "the Modelica front end (rumoca)",
-                 "Modelica syntax error", "rumoca 0.10 drops", "failed in ")
+                 "Modelica syntax error", "rumoca 0.10 drops", "failed in ", " could not be compiled: ")
 
 
 def _from_rumoca(message: str) -> bool:

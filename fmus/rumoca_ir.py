@@ -45,7 +45,14 @@ _EXTERNAL_BUILTINS = {name: name for name in (
     "sqrt", "abs", "sign", "floor", "ceil")}
 
 
-_ERROR_FUNCTIONS = ("Modelica.Utilities.Streams.error",)  # a call statement that is assert(false, message)
+def _error_function(ir: dict, name: str) -> bool:
+    """Whether ``name`` is MSL's ``Modelica.Utilities.Streams.error`` (or a copy of it): no
+    outputs, one String input, ``external "C" ModelicaError(string)``. A call statement of it
+    is ``assert(false, message)`` where it runs."""
+    body = (ir.get("functions") or {}).get(name)
+    external = body.get("external") if isinstance(body, dict) else None
+    return isinstance(external, dict) and external.get("function_name") == "ModelicaError" \
+        and not body.get("outputs") and [i.get("type_name") for i in body.get("inputs") or []] == ["String"]
 
 
 def _builtin_external(external) -> bool:
@@ -419,7 +426,7 @@ class _Reader:
                 if len(parts) != 1:
                     self.fail(f"function {where}: an output of a call into a dotted name is not supported")
                 targets.append(("ref", parts[0]["ident"], tuple(self.subscript(x) for x in parts[0].get("subs", []))))
-            if not targets and body["comp"]["name"] in _ERROR_FUNCTIONS:
+            if not targets and _error_function(self.source.ir, body["comp"]["name"]):
                 # Modelica.Utilities.Streams.error(message): the call stops the simulation with
                 # its message, an assert(false, message) where it runs (its branch of an if)
                 args = body.get("args") or []
@@ -596,6 +603,16 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     enum_types = {name: fulls[0] for name, fulls in short.items() if len(fulls) == 1}
     enum_types.update({full: full for full in enumerations})  # MSL's types come by their full names
 
+    # an external object (MSL's tables: tableID of type ExternalCombiTimeTable, its constructor
+    # and its functions in C, ModelicaStandardTables), refused before its String parameters are
+    type_names = ir.get("variable_type_names") or {}
+    for name, body in ir["variables"].items():
+        type_name = type_names.get(name)
+        constructor = (ir.get("functions") or {}).get(type_name) if type_name else None
+        if isinstance(constructor, dict) and constructor.get("external"):
+            reader.enter(body.get("source_span"))
+            reader.fail(f"{name} is an external object ({type_name}: its constructor and functions are C code, "
+                        f"MSL's ModelicaStandardTables for the tables), which is not supported")
     variables = {}
     unused_strings = _unused_strings(ir)
     for name, body in ir["variables"].items():
@@ -630,7 +647,7 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
         assertions.append(Assertion(reader.expr(entry["condition"]), message[1], level, reader.where, reader.text))
     # Streams.error is read where it is called (an assert), not as a function of its own (C)
     functions = {name: reader.function(name, body) for name, body in (ir.get("functions") or {}).items()
-                 if name not in _ERROR_FUNCTIONS}
+                 if not _error_function(ir, name)}
     initial_algorithms = [reader.initial_algorithm(section) for section in ir.get("initial_algorithms") or []]
     return FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,
                      assertions, functions, enumerations, class_location, initial_algorithms)

@@ -296,9 +296,9 @@ class _Evaluator:
             return ca.SX(ca.DM(list(values)))
         if kind == "call":
             return self.call(expr[1], expr[2])
-        if kind == "fcall":
+        if kind == "fcall":  # ("fcall", f, args, k): its output k (fmus/initial_parameters.py)
             outputs = self.function_call(expr[1], expr[2])
-            return outputs[0]
+            return outputs[expr[3] if len(expr) > 3 else 0]
         if kind == "tuple":
             self.fail("a tuple is used where one value is expected")
         self.fail(f"unsupported expression {kind!r}")
