@@ -41,8 +41,10 @@ def _time_free(expr) -> bool:
 def bind_explicit_free_parameters(flat: FlatModel) -> FlatModel:
     """``flat`` with each ``fixed = false`` parameter that an initial equation ``p = expr`` or
     ``(p, q, ...) = f(...)`` gives from other parameters bound to it (a new FlatModel)."""
+    # an array of size 0 (MSL's c0[0] of a filter with real poles only) has no unknowns
     free = {name for name, v in flat.variables.items()
-            if v.variability == "parameter" and v.attribute("fixed") is False and v.binding is None}
+            if v.variability == "parameter" and v.attribute("fixed") is False and v.binding is None
+            and 0 not in v.shape}
     if not free:
         return flat
     variables = dict(flat.variables)

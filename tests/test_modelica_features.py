@@ -892,3 +892,65 @@ def test_initial_equations_see_the_relations_at_the_initialization(built, fmi_ty
     t = result["time"]
     expected = np.where(t <= 0.2, 1.0, 0.4 + 0.6 * np.exp(-(t - 0.2) / 0.3))
     np.testing.assert_allclose(result["x"], expected, rtol=0, atol=1e-7)
+
+
+# ---- parameters calculated at build time, function branches, computed starts (MSL's filters) ---
+
+def test_calculated_non_real_parameters_are_fixed_with_what_they_are_computed_from(built):
+    """A Boolean from an enumeration (MSL's with_I), an Integer from a Real and an Integer,
+    and a final size from them: evaluated at build time, so neither they nor what they are
+    computed from can be set (a new value would not reach the branch or the size)."""
+    path = built("CalculatedSwitches")
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    for name in ("gear", "order", "moving", "steps", "nx"):
+        assert name not in variables or variables[name].variability == "constant", name
+    assert variables["rate"].causality == "calculatedParameter"  # steps = integer(rate) + 2 follows no new rate
+    assert (variables["k"].causality, variables["k"].variability) == ("parameter", "fixed")
+    assert {"y[1]", "y[4]"} <= set(variables) and "y[5]" not in variables
+    for fmi_type in BOTH:
+        result = run(path, fmi_type, stop_time=1.0, start_values={"k": 2.0}, output=["x", "y[1]", "y[4]"])
+        assert result["x"][-1] == pytest.approx(np.exp(-5), rel=1e-6)  # steps = integer(3.5) + 2
+        assert result["y[4]"][-1] == pytest.approx(2 * np.exp(-2), rel=1e-6)
+    with pytest.raises(Exception, match="could not be set: rate"):
+        simulate_fmu(str(path), stop_time=1.0, start_values={"rate": 7.0})
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_function_branches_of_constant_conditions_and_streams_error(built, fmi_type):
+    """order = 2 runs only its branch (the order-1 and error branches are not evaluated: c[2]
+    would be outside c of the other order); s is assigned only when scale > 1 and read only
+    there, so scale = 0.5 set before the run gives c = {1, 2}."""
+    path = built("FunctionBranches")
+    result = run(path, fmi_type, stop_time=1.0, output=["x", "c[1]", "c[2]"])
+    assert (result["c[1]"][-1], result["c[2]"][-1]) == (1.5, 3.0)
+    assert result["x"][-1] == pytest.approx(np.exp(-3), rel=1e-6)
+    changed = run(path, fmi_type, stop_time=1.0, start_values={"scale": 0.5}, output=["x", "c[2]"])
+    assert changed["c[2]"][-1] == 2.0 and changed["x"][-1] == pytest.approx(np.exp(-2), rel=1e-6)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_starts_computed_from_parameters(built, fmi_type):
+    """a's guess target/2 = 4.5 leads Newton to the root 3 of a^2 = 9 (not -3); w's fixed
+    start w0 = 2 is the initial equation that sets the state x = w/2 = 1."""
+    path = built("ComputedStarts")
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    assert float(variables["a"].start) == 4.5
+    result = run(path, fmi_type, stop_time=1.0, output=["x", "w", "a"])
+    assert result["a"][-1] == pytest.approx(3.0, rel=1e-9) and result["w"][0] == pytest.approx(2.0, rel=1e-9)
+    assert result["x"][-1] == pytest.approx(np.exp(-3), rel=1e-6)
+    changed = run(path, fmi_type, stop_time=1.0, start_values={"w0": 4.0}, output=["x"])
+    assert changed["x"][-1] == pytest.approx(2 * np.exp(-3), rel=1e-6)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_free_parameters_given_explicitly_are_calculated(built, fmi_type):
+    """r = 2 w and (p, q) = split(r) bind r, p, q (calculated parameters, following w);
+    the steady state der(x) = r (1 + t - x) = 0 starts x at 1: x(t) = 1 + t - (1 - e^(-r t))/r."""
+    path = built("FreeCoefficients")
+    for w in (1.5, 2.0):
+        r = 2 * w
+        result = run(path, fmi_type, stop_time=1.0, start_values={"w": w}, output=["x", "z", "y", "r"])
+        assert result["r"][-1] == r and result["y"][-1] == r + 1
+        assert result["x"][0] == pytest.approx(1.0, rel=1e-10)
+        assert result["x"][-1] == pytest.approx(2 - (1 - np.exp(-r)) / r, rel=1e-6)
+        assert result["z"][-1] == pytest.approx(np.exp(-2 * r), abs=1e-9)
