@@ -45,6 +45,8 @@ def bind_explicit_free_parameters(flat: FlatModel) -> FlatModel:
     free = {name for name, v in flat.variables.items()
             if v.variability == "parameter" and v.attribute("fixed") is False and v.binding is None
             and 0 not in v.shape}
+    empty = {name for name, v in flat.variables.items()
+             if v.variability == "parameter" and v.attribute("fixed") is False and 0 in v.shape}
     if not free:
         return flat
     variables = dict(flat.variables)
@@ -57,7 +59,7 @@ def bind_explicit_free_parameters(flat: FlatModel) -> FlatModel:
             items = list(lhs[1]) if isinstance(lhs, tuple) and lhs[:1] == ("tuple",) else [lhs]
             targets = []
             for item in items:
-                if isinstance(item, tuple) and item[:1] == ("ref",) and not item[2] and item[1] in free:
+                if isinstance(item, tuple) and item[:1] == ("ref",) and not item[2] and item[1] in free | empty:
                     targets.append(item[1])
                 else:
                     targets.append(None)
@@ -71,6 +73,8 @@ def bind_explicit_free_parameters(flat: FlatModel) -> FlatModel:
             if any(variables.get(n) is None or variables[n].variability not in ("parameter", "constant") for n in used):
                 continue
             for k, name in enumerate(targets):
+                if name in empty:
+                    continue
                 binding = rhs if len(targets) == 1 else ("fcall", rhs[1], rhs[2], k)
                 modifiers = {key: value for key, value in variables[name].modifiers.items() if key != "fixed"}
                 variables[name] = dataclasses.replace(variables[name], binding=binding, modifiers=modifiers)

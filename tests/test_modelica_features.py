@@ -944,9 +944,13 @@ def test_starts_computed_from_parameters(built, fmi_type):
 
 @pytest.mark.parametrize("fmi_type", BOTH)
 def test_free_parameters_given_explicitly_are_calculated(built, fmi_type):
-    """r = 2 w and (p, q) = split(r) bind r, p, q (calculated parameters, following w);
+    """r = 2 w and (p, q, e) = split(r) bind r, p, q (calculated parameters, following w; e
+    has size 0);
     the steady state der(x) = r (1 + t - x) = 0 starts x at 1: x(t) = 1 + t - (1 - e^(-r t))/r."""
     path = built("FreeCoefficients")
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    for name in ("r", "p", "q"):  # bound: no start (a Newton unknown's guess) of their own
+        assert (variables[name].causality, variables[name].start) == ("calculatedParameter", None), name
     for w in (1.5, 2.0):
         r = 2 * w
         result = run(path, fmi_type, stop_time=1.0, start_values={"w": w}, output=["x", "z", "y", "r"])
