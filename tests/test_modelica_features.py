@@ -798,17 +798,19 @@ def test_structural_parameters_are_constants_of_the_fmu(built):
     a new value would not reach the three states it made. The others stay parameters."""
     path = built("StructuralParameters")
     variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
-    assert (variables["n"].causality, variables["n"].variability, variables["n"].start) == ("local", "constant", "3")
-    assert "extra" not in variables  # its branches folded at build time (fmus/final_parameters.py)
+    assert (variables["m"].causality, variables["m"].variability, variables["m"].start) == ("local", "constant", "2")
+    # evaluated at build time (fmus/final_parameters.py): its branches folded, its size fixed
+    assert "extra" not in variables and "n" not in variables
+    assert variables["side"].causality == "calculatedParameter"
     assert variables["width"].causality == "calculatedParameter"
     assert (variables["k"].causality, variables["k"].variability) == ("parameter", "fixed")
     # a final parameter bound to a tunable one is not structural: it follows it
     assert variables["scale.k"].causality == "calculatedParameter"
     assert simulate_fmu(str(path), stop_time=0.1, start_values={"gain": 5.0}, output=["scaled"])["scaled"][-1] == 5.0
-    assert {"x[1]", "x[2]", "x[3]", "z"} <= set(variables) and "x[4]" not in variables
+    assert {"x[1]", "x[2]", "x[3]", "z", "v[2]"} <= set(variables) and "x[4]" not in variables and "v[3]" not in variables
     result = simulate_fmu(str(path), stop_time=1.0, start_values={"k": 2.0}, output=["x[3]", "z", "width"])
     assert result["x[3]"][-1] == pytest.approx(np.exp(-2), rel=1e-6) and result["width"][-1] == 2.0
-    for name, value in (("n", 4), ("width", 3.0)):  # FMPy refuses them itself
+    for name, value in (("m", 4), ("width", 3.0)):  # FMPy refuses them itself
         with pytest.raises(Exception, match=f"could not be set: {name}"):
             simulate_fmu(str(path), stop_time=1.0, start_values={name: value})
     # and so does the FMU, asked directly before its initialization
@@ -823,8 +825,8 @@ def test_structural_parameters_are_constants_of_the_fmu(built):
     fmu.instantiate(callbacks=callbacks)
     try:
         with pytest.raises(Exception):
-            fmu.setInteger([int(variables["n"].valueReference)], [4])
-        assert any("n is a structural parameter" in text for _, text in messages), messages
+            fmu.setInteger([int(variables["m"].valueReference)], [4])
+        assert any("m is a structural parameter" in text for _, text in messages), messages
         fmu.setReal([int(variables["k"].valueReference)], [3.0])  # a parameter like any other
     finally:
         fmu.freeInstance()

@@ -1,7 +1,9 @@
 within Features;
 model StructuralParameters "Parameters that shape the model (a size, a conditional component) are constants of the FMU"
   parameter Real width = 2.0 "Sets the size n";
-  parameter Integer n = integer(width) + 1 "Size of x";
+  parameter Integer n = integer(width) + 1 "Size of x: evaluated at build time";
+  parameter Real side = 1.0 "Sets the size m";
+  parameter Integer m = integer(side^2) + 1 "Size of v: a power, which fmus/final_parameters.py leaves to the back end (a constant in the interface)";
   parameter Boolean extra = true "Whether z exists";
   parameter Real k = 1 "Decay rate: a parameter like any other";
   block Scale "A gain"
@@ -14,8 +16,10 @@ model StructuralParameters "Parameters that shape the model (a size, a condition
   output Real scaled = scale.y "The gain";
   Real x[n](each start = 1, each fixed = true) "Decaying at k";
   Real z(start = 1, fixed = true) if extra "Decaying at 1";
+  Real v[m](each start = 1, each fixed = true) "Decaying at 1";
 equation
   der(x) = -k*x;
+  der(v) = -v;
   if extra then
     der(z) = -z;
   end if;
