@@ -72,6 +72,23 @@ def test_msl_examples_verified_against_the_reference_results(model, tmp_path_fac
     assert set(outcome.worst) == {"CS", "ME"}
 
 
+def test_msl_refusals_name_their_construct_and_their_stage(tmp_path_factory):
+    """CombiTimeTable's external object (C table functions, even for a table given inline) is
+    refused by name; rumoca 0.10.2's Resolve refuses MassWithStopAndFriction (it extends a class
+    nested in itself) and the check says it is rumoca's refusal, not the back end's."""
+    outcomes = {}
+    for model in ("Modelica.Mechanics.Translational.Examples.Vehicle",
+                  "Modelica.Mechanics.Translational.Examples.Friction"):
+        example, = [e for e in msl_check.examples() if e.model == model]
+        outcomes[model.rsplit(".", 1)[-1]] = msl_check.check_example(example, tmp_path_factory.mktemp("msl"))
+    vehicle, friction = outcomes["Vehicle"], outcomes["Friction"]
+    assert (vehicle.status, vehicle.stage) == ("refused", "back end")
+    assert "timeTableTorqueInclination.tableID is an external object (Modelica.Blocks.Types.ExternalCombiTimeTable" \
+        in vehicle.reason and vehicle.where.endswith("Sources.mo:1617:15")
+    assert (friction.status, friction.stage) == ("refused", "rumoca")
+    assert "from a lexically nested class is not allowed" in friction.reason
+
+
 def test_the_tube_catches_a_result_off_by_more_than_its_band():
     t = np.linspace(0, 1, 501)
     reference = np.sin(2 * np.pi * t)
