@@ -69,11 +69,11 @@ def evaluate_final_parameters(flat: FlatModel) -> FlatModel:
             if variable is None:
                 return _UNKNOWN
             constant = variable.variability == "constant" and not variable.is_real
+            if name in candidates and uses is None:
+                return _UNKNOWN  # folding: every candidate was tried (its value, if any, in values)
             if name in candidates or constant:
                 binding = variable.binding if variable.binding is not None else variable.modifiers.get("start")
                 result = value(binding, depth + 1, uses) if binding is not None else _UNKNOWN
-                if name in candidates and result is not _UNKNOWN and uses is None:
-                    values[name] = result
                 return result
             if uses is not None and settable(variable):
                 result = value(variable.binding, depth + 1, uses)
@@ -208,7 +208,7 @@ def _fits(variable, result) -> bool:
         return isinstance(result, bool)
     if variable.type == "Integer":
         return _number(result) and float(result).is_integer()
-    return isinstance(result, tuple) and variable.type == f"enum:{result[1]}"
+    return isinstance(result, tuple) and variable.type.startswith("enum:")
 
 
 def _as_literal(variable, result):
