@@ -837,17 +837,19 @@ def test_structural_parameters_are_constants_of_the_fmu(built):
     a new value would not reach the three states it made. The others stay parameters."""
     path = built("StructuralParameters")
     variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
-    assert (variables["n"].causality, variables["n"].variability, variables["n"].start) == ("local", "constant", "3")
-    assert "extra" not in variables  # its branches folded at build time (fmus/final_parameters.py)
+    assert (variables["m"].causality, variables["m"].variability, variables["m"].start) == ("local", "constant", "2")
+    # evaluated at build time (fmus/final_parameters.py): its branches folded, its size fixed
+    assert "extra" not in variables and "n" not in variables
+    assert variables["side"].causality == "calculatedParameter"
     assert variables["width"].causality == "calculatedParameter"
     assert (variables["k"].causality, variables["k"].variability) == ("parameter", "fixed")
     # a final parameter bound to a tunable one is not structural: it follows it
     assert variables["scale.k"].causality == "calculatedParameter"
     assert simulate_fmu(str(path), stop_time=0.1, start_values={"gain": 5.0}, output=["scaled"])["scaled"][-1] == 5.0
-    assert {"x[1]", "x[2]", "x[3]", "z"} <= set(variables) and "x[4]" not in variables
+    assert {"x[1]", "x[2]", "x[3]", "z", "v[2]"} <= set(variables) and "x[4]" not in variables and "v[3]" not in variables
     result = simulate_fmu(str(path), stop_time=1.0, start_values={"k": 2.0}, output=["x[3]", "z", "width"])
     assert result["x[3]"][-1] == pytest.approx(np.exp(-2), rel=1e-6) and result["width"][-1] == 2.0
-    for name, value in (("n", 4), ("width", 3.0)):  # FMPy refuses them itself
+    for name, value in (("m", 4), ("width", 3.0)):  # FMPy refuses them itself
         with pytest.raises(Exception, match=f"could not be set: {name}"):
             simulate_fmu(str(path), stop_time=1.0, start_values={name: value})
     # and so does the FMU, asked directly before its initialization
@@ -862,8 +864,8 @@ def test_structural_parameters_are_constants_of_the_fmu(built):
     fmu.instantiate(callbacks=callbacks)
     try:
         with pytest.raises(Exception):
-            fmu.setInteger([int(variables["n"].valueReference)], [4])
-        assert any("n is a structural parameter" in text for _, text in messages), messages
+            fmu.setInteger([int(variables["m"].valueReference)], [4])
+        assert any("m is a structural parameter" in text for _, text in messages), messages
         fmu.setReal([int(variables["k"].valueReference)], [3.0])  # a parameter like any other
     finally:
         fmu.freeInstance()
@@ -931,3 +933,69 @@ def test_initial_equations_see_the_relations_at_the_initialization(built, fmi_ty
     t = result["time"]
     expected = np.where(t <= 0.2, 1.0, 0.4 + 0.6 * np.exp(-(t - 0.2) / 0.3))
     np.testing.assert_allclose(result["x"], expected, rtol=0, atol=1e-7)
+
+
+# ---- parameters calculated at build time, function branches, computed starts (MSL's filters) ---
+
+def test_calculated_non_real_parameters_are_fixed_with_what_they_are_computed_from(built):
+    """A Boolean from an enumeration (MSL's with_I), an Integer from a Real and an Integer,
+    and a final size from them: evaluated at build time, so neither they nor what they are
+    computed from can be set (a new value would not reach the branch or the size)."""
+    path = built("CalculatedSwitches")
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    for name in ("gear", "order", "moving", "steps", "nx"):
+        assert name not in variables or variables[name].variability == "constant", name
+    assert variables["rate"].causality == "calculatedParameter"  # steps = integer(rate) + 2 follows no new rate
+    assert (variables["k"].causality, variables["k"].variability) == ("parameter", "fixed")
+    assert {"y[1]", "y[4]"} <= set(variables) and "y[5]" not in variables
+    for fmi_type in BOTH:
+        result = run(path, fmi_type, stop_time=1.0, start_values={"k": 2.0}, output=["x", "y[1]", "y[4]"])
+        assert result["x"][-1] == pytest.approx(np.exp(-5), rel=1e-6)  # steps = integer(3.5) + 2
+        assert result["y[4]"][-1] == pytest.approx(2 * np.exp(-2), rel=1e-6)
+    with pytest.raises(Exception, match="could not be set: rate"):
+        simulate_fmu(str(path), stop_time=1.0, start_values={"rate": 7.0})
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_function_branches_of_constant_conditions_and_streams_error(built, fmi_type):
+    """order = 2 runs only its branch (the order-1 and error branches are not evaluated: c[2]
+    would be outside c of the other order); s is assigned only when scale > 1 and read only
+    there, so scale = 0.5 set before the run gives c = {1, 2}."""
+    path = built("FunctionBranches")
+    result = run(path, fmi_type, stop_time=1.0, output=["x", "c[1]", "c[2]"])
+    assert (result["c[1]"][-1], result["c[2]"][-1]) == (1.5, 3.0)
+    assert result["x"][-1] == pytest.approx(np.exp(-3), rel=1e-6)
+    changed = run(path, fmi_type, stop_time=1.0, start_values={"scale": 0.5}, output=["x", "c[2]"])
+    assert changed["c[2]"][-1] == 2.0 and changed["x"][-1] == pytest.approx(np.exp(-2), rel=1e-6)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_starts_computed_from_parameters(built, fmi_type):
+    """a's guess target/2 = 4.5 leads Newton to the root 3 of a^2 = 9 (not -3); w's fixed
+    start w0 = 2 is the initial equation that sets the state x = w/2 = 1."""
+    path = built("ComputedStarts")
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    assert float(variables["a"].start) == 4.5
+    result = run(path, fmi_type, stop_time=1.0, output=["x", "w", "a"])
+    assert result["a"][-1] == pytest.approx(3.0, rel=1e-9) and result["w"][0] == pytest.approx(2.0, rel=1e-9)
+    assert result["x"][-1] == pytest.approx(np.exp(-3), rel=1e-6)
+    changed = run(path, fmi_type, stop_time=1.0, start_values={"w0": 4.0}, output=["x"])
+    assert changed["x"][-1] == pytest.approx(2 * np.exp(-3), rel=1e-6)
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_free_parameters_given_explicitly_are_calculated(built, fmi_type):
+    """r = 2 w and (p, q, e) = split(r) bind r, p, q (calculated parameters, following w; e
+    has size 0);
+    the steady state der(x) = r (1 + t - x) = 0 starts x at 1: x(t) = 1 + t - (1 - e^(-r t))/r."""
+    path = built("FreeCoefficients")
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    for name in ("r", "p", "q"):  # bound: no start (a Newton unknown's guess) of their own
+        assert (variables[name].causality, variables[name].start) == ("calculatedParameter", None), name
+    for w in (1.5, 2.0):
+        r = 2 * w
+        result = run(path, fmi_type, stop_time=1.0, start_values={"w": w}, output=["x", "z", "y", "r"])
+        assert result["r"][-1] == r and result["y"][-1] == r + 1
+        assert result["x"][0] == pytest.approx(1.0, rel=1e-10)
+        assert result["x"][-1] == pytest.approx(2 - (1 - np.exp(-r)) / r, rel=1e-6)
+        assert result["z"][-1] == pytest.approx(np.exp(-2 * r), abs=1e-9)
