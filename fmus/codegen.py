@@ -31,7 +31,7 @@ def shell_constant(name: str) -> float:
     if match is None:
         raise LookupError(f"fmi2_shell.c defines no {name}")
     return float(match.group(1))
-SHELL_SOURCES = ("fmi2_shell.c", "integrators.c", "integrators.h", "ip3d_model.h")
+SHELL_SOURCES = ("fmi2_shell.c", "integrators.c", "integrators.h", "rosenbrock.c", "rosenbrock.h", "ip3d_model.h")
 PREFIX = "ip3d_eq_"
 
 

@@ -892,3 +892,45 @@ def test_initial_equations_see_the_relations_at_the_initialization(built, fmi_ty
     t = result["time"]
     expected = np.where(t <= 0.2, 1.0, 0.4 + 0.6 * np.exp(-(t - 0.2) / 0.3))
     np.testing.assert_allclose(result["x"], expected, rtol=0, atol=1e-7)
+
+
+# ---- a stiff model: Co-Simulation switches from Dormand-Prince to Rodas4 ----------------------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_stiff_model_switches_to_rosenbrock_and_keeps_its_events(built, fmi_type):
+    # x' = -a (x - sin t) + cos t with a = 1e6 beside y' = x: x = sin t + exp(-a t),
+    # y = 1 - cos t + (1 - exp(-a t)) / a, w = max(0, t - 2) (a time event at 2), and
+    # `when x > 0.5` fires where sin t rises past 0.5, at pi/6 (x fell below 0.5 at 0.69 us).
+    # Dormand-Prince would take about 1e6 steps at its stability border (h |lambda| = 3.3);
+    # its stiffness detection hands the run to Rodas4, which keeps the events as it had them.
+    messages = []
+
+    def logger(env, instance, status, category, message):
+        messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else message)
+
+    result = simulate_fmu(str(built("StiffDecay")), fmi_type=fmi_type, relative_tolerance=1e-9, output_interval=0.01,
+                          output=["x", "y", "w", "t_cross"], logger=logger, debug_logging=fmi_type == "CoSimulation")
+    t, a = result["time"], 1e6
+    # where x falls past 0.5 (0.69 us) it moves at 5e5 per second: 2e-12 s of event location is 1e-6
+    resolved = (t == 0) | (t > 1e-5)
+    np.testing.assert_allclose(result["x"][resolved], (np.sin(t) + np.exp(-a * t))[resolved], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(result["y"], 1 - np.cos(t) + (1 - np.exp(-a * t)) / a, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(result["w"], np.maximum(0.0, t - 2), rtol=0, atol=1e-9)
+    assert result["t_cross"][-1] == pytest.approx(np.pi / 6, abs=1e-7)
+    assert np.all(result["t_cross"][t < np.pi / 6 - 1e-9] == -1)
+    if fmi_type == "CoSimulation":
+        switched = [m for m in messages if "stiffness detected" in m]
+        assert len(switched) == 1 and "Rodas4 from here on" in switched[0], messages[-5:]
+        assert float(switched[0].split("t = ")[1].split()[0]) < 1e-3  # right after the fast transient
+
+
+def test_a_non_stiff_model_stays_with_dormand_prince(built):
+    # the bouncing ball's trajectory is the test above's; here: no switch in its log
+    messages = []
+
+    def logger(env, instance, status, category, message):
+        messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else message)
+
+    simulate_fmu(str(built("BouncingBall")), fmi_type="CoSimulation", output_interval=0.01, logger=logger,
+                 debug_logging=True)
+    assert messages and not any("Rodas4" in m for m in messages), messages[-5:]

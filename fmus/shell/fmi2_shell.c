@@ -57,6 +57,7 @@
 
 #include "fmi2Functions.h"
 #include "integrators.h"
+#include "rosenbrock.h"
 #include "ip3d_model.h"
 
 #define M (&ip3d_model)
@@ -76,6 +77,10 @@
 #define STOP_SNAP_RELATIVE 1e-12      /* a step ending this close before the stop time goes to it */
 #define COMMUNICATION_POINT_TOLERANCE 1e-9 /* relative: currentCommunicationPoint vs the FMU's time */
 #define MAX_STEPS_PER_DOSTEP 1000000
+#define ROS_START_FRACTION 1e-6       /* Rodas4's first step: at least this fraction of the stretch to the stop */
+#define STIFF_H_LAMBDA 3.25           /* Dormand-Prince steps with h |lambda| above this are at the border of its */
+#define STIFF_SUSPECT_STEPS 15        /* stability region: this many of them (fewer than NONSTIFF_RUN_STEPS */
+#define NONSTIFF_RUN_STEPS 6          /* below it in a row between them) make the model stiff: Rodas4 */
 #define NEWTON_MAX_ITERATIONS 100     /* of the initialization system */
 #define NEWTON_MAX_HALVINGS 30        /* step halvings while the residual does not decrease */
 #define NEWTON_TOLERANCE 1e-10        /* converged when max |r| <= this * (1 + max |r(guess)|) */
@@ -176,8 +181,13 @@ typedef struct {
     int state;
     int initialized_values; /* calculated parameters, x0 and the initial event done */
     int inputs_changed;     /* an input was set since the last event iteration */
-    int padding;
+    int method;             /* the adaptive integrator: METHOD_DORMAND_PRINCE until stiffness is detected */
+    int stiff_suspect;      /* Dormand-Prince steps at its stability border (STIFF_SUSPECT_STEPS) */
+    int nonstiff_run;       /* accepted steps inside it since the last such step */
 } snapshot_head;
+
+/* The adaptive Co-Simulation integrator of an instance. */
+enum { METHOD_DORMAND_PRINCE = 0, METHOD_ROSENBROCK = 1 };
 
 typedef struct instance {
     struct instance *next_live; /* the registry of live instances (fmi2FreeInstance) */
@@ -193,6 +203,7 @@ typedef struct instance {
     double t_next;
     int initialized_values;
     int inputs_changed;
+    int method, stiff_suspect, nonstiff_run; /* see snapshot_head */
     int values_current; /* dx and alg agree with t, x, u, p, d */
     int jacobian_current;
 
@@ -209,6 +220,7 @@ typedef struct instance {
     /* integrator scratch: a step's result, the bracket's right end; the methods' own */
     double *xtmp, *xhi;
     ip3d_integrator integrator;
+    ip3d_rosenbrock rosenbrock;
     unsigned char *rollback; /* the FMU state at the start of fmi2DoStep */
     /* CasADi work memory, sized for the largest function */
     const double **arg;
@@ -405,6 +417,21 @@ static int eval_ode(instance *c, double t, const double *x, double *dx) {
 
 /* eval_ode as the integrators' derivative callback. */
 static int ode_rhs(void *context, double t, const double *x, double *dx) { return eval_ode((instance *)context, t, x, dx); }
+
+/* d der(x) / dx at (t, x) (the current u, p, d) into jac, n x n column-major: the state rows
+ * and columns of the generated Jacobian; the Rosenbrock method's callback. */
+static int ode_jacobian(void *context, double t, const double *x, double *jac) {
+    instance *c = (instance *)context;
+    double *res[1];
+    int n = M->n_states, k;
+    res[0] = c->jacobian_nz;
+    if (eval_model(c, &M->jacobian, t, x, NULL, res, 1)) return 1;
+    memset(jac, 0, sizeof(double) * (size_t)n * (size_t)n);
+    for (k = 0; k < M->jacobian_nnz; k++)
+        if (M->jacobian_rows[k] < n && M->jacobian_cols[k] < n)
+            jac[(size_t)M->jacobian_cols[k] * (size_t)n + (size_t)M->jacobian_rows[k]] = c->jacobian_nz[k];
+    return 0;
+}
 
 static void invalidate(instance *c) {
     c->values_current = 0;
@@ -769,6 +796,8 @@ static void reset_values(instance *c) {
     c->t_next = INFINITY;
     c->initialized_values = 0;
     c->inputs_changed = 0;
+    c->method = METHOD_DORMAND_PRINCE;
+    c->stiff_suspect = c->nonstiff_run = 0;
     invalidate(c);
     c->state = S_INSTANTIATED;
 }
@@ -911,6 +940,14 @@ static void free_instance(instance *c) {
     release(c, c->xhi);
     for (i = 0; i < DP_STAGES; i++) release(c, c->integrator.k[i]);
     release(c, c->integrator.x_trial);
+    release(c, c->rosenbrock.f0);
+    release(c, c->rosenbrock.dfdx);
+    release(c, c->rosenbrock.dfdt);
+    release(c, c->rosenbrock.lu);
+    release(c, c->rosenbrock.pivot);
+    for (i = 0; i < ROS_STAGES; i++) release(c, c->rosenbrock.u[i]);
+    release(c, c->rosenbrock.y);
+    release(c, c->rosenbrock.r);
     release(c, c->rollback);
     release(c, (void *)c->arg);
     release(c, c->res);
@@ -1011,6 +1048,27 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->integrator.rhs = ode_rhs;
     c->integrator.context = c;
     c->integrator.nominal = M->state_nominal;
+    {
+        ip3d_rosenbrock *r = &c->rosenbrock;
+        size_t nn = (size_t)(n_x > 0 ? n_x : 1);
+        r->f0 = (double *)allocate(c, nn, sizeof(double));
+        r->dfdx = (double *)allocate(c, nn * nn, sizeof(double));
+        r->dfdt = (double *)allocate(c, nn, sizeof(double));
+        r->lu = (double *)allocate(c, nn * nn, sizeof(double));
+        r->pivot = (int *)allocate(c, nn, sizeof(int));
+        r->y = (double *)allocate(c, nn, sizeof(double));
+        r->r = (double *)allocate(c, nn, sizeof(double));
+        ok = ok && r->f0 && r->dfdx && r->dfdt && r->lu && r->pivot && r->y && r->r;
+        for (i = 0; i < ROS_STAGES; i++) {
+            r->u[i] = (double *)allocate(c, nn, sizeof(double));
+            ok = ok && r->u[i];
+        }
+        r->n = n_x;
+        r->rhs = ode_rhs;
+        r->jac = ode_jacobian;
+        r->context = c;
+        r->nominal = M->state_nominal;
+    }
     c->arg = (const double **)allocate(c, (size_t)ws.n_arg, sizeof(double *));
     c->res = (double **)allocate(c, (size_t)ws.n_res, sizeof(double *));
     c->iw = (ip3d_int *)allocate(c, (size_t)ws.n_iw, sizeof(ip3d_int));
@@ -1334,6 +1392,9 @@ static void take_snapshot(const instance *c, unsigned char *buffer) {
     head.state = (int)c->state;
     head.initialized_values = c->initialized_values;
     head.inputs_changed = c->inputs_changed;
+    head.method = c->method;
+    head.stiff_suspect = c->stiff_suspect;
+    head.nonstiff_run = c->nonstiff_run;
     memcpy(buffer, &head, sizeof head);
     memcpy(buffer + sizeof head, c->values, sizeof(double) * (size_t)n_values());
 }
@@ -1348,6 +1409,9 @@ static void restore_snapshot(instance *c, const unsigned char *buffer) {
     c->state = (shell_state)head.state;
     c->initialized_values = head.initialized_values;
     c->inputs_changed = head.inputs_changed;
+    c->method = head.method;
+    c->stiff_suspect = head.stiff_suspect;
+    c->nonstiff_run = head.nonstiff_run;
     memcpy(c->values, buffer + sizeof head, sizeof(double) * (size_t)n_values());
     invalidate(c);
 }
@@ -1355,7 +1419,7 @@ static void restore_snapshot(instance *c, const unsigned char *buffer) {
 /* A saved state: a magic word, then the snapshot. */
 #define STATE_MAGIC 0x49503344u /* "IP3D" */
 /* The serialized layout's version: a state of another layout is refused. */
-#define SERIALIZATION_VERSION 2u
+#define SERIALIZATION_VERSION 3u
 typedef struct {
     unsigned magic;
     unsigned char data[1];
@@ -1434,7 +1498,8 @@ static int plausible_head(const snapshot_head *h) {
     return h->state > 0 && !(h->state & ~S_ANY) && !(h->state & (h->state - 1)) && isfinite(h->time) &&
            isfinite(h->step_size) && h->step_size >= 0 && !isnan(h->t_next) && h->tolerance > 0 && h->tolerance < 1 &&
            (h->initialized_values == 0 || h->initialized_values == 1) && (h->inputs_changed == 0 || h->inputs_changed == 1) &&
-           h->padding == 0;
+           (h->method == METHOD_DORMAND_PRINCE || h->method == METHOD_ROSENBROCK) && h->stiff_suspect >= 0 &&
+           h->stiff_suspect <= STIFF_SUSPECT_STEPS && h->nonstiff_run >= 0 && h->nonstiff_run <= NONSTIFF_RUN_STEPS;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate) {
@@ -1621,12 +1686,16 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nomi
     return fmi2OK;
 }
 
-/* ---- Co-Simulation: driving the integrators (integrators.c) through events ---- */
+/* ---- Co-Simulation: driving the integrators (integrators.c, rosenbrock.c) through events ---- */
+/* The one-step methods a stretch can be integrated with. */
+typedef enum { STEP_RK4, STEP_DORMAND_PRINCE, STEP_ROSENBROCK } step_method;
+
 /* A sign change of the indicators over the step (ta, xa) -> (tb, xb): brackets the first
  * crossing by bisection (each trial reached by one step of the same method from ta; for
- * Dormand-Prince k[0] must still be f(ta, xa)), leaves x and time at the bracket's right
- * end. */
-static fmi2Status locate_state_event(instance *c, int adaptive, double ta, const double *xa, double tb, const double *xb) {
+ * Dormand-Prince k[0] must still be f(ta, xa), for Rosenbrock its f, df/dx and df/dt those
+ * of (ta, xa)), leaves x and time at the bracket's right end. */
+static fmi2Status locate_state_event(instance *c, step_method method, double ta, const double *xa, double tb,
+                                     const double *xb) {
     int n = M->n_states, i;
     double lo = ta, hi = tb, err;
     memcpy(c->xhi, xb, sizeof(double) * (size_t)n);
@@ -1634,8 +1703,9 @@ static fmi2Status locate_state_event(instance *c, int adaptive, double ta, const
         double mid = lo + 0.5 * (hi - lo);
         int failed;
         if (!(mid > lo && mid < hi)) break;
-        failed = adaptive ? ip3d_dp_step(&c->integrator, c->tolerance, ta, xa, mid - ta, c->xtmp, &err)
-                          : ip3d_rk4_step(&c->integrator, ta, xa, mid - ta, c->xtmp);
+        failed = method == STEP_DORMAND_PRINCE ? ip3d_dp_step(&c->integrator, c->tolerance, ta, xa, mid - ta, c->xtmp, &err)
+                 : method == STEP_ROSENBROCK   ? ip3d_ros_step(&c->rosenbrock, c->tolerance, ta, xa, mid - ta, c->xtmp, &err)
+                                               : ip3d_rk4_step(&c->integrator, ta, xa, mid - ta, c->xtmp);
         if (failed) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %.17g", mid);
         if (indicator_signs(c, F_DO_STEP, mid, c->xtmp, c->sign_b) != fmi2OK) return fmi2Error;
         if (memcmp(c->sign_a, c->sign_b, (size_t)M->n_event_indicators) != 0) {
@@ -1660,7 +1730,24 @@ static fmi2Status signs_changed(instance *c, double tb, const double *xb, int *c
     return fmi2OK;
 }
 
-/* Dormand-Prince from the current time to t_stop, or to the first state event. */
+/* Dormand-Prince's stiffness detection after an accepted step (h |lambda| from
+ * ip3d_dp_stiffness): 1 when the model is stiff from here on. */
+static int stiffness_detected(instance *c, double h_lambda) {
+    if (h_lambda > STIFF_H_LAMBDA) {
+        c->nonstiff_run = 0;
+        return ++c->stiff_suspect >= STIFF_SUSPECT_STEPS;
+    }
+    if (c->stiff_suspect > 0 && ++c->nonstiff_run >= NONSTIFF_RUN_STEPS) c->stiff_suspect = c->nonstiff_run = 0;
+    return 0;
+}
+
+/* Dormand-Prince gave up on a stiff stretch: fmi2DoStep starts the step again with Rodas4. */
+#define GAVE_UP fmi2Discard
+
+static fmi2Status integrate_rosenbrock(instance *c, double t_stop, int *state_event);
+
+/* Dormand-Prince from the current time to t_stop, or to the first state event; Rodas4 from
+ * where it detects stiffness on. */
 static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_event) {
     int n = M->n_states, steps = 0, changed;
     double *x = c->x, t = c->time, h = c->step_size, err;
@@ -1678,22 +1765,90 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
             return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
         if (err <= 1.0) {
             double tb = last ? t_stop : t + h_try;
+            int stiff;
             if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
             if (changed) {
                 *state_event = 1;
-                return locate_state_event(c, 1, t, x, tb, c->xtmp);
+                return locate_state_event(c, STEP_DORMAND_PRINCE, t, x, tb, c->xtmp);
             }
             if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
+            stiff = stiffness_detected(c, ip3d_dp_stiffness(&c->integrator, x, h_try, c->xtmp));
             memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
             ip3d_dp_accept(&c->integrator);
             memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
             t = tb;
+            h = ip3d_dp_next_step(h, h_try, err, last);
+            if (stiff) {
+                c->method = METHOD_ROSENBROCK;
+                log_message(c, fmi2OK, "logEvents", "fmi2DoStep: stiffness detected at t = %.17g (%d Dormand-Prince "
+                            "steps at the border of its stability region): Rodas4 from here on", t, STIFF_SUSPECT_STEPS);
+                c->time = t;
+                c->step_size = h;
+                return t < t_stop ? integrate_rosenbrock(c, t_stop, state_event) : (c->time = t_stop, fmi2OK);
+            }
+        } else {
+            h = ip3d_dp_next_step(h, h_try, err, last);
         }
-        h = ip3d_dp_next_step(h, h_try, err, last);
-        if (h < STEP_MIN_RELATIVE * fmax(1.0, fabs(t)))
-            return fail(c, "fmi2DoStep: step size %g too small at t = %.17g (tolerance %g)", h, t, c->tolerance);
+        if (h < STEP_MIN_RELATIVE * fmax(1.0, fabs(t))) {
+            log_message(c, fmi2OK, "logEvents", "fmi2DoStep: Dormand-Prince's step size %g too small at t = %.17g "
+                        "(tolerance %g): the step again with Rodas4", h, t, c->tolerance);
+            return GAVE_UP;
+        }
+        if (++steps > MAX_STEPS_PER_DOSTEP) {
+            log_message(c, fmi2OK, "logEvents", "fmi2DoStep: more than %d Dormand-Prince steps in one communication "
+                        "step at t = %g: the step again with Rodas4", MAX_STEPS_PER_DOSTEP, t);
+            return GAVE_UP;
+        }
+    }
+    c->step_size = h;
+    c->time = t_stop;
+    return fmi2OK;
+}
+
+/* Rodas4 from the current time to t_stop, or to the first state event. */
+static fmi2Status integrate_rosenbrock(instance *c, double t_stop, int *state_event) {
+    ip3d_rosenbrock *r = &c->rosenbrock;
+    int n = M->n_states, steps = 0, changed, prepared = 0;
+    double *x = c->x, t = c->time, h = c->step_size, err;
+    if (eval_ode(c, t, x, r->f0)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
+    if (!all_finite(r->f0, n)) return fail(c, "fmi2DoStep: derivatives are not finite at t = %g", t);
+    if (!(h > 0)) { /* Hairer's estimate, which its fast decaying modes make tiny, at least ROS_START_FRACTION of the stretch */
+        memcpy(c->integrator.k[0], r->f0, sizeof(double) * (size_t)n);
+        h = fmax(ip3d_dp_starting_step(&c->integrator, c->tolerance, t, x, t_stop - t), ROS_START_FRACTION * (t_stop - t));
+    }
+    while (t < t_stop) {
+        double h_try = h;
+        int last = 0;
+        if (t + h_try >= t_stop - STOP_SNAP_RELATIVE * fabs(t_stop)) {
+            h_try = t_stop - t;
+            last = 1;
+        }
+        if (!prepared) {
+            if (ip3d_ros_prepare(r, t, x, h_try)) return fail(c, "fmi2DoStep: evaluation of the Jacobian failed at t = %g", t);
+            prepared = 1;
+        }
+        if (ip3d_ros_step(r, c->tolerance, t, x, h_try, c->xtmp, &err))
+            return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
+        if (err <= 1.0) {
+            double tb = last ? t_stop : t + h_try;
+            if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
+            if (changed) {
+                *state_event = 1;
+                return locate_state_event(c, STEP_ROSENBROCK, t, x, tb, c->xtmp);
+            }
+            if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
+            memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
+            memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
+            t = tb;
+            if (eval_ode(c, t, x, r->f0)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
+            prepared = 0;
+        }
+        h = ip3d_ros_next_step(h, h_try, err, last);
+        if (err > 1.0 && h < STEP_MIN_RELATIVE * fmax(1.0, fabs(t)))
+            return fail(c, "fmi2DoStep: step size %g too small at t = %.17g (tolerance %g, Rodas4)", h, t, c->tolerance);
         if (++steps > MAX_STEPS_PER_DOSTEP)
-            return fail(c, "fmi2DoStep: more than %d steps in one communication step at t = %g", MAX_STEPS_PER_DOSTEP, t);
+            return fail(c, "fmi2DoStep: more than %d steps in one communication step at t = %g (Rodas4)",
+                        MAX_STEPS_PER_DOSTEP, t);
     }
     c->step_size = h;
     c->time = t_stop;
@@ -1712,7 +1867,7 @@ static fmi2Status integrate_fixed(instance *c, double t_stop, double step, int *
         if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
         if (changed) {
             *state_event = 1;
-            return locate_state_event(c, 0, ta, x, tb, c->xtmp);
+            return locate_state_event(c, STEP_RK4, ta, x, tb, c->xtmp);
         }
         if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
         memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
@@ -1733,7 +1888,9 @@ static fmi2Status integrate(instance *c, double t_stop, int *state_event) {
         c->time = t_stop;
         return fmi2OK;
     }
-    return fixed_step > 0 ? integrate_fixed(c, t_stop, fixed_step, state_event) : integrate_adaptive(c, t_stop, state_event);
+    if (fixed_step > 0) return integrate_fixed(c, t_stop, fixed_step, state_event);
+    return c->method == METHOD_ROSENBROCK ? integrate_rosenbrock(c, t_stop, state_event)
+                                          : integrate_adaptive(c, t_stop, state_event);
 }
 
 /* One communication step with its events, from the current time to t_end. */
@@ -1743,7 +1900,8 @@ static fmi2Status advance(instance *c, double t_end) {
     while (c->time < t_end) {
         /* a time event within the window of t_end is taken at t_end */
         double t_stop = c->t_next < t_end - time_window(t_end) ? c->t_next : t_end;
-        if (integrate(c, t_stop, &state_event) != fmi2OK) return fmi2Error;
+        fmi2Status status = integrate(c, t_stop, &state_event);
+        if (status != fmi2OK) return status;
         if (state_event || time_event_due(c, c->time)) {
             if (++events > MAX_EVENTS_PER_DOSTEP)
                 return fail(c, "fmi2DoStep: more than %d events in one communication step at t = %.17g (chattering?)",
@@ -1781,6 +1939,13 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     c->time = currentCommunicationPoint;
     take_snapshot(c, c->rollback);
     status = advance(c, t_end);
+    if (status == GAVE_UP) { /* Dormand-Prince could not go on: the whole step again with Rodas4 */
+        restore_snapshot(c, c->rollback);
+        c->method = METHOD_ROSENBROCK;
+        c->step_size = 0.0;
+        status = advance(c, t_end);
+        if (status == GAVE_UP) status = fmi2Error; /* not returned by Rodas4: a safeguard */
+    }
     invalidate(c);
     if (status == fmi2OK && !(all_finite(c->x, M->n_states) && all_finite(c->d, M->n_discrete))) {
         fail(c, "fmi2DoStep: the states became non-finite in [%g, %g]", currentCommunicationPoint, t_end);

@@ -62,6 +62,24 @@ int ip3d_dp_step(ip3d_integrator *g, double rtol, double t, const double *x, dou
     return 0;
 }
 
+double ip3d_absolute_tolerance(const double *nominal, double rtol, int i) {
+    return rtol * ABS_TOL_FACTOR * (nominal ? nominal[i] : 1.0);
+}
+
+double ip3d_dp_stiffness(const ip3d_integrator *g, const double *x, double h, const double *out) {
+    int n = g->n, i, j;
+    double num = 0.0, den = 0.0;
+    for (i = 0; i < n; i++) {
+        double y6 = x[i], df, dy;
+        for (j = 0; j < DP_STAGES - 2; j++) y6 += h * DP_A[DP_STAGES - 2][j] * g->k[j][i];
+        df = g->k[DP_STAGES - 1][i] - g->k[DP_STAGES - 2][i];
+        dy = out[i] - y6;
+        num += df * df;
+        den += dy * dy;
+    }
+    return den > 0 && isfinite(num) ? h * sqrt(num / den) : 0.0;
+}
+
 void ip3d_dp_accept(ip3d_integrator *g) { memcpy(g->k[0], g->k[DP_STAGES - 1], sizeof(double) * (size_t)g->n); }
 
 double ip3d_dp_next_step(double h, double h_try, double err, int last) {

@@ -43,6 +43,16 @@ double ip3d_dp_next_step(double h, double h_try, double err, int last);
  * Wanner, Solving ODEs I, section II.4, for order 5. Uses k[1] and x_trial. */
 double ip3d_dp_starting_step(ip3d_integrator *g, double rtol, double t, const double *x, double span);
 
+/* The absolute tolerance of state i: ABS_TOL_FACTOR * rtol * nominal[i] (nominal NULL: 1). */
+double ip3d_absolute_tolerance(const double *nominal, double rtol, int i);
+
+/* After an accepted Dormand-Prince step of size h from x to out (the k still those of the
+ * step): h times an estimate of the Jacobian's spectral radius, |f(out) - f(y6)| / |out - y6|
+ * over the last two stages, both at t + h (Hairer, Norsett and Wanner, Solving ODEs I,
+ * section II.10, and Solving ODEs II, section IV.2): above about 3.3 the step is at the
+ * border of the method's stability region. 0 when the two points coincide. */
+double ip3d_dp_stiffness(const ip3d_integrator *g, const double *x, double h, const double *out);
+
 /* One classical Runge-Kutta 4 step of size h from (t, x) into out (k[0..3] as scratch).
  * Nonzero when an evaluation failed. */
 int ip3d_rk4_step(ip3d_integrator *g, double t, const double *x, double h, double *out);
