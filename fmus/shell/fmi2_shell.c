@@ -34,7 +34,12 @@
  * Co-Simulation integrator (the methods and their constants in integrators.c; this file
  * drives them through events and asserts). Dormand-Prince 5(4) with error control,
  * relative tolerance from fmi2SetupExperiment (else the model's default), absolute
- * tolerance ABS_TOL_FACTOR times the relative one. solver.fixed_step = h > 0 selects
+ * tolerance ABS_TOL_FACTOR times the relative one. Its stiffness test (STIFF_H_LAMBDA on
+ * STIFF_SUSPECT_STEPS steps) switches the instance to Rodas4 (rosenbrock.c) for the rest of
+ * its run, and so does a step size that collapses (STEP_MIN_RELATIVE) or MAX_STEPS_PER_DOSTEP
+ * steps: then the communication step is taken again from its start; the events are handled
+ * alike for both (a trial point of the bisection is a step of the method in use). The method
+ * and the test's counts are part of the FMU state. solver.fixed_step = h > 0 selects
  * classical Runge-Kutta 4 with
  * equal steps of at most about h: each stretch between events of length L takes
  * n = ceil(L/h - FIXED_STEP_SLACK) steps (at least one) of L/n. fmi2DoStep refuses (before
