@@ -205,9 +205,17 @@ def _compile(sources: Path, binary: Path, temporary: Path) -> None:
     binary.parent.mkdir(parents=True, exist_ok=True)
     shell = {name for name in codegen.SHELL_SOURCES if name.endswith(".c")}
     objects = [str(_shell_object(sources / name, sources, temporary)) for name in sorted(shell)]
+    generated = [p for p in sorted(sources.glob("*.c")) if p.name not in shell]
+    for large in [p for p in generated if p.stat().st_size > LARGE_SOURCE]:
+        # straight-line code of megabytes: cc -O2 took over 8 min on MSL's DifferenceAmplifier
+        # (2.9 MB), -O0 53 s, on the loaded 2-core VM; the same IEEE arithmetic either way
+        built = temporary / f"{large.stem}.o"
+        _run_compiler([c_compiler(), "-c", *LARGE_SOURCE_FLAGS, "-I", str(fmi_include()), "-I", str(sources),
+                       str(large), "-o", str(built)], temporary)
+        generated.remove(large)
+        objects.append(str(built))
     command = [c_compiler(), "-shared", *C_FLAGS, "-I", str(fmi_include()), "-I", str(sources),
-               *[str(p) for p in sorted(sources.glob("*.c")) if p.name not in shell], *objects,
-               "-o", str(binary), "-lm"]
+               *[str(p) for p in generated], *objects, "-o", str(binary), "-lm"]
     _run_compiler(command, temporary)
 
 
@@ -225,8 +233,10 @@ def _build_description(name: str, files: list[str]) -> str:
 """
 
 
-# Generated C above this size takes the compiler long enough to say so first [bytes].
+# Generated C above this size takes the compiler long enough to say so first [bytes], and is
+# compiled without optimization (LARGE_SOURCE_FLAGS).
 LARGE_SOURCE = 1_000_000
+LARGE_SOURCE_FLAGS = tuple("-O0" if flag == "-O2" else flag for flag in C_FLAGS)
 
 
 def build_fmu(spec: FmuSpec, package_dir: Path = PACKAGE_DIR, out_dir: Path = FMU_DIR,
