@@ -934,3 +934,47 @@ def test_a_non_stiff_model_stays_with_dormand_prince(built):
     simulate_fmu(str(built("BouncingBall")), fmi_type="CoSimulation", output_interval=0.01, logger=logger,
                  debug_logging=True)
     assert messages and not any("Rodas4" in m for m in messages), messages[-5:]
+
+
+def test_the_switch_to_rosenbrock_is_part_of_the_fmu_state(built):
+    # a state saved before the switch starts again with Dormand-Prince, one saved after it
+    # (serialized, into a fresh instance) goes on with Rodas4: both runs repeat bit for bit
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    path = built("StiffDecay")
+    description = read_model_description(str(path))
+    refs = [v.valueReference for v in description.modelVariables if v.name in ("x", "y")]
+    unzipped = extract(str(path))
+
+    def instance(name):
+        fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzipped,
+                        modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name)
+        fmu.instantiate()
+        fmu.setupExperiment(tolerance=1e-6, startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        return fmu
+
+    def steps(fmu, t, count, h=0.01):
+        values = []
+        for _ in range(count):
+            fmu.doStep(t, h)
+            t += h
+            values.append(tuple(fmu.getReal(refs)))
+        return values
+
+    fmu = instance("first")
+    at_start = fmu.getFMUstate()
+    before = steps(fmu, 0.0, 20)  # switches at about 1e-5 s
+    later = fmu.getFMUstate()
+    blob = fmu.serializeFMUstate(later)
+    after = steps(fmu, 0.2, 20)
+    fmu.setFMUstate(at_start)
+    assert steps(fmu, 0.0, 20) == before
+    other = instance("second")
+    other.setFMUstate(other.deSerializeFMUstate(blob))
+    assert steps(other, 0.2, 20) == after
+    for f in (fmu, other):
+        f.terminate()
+        f.freeInstance()
