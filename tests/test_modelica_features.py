@@ -978,3 +978,22 @@ def test_the_switch_to_rosenbrock_is_part_of_the_fmu_state(built):
     for f in (fmu, other):
         f.terminate()
         f.freeInstance()
+
+
+def test_a_collapsing_dormand_prince_step_is_taken_again_with_rosenbrock(built):
+    # with a = 1e20 Dormand-Prince's step would have to stay below 3e-20 s: its step size
+    # falls below 1e-14 at once, and the first communication step starts again with Rodas4
+    messages = []
+
+    def logger(env, instance, status, category, message):
+        messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else message)
+
+    result = simulate_fmu(str(built("StiffDecay")), fmi_type="CoSimulation", relative_tolerance=1e-9,
+                          output_interval=0.01, start_values={"a": 1e20}, output=["x", "y", "t_cross"],
+                          logger=logger, debug_logging=True)
+    t = result["time"]
+    again = [m for m in messages if "again with Rodas4" in m]
+    assert len(again) == 1 and "step size" in again[0] and not any("stiffness detected" in m for m in messages)
+    np.testing.assert_allclose(result["x"][t > 0], np.sin(t[t > 0]), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(result["y"], 1 - np.cos(t), rtol=0, atol=1e-6)
+    assert result["t_cross"][-1] == pytest.approx(np.pi / 6, abs=1e-7)
