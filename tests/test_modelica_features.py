@@ -999,3 +999,106 @@ def test_free_parameters_given_explicitly_are_calculated(built, fmi_type):
         assert result["x"][0] == pytest.approx(1.0, rel=1e-10)
         assert result["x"][-1] == pytest.approx(2 - (1 - np.exp(-r)) / r, rel=1e-6)
         assert result["z"][-1] == pytest.approx(np.exp(-2 * r), abs=1e-9)
+# ---- a stiff model: Co-Simulation switches from Dormand-Prince to Rodas4 ----------------------
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_stiff_model_switches_to_rosenbrock_and_keeps_its_events(built, fmi_type):
+    # x' = -a (x - sin t) + cos t with a = 1e6 beside y' = x: x = sin t + exp(-a t),
+    # y = 1 - cos t + (1 - exp(-a t)) / a, w = max(0, t - 2) (a time event at 2), and
+    # `when x > 0.5` fires where sin t rises past 0.5, at pi/6 (x fell below 0.5 at 0.69 us).
+    # Dormand-Prince would take about 1e6 steps at its stability border (h |lambda| = 3.3);
+    # its stiffness detection hands the run to Rodas4, which keeps the events as it had them.
+    messages = []
+
+    def logger(env, instance, status, category, message):
+        messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else message)
+
+    result = simulate_fmu(str(built("StiffDecay")), fmi_type=fmi_type, relative_tolerance=1e-9, output_interval=0.01,
+                          output=["x", "y", "w", "t_cross"], logger=logger, debug_logging=fmi_type == "CoSimulation")
+    t, a = result["time"], 1e6
+    # where x falls past 0.5 (0.69 us) it moves at 5e5 per second: 2e-12 s of event location is 1e-6
+    resolved = (t == 0) | (t > 1e-5)
+    np.testing.assert_allclose(result["x"][resolved], (np.sin(t) + np.exp(-a * t))[resolved], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(result["y"], 1 - np.cos(t) + (1 - np.exp(-a * t)) / a, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(result["w"], np.maximum(0.0, t - 2), rtol=0, atol=1e-9)
+    assert result["t_cross"][-1] == pytest.approx(np.pi / 6, abs=1e-7)
+    assert np.all(result["t_cross"][t < np.pi / 6 - 1e-9] == -1)
+    if fmi_type == "CoSimulation":
+        switched = [m for m in messages if "stiffness detected" in m]
+        assert len(switched) == 1 and "Rodas4 from here on" in switched[0], messages[-5:]
+        assert float(switched[0].split("t = ")[1].split()[0]) < 1e-3  # right after the fast transient
+
+
+def test_a_non_stiff_model_stays_with_dormand_prince(built):
+    # the bouncing ball's trajectory is the test above's; here: no switch in its log
+    messages = []
+
+    def logger(env, instance, status, category, message):
+        messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else message)
+
+    simulate_fmu(str(built("BouncingBall")), fmi_type="CoSimulation", output_interval=0.01, logger=logger,
+                 debug_logging=True)
+    assert messages and not any("Rodas4" in m for m in messages), messages[-5:]
+
+
+def test_the_switch_to_rosenbrock_is_part_of_the_fmu_state(built):
+    # a state saved before the switch starts again with Dormand-Prince, one saved after it
+    # (serialized, into a fresh instance) goes on with Rodas4: both runs repeat bit for bit
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    path = built("StiffDecay")
+    description = read_model_description(str(path))
+    refs = [v.valueReference for v in description.modelVariables if v.name in ("x", "y")]
+    unzipped = extract(str(path))
+
+    def instance(name):
+        fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzipped,
+                        modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name)
+        fmu.instantiate()
+        fmu.setupExperiment(tolerance=1e-6, startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        return fmu
+
+    def steps(fmu, t, count, h=0.01):
+        values = []
+        for _ in range(count):
+            fmu.doStep(t, h)
+            t += h
+            values.append(tuple(fmu.getReal(refs)))
+        return values
+
+    fmu = instance("first")
+    at_start = fmu.getFMUstate()
+    before = steps(fmu, 0.0, 20)  # switches at about 1e-5 s
+    later = fmu.getFMUstate()
+    blob = fmu.serializeFMUstate(later)
+    after = steps(fmu, 0.2, 20)
+    fmu.setFMUstate(at_start)
+    assert steps(fmu, 0.0, 20) == before
+    other = instance("second")
+    other.setFMUstate(other.deSerializeFMUstate(blob))
+    assert steps(other, 0.2, 20) == after
+    for f in (fmu, other):
+        f.terminate()
+        f.freeInstance()
+
+
+def test_a_collapsing_dormand_prince_step_is_taken_again_with_rosenbrock(built):
+    # with a = 1e20 Dormand-Prince's step would have to stay below 3e-20 s: its step size
+    # falls below 1e-14 at once, and the first communication step starts again with Rodas4
+    messages = []
+
+    def logger(env, instance, status, category, message):
+        messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else message)
+
+    result = simulate_fmu(str(built("StiffDecay")), fmi_type="CoSimulation", relative_tolerance=1e-9,
+                          output_interval=0.01, start_values={"a": 1e20}, output=["x", "y", "t_cross"],
+                          logger=logger, debug_logging=True)
+    t = result["time"]
+    again = [m for m in messages if "again with Rodas4" in m]
+    assert len(again) == 1 and "step size" in again[0] and not any("stiffness detected" in m for m in messages)
+    np.testing.assert_allclose(result["x"][t > 0], np.sin(t[t > 0]), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(result["y"], 1 - np.cos(t), rtol=0, atol=1e-6)
+    assert result["t_cross"][-1] == pytest.approx(np.pi / 6, abs=1e-7)
