@@ -308,7 +308,7 @@ def merge_aliased_states(flat: FlatModel, evaluate=None) -> FlatModel:
     members: dict[str, list[str]] = {}
     for name in candidates:
         members.setdefault(find(name)[0], []).append(name)
-    rewrite, starts = {}, {}
+    rewrite = {}
     variables = dict(flat.variables)
     constant_roots = {}
     for name, (value, equation) in constants.items():

@@ -96,7 +96,6 @@ def model_description(model: SymbolicModel, model_identifier: str, guid: str, ex
     # the asserts are checked at fmi2CompletedIntegratorStep
     me = ET.SubElement(root, "ModelExchange", {**common, "completedIntegratorStepNotNeeded":
                                                "false" if model.assert_messages else "true"})
-    hybrid = model.discrete.numel() > 0
     cs = ET.SubElement(root, "CoSimulation", {**common, "canHandleVariableCommunicationStepSize": "true",
                                              "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
                                              "canRunAsynchronuously": "false"})

@@ -6,7 +6,6 @@ structurally singular model that no differentiation mends)."""
 from __future__ import annotations
 
 import functools
-import re
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,6 @@ from fmpy.fmi2 import FMU2Slave
 from scipy.linalg import expm
 
 from ip3d.fmus.build import BuildError, build_class
-from ip3d.fmus.frontend import ModelicaError
 from tests.conftest import one_model_package, recording_callbacks
 
 FEATURES = Path(__file__).parent / "modelica" / "Features"
