@@ -209,11 +209,33 @@ def _run_one(request: dict) -> dict:
     return {"time": result["time"].tolist(), **{s: result[s].tolist() for s in request["signals"]}}
 
 
+_LIBRARY_PARSED = False  # this process's front end has parsed MSL (see _parse_library_first)
+WARM_UP_CLASS = "Modelica.Blocks.Sources.Constant"  # small: its flatten is the library's parse
+
+
+def _parse_library_first() -> None:
+    """Let this process's front end parse MSL before an example's build clock starts.
+
+    rumoca parses the library on its first load (45-90 s on a quiet machine, over 150 s under
+    load): counted in the first example's build, it refused a small example as too slow."""
+    global _LIBRARY_PARSED
+    from ip3d.fmus import frontend
+
+    if not _LIBRARY_PARSED:
+        try:
+            frontend.flatten(MSL_DIR / "Modelica", WARM_UP_CLASS, libraries=_libraries())
+        except frontend.ModelicaError:
+            pass  # the example's own build says what is wrong with the library
+        _LIBRARY_PARSED = True
+
+
 def check_example(example: Example, out_dir: Path) -> Outcome:
     """Build, run (CS and ME) and compare one example."""
+    global _LIBRARY_PARSED
     from ip3d.fmus import build, frontend, libraries
 
     outcome = Outcome(example.model, example.sublibrary, "refused")
+    _parse_library_first()
     started = time.perf_counter()
     previous = signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, BUILD_TIMEOUT)
@@ -225,6 +247,7 @@ def check_example(example: Example, out_dir: Path) -> Outcome:
         # the front end's worker may be mid-reply and the C compiler was killed with the build:
         # the next example starts a new front end (it parses MSL again)
         frontend.stop_workers()
+        _LIBRARY_PARSED = False
         outcome.stage = "back end"
         outcome.reason = (f"the build took more than {BUILD_TIMEOUT:.0f} s (the back end's symbolic work or the C "
                           f"compiler on its code grew beyond bounds)")

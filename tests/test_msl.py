@@ -226,6 +226,7 @@ def test_a_build_beyond_the_time_limit_is_refused_and_named(tmp_path, monkeypatc
         time.sleep(60)
 
     monkeypatch.setattr(msl_check, "BUILD_TIMEOUT", 0.2)
+    monkeypatch.setattr(msl_check, "_LIBRARY_PARSED", True)
     monkeypatch.setattr(build, "build_class", slow_build)
     (example,) = [e for e in msl_check.examples() if e.model == "Modelica.Mechanics.Rotational.Examples.First"]
     started = time.monotonic()
@@ -233,6 +234,33 @@ def test_a_build_beyond_the_time_limit_is_refused_and_named(tmp_path, monkeypatc
     assert time.monotonic() - started < 30
     assert (outcome.status, outcome.stage) == ("refused", "back end")
     assert outcome.reason.startswith("the build took more than 0 s"), outcome.reason
+
+
+def test_the_library_parse_is_not_counted_in_the_first_build(tmp_path, monkeypatch):
+    """rumoca parses MSL on its first load (over 150 s on a loaded machine): the check has it
+    parsed before the first example's clock starts, so a quick build is not refused as slow."""
+    import time
+
+    from ip3d.fmus import build, frontend
+
+    parsed = []
+
+    def slow_first_parse(package_dir, model, **kwargs):
+        time.sleep(1.0)
+        parsed.append(model)
+
+    def quick_build(*args, **kwargs):
+        raise build.BuildError("a quick refusal")
+
+    monkeypatch.setattr(msl_check, "BUILD_TIMEOUT", 0.5)
+    monkeypatch.setattr(msl_check, "_LIBRARY_PARSED", False)
+    monkeypatch.setattr(frontend, "flatten", slow_first_parse)
+    monkeypatch.setattr(build, "build_class", quick_build)
+    (example,) = [e for e in msl_check.examples() if e.model == "Modelica.Mechanics.Rotational.Examples.First"]
+    first = msl_check.check_example(example, tmp_path)
+    second = msl_check.check_example(example, tmp_path)
+    assert parsed == [msl_check.WARM_UP_CLASS]  # once per process
+    assert first.reason == second.reason == "a quick refusal", first.reason
 
 
 def test_a_build_timeout_that_is_not_positive_is_refused(capsys):
