@@ -178,13 +178,83 @@ class _Reader:
                 return ("ref", base[1], subs)
             self.fail("subscripts of an expression (other than a variable) are not supported", span)
         if kind == "ArrayComprehension":
-            self.fail("array comprehensions ({e for i in ...}) are not supported", span)
+            return self.comprehension(body, span)
         if kind == "FieldAccess":
             access = self.field_access(body)
             if access is None:
                 self.fail(f"record field access (.{body.get('field')}) is not supported", span)
             return access
         self.fail(f"expression of kind {kind!r} is not supported", span)
+
+    def comprehension(self, body, span):
+        """``{e for i in a:b}`` (MLS 10.4.2.1) as the array of ``e`` at each ``i``, the range's
+        bounds known at build time (literals, constants, structural parameters, sizes)."""
+        indices = body.get("indices") or []
+        if len(indices) != 1 or body.get("filter") is not None:
+            self.fail("array comprehensions with several indices or a filter are not supported", span)
+        index = indices[0]
+        range_kind, range_body = _tag(index.get("range"))
+        if range_kind != "Range":
+            self.fail("an array comprehension over anything but a range a:b or a:s:b is not supported", span)
+        bounds = [self.build_time_integer(range_body.get(key)) if range_body.get(key) is not None else 1
+                  for key in ("start", "step", "end")]
+        if any(b is None for b in bounds) or bounds[1] == 0:
+            self.fail("the range of an array comprehension must be known at build time (integer literals, "
+                      "constants, structural parameters, sizes)", span)
+        start, step, stop = bounds
+        outer = dict(self.binders)
+        items = []
+        try:
+            for value in range(start, stop + (1 if step > 0 else -1), step):
+                self.binders = {**outer, index["name"]: value}
+                items.append(self.expr(body["expr"]))
+        finally:
+            self.binders = outer
+        return ("array", tuple(items))
+
+    def build_time_integer(self, node, depth=0) -> int | None:
+        """The integer an IR expression is at build time, or None: integer literals, a for
+        loop's index, constants and structural parameters by their bindings, ``size(a, k)``
+        of an array of known dimensions, ``+ - *`` of those."""
+        if depth > 50:
+            return None
+        kind, body = _tag(node)
+        if kind == "Literal":
+            value_kind, value = _tag(body["value"])
+            if value_kind in ("Integer", "Real") and float(value).is_integer():
+                return int(value)
+            return None
+        if kind == "VarRef":
+            name = body["name"]["name"]
+            if body.get("subscripts"):
+                return None
+            if name in self.binders:
+                return self.binders[name]
+            variable = self.source.ir["variables"].get(name)
+            if variable is None or variable.get("dims"):
+                return None
+            variability, _ = _tag(variable.get("variability", "Empty"))
+            if not (variability == "Constant" or (variability == "Parameter" and name in self.source.structural)):
+                return None
+            binding = variable.get("binding")
+            return None if binding is None else self.build_time_integer(binding, depth + 1)
+        if kind == "BuiltinCall" and body.get("function") == "Size" and len(body.get("args") or []) == 2:
+            array_kind, array = _tag(body["args"][0])
+            axis = self.build_time_integer(body["args"][1], depth + 1)
+            if array_kind != "VarRef" or array.get("subscripts") or axis is None:
+                return None
+            variable = self.source.ir["variables"].get(array["name"]["name"])
+            dims = (variable or {}).get("dims") or []
+            return int(dims[axis - 1]) if 1 <= axis <= len(dims) else None
+        if kind == "Binary" and body.get("op") in ("Add", "Sub", "Mul"):
+            a, b = self.build_time_integer(body["lhs"], depth + 1), self.build_time_integer(body["rhs"], depth + 1)
+            if a is None or b is None:
+                return None
+            return a + b if body["op"] == "Add" else a - b if body["op"] == "Sub" else a * b
+        if kind == "Unary" and body.get("op") == "Minus":
+            value = self.build_time_integer(body["rhs"], depth + 1)
+            return None if value is None else -value
+        return None
 
     def field_access(self, body):
         """``a[k].f`` of an array of components, the index constant once a for loop's is
