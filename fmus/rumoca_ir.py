@@ -13,8 +13,10 @@ import math
 
 from ip3d.fmus.flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
                    WhenClause, referenced_names)
+from ip3d.fmus.algorithms import read_algorithm
 from ip3d.fmus.connectors import connector_refusal, equation_origin
 from ip3d.fmus.frontend import FlatSource
+from ip3d.fmus.tables import TABLE_FUNCTIONS, TableObjects
 
 __all__ = ["read_flat_ir"]
 
@@ -72,6 +74,8 @@ class _Reader:
         ordinals = source.ir.get("enum_literal_ordinals", {})
         self.enum_literals: dict[str, int] = {k: v for k, v in ordinals.items() if "'" not in k}
         self.binders: dict[str, int] = {}  # for-equation indices while a template is read
+        self.tables = TableObjects(self)  # MSL's CombiTimeTable objects (fmus/tables.py)
+        self.initial_checks: list[Assertion] = []  # calls of an initial algorithm for their asserts
 
     # -- locations ---------------------------------------------------------------------------
     def locate(self, span):
@@ -116,6 +120,11 @@ class _Reader:
             if name in self.enum_literals:
                 type_name = name.rsplit(".", 1)[0]
                 return ("enum", type_name, self.enum_literals[name])
+            if not subs and name in self.source.structural and \
+                    (self.source.ir.get("variable_type_names") or {}).get(name) == "Integer":
+                value = self.build_time_integer(node)  # a structural size (nout): its value
+                if value is not None:
+                    return ("num", float(value))
             return ("ref", name, subs)
         if kind == "Binary":
             op = _BINARY.get(body["op"])
@@ -138,6 +147,8 @@ class _Reader:
             return ("call", name, tuple(self.expr(a) for a in body["args"]))
         if kind == "FunctionCall":
             name = body["name"]["name"]
+            if name in TABLE_FUNCTIONS:
+                return self.tables.call(name, tuple(self.expr(a) for a in body["args"]), span)
             if body.get("is_constructor"):
                 self.fail(f"record constructor {name}() is not supported", span)
             return ("fcall", name, tuple(self.expr(a) for a in body["args"]))
@@ -145,9 +156,11 @@ class _Reader:
             # a condition that a for loop's index makes constant picks its branch, and the
             # branches not taken are not read (StateGraph's `if i == 1 then ... else port[i-1]`)
             branches = []
-            for condition, value in body["branches"]:
-                condition = self.expr(condition)
+            for raw, value in body["branches"]:
+                condition = self.expr(raw)
                 truth = _constant_truth(condition)
+                if truth is None:  # a comparison of sizes and structural Integers (n > 0)
+                    truth = self.build_time_truth(raw)
                 if truth is False:
                     continue
                 if truth is True and not branches:
@@ -212,6 +225,16 @@ class _Reader:
             self.binders = outer
         return ("array", tuple(items))
 
+    def build_time_truth(self, node) -> bool | None:
+        """True or False for a comparison of build-time integers (:meth:`build_time_integer`)."""
+        kind, body = _tag(node)
+        ops = {"Lt": int.__lt__, "Le": int.__le__, "Gt": int.__gt__, "Ge": int.__ge__, "Eq": int.__eq__,
+               "Neq": int.__ne__}
+        if kind != "Binary" or body.get("op") not in ops:
+            return None
+        a, b = self.build_time_integer(body["lhs"]), self.build_time_integer(body["rhs"])
+        return None if a is None or b is None else ops[body["op"]](a, b)
+
     def build_time_integer(self, node, depth=0) -> int | None:
         """The integer an IR expression is at build time, or None: integer literals, a for
         loop's index, constants and structural parameters by their bindings, ``size(a, k)``
@@ -246,6 +269,17 @@ class _Reader:
             variable = self.source.ir["variables"].get(array["name"]["name"])
             dims = (variable or {}).get("dims") or []
             return int(dims[axis - 1]) if 1 <= axis <= len(dims) else None
+        if kind == "BuiltinCall" and body.get("function") in ("Max", "Min") and body.get("args"):
+            items, stack = [], list(body["args"])
+            while stack:  # max(a, b), max({a, b}), max([a; b])
+                item_kind, item = _tag(stack.pop(0))
+                if item_kind == "Array":
+                    stack = list(item["elements"]) + stack
+                else:
+                    items.append(self.build_time_integer({item_kind: item}, depth + 1))
+            if not items or any(i is None for i in items):
+                return None
+            return max(items) if body["function"] == "Max" else min(items)
         if kind == "Binary" and body.get("op") in ("Add", "Sub", "Mul"):
             a, b = self.build_time_integer(body["lhs"], depth + 1), self.build_time_integer(body["rhs"], depth + 1)
             if a is None or b is None:
@@ -385,6 +419,16 @@ class _Reader:
             kind, body = _tag(item)
             span = body.get("span") or (body.get("comp") or {}).get("span") if isinstance(body, dict) else None
             self.enter(span or section.get("span"))
+            if kind == "FunctionCall" and not body.get("outputs"):
+                # a call for its asserts (BooleanTable's isValidTable(table)): they are checked
+                # with the model's asserts (fmus/symbolic.py), a superset of the initialization
+                name = body["comp"]["name"]
+                function = (self.source.ir.get("functions") or {}).get(name) or {}
+                if function.get("outputs"):
+                    self.fail(f"the initial algorithm calls {name} and drops its results: not supported", span)
+                call = ("fcall", name, tuple(self.expr(a) for a in body.get("args") or []))
+                self.initial_checks.append(Assertion(("checks", call), "", "error", self.where, self.text))
+                continue
             if kind != "Assignment":
                 self.fail(f"'{kind}' in an initial algorithm is not supported (only assignments, each variable "
                           f"once); write it as initial equations", span)
@@ -583,7 +627,31 @@ def _integer_value(expr) -> int | None:
     return int(value) if float(value).is_integer() else None
 
 
-def _unused_strings(ir: dict) -> set[str]:
+def _called_functions(ir: dict, skipped_variables: set[str]) -> set[str]:
+    """The functions the IR calls, outside the skipped variables (table objects, whose
+    constructor reads Strings) and the table functions, and those these functions call."""
+    functions = ir.get("functions") or {}
+    called, stack = set(), [value for key, value in ir.items() if key not in ("variables", "functions")]
+    stack.extend(body for name, body in ir["variables"].items() if name not in skipped_variables)
+    while stack:
+        node = stack.pop()
+        if isinstance(node, dict):
+            for key in ("FunctionCall",):
+                call = node.get(key)
+                if isinstance(call, dict):
+                    name = (call.get("name") or {}).get("name") if isinstance(call.get("name"), dict) else \
+                        (call.get("comp") or {}).get("name")
+                    if isinstance(name, str) and name not in called and name not in TABLE_FUNCTIONS:
+                        called.add(name)
+                        if name in functions:
+                            stack.append(functions[name])
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return called
+
+
+def _unused_strings(ir: dict, skipped_variables: set[str] = frozenset()) -> set[str]:
     """The String variables nothing refers to (MSL's signal names for FMU export, a
     table's file name that no table reads): they are left out of the FMU. A String that an
     equation, a function call or another variable uses stays, and is refused."""
@@ -592,7 +660,8 @@ def _unused_strings(ir: dict) -> set[str]:
     if not strings:
         return set()
     used, stack = set(), [value for key, value in ir.items() if key != "variables"]
-    stack.extend(body for name, body in ir["variables"].items() if name not in strings)
+    stack.extend(body for name, body in ir["variables"].items()
+                 if name not in strings and name not in skipped_variables)
     while stack:
         node = stack.pop()
         if isinstance(node, dict):
@@ -619,8 +688,7 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     unknown = sorted(set(ir) - _KNOWN_KEYS)
     if unknown:
         reader.fail(f"rumoca's flat IR has sections this back end does not know: {', '.join(unknown)}")
-    for key, what in (("algorithms", "algorithm sections"),
-                      ("branches", "overconstrained connectors"),
+    for key, what in (("branches", "overconstrained connectors"),
                       ("initial_assert_equations", "asserts in initial equations")):
         if ir.get(key):
             first = ir[key][0] if isinstance(ir[key], list) else None
@@ -655,9 +723,10 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     enum_types.update({full: full for full in enumerations})  # MSL's types come by their full names
 
     variables = {}
-    unused_strings = _unused_strings(ir)
+    tables = reader.tables.names  # table objects: their functions are expressions (fmus/tables.py)
+    unused_strings = _unused_strings(ir, tables)
     for name, body in ir["variables"].items():
-        if name not in unused_strings:
+        if name not in unused_strings and name not in tables:
             variables[name] = reader.variable(name, body, enum_types)
     equations = reader.for_equations(ir["equations"], ir.get("structured_equations"))
     initial = reader.for_equations(ir.get("initial_equations", []), ir.get("initial_structured_equations"))
@@ -686,7 +755,31 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
             if level is None:
                 reader.fail("the level of an assert must be AssertionLevel.warning or .error")
         assertions.append(Assertion(reader.expr(entry["condition"]), message[1], level, reader.where, reader.text))
-    functions = {name: reader.function(name, body) for name, body in (ir.get("functions") or {}).items()}
+    # algorithm sections of the model: the equations, when clauses and asserts they mean
+    when_targets = {s.args[0][1] for clause in whens for _, body in clause.branches for s in body
+                    if s.kind == "assign"}
+    for section in ir.get("algorithms") or []:
+        more_equations, more_whens, more_assertions = read_algorithm(reader, variables, section)
+        for clause in more_whens:
+            for _, body in clause.branches:
+                for statement in body:
+                    if statement.args[0][1] in when_targets:
+                        raise FlatModelError(f"{statement.args[0][1]} is assigned by a when-statement of an "
+                                             f"algorithm and by a when clause elsewhere", statement.location,
+                                             statement.text)
+        when_targets |= {s.args[0][1] for clause in more_whens for _, body in clause.branches for s in body}
+        equations.extend(more_equations)
+        whens.extend(more_whens)
+        assertions.extend(more_assertions)
+    called = _called_functions(ir, tables) if tables else None
+    functions = {name: reader.function(name, body) for name, body in (ir.get("functions") or {}).items()
+                 if called is None or name in called}
+    for name in reader.tables.tables:
+        condition, span = reader.tables.time_order(name)
+        reader.enter(span)
+        assertions.append(Assertion(condition, f"the time points of the table of {name} must not decrease",
+                                    "error", reader.where, reader.text))
     initial_algorithms = [reader.initial_algorithm(section) for section in ir.get("initial_algorithms") or []]
+    assertions.extend(reader.initial_checks)
     return FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,
                      assertions, functions, enumerations, class_location, initial_algorithms)

@@ -1348,6 +1348,11 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     try:
         for assertion in flat.assertions:
             evaluator.location, evaluator.text = assertion.location, assertion.text
+            if assertion.condition[0] == "checks":  # a function called for its asserts alone
+                _, (_, name, args) = assertion.condition
+                if evaluator.function_call(name, args):
+                    _fail_at(assertion, f"{name}() is called for its asserts but has results")
+                continue
             condition = evaluator(assertion.condition)
             if not condition.is_scalar():
                 _fail_at(assertion, "the condition of an assert must be a scalar Boolean")
