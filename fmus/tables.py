@@ -77,6 +77,18 @@ class TableObjects:
         if kind == "array":
             items = [self.constant(e, depth + 1) for e in expr[1]]
             return None if any(i is None for i in items) else items
+        if kind == "range":
+            start, step, stop = (self.constant(e, depth + 1) for e in expr[1:])
+            if not all(isinstance(v, float) and v.is_integer() for v in (start, step, stop)) or step == 0:
+                return None
+            return [float(v) for v in range(int(start), int(stop) + (1 if step > 0 else -1), int(step))]
+        if kind == "call" and expr[1] == "size" and len(expr[2]) == 2 and expr[2][0][0] == "ref" \
+                and not expr[2][0][2]:
+            dims = (self.ir["variables"].get(expr[2][0][1]) or {}).get("dims") or []
+            axis = self.constant(expr[2][1], depth + 1)
+            if isinstance(axis, float) and axis.is_integer() and 1 <= axis <= len(dims):
+                return float(dims[int(axis) - 1])
+            return None
         if kind == "not":
             value = self.constant(expr[1], depth + 1)
             return None if not isinstance(value, bool) else not value

@@ -554,6 +554,44 @@ def test_an_initial_algorithm_sets_the_discrete_state_at_the_start(built, fmi_ty
     assert result["count"][-1] == 4 and abs(result["T_start"][-1] - 1.65) < 1e-6
 
 
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_algorithm_sections_assign_in_order_and_the_later_when_wins(built, fmi_type):
+    """y from an if-statement is 2 min(t, 1); on is set at 0.5 s and 2.5 s and reset at 1.5 s
+    and 2.5 s by two when-statements of one section: at 2.5 s both fire and the later one (the
+    set) wins; n counts the sets; seen := n, read before the section assigns n, is pre(n),
+    which the event iteration brings to n."""
+    result = run(built("AlgorithmSection"), fmi_type, stop_time=3.0, output_interval=0.05,
+                 output=["x", "y", "on", "n", "seen"])
+    t = result["time"]
+    assert np.abs(result["y"] - 2 * np.minimum(t, 1)).max() < 1e-8
+    away = np.min(np.abs(t[:, None] - np.array([0.5, 1.5, 2.5])), axis=1) > 1e-6
+    expected_on = ((t >= 0.5) & (t < 1.5)) | (t >= 2.5)
+    expected_n = (t >= 0.5).astype(int) + (t >= 2.5)
+    assert (result["on"][away] == expected_on[away]).all()
+    assert (result["n"][away] == expected_n[away]).all()
+    assert (result["seen"] == result["n"]).all()
+    assert result["on"][-1] and result["n"][-1] == 2
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_array_comprehensions_and_an_initial_check(built, fmi_type):
+    """{i^2 for i in 1:4} are the rates of x; {mod(i + 1, 2.0) for i in 1:4} sums to 2 and
+    {2k for k in 5:-2:1} to 18; the function called in the initial algorithm asserts that its
+    argument increases: setting times[2] = 5 stops the initialization with its message."""
+    path = built("Comprehension")
+    result = run(path, fmi_type, stop_time=1.0, output_interval=0.5, output=["x[1]", "x[2]", "x[3]", "x[4]", "z"])
+    got, _ = final_arrays(result)
+    np.testing.assert_allclose(got("x", 4), [1, 4, 9, 16], rtol=1e-9)
+    assert abs(result["z"][-1] - 20) < 1e-9
+    messages = []
+    with pytest.raises(Exception):
+        run(path, fmi_type, stop_time=1.0, start_values={"times[2]": 5.0},
+            logger=lambda *args: messages.append(args[-1]))
+    text = [m.decode() if isinstance(m, bytes) else str(m) for m in messages]
+    assert any("assert failed at t = 0" in m and "the time points must increase" in m and "Comprehension.mo:7" in m
+               for m in text), text
+
+
 def test_array_of_components_with_declaration_equations(built):
     result = run(built("Masses"), "CoSimulation", stop_time=2.0, output_interval=0.5)
     for name, k in (("x1", 1.0), ("x2", 4.0)):
