@@ -779,6 +779,10 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
         reader.enter(span)
         assertions.append(Assertion(condition, f"the time points of the table of {name} must not decrease",
                                     "error", reader.where, reader.text))
+        fixed = reader.tables.fixed_columns(name)
+        if fixed is not None:
+            assertions.append(Assertion(fixed[0], f"the columns of the table {name} cannot be changed from the "
+                                        f"value it was built with", "error", reader.where, reader.text))
     initial_algorithms = [reader.initial_algorithm(section) for section in ir.get("initial_algorithms") or []]
     assertions.extend(reader.initial_checks)
     return FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,

@@ -715,6 +715,20 @@ class _Evaluator:
             elif kind == "if":
                 branches, otherwise = statement[1], statement[2]
                 chosen_all = [self.in_function(env, condition) for condition, _ in branches]
+                # conditions known when the function is called (if n > 0, n a size): only the
+                # branch they choose runs
+                decided = None
+                for k, chosen in enumerate(chosen_all):
+                    if not chosen.is_scalar() or ca.symvar(chosen):
+                        break
+                    if float(ca.evalf(chosen)) != 0:
+                        decided = branches[k][1]
+                        break
+                else:
+                    decided = otherwise
+                if decided is not None:
+                    env = self.run(decided, env, name, guard)
+                    continue
 
                 def within(k):  # branch k runs when its condition holds and no earlier one does
                     parts = ([] if guard is None else [guard]) + [ca.logic_not(c) for c in chosen_all[:k]]

@@ -53,7 +53,7 @@ class TableObjects:
         self.tables: dict[str, dict] = {}
 
     # -- build-time values ---------------------------------------------------------------------
-    def constant(self, expr, depth=0):
+    def constant(self, expr, depth=0, loose=False):
         """The value of a flat expression known at build time (literals, enumeration literals,
         constants and structural parameters by their bindings, if, comparisons, and/or/not,
         arrays), else None."""
@@ -70,46 +70,46 @@ class TableObjects:
                 return None
             variability, _ = _tag(body.get("variability", "Empty"))
             if not (variability == "Constant" or (variability == "Parameter"
-                                                  and expr[1] in self.reader.source.structural)):
+                                                  and (loose or expr[1] in self.reader.source.structural))):
                 return None
             binding = body.get("binding")
-            return None if binding is None else self.constant(self.reader.expr(binding), depth + 1)
+            return None if binding is None else self.constant(self.reader.expr(binding), depth + 1, loose)
         if kind == "array":
-            items = [self.constant(e, depth + 1) for e in expr[1]]
+            items = [self.constant(e, depth + 1, loose) for e in expr[1]]
             return None if any(i is None for i in items) else items
         if kind == "range":
-            start, step, stop = (self.constant(e, depth + 1) for e in expr[1:])
+            start, step, stop = (self.constant(e, depth + 1, loose) for e in expr[1:])
             if not all(isinstance(v, float) and v.is_integer() for v in (start, step, stop)) or step == 0:
                 return None
             return [float(v) for v in range(int(start), int(stop) + (1 if step > 0 else -1), int(step))]
         if kind == "call" and expr[1] == "size" and len(expr[2]) == 2 and expr[2][0][0] == "ref" \
                 and not expr[2][0][2]:
             dims = (self.ir["variables"].get(expr[2][0][1]) or {}).get("dims") or []
-            axis = self.constant(expr[2][1], depth + 1)
+            axis = self.constant(expr[2][1], depth + 1, loose)
             if isinstance(axis, float) and axis.is_integer() and 1 <= axis <= len(dims):
                 return float(dims[int(axis) - 1])
             return None
         if kind == "not":
-            value = self.constant(expr[1], depth + 1)
+            value = self.constant(expr[1], depth + 1, loose)
             return None if not isinstance(value, bool) else not value
         if kind == "if":
             for condition, value in expr[1]:
-                truth = self.constant(condition, depth + 1)
+                truth = self.constant(condition, depth + 1, loose)
                 if not isinstance(truth, bool):
                     return None
                 if truth:
-                    return self.constant(value, depth + 1)
-            return self.constant(expr[2], depth + 1)
+                    return self.constant(value, depth + 1, loose)
+            return self.constant(expr[2], depth + 1, loose)
         if kind == "bin" and expr[1] in ("and", "or"):
-            first = self.constant(expr[2], depth + 1)
+            first = self.constant(expr[2], depth + 1, loose)
             if not isinstance(first, bool):
                 return None
             if first == (expr[1] == "or"):
                 return first
-            second = self.constant(expr[3], depth + 1)
+            second = self.constant(expr[3], depth + 1, loose)
             return second if isinstance(second, bool) else None
         if kind == "bin" and expr[1] in ("==", "<>"):
-            a, b = self.constant(expr[2], depth + 1), self.constant(expr[3], depth + 1)
+            a, b = self.constant(expr[2], depth + 1, loose), self.constant(expr[3], depth + 1, loose)
             if a is None or b is None:
                 return None
             return (a == b) == (expr[1] == "==")
@@ -133,6 +133,12 @@ class TableObjects:
             reader.fail(f"the table of {name} is read from a file (tableOnFile = true): not supported; give it "
                         f"as the parameter table", location)
         columns = self.constant(args[4])
+        fixed_columns = None
+        if columns is None and args[4][0] == "ref" and not args[4][2]:
+            # a settable columns parameter (CombiTimeTable's default 2:size(table, 2)): its
+            # default, with an assert that it keeps it
+            columns = self.constant(args[4], loose=True)
+            fixed_columns = args[4][1]
         smoothness, extrapolation, events = (self.constant(args[k]) for k in (5, 6, 8))
         def enum_name(value):
             if not (isinstance(value, tuple) and value[0] == "enum"):
@@ -160,7 +166,7 @@ class TableObjects:
         if any(not 2 <= c <= dims[1] for c in columns):
             reader.fail(f"a column of the table {name} is outside its {dims[1]} columns", location)
         table = {"matrix": matrix[1], "rows": int(dims[0]), "columns": [int(c) for c in columns],
-                 "start": args[3], "shift": args[7], "location": location}
+                 "start": args[3], "shift": args[7], "location": location, "fixed_columns": fixed_columns}
         self.tables[name] = table
         return table
 
@@ -221,4 +227,16 @@ class TableObjects:
         for k in range(1, rows):
             condition = ("bin", "and", condition, ("bin", "<=", self.element(table, k, 1),
                                                       self.element(table, k + 1, 1)))
+        return condition, table["location"]
+
+    def fixed_columns(self, name):
+        """The assert that a settable columns parameter keeps the value the table was built
+        with (None when the columns are constants)."""
+        table = self.tables[name]
+        if table["fixed_columns"] is None:
+            return None
+        condition = ("bool", True)
+        for k, column in enumerate(table["columns"], 1):
+            condition = ("bin", "and", condition, ("bin", "==", ("ref", table["fixed_columns"], (("num", float(k)),)),
+                                                      ("num", float(column))))
         return condition, table["location"]

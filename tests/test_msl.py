@@ -63,6 +63,49 @@ def test_a_users_package_builds_with_msl_as_a_library(tmp_path, capsys):
         assert np.max(np.abs(result["capacitor.v"] - exact)) < 1e-5
 
 
+TABLES_FROM_MSL = """within;
+package UsesTables
+  model Tables "MSL's table sources with their tables in the model (constant segments)"
+    Modelica.Blocks.Sources.BooleanTable b(table = {0.5, 1.5, 2.25}) "false, true from 0.5, false from 1.5, true from 2.25";
+    Modelica.Blocks.Sources.IntegerTable k(table = [0, 1; 1, 3; 1, 5; 2, 7]) "1, 5 from 1 (the last of two rows at 1), 7 from 2";
+    Modelica.Blocks.Sources.CombiTimeTable c(table = [0, 2; 1, 4],
+      smoothness = Modelica.Blocks.Types.Smoothness.ConstantSegments,
+      extrapolation = Modelica.Blocks.Types.Extrapolation.HoldLastPoint, startTime = 0.25, offset = {10})
+      "10 (the offset) before 0.25, then the table shifted by the start time: 12 from 0.25, 14 from 1.25";
+    Real x(start = 0, fixed = true) "Integral of c.y[1] + k.y";
+  equation
+    der(x) = c.y[1] + k.y;
+    annotation(experiment(StopTime = 3));
+  end Tables;
+end UsesTables;
+"""
+
+
+def test_table_sources_with_constant_segments_change_at_their_time_points(tmp_path, capsys):
+    """CombiTimeTable's external table object, evaluated by the back end (fmus/tables.py):
+    the values by hand, each change a time event (exact in CS and ME), x their integral."""
+    package = tmp_path / "UsesTables"
+    package.mkdir()
+    (package / "package.mo").write_text(TABLES_FROM_MSL)
+    code = main(["build", "--package", str(package), "--class", "UsesTables.Tables", "--library",
+                 str(msl_check.MSL_DIR), "--out", str(tmp_path / "out")])
+    assert code == 0, capsys.readouterr().err
+    for fmi_type in ("CoSimulation", "ModelExchange"):
+        result = simulate_fmu(str(tmp_path / "out" / "Tables.fmu"), fmi_type=fmi_type, stop_time=3.0,
+                              output_interval=0.05, relative_tolerance=1e-10, output=["b.y", "k.y", "c.y[1]", "x"])
+        t = result["time"]
+        away = np.min(np.abs(t[:, None] - np.array([0.25, 0.5, 1, 1.25, 1.5, 2, 2.25])), axis=1) > 1e-9
+        b = ((t >= 0.5) & (t < 1.5)) | (t >= 2.25)
+        k = np.where(t < 1, 1, np.where(t < 2, 5, 7))
+        c = np.where(t < 0.25, 10, np.where(t < 1.25, 12, 14))
+        assert (result["b.y"][away] == b[away]).all() and (result["k.y"][away] == k[away]).all()
+        assert (result["c.y[1]"][away] == c[away]).all()
+        knots = [0, 0.25, 1, 1.25, 2, 3]
+        rates = [11, 13, 17, 19, 21]
+        exact = sum(rate * np.clip(t - a, 0, b_ - a) for rate, a, b_ in zip(rates, knots, knots[1:]))
+        assert np.abs(result["x"] - exact).max() < 1e-8
+
+
 @pytest.mark.parametrize("model", ["Modelica.Mechanics.Rotational.Examples.First",
                                    "Modelica.Thermal.HeatTransfer.Examples.TwoMasses"])
 def test_msl_examples_verified_against_the_reference_results(model, tmp_path_factory):
