@@ -57,34 +57,22 @@ class _Section:
         self.where: dict[tuple, tuple] = {}  # (name, subscripts) -> (location, text) of its last assignment
 
     # -- what the section assigns -------------------------------------------------------------
-    def scan(self, items, in_when=False) -> set[str]:
-        """Count the assignments of each variable; an if-statement outside when counts once
-        for each variable it assigns (its branches are merged into one value)."""
-        names = set()
+    def scan(self, items, in_when=False):
+        """Count each variable's assignments, inside and outside when-statements, in the
+        order :meth:`run` meets them (the text's order)."""
         for item in items or []:
             kind, body = _tag(item)
             if kind == "Assignment":
                 name = self.target_name(body)
                 counts = self.when_assigned if in_when else self.plain_assigned
                 counts[name] = counts.get(name, 0) + 1
-                names.add(name)
             elif kind == "When":
                 for block in body["blocks"]:
                     self.scan(block.get("stmts"), True)
-            elif kind == "If" and in_when:
-                self.fail("an if-statement inside a when-statement of an algorithm is not supported", body)
             elif kind == "If":
-                inner = _Section(self.reader, self.variables, self.section)
-                assigned = set()
                 for block in body.get("cond_blocks") or []:
-                    assigned |= inner.scan(block.get("stmts"))
-                assigned |= inner.scan(body.get("else_block"))
-                for name, count in inner.when_assigned.items():
-                    self.when_assigned[name] = self.when_assigned.get(name, 0) + count
-                for name in assigned:
-                    self.plain_assigned[name] = self.plain_assigned.get(name, 0) + 1
-                names |= assigned
-        return names
+                    self.scan(block.get("stmts"), in_when)
+                self.scan(body.get("else_block"), in_when)
 
     def target_name(self, body):
         parts = body["comp"]["parts"]
@@ -112,26 +100,23 @@ class _Section:
             name, subs = expr[1], expr[2]
             subs = tuple(self.value(s, body) for s in subs)
             expr = ("ref", name, subs)
-            if name in self.when_assigned:
-                seen = self.done.get(name, 0)
-                if seen == 0:
-                    return ("call", "pre", (expr,))
-                if self.when_assigned[name] == 1:
-                    return expr  # after its one assignment: its value at this event
-                self.fail(f"the algorithm reads {name} after one of its several assignments in when-statements; "
-                          f"write it as equations", body)
-            if name in self.plain_assigned:
+            total = self.when_assigned.get(name, 0) + self.plain_assigned.get(name, 0)
+            if total:
+                met = self.done.get(name, 0)
+                if met == total:
+                    return expr  # every assignment is behind: the value the section ends with
                 entries = [key for key in self.env if key[0] == name]
-                if not entries:
+                if met == 0 or (name in self.when_assigned and not entries):
+                    if met and name in self.when_assigned:
+                        self.fail(f"the algorithm reads {name} between its assignments in when-statements; "
+                                  f"write it as equations", body)
                     if not self.discrete(name):
                         self.fail(f"the algorithm reads the continuous variable {name} before it assigns it (its "
                                   f"start value); write it as equations", body)
                     return ("call", "pre", (expr,))
-                if self.done.get(name, 0) == self.plain_assigned[name]:
-                    return expr  # its last assignment is behind: the equation's value
                 key = (name, subs)
                 if key in self.env and len(entries) == 1:
-                    return self.env[key]
+                    return self.env[key]  # its value so far on this path
                 self.fail(f"the algorithm reads {name} between assignments of parts of it; write it as equations",
                           body)
             return expr
@@ -177,22 +162,20 @@ class _Section:
                           f"(assignments, if, when and assert are)", body)
 
     def run_if(self, body, outer):
-        before, done_before = dict(self.env), dict(self.done)
-        branches, dones = [], []  # (condition, env after the branch); done counts after it
+        before = dict(self.env)
+        branches = []  # (condition, env after the branch)
         for block in body.get("cond_blocks") or []:
-            self.env, self.done = dict(before), dict(done_before)
+            self.env = dict(before)
             self.enter(block)
             test = self.value(self.reader.expr(block["cond"]), block)
             guard = test if outer is None else ("bin", "and", outer, test)
             self.run(block.get("stmts"), guard)
             branches.append((test, self.env))
-            dones.append(self.done)
             # a later branch runs where this one's condition is false
             outer = ("not", test) if outer is None else ("bin", "and", outer, ("not", test))
-        self.env, self.done = dict(before), dict(done_before)
+        self.env = dict(before)
         self.run(body.get("else_block"), outer)
         otherwise = self.env
-        dones.append(self.done)
         keys = set(otherwise) | {k for _, env in branches for k in env}
         merged = dict(before)
         for key in keys:
@@ -207,11 +190,6 @@ class _Section:
             values = [fallback if v is None else v for v in values]
             merged[key] = ("if", [(test, v) for (test, _), v in zip(branches, values[:-1])], values[-1])
         self.env = merged
-        # the if-statement is one assignment of each variable it assigns; the when-statements
-        # cannot be inside it, so the other counts are as before
-        self.done = dict(done_before)
-        for name in {k[0] for k in keys}:
-            self.done[name] = done_before.get(name, 0) + 1
 
     def assertion(self, body, condition):
         message_kind, _ = _tag(body["message"])
