@@ -77,6 +77,9 @@ package UsesTables
     der(x) = c.y[1] + k.y;
     annotation(experiment(StopTime = 3));
   end Tables;
+  model Linear "A table with linear segments (CombiTimeTable's default): refused"
+    Modelica.Blocks.Sources.CombiTimeTable c(table = [0, 2; 1, 4]);
+  end Linear;
 end UsesTables;
 """
 
@@ -104,6 +107,11 @@ def test_table_sources_with_constant_segments_change_at_their_time_points(tmp_pa
         rates = [11, 13, 17, 19, 21]
         exact = sum(rate * np.clip(t - a, 0, b_ - a) for rate, a, b_ in zip(rates, knots, knots[1:]))
         assert np.abs(result["x"] - exact).max() < 1e-8
+    code = main(["build", "--package", str(package), "--class", "UsesTables.Linear", "--library",
+                 str(msl_check.MSL_DIR), "--out", str(tmp_path / "out")])
+    error = capsys.readouterr().err
+    assert code == 1 and "has smoothness Modelica.Blocks.Types.Smoothness.LinearSegments" in error, error
+    assert "Modelica/Blocks/Sources.mo:1617" in error, error
 
 
 @pytest.mark.parametrize("model", ["Modelica.Mechanics.Rotational.Examples.First",
