@@ -66,6 +66,11 @@ class _Section:
                 name = self.target_name(body)
                 counts = self.when_assigned if in_when else self.plain_assigned
                 counts[name] = counts.get(name, 0) + 1
+            elif kind == "FunctionCall":
+                counts = self.when_assigned if in_when else self.plain_assigned
+                for output in body.get("outputs") or []:
+                    name = self.output_name(output, body)
+                    counts[name] = counts.get(name, 0) + 1
             elif kind == "When":
                 for block in body["blocks"]:
                     self.scan(block.get("stmts"), True)
@@ -73,6 +78,24 @@ class _Section:
                 for block in body.get("cond_blocks") or []:
                     self.scan(block.get("stmts"), in_when)
                 self.scan(body.get("else_block"), in_when)
+
+    def output_name(self, output, body):
+        parts = output.get("parts") or []
+        if not parts or any(part.get("subs") for part in parts):
+            self.fail("a call's result into an element of an array in an algorithm is not supported", body)
+        return ".".join(part["ident"] for part in parts)
+
+    def call_results(self, body):
+        """``(a, b) := f(x)``: (name, value) of each assigned result, the values read at this
+        point of the section."""
+        outputs = body.get("outputs") or []
+        if not outputs:
+            self.fail("a call whose results are not assigned in an algorithm section of a model is not supported",
+                      body)
+        name = body["comp"]["name"]
+        args = tuple(self.value(self.reader.expr(a), body) for a in body.get("args") or [])
+        return [(self.output_name(output, body), ("fcall_output", k, name, args))
+                for k, output in enumerate(outputs)]
 
     def target_name(self, body):
         parts = body["comp"]["parts"]
@@ -149,6 +172,14 @@ class _Section:
                 self.env[(name, subs)] = value
                 self.where[(name, subs)] = (self.reader.where, self.reader.text)
                 self.done[name] = self.done.get(name, 0) + 1
+            elif kind == "FunctionCall":
+                for name, value in self.call_results(body):
+                    if name in self.when_assigned:
+                        self.fail(f"the algorithm assigns {name} both inside and outside when-statements; "
+                                  f"write it as equations", body)
+                    self.env[(name, ())] = value
+                    self.where[(name, ())] = (self.reader.where, self.reader.text)
+                    self.done[name] = self.done.get(name, 0) + 1
             elif kind == "If":
                 self.run_if(body, condition)
             elif kind == "Assert":
@@ -223,9 +254,15 @@ class _Section:
             for item in block.get("stmts") or []:
                 kind, inner = _tag(item)
                 self.enter(inner)
+                if kind == "FunctionCall":
+                    for name, value in self.call_results(inner):
+                        statements.append(Statement("assign", (("ref", name, ()), value), self.reader.where,
+                                                    self.reader.text))
+                        self.done[name] = self.done.get(name, 0) + 1
+                    continue
                 if kind != "Assignment":
                     self.fail(f"the statement {kind!r} inside a when-statement of an algorithm is not supported "
-                              f"(assignments are)", inner)
+                              f"(assignments and calls are)", inner)
                 name = self.target_name(inner)
                 subs = tuple(self.value(self.reader.subscript(s), inner)
                              for s in inner["comp"]["parts"][-1].get("subs", []))

@@ -535,7 +535,11 @@ class _Reader:
                 self.fail(f"function {where}: a call whose results are not assigned is not supported")
             return ("call", body["comp"]["name"], tuple(self.expr(a) for a in body.get("args") or []), targets)
         if kind == "While":
-            self.fail(f"function {where}: while loops are not supported")
+            block = body.get("block") or {}
+            if "cond" not in block:
+                self.fail(f"function {where}: a while loop without its condition in rumoca's IR")
+            return ("while", self.expr(block["cond"]), [self.statement(s, where) for s in block.get("stmts") or []],
+                    self.where, self.text)
         self.fail(f"function {where}: statement {kind!r} is not supported")
 
     # -- variables -------------------------------------------------------------------------------

@@ -299,6 +299,11 @@ class _Evaluator:
         if kind == "fcall":
             outputs = self.function_call(expr[1], expr[2])
             return outputs[0]
+        if kind == "fcall_output":  # the k-th result of a call (k from 0)
+            outputs = self.function_call(expr[2], expr[3])
+            if expr[1] >= len(outputs):
+                self.fail(f"{expr[2]}() has {len(outputs)} outputs")
+            return outputs[expr[1]]
         if kind == "tuple":
             self.fail("a tuple is used where one value is expected")
         self.fail(f"unsupported expression {kind!r}")
@@ -325,6 +330,8 @@ class _Evaluator:
         rows, cols = value.shape
         sizes = (rows,) if len(subscripts) == 1 else (rows, cols)
         picks = [self.subscript_indices(sub, name, size) for sub, size in zip(subscripts, sizes)]
+        if any(isinstance(indices, tuple) for indices, _ in picks):
+            return self.computed_element(value, name, picks)
         if len(picks) == 1:
             (indices, scalar), = picks
             if any(not 0 <= i < rows for i in indices):
@@ -341,11 +348,42 @@ class _Evaluator:
             return selected.T  # a row of a matrix is a vector (a column here)
         return selected
 
+    def computed_element(self, value, name, picks):
+        """``name[i]`` or ``name[i, j]`` with an index a function computes: the element it
+        selects (an if over the indices), NaN outside the array (a result that is not finite
+        stops the FMU)."""
+        if not all(scalar for _, scalar in picks):
+            self.fail(f"a slice of {name} with an index computed in a function is not supported")
+        rows, cols = value.shape
+        if len(picks) == 1 and not value.is_column():
+            self.fail(f"a row of {name} with an index computed in a function is not supported")
+        axes = [list(range(rows))] if len(picks) == 1 else [list(range(rows)), list(range(cols))]
+        choices = []
+        for (indices, _), axis in zip(picks, axes):
+            if isinstance(indices, tuple):
+                choices.append([(ca.eq(indices[1], k + 1), k) for k in axis])
+            else:
+                if not 0 <= indices[0] < len(axis):
+                    self.fail(f"subscript {indices[0] + 1} of {name} is outside 1..{len(axis)}")
+                choices.append([(None, indices[0])])
+        result = ca.SX(float("nan"))
+        for row_test, i in reversed(choices[0]):
+            if len(choices) == 1:
+                element = value[i]
+            else:
+                element = ca.SX(float("nan"))
+                for col_test, j in reversed(choices[1]):
+                    element = value[i, j] if col_test is None else ca.if_else(col_test, value[i, j], element)
+            result = element if row_test is None else ca.if_else(row_test, element, result)
+        return result
+
     def subscript_indices(self, sub, name, size):
         """0-based indices of one subscript and whether it is a scalar (drops its dimension)."""
         if sub[0] == "colon":
             return list(range(size)), False
         number = self(sub)
+        if self.call_depth > 0 and ca.symvar(number) and number.is_scalar():
+            return ("computed", number), True  # in a function: an index computed there
         if ca.symvar(number) or not (number.is_scalar() or number.is_column()):
             self.fail(f"subscript of {name} must be a constant, a range of constants or ':' (or a for-loop index)")
         values = np.array(ca.evalf(number)).ravel()
@@ -700,6 +738,19 @@ class _Evaluator:
                 env.pop(index, None)
                 if saved is not None:
                     env[index] = saved
+            elif kind == "while":
+                # unrolled: as many rounds as the arrays it can walk have elements (and one
+                # more), each an if of the loop's condition; a loop still running after them
+                # is an error of the FMU (an assert), never a result cut short
+                _, condition, body, location, text = statement
+                rounds = 1 + sum(int(v.numel()) for v in env.values() if v is not None and not v.is_scalar())
+                if rounds > 256:
+                    self.fail(f"{name}(): a while loop over arrays of {rounds - 1} elements is not supported "
+                              f"(it is unrolled)")
+                for _ in range(rounds):
+                    env = self.run([("if", [(condition, body)], [])], env, name, guard)
+                env = self.run([("assert", ("not", condition), f"{name}(): a while loop did not end within "
+                                f"{rounds} rounds", "error", location, text)], env, name, guard)
             elif kind == "call":
                 _, called, args, targets = statement
                 saved_symbols = self.symbols
@@ -748,9 +799,12 @@ class _Evaluator:
                         a, b = taken.get(key), result.get(key)
                         if a is None or b is None:
                             merged[key] = a if b is None else b
-                            if a is None or b is None and key in env and env[key] is None:
-                                if (a is None) != (b is None):
-                                    self.fail(f"{name}(): {key} is assigned in one branch of an if only")
+                            if (a is None) != (b is None):
+                                # unassigned on the other path: NaN there (read on it, the result is
+                                # not finite and stops the FMU, never a silent value)
+                                other = ca.SX(ca.DM.nan(*merged[key].shape))
+                                merged[key] = ca.if_else(chosen, a, other) if b is None else \
+                                    ca.if_else(chosen, other, b)
                         else:
                             merged[key] = ca.if_else(chosen, a, b)
                     result = merged

@@ -594,6 +594,21 @@ def test_algorithm_sections_assign_in_order_and_the_later_when_wins(built, fmi_t
 
 
 @pytest.mark.parametrize("fmi_type", BOTH)
+def test_a_while_loop_with_a_computed_index_in_a_when_statement(built, fmi_type):
+    """find() walks its table with a while loop and reads table[row + 1, 1] at the row it
+    computes; called at each sample of an algorithm's when-statement for both its results:
+    row = 1, 2, 3, 4 from 0, 1, 2, 3 s, value = 1, 3, 7, 15; x is its integral (18.5 at 3.5 s)."""
+    result = run(built("WhileLoop"), fmi_type, stop_time=3.5, output_interval=0.05, output=["row", "value", "x"])
+    t = result["time"]
+    away = np.abs(t - np.round(t)) > 1e-9
+    row = np.minimum(np.floor(t), 3).astype(int) + 1
+    assert (result["row"][away] == row[away]).all()
+    assert (result["value"][away] == np.array([1, 3, 7, 15])[row[away] - 1]).all()
+    exact = np.clip(t, 0, 1) + 3 * np.clip(t - 1, 0, 1) + 7 * np.clip(t - 2, 0, 1) + 15 * np.clip(t - 3, 0, None)
+    assert np.abs(result["x"] - exact).max() < 1e-8
+
+
+@pytest.mark.parametrize("fmi_type", BOTH)
 def test_array_comprehensions_and_an_initial_check(built, fmi_type):
     """{i^2 for i in 1:4} are the rates of x; {mod(i + 1, 2.0) for i in 1:4} sums to 2 and
     {2k for k in 5:-2:1} to 18; the function called in the initial algorithm asserts that its
