@@ -15,7 +15,6 @@ from ip3d.fmus.flat import (Assertion, Equation, FlatModel, FlatModelError, Func
                    WhenClause, referenced_names)
 from ip3d.fmus.algorithms import read_algorithm
 from ip3d.fmus.connectors import connector_refusal, equation_origin
-from ip3d.fmus.discrete_starts import literal_discrete_starts
 from ip3d.fmus.frontend import FlatSource
 from ip3d.fmus.tables import TABLE_FUNCTIONS, TableObjects
 
@@ -790,6 +789,5 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
                                         f"value it was built with", "error", reader.where, reader.text))
     initial_algorithms = [reader.initial_algorithm(section) for section in ir.get("initial_algorithms") or []]
     assertions.extend(reader.initial_checks)
-    flat = FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,
+    return FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,
                      assertions, functions, enumerations, class_location, initial_algorithms)
-    return literal_discrete_starts(flat)  # pre(v) = p of a parameter p with a literal default

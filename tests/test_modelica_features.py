@@ -537,26 +537,6 @@ def test_pre_in_an_initial_equation_is_the_discrete_start(built, fmi_type):
 
 
 @pytest.mark.parametrize("fmi_type", BOTH)
-def test_pre_of_a_parameter_in_an_initial_equation_starts_the_variable(built, fmi_type):
-    """latch = pre(latch) or u with pre(latch) = pre_latch_start (true): latch is true from the
-    start, not only from u's rise at 0.5 s; another pre_latch_start stops the initialization
-    with a message naming it (the start is fixed when the FMU is built)."""
-    path = built("PreParameter")
-    result = run(path, fmi_type, stop_time=1.0, output_interval=0.05, output=["u", "latch"])
-    t = result["time"]
-    assert result["latch"].all()
-    away = np.abs(t - 0.5) > 1e-9
-    assert (result["u"][away] == (t[away] > 0.5)).all()
-    assert next(v for v in read_model_description(str(path)).modelVariables if v.name == "latch").start == "true"
-    messages = []
-    with pytest.raises(Exception):
-        run(path, fmi_type, stop_time=1.0, start_values={"pre_latch_start": False},
-            logger=lambda *args: messages.append(args[-1]))
-    text = [m.decode() if isinstance(m, bytes) else str(m) for m in messages]
-    assert any("pre_latch_start must keep its default" in m and "PreParameter.mo:7" in m for m in text), text
-
-
-@pytest.mark.parametrize("fmi_type", BOTH)
 def test_an_initial_algorithm_sets_the_discrete_state_at_the_start(built, fmi_type):
     """Pulse's counter from its initial algorithm: the period that began at -0.35 s is the
     current one at t = 0 (its pulse already over), so the pulses are [0.15, 0.35), [0.65,
