@@ -13,8 +13,10 @@ import math
 
 from ip3d.fmus.flat import (Assertion, Equation, FlatModel, FlatModelError, Function, Statement, Variable,
                    WhenClause, referenced_names)
+from ip3d.fmus.algorithms import read_algorithm
 from ip3d.fmus.connectors import connector_refusal, equation_origin
 from ip3d.fmus.frontend import FlatSource
+from ip3d.fmus.tables import TABLE_FUNCTIONS, TableObjects
 
 __all__ = ["read_flat_ir"]
 
@@ -82,6 +84,8 @@ class _Reader:
         ordinals = source.ir.get("enum_literal_ordinals", {})
         self.enum_literals: dict[str, int] = {k: v for k, v in ordinals.items() if "'" not in k}
         self.binders: dict[str, int] = {}  # for-equation indices while a template is read
+        self.tables = TableObjects(self)  # MSL's CombiTimeTable objects (fmus/tables.py)
+        self.initial_checks: list[Assertion] = []  # calls of an initial algorithm for their asserts
 
     # -- locations ---------------------------------------------------------------------------
     def locate(self, span):
@@ -126,6 +130,11 @@ class _Reader:
             if name in self.enum_literals:
                 type_name = name.rsplit(".", 1)[0]
                 return ("enum", type_name, self.enum_literals[name])
+            if not subs and name in self.source.structural and \
+                    (self.source.ir.get("variable_type_names") or {}).get(name) == "Integer":
+                value = self.build_time_integer(node)  # a structural size (nout): its value
+                if value is not None:
+                    return ("num", float(value))
             return ("ref", name, subs)
         if kind == "Binary":
             op = _BINARY.get(body["op"])
@@ -148,6 +157,8 @@ class _Reader:
             return ("call", name, tuple(self.expr(a) for a in body["args"]))
         if kind == "FunctionCall":
             name = body["name"]["name"]
+            if name in TABLE_FUNCTIONS:
+                return self.tables.call(name, tuple(self.expr(a) for a in body["args"]), span)
             if body.get("is_constructor"):
                 self.fail(f"record constructor {name}() is not supported", span)
             return ("fcall", name, tuple(self.expr(a) for a in body["args"]))
@@ -155,9 +166,11 @@ class _Reader:
             # a condition that a for loop's index makes constant picks its branch, and the
             # branches not taken are not read (StateGraph's `if i == 1 then ... else port[i-1]`)
             branches = []
-            for condition, value in body["branches"]:
-                condition = self.expr(condition)
+            for raw, value in body["branches"]:
+                condition = self.expr(raw)
                 truth = _constant_truth(condition)
+                if truth is None:  # a comparison of sizes and structural Integers (n > 0)
+                    truth = self.build_time_truth(raw)
                 if truth is False:
                     continue
                 if truth is True and not branches:
@@ -188,13 +201,104 @@ class _Reader:
                 return ("ref", base[1], subs)
             self.fail("subscripts of an expression (other than a variable) are not supported", span)
         if kind == "ArrayComprehension":
-            self.fail("array comprehensions ({e for i in ...}) are not supported", span)
+            return self.comprehension(body, span)
         if kind == "FieldAccess":
             access = self.field_access(body)
             if access is None:
                 self.fail(f"record field access (.{body.get('field')}) is not supported", span)
             return access
         self.fail(f"expression of kind {kind!r} is not supported", span)
+
+    def comprehension(self, body, span):
+        """``{e for i in a:b}`` (MLS 10.4.2.1) as the array of ``e`` at each ``i``, the range's
+        bounds known at build time (literals, constants, structural parameters, sizes)."""
+        indices = body.get("indices") or []
+        if len(indices) != 1 or body.get("filter") is not None:
+            self.fail("array comprehensions with several indices or a filter are not supported", span)
+        index = indices[0]
+        range_kind, range_body = _tag(index.get("range"))
+        if range_kind != "Range":
+            self.fail("an array comprehension over anything but a range a:b or a:s:b is not supported", span)
+        bounds = [self.build_time_integer(range_body.get(key)) if range_body.get(key) is not None else 1
+                  for key in ("start", "step", "end")]
+        if any(b is None for b in bounds) or bounds[1] == 0:
+            self.fail("the range of an array comprehension must be known at build time (integer literals, "
+                      "constants, structural parameters, sizes)", span)
+        start, step, stop = bounds
+        outer = dict(self.binders)
+        items = []
+        try:
+            for value in range(start, stop + (1 if step > 0 else -1), step):
+                self.binders = {**outer, index["name"]: value}
+                items.append(self.expr(body["expr"]))
+        finally:
+            self.binders = outer
+        return ("array", tuple(items))
+
+    def build_time_truth(self, node) -> bool | None:
+        """True or False for a comparison of build-time integers (:meth:`build_time_integer`)."""
+        kind, body = _tag(node)
+        ops = {"Lt": int.__lt__, "Le": int.__le__, "Gt": int.__gt__, "Ge": int.__ge__, "Eq": int.__eq__,
+               "Neq": int.__ne__}
+        if kind != "Binary" or body.get("op") not in ops:
+            return None
+        a, b = self.build_time_integer(body["lhs"]), self.build_time_integer(body["rhs"])
+        return None if a is None or b is None else ops[body["op"]](a, b)
+
+    def build_time_integer(self, node, depth=0) -> int | None:
+        """The integer an IR expression is at build time, or None: integer literals, a for
+        loop's index, constants and structural parameters by their bindings, ``size(a, k)``
+        of an array of known dimensions, ``+ - *`` of those."""
+        if depth > 50:
+            return None
+        kind, body = _tag(node)
+        if kind == "Literal":
+            value_kind, value = _tag(body["value"])
+            if value_kind in ("Integer", "Real") and float(value).is_integer():
+                return int(value)
+            return None
+        if kind == "VarRef":
+            name = body["name"]["name"]
+            if body.get("subscripts"):
+                return None
+            if name in self.binders:
+                return self.binders[name]
+            variable = self.source.ir["variables"].get(name)
+            if variable is None or variable.get("dims"):
+                return None
+            variability, _ = _tag(variable.get("variability", "Empty"))
+            if not (variability == "Constant" or (variability == "Parameter" and name in self.source.structural)):
+                return None
+            binding = variable.get("binding")
+            return None if binding is None else self.build_time_integer(binding, depth + 1)
+        if kind == "BuiltinCall" and body.get("function") == "Size" and len(body.get("args") or []) == 2:
+            array_kind, array = _tag(body["args"][0])
+            axis = self.build_time_integer(body["args"][1], depth + 1)
+            if array_kind != "VarRef" or array.get("subscripts") or axis is None:
+                return None
+            variable = self.source.ir["variables"].get(array["name"]["name"])
+            dims = (variable or {}).get("dims") or []
+            return int(dims[axis - 1]) if 1 <= axis <= len(dims) else None
+        if kind == "BuiltinCall" and body.get("function") in ("Max", "Min") and body.get("args"):
+            items, stack = [], list(body["args"])
+            while stack:  # max(a, b), max({a, b}), max([a; b])
+                item_kind, item = _tag(stack.pop(0))
+                if item_kind == "Array":
+                    stack = list(item["elements"]) + stack
+                else:
+                    items.append(self.build_time_integer({item_kind: item}, depth + 1))
+            if not items or any(i is None for i in items):
+                return None
+            return max(items) if body["function"] == "Max" else min(items)
+        if kind == "Binary" and body.get("op") in ("Add", "Sub", "Mul"):
+            a, b = self.build_time_integer(body["lhs"], depth + 1), self.build_time_integer(body["rhs"], depth + 1)
+            if a is None or b is None:
+                return None
+            return a + b if body["op"] == "Add" else a - b if body["op"] == "Sub" else a * b
+        if kind == "Unary" and body.get("op") == "Minus":
+            value = self.build_time_integer(body["rhs"], depth + 1)
+            return None if value is None else -value
+        return None
 
     def field_access(self, body):
         """``a[k].f`` of an array of components, the index constant once a for loop's is
@@ -366,6 +470,16 @@ class _Reader:
             kind, body = _tag(item)
             span = body.get("span") or (body.get("comp") or {}).get("span") if isinstance(body, dict) else None
             self.enter(span or section.get("span"))
+            if kind == "FunctionCall" and not body.get("outputs"):
+                # a call for its asserts (BooleanTable's isValidTable(table)): they are checked
+                # with the model's asserts (fmus/symbolic.py), a superset of the initialization
+                name = body["comp"]["name"]
+                function = (self.source.ir.get("functions") or {}).get(name) or {}
+                if function.get("outputs"):
+                    self.fail(f"the initial algorithm calls {name} and drops its results: not supported", span)
+                call = ("fcall", name, tuple(self.expr(a) for a in body.get("args") or []))
+                self.initial_checks.append(Assertion(("checks", call), "", "error", self.where, self.text))
+                continue
             if kind != "Assignment":
                 self.fail(f"'{kind}' in an initial algorithm is not supported (only assignments, each variable "
                           f"once); write it as initial equations", span)
@@ -480,7 +594,11 @@ class _Reader:
                 self.fail(f"function {where}: a call whose results are not assigned is not supported")
             return ("call", body["comp"]["name"], tuple(self.expr(a) for a in body.get("args") or []), targets)
         if kind == "While":
-            self.fail(f"function {where}: while loops are not supported")
+            block = body.get("block") or {}
+            if "cond" not in block:
+                self.fail(f"function {where}: a while loop without its condition in rumoca's IR")
+            return ("while", self.expr(block["cond"]), [self.statement(s, where) for s in block.get("stmts") or []],
+                    self.where, self.text)
         self.fail(f"function {where}: statement {kind!r} is not supported")
 
     # -- variables -------------------------------------------------------------------------------
@@ -573,12 +691,36 @@ def _integer_value(expr) -> int | None:
     return int(value) if float(value).is_integer() else None
 
 
-def _unused_strings(ir: dict) -> set[str]:
+def _called_functions(ir: dict, skipped_variables: set[str]) -> set[str]:
+    """The functions the IR calls, outside the skipped variables (table objects, whose
+    constructor reads Strings) and the table functions, and those these functions call."""
+    functions = ir.get("functions") or {}
+    called, stack = set(), [value for key, value in ir.items() if key not in ("variables", "functions")]
+    stack.extend(body for name, body in ir["variables"].items() if name not in skipped_variables)
+    while stack:
+        node = stack.pop()
+        if isinstance(node, dict):
+            for key in ("FunctionCall",):
+                call = node.get(key)
+                if isinstance(call, dict):
+                    name = (call.get("name") or {}).get("name") if isinstance(call.get("name"), dict) else \
+                        (call.get("comp") or {}).get("name")
+                    if isinstance(name, str) and name not in called and name not in TABLE_FUNCTIONS:
+                        called.add(name)
+                        if name in functions:
+                            stack.append(functions[name])
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return called
+
+
+def _unused_strings(ir: dict, skipped_variables: set[str] = frozenset()) -> set[str]:
     """The String variables nothing refers to (MSL's signal names for FMU export, a
     table's file name that no table reads): they are left out of the FMU. A String that an
     equation, a function call or another variable uses stays, and is refused."""
     types = ir.get("variable_type_names") or {}
-    return _unreferenced(ir, {name for name in ir["variables"] if types.get(name) == "String"})
+    return _unreferenced(ir, {name for name in ir["variables"] if types.get(name) == "String"}, skipped_variables)
 
 
 def _absent_bus_signals(ir: dict) -> set[str]:
@@ -589,13 +731,15 @@ def _absent_bus_signals(ir: dict) -> set[str]:
                               if body.get("from_expandable_connector") is True and body.get("connected") is False})
 
 
-def _unreferenced(ir: dict, names: set[str]) -> set[str]:
-    """Those of ``names`` that no part of the IR but their own declarations refers to."""
+def _unreferenced(ir: dict, names: set[str], skipped_variables: set[str] = frozenset()) -> set[str]:
+    """Those of ``names`` that no part of the IR but their own declarations (and those of the
+    skipped variables: table objects) refers to."""
     strings = names
     if not strings:
         return set()
     used, stack = set(), [value for key, value in ir.items() if key != "variables"]
-    stack.extend(body for name, body in ir["variables"].items() if name not in strings)
+    stack.extend(body for name, body in ir["variables"].items()
+                 if name not in strings and name not in skipped_variables)
     while stack:
         node = stack.pop()
         if isinstance(node, dict):
@@ -622,8 +766,7 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     unknown = sorted(set(ir) - _KNOWN_KEYS)
     if unknown:
         reader.fail(f"rumoca's flat IR has sections this back end does not know: {', '.join(unknown)}")
-    for key, what in (("algorithms", "algorithm sections"),
-                      ("branches", "overconstrained connectors"),
+    for key, what in (("branches", "overconstrained connectors"),
                       ("initial_assert_equations", "asserts in initial equations")):
         if ir.get(key):
             first = ir[key][0] if isinstance(ir[key], list) else None
@@ -661,6 +804,8 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
     # and its functions in C, ModelicaStandardTables), refused before its String parameters are
     type_names = ir.get("variable_type_names") or {}
     for name, body in ir["variables"].items():
+        if name in reader.tables.names:
+            continue  # MSL's CombiTimeTable objects are read as expressions (fmus/tables.py)
         type_name = type_names.get(name)
         constructor = (ir.get("functions") or {}).get(type_name) if type_name else None
         if isinstance(constructor, dict) and constructor.get("external"):
@@ -668,9 +813,10 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
             reader.fail(f"{name} is an external object ({type_name}: its constructor and functions are C code, "
                         f"MSL's ModelicaStandardTables for the tables), which is not supported")
     variables = {}
-    unused_strings = _unused_strings(ir) | _absent_bus_signals(ir)
+    tables = reader.tables.names  # table objects: their functions are expressions (fmus/tables.py)
+    unused_strings = _unused_strings(ir, tables) | _absent_bus_signals(ir)
     for name, body in ir["variables"].items():
-        if name not in unused_strings:
+        if name not in unused_strings and name not in tables:
             variables[name] = reader.variable(name, body, enum_types)
     equations = reader.for_equations(ir["equations"], ir.get("structured_equations"))
     initial = reader.for_equations(ir.get("initial_equations", []), ir.get("initial_structured_equations"))
@@ -699,9 +845,36 @@ def read_flat_ir(source: FlatSource, class_location=None) -> FlatModel:
             if level is None:
                 reader.fail("the level of an assert must be AssertionLevel.warning or .error")
         assertions.append(Assertion(reader.expr(entry["condition"]), message[1], level, reader.where, reader.text))
+    # algorithm sections of the model: the equations, when clauses and asserts they mean
+    when_targets = {s.args[0][1] for clause in whens for _, body in clause.branches for s in body
+                    if s.kind == "assign"}
+    for section in ir.get("algorithms") or []:
+        more_equations, more_whens, more_assertions = read_algorithm(reader, variables, section)
+        for clause in more_whens:
+            for _, body in clause.branches:
+                for statement in body:
+                    if statement.args[0][1] in when_targets:
+                        raise FlatModelError(f"{statement.args[0][1]} is assigned by a when-statement of an "
+                                             f"algorithm and by a when clause elsewhere", statement.location,
+                                             statement.text)
+        when_targets |= {s.args[0][1] for clause in more_whens for _, body in clause.branches for s in body}
+        equations.extend(more_equations)
+        whens.extend(more_whens)
+        assertions.extend(more_assertions)
+    called = _called_functions(ir, tables) if tables else None
     # Streams.error is read where it is called (an assert), not as a function of its own (C)
     functions = {name: reader.function(name, body) for name, body in (ir.get("functions") or {}).items()
-                 if not _error_function(ir, name)}
+                 if (called is None or name in called) and not _error_function(ir, name)}
+    for name in reader.tables.tables:
+        condition, span = reader.tables.time_order(name)
+        reader.enter(span)
+        assertions.append(Assertion(condition, f"the time points of the table of {name} must not decrease",
+                                    "error", reader.where, reader.text))
+        fixed = reader.tables.fixed_columns(name)
+        if fixed is not None:
+            assertions.append(Assertion(fixed[0], f"the columns of the table {name} cannot be changed from the "
+                                        f"value it was built with", "error", reader.where, reader.text))
     initial_algorithms = [reader.initial_algorithm(section) for section in ir.get("initial_algorithms") or []]
+    assertions.extend(reader.initial_checks)
     return FlatModel(source.model, ir.get("model_description") or "", variables, equations, initial, whens,
                      assertions, functions, enumerations, class_location, initial_algorithms)

@@ -311,6 +311,11 @@ class _Evaluator:
         if kind == "fcall":  # ("fcall", f, args, k): its output k (fmus/initial_parameters.py)
             outputs = self.function_call(expr[1], expr[2])
             return outputs[expr[3] if len(expr) > 3 else 0]
+        if kind == "fcall_output":  # the k-th result of a call (k from 0)
+            outputs = self.function_call(expr[2], expr[3])
+            if expr[1] >= len(outputs):
+                self.fail(f"{expr[2]}() has {len(outputs)} outputs")
+            return outputs[expr[1]]
         if kind == "element":  # the k-th of n elements (an array equation split by _split_discrete_arrays)
             value = ca.vec(self(expr[1]))
             if value.numel() != expr[3]:
@@ -342,6 +347,8 @@ class _Evaluator:
         rows, cols = value.shape
         sizes = (rows,) if len(subscripts) == 1 else (rows, cols)
         picks = [self.subscript_indices(sub, name, size) for sub, size in zip(subscripts, sizes)]
+        if any(isinstance(indices, tuple) for indices, _ in picks):
+            return self.computed_element(value, name, picks)
         if len(picks) == 1:
             (indices, scalar), = picks
             if any(not 0 <= i < rows for i in indices):
@@ -358,11 +365,42 @@ class _Evaluator:
             return selected.T  # a row of a matrix is a vector (a column here)
         return selected
 
+    def computed_element(self, value, name, picks):
+        """``name[i]`` or ``name[i, j]`` with an index a function computes: the element it
+        selects (an if over the indices), NaN outside the array (a result that is not finite
+        stops the FMU)."""
+        if not all(scalar for _, scalar in picks):
+            self.fail(f"a slice of {name} with an index computed in a function is not supported")
+        rows, cols = value.shape
+        if len(picks) == 1 and not value.is_column():
+            self.fail(f"a row of {name} with an index computed in a function is not supported")
+        axes = [list(range(rows))] if len(picks) == 1 else [list(range(rows)), list(range(cols))]
+        choices = []
+        for (indices, _), axis in zip(picks, axes):
+            if isinstance(indices, tuple):
+                choices.append([(ca.eq(indices[1], k + 1), k) for k in axis])
+            else:
+                if not 0 <= indices[0] < len(axis):
+                    self.fail(f"subscript {indices[0] + 1} of {name} is outside 1..{len(axis)}")
+                choices.append([(None, indices[0])])
+        result = ca.SX(float("nan"))
+        for row_test, i in reversed(choices[0]):
+            if len(choices) == 1:
+                element = value[i]
+            else:
+                element = ca.SX(float("nan"))
+                for col_test, j in reversed(choices[1]):
+                    element = value[i, j] if col_test is None else ca.if_else(col_test, value[i, j], element)
+            result = element if row_test is None else ca.if_else(row_test, element, result)
+        return result
+
     def subscript_indices(self, sub, name, size):
         """0-based indices of one subscript and whether it is a scalar (drops its dimension)."""
         if sub[0] == "colon":
             return list(range(size)), False
         number = self(sub)
+        if self.call_depth > 0 and ca.symvar(number) and number.is_scalar():
+            return ("computed", number), True  # in a function: an index computed there
         if ca.symvar(number) or not (number.is_scalar() or number.is_column()):
             self.fail(f"subscript of {name} must be a constant, a range of constants or ':' (or a for-loop index)")
         values = np.array(ca.evalf(number)).ravel()
@@ -717,6 +755,19 @@ class _Evaluator:
                 env.pop(index, None)
                 if saved is not None:
                     env[index] = saved
+            elif kind == "while":
+                # unrolled: as many rounds as the arrays it can walk have elements (and one
+                # more), each an if of the loop's condition; a loop still running after them
+                # is an error of the FMU (an assert), never a result cut short
+                _, condition, body, location, text = statement
+                rounds = 1 + sum(int(v.numel()) for v in env.values() if v is not None and not v.is_scalar())
+                if rounds > 256:
+                    self.fail(f"{name}(): a while loop over arrays of {rounds - 1} elements is not supported "
+                              f"(it is unrolled)")
+                for _ in range(rounds):
+                    env = self.run([("if", [(condition, body)], [])], env, name, guard)
+                env = self.run([("assert", ("not", condition), f"{name}(): a while loop did not end within "
+                                f"{rounds} rounds", "error", location, text)], env, name, guard)
             elif kind == "call":
                 _, called, args, targets = statement
                 saved_symbols = self.symbols
@@ -1449,6 +1500,11 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
     try:
         for assertion in flat.assertions:
             evaluator.location, evaluator.text = assertion.location, assertion.text
+            if assertion.condition[0] == "checks":  # a function called for its asserts alone
+                _, (_, name, args) = assertion.condition
+                if evaluator.function_call(name, args):
+                    _fail_at(assertion, f"{name}() is called for its asserts but has results")
+                continue
             condition = evaluator(assertion.condition)
             if not condition.is_scalar():
                 _fail_at(assertion, "the condition of an assert must be a scalar Boolean")
