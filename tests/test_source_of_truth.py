@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
+from ip3d.fmus import codegen
 from ip3d.fmus.build import build_fmu, load_catalog
 from tests.conftest import edit
 
@@ -102,7 +103,8 @@ def test_the_shell_is_compiled_once_for_every_fmu(package_copy, tmp_path, monkey
     spec = load_catalog()["Cart"]
     first = build_fmu(spec, package_dir=package_copy, out_dir=tmp_path / "one")
     objects = sorted((tmp_path / "cache" / "objects").glob("*.o"))
-    assert [o.name.split("-")[0] for o in objects] == ["fmi2_shell", "integrators"]
+    assert [o.name.split("-")[0] for o in objects] == sorted(
+        n.removesuffix(".c") for n in codegen.SHELL_SOURCES if n.endswith(".c"))
     stamps = [o.stat().st_mtime_ns for o in objects]
     second = build_fmu(spec, package_dir=package_copy, out_dir=tmp_path / "two")
     assert [o.stat().st_mtime_ns for o in sorted((tmp_path / "cache" / "objects").glob("*.o"))] == stamps
