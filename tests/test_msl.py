@@ -124,8 +124,8 @@ def test_msl_examples_verified_against_the_reference_results(model, tmp_path_fac
 
 
 def test_msl_refusals_name_their_construct_and_their_stage(tmp_path_factory):
-    """CombiTimeTable's external object (C table functions, even for a table given inline) is
-    refused by name; rumoca 0.10.2's Resolve refuses MassWithStopAndFriction (it extends a class
+    """CombiTimeTable with linear segments (its external object's C functions interpolate) is
+    refused naming the table and its smoothness; rumoca 0.10.2's Resolve refuses MassWithStopAndFriction (it extends a class
     nested in itself) and the check says it is rumoca's refusal, not the back end's."""
     outcomes = {}
     for model in ("Modelica.Mechanics.Translational.Examples.Vehicle",
@@ -134,8 +134,9 @@ def test_msl_refusals_name_their_construct_and_their_stage(tmp_path_factory):
         outcomes[model.rsplit(".", 1)[-1]] = msl_check.check_example(example, tmp_path_factory.mktemp("msl"))
     vehicle, friction = outcomes["Vehicle"], outcomes["Friction"]
     assert (vehicle.status, vehicle.stage) == ("refused", "back end")
-    assert "timeTableTorqueInclination.tableID is an external object (Modelica.Blocks.Types.ExternalCombiTimeTable" \
-        in vehicle.reason and vehicle.where.endswith("Sources.mo:1617:15")
+    assert "the table timeTableTorqueInclination.tableID has smoothness Modelica.Blocks.Types.Smoothness." \
+        "LinearSegments: only ConstantSegments is supported" in vehicle.reason
+    assert vehicle.where.endswith("Sources.mo:1617:15"), vehicle.where
     assert (friction.status, friction.stage) == ("refused", "rumoca")
     assert "from a lexically nested class is not allowed" in friction.reason
 
