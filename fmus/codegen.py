@@ -35,7 +35,8 @@ SHELL_SOURCES = ("fmi2_shell.c", "integrators.c", "integrators.h", "ip3d_model.h
 PREFIX = "ip3d_eq_"
 
 
-FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update", "init_residual", "asserts")
+FUNCTIONS = ("initial", "ode", "outputs", "jacobian", "indicators", "event_update", "init_residual", "asserts",
+             "loop_values")
 
 
 def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
@@ -44,7 +45,8 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
     unknowns = ca.vertcat(model.derivatives, model.algebraics)
     # the model's own (nonlinear loops differentiated by the implicit function theorem, fmus/loops.py)
     jacobian = model.jacobian if model.jacobian is not None else ca.jacobian(unknowns, ca.vertcat(x, model.real_inputs))
-    args = [t, x, u, p, d]
+    g = model.loop_guess  # the loops' warm start (fmus/loops.py)
+    args = [t, x, u, p, d, g]
     return {
         "initial": ca.Function(PREFIX + "initial", [p, model.state_start],
                                [ca.densify(model.calculated_parameters), ca.densify(model.initial_states)]),
@@ -55,7 +57,8 @@ def casadi_functions(model: SymbolicModel) -> dict[str, ca.Function]:
         "asserts": ca.Function(PREFIX + "asserts", args, [ca.densify(model.assert_conditions)]),
         "init_residual": ca.Function(PREFIX + "init_residual", args,
                                      [ca.densify(model.init_residual), ca.densify(model.init_jacobian)]),
-        "event_update": ca.Function(PREFIX + "event_update", [t, x, u, p, model.pre_discrete, model.initial_flag],
+        "loop_values": ca.Function(PREFIX + "loop_values", args, [ca.densify(model.loop_values)]),
+        "event_update": ca.Function(PREFIX + "event_update", [t, x, u, p, model.pre_discrete, g, model.initial_flag],
                                     [ca.densify(model.discrete_update), ca.densify(model.reinit_states),
                                      model.next_event_time]),
     }
@@ -92,6 +95,7 @@ def write_sources(model: SymbolicModel, guid: str, tolerance: float, directory: 
     nominal = ", ".join(_c_double(v.nominal if v.nominal is not None else 1.0) for v in model.of("state")) or "1.0"
     start_all = ", ".join(_c_double(v.start) for v in model.non_real_parameters + model.non_real_inputs)
     discrete_start = ", ".join(_c_double(v) for v in model.discrete_start)
+    loop_start = ", ".join(_c_double(v) for v in model.loop_start)
     functions = "\n".join(
         f"int {PREFIX}{f}(const double **arg, double **res, ip3d_int *iw, double *w, int mem);\n"
         f"int {PREFIX}{f}_work(ip3d_int *sz_arg, ip3d_int *sz_res, ip3d_int *sz_iw, ip3d_int *sz_w);"
@@ -121,6 +125,7 @@ static const unsigned char state_start_exact[] = {{ {exact} }};
 static const double state_nominal[] = {{ {nominal} }};
 static const double start_all[] = {{ {start_all or "0"} }};
 static const double discrete_start[] = {{ {discrete_start or "0"} }};
+static const double loop_start[] = {{ {loop_start or "0"} }};
 static const char *const assert_messages[] = {{ {", ".join(_c_string(m) for m in model.assert_messages) or '""'} }};
 static const unsigned char assert_warning[] = {{ {", ".join("1" if w else "0" for w in model.assert_warning) or "0"} }};
 static const int init_unknown_states[] = {{ {", ".join(map(str, model.init_unknown_states)) or "0"} }};
@@ -172,6 +177,8 @@ const ip3d_model_t ip3d_model = {{
     .jacobian_nnz = {len(rows)},
     .jacobian_rows = jacobian_rows,
     .jacobian_cols = jacobian_cols,
+    .n_loop_unknowns = {len(model.loop_start)},
+    .loop_start = loop_start,
 }};
 """
     (directory / "model.c").write_text(text)

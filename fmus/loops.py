@@ -7,8 +7,11 @@ y and its knowns z (time, states, inputs, parameters, discrete values and the un
 earlier loops, as symbols too). Two things are done with that form:
 
 - :meth:`Loops.resolve` puts the solutions in, each loop's unknowns as one call of its
-  CasADi ``rootfinder`` ("fast_newton", which can be code-generated) of its knowns, the
-  earlier loops' calls among them: a function of the model then evaluates each loop once;
+  solver (:func:`damped_newton`, code-generated) of its guess and its knowns, the earlier
+  loops' calls among them: a function of the model then evaluates each loop once. The
+  guess is a symbol (:attr:`Loops.guess`), an input of every generated function: the shell
+  keeps the loops' last accepted solution (``loop_values``) and passes it (a warm start, the
+  branch a Schmitt trigger is on), the start values before the first;
 - :meth:`Loops.jacobian` differentiates in the implicit form, once, explicitly:
   dy/dw = -(dg/dy)^-1 (dg/dw + sum over earlier loops j of dg/dy_j dy_j/dw) at the
   solution (the implicit function theorem), loop after loop in the BLT order. CasADi never
@@ -26,17 +29,59 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-__all__ = ["LOOP_MAX_ITERATIONS", "LOOP_TOLERANCE", "NonlinearLoop", "Loops"]
+__all__ = ["LOOP_MAX_ITERATIONS", "LOOP_TOLERANCE", "LOOP_HALVINGS", "NonlinearLoop", "Loops", "damped_newton"]
 
-# fast_newton reports no failure, so every loop also gets a check at each accepted point
+# the solver reports no failure, so every loop also gets a check at each accepted point
 # (build_symbolic's asserts: residual above LOOP_TOLERANCE x (1 + max |y|) is an error)
 LOOP_MAX_ITERATIONS = 50
 LOOP_TOLERANCE = 1e-10
+LOOP_HALVINGS = 40  # of a Newton step in the line search (down to 2^-39 of it)
+
+
+def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int) -> ca.Function:
+    """``name(y0, z) -> y``: Newton's method on ``residual(y, z) = 0`` from ``y0``, with a
+    backtracking line search (deterministic): each step is the Newton step times the first
+    of 1, 1/2, 1/4, ... (``LOOP_HALVINGS`` of them) that decreases |g|^2 by Armijo's rule, the
+    full step when none does; it stops where max |g| <= LOOP_TOLERANCE/100 x (1 + max |y|),
+    after ``LOOP_MAX_ITERATIONS`` steps at most. A piecewise linear loop (an op-amp's limits)
+    that plain Newton cycles on between its saturated pieces converges so.
+
+    Code-generated as loops in C: a fold of the iterations, each a conditional (a converged
+    iteration costs a test), the line search a fold of conditionals too. A call of it is one
+    node of an expression (``never_inline``)."""
+    y, z = ca.SX.sym("y", n), ca.SX.sym("z", n_knowns)
+    g = residual(y, z)
+    jac = ca.jacobian(g, y)
+    step = g / jac if n == 1 else ca.solve(jac, g)
+    converged = ca.mmax(ca.fabs(g)) <= LOOP_TOLERANCE * 1e-2 * (1 + ca.mmax(ca.fabs(y)))
+    direction = ca.Function(f"{name}_direction", [y, z], [step, ca.sumsqr(g), converged])
+    alpha, d, f0 = ca.SX.sym("alpha"), ca.SX.sym("d", n), ca.SX.sym("f0")
+    decreases = ca.sumsqr(residual(y - alpha * d, z)) <= (1 - 1e-4 * alpha) * f0
+    trial = ca.Function(f"{name}_trial", [alpha, y, d, f0, z], [ca.if_else(decreases, alpha, alpha / 2), decreases])
+    # the line search: (alpha, found) over LOOP_HALVINGS trials, a found one kept
+    state, Y, D, F0, Z = ca.MX.sym("s", 2), ca.MX.sym("y", n), ca.MX.sym("d", n), ca.MX.sym("f0"), ca.MX.sym("z", n_knowns)
+    tried = ca.vertcat(*trial(state[0], Y, D, F0, Z))
+    search = ca.Function(f"{name}_search", [state, Y, D, F0, Z],
+                         [ca.if_else(state[1], state, tried, True)]).fold(LOOP_HALVINGS)
+    d_y, f_y, done = direction(Y, Z)
+    k = LOOP_HALVINGS
+    found = search(ca.DM([1.0, 0.0]), ca.repmat(Y, 1, k), ca.repmat(d_y, 1, k), ca.repmat(f_y, 1, k), ca.repmat(Z, 1, k))
+    length = ca.if_else(found[1], found[0], 1.0)
+    newton_step = ca.Function(f"{name}_step", [Y, Z], [ca.if_else(done, ca.vertcat(Y, 1.0),
+                                                                   ca.vertcat(Y - length * d_y, 0.0), True)])
+    # the iterations: (y, converged), a converged one kept
+    S = ca.MX.sym("s", n + 1)
+    iteration = ca.Function(f"{name}_iteration", [S, Z], [ca.if_else(S[n], S, newton_step(S[:n], Z), True)])
+    Y0 = ca.MX.sym("y0", n)
+    final = iteration.fold(LOOP_MAX_ITERATIONS)(ca.vertcat(Y0, 0.0), ca.repmat(Z, 1, LOOP_MAX_ITERATIONS))
+    return ca.Function(name, [Y0, Z], [final[:n]], {"never_inline": True})
 
 
 @dataclass
 class NonlinearLoop:
-    """A nonlinear block solved by Newton's method from ``guess``.
+    """A nonlinear block solved by Newton's method (:func:`damped_newton`) from ``guess``
+    (the symbols of the shell's warm start; ``start``: their values before the first solve,
+    the unknowns' start values).
 
     ``unknowns`` are the block's unknowns (symbols), ``residual`` its residual g in them and
     in ``knowns`` (symbols: no other unknown of the model but those of earlier loops).
@@ -47,7 +92,8 @@ class NonlinearLoop:
     unknowns: ca.SX
     residual: ca.SX
     knowns: ca.SX
-    guess: list[float]
+    start: list[float]
+    guess: ca.SX
     solver: ca.Function
 
 
@@ -74,9 +120,10 @@ class Loops:
         number = len(self.loops)
         knowns = _vector([s for s in ca.symvar(residual) if not ca.depends_on(unknowns, s)])
         g = ca.Function(f"loop{number}_residual", [unknowns, knowns], [residual])
-        solver = ca.rootfinder(f"loop{number}", "fast_newton", g,
-                               {"max_iter": LOOP_MAX_ITERATIONS, "abstol": LOOP_TOLERANCE * 1e-2})
-        loop = NonlinearLoop(names, equations, unknowns, residual, knowns, list(guess), solver)
+        solver = damped_newton(f"loop{number}", g, unknowns.numel(), knowns.numel())
+        guess_symbols = ca.SX.sym(f"loop{number}_guess", unknowns.numel())
+        loop = NonlinearLoop(names, equations, unknowns, residual, knowns, [float(v) for v in guess], guess_symbols,
+                             solver)
         self.loops.append(loop)
         self._values = None
         return loop
@@ -86,15 +133,25 @@ class Loops:
         """Every loop's unknowns, one vector."""
         return _vector([loop.unknowns for loop in self.loops])
 
+    @property
+    def guess(self) -> ca.SX:
+        """Every loop's guess (the symbols the solver calls start from), one vector."""
+        return _vector([loop.guess for loop in self.loops])
+
+    @property
+    def start(self) -> list[float]:
+        """The guess before the first solve: the torn unknowns' start values."""
+        return [v for loop in self.loops for v in loop.start]
+
     def values(self) -> ca.SX:
-        """Every loop's unknowns as rootfinder calls of (t, x, u, p, d) (built once)."""
+        """Every loop's unknowns as solver calls of (t, x, u, p, d) and the guess (built once)."""
         if self._values is None:
             solved_symbols, solved = [], []
             for loop in self.loops:
                 knowns = loop.knowns
                 if solved_symbols:
                     knowns = ca.substitute(knowns, ca.vertcat(*solved_symbols), ca.vertcat(*solved))
-                value = loop.solver(ca.DM(loop.guess), knowns)
+                value = loop.solver(loop.guess, knowns)
                 solved_symbols.append(loop.unknowns)
                 solved.append(value)
             self._values = _vector(solved)

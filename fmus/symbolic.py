@@ -113,6 +113,12 @@ class SymbolicModel:
     non_real: list[ScalarVariable] = field(default_factory=list)  # Integer/Boolean/enumeration
     enumerations: dict[str, list[tuple[str, str]]] = field(default_factory=dict)
     n_real_inputs: int = 0
+    # the nonlinear loops' guess (an input of every function but ``initial``: the shell's warm
+    # start, fmus/loops.py), its values before the first solve, and the loops' solutions
+    # (of t, x, u, p, d and the guess) that the shell keeps as the next guess
+    loop_guess: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    loop_start: list[float] = field(default_factory=list)
+    loop_values: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
 
     def of(self, category: str) -> list[ScalarVariable]:
         return self.variables[category]
@@ -1404,7 +1410,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         non_real=non_real, enumerations=flat.enumerations, n_real_inputs=len(group_symbols["input"]),
         init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states,
         init_unknown_parameters=init_parameters, jacobian=jacobian,
-        assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning)
+        assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning,
+        loop_guess=loops.guess, loop_start=loops.start, loop_values=continuous_values(loops.symbols))
     model.pre_discrete = pre_d
     model.variables["discrete_real"] = groups["discrete_real"]
     for k, v in enumerate(groups["discrete_real"]):

@@ -196,9 +196,11 @@ typedef struct instance {
     int values_current; /* dx and alg agree with t, x, u, p, d */
     int jacobian_current;
 
-    /* every value, in one block (see n_values): p | cpar | x | dx | u | alg | d | shell | x_start */
+    /* every value, in one block (see n_values): p | cpar | x | dx | u | alg | d | shell | x_start |
+     * loop_guess (the nonlinear loops' last accepted solution, their Newton's next start) */
     double *values;
-    double *p, *cpar, *x, *dx, *u, *alg, *d, *shell, *x_start;
+    double *p, *cpar, *x, *dx, *u, *alg, *d, *shell, *x_start, *loop_guess;
+    double *loop_new; /* scratch: the loops' solution at an accepted point */
     double *jacobian; /* dense d[dx; alg]/d[x; u] */
     double *jacobian_nz; /* its structural nonzeros, as the generated function writes them */
     double *assert_values;        /* the asserts' conditions */
@@ -220,7 +222,7 @@ typedef struct instance {
 /* ---- layout ---- */
 static int n_values(void) {
     return M->n_parameters_all + M->n_calculated + 2 * M->n_states + M->n_inputs_all + M->n_algebraics_all +
-           M->n_discrete + N_SHELL_REALS + M->n_states;
+           M->n_discrete + N_SHELL_REALS + M->n_states + M->n_loop_unknowns;
 }
 
 /* Real value references: contiguous by kind, in this order. */
@@ -383,18 +385,33 @@ static int call(instance *c, const ip3d_function *f, const double **arg, double 
     return f->eval(c->arg, c->res, c->iw, c->w, 0);
 }
 
-/* The one packing of a model function's arguments: (t, x, u, p, d), and initial_flag for
+/* The one packing of a model function's arguments: (t, x, u, p, d, g), and initial_flag for
  * event_update (initial_flag NULL for the others). Nonzero when the evaluation failed. */
 static int eval_model(instance *c, const ip3d_function *f, double t, const double *x, const double *initial_flag,
                       double **res, int n_res) {
-    const double *arg[6];
+    const double *arg[7];
     arg[0] = &t;
     arg[1] = x;
     arg[2] = c->u;
     arg[3] = c->p;
     arg[4] = c->d;
-    arg[5] = initial_flag;
-    return call(c, f, arg, res, initial_flag ? 6 : 5, n_res);
+    arg[5] = c->loop_guess;
+    arg[6] = initial_flag;
+    return call(c, f, arg, res, initial_flag ? 7 : 6, n_res);
+}
+
+/* The loops' solution at an accepted point (t, x) becomes their next guess (a warm start:
+ * Newton stays on the branch the loop is on). A failed or non-finite solution leaves the
+ * guess (the loops' asserts report a loop that did not converge). */
+static void accept_loop_values(instance *c, double t, const double *x) {
+    double *res[1];
+    int i;
+    if (M->n_loop_unknowns == 0) return;
+    res[0] = c->loop_new;
+    if (eval_model(c, &M->loop_values, t, x, NULL, res, 1)) return;
+    for (i = 0; i < M->n_loop_unknowns; i++)
+        if (!isfinite(c->loop_new[i])) return;
+    memcpy(c->loop_guess, c->loop_new, sizeof(double) * (size_t)M->n_loop_unknowns);
 }
 
 static int eval_ode(instance *c, double t, const double *x, double *dx) {
@@ -485,6 +502,7 @@ static fmi2Status event_iteration(instance *c, function_id f, int initial) {
                     MAX_EVENT_PASSES);
     if (changed) c->step_size = 0.0;
     c->inputs_changed = 0;
+    accept_loop_values(c, t, c->x);
     log_message(c, fmi2OK, "logEvents", "%s: %s event iteration at t = %.17g: %d pass(es), next time event %g",
                 ALLOWED[f].name, initial ? "initial" : "an", t, pass, c->t_next);
     return initial ? fmi2OK : check_next_event(c, f);
@@ -605,6 +623,12 @@ static fmi2Status solve_initialization(instance *c, function_id f) {
             if (eval_init_residual(c, r, jac) == 0 && max_abs(r, n) < norm) break;
         }
         if (halving > NEWTON_MAX_HALVINGS) break;
+        norm = max_abs(r, n);
+        accept_loop_values(c, c->time, c->x);
+        if (M->n_loop_unknowns > 0 && eval_init_residual(c, r, jac)) {
+            status = fail(c, "%s: evaluation of the initial equations failed", ALLOWED[f].name);
+            goto done;
+        }
         norm = max_abs(r, n);
     }
     if (!(norm <= NEWTON_TOLERANCE * scale)) {
@@ -762,6 +786,7 @@ static void reset_values(instance *c) {
         c->u[i] = i < M->n_inputs ? M->start[vr_offset(K_INPUT) + i] : M->start_all[n_extra_p + i - M->n_inputs];
     for (i = 0; i < M->n_algebraics_all; i++) c->alg[i] = i < M->n_algebraics ? M->start[vr_offset(K_ALGEBRAIC) + i] : 0.0;
     for (i = 0; i < M->n_discrete; i++) c->d[i] = M->discrete_start[i];
+    for (i = 0; i < M->n_loop_unknowns; i++) c->loop_guess[i] = M->loop_start[i];
     c->shell[SHELL_FIXED_STEP] = 0.0;
     c->time = 0.0;
     c->tolerance = M->default_tolerance;
@@ -810,6 +835,9 @@ static const char *descriptor_error(void) {
         return "n_init_unknowns is out of range or the initialization system is NULL";
     for (i = 0; i < M->n_init_unknowns; i++)
         if (M->init_unknown_states[i] < 0 || M->init_unknown_states[i] >= M->n_states) return "an unknown of the initialization system is not a state";
+    if (M->n_loop_unknowns < 0 || (M->n_loop_unknowns > 0 && (M->loop_start == NULL || M->loop_values.eval == NULL ||
+                                                              M->loop_values.work == NULL)))
+        return "n_loop_unknowns is negative or loop_start or loop_values is NULL";
     if (M->n_init_parameters < 0 || (M->n_init_parameters > 0 && (M->init_unknown_parameters == NULL || M->init_residual.eval == NULL)))
         return "n_init_parameters is negative or the initialization system is NULL";
     for (i = 0; i < M->n_init_parameters; i++)
@@ -909,6 +937,7 @@ static void free_instance(instance *c) {
     release(c, c->sign_b);
     release(c, c->xtmp);
     release(c, c->xhi);
+    release(c, c->loop_new);
     for (i = 0; i < DP_STAGES; i++) release(c, c->integrator.k[i]);
     release(c, c->integrator.x_trial);
     release(c, c->rollback);
@@ -932,6 +961,7 @@ static void place_vectors(instance *c) {
     c->d = c->alg + M->n_algebraics_all;
     c->shell = c->d + M->n_discrete;
     c->x_start = c->shell + N_SHELL_REALS;
+    c->loop_guess = c->x_start + M->n_states;
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -984,7 +1014,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     grow(&ws, &M->event_update);
     if (M->init_residual.work != NULL) grow(&ws, &M->init_residual);
     if (M->asserts.work != NULL) grow(&ws, &M->asserts);
-    if (ws.n_arg < 6) ws.n_arg = 6; /* eval_model fills up to six */
+    if (M->loop_values.work != NULL) grow(&ws, &M->loop_values);
+    if (ws.n_arg < 7) ws.n_arg = 7; /* eval_model fills up to seven */
     if (ws.n_res < 3) ws.n_res = 3;
     c->values = (double *)allocate(c, (size_t)n_values(), sizeof(double));
     c->jacobian = (double *)allocate(c, (size_t)((n_x + M->n_algebraics) * (n_x + M->n_inputs)), sizeof(double));
@@ -998,9 +1029,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->sign_b = (unsigned char *)allocate(c, (size_t)M->n_event_indicators, 1);
     c->xtmp = (double *)allocate(c, (size_t)n_x, sizeof(double));
     c->xhi = (double *)allocate(c, (size_t)n_x, sizeof(double));
+    c->loop_new = (double *)allocate(c, (size_t)(M->n_loop_unknowns > 0 ? M->n_loop_unknowns : 1), sizeof(double));
     c->rollback = (unsigned char *)allocate(c, snapshot_size(), 1);
     ok = c->instance_name && c->values && c->jacobian && c->jacobian_nz && c->assert_values && c->assert_warned && c->z && c->d_new && c->x_new && c->sign_a && c->sign_b &&
-         c->xtmp && c->xhi && c->rollback;
+         c->xtmp && c->xhi && c->loop_new && c->rollback;
     for (i = 0; i < DP_STAGES; i++) {
         c->integrator.k[i] = (double *)allocate(c, (size_t)n_x, sizeof(double));
         ok = ok && c->integrator.k[i];
@@ -1355,7 +1387,7 @@ static void restore_snapshot(instance *c, const unsigned char *buffer) {
 /* A saved state: a magic word, then the snapshot. */
 #define STATE_MAGIC 0x49503344u /* "IP3D" */
 /* The serialized layout's version: a state of another layout is refused. */
-#define SERIALIZATION_VERSION 2u
+#define SERIALIZATION_VERSION 3u
 typedef struct {
     unsigned magic;
     unsigned char data[1];
@@ -1549,7 +1581,9 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
     if (enterEventMode == NULL || terminateSimulation == NULL) return fail(c, "fmi2CompletedIntegratorStep: NULL argument");
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    return check_asserts(c, F_COMPLETED_INTEGRATOR_STEP, c->time, c->x) == fmi2Error ? fmi2Error : fmi2OK;
+    if (check_asserts(c, F_COMPLETED_INTEGRATOR_STEP, c->time, c->x) == fmi2Error) return fmi2Error;
+    accept_loop_values(c, c->time, c->x);
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
@@ -1684,6 +1718,7 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
                 return locate_state_event(c, 1, t, x, tb, c->xtmp);
             }
             if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
+            accept_loop_values(c, tb, c->xtmp);
             memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
             ip3d_dp_accept(&c->integrator);
             memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
@@ -1715,6 +1750,7 @@ static fmi2Status integrate_fixed(instance *c, double t_stop, double step, int *
             return locate_state_event(c, 0, ta, x, tb, c->xtmp);
         }
         if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
+        accept_loop_values(c, tb, c->xtmp);
         memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
         memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
     }
@@ -1730,7 +1766,11 @@ static fmi2Status integrate(instance *c, double t_stop, int *state_event) {
     if (!(c->time < t_stop)) return fmi2OK;
     if (M->n_event_indicators > 0 && indicator_signs(c, F_DO_STEP, c->time, c->x, c->sign_a) != fmi2OK) return fmi2Error;
     if (M->n_states == 0 && M->n_event_indicators == 0) {
+        /* no step to take: t_stop is the accepted point (its asserts, the loops' warm start) */
+        if (check_asserts(c, F_DO_STEP, t_stop, c->x) == fmi2Error) return fmi2Error;
         c->time = t_stop;
+        invalidate(c);
+        accept_loop_values(c, t_stop, c->x);
         return fmi2OK;
     }
     return fixed_step > 0 ? integrate_fixed(c, t_stop, fixed_step, state_event) : integrate_adaptive(c, t_stop, state_event);

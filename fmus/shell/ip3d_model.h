@@ -2,7 +2,8 @@
  * one model (model.c, written by fmus/codegen.py). The shell knows nothing of a model but
  * this descriptor.
  *
- * Storage. Every model value is a double in one of seven vectors:
+ * Storage. Every model value is a double in one of seven vectors (and g, the loops' guess,
+ * below):
  *   p    parameters: the n_parameters Real ones first, then the Integer/Boolean/enumeration
  *        ones (n_parameters_all in total); settable before initialization
  *   cpar calculated parameters (Real), computed by `initial`
@@ -119,6 +120,16 @@ typedef struct {
     const char *const *assert_messages;
     const unsigned char *assert_warning;
     ip3d_function asserts;
+    /* The nonlinear algebraic loops' warm start. Every function but `initial` takes one more
+     * argument after d, g (n_loop_unknowns values): the guess each loop's Newton's method
+     * starts from (event_update: (t, x, u, p, d, g, initial_flag)). The shell keeps g in the
+     * FMU state, loop_start at first, and after every accepted point (the initialization,
+     * an event iteration, an accepted integrator step) sets it to
+     * loop_values(t, x, u, p, d, g) -> the loops' solutions there (NULL function when
+     * n_loop_unknowns is 0). */
+    int n_loop_unknowns;
+    const double *loop_start;
+    ip3d_function loop_values;
 } ip3d_model_t;
 
 extern const ip3d_model_t ip3d_model;

@@ -22,7 +22,7 @@
 #define FIXTURE_FUNCTION(name) {name, name##_work}
 
 /* Argument positions of (t, x, u, p, d[, initial_flag]) */
-enum { ARG_T, ARG_X, ARG_U, ARG_P, ARG_D, ARG_INITIAL };
+enum { ARG_T, ARG_X, ARG_U, ARG_P, ARG_D, ARG_LOOP_GUESS, ARG_INITIAL }; /* ip3d_model.h: g before initial_flag */
 
 /* A result that CasADi may skip (NULL). */
 #define SET(res, i, value) do { if ((res)[i]) (res)[i][0] = (value); } while (0)
