@@ -38,13 +38,15 @@ LOOP_TOLERANCE = 1e-10
 LOOP_HALVINGS = 40  # of a Newton step in the line search (down to 2^-39 of it)
 
 
-def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int) -> ca.Function:
+def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, restart=None) -> ca.Function:
     """``name(y0, z) -> y``: Newton's method on ``residual(y, z) = 0`` from ``y0``, with a
     backtracking line search (deterministic): each step is the Newton step times the first
     of 1, 1/2, 1/4, ... (``LOOP_HALVINGS`` of them) that decreases |g|^2 by Armijo's rule, the
     full step when none does; it stops where max |g| <= LOOP_TOLERANCE/100 x (1 + max |y|),
     after ``LOOP_MAX_ITERATIONS`` steps at most. A piecewise linear loop (an op-amp's limits)
-    that plain Newton cycles on between its saturated pieces converges so.
+    that plain Newton cycles on between its saturated pieces converges so. ``restart``: the
+    point the same iterations start from again when those from ``y0`` did not converge (the
+    loop's start values: ``y0`` is the shell's warm start, the last accepted solution).
 
     Code-generated as loops in C: a fold of the iterations, each a conditional (a converged
     iteration costs a test), the line search a fold of conditionals too. A call of it is one
@@ -72,9 +74,17 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int) -> ca
     # the iterations: (y, converged), a converged one kept
     S = ca.MX.sym("s", n + 1)
     iteration = ca.Function(f"{name}_iteration", [S, Z], [ca.if_else(S[n], S, newton_step(S[:n], Z), True)])
+    iterations = iteration.fold(LOOP_MAX_ITERATIONS)
     Y0 = ca.MX.sym("y0", n)
-    final = iteration.fold(LOOP_MAX_ITERATIONS)(ca.vertcat(Y0, 0.0), ca.repmat(Z, 1, LOOP_MAX_ITERATIONS))
-    return ca.Function(name, [Y0, Z], [final[:n]], {"never_inline": True})
+    final = iterations(ca.vertcat(Y0, 0.0), ca.repmat(Z, 1, LOOP_MAX_ITERATIONS))
+    if restart is None:
+        return ca.Function(name, [Y0, Z], [final[:n]], {"never_inline": True})
+    # where the solution from y0 has vanished (a Schmitt trigger at its switching point: Newton
+    # stalls at a kink of |g| beside it), the same iterations from the start values
+    again = iterations(ca.vertcat(ca.DM(restart), 0.0), ca.repmat(Z, 1, LOOP_MAX_ITERATIONS))
+    converged_from_y0 = ca.Function(f"{name}_converged", [y, z], [converged])(final[:n], Z)
+    return ca.Function(name, [Y0, Z], [ca.if_else(converged_from_y0, final[:n], again[:n], True)],
+                       {"never_inline": True})
 
 
 @dataclass
@@ -120,7 +130,7 @@ class Loops:
         number = len(self.loops)
         knowns = _vector([s for s in ca.symvar(residual) if not ca.depends_on(unknowns, s)])
         g = ca.Function(f"loop{number}_residual", [unknowns, knowns], [residual])
-        solver = damped_newton(f"loop{number}", g, unknowns.numel(), knowns.numel())
+        solver = damped_newton(f"loop{number}", g, unknowns.numel(), knowns.numel(), [float(v) for v in guess])
         guess_symbols = ca.SX.sym(f"loop{number}_guess", unknowns.numel())
         loop = NonlinearLoop(names, equations, unknowns, residual, knowns, [float(v) for v in guess], guess_symbols,
                              solver)
