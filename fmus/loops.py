@@ -41,9 +41,10 @@ LOOP_HALVINGS = 40  # of a Newton step in the line search (down to 2^-39 of it)
 def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, restart=None) -> ca.Function:
     """``name(y0, z) -> y``: Newton's method on ``residual(y, z) = 0`` from ``y0``, with a
     backtracking line search (deterministic): each step is the Newton step times the first
-    of 1, 1/2, 1/4, ... (``LOOP_HALVINGS`` of them) that decreases |g|^2 by Armijo's rule, the
-    full step when none does; it stops where max |g| <= LOOP_TOLERANCE/100 x (1 + max |y|),
-    after ``LOOP_MAX_ITERATIONS`` steps at most. A piecewise linear loop (an op-amp's limits)
+    of 1, 1/2, 1/4, ... (``LOOP_HALVINGS`` of them) that decreases |g|^2 by Armijo's rule; it
+    takes the full step where none does (stopping where the residual is not finite there);
+    it stops where max |g| <= LOOP_TOLERANCE/100 x (1 + max |y|) or after
+    ``LOOP_MAX_ITERATIONS`` steps. A piecewise linear loop (an op-amp's limits)
     that plain Newton cycles on between its saturated pieces converges so. ``restart``: the
     point the same iterations start from again when those from ``y0`` did not converge (the
     loop's start values: ``y0`` is the shell's warm start, the last accepted solution).
@@ -68,10 +69,14 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     d_y, f_y, done = direction(Y, Z)
     k = LOOP_HALVINGS
     found = search(ca.DM([1.0, 0.0]), ca.repmat(Y, 1, k), ca.repmat(d_y, 1, k), ca.repmat(f_y, 1, k), ca.repmat(Z, 1, k))
-    length = ca.if_else(found[1], found[0], 1.0)
-    newton_step = ca.Function(f"{name}_step", [Y, Z], [ca.if_else(done, ca.vertcat(Y, 1.0),
-                                                                   ca.vertcat(Y - length * d_y, 0.0), True)])
-    # the iterations: (y, converged), a converged one kept
+    # no step length decreases |g|: the full step (off a kink of |g| that the line search
+    # crawls to), where the residual is finite there; else stop (a singular Jacobian, an exp()
+    # overflowing: finite values, the restart or the loop's assert follows)
+    full = ca.sumsqr(residual(y - d, z)) < ca.inf  # false for NaN
+    fallback = ca.Function(f"{name}_fallback", [y, d, z], [ca.if_else(full, ca.vertcat(y - d, 0.0), ca.vertcat(y, 1.0))])
+    moved = ca.if_else(found[1], ca.vertcat(Y - found[0] * d_y, 0.0), fallback(Y, d_y, Z), True)
+    newton_step = ca.Function(f"{name}_step", [Y, Z], [ca.if_else(done, ca.vertcat(Y, 1.0), moved, True)])
+    # the iterations: (y, stopped), a stopped one kept
     S = ca.MX.sym("s", n + 1)
     iteration = ca.Function(f"{name}_iteration", [S, Z], [ca.if_else(S[n], S, newton_step(S[:n], Z), True)])
     iterations = iteration.fold(LOOP_MAX_ITERATIONS)
