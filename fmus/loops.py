@@ -42,8 +42,9 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     """``name(y0, z) -> y``: Newton's method on ``residual(y, z) = 0`` from ``y0``, with a
     backtracking line search (deterministic): each step is the Newton step times the first
     of 1, 1/2, 1/4, ... (``LOOP_HALVINGS`` of them) that decreases |g|^2 by Armijo's rule; it
-    takes the full step where none does (stopping where the residual is not finite there);
-    it stops where max |g| <= LOOP_TOLERANCE/100 x (1 + max |y|) or after
+    takes the full step where none does (stopping where the residual is not finite there, or
+    where max |g| is within the loop's assert already: its rounding errors); it stops where
+    max |g| <= LOOP_TOLERANCE/100 (fast_newton's test before it) or after
     ``LOOP_MAX_ITERATIONS`` steps. A piecewise linear loop (an op-amp's limits)
     that plain Newton cycles on between its saturated pieces converges so. ``restart``: the
     point the same iterations start from again when those from ``y0`` did not converge (the
@@ -56,7 +57,10 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     g = residual(y, z)
     jac = ca.jacobian(g, y)
     step = g / jac if n == 1 else ca.solve(jac, g)
-    converged = ca.mmax(ca.fabs(g)) <= LOOP_TOLERANCE * 1e-2 * (1 + ca.mmax(ca.fabs(y)))
+    converged = ca.mmax(ca.fabs(g)) <= LOOP_TOLERANCE * 1e-2
+    # within the loop's assert (fmus/symbolic.py): where no step decreases |g| further, the
+    # rounding errors of g are reached
+    accepted = ca.mmax(ca.fabs(g)) <= LOOP_TOLERANCE * (1 + ca.mmax(ca.fabs(y)))
     direction = ca.Function(f"{name}_direction", [y, z], [step, ca.sumsqr(g), converged])
     alpha, d, f0 = ca.SX.sym("alpha"), ca.SX.sym("d", n), ca.SX.sym("f0")
     decreases = ca.sumsqr(residual(y - alpha * d, z)) <= (1 - 1e-4 * alpha) * f0
@@ -72,7 +76,7 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     # no step length decreases |g|: the full step (off a kink of |g| that the line search
     # crawls to), where the residual is finite there; else stop (a singular Jacobian, an exp()
     # overflowing: finite values, the restart or the loop's assert follows)
-    full = ca.sumsqr(residual(y - d, z)) < ca.inf  # false for NaN
+    full = ca.logic_and(ca.logic_not(accepted), ca.sumsqr(residual(y - d, z)) < ca.inf)  # false for NaN
     fallback = ca.Function(f"{name}_fallback", [y, d, z], [ca.if_else(full, ca.vertcat(y - d, 0.0), ca.vertcat(y, 1.0))])
     moved = ca.if_else(found[1], ca.vertcat(Y - found[0] * d_y, 0.0), fallback(Y, d_y, Z), True)
     newton_step = ca.Function(f"{name}_step", [Y, Z], [ca.if_else(done, ca.vertcat(Y, 1.0), moved, True)])
@@ -87,7 +91,7 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     # where the solution from y0 has vanished (a Schmitt trigger at its switching point: Newton
     # stalls at a kink of |g| beside it), the same iterations from the start values
     again = iterations(ca.vertcat(ca.DM(restart), 0.0), ca.repmat(Z, 1, LOOP_MAX_ITERATIONS))
-    converged_from_y0 = ca.Function(f"{name}_converged", [y, z], [converged])(final[:n], Z)
+    converged_from_y0 = ca.Function(f"{name}_converged", [y, z], [accepted])(final[:n], Z)
     return ca.Function(name, [Y0, Z], [ca.if_else(converged_from_y0, final[:n], again[:n], True)],
                        {"never_inline": True})
 

@@ -1385,7 +1385,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         scale = 1 + ca.mmax(ca.fabs(loop.unknowns))
         conditions.append(continuous_values(ca.mmax(ca.fabs(loop.residual)) <= LOOP_TOLERANCE * scale))
         assert_messages.append(f"the nonlinear algebraic loop in {', '.join(loop.names)} did not converge "
-                               f"(Newton's method from their start values; equations {loop.equations})")
+                               f"(Newton's method from their last accepted solution, then from their start values; "
+                               f"equations {loop.equations})")
         assert_warning.append(False)
     assert_conditions = ca.vertcat(*conditions) if conditions else ca.SX(0, 1)
 

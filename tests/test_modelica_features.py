@@ -315,6 +315,47 @@ def test_nonlinear_loop_without_solution_is_an_fmu_error(tmp_path):
         assert "the nonlinear algebraic loop in y did not converge" in text and "M.mo:7" in text, text
 
 
+@pytest.mark.parametrize("fmi_type", BOTH)
+def test_op_amp_loops_limits_and_hysteresis(built, fmi_type):
+    # u = -2 cos(2 pi t); the amplifier: amp = V0 (u - amp/2) in its limits (Newton from the start
+    # values cycled between the two limits: refused at the start before the line search); the
+    # inverting Schmitt trigger: +Vs while u < k Vs = 1, -Vs from t = 1/3 (u = 1) until u = -1 at
+    # t = 5/6; between, both limits are solutions and the last accepted one (the warm start) holds
+    result = run(built("OpAmpLoops"), fmi_type, stop_time=1.0, output_interval=0.01, output=["u", "amp", "trigger"])
+    t = result["time"]
+    assert np.abs(result["amp"] - 2 * result["u"] * 1000 / 1002).max() < 1e-12
+    away = (np.abs(t - 1 / 3) > 0.01) & (np.abs(t - 5 / 6) > 0.01)
+    expected = np.where((t > 1 / 3) & (t < 5 / 6), -10.0, 10.0)
+    assert np.array_equal(result["trigger"][away], expected[away])
+
+
+def test_op_amp_loops_warm_start_is_part_of_the_fmu_state(built):
+    # at t = 0.25 (u = 0) both limits solve the trigger's loop: the one it came from holds; a
+    # state saved there and set again after the trigger switched to -Vs gives +Vs again
+    fmu, refs = initialized_model_exchange(built("OpAmpLoops"), "warm")
+    fmu.enterContinuousTimeMode()
+
+    def at(t):
+        fmu.setTime(t)
+        fmu.completedIntegratorStep()
+        return fmu.getReal([refs["trigger"]])[0]
+
+    assert at(0.25) == 10.0
+    saved = fmu.getFMUstate()
+    blob = fmu.serializeFMUstate(saved)
+    assert [at(t) for t in (0.4, 0.5, 0.6)] == [-10.0, -10.0, -10.0]
+    fmu.setFMUstate(saved)
+    assert fmu.getReal([refs["trigger"]])[0] == 10.0
+    assert at(0.6) == -10.0
+    restored = fmu.deSerializeFMUstate(blob)
+    fmu.setFMUstate(restored)
+    assert fmu.getReal([refs["trigger"]])[0] == 10.0
+    fmu.freeFMUstate(saved)
+    fmu.freeFMUstate(restored)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
 # ---- two nonlinear loops in a chain: derivatives by the implicit function theorem -----------------
 # NestedLoops.mo: loop 1 (y, z) of the states, loop 2 (v, w) of y, z and time; the derivatives
 # read loop 2, the initial equation v = 0.6 fixes x2(0), the relation v < 0.8 is an event.
