@@ -50,9 +50,9 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     point the same iterations start from again when those from ``y0`` did not converge (the
     loop's start values: ``y0`` is the shell's warm start, the last accepted solution).
 
-    Code-generated as loops in C: a fold of the iterations, each a conditional (a converged
-    iteration costs a test), the line search a fold of conditionals too. A call of it is one
-    node of an expression (``never_inline``)."""
+    Code-generated as a chain of conditionals in C (each iteration and each trial of the line
+    search calls the next one only where it is needed: a solve costs what it takes). A call
+    of it is one node of an expression (``never_inline``)."""
     y, z = ca.SX.sym("y", n), ca.SX.sym("z", n_knowns)
     g = residual(y, z)
     jac = ca.jacobian(g, y)
@@ -63,36 +63,40 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     accepted = ca.mmax(ca.fabs(g)) <= LOOP_TOLERANCE * (1 + ca.mmax(ca.fabs(y)))
     direction = ca.Function(f"{name}_direction", [y, z], [step, ca.sumsqr(g), converged])
     alpha, d, f0 = ca.SX.sym("alpha"), ca.SX.sym("d", n), ca.SX.sym("f0")
-    decreases = ca.sumsqr(residual(y - alpha * d, z)) <= (1 - 1e-4 * alpha) * f0
-    trial = ca.Function(f"{name}_trial", [alpha, y, d, f0, z], [ca.if_else(decreases, alpha, alpha / 2), decreases])
-    # the line search: (alpha, found) over LOOP_HALVINGS trials, a found one kept
-    state, Y, D, F0, Z = ca.MX.sym("s", 2), ca.MX.sym("y", n), ca.MX.sym("d", n), ca.MX.sym("f0"), ca.MX.sym("z", n_knowns)
-    tried = ca.vertcat(*trial(state[0], Y, D, F0, Z))
-    search = ca.Function(f"{name}_search", [state, Y, D, F0, Z],
-                         [ca.if_else(state[1], state, tried, True)]).fold(LOOP_HALVINGS)
-    d_y, f_y, done = direction(Y, Z)
-    k = LOOP_HALVINGS
-    found = search(ca.DM([1.0, 0.0]), ca.repmat(Y, 1, k), ca.repmat(d_y, 1, k), ca.repmat(f_y, 1, k), ca.repmat(Z, 1, k))
+    decreases = ca.Function(f"{name}_decreases", [alpha, y, d, f0, z],
+                            [ca.sumsqr(residual(y - alpha * d, z)) <= (1 - 1e-4 * alpha) * f0])
     # no step length decreases |g|: the full step (off a kink of |g| that the line search
     # crawls to), where the residual is finite there; else stop (a singular Jacobian, an exp()
     # overflowing: finite values, the restart or the loop's assert follows)
     full = ca.logic_and(ca.logic_not(accepted), ca.sumsqr(residual(y - d, z)) < ca.inf)  # false for NaN
     fallback = ca.Function(f"{name}_fallback", [y, d, z], [ca.if_else(full, ca.vertcat(y - d, 0.0), ca.vertcat(y, 1.0))])
-    moved = ca.if_else(found[1], ca.vertcat(Y - found[0] * d_y, 0.0), fallback(Y, d_y, Z), True)
-    newton_step = ca.Function(f"{name}_step", [Y, Z], [ca.if_else(done, ca.vertcat(Y, 1.0), moved, True)])
-    # the iterations: (y, stopped), a stopped one kept
-    S = ca.MX.sym("s", n + 1)
-    iteration = ca.Function(f"{name}_iteration", [S, Z], [ca.if_else(S[n], S, newton_step(S[:n], Z), True)])
-    iterations = iteration.fold(LOOP_MAX_ITERATIONS)
+    Y, D, F0, Z = ca.MX.sym("y", n), ca.MX.sym("d", n), ca.MX.sym("f0"), ca.MX.sym("z", n_knowns)
+    # the line search: trial k (step length 2^-k) calls trial k + 1 only where it fails, so
+    # the usual full step costs one residual (each a conditional: short-circuit if_else)
+    search = ca.Function(f"{name}_search{LOOP_HALVINGS}", [Y, D, F0, Z], [fallback(Y, D, Z)])
+    for k in reversed(range(LOOP_HALVINGS)):
+        length = 2.0 ** -k
+        search = ca.Function(f"{name}_search{k}", [Y, D, F0, Z],
+                             [ca.if_else(decreases(length, Y, D, F0, Z), ca.vertcat(Y - length * D, 0.0),
+                                         search(Y, D, F0, Z), True)])
+    # the iterations: iteration k calls iteration k - 1 only where it neither converged nor
+    # stopped, so a solve costs the iterations it takes
+    iterations = ca.Function(f"{name}_iterations0", [Y, Z], [Y])
+    for k in range(1, LOOP_MAX_ITERATIONS + 1):
+        moved = search(Y, D, F0, Z)
+        go_on = ca.Function(f"{name}_go{k}", [Y, D, F0, Z],
+                            [ca.if_else(moved[n], moved[:n], iterations(moved[:n], Z), True)])
+        d_y, f_y, done = direction(Y, Z)
+        iterations = ca.Function(f"{name}_iterations{k}", [Y, Z], [ca.if_else(done, Y, go_on(Y, d_y, f_y, Z), True)])
     Y0 = ca.MX.sym("y0", n)
-    final = iterations(ca.vertcat(Y0, 0.0), ca.repmat(Z, 1, LOOP_MAX_ITERATIONS))
+    final = iterations(Y0, Z)
     if restart is None:
-        return ca.Function(name, [Y0, Z], [final[:n]], {"never_inline": True})
+        return ca.Function(name, [Y0, Z], [final], {"never_inline": True})
     # where the solution from y0 has vanished (a Schmitt trigger at its switching point: Newton
     # stalls at a kink of |g| beside it), the same iterations from the start values
-    again = iterations(ca.vertcat(ca.DM(restart), 0.0), ca.repmat(Z, 1, LOOP_MAX_ITERATIONS))
-    converged_from_y0 = ca.Function(f"{name}_converged", [y, z], [accepted])(final[:n], Z)
-    return ca.Function(name, [Y0, Z], [ca.if_else(converged_from_y0, final[:n], again[:n], True)],
+    again = ca.Function(f"{name}_again", [Z], [iterations(ca.DM(restart), Z)])
+    converged_from_y0 = ca.Function(f"{name}_converged", [y, z], [accepted])(final, Z)
+    return ca.Function(name, [Y0, Z], [ca.if_else(converged_from_y0, final, again(Z), True)],
                        {"never_inline": True})
 
 
