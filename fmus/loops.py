@@ -36,6 +36,7 @@ __all__ = ["LOOP_MAX_ITERATIONS", "LOOP_TOLERANCE", "LOOP_HALVINGS", "NonlinearL
 LOOP_MAX_ITERATIONS = 50
 LOOP_TOLERANCE = 1e-10
 LOOP_HALVINGS = 40  # of a Newton step in the line search (down to 2^-39 of it)
+FIRST_ITERATIONS = 4  # of Newton's method as a chain of conditionals (the rest a fold)
 
 
 def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, restart=None) -> ca.Function:
@@ -50,9 +51,12 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     point the same iterations start from again when those from ``y0`` did not converge (the
     loop's start values: ``y0`` is the shell's warm start, the last accepted solution).
 
-    Code-generated as a chain of conditionals in C (each iteration and each trial of the line
-    search calls the next one only where it is needed: a solve costs what it takes). A call
-    of it is one node of an expression (``never_inline``)."""
+    Code-generated as conditionals in C: the first ``FIRST_ITERATIONS`` iterations a chain, each
+    calling the next only where it did not stop, the rest a fold of conditionals called only
+    where those did not stop; in each iteration the full step first, the other step lengths
+    a fold of conditionals called only where it fails (folds that ran every iteration and
+    every trial made MSL's ThyristorBehaviourTest 20 times slower; a chain of all of them was
+    0.4 MB of C per loop). A call of it is one node of an expression (``never_inline``)."""
     y, z = ca.SX.sym("y", n), ca.SX.sym("z", n_knowns)
     g = residual(y, z)
     jac = ca.jacobian(g, y)
@@ -71,30 +75,41 @@ def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, resta
     full = ca.logic_and(ca.logic_not(accepted), ca.sumsqr(residual(y - d, z)) < ca.inf)  # false for NaN
     fallback = ca.Function(f"{name}_fallback", [y, d, z], [ca.if_else(full, ca.vertcat(y - d, 0.0), ca.vertcat(y, 1.0))])
     Y, D, F0, Z = ca.MX.sym("y", n), ca.MX.sym("d", n), ca.MX.sym("f0"), ca.MX.sym("z", n_knowns)
-    # the line search: trial k (step length 2^-k) calls trial k + 1 only where it fails, so
-    # the usual full step costs one residual (each a conditional: short-circuit if_else)
-    search = ca.Function(f"{name}_search{LOOP_HALVINGS}", [Y, D, F0, Z], [fallback(Y, D, Z)])
-    for k in reversed(range(LOOP_HALVINGS)):
-        length = 2.0 ** -k
-        search = ca.Function(f"{name}_search{k}", [Y, D, F0, Z],
-                             [ca.if_else(decreases(length, Y, D, F0, Z), ca.vertcat(Y - length * D, 0.0),
-                                         search(Y, D, F0, Z), True)])
-    # the iterations: iteration k calls iteration k - 1 only where it neither converged nor
-    # stopped, so a solve costs the iterations it takes
-    iterations = ca.Function(f"{name}_iterations0", [Y, Z], [Y])
-    for k in range(1, LOOP_MAX_ITERATIONS + 1):
-        moved = search(Y, D, F0, Z)
-        go_on = ca.Function(f"{name}_go{k}", [Y, D, F0, Z],
-                            [ca.if_else(moved[n], moved[:n], iterations(moved[:n], Z), True)])
-        d_y, f_y, done = direction(Y, Z)
-        iterations = ca.Function(f"{name}_iterations{k}", [Y, Z], [ca.if_else(done, Y, go_on(Y, d_y, f_y, Z), True)])
+    # the line search: the full step first; only where it fails, a fold of the other trials
+    # (state: step length, found), each a conditional, then the fallback where none is found
+    state = ca.MX.sym("s", 2)
+    trial = ca.vertcat(ca.if_else(decreases(state[0], Y, D, F0, Z), ca.vertcat(state[0], 1.0),
+                                  ca.vertcat(state[0] / 2, 0.0)))
+    halvings = LOOP_HALVINGS - 1
+    trials = ca.Function(f"{name}_trials", [state, Y, D, F0, Z], [ca.if_else(state[1], state, trial, True)]).fold(halvings)
+    found = trials(ca.DM([0.5, 0.0]), ca.repmat(Y, 1, halvings), ca.repmat(D, 1, halvings), ca.repmat(F0, 1, halvings),
+                   ca.repmat(Z, 1, halvings))
+    shorter = ca.Function(f"{name}_shorter", [Y, D, F0, Z],
+                          [ca.if_else(found[1], ca.vertcat(Y - found[0] * D, 0.0), fallback(Y, D, Z), True)])
+    search = ca.Function(f"{name}_search", [Y, D, F0, Z],
+                         [ca.if_else(decreases(1.0, Y, D, F0, Z), ca.vertcat(Y - D, 0.0), shorter(Y, D, F0, Z), True)])
+    # one iteration on (y, stopped): a stopped one kept
+    S = ca.MX.sym("s", n + 1)
+    d_s, f_s, done_s = direction(S[:n], Z)
+    moved = ca.if_else(done_s, ca.vertcat(S[:n], 1.0), search(S[:n], d_s, f_s, Z), True)
+    iteration = ca.Function(f"{name}_iteration", [S, Z], [ca.if_else(S[n], S, moved, True)])
+    # the first FIRST_ITERATIONS iterations a chain, each calling the next only where it did
+    # not stop (a warm start converges in one or two); the rest a fold, called only where those
+    # did not stop
+    later = LOOP_MAX_ITERATIONS - FIRST_ITERATIONS
+    rest = iteration.fold(later)
+    iterations = ca.Function(f"{name}_later", [S, Z], [rest(S, ca.repmat(Z, 1, later))])
+    for k in range(FIRST_ITERATIONS):
+        after = iteration(S, Z)
+        iterations = ca.Function(f"{name}_iterations{k}", [S, Z],
+                                 [ca.if_else(after[n], after, iterations(after, Z), True)])
     Y0 = ca.MX.sym("y0", n)
-    final = iterations(Y0, Z)
+    final = iterations(ca.vertcat(Y0, 0.0), Z)[:n]
     if restart is None:
         return ca.Function(name, [Y0, Z], [final], {"never_inline": True})
     # where the solution from y0 has vanished (a Schmitt trigger at its switching point: Newton
     # stalls at a kink of |g| beside it), the same iterations from the start values
-    again = ca.Function(f"{name}_again", [Z], [iterations(ca.DM(restart), Z)])
+    again = ca.Function(f"{name}_again", [Z], [iterations(ca.vertcat(ca.DM(restart), 0.0), Z)[:n]])
     converged_from_y0 = ca.Function(f"{name}_converged", [y, z], [accepted])(final, Z)
     return ca.Function(name, [Y0, Z], [ca.if_else(converged_from_y0, final, again(Z), True)],
                        {"never_inline": True})
