@@ -460,7 +460,8 @@ def test_nested_loops_build_stays_small(built):
 
     with zipfile.ZipFile(built("NestedLoops")) as fmu:
         code = fmu.read("sources/model_equations.c").decode()
-    assert len(code) < 120_000, len(code)
+    # (0.14 MB with the loops' damped Newton, fmus/loops.py: a chain and folds of conditionals)
+    assert len(code) < 160_000, len(code)
     assert "fwd1_" not in code and "adj1_" not in code
     source = frontend.flatten(FEATURES, "Features.NestedLoops")
     flat = rumoca_ir.read_flat_ir(source, frontend.class_location(FEATURES.resolve(), "Features.NestedLoops"))
