@@ -7,8 +7,11 @@ y and its knowns z (time, states, inputs, parameters, discrete values and the un
 earlier loops, as symbols too). Two things are done with that form:
 
 - :meth:`Loops.resolve` puts the solutions in, each loop's unknowns as one call of its
-  CasADi ``rootfinder`` ("fast_newton", which can be code-generated) of its knowns, the
-  earlier loops' calls among them: a function of the model then evaluates each loop once;
+  solver (:func:`damped_newton`, code-generated) of its guess and its knowns, the earlier
+  loops' calls among them: a function of the model then evaluates each loop once. The
+  guess is a symbol (:attr:`Loops.guess`), an input of every generated function: the shell
+  keeps the loops' last accepted solution (``loop_values``) and passes it (a warm start, the
+  branch a Schmitt trigger is on), the start values before the first;
 - :meth:`Loops.jacobian` differentiates in the implicit form, once, explicitly:
   dy/dw = -(dg/dy)^-1 (dg/dw + sum over earlier loops j of dg/dy_j dy_j/dw) at the
   solution (the implicit function theorem), loop after loop in the BLT order. CasADi never
@@ -26,17 +29,97 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-__all__ = ["LOOP_MAX_ITERATIONS", "LOOP_TOLERANCE", "NonlinearLoop", "Loops"]
+__all__ = ["LOOP_MAX_ITERATIONS", "LOOP_TOLERANCE", "LOOP_HALVINGS", "NonlinearLoop", "Loops", "damped_newton"]
 
-# fast_newton reports no failure, so every loop also gets a check at each accepted point
+# the solver reports no failure, so every loop also gets a check at each accepted point
 # (build_symbolic's asserts: residual above LOOP_TOLERANCE x (1 + max |y|) is an error)
 LOOP_MAX_ITERATIONS = 50
 LOOP_TOLERANCE = 1e-10
+LOOP_HALVINGS = 40  # of a Newton step in the line search (down to 2^-39 of it)
+FIRST_ITERATIONS = 4  # of Newton's method as a chain of conditionals (the rest a fold)
+
+
+def damped_newton(name: str, residual: ca.Function, n: int, n_knowns: int, restart=None) -> ca.Function:
+    """``name(y0, z) -> y``: Newton's method on ``residual(y, z) = 0`` from ``y0``, with a
+    backtracking line search (deterministic): each step is the Newton step times the first
+    of 1, 1/2, 1/4, ... (``LOOP_HALVINGS`` of them) that decreases |g|^2 by Armijo's rule; it
+    takes the full step where none does (stopping where the residual is not finite there, or
+    where max |g| is within the loop's assert already: its rounding errors); it stops where
+    max |g| <= LOOP_TOLERANCE/100 (fast_newton's test before it) or after
+    ``LOOP_MAX_ITERATIONS`` steps. A piecewise linear loop (an op-amp's limits)
+    that plain Newton cycles on between its saturated pieces converges so. ``restart``: the
+    point the same iterations start from again when those from ``y0`` did not converge (the
+    loop's start values: ``y0`` is the shell's warm start, the last accepted solution).
+
+    Code-generated as conditionals in C: the first ``FIRST_ITERATIONS`` iterations a chain, each
+    calling the next only where it did not stop, the rest a fold of conditionals called only
+    where those did not stop; in each iteration the full step first, the other step lengths
+    a fold of conditionals called only where it fails (folds that ran every iteration and
+    every trial made MSL's ThyristorBehaviourTest 20 times slower; a chain of all of them was
+    0.4 MB of C per loop). A call of it is one node of an expression (``never_inline``)."""
+    y, z = ca.SX.sym("y", n), ca.SX.sym("z", n_knowns)
+    g = residual(y, z)
+    jac = ca.jacobian(g, y)
+    step = g / jac if n == 1 else ca.solve(jac, g)
+    converged = ca.mmax(ca.fabs(g)) <= LOOP_TOLERANCE * 1e-2
+    # within the loop's assert (fmus/symbolic.py): where no step decreases |g| further, the
+    # rounding errors of g are reached
+    accepted = ca.mmax(ca.fabs(g)) <= LOOP_TOLERANCE * (1 + ca.mmax(ca.fabs(y)))
+    direction = ca.Function(f"{name}_direction", [y, z], [step, ca.sumsqr(g), converged])
+    alpha, d, f0 = ca.SX.sym("alpha"), ca.SX.sym("d", n), ca.SX.sym("f0")
+    decreases = ca.Function(f"{name}_decreases", [alpha, y, d, f0, z],
+                            [ca.sumsqr(residual(y - alpha * d, z)) <= (1 - 1e-4 * alpha) * f0])
+    # no step length decreases |g|: the full step (off a kink of |g| that the line search
+    # crawls to), where the residual is finite there; else stop (a singular Jacobian, an exp()
+    # overflowing: finite values, the restart or the loop's assert follows)
+    full = ca.logic_and(ca.logic_not(accepted), ca.sumsqr(residual(y - d, z)) < ca.inf)  # false for NaN
+    fallback = ca.Function(f"{name}_fallback", [y, d, z], [ca.if_else(full, ca.vertcat(y - d, 0.0), ca.vertcat(y, 1.0))])
+    Y, D, F0, Z = ca.MX.sym("y", n), ca.MX.sym("d", n), ca.MX.sym("f0"), ca.MX.sym("z", n_knowns)
+    # the line search: the full step first; only where it fails, a fold of the other trials
+    # (state: step length, found), each a conditional, then the fallback where none is found
+    state = ca.MX.sym("s", 2)
+    trial = ca.vertcat(ca.if_else(decreases(state[0], Y, D, F0, Z), ca.vertcat(state[0], 1.0),
+                                  ca.vertcat(state[0] / 2, 0.0)))
+    halvings = LOOP_HALVINGS - 1
+    trials = ca.Function(f"{name}_trials", [state, Y, D, F0, Z], [ca.if_else(state[1], state, trial, True)]).fold(halvings)
+    found = trials(ca.DM([0.5, 0.0]), ca.repmat(Y, 1, halvings), ca.repmat(D, 1, halvings), ca.repmat(F0, 1, halvings),
+                   ca.repmat(Z, 1, halvings))
+    shorter = ca.Function(f"{name}_shorter", [Y, D, F0, Z],
+                          [ca.if_else(found[1], ca.vertcat(Y - found[0] * D, 0.0), fallback(Y, D, Z), True)])
+    search = ca.Function(f"{name}_search", [Y, D, F0, Z],
+                         [ca.if_else(decreases(1.0, Y, D, F0, Z), ca.vertcat(Y - D, 0.0), shorter(Y, D, F0, Z), True)])
+    # one iteration on (y, stopped): a stopped one kept
+    S = ca.MX.sym("s", n + 1)
+    d_s, f_s, done_s = direction(S[:n], Z)
+    moved = ca.if_else(done_s, ca.vertcat(S[:n], 1.0), search(S[:n], d_s, f_s, Z), True)
+    iteration = ca.Function(f"{name}_iteration", [S, Z], [ca.if_else(S[n], S, moved, True)])
+    # the first FIRST_ITERATIONS iterations a chain, each calling the next only where it did
+    # not stop (a warm start converges in one or two); the rest a fold, called only where those
+    # did not stop
+    later = LOOP_MAX_ITERATIONS - FIRST_ITERATIONS
+    rest = iteration.fold(later)
+    iterations = ca.Function(f"{name}_later", [S, Z], [rest(S, ca.repmat(Z, 1, later))])
+    for k in range(FIRST_ITERATIONS):
+        after = iteration(S, Z)
+        iterations = ca.Function(f"{name}_iterations{k}", [S, Z],
+                                 [ca.if_else(after[n], after, iterations(after, Z), True)])
+    Y0 = ca.MX.sym("y0", n)
+    final = iterations(ca.vertcat(Y0, 0.0), Z)[:n]
+    if restart is None:
+        return ca.Function(name, [Y0, Z], [final], {"never_inline": True})
+    # where the solution from y0 has vanished (a Schmitt trigger at its switching point: Newton
+    # stalls at a kink of |g| beside it), the same iterations from the start values
+    again = ca.Function(f"{name}_again", [Z], [iterations(ca.vertcat(ca.DM(restart), 0.0), Z)[:n]])
+    converged_from_y0 = ca.Function(f"{name}_converged", [y, z], [accepted])(final, Z)
+    return ca.Function(name, [Y0, Z], [ca.if_else(converged_from_y0, final, again(Z), True)],
+                       {"never_inline": True})
 
 
 @dataclass
 class NonlinearLoop:
-    """A nonlinear block solved by Newton's method from ``guess``.
+    """A nonlinear block solved by Newton's method (:func:`damped_newton`) from ``guess``
+    (the symbols of the shell's warm start; ``start``: their values before the first solve,
+    the unknowns' start values).
 
     ``unknowns`` are the block's unknowns (symbols), ``residual`` its residual g in them and
     in ``knowns`` (symbols: no other unknown of the model but those of earlier loops).
@@ -47,7 +130,8 @@ class NonlinearLoop:
     unknowns: ca.SX
     residual: ca.SX
     knowns: ca.SX
-    guess: list[float]
+    start: list[float]
+    guess: ca.SX
     solver: ca.Function
 
 
@@ -74,9 +158,10 @@ class Loops:
         number = len(self.loops)
         knowns = _vector([s for s in ca.symvar(residual) if not ca.depends_on(unknowns, s)])
         g = ca.Function(f"loop{number}_residual", [unknowns, knowns], [residual])
-        solver = ca.rootfinder(f"loop{number}", "fast_newton", g,
-                               {"max_iter": LOOP_MAX_ITERATIONS, "abstol": LOOP_TOLERANCE * 1e-2})
-        loop = NonlinearLoop(names, equations, unknowns, residual, knowns, list(guess), solver)
+        solver = damped_newton(f"loop{number}", g, unknowns.numel(), knowns.numel(), [float(v) for v in guess])
+        guess_symbols = ca.SX.sym(f"loop{number}_guess", unknowns.numel())
+        loop = NonlinearLoop(names, equations, unknowns, residual, knowns, [float(v) for v in guess], guess_symbols,
+                             solver)
         self.loops.append(loop)
         self._values = None
         return loop
@@ -86,15 +171,25 @@ class Loops:
         """Every loop's unknowns, one vector."""
         return _vector([loop.unknowns for loop in self.loops])
 
+    @property
+    def guess(self) -> ca.SX:
+        """Every loop's guess (the symbols the solver calls start from), one vector."""
+        return _vector([loop.guess for loop in self.loops])
+
+    @property
+    def start(self) -> list[float]:
+        """The guess before the first solve: the torn unknowns' start values."""
+        return [v for loop in self.loops for v in loop.start]
+
     def values(self) -> ca.SX:
-        """Every loop's unknowns as rootfinder calls of (t, x, u, p, d) (built once)."""
+        """Every loop's unknowns as solver calls of (t, x, u, p, d) and the guess (built once)."""
         if self._values is None:
             solved_symbols, solved = [], []
             for loop in self.loops:
                 knowns = loop.knowns
                 if solved_symbols:
                     knowns = ca.substitute(knowns, ca.vertcat(*solved_symbols), ca.vertcat(*solved))
-                value = loop.solver(ca.DM(loop.guess), knowns)
+                value = loop.solver(loop.guess, knowns)
                 solved_symbols.append(loop.unknowns)
                 solved.append(value)
             self._values = _vector(solved)

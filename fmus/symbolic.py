@@ -125,6 +125,12 @@ class SymbolicModel:
     non_real: list[ScalarVariable] = field(default_factory=list)  # Integer/Boolean/enumeration
     enumerations: dict[str, list[tuple[str, str]]] = field(default_factory=dict)
     n_real_inputs: int = 0
+    # the nonlinear loops' guess (an input of every function but ``initial``: the shell's warm
+    # start, fmus/loops.py), its values before the first solve, and the loops' solutions
+    # (of t, x, u, p, d and the guess) that the shell keeps as the next guess
+    loop_guess: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    loop_start: list[float] = field(default_factory=list)
+    loop_values: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
 
     def of(self, category: str) -> list[ScalarVariable]:
         return self.variables[category]
@@ -1536,7 +1542,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         scale = 1 + ca.mmax(ca.fabs(loop.unknowns))
         conditions.append(continuous_values(ca.mmax(ca.fabs(loop.residual)) <= LOOP_TOLERANCE * scale))
         assert_messages.append(f"the nonlinear algebraic loop in {', '.join(loop.names)} did not converge "
-                               f"(Newton's method from their start values; equations {loop.equations})")
+                               f"(Newton's method from their last accepted solution, then from their start values; "
+                               f"equations {loop.equations})")
         assert_warning.append(False)
     assert_conditions = ca.vertcat(*conditions) if conditions else ca.SX(0, 1)
 
@@ -1562,7 +1569,8 @@ def build_symbolic(flat: FlatModel) -> SymbolicModel:
         init_residual=init_residual, init_jacobian=init_jacobian, init_unknown_states=init_states,
         init_unknown_parameters=init_parameters, jacobian=jacobian,
         assert_conditions=assert_conditions, assert_messages=assert_messages, assert_warning=assert_warning,
-        init_check_conditions=init_checks, init_check_messages=init_check_messages)
+        init_check_conditions=init_checks, init_check_messages=init_check_messages,
+        loop_guess=loops.guess, loop_start=loops.start, loop_values=continuous_values(loops.symbols))
     model.pre_discrete = pre_d
     model.variables["discrete_real"] = groups["discrete_real"]
     for k, v in enumerate(groups["discrete_real"]):
