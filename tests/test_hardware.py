@@ -198,7 +198,9 @@ def test_rig_disconnect_stops_the_bridge_and_a_new_run_reconnects(tmp_path, cali
 def test_a_failing_controller_fmu_stops_the_motors(tmp_path, calibration):
     rig = Rig(tmp_path, *START)
     try:
-        completed, log = bridge(rig, tmp_path, "--set", "L[1,1]=1e308", calibration=calibration, duration="3")
+        # an observer mode that grows at 1e308 /s: its states overflow in the first step (a
+        # huge observer gain L is a stable stiff mode, which Rodas4 integrates: no failure)
+        completed, log = bridge(rig, tmp_path, "--set", "A[1,1]=1e308", calibration=calibration, duration="3")
     finally:
         rig_output = rig.stop()
     assert completed.returncode == 1

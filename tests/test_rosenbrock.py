@@ -1,6 +1,7 @@
 """The shell's Rodas4 (fmus/shell/rosenbrock.c) on its own, through ctypes: its order (4, the
 embedded estimate's local error O(h^4)), the df/dt term of a non-autonomous problem, and
-its L-stability on a mode of -1e6 /s with steps of 0.1 s."""
+its L-stability on a mode of -1e6 /s with steps of 0.1 s, and the refusal of a step too long
+for a mode that grows (an L-stable method would damp it)."""
 from __future__ import annotations
 
 import ctypes
@@ -70,6 +71,14 @@ class Method:
         self.g.y, self.g.r = vector(n), vector(n)
         self.rhs = rhs
 
+    def one_step(self, y0, h, rtol=1e-6):
+        """One step of h from (0, y0): the end point and the error norm."""
+        x, out, err = (ctypes.c_double * 2)(*y0), (ctypes.c_double * 2)(), ctypes.c_double()
+        self.rhs(None, 0.0, x, self.g.f0)
+        assert self.lib.ip3d_ros_prepare(ctypes.byref(self.g), 0.0, x, h) == 0
+        assert self.lib.ip3d_ros_step(ctypes.byref(self.g), rtol, 0.0, x, h, out, ctypes.byref(err)) == 0
+        return np.array(out[:]), err.value
+
     def integrate(self, y0, t_end, steps, rtol=1e-6):
         """Equal steps from (0, y0): the end point and the largest error norm of the steps."""
         x, out, err = (ctypes.c_double * 2)(*y0), (ctypes.c_double * 2)(), ctypes.c_double()
@@ -102,3 +111,13 @@ def test_rodas4_is_stable_far_beyond_the_fast_mode(library):
     # h = 0.1 is 1e5 times the fast mode's time constant: an explicit method would explode
     end, _ = Method(library, -1e6).integrate([1.0, 1.0], 1.0, 10)
     assert abs(end[0] - np.sin(1.0)) < 1e-8 and abs(end[1] - np.exp(-1.0)) < 1e-5
+
+
+def test_a_step_too_long_for_a_growing_mode_is_rejected(library):
+    """y' = 1e6 (y - sin t) + cos t grows like exp(1e6 t): a step of 0.1 s would give a decaying
+    value (R(z) -> 0 as z -> +inf), so it is rejected; one that resolves the growth is taken."""
+    method = Method(library, 1e6)
+    _, err = method.one_step([1e-9, 1.0], 0.1)
+    assert err >= 1e10  # rejected: the step size shrinks
+    end, err = method.one_step([1e-9, 1.0], 1e-7)  # h * lam = 0.1
+    assert err < 1.0 and end[0] == pytest.approx(1e-9 * np.exp(0.1) + np.sin(1e-7), rel=1e-6)

@@ -36,9 +36,11 @@ static const double ROS_C[ROS_STAGES][ROS_STAGES - 1] = {
     {7.496443313967647, -10.24680431464352, -33.99990352819905, 11.7089089320616, 0},
     {8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136, -6.058818238834054}};
 
-/* LU with partial pivoting of a (n x n, column-major) in place; 0 when singular. */
-static int lu_factor(double *a, int *pivot, int n) {
+/* LU with partial pivoting of a (n x n, column-major) in place; 0 when singular. *sign is
+ * the sign of the determinant of a. */
+static int lu_factor(double *a, int *pivot, int n, int *sign) {
     int i, j, k;
+    *sign = 1;
     for (k = 0; k < n; k++) {
         int p = k;
         double best = fabs(a[(size_t)k * n + k]);
@@ -46,6 +48,8 @@ static int lu_factor(double *a, int *pivot, int n) {
             if (fabs(a[(size_t)k * n + i]) > best) best = fabs(a[(size_t)k * n + i]), p = i;
         if (!(best > 0) || !isfinite(best)) return 0;
         pivot[k] = p;
+        if (p != k) *sign = -*sign;
+        if (a[(size_t)k * n + p] < 0) *sign = -*sign;
         if (p != k)
             for (j = 0; j < n; j++) {
                 double tmp = a[(size_t)j * n + k];
@@ -98,12 +102,16 @@ int ip3d_ros_prepare(ip3d_rosenbrock *g, double t, const double *x, double h) {
 }
 
 int ip3d_ros_step(ip3d_rosenbrock *g, double rtol, double t, const double *x, double h, double *out, double *err) {
-    int n = g->n, i, j, s;
+    int n = g->n, i, j, s, sign;
     double inv = 1.0 / (h * ROS_GAMMA);
     size_t nn = (size_t)n * (size_t)n;
     for (i = 0; i < (int)nn; i++) g->lu[i] = -g->dfdx[i];
     for (i = 0; i < n; i++) g->lu[(size_t)i * n + i] += inv;
-    if (!lu_factor(g->lu, g->pivot, n)) {
+    /* det(I/(h gamma) - J) < 0: J has a real eigenvalue above 1/(h gamma), a mode that grows
+     * faster than the step resolves. An L-stable method damps it (R(z) -> 0 for any large z):
+     * a growing solution would come out decaying, silently wrong. The step is rejected, so h
+     * shrinks until the growth is resolved (or the step size is too small: an error). */
+    if (!lu_factor(g->lu, g->pivot, n, &sign) || sign < 0) {
         *err = ROS_ERR_REJECT;
         return 0;
     }
