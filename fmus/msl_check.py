@@ -199,13 +199,20 @@ def _run_one(request: dict) -> dict:
     missing = [s for s in request["signals"] if s not in names]
     if missing:
         return {"error": f"comparison signals not among the FMU's variables: {', '.join(missing[:5])}"}
+    errors = []  # what the FMU logged with status error or fatal: why a call failed
+
+    def logger(environment, instance, status, category, message):
+        if status >= 3:
+            errors.append(message.decode(errors="replace") if isinstance(message, bytes) else str(message))
+
     try:
         result = fmpy.simulate_fmu(request["fmu"], fmi_type=request["fmi_type"], start_time=request["start"],
                                    stop_time=request["stop"], output_interval=request["interval"],
                                    relative_tolerance=request["tolerance"], output=request["signals"],
-                                   validate=False)
+                                   validate=False, logger=logger)
     except Exception as error:  # the FMU's own error message is the finding
-        return {"error": _first_line(f"{type(error).__name__}: {error}")}
+        said = f" ({_first_line(errors[-1])})" if errors else ""
+        return {"error": _first_line(f"{type(error).__name__}: {error}") + said}
     return {"time": result["time"].tolist(), **{s: result[s].tolist() for s in request["signals"]}}
 
 

@@ -318,3 +318,18 @@ def test_the_library_parse_is_not_counted_in_the_first_build(tmp_path, monkeypat
 def test_a_build_timeout_that_is_not_positive_is_refused(capsys):
     assert msl_check.main(["--build-timeout", "0"]) == 2
     assert "error: --build-timeout must be > 0 s, got 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
+def test_a_failed_run_is_named_by_what_the_fmu_said(tmp_path, fmi_type):
+    """A run that fails is refused with the FMU's own error message (the construct, the file and
+    line), not only FMPy's "fmi2DoStep failed with status 3"."""
+    from pathlib import Path
+
+    from ip3d.fmus.build import build_class
+
+    features = Path(__file__).parent / "modelica" / "Features"
+    fmu = build_class("Features.Guarded", features, tmp_path).path
+    run = msl_check._run_one({"fmu": str(fmu), "fmi_type": fmi_type, "start": 0.0, "stop": 2.0, "interval": 0.1,
+                              "tolerance": 1e-6, "signals": ["h"]})
+    assert "the tank ran dry" in run["error"] and "Guarded.mo:7" in run["error"], run
