@@ -366,7 +366,7 @@ def write_report(outcomes: list[Outcome], path: Path, seconds: float, workers: i
              + (f", {seconds / 60:.1f} min wall." if seconds == seconds else ".") + (f" {note}" if note else ""), "",
              "| sub-library | examples | rumoca flattens | built | verified | refused | wrong | not run |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    totals = [0] * 7
+    totals, below = [0] * 7, []
     for name in SUBLIBRARIES:
         mine = [o for o in outcomes if o.sublibrary == name]
         built = [o for o in mine if o.status in ("verified", "wrong") or o.stage in ("CS run", "ME run", "compare")]
@@ -374,11 +374,14 @@ def write_report(outcomes: list[Outcome], path: Path, seconds: float, workers: i
                sum(o.status == "refused" for o in mine), sum(o.status == "wrong" for o in mine),
                sum(o.status == "not run" for o in mine)]
         totals = [a + b for a, b in zip(totals, row)]
+        if row[1] and row[3] < 0.9 * row[1]:  # the target holds in every sub-library, too
+            below.append(f"{name.removeprefix('Modelica.')} ({row[3]} of {row[1]}, {100 * row[3] / row[1]:.0f} %)")
         lines.append(f"| {name} | " + " | ".join(map(str, row)) + " |")
     lines.append("| **total** | " + " | ".join(f"**{v}**" for v in totals) + " |")
     flattened = totals[1]
     lines += ["", f"Verified {totals[3]} of the {flattened} examples that rumoca 0.10.2 alone flattens "
-                  f"({100 * totals[3] / flattened:.0f} %; target >= 90 %, >= 81); wrong: {totals[5]} (target 0)"
+                  f"({100 * totals[3] / flattened:.0f} %; target >= 90 %, >= 81, in every sub-library too); "
+                  f"below 90 %: {', '.join(below) or 'none'}; wrong: {totals[5]} (target 0)"
                   + (f"; {totals[6]} not run (the run was ended before them)." if totals[6] else "."), "",
               "## Refusals by construct", ""]
     causes = {}

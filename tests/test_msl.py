@@ -333,3 +333,18 @@ def test_a_failed_run_is_named_by_what_the_fmu_said(tmp_path, fmi_type):
     run = msl_check._run_one({"fmu": str(fmu), "fmi_type": fmi_type, "start": 0.0, "stop": 2.0, "interval": 0.1,
                               "tolerance": 1e-6, "signals": ["h"]})
     assert "the tank ran dry" in run["error"] and "Guarded.mo:7" in run["error"], run
+
+
+def test_the_report_names_a_sub_library_below_the_target(tmp_path):
+    """The target holds per sub-library: one below 90 % of what rumoca flattens is named."""
+    outcomes = [msl_check.Outcome(f"Modelica.Mechanics.Rotational.Examples.E{k}", "Modelica.Mechanics.Rotational",
+                                  "verified" if k < 5 else "refused", "" if k < 5 else "CS run", "" if k < 5 else "x")
+                for k in range(6)]
+    report = tmp_path / "msl.md"
+    msl_check.write_report(outcomes, report, 60.0, 2)
+    below = report.read_text().split("below 90 %: ")[1].split("; wrong")[0]
+    assert "Mechanics.Rotational (5 of 6, 83 %)" in below, below  # (the others: no outcome here, 0 %)
+    outcomes[5] = msl_check.Outcome(outcomes[5].model, outcomes[5].sublibrary, "verified")
+    msl_check.write_report(outcomes, report, 60.0, 2)
+    below = report.read_text().split("below 90 %: ")[1].split("; wrong")[0]
+    assert "Rotational" not in below and "Electrical.Analog (0 of 44, 0 %)" in below, below
