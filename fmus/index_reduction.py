@@ -74,21 +74,17 @@ def _where(origin):
     return f"{origin.location}: {origin.text}" if getattr(origin, "location", None) else getattr(origin, "text", "?")
 
 
-def _parameter_valued(eqs, incidence, sym, base, constant):
-    """The algebraic variables whose equations make them functions of the parameters alone
-    (``T_heatPort = T``, ``G_actual = G/(1 + alpha*(T_heatPort - T_ref))`` of a conductor),
-    taken in turn: an equation whose only variable not known yet is such a variable, linear in
-    it, with nothing else but parameters. Returns {variable: its equation}, their symbols and
-    their values (expressions in the parameters). Their derivatives are 0: a differentiated
-    ``i = G_actual*v`` is ``der(i) = G_actual*der(v)``, and a Jacobian holding them is constant
-    in time."""
-    known: dict[int, object] = {}
-    defining: dict[int, int] = {}  # variable -> its equation
+def solve_in_turn(residuals, symbols, incidence, solve) -> dict:
+    """Variables determined one at a time: an equation whose only variable not known yet is
+    ``v`` (``incidence[e]``: the indices of ``symbols`` it holds), with the known ones put in,
+    is given to ``solve(v, expr)``, which returns v's value or None (not solvable so). Returns
+    {v: (its equation, its value)} in the order they were found."""
     by_var: dict[int, list[int]] = {}
     for e, inc in enumerate(incidence):
         for v in inc:
             by_var.setdefault(v, []).append(e)
-    pending = [e for e in range(len(eqs)) if len(incidence[e]) >= 1]
+    known: dict[int, tuple[int, object]] = {}
+    pending = [e for e in range(len(residuals)) if incidence[e]]
     done: set[int] = set()
     while pending:
         e = pending.pop()
@@ -98,24 +94,43 @@ def _parameter_valued(eqs, incidence, sym, base, constant):
         if len(left) != 1:
             continue
         v = left[0]
-        if base[v][0] != "y":
+        expr = residuals[e]
+        others = [k for k in incidence[e] if k in known]
+        if others:
+            expr = ca.substitute(expr, ca.vertcat(*[symbols[k] for k in others]),
+                                 ca.vertcat(*[ca.SX(known[k][1]) for k in others]))
+        value = solve(v, expr)
+        if value is None:
             continue
-        expr = eqs[e]
-        if known:
-            ks = list(known)
-            expr = ca.substitute(expr, ca.vertcat(*[sym[k] for k in ks]), ca.vertcat(*[known[k] for k in ks]))
+        known[v] = (e, value)
+        done.add(e)
+        pending.extend(other for other in by_var.get(v, []) if other not in done)
+    return known
+
+
+def _parameter_valued(eqs, incidence, sym, base, constant):
+    """The algebraic variables whose equations make them functions of the parameters alone
+    (``T_heatPort = T``, ``G_actual = G/(1 + alpha*(T_heatPort - T_ref))`` of a conductor),
+    taken in turn: an equation whose only variable not known yet is such a variable, linear in
+    it, with nothing else but parameters. Returns {variable: its equation}, their symbols and
+    their values (expressions in the parameters). Their derivatives are 0: a differentiated
+    ``i = G_actual*v`` is ``der(i) = G_actual*der(v)``, and a Jacobian holding them is constant
+    in time."""
+
+    def solve(v, expr):
+        if base[v][0] != "y":
+            return None
         x = sym[v]
         if any(not ca.is_equal(s, x) and not (constant.numel() and ca.depends_on(constant, s))
                for s in ca.symvar(expr)):
-            continue
+            return None
         coefficient = ca.jacobian(expr, x)
         if ca.depends_on(coefficient, x) or coefficient.is_zero():
-            continue
-        known[v] = ca.simplify(-ca.substitute(expr, x, ca.SX(0)) / coefficient)
-        done.add(e)
-        defining[v] = e
-        pending.extend(other for other in by_var.get(v, []) if other not in done)
-    return defining, [sym[v] for v in known], [known[v] for v in known]
+            return None
+        return ca.simplify(-ca.substitute(expr, x, ca.SX(0)) / coefficient)
+
+    known = solve_in_turn(eqs, sym, incidence, solve)
+    return {v: e for v, (e, _) in known.items()}, [sym[v] for v in known], [value for _, value in known.values()]
 
 
 def reduce_index(residuals, origins, states, derivatives, state_names, algebraics, algebraic_names,

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ip3d.fmus.index_reduction import solve_in_turn
+
 __all__ = ["numeric_algebraics", "vanished_states"]
 
 
@@ -30,40 +32,20 @@ def numeric_algebraics(residuals: list, algebraics: list) -> dict[int, tuple[int
         return {}
     vector = ca.vertcat(*algebraics)
     incidence = [set(ca.jacobian(r, vector).sparsity().get_col()) for r in residuals]
-    by_var: dict[int, list[int]] = {}
-    for e, columns in enumerate(incidence):
-        for v in columns:
-            by_var.setdefault(v, []).append(e)
-    known: dict[int, tuple[int, float]] = {}
-    pending = [e for e in range(len(residuals)) if incidence[e]]
-    done: set[int] = set()
-    while pending:
-        e = pending.pop()
-        if e in done:
-            continue
-        left = [v for v in incidence[e] if v not in known]
-        if len(left) != 1:
-            continue
-        v = left[0]
-        expr = residuals[e]
-        others = [k for k in incidence[e] if k in known]
-        if others:
-            expr = ca.substitute(expr, ca.vertcat(*[algebraics[k] for k in others]),
-                                 ca.vertcat(*[ca.SX(known[k][1]) for k in others]))
+
+    def solve(v, expr):
         x = algebraics[v]
         if any(not ca.is_equal(s, x) for s in ca.symvar(expr)):
-            continue
+            return None
         coefficient = ca.jacobian(expr, x)
         if ca.depends_on(coefficient, x) or not coefficient.is_constant():
-            continue
+            return None
         slope = float(ca.evalf(coefficient))
         if slope == 0.0:
-            continue
-        value = -float(ca.evalf(ca.substitute(expr, x, ca.SX(0)))) / slope
-        known[v] = (e, value)
-        done.add(e)
-        pending.extend(other for other in by_var.get(v, []) if other not in done)
-    return known
+            return None
+        return -float(ca.evalf(ca.substitute(expr, x, ca.SX(0)))) / slope
+
+    return solve_in_turn(residuals, algebraics, incidence, solve)
 
 
 def vanished_states(residuals: list, derivatives: list, algebraics: list) -> tuple[list, list[int]]:

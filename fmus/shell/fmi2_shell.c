@@ -1794,6 +1794,23 @@ static fmi2Status signs_changed(instance *c, double tb, const double *xb, int *c
 
 /* Dormand-Prince's stiffness detection after an accepted step (h |lambda| from
  * ip3d_dp_stiffness): 1 when the model is stiff from here on. */
+/* The end of a trial step from (ta, x) to (tb, c->xtmp) by `method`: a state event in it is
+ * located (*state_event = 1, the caller returns the status); else its asserts are checked and
+ * it is accepted (x, the loops' warm start and the indicators' signs move to tb). */
+static fmi2Status finish_trial_step(instance *c, int method, double ta, double *x, double tb, int *state_event) {
+    int changed;
+    if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
+    if (changed) {
+        *state_event = 1;
+        return locate_state_event(c, method, ta, x, tb, c->xtmp);
+    }
+    if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
+    accept_loop_values(c, tb, c->xtmp);
+    memcpy(x, c->xtmp, sizeof(double) * (size_t)M->n_states);
+    memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
+    return fmi2OK;
+}
+
 static int stiffness_detected(instance *c, double h_lambda) {
     if (h_lambda > STIFF_H_LAMBDA) {
         c->nonstiff_run = 0;
@@ -1811,7 +1828,7 @@ static fmi2Status integrate_rosenbrock(instance *c, double t_stop, int *state_ev
 /* Dormand-Prince from the current time to t_stop, or to the first state event; Rodas4 from
  * where it detects stiffness on. */
 static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_event) {
-    int n = M->n_states, steps = 0, changed;
+    int n = M->n_states, steps = 0;
     double *x = c->x, t = c->time, h = c->step_size, err;
     if (eval_ode(c, t, x, c->integrator.k[0])) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
     if (!all_finite(c->integrator.k[0], n)) return fail(c, "fmi2DoStep: derivatives are not finite at t = %g", t);
@@ -1827,18 +1844,12 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
             return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
         if (err <= 1.0) {
             double tb = last ? t_stop : t + h_try;
+            double h_lambda = ip3d_dp_stiffness(&c->integrator, x, h_try, c->xtmp); /* before x moves */
+            fmi2Status status = finish_trial_step(c, STEP_DORMAND_PRINCE, t, x, tb, state_event);
             int stiff;
-            if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
-            if (changed) {
-                *state_event = 1;
-                return locate_state_event(c, STEP_DORMAND_PRINCE, t, x, tb, c->xtmp);
-            }
-            if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
-            stiff = stiffness_detected(c, ip3d_dp_stiffness(&c->integrator, x, h_try, c->xtmp));
-            accept_loop_values(c, tb, c->xtmp);
-            memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
+            if (status != fmi2OK || *state_event) return status;
+            stiff = stiffness_detected(c, h_lambda);
             ip3d_dp_accept(&c->integrator);
-            memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
             t = tb;
             h = ip3d_dp_next_step(h, h_try, err, last);
             if (stiff) {
@@ -1871,7 +1882,7 @@ static fmi2Status integrate_adaptive(instance *c, double t_stop, int *state_even
 /* Rodas4 from the current time to t_stop, or to the first state event. */
 static fmi2Status integrate_rosenbrock(instance *c, double t_stop, int *state_event) {
     ip3d_rosenbrock *r = &c->rosenbrock;
-    int n = M->n_states, steps = 0, changed, prepared = 0;
+    int n = M->n_states, steps = 0, prepared = 0;
     double *x = c->x, t = c->time, h = c->step_size, err;
     if (eval_ode(c, t, x, r->f0)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
     if (!all_finite(r->f0, n)) return fail(c, "fmi2DoStep: derivatives are not finite at t = %g", t);
@@ -1894,15 +1905,8 @@ static fmi2Status integrate_rosenbrock(instance *c, double t_stop, int *state_ev
             return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
         if (err <= 1.0) {
             double tb = last ? t_stop : t + h_try;
-            if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
-            if (changed) {
-                *state_event = 1;
-                return locate_state_event(c, STEP_ROSENBROCK, t, x, tb, c->xtmp);
-            }
-            if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
-            accept_loop_values(c, tb, c->xtmp);
-            memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
-            memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
+            fmi2Status status = finish_trial_step(c, STEP_ROSENBROCK, t, x, tb, state_event);
+            if (status != fmi2OK || *state_event) return status;
             t = tb;
             if (eval_ode(c, t, x, r->f0)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", t);
             prepared = 0;
@@ -1921,22 +1925,15 @@ static fmi2Status integrate_rosenbrock(instance *c, double t_stop, int *state_ev
 
 /* Runge-Kutta 4 from the current time to t_stop in equal steps, or to the first state event. */
 static fmi2Status integrate_fixed(instance *c, double t_stop, double step, int *state_event) {
-    int n = M->n_states, changed;
+    fmi2Status status;
     double *x = c->x, t0 = c->time, h;
     long long k, count = ip3d_rk4_step_count(t_stop - t0, step); /* at most about FIXED_STEP_MAX_COUNT (fmi2DoStep) */
     h = (t_stop - t0) / (double)count;
     for (k = 0; k < count; k++) {
         double ta = t0 + (double)k * h, tb = k + 1 == count ? t_stop : t0 + (double)(k + 1) * h;
         if (ip3d_rk4_step(&c->integrator, ta, x, h, c->xtmp)) return fail(c, "fmi2DoStep: derivative evaluation failed at t = %g", ta);
-        if (signs_changed(c, tb, c->xtmp, &changed) != fmi2OK) return fmi2Error;
-        if (changed) {
-            *state_event = 1;
-            return locate_state_event(c, STEP_RK4, ta, x, tb, c->xtmp);
-        }
-        if (check_asserts(c, F_DO_STEP, tb, c->xtmp) == fmi2Error) return fmi2Error;
-        accept_loop_values(c, tb, c->xtmp);
-        memcpy(x, c->xtmp, sizeof(double) * (size_t)n);
-        memcpy(c->sign_a, c->sign_b, (size_t)M->n_event_indicators);
+        status = finish_trial_step(c, STEP_RK4, ta, x, tb, state_event);
+        if (status != fmi2OK || *state_event) return status;
     }
     c->time = t_stop;
     return fmi2OK;
